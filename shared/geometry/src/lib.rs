@@ -1,0 +1,17 @@
+//! Geometry of the arm model: exact minimum distances between line segments and between two
+//! arms modelled as chains of segments (the seed paper's "linear Bezier" model), with optional
+//! per-link capsule radii for a surface distance.
+//!
+//! The numeric kernels are written once, generic over [`Real`], so that the same code runs on
+//! one configuration (`f64`) and on a batch of configurations laid out across SIMD lanes
+//! ([`Lanes`]), where the compiler vectorises every operation.
+
+pub mod chain;
+pub mod real;
+pub mod segment;
+
+pub use chain::{
+    arm_distance, axis_distance, ArmChain, ArmDistance, Closest, LinkRadii, MAX_LINKS,
+};
+pub use real::{Lanes, Real};
+pub use segment::{closest_points, segment_distance_sq, SegmentClosest};

@@ -1,0 +1,15 @@
+//! Forward kinematics of the Kinova Gen3 7-DOF arm (classic DH table of gen3.md), joint-limit
+//! checks, optional instrument segments, and the two-arm scene: both arms in robot 1's base
+//! frame and the exact minimum distance between them, for one configuration or a batch.
+
+pub mod base;
+pub mod batch;
+pub mod gen3;
+pub mod limits;
+pub mod scene;
+
+pub use base::BasePose;
+pub use batch::{distance_batch, ConfigRow, DistanceRow, BATCH_LANES};
+pub use gen3::{forward, ArmPose, JOINTS, POINTS};
+pub use limits::{check_limits, wrap_angle, LimitViolation, JOINT_LIMITS};
+pub use scene::{Scene, SceneResult, Tool};
