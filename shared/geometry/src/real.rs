@@ -2,6 +2,9 @@
 //! evaluated side by side. Every operation on `Lanes` is a plain loop over a fixed-size array,
 //! which LLVM turns into SIMD instructions; branches are expressed as selects.
 
+// Index loops over the lanes are the form LLVM vectorises most predictably.
+#![allow(clippy::needless_range_loop)]
+
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// Scalar-like arithmetic with branch-free selection.
