@@ -1,0 +1,263 @@
+//! The `[alert]` section of the pipeline TOML: thresholds, budgets, outputs. Every key has a
+//! default (docs/alert.md lists them); unknown keys are rejected so that a typo cannot silently
+//! leave a threshold at its default.
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("alert config: {0}")]
+    Parse(#[from] toml::de::Error),
+    #[error("alert config: {field} = {value}: {why}")]
+    Invalid {
+        field: &'static str,
+        value: String,
+        why: &'static str,
+    },
+}
+
+/// Where the audible warning goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SoundKind {
+    /// No sound.
+    Null,
+    /// Write each tone played to a WAV file in `sound_dir` (tests, silent machines).
+    Wav,
+    /// The cart's sound device through `aplay` or `paplay`; falls back to null with a warning.
+    Device,
+}
+
+/// How the live status line is shown.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StatusMode {
+    /// Redrawn in place on a terminal, plain periodic lines otherwise.
+    Auto,
+    /// Always one line per interval.
+    Plain,
+    /// No status line.
+    Off,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AlertConfig {
+    /// WARNING when the axis-to-axis distance (analytical or neural) falls below this (m).
+    pub warn_axis_m: f64,
+    /// ... and it clears only above this (m, hysteresis; >= warn_axis_m).
+    pub clear_axis_m: f64,
+    /// Optional WARNING threshold on the surface (capsule) distance (m).
+    pub warn_surface_m: Option<f64>,
+    /// Its clearing level (m); default warn_surface_m + (clear_axis_m - warn_axis_m).
+    pub clear_surface_m: Option<f64>,
+    /// Samples without any warning reason before WARNING may be left (the hold time in samples:
+    /// 200 = 200 ms at 1 kHz; counted in samples so that replays at any speed decide alike).
+    pub hold_samples: u32,
+    /// Consecutive fresh, valid samples without any fault reason before FAULT may be left.
+    pub fault_hold_samples: u32,
+    /// Analytical input silent for longer than this (ms): FAULT (stale input).
+    pub analytical_deadline_ms: u64,
+    /// An analytical sample older than this at arrival (acquisition to alert, µs): FAULT
+    /// (missed budget).
+    pub analytical_budget_us: u64,
+    /// Fuse the neural estimate (false when the pipeline runs no infer stage).
+    pub use_neural: bool,
+    /// A neural estimate older than this at arrival (µs) is late and not fused.
+    pub neural_budget_us: u64,
+    /// Consecutive samples without a timely, valid neural estimate before FAULT.
+    pub neural_miss_limit: u32,
+    /// |analytical axis - neural| above this (m) counts as a disagreement ...
+    pub disagreement_m: f64,
+    /// ... and this many consecutive disagreements are a FAULT.
+    pub disagreement_samples: u32,
+    /// Health silent for longer than this (ms) is a FAULT; 0 = Health not required (a stage
+    /// run without a supervisor).
+    pub health_deadline_ms: u64,
+    /// The JSONL transition log; none = no log.
+    pub event_log: Option<PathBuf>,
+    pub sound: SoundKind,
+    /// Folder of the WAV sink's files.
+    pub sound_dir: PathBuf,
+    pub status: StatusMode,
+    /// Status line period (ms).
+    pub status_interval_ms: u64,
+}
+
+impl Default for AlertConfig {
+    fn default() -> Self {
+        AlertConfig {
+            warn_axis_m: 0.20,
+            clear_axis_m: 0.22,
+            warn_surface_m: None,
+            clear_surface_m: None,
+            hold_samples: 200,
+            fault_hold_samples: 200,
+            analytical_deadline_ms: 20,
+            analytical_budget_us: 5_000,
+            use_neural: true,
+            neural_budget_us: 2_000,
+            neural_miss_limit: 100,
+            disagreement_m: 0.15,
+            disagreement_samples: 100,
+            health_deadline_ms: 0,
+            event_log: Some(PathBuf::from("alert-events.jsonl")),
+            sound: SoundKind::Null,
+            sound_dir: PathBuf::from("alert-sounds"),
+            status: StatusMode::Auto,
+            status_interval_ms: 100,
+        }
+    }
+}
+
+impl AlertConfig {
+    /// Parse the body of an `[alert]` section (keys only) and validate it.
+    pub fn from_section_str(text: &str) -> Result<Self, ConfigError> {
+        let config: AlertConfig = toml::from_str(text)?;
+        config.validated()
+    }
+
+    /// The `[alert]` section of a whole pipeline TOML file (defaults if the section is absent).
+    pub fn from_pipeline_str(text: &str) -> Result<Self, ConfigError> {
+        #[derive(Deserialize)]
+        struct Pipeline {
+            #[serde(default)]
+            alert: Option<toml::Value>,
+        }
+        let pipeline: Pipeline = toml::from_str(text)?;
+        match pipeline.alert {
+            Some(section) => Self::from_value(section),
+            None => Ok(AlertConfig::default()),
+        }
+    }
+
+    /// From an already parsed `[alert]` table.
+    pub fn from_value(section: toml::Value) -> Result<Self, ConfigError> {
+        let config: AlertConfig = section.try_into()?;
+        config.validated()
+    }
+
+    /// The surface clearing level, defaulted from the axis hysteresis band.
+    pub fn surface_clear_m(&self) -> Option<f64> {
+        self.warn_surface_m.map(|w| {
+            self.clear_surface_m
+                .unwrap_or(w + (self.clear_axis_m - self.warn_axis_m))
+        })
+    }
+
+    /// Check every value; the error names the key and the value.
+    pub fn validated(self) -> Result<Self, ConfigError> {
+        fn bad(field: &'static str, value: impl ToString, why: &'static str) -> ConfigError {
+            ConfigError::Invalid {
+                field,
+                value: value.to_string(),
+                why,
+            }
+        }
+        let positive = |field, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(field, v, "must be a finite number > 0"))
+            }
+        };
+        positive("warn_axis_m", self.warn_axis_m)?;
+        positive("clear_axis_m", self.clear_axis_m)?;
+        if self.clear_axis_m < self.warn_axis_m {
+            return Err(bad(
+                "clear_axis_m",
+                self.clear_axis_m,
+                "must be >= warn_axis_m",
+            ));
+        }
+        if let Some(w) = self.warn_surface_m {
+            positive("warn_surface_m", w)?;
+        } else if let Some(c) = self.clear_surface_m {
+            return Err(bad("clear_surface_m", c, "needs warn_surface_m"));
+        }
+        if let (Some(w), Some(c)) = (self.warn_surface_m, self.clear_surface_m) {
+            positive("clear_surface_m", c)?;
+            if c < w {
+                return Err(bad("clear_surface_m", c, "must be >= warn_surface_m"));
+            }
+        }
+        positive("disagreement_m", self.disagreement_m)?;
+        for (field, v) in [
+            ("analytical_deadline_ms", self.analytical_deadline_ms),
+            ("analytical_budget_us", self.analytical_budget_us),
+            ("neural_budget_us", self.neural_budget_us),
+            ("status_interval_ms", self.status_interval_ms),
+        ] {
+            if v == 0 {
+                return Err(bad(field, v, "must be > 0"));
+            }
+        }
+        for (field, v) in [
+            ("neural_miss_limit", self.neural_miss_limit),
+            ("disagreement_samples", self.disagreement_samples),
+        ] {
+            if v == 0 {
+                return Err(bad(field, v, "must be > 0"));
+            }
+        }
+        Ok(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_threshold() {
+        let c = AlertConfig::from_section_str("").unwrap();
+        assert_eq!(c, AlertConfig::default());
+        assert_eq!(c.warn_axis_m, 0.2);
+        assert!(c.clear_axis_m > c.warn_axis_m);
+        assert_eq!(c.surface_clear_m(), None);
+    }
+
+    #[test]
+    fn pipeline_section_is_read_and_others_ignored() {
+        let c = AlertConfig::from_pipeline_str(
+            "[acquire]\nrate_hz = 1000\n[alert]\nwarn_axis_m = 0.25\nclear_axis_m = 0.3\nwarn_surface_m = 0.05\nsound = \"wav\"\n",
+        )
+        .unwrap();
+        assert_eq!(c.warn_axis_m, 0.25);
+        assert_eq!(c.sound, SoundKind::Wav);
+        assert!((c.surface_clear_m().unwrap() - 0.1).abs() < 1e-12);
+        assert_eq!(
+            AlertConfig::from_pipeline_str("[acquire]\n").unwrap(),
+            AlertConfig::default()
+        );
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let e = AlertConfig::from_section_str("warn_axis_m = 0.3\nclear_axis_m = 0.2\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("clear_axis_m") && e.contains("0.2"), "{e}");
+        let e = AlertConfig::from_section_str("warn_axis_m = nan\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("warn_axis_m") && e.contains("NaN"), "{e}");
+        let e = AlertConfig::from_section_str("warn_axs_m = 0.3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("warn_axs_m"), "{e}");
+        let e = AlertConfig::from_section_str("analytical_deadline_ms = 0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("analytical_deadline_ms"), "{e}");
+        let e = AlertConfig::from_section_str("clear_surface_m = 0.1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("warn_surface_m"), "{e}");
+        let e = AlertConfig::from_section_str("sound = \"loud\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("loud"), "{e}");
+    }
+}

@@ -1,0 +1,126 @@
+//! The JSONL event log: one line per transition of the final alert state (docs/alert.md gives
+//! the fields). Each line is flushed at once: transitions are rare and must survive a crash.
+
+use crate::policy::Transition;
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EventLogError {
+    #[error("event log {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+pub struct EventLog {
+    path: PathBuf,
+    out: BufWriter<File>,
+    lines: u64,
+}
+
+impl EventLog {
+    /// Create (truncate) the log at `path`, creating its folder if needed.
+    pub fn create(path: &Path) -> Result<Self, EventLogError> {
+        let io = |source| EventLogError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let file = OpenOptions::new()
+            .create(true)
+            .write(true)
+            .truncate(true)
+            .open(path)
+            .map_err(io)?;
+        Ok(EventLog {
+            path: path.to_owned(),
+            out: BufWriter::new(file),
+            lines: 0,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Lines written so far.
+    pub fn lines(&self) -> u64 {
+        self.lines
+    }
+
+    pub fn write(&mut self, t: &Transition) -> Result<(), EventLogError> {
+        let io = |source| EventLogError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        let line = serde_json::to_string(t).expect("a Transition always serializes");
+        self.out.write_all(line.as_bytes()).map_err(io)?;
+        self.out.write_all(b"\n").map_err(io)?;
+        self.out.flush().map_err(io)?;
+        self.lines += 1;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::DecisionSource;
+    use crate::reasons::{AlertState, Reasons};
+
+    #[test]
+    fn writes_one_json_object_per_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub/events.jsonl");
+        let mut log = EventLog::create(&path).unwrap();
+        let reasons = Reasons::AXIS_BELOW | Reasons::NEURAL_BELOW;
+        let t = Transition {
+            seq: 42,
+            t_ns: 1_000,
+            t_acquired_ns: 900,
+            from: AlertState::Safe,
+            to: AlertState::Warning,
+            reasons: reasons.names(),
+            reason_bits: reasons.bits(),
+            axis_m: Some(0.19),
+            surface_m: None,
+            neural_m: Some(0.18),
+            link_r1: 4,
+            link_r2: 8,
+            source: DecisionSource::Analytical,
+        };
+        log.write(&t).unwrap();
+        log.write(&Transition { seq: 43, ..t.clone() }).unwrap();
+        assert_eq!(log.lines(), 2);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 2);
+        assert_eq!(lines[0]["seq"], 42);
+        assert_eq!(lines[0]["from"], "SAFE");
+        assert_eq!(lines[0]["to"], "WARNING");
+        assert_eq!(lines[0]["reasons"][1], "neural_below");
+        assert_eq!(lines[0]["surface_m"], serde_json::Value::Null);
+        assert_eq!(lines[0]["source"], "analytical");
+        assert_eq!(lines[1]["seq"], 43);
+    }
+
+    #[test]
+    fn unwritable_path_is_a_clear_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("plain");
+        std::fs::write(&file, "x").unwrap();
+        let e = EventLog::create(&file.join("events.jsonl"))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("plain/events.jsonl"), "{e}");
+    }
+}

@@ -1,0 +1,25 @@
+//! The alert policy of the clearance pipeline, as a pure library.
+//!
+//! [`Policy`] is a deterministic state machine (SAFE / WARNING / FAULT with [`Reasons`]) driven by
+//! samples and by times passed in by the caller: it never reads a clock, so the live alert stage,
+//! the tests and offline replays ([`offline`]) compute exactly the same decisions. Around it:
+//! the `[alert]` [`AlertConfig`], the JSONL [`EventLog`] of transitions, the audible warning
+//! ([`sound`]) and the terminal [`status`] line. docs/alert.md documents the policy.
+
+pub mod config;
+pub mod event_log;
+pub mod offline;
+pub mod policy;
+pub mod reasons;
+pub mod sound;
+pub mod status;
+pub mod tone;
+
+pub use config::{AlertConfig, ConfigError, SoundKind, StatusMode};
+pub use event_log::{EventLog, EventLogError};
+pub use offline::{final_states, replay, OfflineSample};
+pub use policy::{
+    AnalyticalInput, Counters, Decision, DecisionSource, HealthInput, NeuralInput, Policy,
+    Transition,
+};
+pub use reasons::{AlertState, Reasons};

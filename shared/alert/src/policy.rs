@@ -1,0 +1,598 @@
+//! The alert policy: a deterministic state machine over samples and caller-supplied times.
+//!
+//! - The decision for a sample is made when its analytical estimate arrives ([`Policy::on_analytical`]).
+//!   If the neural estimate of the same seq has not arrived yet, that decision is *provisional*;
+//!   when the neural estimate arrives within its budget ([`Policy::on_neural`]) the sample is
+//!   decided again from the state before it, with both estimates. The neural estimate only adds
+//!   reasons, so the fused state is never lower than the provisional one, and the final state of
+//!   every seq is the same whichever of the two estimates arrived first.
+//! - Faults (stale input, seq gaps, invalid data, dead stages, missed budgets, persistent
+//!   disagreement or missing neural estimates) raise FAULT at once; it is left only after
+//!   `fault_hold_samples` consecutive fresh samples without any fault reason.
+//! - WARNING (either estimate below its threshold, with hysteresis) is left only after
+//!   `hold_samples` consecutive samples without any warning reason.
+//! - Before any data has arrived the state is FAULT (stale input): silence is never SAFE.
+
+use crate::config::AlertConfig;
+use crate::reasons::{AlertState, Reasons};
+use serde::Serialize;
+use std::collections::VecDeque;
+
+/// The analytical clearance of one sample (from the distance stage).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnalyticalInput {
+    pub seq: u64,
+    /// CLOCK_MONOTONIC at acquisition (ns); 0 = missing, which is invalid.
+    pub t_acquired_ns: u64,
+    /// Axis-to-axis minimum distance (m).
+    pub axis_m: f64,
+    /// Capsule surface distance (m; negative when the capsules overlap).
+    pub surface_m: f64,
+    /// The upstream validity flag (false if any stage flagged the sample).
+    pub valid: bool,
+    /// The closest link pair (1-based, 8 = tool; 0 = unknown).
+    pub link_r1: u8,
+    pub link_r2: u8,
+}
+
+/// The neural estimate of one sample (from the infer stage).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NeuralInput {
+    pub seq: u64,
+    pub t_acquired_ns: u64,
+    /// Estimated axis-to-axis minimum distance (m).
+    pub distance_m: f64,
+    pub valid: bool,
+}
+
+/// What Health says about the pipeline.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HealthInput {
+    /// Bit i set: stage i is dead, restarting or has lost its input.
+    pub stages_down: u32,
+    /// The supervisor saw a budget violation since its last Health.
+    pub budget_violated: bool,
+}
+
+/// What produced a decision.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DecisionSource {
+    /// An analytical sample (the fast path).
+    Analytical,
+    /// A neural estimate fused into an already decided sample.
+    Neural,
+    /// A deadline: the analytical input or Health fell silent.
+    Deadline,
+    /// A Health report (dead stage, missed budget).
+    Health,
+}
+
+/// The alert state after one input, with what it was decided on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// The seq decided (the last analytical seq for deadline and health decisions; 0 before any).
+    pub seq: u64,
+    pub t_acquired_ns: u64,
+    /// The time of the decision (the caller's clock).
+    pub t_ns: u64,
+    pub state: AlertState,
+    /// The reasons active now plus those that raised the current state (kept while it is held).
+    pub reasons: Reasons,
+    pub axis_m: f64,
+    pub surface_m: f64,
+    /// The fused neural estimate, if any.
+    pub neural_m: Option<f64>,
+    pub link_r1: u8,
+    pub link_r2: u8,
+    pub source: DecisionSource,
+    /// The neural estimate of this seq is still awaited (it may raise the state).
+    pub provisional: bool,
+}
+
+/// One change of the final state: a line of the event log.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Transition {
+    pub seq: u64,
+    pub t_ns: u64,
+    pub t_acquired_ns: u64,
+    pub from: AlertState,
+    pub to: AlertState,
+    pub reasons: Vec<&'static str>,
+    pub reason_bits: u32,
+    pub axis_m: Option<f64>,
+    pub surface_m: Option<f64>,
+    pub neural_m: Option<f64>,
+    pub link_r1: u8,
+    pub link_r2: u8,
+    pub source: DecisionSource,
+}
+
+/// Running counts, for the status line and the final summary.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    pub analytical: u64,
+    /// Samples missing from the sequence (sum of gap sizes) and steps back.
+    pub seq_gaps: u64,
+    pub invalid: u64,
+    pub budget_misses: u64,
+    pub neural_fused: u64,
+    /// Neural estimates that arrived after their budget (or after their seq was finalized).
+    pub neural_late: u64,
+    /// Samples finalized without a timely valid neural estimate.
+    pub neural_missing: u64,
+    /// Times the analytical input or Health fell silent beyond its deadline.
+    pub stale: u64,
+    pub warnings: u64,
+    pub faults: u64,
+}
+
+/// The part of the state that a sample changes; copied to decide a sample again.
+#[derive(Clone, Copy, Debug)]
+struct Core {
+    state: AlertState,
+    /// The reasons that raised the current state, accumulated while it lasts.
+    cause: Reasons,
+    /// Hysteresis latches: AXIS_BELOW, SURFACE_BELOW, NEURAL_BELOW.
+    below: Reasons,
+    /// Consecutive samples without a warning reason.
+    clean_warning: u32,
+    /// Consecutive samples without a fault reason.
+    clean_fault: u32,
+    disagree_run: u32,
+    neural_miss_run: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum NeuralStatus {
+    /// Still awaited: no neural information for this decision.
+    Pending,
+    Fused(f64),
+    /// The pipeline runs without the neural path.
+    Disabled,
+}
+
+/// A provisional decision waiting for its neural estimate.
+#[derive(Clone, Copy, Debug)]
+struct Pending {
+    before: Core,
+    input: AnalyticalInput,
+    external: Reasons,
+    decision: Decision,
+}
+
+/// Neural estimates that arrived before their analytical sample.
+const EARLY_NEURAL_CAP: usize = 64;
+
+pub struct Policy {
+    config: AlertConfig,
+    surface_clear_m: Option<f64>,
+    core: Core,
+    last_seq: Option<u64>,
+    last_analytical_ns: u64,
+    stale: bool,
+    stages_down: u32,
+    last_health_ns: u64,
+    health_silent: bool,
+    early_neural: VecDeque<NeuralInput>,
+    pending: Option<Pending>,
+    last: Decision,
+    final_state: AlertState,
+    transitions: Vec<Transition>,
+    counters: Counters,
+}
+
+impl Policy {
+    /// A policy started at `start_ns` (deadlines count from there). It starts in FAULT.
+    pub fn new(config: AlertConfig, start_ns: u64) -> Self {
+        let core = Core {
+            state: AlertState::Fault,
+            cause: Reasons::STALE_INPUT,
+            below: Reasons::NONE,
+            clean_warning: 0,
+            clean_fault: 0,
+            disagree_run: 0,
+            neural_miss_run: 0,
+        };
+        let last = Decision {
+            seq: 0,
+            t_acquired_ns: 0,
+            t_ns: start_ns,
+            state: AlertState::Fault,
+            reasons: Reasons::STALE_INPUT,
+            axis_m: f64::NAN,
+            surface_m: f64::NAN,
+            neural_m: None,
+            link_r1: 0,
+            link_r2: 0,
+            source: DecisionSource::Deadline,
+            provisional: false,
+        };
+        Policy {
+            surface_clear_m: config.surface_clear_m(),
+            config,
+            core,
+            last_seq: None,
+            last_analytical_ns: start_ns,
+            stale: false,
+            stages_down: 0,
+            last_health_ns: start_ns,
+            health_silent: false,
+            early_neural: VecDeque::with_capacity(EARLY_NEURAL_CAP),
+            pending: None,
+            last,
+            final_state: AlertState::Fault,
+            transitions: Vec::new(),
+            counters: Counters::default(),
+        }
+    }
+
+    pub fn config(&self) -> &AlertConfig {
+        &self.config
+    }
+
+    pub fn state(&self) -> AlertState {
+        self.core.state
+    }
+
+    /// The latest decision (provisional or final).
+    pub fn last_decision(&self) -> &Decision {
+        &self.last
+    }
+
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The transitions of the final state since the last call, in order.
+    pub fn take_transitions(&mut self) -> Vec<Transition> {
+        std::mem::take(&mut self.transitions)
+    }
+
+    /// An analytical sample arrived at `t_ns`: decide it (the fast path).
+    pub fn on_analytical(&mut self, input: AnalyticalInput, t_ns: u64) -> Decision {
+        self.last_analytical_ns = t_ns;
+        self.stale = false;
+        if let Some(p) = self.pending.take() {
+            self.finalize_missing(p);
+        }
+        self.counters.analytical += 1;
+        let external = self.sample_faults(&input, t_ns);
+
+        // A neural estimate that came first is fused now; older early ones will never match.
+        let mut neural = if !self.config.use_neural {
+            NeuralStatus::Disabled
+        } else {
+            NeuralStatus::Pending
+        };
+        while let Some(n) = self.early_neural.front().copied() {
+            if n.seq > input.seq {
+                break;
+            }
+            self.early_neural.pop_front();
+            if n.seq == input.seq {
+                neural = NeuralStatus::Fused(n.distance_m);
+            }
+        }
+
+        let before = self.core;
+        let decision = self.decide(&input, external, neural, t_ns, DecisionSource::Analytical);
+        if matches!(neural, NeuralStatus::Pending) {
+            self.pending = Some(Pending {
+                before,
+                input,
+                external,
+                decision,
+            });
+        } else {
+            if matches!(neural, NeuralStatus::Fused(_)) {
+                self.counters.neural_fused += 1;
+            }
+            self.record_final(&decision);
+        }
+        self.last = decision;
+        decision
+    }
+
+    /// A neural estimate arrived at `t_ns`. Returns a new decision when it raised the state of
+    /// its (already decided) sample.
+    pub fn on_neural(&mut self, input: NeuralInput, t_ns: u64) -> Option<Decision> {
+        if !self.config.use_neural {
+            return None;
+        }
+        let age_ns = t_ns.saturating_sub(input.t_acquired_ns);
+        let usable = input.valid
+            && input.t_acquired_ns != 0
+            && input.distance_m.is_finite()
+            && input.distance_m >= 0.0
+            && age_ns <= self.config.neural_budget_us * 1_000;
+        let late = age_ns > self.config.neural_budget_us * 1_000;
+
+        if let Some(p) = self.pending {
+            if p.input.seq == input.seq {
+                self.pending = None;
+                if !usable {
+                    if late {
+                        self.counters.neural_late += 1;
+                    }
+                    self.finalize_missing(p);
+                    return None;
+                }
+                // Decide the sample again from the state before it, now with both estimates.
+                self.core = p.before;
+                let mut fused = self.decide(
+                    &p.input,
+                    p.external,
+                    NeuralStatus::Fused(input.distance_m),
+                    t_ns,
+                    DecisionSource::Neural,
+                );
+                debug_assert!(fused.state >= p.decision.state);
+                if fused.state < p.decision.state {
+                    // Cannot happen (neural reasons only add); never let neural lower a state.
+                    fused.state = p.decision.state;
+                    self.core.state = p.decision.state;
+                }
+                self.counters.neural_fused += 1;
+                self.record_final(&fused);
+                let raised = fused.state != p.decision.state;
+                self.last = fused;
+                return raised.then_some(fused);
+            }
+        }
+        let ahead = self.last_seq.is_none_or(|s| input.seq > s);
+        if ahead && usable {
+            if self.early_neural.len() == EARLY_NEURAL_CAP {
+                self.early_neural.pop_front();
+            }
+            self.early_neural.push_back(input);
+        } else if late || !ahead {
+            self.counters.neural_late += 1;
+        }
+        None
+    }
+
+    /// A Health report arrived at `t_ns`. Returns a decision when it changed the state.
+    pub fn on_health(&mut self, health: HealthInput, t_ns: u64) -> Option<Decision> {
+        self.last_health_ns = t_ns;
+        self.health_silent = false;
+        self.stages_down = health.stages_down;
+        let mut extra = Reasons::NONE;
+        if health.budget_violated {
+            self.counters.budget_misses += 1;
+            extra = Reasons::MISSED_BUDGET;
+        }
+        if self.stages_down == 0 && extra.is_empty() {
+            return None;
+        }
+        self.external_step(extra, t_ns, DecisionSource::Health)
+    }
+
+    /// Time passed (a deadline or a periodic tick at `t_ns`): checks the analytical and Health
+    /// deadlines and the neural budget of the pending sample. Returns a decision when the state
+    /// changed.
+    pub fn on_tick(&mut self, t_ns: u64) -> Option<Decision> {
+        if let Some(p) = self.pending {
+            let budget_ns = self.config.neural_budget_us * 1_000;
+            if t_ns.saturating_sub(p.input.t_acquired_ns) > budget_ns {
+                self.pending = None;
+                self.finalize_missing(p);
+            }
+        }
+        let analytical_silent = t_ns.saturating_sub(self.last_analytical_ns)
+            > self.config.analytical_deadline_ms * 1_000_000;
+        if analytical_silent && !self.stale {
+            self.stale = true;
+            self.counters.stale += 1;
+        }
+        let health_silent = self.config.health_deadline_ms > 0
+            && t_ns.saturating_sub(self.last_health_ns) > self.config.health_deadline_ms * 1_000_000;
+        if health_silent && !self.health_silent {
+            self.health_silent = true;
+            self.counters.stale += 1;
+        }
+        if !(self.stale || self.health_silent || self.stages_down != 0) {
+            return None;
+        }
+        self.external_step(Reasons::NONE, t_ns, DecisionSource::Deadline)
+    }
+
+    /// Fault reasons of a sample that do not depend on the policy state.
+    fn sample_faults(&mut self, input: &AnalyticalInput, t_ns: u64) -> Reasons {
+        let mut r = self.condition_faults();
+        if let Some(last) = self.last_seq {
+            if input.seq != last.wrapping_add(1) {
+                r |= Reasons::SEQ_GAP;
+                self.counters.seq_gaps += input.seq.saturating_sub(last + 1).max(1);
+            }
+        }
+        self.last_seq = Some(input.seq);
+        let distances_ok = input.axis_m.is_finite() && input.axis_m >= 0.0 && input.surface_m.is_finite();
+        if !input.valid || !distances_ok || input.t_acquired_ns == 0 {
+            r |= Reasons::INVALID_DATA;
+            self.counters.invalid += 1;
+        }
+        if t_ns.saturating_sub(input.t_acquired_ns) > self.config.analytical_budget_us * 1_000 {
+            r |= Reasons::MISSED_BUDGET;
+            self.counters.budget_misses += 1;
+        }
+        r
+    }
+
+    /// Faults from lasting conditions: dead stages, silent Health, silent analytical input.
+    fn condition_faults(&self) -> Reasons {
+        let mut r = Reasons::NONE;
+        r.set(Reasons::STAGE_DOWN, self.stages_down != 0);
+        r.set(Reasons::STALE_INPUT, self.stale || self.health_silent);
+        r
+    }
+
+    /// Decide one sample: hysteresis on each estimate, runs of disagreement and missing neural
+    /// estimates, then the state with its hold times.
+    fn decide(
+        &mut self,
+        a: &AnalyticalInput,
+        external: Reasons,
+        neural: NeuralStatus,
+        t_ns: u64,
+        source: DecisionSource,
+    ) -> Decision {
+        let cfg = &self.config;
+        let core = &mut self.core;
+        let mut active = external;
+        let analytical_ok = !external.intersects(Reasons::INVALID_DATA);
+
+        if analytical_ok {
+            let axis = a.axis_m < cfg.warn_axis_m
+                || (core.below.contains(Reasons::AXIS_BELOW) && a.axis_m < cfg.clear_axis_m);
+            core.below.set(Reasons::AXIS_BELOW, axis);
+            if let (Some(warn), Some(clear)) = (cfg.warn_surface_m, self.surface_clear_m) {
+                let surface = a.surface_m < warn
+                    || (core.below.contains(Reasons::SURFACE_BELOW) && a.surface_m < clear);
+                core.below.set(Reasons::SURFACE_BELOW, surface);
+            }
+            active |= core.below & (Reasons::AXIS_BELOW | Reasons::SURFACE_BELOW);
+        }
+
+        // The runs as they stood before this sample count too, so that a fused estimate never
+        // clears a reason the provisional decision had.
+        let (disagree_before, miss_before) = (core.disagree_run, core.neural_miss_run);
+        let mut neural_m = None;
+        match neural {
+            NeuralStatus::Fused(n) => {
+                neural_m = Some(n);
+                let below = n < cfg.warn_axis_m
+                    || (core.below.contains(Reasons::NEURAL_BELOW) && n < cfg.clear_axis_m);
+                core.below.set(Reasons::NEURAL_BELOW, below);
+                active.set(Reasons::NEURAL_BELOW, below);
+                if analytical_ok && (a.axis_m - n).abs() > cfg.disagreement_m {
+                    core.disagree_run = core.disagree_run.saturating_add(1);
+                } else if analytical_ok {
+                    core.disagree_run = 0;
+                }
+                core.neural_miss_run = 0;
+            }
+            NeuralStatus::Pending | NeuralStatus::Disabled => {}
+        }
+        if cfg.use_neural {
+            active.set(
+                Reasons::DISAGREEMENT,
+                disagree_before.max(core.disagree_run) >= cfg.disagreement_samples,
+            );
+            active.set(Reasons::NEURAL_MISSING, miss_before >= cfg.neural_miss_limit);
+        }
+
+        let state = step(core, cfg, active, true);
+        Decision {
+            seq: a.seq,
+            t_acquired_ns: a.t_acquired_ns,
+            t_ns,
+            state,
+            reasons: active | core.cause,
+            axis_m: a.axis_m,
+            surface_m: a.surface_m,
+            neural_m,
+            link_r1: a.link_r1,
+            link_r2: a.link_r2,
+            source,
+            provisional: matches!(neural, NeuralStatus::Pending),
+        }
+    }
+
+    /// A fault outside any sample (silence, Health): applied at once, no sample counted.
+    fn external_step(
+        &mut self,
+        extra: Reasons,
+        t_ns: u64,
+        source: DecisionSource,
+    ) -> Option<Decision> {
+        if let Some(p) = self.pending.take() {
+            self.finalize_missing(p);
+        }
+        let active = self.condition_faults() | extra;
+        let before = self.core.state;
+        let state = step(&mut self.core, &self.config, active, false);
+        let decision = Decision {
+            t_ns,
+            state,
+            reasons: active | self.core.cause,
+            source,
+            provisional: false,
+            ..self.last
+        };
+        self.record_final(&decision);
+        self.last = decision;
+        (state != before).then_some(decision)
+    }
+
+    /// The pending sample gets no neural estimate: its provisional decision is final.
+    fn finalize_missing(&mut self, p: Pending) {
+        self.counters.neural_missing += 1;
+        self.core.neural_miss_run = self.core.neural_miss_run.saturating_add(1);
+        let decision = Decision {
+            provisional: false,
+            ..p.decision
+        };
+        self.record_final(&decision);
+    }
+
+    fn record_final(&mut self, d: &Decision) {
+        if d.state == self.final_state {
+            return;
+        }
+        match d.state {
+            AlertState::Warning => self.counters.warnings += 1,
+            AlertState::Fault => self.counters.faults += 1,
+            AlertState::Safe => {}
+        }
+        let finite = |v: f64| v.is_finite().then_some(v);
+        self.transitions.push(Transition {
+            seq: d.seq,
+            t_ns: d.t_ns,
+            t_acquired_ns: d.t_acquired_ns,
+            from: self.final_state,
+            to: d.state,
+            reasons: d.reasons.names(),
+            reason_bits: d.reasons.bits(),
+            axis_m: finite(d.axis_m),
+            surface_m: finite(d.surface_m),
+            neural_m: d.neural_m,
+            link_r1: d.link_r1,
+            link_r2: d.link_r2,
+            source: d.source,
+        });
+        self.final_state = d.state;
+    }
+}
+
+/// Move the state given the reasons active now. Raising is immediate; lowering waits for the
+/// hold counts, which only fresh samples advance (`sample`), and any active reason resets.
+fn step(core: &mut Core, cfg: &AlertConfig, active: Reasons, sample: bool) -> AlertState {
+    let warning = active.intersects(Reasons::WARNING_MASK);
+    let fault = active.intersects(Reasons::FAULT_MASK);
+    core.clean_warning = match (warning, sample) {
+        (true, _) => 0,
+        (false, true) => core.clean_warning.saturating_add(1),
+        (false, false) => core.clean_warning,
+    };
+    core.clean_fault = match (fault, sample) {
+        (true, _) => 0,
+        (false, true) => core.clean_fault.saturating_add(1),
+        (false, false) => core.clean_fault,
+    };
+    let warning_held = warning || core.clean_warning < cfg.hold_samples;
+    let next = match core.state {
+        _ if fault => AlertState::Fault,
+        AlertState::Fault if core.clean_fault < cfg.fault_hold_samples => AlertState::Fault,
+        AlertState::Fault | AlertState::Warning if warning_held => AlertState::Warning,
+        _ if warning => AlertState::Warning,
+        _ => AlertState::Safe,
+    };
+    if next == core.state {
+        core.cause |= active;
+    } else {
+        core.cause = active;
+    }
+    core.state = next;
+    next
+}
