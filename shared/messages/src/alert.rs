@@ -1,0 +1,93 @@
+//! Alert: the fused decision of the alert stage.
+
+use crate::stamps::Stamps;
+use iceoryx2::prelude::*;
+
+/// The alert state. 0 is no state: [`Alert::state`] reads any unknown value as FAULT.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum AlertState {
+    Safe = 1,
+    Warning = 2,
+    Fault = 3,
+}
+
+impl AlertState {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        match v {
+            1 => Some(AlertState::Safe),
+            2 => Some(AlertState::Warning),
+            3 => Some(AlertState::Fault),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            AlertState::Safe => "SAFE",
+            AlertState::Warning => "WARNING",
+            AlertState::Fault => "FAULT",
+        }
+    }
+}
+
+/// Why the alert is in its state (`Alert::reason`).
+pub mod reason {
+    /// Analytical axis-to-axis distance below the warning threshold.
+    pub const AXIS_BELOW_THRESHOLD: u32 = 1 << 0;
+    /// Analytical surface distance below its (optional) threshold.
+    pub const SURFACE_BELOW_THRESHOLD: u32 = 1 << 1;
+    /// Neural estimate below the warning threshold.
+    pub const NEURAL_BELOW_THRESHOLD: u32 = 1 << 2;
+    /// Kept by hysteresis or the minimum hold time although the distance is clear again.
+    pub const HELD: u32 = 1 << 3;
+    /// An input is stale or missing (deadline missed).
+    pub const STALE_INPUT: u32 = 1 << 4;
+    /// An input sample is invalid (NaN, out of range, upstream invalid).
+    pub const INVALID_DATA: u32 = 1 << 5;
+    /// A stage is dead or restarting (Health).
+    pub const STAGE_DOWN: u32 = 1 << 6;
+    /// A latency budget was missed (Health or own measurement).
+    pub const BUDGET_MISSED: u32 = 1 << 7;
+    /// Analytical and neural estimates disagree persistently.
+    pub const DISAGREEMENT: u32 = 1 << 8;
+    /// A sequence gap: samples were lost.
+    pub const SAMPLES_LOST: u32 = 1 << 9;
+}
+
+/// Which estimates the decision used (`Alert::estimates`).
+pub mod estimates {
+    pub const AXIS: u32 = 1 << 0;
+    pub const SURFACE: u32 = 1 << 1;
+    pub const NEURAL: u32 = 1 << 2;
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clearance::Alert")]
+pub struct Alert {
+    pub seq: u64,
+    pub t_acquired_ns: u64,
+    pub stamps: Stamps,
+    /// Analytical axis distance used, metres (meaningful only with estimates::AXIS).
+    pub axis_m: f64,
+    /// Analytical surface distance used, metres (only with estimates::SURFACE).
+    pub surface_m: f64,
+    /// Neural estimate used, metres (only with estimates::NEURAL).
+    pub neural_m: f64,
+    /// [`AlertState`] as u8.
+    pub state: u8,
+    pub _pad: [u8; 3],
+    /// [`reason`] bits.
+    pub reason: u32,
+    /// [`estimates`] bits.
+    pub estimates: u32,
+    pub _pad2: u32,
+}
+
+impl Alert {
+    /// The state; an unknown byte is FAULT (fail-safe).
+    pub fn state(&self) -> AlertState {
+        AlertState::from_u8(self.state).unwrap_or(AlertState::Fault)
+    }
+}

@@ -1,0 +1,193 @@
+//! ArmState: what acquire publishes, the joint feedback of both arms and robot 2's base pose.
+
+use crate::reason;
+use crate::stamps::Stamps;
+use clearance_kinematics::{check_limits, BasePose, JOINTS};
+use iceoryx2::prelude::*;
+
+/// Where a sample came from.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SourceKind {
+    Mock = 1,
+    Replay = 2,
+    Kortex = 3,
+}
+
+impl SourceKind {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        match v {
+            1 => Some(SourceKind::Mock),
+            2 => Some(SourceKind::Replay),
+            3 => Some(SourceKind::Kortex),
+            _ => None,
+        }
+    }
+}
+
+/// A rigid transform: a position and the columns of a rotation matrix (the frame's x, y and z
+/// axes expressed in the parent frame), the layout of `clearance_kinematics::BasePose`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clearance::RigidTransform")]
+pub struct RigidTransform {
+    pub position: [f64; 3],
+    pub axes: [[f64; 3]; 3],
+}
+
+impl RigidTransform {
+    pub const IDENTITY: RigidTransform = RigidTransform {
+        position: BasePose::IDENTITY.position,
+        axes: BasePose::IDENTITY.axes,
+    };
+
+    pub fn from_base_pose(p: &BasePose) -> Self {
+        RigidTransform {
+            position: p.position,
+            axes: p.axes,
+        }
+    }
+
+    pub fn to_base_pose(&self) -> BasePose {
+        BasePose {
+            position: self.position,
+            axes: self.axes,
+        }
+    }
+
+    /// Finite, orthonormal columns (within 1e-6) and a right-handed frame.
+    pub fn is_rigid(&self) -> bool {
+        let finite = self
+            .position
+            .iter()
+            .chain(self.axes.iter().flatten())
+            .all(|v| v.is_finite());
+        if !finite {
+            return false;
+        }
+        let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let [x, y, z] = &self.axes;
+        let unit = [x, y, z].iter().all(|c| (dot(c, c) - 1.0).abs() < 1e-6);
+        let orthogonal = dot(x, y).abs() < 1e-6 && dot(y, z).abs() < 1e-6 && dot(x, z).abs() < 1e-6;
+        let cross_z = [
+            x[1] * y[2] - x[2] * y[1],
+            x[2] * y[0] - x[0] * y[2],
+            x[0] * y[1] - x[1] * y[0],
+        ];
+        unit && orthogonal && dot(&cross_z, z) > 0.0
+    }
+}
+
+/// ArmState validity flags (`ArmState::flags`).
+pub mod flags {
+    /// All 14 joint angles present and finite.
+    pub const JOINTS_VALID: u32 = 1 << 0;
+    /// All 14 joint velocities present and finite.
+    pub const VELOCITIES_VALID: u32 = 1 << 1;
+    /// Robot 2's base pose present and a rigid transform.
+    pub const BASE_VALID: u32 = 1 << 2;
+    /// Every joint within its limit (checked only when JOINTS_VALID).
+    pub const IN_LIMITS: u32 = 1 << 3;
+    /// What a sample needs for a distance decision.
+    pub const USABLE: u32 = JOINTS_VALID | BASE_VALID | IN_LIMITS;
+}
+
+/// Joint feedback of both arms and the pose of robot 2's base in robot 1's base frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clearance::ArmState")]
+pub struct ArmState {
+    /// From 1, consecutive; carried through every stage.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC when the sample was acquired (received from the source).
+    pub t_acquired_ns: u64,
+    pub stamps: Stamps,
+    /// The source's own time of the sample (replay: the recorded receive time; hardware: the
+    /// feedback timestamp), in ns on the source's clock; 0 = none.
+    pub t_source_ns: u64,
+    /// Joint angles, robot 1 joints 1..7 then robot 2 joints 1..7, rad.
+    pub q: [f64; 2 * JOINTS],
+    /// Joint velocities in the same order, rad/s.
+    pub dq: [f64; 2 * JOINTS],
+    /// Robot 2's base in robot 1's base frame.
+    pub base2: RigidTransform,
+    /// [`SourceKind`] as u8.
+    pub source: u8,
+    pub _pad: [u8; 3],
+    /// [`flags`] bits.
+    pub flags: u32,
+    /// [`crate::reason`] bits; 0 when the sample is valid.
+    pub reason: u32,
+    pub _pad2: u32,
+}
+
+impl ArmState {
+    /// A sample with nothing valid yet; fill it and call [`ArmState::validate`].
+    pub fn empty(seq: u64, source: SourceKind) -> Self {
+        ArmState {
+            seq,
+            t_acquired_ns: 0,
+            stamps: Stamps::default(),
+            t_source_ns: 0,
+            q: [f64::NAN; 2 * JOINTS],
+            dq: [f64::NAN; 2 * JOINTS],
+            base2: RigidTransform::IDENTITY,
+            source: source as u8,
+            _pad: [0; 3],
+            flags: 0,
+            reason: reason::JOINTS_NOT_FINITE | reason::BASE_INVALID | reason::VELOCITIES_INVALID,
+            _pad2: 0,
+        }
+    }
+
+    pub fn q1(&self) -> [f64; JOINTS] {
+        self.q[..JOINTS].try_into().expect("7 joints")
+    }
+
+    pub fn q2(&self) -> [f64; JOINTS] {
+        self.q[JOINTS..].try_into().expect("7 joints")
+    }
+
+    /// Set `flags` and `reason` from the data (keeping reasons the source already set, such as
+    /// SOURCE_FAULT). `base_present` is false when the source has no base pose for this sample.
+    pub fn validate(&mut self, base_present: bool) {
+        let mut f = 0;
+        let mut r = self.reason
+            & !(reason::JOINTS_NOT_FINITE
+                | reason::JOINTS_OUT_OF_LIMITS
+                | reason::BASE_INVALID
+                | reason::VELOCITIES_INVALID);
+        if self.q.iter().all(|v| v.is_finite()) {
+            f |= flags::JOINTS_VALID;
+            if check_limits(&self.q1()).is_ok() && check_limits(&self.q2()).is_ok() {
+                f |= flags::IN_LIMITS;
+            } else {
+                r |= reason::JOINTS_OUT_OF_LIMITS;
+            }
+        } else {
+            r |= reason::JOINTS_NOT_FINITE;
+        }
+        if self.dq.iter().all(|v| v.is_finite()) {
+            f |= flags::VELOCITIES_VALID;
+        } else {
+            r |= reason::VELOCITIES_INVALID;
+        }
+        if base_present && self.base2.is_rigid() {
+            f |= flags::BASE_VALID;
+        } else {
+            r |= reason::BASE_INVALID;
+        }
+        self.flags = f;
+        self.reason = r;
+    }
+
+    /// Usable for a distance decision: joints finite and in limits, base valid, and no
+    /// blocking reason.
+    pub fn is_valid(&self) -> bool {
+        self.flags & flags::USABLE == flags::USABLE && self.reason & reason::BLOCKING == 0
+    }
+
+    pub fn source_kind(&self) -> Option<SourceKind> {
+        SourceKind::from_u8(self.source)
+    }
+}

@@ -1,0 +1,63 @@
+//! Clearance: the analytical minimum distance between the arms (distance's output).
+
+use crate::geometry::VALID;
+use crate::stamps::Stamps;
+use iceoryx2::prelude::*;
+
+/// The closest pair of links and the distance between them.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clearance::ClosestPair")]
+pub struct ClosestPair {
+    /// Metres; axis: between link axes, surface: between capsules (negative = penetration).
+    pub distance_m: f64,
+    /// Closest point on robot 1's link and on robot 2's link, robot 1's frame, metres.
+    pub witness: [[f64; 3]; 2],
+    /// 1-based link of robot 1 and of robot 2 (8 = tool); 0 = none.
+    pub link: [u8; 2],
+    pub _pad: [u8; 6],
+}
+
+impl ClosestPair {
+    pub const NONE: ClosestPair = ClosestPair {
+        distance_m: f64::NAN,
+        witness: [[f64::NAN; 3]; 2],
+        link: [0; 2],
+        _pad: [0; 6],
+    };
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clearance::Clearance")]
+pub struct Clearance {
+    pub seq: u64,
+    pub t_acquired_ns: u64,
+    pub stamps: Stamps,
+    /// Axis-to-axis (the paper's line-segment model).
+    pub axis: ClosestPair,
+    /// Capsule surfaces with per-link radii.
+    pub surface: ClosestPair,
+    /// [`VALID`] when both distances are exact results of valid geometry.
+    pub flags: u32,
+    /// [`crate::reason`] bits.
+    pub reason: u32,
+}
+
+impl Clearance {
+    pub fn invalid(seq: u64, t_acquired_ns: u64, stamps: Stamps, reason: u32) -> Self {
+        Clearance {
+            seq,
+            t_acquired_ns,
+            stamps,
+            axis: ClosestPair::NONE,
+            surface: ClosestPair::NONE,
+            flags: 0,
+            reason,
+        }
+    }
+
+    pub fn is_valid(&self) -> bool {
+        self.flags & VALID != 0 && self.reason & crate::reason::BLOCKING == 0
+    }
+}

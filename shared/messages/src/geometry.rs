@@ -1,0 +1,61 @@
+//! ArmGeometry: the model points and flange poses of both arms (fk's output).
+
+use crate::arm_state::RigidTransform;
+use crate::stamps::Stamps;
+use iceoryx2::prelude::*;
+
+/// p0 (base origin) .. p7 (flange origin), plus the tool tip when the arm holds a tool.
+pub const MODEL_POINTS: usize = 9;
+
+/// ArmGeometry / Clearance / NeuralClearance validity flag.
+pub const VALID: u32 = 1 << 0;
+
+/// Both arms in robot 1's base frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clearance::ArmGeometry")]
+pub struct ArmGeometry {
+    pub seq: u64,
+    pub t_acquired_ns: u64,
+    pub stamps: Stamps,
+    /// Per arm: p0..p7 then the tool tip (index 8, only when `point_count` is 9), metres.
+    pub points: [[[f64; 3]; MODEL_POINTS]; 2],
+    /// Flange frame of each arm in robot 1's base frame.
+    pub flange: [RigidTransform; 2],
+    /// Points used per arm: 8 without a tool, 9 with one.
+    pub point_count: [u8; 2],
+    pub _pad: [u8; 2],
+    /// [`VALID`] when the points are the FK of a valid ArmState.
+    pub flags: u32,
+    /// [`crate::reason`] bits, carried from the ArmState plus fk's own.
+    pub reason: u32,
+    pub _pad2: u32,
+}
+
+impl ArmGeometry {
+    /// An invalid placeholder for `seq` with `reason` (points NaN).
+    pub fn invalid(seq: u64, t_acquired_ns: u64, stamps: Stamps, reason: u32) -> Self {
+        ArmGeometry {
+            seq,
+            t_acquired_ns,
+            stamps,
+            points: [[[f64::NAN; 3]; MODEL_POINTS]; 2],
+            flange: [RigidTransform::IDENTITY; 2],
+            point_count: [0; 2],
+            _pad: [0; 2],
+            flags: 0,
+            reason,
+            _pad2: 0,
+        }
+    }
+
+    pub fn is_valid(&self) -> bool {
+        self.flags & VALID != 0 && self.reason & crate::reason::BLOCKING == 0
+    }
+
+    /// The points of `arm` (0 or 1) that form its chain.
+    pub fn chain(&self, arm: usize) -> &[[f64; 3]] {
+        let n = (self.point_count[arm] as usize).min(MODEL_POINTS);
+        &self.points[arm][..n]
+    }
+}

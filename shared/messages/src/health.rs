@@ -1,0 +1,172 @@
+//! Health: the supervisor's view of every stage, published on an interval and on every change.
+//!
+//! For Health, `seq` counts Health publications (from 1), `t_acquired_ns` is the supervisor's
+//! publish time, and `stamps` stays zero.
+
+use crate::stamps::Stamps;
+use iceoryx2::prelude::*;
+
+pub const MAX_STAGES: usize = 16;
+pub const STAGE_NAME_LEN: usize = 24;
+
+/// Process state of a stage. 0 = unknown.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StageStatus {
+    Starting = 1,
+    Alive = 2,
+    Restarting = 3,
+    Dead = 4,
+}
+
+impl StageStatus {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        match v {
+            1 => Some(StageStatus::Starting),
+            2 => Some(StageStatus::Alive),
+            3 => Some(StageStatus::Restarting),
+            4 => Some(StageStatus::Dead),
+            _ => None,
+        }
+    }
+}
+
+/// State of a stage's input topic as the supervisor sees it. 0 = unknown.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputStatus {
+    Flowing = 1,
+    Closed = 2,
+    Recovered = 3,
+}
+
+impl InputStatus {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        match v {
+            1 => Some(InputStatus::Flowing),
+            2 => Some(InputStatus::Closed),
+            3 => Some(InputStatus::Recovered),
+            _ => None,
+        }
+    }
+}
+
+/// Fault bits of a stage and of the whole pipeline (`StageHealth::faults`, `Health::faults`).
+pub mod fault {
+    /// The process exited or was killed.
+    pub const CRASHED: u32 = 1 << 0;
+    /// Being restarted (backoff running).
+    pub const RESTARTING: u32 = 1 << 1;
+    /// Dead and no longer restarted (restart budget spent).
+    pub const DEAD: u32 = 1 << 2;
+    /// Its output topic missed its deadline.
+    pub const OUTPUT_SILENT: u32 = 1 << 3;
+    /// A hop into this stage exceeded its latency budget.
+    pub const HOP_BUDGET: u32 = 1 << 4;
+    /// The end-to-end latency up to this stage exceeded its budget.
+    pub const END_TO_END_BUDGET: u32 = 1 << 5;
+    /// Its input topic is closed (the upstream stage is down).
+    pub const INPUT_CLOSED: u32 = 1 << 6;
+    /// It could not be started.
+    pub const START_FAILED: u32 = 1 << 7;
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clearance::StageHealth")]
+pub struct StageHealth {
+    /// Stage name (e.g. "fk"), zero-padded UTF-8.
+    pub name: [u8; STAGE_NAME_LEN],
+    /// Process id, 0 when not running.
+    pub pid: u32,
+    pub restarts: u32,
+    pub budget_violations: u64,
+    pub deadline_misses: u64,
+    /// Last seq seen on the stage's output topic.
+    pub last_seq: u64,
+    /// [`StageStatus`] as u8.
+    pub status: u8,
+    /// [`InputStatus`] as u8.
+    pub input: u8,
+    pub _pad: [u8; 2],
+    /// [`fault`] bits currently active.
+    pub faults: u32,
+}
+
+impl StageHealth {
+    pub const EMPTY: StageHealth = StageHealth {
+        name: [0; STAGE_NAME_LEN],
+        pid: 0,
+        restarts: 0,
+        budget_violations: 0,
+        deadline_misses: 0,
+        last_seq: 0,
+        status: 0,
+        input: 0,
+        _pad: [0; 2],
+        faults: 0,
+    };
+
+    pub fn new(name: &str) -> Self {
+        StageHealth {
+            name: crate::fixed_str(name),
+            ..Self::EMPTY
+        }
+    }
+
+    pub fn name(&self) -> &str {
+        crate::str_of(&self.name)
+    }
+
+    pub fn status(&self) -> Option<StageStatus> {
+        StageStatus::from_u8(self.status)
+    }
+
+    pub fn input(&self) -> Option<InputStatus> {
+        InputStatus::from_u8(self.input)
+    }
+
+    /// Alive with no active fault.
+    pub fn is_healthy(&self) -> bool {
+        self.status() == Some(StageStatus::Alive) && self.faults == 0
+    }
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("clearance::Health")]
+pub struct Health {
+    pub seq: u64,
+    pub t_acquired_ns: u64,
+    pub stamps: Stamps,
+    /// Number of entries of `stages` in use.
+    pub stage_count: u32,
+    /// OR of every stage's faults.
+    pub faults: u32,
+    pub stages: [StageHealth; MAX_STAGES],
+}
+
+impl Health {
+    pub const EMPTY: Health = Health {
+        seq: 0,
+        t_acquired_ns: 0,
+        stamps: Stamps {
+            acquire_ns: 0,
+            fk_ns: 0,
+            distance_ns: 0,
+            infer_ns: 0,
+            alert_ns: 0,
+        },
+        stage_count: 0,
+        faults: 0,
+        stages: [StageHealth::EMPTY; MAX_STAGES],
+    };
+
+    pub fn stages(&self) -> &[StageHealth] {
+        &self.stages[..(self.stage_count as usize).min(MAX_STAGES)]
+    }
+
+    pub fn stage(&self, name: &str) -> Option<&StageHealth> {
+        self.stages().iter().find(|s| s.name() == name)
+    }
+}

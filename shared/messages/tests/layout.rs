@@ -1,0 +1,126 @@
+//! The payload layout is part of the inter-process contract: a change must be deliberate.
+
+use clearance_messages::*;
+use std::mem::{align_of, size_of};
+
+#[test]
+fn sizes_and_alignment_are_stable() {
+    assert_eq!(size_of::<Stamps>(), 40);
+    assert_eq!(size_of::<RigidTransform>(), 96);
+    assert_eq!(size_of::<ArmState>(), 8 + 8 + 40 + 8 + 112 + 112 + 96 + 16);
+    assert_eq!(size_of::<ArmGeometry>(), 8 + 8 + 40 + 432 + 192 + 16);
+    assert_eq!(size_of::<ClosestPair>(), 64);
+    assert_eq!(size_of::<Clearance>(), 8 + 8 + 40 + 128 + 8);
+    assert_eq!(size_of::<NeuralClearance>(), 8 + 8 + 40 + 8 + 8 + 32 + 8);
+    assert_eq!(size_of::<Alert>(), 8 + 8 + 40 + 24 + 16);
+    assert_eq!(size_of::<StageHealth>(), 64);
+    assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 64 * MAX_STAGES);
+    for a in [
+        align_of::<ArmState>(),
+        align_of::<ArmGeometry>(),
+        align_of::<Clearance>(),
+        align_of::<NeuralClearance>(),
+        align_of::<Alert>(),
+        align_of::<Health>(),
+    ] {
+        assert_eq!(a, 8);
+    }
+}
+
+#[test]
+fn arm_state_validation_names_what_is_wrong() {
+    let mut s = ArmState::empty(1, SourceKind::Mock);
+    assert!(!s.is_valid(), "an empty sample is never valid");
+    s.q = [0.0; 14];
+    s.dq = [0.0; 14];
+    s.validate(true);
+    assert!(s.is_valid());
+    assert_eq!(
+        s.flags,
+        arm_state::flags::USABLE | arm_state::flags::VELOCITIES_VALID
+    );
+    assert_eq!(s.reason, 0);
+
+    s.q[3] = f64::NAN;
+    s.validate(true);
+    assert!(!s.is_valid());
+    assert_eq!(s.reason, reason::JOINTS_NOT_FINITE);
+
+    s.q[3] = 0.0;
+    s.q[8] = 2.5; // robot 2 joint 2, limit 2.24
+    s.validate(true);
+    assert!(!s.is_valid());
+    assert_eq!(s.reason, reason::JOINTS_OUT_OF_LIMITS);
+
+    s.q[8] = 0.0;
+    s.validate(false);
+    assert_eq!(s.reason, reason::BASE_INVALID);
+    s.base2.axes[0] = [2.0, 0.0, 0.0];
+    s.validate(true);
+    assert_eq!(s.reason, reason::BASE_INVALID);
+    s.base2.axes[0] = [-1.0, 0.0, 0.0]; // left-handed
+    s.validate(true);
+    assert_eq!(s.reason, reason::BASE_INVALID);
+
+    s.base2 = RigidTransform::IDENTITY;
+    s.dq[0] = f64::INFINITY;
+    s.validate(true);
+    assert!(s.is_valid(), "velocities are informational");
+    assert_eq!(s.reason, reason::VELOCITIES_INVALID);
+
+    // A source fault survives validation.
+    s.reason |= reason::SOURCE_FAULT;
+    s.validate(true);
+    assert!(!s.is_valid());
+    assert_ne!(s.reason & reason::SOURCE_FAULT, 0);
+}
+
+#[test]
+fn downstream_validity_is_explicit() {
+    let g = ArmGeometry::invalid(3, 10, Stamps::default(), reason::INPUT_STALE);
+    assert!(!g.is_valid());
+    let mut c = Clearance::invalid(3, 10, Stamps::default(), 0);
+    assert!(!c.is_valid(), "no VALID flag, no validity");
+    c.flags = geometry::VALID;
+    assert!(c.is_valid());
+    c.reason = reason::UPSTREAM_DOWN;
+    assert!(!c.is_valid());
+    let n = NeuralClearance::invalid(1, 1, Stamps::default(), reason::MODEL_FAILED);
+    assert!(!n.is_valid());
+    assert_eq!(n.model_name(), "");
+}
+
+#[test]
+fn alert_and_health_enums_fail_safe() {
+    let mut a = Alert {
+        seq: 1,
+        t_acquired_ns: 1,
+        stamps: Stamps::default(),
+        axis_m: 0.3,
+        surface_m: 0.2,
+        neural_m: 0.3,
+        state: 0,
+        _pad: [0; 3],
+        reason: 0,
+        estimates: 0,
+        _pad2: 0,
+    };
+    assert_eq!(a.state(), AlertState::Fault);
+    a.state = AlertState::Safe as u8;
+    assert_eq!(a.state(), AlertState::Safe);
+    a.state = 9;
+    assert_eq!(a.state(), AlertState::Fault);
+
+    let mut h = Health::EMPTY;
+    h.stages[0] = StageHealth::new("fk");
+    h.stages[1] = StageHealth::new("a_stage_name_longer_than_24_bytes");
+    h.stage_count = 2;
+    assert!(h.stage("fk").is_some());
+    assert_eq!(h.stages()[1].name().len(), STAGE_NAME_LEN);
+    let fk = h.stage("fk").unwrap();
+    assert!(!fk.is_healthy(), "unknown status is not healthy");
+    assert_eq!(fk.status(), None);
+    h.stages[0].status = StageStatus::Alive as u8;
+    assert!(h.stage("fk").unwrap().is_healthy());
+    assert_eq!(str_of(&fixed_str::<3>("h€llo")), "h");
+}
