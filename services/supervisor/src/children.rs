@@ -1,0 +1,208 @@
+//! Child processes: spawning a stage, real-time settings, reaping exits the moment they happen,
+//! and stopping.
+
+use std::os::unix::process::CommandExt;
+use std::path::Path;
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam::channel::{Receiver, Sender};
+
+use crate::config::{Realtime, StageConfig};
+
+/// How a child ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExitKind {
+    Code(i32),
+    Signal(i32),
+}
+
+impl ExitKind {
+    pub fn clean(self) -> bool {
+        self == ExitKind::Code(0)
+    }
+
+    fn from_status(status: libc::c_int) -> Option<Self> {
+        if libc::WIFEXITED(status) {
+            Some(ExitKind::Code(libc::WEXITSTATUS(status)))
+        } else if libc::WIFSIGNALED(status) {
+            Some(ExitKind::Signal(libc::WTERMSIG(status)))
+        } else {
+            None // stopped or continued: not an exit
+        }
+    }
+}
+
+impl std::fmt::Display for ExitKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExitKind::Code(c) => write!(f, "exit status {c}"),
+            ExitKind::Signal(s) => write!(f, "killed by signal {s}"),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct Exit {
+    pub pid: u32,
+    pub kind: ExitKind,
+}
+
+/// Starts `binary --config <config> <args..>` in its own process group (so that a terminal Ctrl-C
+/// reaches only the supervisor, which then stops the stages in order) and with a parent-death
+/// signal (so that no stage outlives a killed supervisor).
+pub fn spawn(stage: &StageConfig, binary: &Path, config: &Path) -> std::io::Result<u32> {
+    let mut cmd = Command::new(binary);
+    cmd.arg("--config").arg(config).args(&stage.args);
+    cmd.envs(&stage.env);
+    cmd.env("CLEARANCE_STAGE", &stage.name);
+    if stage.realtime.mlockall {
+        cmd.env("CLEARANCE_MLOCKALL", "1");
+    }
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::setpgid(0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let child = cmd.spawn()?;
+    // The reaper thread collects the exit status with waitpid; the Child handle is not needed.
+    Ok(child.id())
+}
+
+/// Applies the opt-in real-time settings to a running stage; returns a warning per setting that the
+/// system refused (the stage then runs with normal scheduling).
+pub fn apply_realtime(pid: u32, rt: &Realtime) -> Vec<String> {
+    let mut warnings = Vec::new();
+    let pid = pid as libc::pid_t;
+    if !rt.cpus.is_empty() {
+        // SAFETY: cpu_set_t is plain data; CPU_SET bounds are checked against CPU_SETSIZE first.
+        let rc = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            for &cpu in &rt.cpus {
+                if cpu < libc::CPU_SETSIZE as usize {
+                    libc::CPU_SET(cpu, &mut set);
+                }
+            }
+            // Every thread of the stage: it has just been started, so only its main thread exists.
+            libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if rc != 0 {
+            warnings.push(format!(
+                "CPU affinity {:?} not applied: {}",
+                rt.cpus,
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if let Some(priority) = rt.fifo_priority {
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: plain syscall on a pid we own.
+        let rc = unsafe { libc::sched_setscheduler(pid, libc::SCHED_FIFO, &param) };
+        if rc != 0 {
+            warnings.push(format!(
+                "SCHED_FIFO priority {priority} not applied (needs CAP_SYS_NICE or an rtprio limit): {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    warnings
+}
+
+/// Sends `signal` to a stage (and its process group, should it have forked).
+pub fn signal(pid: u32, signal: libc::c_int) {
+    // SAFETY: plain syscalls; a stale pid at worst gives ESRCH.
+    unsafe {
+        libc::kill(-(pid as libc::pid_t), signal);
+        libc::kill(pid as libc::pid_t, signal);
+    }
+}
+
+/// A thread that blocks in waitpid(-1) and reports every child exit at once.
+pub struct Reaper {
+    spawned: Sender<()>,
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Reaper {
+    /// `wake` is called after each exit was queued, so that the main loop looks at `exits`.
+    pub fn start(wake: impl Fn() + Send + 'static) -> (Self, Receiver<Exit>) {
+        let (exit_tx, exit_rx) = crossbeam::channel::unbounded();
+        let (spawned_tx, spawned_rx) = crossbeam::channel::unbounded::<()>();
+        let stop = Arc::new(AtomicBool::new(false));
+        let stop_flag = stop.clone();
+        let handle = std::thread::Builder::new()
+            .name("reaper".into())
+            .spawn(move || reap(exit_tx, spawned_rx, stop_flag, wake))
+            .expect("spawn reaper thread");
+        (
+            Self {
+                spawned: spawned_tx,
+                stop,
+                handle: Some(handle),
+            },
+            exit_rx,
+        )
+    }
+
+    /// Tells the reaper that there is a child to wait for (it sleeps while there is none).
+    pub fn child_started(&self) {
+        let _ = self.spawned.send(());
+    }
+}
+
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        let _ = self.spawned.send(());
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn reap(exits: Sender<Exit>, spawned: Receiver<()>, stop: Arc<AtomicBool>, wake: impl Fn()) {
+    loop {
+        let mut status: libc::c_int = 0;
+        // SAFETY: plain syscall.
+        let pid = unsafe { libc::waitpid(-1, &mut status, 0) };
+        if pid > 0 {
+            if let Some(kind) = ExitKind::from_status(status) {
+                let _ = exits.send(Exit {
+                    pid: pid as u32,
+                    kind,
+                });
+                wake();
+            }
+            continue;
+        }
+        let err = std::io::Error::last_os_error();
+        if err.raw_os_error() == Some(libc::EINTR) {
+            continue;
+        }
+        // ECHILD: no child right now; sleep until one is started (or we are told to stop).
+        if stop.load(Ordering::SeqCst) {
+            return;
+        }
+        let _ = spawned.recv_timeout(Duration::from_millis(200));
+        while spawned.try_recv().is_ok() {}
+        if stop.load(Ordering::SeqCst) {
+            // Collect what is left without blocking, then end.
+            // SAFETY: plain syscall.
+            while unsafe { libc::waitpid(-1, &mut status, libc::WNOHANG) } > 0 {}
+            return;
+        }
+    }
+}

@@ -1,0 +1,382 @@
+//! The supervisor's part of the pipeline TOML: the `[supervisor]` table and its `[[supervisor.stages]]`.
+//!
+//! The same file is handed to every stage as `--config <file>`; each reader takes only its own
+//! tables, so unknown tables are ignored here.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::Deserialize;
+
+/// Everything wrong with a pipeline file, named so that the user can fix it.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Parse {
+        path: PathBuf,
+        source: toml::de::Error,
+    },
+    #[error("{path}: [supervisor] {field}: {reason}")]
+    Invalid {
+        path: PathBuf,
+        field: String,
+        reason: String,
+    },
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct File {
+    supervisor: SupervisorConfig,
+}
+
+/// The `[supervisor]` table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// Period of the Health heartbeat and of the stale-resource sweep (Node::list).
+    #[serde(default = "default_tick_ms")]
+    pub tick_ms: u64,
+    /// Stop the run after this many seconds (0: run until a `finishes_run` stage ends or a signal).
+    #[serde(default)]
+    pub max_seconds: f64,
+    /// After a `finishes_run` stage ended, let the downstream stages drain for this long.
+    #[serde(default = "default_drain_ms")]
+    pub drain_ms: u64,
+    /// Time a stage gets to exit after SIGTERM before it is killed.
+    #[serde(default = "default_grace_ms")]
+    pub grace_ms: u64,
+    /// Latency budgets measured from the payload stamps.
+    #[serde(default)]
+    pub budgets: Budgets,
+    /// Where to write the summary as JSON (optional; the text summary always goes to stdout).
+    #[serde(default)]
+    pub summary_json: Option<PathBuf>,
+    /// The stages, started in this order and stopped in this order (upstream first, so that
+    /// downstream stages see their inputs close and drain).
+    #[serde(rename = "stages")]
+    pub stages: Vec<StageConfig>,
+}
+
+/// End-to-end budgets (per-hop budgets are per stage).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Budgets {
+    /// Acquisition to the alert decision on the analytical path.
+    #[serde(default = "default_e2e_us")]
+    pub end_to_end_us: u64,
+    /// Acquisition to the neural estimate.
+    #[serde(default = "default_neural_us")]
+    pub neural_us: u64,
+}
+
+impl Default for Budgets {
+    fn default() -> Self {
+        Self {
+            end_to_end_us: default_e2e_us(),
+            neural_us: default_neural_us(),
+        }
+    }
+}
+
+/// One `[[supervisor.stages]]` entry.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageConfig {
+    /// Short name used in logs, Health and the summary ("acquire", "fk", ...).
+    pub name: String,
+    /// Executable name, looked up next to the supervisor's own executable (or an absolute path).
+    pub binary: String,
+    /// Arguments after `--config <file>`.
+    #[serde(default)]
+    pub args: Vec<String>,
+    /// Extra environment variables for this stage.
+    #[serde(default)]
+    pub env: std::collections::BTreeMap<String, String>,
+    /// The topic this stage publishes (a service name), watched with `deadline_ms`.
+    #[serde(default)]
+    pub publishes: Option<String>,
+    /// The topics this stage reads (for Health's input status: closed while their publisher is down).
+    #[serde(default)]
+    pub inputs: Vec<String>,
+    /// Longest silence allowed on `publishes` before it is a fault.
+    #[serde(default = "default_deadline_ms")]
+    pub deadline_ms: u64,
+    /// Budget of this stage's hop (from its input's stamp to its own publish stamp).
+    #[serde(default = "default_hop_us")]
+    pub hop_budget_us: u64,
+    /// When this stage exits with status 0 the run is over (the mock scenario finished).
+    #[serde(default)]
+    pub finishes_run: bool,
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    #[serde(default)]
+    pub realtime: Realtime,
+}
+
+/// When and how fast a failed stage is started again.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestartPolicy {
+    /// `always` (also after exit 0), `on-failure` (default) or `never`.
+    #[serde(default)]
+    pub mode: RestartMode,
+    /// Give up (and end the run with exit code 3) after this many restarts within `window_s`.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    #[serde(default = "default_window_s")]
+    pub window_s: u64,
+    /// First delay; doubled after each restart up to `backoff_max_ms`.
+    #[serde(default = "default_backoff_ms")]
+    pub backoff_ms: u64,
+    #[serde(default = "default_backoff_max_ms")]
+    pub backoff_max_ms: u64,
+}
+
+impl Default for RestartPolicy {
+    fn default() -> Self {
+        Self {
+            mode: RestartMode::default(),
+            max_restarts: default_max_restarts(),
+            window_s: default_window_s(),
+            backoff_ms: default_backoff_ms(),
+            backoff_max_ms: default_backoff_max_ms(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartMode {
+    Always,
+    #[default]
+    OnFailure,
+    Never,
+}
+
+/// Opt-in real-time settings; each degrades with a warning where not permitted.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Realtime {
+    /// SCHED_FIFO priority (1..=99); absent: normal scheduling.
+    #[serde(default)]
+    pub fifo_priority: Option<i32>,
+    /// CPUs the stage may run on; empty: no pinning.
+    #[serde(default)]
+    pub cpus: Vec<usize>,
+    /// Ask the stage to lock its memory (passed as CLEARANCE_MLOCKALL=1; locks do not survive exec,
+    /// so the stage itself must call mlockall).
+    #[serde(default)]
+    pub mlockall: bool,
+}
+
+fn default_tick_ms() -> u64 {
+    100
+}
+fn default_drain_ms() -> u64 {
+    300
+}
+fn default_grace_ms() -> u64 {
+    2000
+}
+fn default_e2e_us() -> u64 {
+    1000
+}
+fn default_neural_us() -> u64 {
+    2000
+}
+fn default_deadline_ms() -> u64 {
+    50
+}
+fn default_hop_us() -> u64 {
+    500
+}
+fn default_max_restarts() -> u32 {
+    5
+}
+fn default_window_s() -> u64 {
+    60
+}
+fn default_backoff_ms() -> u64 {
+    50
+}
+fn default_backoff_max_ms() -> u64 {
+    2000
+}
+
+impl SupervisorConfig {
+    /// Reads and validates the `[supervisor]` table of a pipeline file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(path, &text)
+    }
+
+    pub fn parse(path: &Path, text: &str) -> Result<Self, ConfigError> {
+        let file: File = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            path: path.to_owned(),
+            source,
+        })?;
+        let cfg = file.supervisor;
+        cfg.validate(path)?;
+        Ok(cfg)
+    }
+
+    fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let invalid = |field: String, reason: String| ConfigError::Invalid {
+            path: path.to_owned(),
+            field,
+            reason,
+        };
+        if self.stages.is_empty() {
+            return Err(invalid("stages".into(), "no stage configured".into()));
+        }
+        if self.tick_ms == 0 {
+            return Err(invalid("tick_ms".into(), "must be at least 1".into()));
+        }
+        if !(self.max_seconds >= 0.0 && self.max_seconds.is_finite()) {
+            return Err(invalid(
+                "max_seconds".into(),
+                format!("must be a finite number >= 0, got {}", self.max_seconds),
+            ));
+        }
+        for (i, stage) in self.stages.iter().enumerate() {
+            let field = |name: &str| format!("stages[{i}] ({}).{name}", stage.name);
+            if stage.name.is_empty()
+                || !stage
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+            {
+                return Err(invalid(
+                    format!("stages[{i}].name"),
+                    format!(
+                        "{:?} must be non-empty ASCII letters, digits, '-' or '_'",
+                        stage.name
+                    ),
+                ));
+            }
+            if self.stages[..i].iter().any(|s| s.name == stage.name) {
+                return Err(invalid(field("name"), "duplicate stage name".into()));
+            }
+            if stage.binary.is_empty() {
+                return Err(invalid(field("binary"), "empty".into()));
+            }
+            if stage.deadline_ms == 0 {
+                return Err(invalid(field("deadline_ms"), "must be at least 1".into()));
+            }
+            if stage.restart.backoff_ms == 0
+                || stage.restart.backoff_max_ms < stage.restart.backoff_ms
+            {
+                return Err(invalid(
+                    field("restart"),
+                    "need 0 < backoff_ms <= backoff_max_ms".into(),
+                ));
+            }
+            if let Some(p) = stage.realtime.fifo_priority {
+                if !(1..=99).contains(&p) {
+                    return Err(invalid(
+                        field("realtime.fifo_priority"),
+                        format!("{p} is outside 1..=99"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    pub fn tick(&self) -> Duration {
+        Duration::from_millis(self.tick_ms)
+    }
+}
+
+/// Resolves a stage binary: absolute paths as given, bare names next to `own_exe`.
+pub fn resolve_binary(binary: &str, own_exe: &Path) -> PathBuf {
+    let p = Path::new(binary);
+    if p.is_absolute() {
+        p.to_owned()
+    } else {
+        own_exe
+            .parent()
+            .map(|dir| dir.join(p))
+            .unwrap_or_else(|| p.to_owned())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+        [isolation]
+        prefix = "x_"
+
+        [supervisor]
+        [[supervisor.stages]]
+        name = "acquire"
+        binary = "clearance-acquire"
+        args = ["--scenario", "approach"]
+        publishes = "clearance/arm_state"
+        finishes_run = true
+        restart = { mode = "never" }
+        realtime = { cpus = [0], fifo_priority = 10 }
+    "#;
+
+    #[test]
+    fn parses_a_minimal_file_and_ignores_other_tables() {
+        let cfg = SupervisorConfig::parse(Path::new("t.toml"), MINIMAL).unwrap();
+        assert_eq!(cfg.stages.len(), 1);
+        let s = &cfg.stages[0];
+        assert_eq!(s.args, ["--scenario", "approach"]);
+        assert_eq!(s.restart.mode, RestartMode::Never);
+        assert_eq!(s.restart.max_restarts, 5);
+        assert_eq!(s.realtime.cpus, [0]);
+        assert_eq!(cfg.budgets.end_to_end_us, 1000);
+    }
+
+    #[test]
+    fn names_the_bad_field() {
+        let text = MINIMAL.replace("fifo_priority = 10", "fifo_priority = 120");
+        let err = SupervisorConfig::parse(Path::new("t.toml"), &text).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("t.toml") && msg.contains("stages[0] (acquire).realtime.fifo_priority"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn rejects_unknown_stage_keys_with_the_line() {
+        let text = MINIMAL.replace("finishes_run = true", "finishes_rn = true");
+        let msg = SupervisorConfig::parse(Path::new("t.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("finishes_rn"), "{msg}");
+    }
+
+    #[test]
+    fn rejects_duplicate_names() {
+        let text =
+            format!("{MINIMAL}\n[[supervisor.stages]]\nname = \"acquire\"\nbinary = \"b\"\n");
+        let msg = SupervisorConfig::parse(Path::new("t.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("duplicate"), "{msg}");
+    }
+
+    #[test]
+    fn resolves_binaries_next_to_the_supervisor() {
+        let exe = Path::new("/x/target/release/clearance-supervisor");
+        assert_eq!(
+            resolve_binary("clearance-fk", exe),
+            Path::new("/x/target/release/clearance-fk")
+        );
+        assert_eq!(resolve_binary("/bin/true", exe), Path::new("/bin/true"));
+    }
+}

@@ -1,0 +1,19 @@
+//! clearance-supervisor: starts the pipeline stages from one TOML file, detects a crash at once
+//! (waitpid in a reaper thread), watches every topic with a deadline and every hop and the end-to-end
+//! latency against budgets (from the payload stamps), restarts with backoff, publishes Health,
+//! cleans stale iceoryx2 resources, stops in order on Ctrl-C / SIGTERM and prints a summary.
+//! docs/pipeline.md describes the config and the exit codes ([`exit_code`]).
+
+pub mod children;
+pub mod config;
+pub mod exit_code;
+pub mod iox;
+pub mod latency;
+pub mod monitor;
+pub mod restart;
+pub mod summary;
+pub mod supervisor;
+
+pub use config::SupervisorConfig;
+pub use exit_code::ExitCode;
+pub use summary::Summary;

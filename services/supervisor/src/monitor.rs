@@ -1,0 +1,322 @@
+//! Watching the pipeline topics: samples, sequence gaps, per-hop and end-to-end latency from the
+//! payload stamps, and the alert states.
+
+use std::time::Instant;
+
+use anyhow::{bail, Result};
+use clearance_messages::{
+    services, Alert, AlertState, ArmGeometry, ArmState, Clearance, NeuralClearance, Stage, Stamps,
+};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+use serde::Serialize;
+
+use crate::config::{Budgets, StageConfig};
+use crate::iox::{watch, Watch};
+use crate::latency::{Latency, LatencyReport};
+
+/// The fields every pipeline payload shares.
+pub trait Stamped: std::fmt::Debug + ZeroCopySend + Copy + 'static {
+    const IS_ALERT: bool = false;
+    fn seq(&self) -> u64;
+    fn t_acquired_ns(&self) -> u64;
+    fn stamps(&self) -> &Stamps;
+    /// The alert state, for Alert samples only.
+    fn alert_state(&self) -> Option<AlertState> {
+        None
+    }
+}
+
+macro_rules! stamped {
+    ($t:ty) => {
+        impl Stamped for $t {
+            fn seq(&self) -> u64 {
+                self.seq
+            }
+            fn t_acquired_ns(&self) -> u64 {
+                self.t_acquired_ns
+            }
+            fn stamps(&self) -> &Stamps {
+                &self.stamps
+            }
+        }
+    };
+}
+stamped!(ArmState);
+stamped!(ArmGeometry);
+stamped!(Clearance);
+stamped!(NeuralClearance);
+
+impl Stamped for Alert {
+    const IS_ALERT: bool = true;
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+    fn t_acquired_ns(&self) -> u64 {
+        self.t_acquired_ns
+    }
+    fn stamps(&self) -> &Stamps {
+        &self.stamps
+    }
+    fn alert_state(&self) -> Option<AlertState> {
+        Some(self.state())
+    }
+}
+
+/// A measured path: from one stamp (None = t_acquired) to another.
+#[derive(Debug, Clone, Copy)]
+struct Path {
+    from: Option<Stage>,
+    to: Stage,
+}
+
+impl Path {
+    fn ns(self, seq_t_acquired: u64, stamps: &Stamps) -> Option<u64> {
+        match self.from {
+            None => stamps.since_acquired_ns(seq_t_acquired, self.to),
+            Some(from) => stamps.hop_ns(from, self.to),
+        }
+    }
+}
+
+/// The stage that stamps a topic and the hop that leads into it.
+fn topic_paths(topic: &str) -> Option<(Stage, Path)> {
+    let hop = |from, to| Path { from, to };
+    Some(match topic {
+        services::ARM_STATE => (Stage::Acquire, hop(None, Stage::Acquire)),
+        services::ARM_GEOMETRY => (Stage::Fk, hop(Some(Stage::Acquire), Stage::Fk)),
+        services::CLEARANCE => (Stage::Distance, hop(Some(Stage::Fk), Stage::Distance)),
+        services::NEURAL_CLEARANCE => (Stage::Infer, hop(Some(Stage::Acquire), Stage::Infer)),
+        services::ALERT => (Stage::Alert, hop(Some(Stage::Distance), Stage::Alert)),
+        _ => return None,
+    })
+}
+
+/// What one drain of a topic found.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Drained {
+    pub samples: u64,
+    pub hop_over_budget: u64,
+    pub end_to_end_over_budget: u64,
+    pub lost: u64,
+}
+
+/// Counters of one topic, for Health and the summary.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct TopicCounters {
+    pub topic: String,
+    pub stage: String,
+    pub received: u64,
+    /// Samples missing by seq (gaps seen by the supervisor's subscriber).
+    pub lost: u64,
+    pub first_seq: u64,
+    pub last_seq: u64,
+    pub deadline_misses: u64,
+    /// Alert topic only: samples per state and entries into WARNING / FAULT.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alerts: Option<AlertCounters>,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct AlertCounters {
+    pub safe: u64,
+    pub warning: u64,
+    pub fault: u64,
+    pub warnings_entered: u64,
+    pub faults_entered: u64,
+    #[serde(skip)]
+    last: Option<u8>,
+}
+
+impl AlertCounters {
+    fn record(&mut self, state: AlertState) {
+        match state {
+            AlertState::Safe => self.safe += 1,
+            AlertState::Warning => self.warning += 1,
+            AlertState::Fault => self.fault += 1,
+        }
+        if self.last != Some(state as u8) {
+            match state {
+                AlertState::Warning => self.warnings_entered += 1,
+                AlertState::Fault => self.faults_entered += 1,
+                AlertState::Safe => {}
+            }
+            self.last = Some(state as u8);
+        }
+    }
+}
+
+/// A watched topic of any payload type.
+pub trait Topic {
+    /// Takes every waiting sample (the caller drains the listener, so the WaitSet does not spin).
+    fn drain(&mut self, now: Instant) -> Drained;
+    fn counters(&self) -> &TopicCounters;
+    fn counters_mut(&mut self) -> &mut TopicCounters;
+    fn latencies(&self) -> Vec<LatencyReport>;
+    fn last_sample(&self) -> Option<Instant>;
+    /// Index of the stage (in config order) that publishes this topic.
+    fn stage_index(&self) -> usize;
+}
+
+struct Watched<T: Stamped> {
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    stage_index: usize,
+    counters: TopicCounters,
+    hop: Latency,
+    hop_path: Path,
+    end_to_end: Option<(Latency, Path)>,
+    last_sample: Option<Instant>,
+}
+
+impl<T: Stamped> Topic for Watched<T> {
+    fn drain(&mut self, now: Instant) -> Drained {
+        let mut d = Drained::default();
+        loop {
+            let sample = match self.subscriber.receive() {
+                Ok(Some(s)) => *s.payload(),
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!(topic = self.counters.topic, "receive: {e:?}");
+                    break;
+                }
+            };
+            d.samples += 1;
+            let c = &mut self.counters;
+            let seq = sample.seq();
+            if c.received == 0 {
+                c.first_seq = seq;
+            } else if seq > c.last_seq + 1 {
+                d.lost += seq - c.last_seq - 1;
+            }
+            // A restarted acquire starts again from 1: count from there, not as a gap.
+            c.last_seq = seq;
+            c.received += 1;
+            let (t_acq, stamps) = (sample.t_acquired_ns(), *sample.stamps());
+            if let Some(ns) = self.hop_path.ns(t_acq, &stamps) {
+                if self.hop.record(ns) {
+                    d.hop_over_budget += 1;
+                }
+            }
+            if let Some((lat, path)) = &mut self.end_to_end {
+                if let Some(ns) = path.ns(t_acq, &stamps) {
+                    if lat.record(ns) {
+                        d.end_to_end_over_budget += 1;
+                    }
+                }
+            }
+            if let (Some(state), Some(a)) = (sample.alert_state(), c.alerts.as_mut()) {
+                a.record(state);
+            }
+        }
+        self.counters.lost += d.lost;
+        if d.samples > 0 {
+            self.last_sample = Some(now);
+        }
+        d
+    }
+
+    fn counters(&self) -> &TopicCounters {
+        &self.counters
+    }
+
+    fn counters_mut(&mut self) -> &mut TopicCounters {
+        &mut self.counters
+    }
+
+    fn latencies(&self) -> Vec<LatencyReport> {
+        let mut v = vec![self.hop.report()];
+        if let Some((lat, _)) = &self.end_to_end {
+            v.push(lat.report());
+        }
+        v
+    }
+
+    fn last_sample(&self) -> Option<Instant> {
+        self.last_sample
+    }
+
+    fn stage_index(&self) -> usize {
+        self.stage_index
+    }
+}
+
+fn watched<T: Stamped>(
+    node: &Node<ipc::Service>,
+    topic: &str,
+    stage_index: usize,
+    stage: &StageConfig,
+    end_to_end: Option<(&str, u64, Path)>,
+) -> Result<(Box<dyn Topic>, Listener<ipc::Service>)> {
+    let Some((stamp_stage, hop_path)) = topic_paths(topic) else {
+        bail!(
+            "stage {}: publishes = {topic:?} is not a pipeline topic",
+            stage.name
+        );
+    };
+    let hop_name = match hop_path.from {
+        None => format!("{} (sampling)", stamp_stage.name()),
+        Some(from) => format!("{} -> {}", from.name(), stamp_stage.name()),
+    };
+    let Watch {
+        subscriber,
+        listener,
+    } = watch::<T>(node, topic)?;
+    let topic_box: Box<dyn Topic> = Box::new(Watched::<T> {
+        subscriber,
+        stage_index,
+        counters: TopicCounters {
+            topic: topic.to_owned(),
+            stage: stage.name.clone(),
+            alerts: T::IS_ALERT.then(AlertCounters::default),
+            ..TopicCounters::default()
+        },
+        hop: Latency::new(hop_name, stage.hop_budget_us * 1000),
+        hop_path,
+        end_to_end: end_to_end
+            .map(|(name, budget_us, path)| (Latency::new(name, budget_us * 1000), path)),
+        last_sample: None,
+    });
+    Ok((topic_box, listener))
+}
+
+/// Opens a watcher for the topic a stage publishes.
+pub fn open_topic(
+    node: &Node<ipc::Service>,
+    stage_index: usize,
+    stage: &StageConfig,
+    topic: &str,
+    budgets: &Budgets,
+) -> Result<(Box<dyn Topic>, Listener<ipc::Service>)> {
+    let acquired_to = |to| Path { from: None, to };
+    match topic {
+        services::ARM_STATE => watched::<ArmState>(node, topic, stage_index, stage, None),
+        services::ARM_GEOMETRY => watched::<ArmGeometry>(node, topic, stage_index, stage, None),
+        services::CLEARANCE => watched::<Clearance>(node, topic, stage_index, stage, None),
+        services::NEURAL_CLEARANCE => watched::<NeuralClearance>(
+            node,
+            topic,
+            stage_index,
+            stage,
+            Some((
+                "neural end to end",
+                budgets.neural_us,
+                acquired_to(Stage::Infer),
+            )),
+        ),
+        services::ALERT => watched::<Alert>(
+            node,
+            topic,
+            stage_index,
+            stage,
+            Some((
+                "end to end",
+                budgets.end_to_end_us,
+                acquired_to(Stage::Alert),
+            )),
+        ),
+        other => bail!(
+            "stage {}: publishes = {other:?} is not a pipeline topic",
+            stage.name
+        ),
+    }
+}

@@ -1,0 +1,112 @@
+//! The end-of-run summary: printed as a table and optionally written as JSON.
+
+use serde::Serialize;
+
+use crate::latency::LatencyReport;
+use crate::monitor::TopicCounters;
+
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The `finishes_run` stage ended its scenario.
+    Finished,
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// max_seconds passed.
+    MaxSeconds,
+    /// A stage reached its restart limit.
+    GaveUp,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StageSummary {
+    pub name: String,
+    pub restarts: u32,
+    pub crashes: u32,
+    pub deadline_misses: u64,
+    pub budget_violations: u64,
+    pub last_exit: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub config: String,
+    pub seconds: f64,
+    pub stop_reason: StopReason,
+    pub gave_up: Option<String>,
+    pub stages: Vec<StageSummary>,
+    pub topics: Vec<TopicCounters>,
+    pub latencies: Vec<LatencyReport>,
+    pub health_published: u64,
+    #[serde(skip)]
+    pub json_path: Option<std::path::PathBuf>,
+}
+
+impl Summary {
+    pub fn budget_violations(&self) -> u64 {
+        self.latencies.iter().map(|l| l.over_budget).sum::<u64>()
+            + self.stages.iter().map(|s| s.deadline_misses).sum::<u64>()
+    }
+
+    /// The human-readable summary.
+    pub fn render(&self) -> String {
+        let mut out = String::new();
+        let w = &mut out;
+        use std::fmt::Write;
+        let _ = writeln!(w, "== clearance supervisor summary: {} ==", self.config);
+        let _ = writeln!(
+            w,
+            "ran {:.1} s, stopped: {:?}",
+            self.seconds, self.stop_reason
+        );
+        if let Some(a) = self.topics.iter().find_map(|t| t.alerts.as_ref()) {
+            let _ = writeln!(
+                w,
+                "alert samples: {} SAFE, {} WARNING, {} FAULT; entered WARNING {} times, FAULT {} times",
+                a.safe, a.warning, a.fault, a.warnings_entered, a.faults_entered
+            );
+        }
+        let _ = writeln!(
+            w,
+            "{:<28} {:>9} {:>7} {:>11} {:>11}",
+            "topic", "samples", "lost", "first..last", "deadline"
+        );
+        for t in &self.topics {
+            let _ = writeln!(
+                w,
+                "{:<28} {:>9} {:>7} {:>11} {:>11}",
+                t.topic,
+                t.received,
+                t.lost,
+                format!("{}..{}", t.first_seq, t.last_seq),
+                t.deadline_misses
+            );
+        }
+        let _ = writeln!(w, "{}", LatencyReport::header());
+        for l in &self.latencies {
+            let _ = writeln!(w, "{}", l.row());
+        }
+        let _ = writeln!(
+            w,
+            "{:<12} {:>8} {:>7} {:>9} {:>8}  last exit",
+            "stage", "restarts", "crashes", "deadline", "budget"
+        );
+        for s in &self.stages {
+            let _ = writeln!(
+                w,
+                "{:<12} {:>8} {:>7} {:>9} {:>8}  {}",
+                s.name,
+                s.restarts,
+                s.crashes,
+                s.deadline_misses,
+                s.budget_violations,
+                s.last_exit.as_deref().unwrap_or("-")
+            );
+        }
+        let _ = writeln!(w, "budget violations: {}", self.budget_violations());
+        if let Some(g) = &self.gave_up {
+            let _ = writeln!(w, "gave up on stage {g}: restart limit reached");
+        }
+        out
+    }
+}
