@@ -1,0 +1,177 @@
+//! The header row: column names, and resolution of the columns a command needs by name.
+
+use crate::error::CsvError;
+use crate::fields::{split_fields, unquote};
+
+/// Column names of the input, in file order.
+#[derive(Clone, Debug)]
+pub struct Header {
+    file: String,
+    names: Vec<String>,
+}
+
+/// A set of columns resolved by name: which field of a row goes to which slot of the caller's
+/// value array.
+#[derive(Clone, Debug)]
+pub struct Columns {
+    names: Vec<String>,
+    /// For each field index up to the last needed one: the slot it fills, or `NOT_NEEDED`.
+    pub(crate) slot_of_field: Vec<u16>,
+}
+
+pub(crate) const NOT_NEEDED: u16 = u16::MAX;
+
+impl Header {
+    /// Parses the header line (without its line terminator).
+    pub fn parse(file: &str, line: &[u8]) -> Result<Header, CsvError> {
+        let line = line.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(line); // UTF-8 BOM
+        let mut names = Vec::new();
+        for field in split_fields(line) {
+            let field = field.map_err(|problem| CsvError::Row {
+                file: file.to_string(),
+                row: 1,
+                problem: format!("header: {problem}"),
+            })?;
+            names.push(String::from_utf8_lossy(&unquote(field)).trim().to_string());
+        }
+        for (i, name) in names.iter().enumerate() {
+            if !name.is_empty() && names[..i].contains(name) {
+                return Err(CsvError::DuplicateColumn {
+                    file: file.to_string(),
+                    column: name.clone(),
+                });
+            }
+        }
+        Ok(Header {
+            file: file.to_string(),
+            names,
+        })
+    }
+
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    pub fn file(&self) -> &str {
+        &self.file
+    }
+
+    /// Index of a column, if present.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    pub fn contains(&self, name: &str) -> bool {
+        self.index(name).is_some()
+    }
+
+    /// Resolves `wanted` (in the caller's order, which is the order of the parsed values) to
+    /// field indices. A missing column is an error naming the file, the column, a close match
+    /// if the header has one, and the whole header.
+    pub fn columns<S: AsRef<str>>(&self, wanted: &[S]) -> Result<Columns, CsvError> {
+        let mut fields = Vec::with_capacity(wanted.len());
+        for name in wanted {
+            let name = name.as_ref();
+            match self.index(name) {
+                Some(i) => fields.push(i),
+                None => return Err(self.missing(name)),
+            }
+        }
+        assert!(wanted.len() < NOT_NEEDED as usize, "too many columns");
+        let last = fields.iter().copied().max().map_or(0, |m| m + 1);
+        let mut slot_of_field = vec![NOT_NEEDED; last];
+        for (slot, &field) in fields.iter().enumerate() {
+            slot_of_field[field] = slot as u16;
+        }
+        Ok(Columns {
+            names: wanted.iter().map(|s| s.as_ref().to_string()).collect(),
+            slot_of_field,
+        })
+    }
+
+    fn missing(&self, name: &str) -> CsvError {
+        let close = self
+            .names
+            .iter()
+            .filter(|n| !n.is_empty())
+            .map(|n| (edit_distance(&n.to_lowercase(), &name.to_lowercase()), n))
+            .filter(|(d, _)| *d <= 2)
+            .min_by_key(|(d, _)| *d);
+        CsvError::MissingColumn {
+            file: self.file.clone(),
+            column: name.to_string(),
+            hint: close.map_or(String::new(), |(_, n)| format!(" (did you mean \"{n}\"?)")),
+            header: if self.names.is_empty() {
+                "no columns".to_string()
+            } else {
+                self.names.join(",")
+            },
+        }
+    }
+}
+
+impl Columns {
+    /// Number of values a row yields.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+
+    /// Name of the column that fills `slot`.
+    pub fn name(&self, slot: usize) -> &str {
+        &self.names[slot]
+    }
+}
+
+/// Levenshtein distance, for "did you mean" hints on short column names.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, &cb) in b.iter().enumerate() {
+            let sub = prev[j] + usize::from(ca != cb);
+            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolves_columns_in_caller_order() {
+        let h = Header::parse("f.csv", b"id,\"b\",a,c").unwrap();
+        let c = h.columns(&["a", "b"]).unwrap();
+        assert_eq!(c.slot_of_field, vec![NOT_NEEDED, 1, 0]);
+        assert_eq!(c.name(0), "a");
+    }
+
+    #[test]
+    fn missing_column_names_file_column_and_header() {
+        let h = Header::parse("f.csv", b"base_x,R1_Q1").unwrap();
+        let msg = h.columns(&["r1_q1"]).unwrap_err().to_string();
+        assert_eq!(
+            msg,
+            "f.csv: missing column \"r1_q1\" (did you mean \"R1_Q1\"?); the header has: base_x,R1_Q1"
+        );
+        let msg = h.columns(&["base_yaw"]).unwrap_err().to_string();
+        assert!(!msg.contains("did you mean"), "{msg}");
+    }
+
+    #[test]
+    fn duplicate_and_bom() {
+        let h = Header::parse("f.csv", b"\xEF\xBB\xBFa,b").unwrap();
+        assert_eq!(h.names(), ["a", "b"]);
+        assert!(matches!(
+            Header::parse("f.csv", b"a,b,a"),
+            Err(CsvError::DuplicateColumn { .. })
+        ));
+    }
+}
