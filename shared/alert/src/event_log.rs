@@ -95,7 +95,11 @@ mod tests {
             source: DecisionSource::Analytical,
         };
         log.write(&t).unwrap();
-        log.write(&Transition { seq: 43, ..t.clone() }).unwrap();
+        log.write(&Transition {
+            seq: 43,
+            ..t.clone()
+        })
+        .unwrap();
         assert_eq!(log.lines(), 2);
         let text = std::fs::read_to_string(&path).unwrap();
         let lines: Vec<serde_json::Value> = text

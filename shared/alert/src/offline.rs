@@ -45,14 +45,19 @@ pub fn replay(config: &AlertConfig, samples: &[OfflineSample]) -> (Vec<Decision>
         decisions.push(d);
     }
     // Settle the last sample (no neural estimate will come now).
-    policy.on_tick(samples.last().map_or(start, |s| s.t_ns).saturating_add(
-        config.neural_budget_us * 1_000 + 1,
-    ));
+    policy.on_tick(
+        samples
+            .last()
+            .map_or(start, |s| s.t_ns)
+            .saturating_add(config.neural_budget_us * 1_000 + 1),
+    );
     (decisions, policy.take_transitions())
 }
 
 /// The last state decided for each seq, e.g. from a live stream of Alerts where a neural
 /// estimate re-decided a seq after its provisional decision.
-pub fn final_states(decided: impl IntoIterator<Item = (u64, AlertState)>) -> BTreeMap<u64, AlertState> {
+pub fn final_states(
+    decided: impl IntoIterator<Item = (u64, AlertState)>,
+) -> BTreeMap<u64, AlertState> {
     decided.into_iter().collect()
 }

@@ -189,7 +189,8 @@ impl Policy {
             state: AlertState::Fault,
             cause: Reasons::STALE_INPUT,
             below: Reasons::NONE,
-            clean_warning: 0,
+            // No warning has been seen: none is held once the start-up FAULT clears.
+            clean_warning: u32::MAX,
             clean_fault: 0,
             disagree_run: 0,
             neural_miss_run: 0,
@@ -386,7 +387,8 @@ impl Policy {
             self.counters.stale += 1;
         }
         let health_silent = self.config.health_deadline_ms > 0
-            && t_ns.saturating_sub(self.last_health_ns) > self.config.health_deadline_ms * 1_000_000;
+            && t_ns.saturating_sub(self.last_health_ns)
+                > self.config.health_deadline_ms * 1_000_000;
         if health_silent && !self.health_silent {
             self.health_silent = true;
             self.counters.stale += 1;
@@ -407,7 +409,8 @@ impl Policy {
             }
         }
         self.last_seq = Some(input.seq);
-        let distances_ok = input.axis_m.is_finite() && input.axis_m >= 0.0 && input.surface_m.is_finite();
+        let distances_ok =
+            input.axis_m.is_finite() && input.axis_m >= 0.0 && input.surface_m.is_finite();
         if !input.valid || !distances_ok || input.t_acquired_ns == 0 {
             r |= Reasons::INVALID_DATA;
             self.counters.invalid += 1;
@@ -479,7 +482,10 @@ impl Policy {
                 Reasons::DISAGREEMENT,
                 disagree_before.max(core.disagree_run) >= cfg.disagreement_samples,
             );
-            active.set(Reasons::NEURAL_MISSING, miss_before >= cfg.neural_miss_limit);
+            active.set(
+                Reasons::NEURAL_MISSING,
+                miss_before >= cfg.neural_miss_limit,
+            );
         }
 
         let state = step(core, cfg, active, true);

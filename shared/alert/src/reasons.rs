@@ -164,7 +164,9 @@ mod tests {
 
     #[test]
     fn masks_partition_the_names() {
-        let all = Reasons::NAMES.iter().fold(Reasons::NONE, |a, (r, _)| a | *r);
+        let all = Reasons::NAMES
+            .iter()
+            .fold(Reasons::NONE, |a, (r, _)| a | *r);
         assert_eq!(
             all,
             Reasons::WARNING_MASK | Reasons::FAULT_MASK,

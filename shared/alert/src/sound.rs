@@ -1,10 +1,10 @@
 //! The audible warning. [`SoundSink::play`] is told every change of the alert state and must
 //! return at once: the alert loop never waits for audio.
 //!
-//! - [`NullSink`]: silent.
-//! - [`WavFileSink`]: writes one cycle of each tone played to a numbered WAV file (tests,
+//! - [`NullSink`] is silent.
+//! - [`WavFileSink`] writes one cycle of each tone played to a numbered WAV file (tests,
 //!   machines without a sound device); a transition writes one small file (~20 KB).
-//! - [`DeviceSink`]: a background thread pipes the tone, in a loop while the state lasts, to a
+//! - [`DeviceSink`] runs a background thread that pipes the tone, in a loop while the state lasts, to a
 //!   player process (`aplay`, `paplay` or `pw-play`); [`open`] falls back to null with a warning
 //!   where none is installed.
 
@@ -32,7 +32,10 @@ pub fn open(kind: SoundKind, wav_dir: &Path) -> Box<dyn SoundSink> {
         SoundKind::Wav => match WavFileSink::create(wav_dir) {
             Ok(sink) => Box::new(sink),
             Err(e) => {
-                tracing::warn!("sound: cannot use {}: {e}; no audible warning", wav_dir.display());
+                tracing::warn!(
+                    "sound: cannot use {}: {e}; no audible warning",
+                    wav_dir.display()
+                );
                 Box::new(NullSink)
             }
         },
@@ -92,7 +95,9 @@ impl SoundSink for WavFileSink {
             return;
         }
         self.played += 1;
-        let path = self.dir.join(format!("{:04}-{}.wav", self.played, state.name()));
+        let path = self
+            .dir
+            .join(format!("{:04}-{}.wav", self.played, state.name()));
         let bytes = tone::wav_bytes(&tone::pattern(state), tone::SAMPLE_RATE);
         if let Err(e) = std::fs::write(&path, bytes) {
             tracing::warn!("sound: cannot write {}: {e}", path.display());
@@ -297,7 +302,10 @@ mod tests {
         let mut sink = DeviceSink::spawn(player);
         let t = Instant::now();
         sink.play(AlertState::Fault);
-        assert!(t.elapsed() < Duration::from_millis(50), "play() must not block");
+        assert!(
+            t.elapsed() < Duration::from_millis(50),
+            "play() must not block"
+        );
         let one_cycle = tone::wav_bytes(&tone::pattern(AlertState::Fault), tone::SAMPLE_RATE);
         // The tone loops while the state lasts: wait for at least two cycles.
         let deadline = Instant::now() + Duration::from_secs(10);
@@ -323,6 +331,9 @@ mod tests {
         sink.play(AlertState::Fault);
         sink.play(AlertState::Safe);
         drop(sink);
-        assert_eq!(open(SoundKind::Null, Path::new("/")).describe(), "null (silent)");
+        assert_eq!(
+            open(SoundKind::Null, Path::new("/")).describe(),
+            "null (silent)"
+        );
     }
 }

@@ -191,20 +191,30 @@ mod tests {
             warnings: 0,
             faults: 0,
         });
-        assert!(no_nn.starts_with("FAULT   axis  0.183 m") && no_nn.contains("nn     -- m"), "{no_nn}");
+        assert!(
+            no_nn.starts_with("FAULT   axis  0.183 m") && no_nn.contains("nn     -- m"),
+            "{no_nn}"
+        );
     }
 
     #[test]
     fn plain_lines_per_interval_and_redraw_on_a_tty() {
         let d = decision(AlertState::Safe, None);
         let mut plain = StatusLine::new(Vec::new(), StatusMode::Auto, false, 100);
-        assert_eq!(plain.tick(0, &d, 0, 0).unwrap(), None, "first call starts the interval");
+        assert_eq!(
+            plain.tick(0, &d, 0, 0).unwrap(),
+            None,
+            "first call starts the interval"
+        );
         for _ in 0..50 {
             plain.record(Some(30_000));
         }
         assert_eq!(plain.tick(50_000_000, &d, 0, 0).unwrap(), None, "too early");
         let line = plain.tick(100_000_000, &d, 0, 0).unwrap().unwrap();
-        assert!(line.contains(" 500 Hz") && line.contains("lat    30/   30 µs"), "{line}");
+        assert!(
+            line.contains(" 500 Hz") && line.contains("lat    30/   30 µs"),
+            "{line}"
+        );
         plain.tick(200_000_000, &d, 0, 0).unwrap().unwrap();
         let text = String::from_utf8(plain.into_inner()).unwrap();
         assert_eq!(text.lines().count(), 2);

@@ -83,7 +83,8 @@ pub fn parse_wav(bytes: &[u8]) -> Result<(u32, Vec<i16>), WavError> {
         return Err(WavError("missing RIFF/WAVE/fmt header"));
     }
     let u16_at = |i: usize| u16::from_le_bytes([bytes[i], bytes[i + 1]]);
-    let u32_at = |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+    let u32_at =
+        |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
     if u16_at(20) != 1 || u16_at(22) != 1 || u16_at(34) != 16 {
         return Err(WavError("not 16-bit mono PCM"));
     }
@@ -103,10 +104,7 @@ mod tests {
 
     /// Frequency of a stretch of PCM from its zero crossings.
     fn frequency(pcm: &[i16]) -> f64 {
-        let crossings = pcm
-            .windows(2)
-            .filter(|w| (w[0] < 0) != (w[1] < 0))
-            .count();
+        let crossings = pcm.windows(2).filter(|w| (w[0] < 0) != (w[1] < 0)).count();
         crossings as f64 / 2.0 / (pcm.len() as f64 / SAMPLE_RATE as f64)
     }
 
@@ -120,7 +118,10 @@ mod tests {
         assert_eq!(p.len(), ms(600.0));
         let f = frequency(&p[ms(10.0)..ms(140.0)]);
         assert!((f - 880.0).abs() < 15.0, "{f}");
-        assert!(p[ms(151.0)..ms(299.0)].iter().all(|&s| s == 0), "gap is silent");
+        assert!(
+            p[ms(151.0)..ms(299.0)].iter().all(|&s| s == 0),
+            "gap is silent"
+        );
         let f2 = frequency(&p[ms(310.0)..ms(440.0)]);
         assert!((f2 - 880.0).abs() < 15.0, "{f2}");
     }
