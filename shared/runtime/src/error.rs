@@ -1,0 +1,44 @@
+use std::path::PathBuf;
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum RuntimeError {
+    #[error("cannot read config file {path}: {source}")]
+    ConfigRead {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config file {path}: {message}")]
+    ConfigParse { path: PathBuf, message: String },
+    #[error("config file {path}: section [{section}]: {message}")]
+    ConfigSection {
+        path: PathBuf,
+        section: String,
+        message: String,
+    },
+    #[error("isolation setting {what} = {value:?}: {message}")]
+    Isolation {
+        what: &'static str,
+        value: String,
+        message: String,
+    },
+    /// An iceoryx2 call failed; `what` says which.
+    #[error("iceoryx2: {what}: {detail}")]
+    Iox { what: String, detail: String },
+    #[error("cannot install the Ctrl-C/SIGTERM handler: {0}")]
+    Signal(String),
+    #[error("stage {stage}: {message}")]
+    Stage {
+        stage: &'static str,
+        message: String,
+    },
+}
+
+/// Map an iceoryx2 error (they implement Debug) into [`RuntimeError::Iox`].
+pub(crate) fn iox<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> RuntimeError {
+    let what = what.into();
+    move |e| RuntimeError::Iox {
+        what,
+        detail: format!("{e:?}"),
+    }
+}

@@ -1,0 +1,207 @@
+//! Nodes and paired ports. Every pub-sub service has an event service of the same name; the
+//! [`Output`] notifies it after each send and the [`Input`]'s listener wakes the WaitSet.
+//! All services are opened with the QoS below (`open_or_create`), so any process may come first.
+
+use crate::error::iox;
+use crate::Result;
+use iceoryx2::config::Config;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::Service as IoxService;
+use std::fmt::Debug;
+
+/// Subscriber buffer: 64 samples, 64 ms at 1 kHz, so a briefly descheduled consumer loses none.
+pub const SUBSCRIBER_BUFFER: usize = 64;
+pub const MAX_PUBLISHERS: usize = 4;
+pub const MAX_SUBSCRIBERS: usize = 8;
+pub const MAX_NOTIFIERS: usize = 8;
+pub const MAX_LISTENERS: usize = 8;
+pub const MAX_NODES: usize = 16;
+
+/// A node named `name` with iceoryx2's signal handling disabled (we own the signals).
+pub fn create_node<S: IoxService>(name: &str, cfg: &Config) -> Result<Node<S>> {
+    let node_name = NodeName::new(name).map_err(iox(format!("node name {name:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()
+        .map_err(iox(format!("create node {name:?}")))
+}
+
+fn service_name(name: &str) -> Result<ServiceName> {
+    ServiceName::new(name).map_err(iox(format!("service name {name:?}")))
+}
+
+/// Open (or create) the pub-sub service `name` for `T` with the pipeline's QoS.
+pub fn pubsub<S: IoxService, T: Debug + ZeroCopySend + 'static>(
+    node: &Node<S>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .history_size(0)
+        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(iox(format!("open pub-sub service {name:?}")))
+}
+
+/// Open (or create) the event service `name` with the pipeline's QoS.
+pub fn event<S: IoxService>(
+    node: &Node<S>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(MAX_NOTIFIERS)
+        .max_listeners(MAX_LISTENERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(iox(format!("open event service {name:?}")))
+}
+
+/// A publisher paired with a notifier on the service of the same name.
+pub struct Output<S: IoxService, T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
+    publisher: Publisher<S, T, ()>,
+    notifier: Notifier<S>,
+}
+
+impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Output<S, T> {
+    pub fn open(node: &Node<S>, name: &str) -> Result<Self> {
+        let service = pubsub::<S, T>(node, name)?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(iox(format!("create publisher on {name:?}")))?;
+        let notifier = event(node, name)?
+            .notifier_builder()
+            .create()
+            .map_err(iox(format!("create notifier on {name:?}")))?;
+        Ok(Output {
+            name: name.to_owned(),
+            service,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// Send `value` and wake the listeners. No allocation.
+    pub fn publish(&self, value: T) -> Result<()> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(iox(format!("loan on {}", self.name)))?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(iox(format!("send on {}", self.name)))?;
+        self.notifier
+            .notify()
+            .map_err(iox(format!("notify on {}", self.name)))?;
+        Ok(())
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Number of subscribers currently connected to the service.
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Wait (sleeping 1 ms steps) until at least `n` subscribers exist or `timeout` passes;
+    /// returns whether they do. For start-up ordering in tests and `wait_for_subscribers`.
+    pub fn wait_for_subscribers(&self, n: usize, timeout: std::time::Duration) -> bool {
+        let end = std::time::Instant::now() + timeout;
+        while self.subscribers() < n {
+            if std::time::Instant::now() >= end {
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        true
+    }
+}
+
+/// A subscriber paired with a listener on the service of the same name.
+pub struct Input<S: IoxService, T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    subscriber: Subscriber<S, T, ()>,
+    listener: Listener<S>,
+}
+
+impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
+    pub fn open(node: &Node<S>, name: &str) -> Result<Self> {
+        let subscriber = pubsub::<S, T>(node, name)?
+            .subscriber_builder()
+            .create()
+            .map_err(iox(format!("create subscriber on {name:?}")))?;
+        let listener = event(node, name)?
+            .listener_builder()
+            .create()
+            .map_err(iox(format!("create listener on {name:?}")))?;
+        Ok(Input {
+            name: name.to_owned(),
+            subscriber,
+            listener,
+        })
+    }
+
+    /// The listener, to attach to a WaitSet.
+    pub fn listener(&self) -> &Listener<S> {
+        &self.listener
+    }
+
+    /// Consume all pending notifications, then hand every received sample to `f` in order.
+    /// Always call this when the listener fired, or the WaitSet wakes again at once.
+    pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize> {
+        self.listener
+            .try_wait(|_| {})
+            .map_err(iox(format!("listener on {}", self.name)))?;
+        let mut n = 0;
+        while let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(iox(format!("receive on {}", self.name)))?
+        {
+            f(&sample);
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Wait up to `timeout` for the next sample (tests and tools; stages use the WaitSet loop).
+    pub fn recv_timeout(&self, timeout: std::time::Duration) -> Result<Option<T>> {
+        let end = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(s) = self
+                .subscriber
+                .receive()
+                .map_err(iox(format!("receive on {}", self.name)))?
+            {
+                return Ok(Some(*s));
+            }
+            let now = std::time::Instant::now();
+            if now >= end {
+                return Ok(None);
+            }
+            self.listener
+                .timed_wait(|_| {}, end - now)
+                .map_err(iox(format!("listener on {}", self.name)))?;
+        }
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}

@@ -1,0 +1,32 @@
+//! The stage runtime every clearance service uses.
+//!
+//! - [`config`]: the pipeline TOML (`--config`), each stage's own section, and the
+//!   `[isolation]` section (iceoryx2 prefix and root path), overridable by the environment
+//!   variables `CLEARANCE_IOX_PREFIX` and `CLEARANCE_IOX_ROOT`.
+//! - [`ipc`]: nodes, and the paired ports: a publisher with a notifier ([`Output`]), a
+//!   subscriber with a listener ([`Input`]), with the one QoS every service is opened with.
+//! - [`stage`]: the stage abstraction ([`Stage`]: one input sample in, one output sample out,
+//!   plus start and stop) and its WaitSet loop: a deadline on the input, an interval tick for
+//!   shutdown and Health, no busy-polling.
+//! - [`shutdown`]: SIGINT/SIGTERM through ctrlc setting a flag (iceoryx2's own signal handling
+//!   is disabled everywhere).
+//! - [`logging`]: tracing-subscriber init and iceoryx2's log level.
+//!
+//! Fail-safe rule of a stage whose input misses its deadline: it publishes nothing (it never
+//! invents a sample), logs the miss, and resumes on the next fresh sample. Downstream, the
+//! alert's own deadline turns the silence into FAULT; silence is never SAFE.
+
+pub mod config;
+pub mod error;
+pub mod ipc;
+pub mod logging;
+pub mod shutdown;
+pub mod stage;
+
+pub use config::{load_section, Isolation, StageSettings};
+pub use error::RuntimeError;
+pub use ipc::{create_node, Input, Output};
+pub use shutdown::Shutdown;
+pub use stage::{run_stage, RunSummary, Sample, Stage};
+
+pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;
