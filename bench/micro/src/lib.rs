@@ -1,1 +1,68 @@
-//! Shared inputs of the microbenchmarks.
+//! Inputs shared by the microbenchmarks and the CLI throughput script: configurations drawn by
+//! the uniform protocol of gen3.md (each joint uniform in its range, robot 2's base uniform in
+//! x 0.4..1.2 m, y -0.4..0.4 m, z -0.05..0.05 m, yaw -pi..pi).
+
+use clearance_kinematics::{ConfigRow, JOINTS, JOINT_LIMITS};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::f64::consts::PI;
+use std::io::{self, Write};
+
+/// `n` configurations from `seed`.
+pub fn uniform_configs(n: usize, seed: u64) -> Vec<ConfigRow> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n).map(|_| uniform_config(&mut rng)).collect()
+}
+
+pub fn uniform_config(rng: &mut impl Rng) -> ConfigRow {
+    let mut joints = || -> [f64; JOINTS] {
+        std::array::from_fn(|j| {
+            let l = JOINT_LIMITS[j].unwrap_or(PI);
+            rng.gen_range(-l..l)
+        })
+    };
+    let (q1, q2) = (joints(), joints());
+    ConfigRow {
+        base: [
+            rng.gen_range(0.4..1.2),
+            rng.gen_range(-0.4..0.4),
+            rng.gen_range(-0.05..0.05),
+            rng.gen_range(-PI..PI),
+        ],
+        q1,
+        q2,
+    }
+}
+
+/// The CSV header of the configuration schema.
+pub fn csv_header() -> String {
+    let mut h: Vec<String> = ["base_x", "base_y", "base_z", "base_yaw"]
+        .map(String::from)
+        .into();
+    for arm in 1..=2 {
+        h.extend((1..=JOINTS).map(|j| format!("r{arm}_q{j}")));
+    }
+    h.join(",")
+}
+
+/// Writes `rows` configurations as CSV with 6 decimals (micrometres, microradians: finer
+/// than the arm's sensors), the header first.
+pub fn write_csv(mut w: impl Write, rows: usize, seed: u64) -> io::Result<()> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    writeln!(w, "{}", csv_header())?;
+    let mut line = String::with_capacity(256);
+    for _ in 0..rows {
+        let c = uniform_config(&mut rng);
+        line.clear();
+        for (i, v) in c.base.iter().chain(&c.q1).chain(&c.q2).enumerate() {
+            use std::fmt::Write as _;
+            if i > 0 {
+                line.push(',');
+            }
+            write!(line, "{v:.6}").expect("writing to a String");
+        }
+        line.push('\n');
+        w.write_all(line.as_bytes())?;
+    }
+    Ok(())
+}

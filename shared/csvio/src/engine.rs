@@ -206,7 +206,7 @@ impl CsvReader {
                 .spawn(move || cutter.run(pool_rx, work_tx, done_tx, &cancel, &progress))
                 .map_err(|source| CsvError::Io {
                     file: ctx.file.clone(),
-                    source,
+                    error: source,
                 })?
         };
 
@@ -360,7 +360,7 @@ fn read_some(input: &mut Input, buf: &mut [u8]) -> Result<usize, CsvError> {
             Err(source) => {
                 return Err(CsvError::Io {
                     file: input.name.clone(),
-                    source,
+                    error: source,
                 })
             }
         }

@@ -6,12 +6,9 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum CsvError {
-    #[error("{file}: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: io::Error,
-    },
+    /// The I/O error is part of the message (not a `source`), so that error chains print it once.
+    #[error("{file}: {error}")]
+    Io { file: String, error: io::Error },
     #[error("{file}: the input is empty, expected a header row")]
     NoHeader { file: String },
     #[error("{file}: missing column \"{column}\"{hint}; the header has: {header}")]

@@ -94,8 +94,16 @@ impl Header {
             .names
             .iter()
             .filter(|n| !n.is_empty())
-            .map(|n| (edit_distance(&n.to_lowercase(), &name.to_lowercase()), n))
-            .filter(|(d, _)| *d <= 2)
+            .map(|n| {
+                // Same letters and digits (case, separators aside) first, then small typos.
+                let d = if normalized(n) == normalized(name) {
+                    0
+                } else {
+                    1 + edit_distance(&n.to_lowercase(), &name.to_lowercase())
+                };
+                (d, n)
+            })
+            .filter(|(d, _)| *d <= 3)
             .min_by_key(|(d, _)| *d);
         CsvError::MissingColumn {
             file: self.file.clone(),
@@ -124,6 +132,13 @@ impl Columns {
     pub fn name(&self, slot: usize) -> &str {
         &self.names[slot]
     }
+}
+
+fn normalized(s: &str) -> String {
+    s.chars()
+        .filter(|c| c.is_alphanumeric())
+        .flat_map(char::to_lowercase)
+        .collect()
 }
 
 /// Levenshtein distance, for "did you mean" hints on short column names.

@@ -26,7 +26,7 @@ impl Input {
                 let name = p.display().to_string();
                 let file = File::open(p).map_err(|source| CsvError::Io {
                     file: name.clone(),
-                    source,
+                    error: source,
                 })?;
                 let size = file
                     .metadata()
@@ -95,7 +95,7 @@ impl Output {
                 .open(p)
                 .map_err(|source| CsvError::Io {
                     file: name.clone(),
-                    source,
+                    error: source,
                 })?;
             return Ok(Output {
                 name,
@@ -104,7 +104,7 @@ impl Output {
         }
         let io_err = |source| CsvError::Io {
             file: name.clone(),
-            source,
+            error: source,
         };
         let dir = match p.parent() {
             Some(d) if !d.as_os_str().is_empty() => d,
@@ -157,7 +157,7 @@ impl Output {
     fn io_error(&self, source: io::Error) -> CsvError {
         CsvError::Io {
             file: self.name.clone(),
-            source,
+            error: source,
         }
     }
 
@@ -167,7 +167,7 @@ impl Output {
         let name = self.name;
         let err = |source| CsvError::Io {
             file: name.clone(),
-            source,
+            error: source,
         };
         match self.sink {
             Sink::Stream(mut w) => w.flush().map_err(err),

@@ -1,0 +1,97 @@
+//! Kernels per configuration: forward kinematics, distances given points, FK plus distance on
+//! the scalar path, and the SIMD batch path. Inputs cycle through 1024 uniform configurations
+//! so that branch prediction cannot learn one case.
+
+use clearance_bench_micro::uniform_configs;
+use clearance_geometry::{arm_distance, axis_distance, ArmChain, LinkRadii};
+use clearance_kinematics::{distance_batch, forward, BasePose, DistanceRow, Scene};
+use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
+use std::time::Duration;
+
+const N: usize = 1024;
+
+fn kernels(c: &mut Criterion) {
+    let configs = uniform_configs(N, 42);
+    let bases: Vec<BasePose> = configs
+        .iter()
+        .map(|r| BasePose::from_xyz_yaw(r.base[0], r.base[1], r.base[2], r.base[3]))
+        .collect();
+    let chains: Vec<(ArmChain, ArmChain)> = configs
+        .iter()
+        .zip(&bases)
+        .map(|(r, b)| {
+            (
+                ArmChain::new(&forward(&r.q1, &BasePose::IDENTITY).points),
+                ArmChain::new(&forward(&r.q2, b).points),
+            )
+        })
+        .collect();
+    let scene = Scene::default();
+    let mut g = c.benchmark_group("per_configuration");
+    g.throughput(Throughput::Elements(1));
+    let mut i = 0;
+    let mut next = move || {
+        i = (i + 1) % N;
+        i
+    };
+
+    g.bench_function("fk_both_arms", |b| {
+        b.iter(|| {
+            let k = next();
+            let r = &configs[k];
+            (
+                forward(black_box(&r.q1), &BasePose::IDENTITY),
+                forward(black_box(&r.q2), &bases[k]),
+            )
+        })
+    });
+    g.bench_function("axis_distance_given_points", |b| {
+        b.iter(|| {
+            let (a, z) = &chains[next()];
+            axis_distance(black_box(a), black_box(z))
+        })
+    });
+    g.bench_function("axis_and_surface_distance_given_points", |b| {
+        b.iter(|| {
+            let (a, z) = &chains[next()];
+            arm_distance(
+                black_box(a),
+                black_box(z),
+                &LinkRadii::GEN3,
+                &LinkRadii::GEN3,
+            )
+        })
+    });
+    g.bench_function("fk_plus_axis_distance_scalar", |b| {
+        b.iter(|| {
+            let k = next();
+            let r = &configs[k];
+            scene.axis_distance(black_box(&r.q1), black_box(&r.q2), &bases[k])
+        })
+    });
+    g.bench_function("fk_plus_axis_and_surface_scalar", |b| {
+        b.iter(|| {
+            let k = next();
+            let r = &configs[k];
+            scene.evaluate(black_box(&r.q1), black_box(&r.q2), &bases[k])
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("batch");
+    g.throughput(Throughput::Elements(N as u64));
+    let mut out = vec![DistanceRow::default(); N];
+    g.bench_function("fk_plus_axis_and_surface_1024_configurations", |b| {
+        b.iter(|| distance_batch(&scene, black_box(&configs), &mut out))
+    });
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    targets = kernels
+}
+criterion_main!(benches);
