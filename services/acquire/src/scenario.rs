@@ -1,0 +1,560 @@
+//! Deterministic scripted scenarios for the mock backend (config/scenarios/*.toml).
+//!
+//! A scenario is a start configuration and a list of segments played in order at `rate_hz`
+//! (hold, smooth move, sinusoidal sweep, seeded random walk within joint and velocity limits,
+//! the paper's ten configurations), optional seeded joint noise, and injected faults (NaN or
+//! out-of-range joints, a pause). [`ScenarioRun`] yields the samples; it is a pure function of
+//! the file, so tests compute the expected samples (and alerts) offline from the same code.
+
+use crate::paper::PAPER_CONFIGURATIONS;
+use clearance_kinematics::{wrap_angle, BasePose, JOINT_LIMITS};
+use clearance_messages::{ArmState, RigidTransform, SourceKind};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Deserialize;
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use thiserror::Error;
+
+pub const JOINTS2: usize = 14;
+
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    #[error("cannot read scenario {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("scenario {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+/// Robot 2's base in robot 1's frame: position (m) and roll, pitch, yaw (rad).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BaseSpec {
+    pub xyz: [f64; 3],
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+impl BaseSpec {
+    pub fn pose(&self) -> BasePose {
+        let [x, y, z] = self.xyz;
+        let [r, p, yaw] = self.rpy;
+        BasePose::from_xyz_rpy(x, y, z, r, p, yaw)
+    }
+}
+
+/// One part of the script. Durations in seconds; joint indices 1..14 (robot 1 then robot 2).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Segment {
+    /// Stay where the previous segment ended.
+    Hold { duration_s: f64 },
+    /// Move smoothly (cosine profile) to `to`.
+    Move { to: [f64; JOINTS2], duration_s: f64 },
+    /// Add `amplitude_rad * sin(2 pi t / period_s)` to `joints`, starting and ending at rest.
+    Sweep {
+        joints: Vec<usize>,
+        amplitude_rad: f64,
+        period_s: f64,
+        duration_s: f64,
+    },
+    /// Seeded random walk of all joints, speed at most `max_velocity` rad/s, limited joints kept
+    /// inside 95 % of their range, continuous joints inside [-pi, pi].
+    RandomWalk { max_velocity: f64, duration_s: f64 },
+    /// The paper's ten configurations in order (wrapped into [-pi, pi)): move to each in
+    /// `move_s`, hold it `hold_s`.
+    Paper { move_s: f64, hold_s: f64 },
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// Joint `joint` is NaN for `count` samples.
+    Nan,
+    /// Joint `joint` (a limited one: 2, 4, 6, 9, 11, 13) is 0.5 rad beyond its limit.
+    OutOfRange,
+    /// No sample for `duration_ms` before sample `at_seq` (a silent source).
+    Pause,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    pub kind: FaultKind,
+    pub at_seq: u64,
+    #[serde(default = "one")]
+    pub count: u64,
+    #[serde(default = "two")]
+    pub joint: usize,
+    #[serde(default)]
+    pub duration_ms: u64,
+}
+
+fn one() -> u64 {
+    1
+}
+fn two() -> usize {
+    2
+}
+fn default_rate() -> f64 {
+    1000.0
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+    #[serde(default)]
+    pub seed: u64,
+    pub base2: BaseSpec,
+    pub start: [f64; JOINTS2],
+    /// Uniform noise of +/- this amplitude on every published joint angle (not on velocities).
+    #[serde(default)]
+    pub noise_rad: f64,
+    #[serde(rename = "segment")]
+    pub segments: Vec<Segment>,
+    #[serde(default, rename = "fault")]
+    pub faults: Vec<Fault>,
+}
+
+impl Scenario {
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parse and check; `path` only names the source in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let invalid = |message: String| ScenarioError::Invalid {
+            path: path.to_owned(),
+            message,
+        };
+        let s: Scenario = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
+        s.check().map_err(invalid)?;
+        Ok(s)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 100_000.0) {
+            return Err(format!("rate_hz = {} must be in (0, 100000]", self.rate_hz));
+        }
+        if self.segments.is_empty() {
+            return Err("no [[segment]]".into());
+        }
+        let finite = |what: &str, v: &[f64]| match v.iter().position(|x| !x.is_finite()) {
+            Some(i) => Err(format!("{what}[{i}] = {} is not finite", v[i])),
+            None => Ok(()),
+        };
+        finite("start", &self.start)?;
+        finite("base2.xyz", &self.base2.xyz)?;
+        finite("base2.rpy", &self.base2.rpy)?;
+        if !(self.noise_rad.is_finite() && self.noise_rad >= 0.0) {
+            return Err(format!("noise_rad = {} must be >= 0", self.noise_rad));
+        }
+        for (i, seg) in self.segments.iter().enumerate() {
+            let at = |m: String| format!("segment {} ({seg:?}): {m}", i + 1);
+            let positive = |name: &str, v: f64| {
+                if v.is_finite() && v > 0.0 {
+                    Ok(())
+                } else {
+                    Err(at(format!("{name} = {v} must be > 0")))
+                }
+            };
+            match seg {
+                Segment::Hold { duration_s } => positive("duration_s", *duration_s)?,
+                Segment::Move { to, duration_s } => {
+                    positive("duration_s", *duration_s)?;
+                    finite("to", to).map_err(at)?;
+                }
+                Segment::Sweep {
+                    joints,
+                    amplitude_rad,
+                    period_s,
+                    duration_s,
+                } => {
+                    positive("duration_s", *duration_s)?;
+                    positive("period_s", *period_s)?;
+                    finite("amplitude_rad", &[*amplitude_rad]).map_err(at)?;
+                    if let Some(j) = joints.iter().find(|&&j| !(1..=JOINTS2).contains(&j)) {
+                        return Err(at(format!("joint {j} is not in 1..14")));
+                    }
+                }
+                Segment::RandomWalk {
+                    max_velocity,
+                    duration_s,
+                } => {
+                    positive("duration_s", *duration_s)?;
+                    positive("max_velocity", *max_velocity)?;
+                }
+                Segment::Paper { move_s, hold_s } => {
+                    positive("move_s", *move_s)?;
+                    positive("hold_s", *hold_s)?;
+                }
+            }
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            let at = |m: String| format!("fault {} ({f:?}): {m}", i + 1);
+            if f.at_seq == 0 {
+                return Err(at("at_seq starts at 1".into()));
+            }
+            if !(1..=JOINTS2).contains(&f.joint) {
+                return Err(at(format!("joint {} is not in 1..14", f.joint)));
+            }
+            if f.kind == FaultKind::OutOfRange && JOINT_LIMITS[(f.joint - 1) % 7].is_none() {
+                return Err(at(format!(
+                    "joint {} is continuous; out_of_range needs 2, 4, 6, 9, 11 or 13",
+                    f.joint
+                )));
+            }
+            if f.kind == FaultKind::Pause && f.duration_ms == 0 {
+                return Err(at("pause needs duration_ms > 0".into()));
+            }
+        }
+        Ok(())
+    }
+
+    /// The segments with `paper` expanded into moves and holds.
+    fn expanded(&self) -> Vec<Segment> {
+        let mut out = Vec::new();
+        for seg in &self.segments {
+            match seg {
+                Segment::Paper { move_s, hold_s } => {
+                    for conf in PAPER_CONFIGURATIONS {
+                        out.push(Segment::Move {
+                            to: conf.map(wrap_angle),
+                            duration_s: *move_s,
+                        });
+                        out.push(Segment::Hold {
+                            duration_s: *hold_s,
+                        });
+                    }
+                }
+                other => out.push(other.clone()),
+            }
+        }
+        out
+    }
+
+    fn samples(&self, duration_s: f64) -> u64 {
+        ((duration_s * self.rate_hz).round() as u64).max(1)
+    }
+
+    /// Number of samples of one run.
+    pub fn len(&self) -> u64 {
+        self.expanded()
+            .iter()
+            .map(|s| self.samples(duration(s)))
+            .sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    pub fn period(&self) -> Duration {
+        Duration::from_secs_f64(1.0 / self.rate_hz)
+    }
+
+    /// Play the scenario; the first sample gets `first_seq` (1 for a fresh source).
+    pub fn run(&self, first_seq: u64) -> ScenarioRun {
+        ScenarioRun::new(self, first_seq)
+    }
+
+    /// The pause to make before sample `seq` (of a run that started at seq 1).
+    pub fn pause_before(&self, seq: u64) -> Option<Duration> {
+        self.faults
+            .iter()
+            .find(|f| f.kind == FaultKind::Pause && f.at_seq == seq)
+            .map(|f| Duration::from_millis(f.duration_ms))
+    }
+}
+
+fn duration(s: &Segment) -> f64 {
+    match s {
+        Segment::Hold { duration_s }
+        | Segment::Move { duration_s, .. }
+        | Segment::Sweep { duration_s, .. }
+        | Segment::RandomWalk { duration_s, .. } => *duration_s,
+        Segment::Paper { .. } => unreachable!("expanded before use"),
+    }
+}
+
+/// Bound of joint `j` (0-based of 14) for the random walk.
+fn walk_bound(j: usize) -> f64 {
+    JOINT_LIMITS[j % 7].map_or(PI, |l| 0.95 * l)
+}
+
+/// The samples of one run of a scenario, in order.
+pub struct ScenarioRun {
+    segments: Vec<Segment>,
+    rate_hz: f64,
+    base2: RigidTransform,
+    noise_rad: f64,
+    faults: Vec<Fault>,
+    first_seq: u64,
+    seq: u64,
+    seg: usize,
+    k: u64,
+    n: u64,
+    seg_start: [f64; JOINTS2],
+    q: [f64; JOINTS2],
+    velocity: [f64; JOINTS2],
+    walk_rng: ChaCha8Rng,
+    noise_rng: ChaCha8Rng,
+}
+
+impl ScenarioRun {
+    fn new(s: &Scenario, first_seq: u64) -> Self {
+        let segments = s.expanded();
+        let n = s.samples(duration(&segments[0]));
+        ScenarioRun {
+            rate_hz: s.rate_hz,
+            base2: RigidTransform::from_base_pose(&s.base2.pose()),
+            noise_rad: s.noise_rad,
+            faults: s.faults.clone(),
+            first_seq,
+            seq: first_seq,
+            seg: 0,
+            k: 0,
+            n,
+            seg_start: s.start,
+            q: s.start,
+            velocity: [0.0; JOINTS2],
+            walk_rng: ChaCha8Rng::seed_from_u64(s.seed),
+            noise_rng: ChaCha8Rng::seed_from_u64(s.seed ^ 0x006e_6f69_7365),
+            segments,
+        }
+    }
+
+    /// Clean joint angles of the current sample of the current segment.
+    fn step(&mut self) -> [f64; JOINTS2] {
+        let dt = 1.0 / self.rate_hz;
+        let s = (self.k + 1) as f64 / self.n as f64;
+        match &self.segments[self.seg] {
+            Segment::Hold { .. } => self.seg_start,
+            Segment::Move { to, .. } => {
+                let w = 0.5 - 0.5 * (PI * s).cos();
+                std::array::from_fn(|j| self.seg_start[j] + (to[j] - self.seg_start[j]) * w)
+            }
+            Segment::Sweep {
+                joints,
+                amplitude_rad,
+                period_s,
+                ..
+            } => {
+                let t = (self.k + 1) as f64 * dt;
+                let mut q = self.seg_start;
+                for &j in joints {
+                    q[j - 1] += amplitude_rad * (2.0 * PI * t / period_s).sin();
+                }
+                q
+            }
+            Segment::RandomWalk { max_velocity, .. } => {
+                let vmax = *max_velocity;
+                let mut q = self.q;
+                for (j, qj) in q.iter_mut().enumerate() {
+                    let dv = self.walk_rng.gen_range(-1.0..=1.0) * vmax * 0.02;
+                    let mut v = (self.velocity[j] + dv).clamp(-vmax, vmax);
+                    let bound = walk_bound(j);
+                    let mut next = *qj + v * dt;
+                    if next.abs() > bound {
+                        v = -v;
+                        next = *qj + v * dt;
+                    }
+                    self.velocity[j] = v;
+                    *qj = next.clamp(-bound, bound);
+                }
+                q
+            }
+            Segment::Paper { .. } => unreachable!("expanded before use"),
+        }
+    }
+
+    fn apply_faults(&self, seq: u64, q: &mut [f64; JOINTS2]) {
+        let rel = seq - self.first_seq + 1;
+        for f in &self.faults {
+            if rel < f.at_seq || rel >= f.at_seq + f.count {
+                continue;
+            }
+            let j = f.joint - 1;
+            match f.kind {
+                FaultKind::Nan => q[j] = f64::NAN,
+                FaultKind::OutOfRange => {
+                    q[j] = JOINT_LIMITS[j % 7].expect("checked at load") + 0.5;
+                }
+                FaultKind::Pause => {}
+            }
+        }
+    }
+}
+
+impl Iterator for ScenarioRun {
+    type Item = ArmState;
+
+    fn next(&mut self) -> Option<ArmState> {
+        if self.seg >= self.segments.len() {
+            return None;
+        }
+        let prev = self.q;
+        let clean = self.step();
+        self.q = clean;
+        let mut state = ArmState::empty(self.seq, SourceKind::Mock);
+        state.base2 = self.base2;
+        state.dq = std::array::from_fn(|j| {
+            if self.seq == self.first_seq {
+                0.0
+            } else {
+                (clean[j] - prev[j]) * self.rate_hz
+            }
+        });
+        let mut q = clean;
+        if self.noise_rad > 0.0 {
+            for v in q.iter_mut() {
+                *v += self.noise_rng.gen_range(-self.noise_rad..=self.noise_rad);
+            }
+        }
+        self.apply_faults(self.seq, &mut q);
+        state.q = q;
+        state.validate(true);
+
+        self.seq += 1;
+        self.k += 1;
+        if self.k == self.n {
+            self.seg += 1;
+            self.k = 0;
+            self.seg_start = self.q;
+            if let Some(next) = self.segments.get(self.seg) {
+                self.n = ((duration(next) * self.rate_hz).round() as u64).max(1);
+            }
+        }
+        Some(state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clearance_messages::reason;
+
+    const TEXT: &str = r#"
+name = "t"
+rate_hz = 100
+seed = 7
+base2 = { xyz = [1.2, 0.0, 0.0], rpy = [0.0, 0.0, 3.141592653589793] }
+start = [0,0,0,0,0,0,0, 0,0,0,0,0,0,0]
+[[segment]]
+kind = "move"
+to = [0,1,0,0,0,0,0, 0,1,0,0,0,0,0]
+duration_s = 1.0
+[[segment]]
+kind = "hold"
+duration_s = 0.5
+[[segment]]
+kind = "random_walk"
+max_velocity = 1.0
+duration_s = 2.0
+[[fault]]
+kind = "nan"
+at_seq = 10
+count = 2
+joint = 3
+[[fault]]
+kind = "out_of_range"
+at_seq = 20
+joint = 13
+[[fault]]
+kind = "pause"
+at_seq = 30
+duration_ms = 250
+"#;
+
+    fn scenario() -> Scenario {
+        Scenario::parse(TEXT, Path::new("t.toml")).unwrap()
+    }
+
+    #[test]
+    fn deterministic_lengths_moves_and_faults() {
+        let s = scenario();
+        assert_eq!(s.len(), 100 + 50 + 200);
+        let a: Vec<ArmState> = s.run(1).collect();
+        let b: Vec<ArmState> = s.run(1).collect();
+        assert_eq!(a.len(), 350);
+        // Bitwise identical (NaN != NaN, so compare bits).
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.q.map(f64::to_bits), y.q.map(f64::to_bits));
+        }
+        assert_eq!(a[0].seq, 1);
+        assert!(a.windows(2).all(|w| w[1].seq == w[0].seq + 1));
+        // The move ends exactly at its target, the hold stays there.
+        assert!((a[99].q[1] - 1.0).abs() < 1e-12 && (a[149].q[8] - 1.0).abs() < 1e-12);
+        assert!(a[50].dq[1] > 0.0 && a[120].dq[1] == 0.0);
+        // Faults at their seq only.
+        assert!(a[8].is_valid());
+        assert!(!a[9].is_valid() && !a[10].is_valid() && a[11].is_valid());
+        assert_eq!(a[9].reason, reason::JOINTS_NOT_FINITE);
+        assert_eq!(a[19].reason, reason::JOINTS_OUT_OF_LIMITS);
+        assert_eq!(s.pause_before(30), Some(Duration::from_millis(250)));
+        assert_eq!(s.pause_before(31), None);
+        // The walk stays within limits and the velocity bound.
+        for w in a[150..].windows(2) {
+            assert!(w[1].is_valid());
+            for j in 0..14 {
+                assert!((w[1].q[j] - w[0].q[j]).abs() <= 1.0 / 100.0 + 1e-12);
+            }
+        }
+        // A later run continues the seq.
+        assert_eq!(s.run(351).next().unwrap().seq, 351);
+    }
+
+    #[test]
+    fn errors_name_the_problem() {
+        let bad = TEXT.replace("joint = 13", "joint = 12");
+        let e = Scenario::parse(&bad, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("x.toml") && e.contains("joint 12 is continuous"),
+            "{e}"
+        );
+        let bad = TEXT.replace("duration_s = 0.5", "duration_s = -1");
+        let e = Scenario::parse(&bad, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("segment 2") && e.contains("duration_s = -1"),
+            "{e}"
+        );
+        let bad = TEXT.replace("kind = \"hold\"", "kind = \"jump\"");
+        let e = Scenario::parse(&bad, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("jump"), "{e}");
+    }
+
+    #[test]
+    fn noise_is_seeded_and_bounded() {
+        let text = TEXT.replace("seed = 7", "seed = 7\nnoise_rad = 0.01");
+        let s = Scenario::parse(&text, Path::new("n.toml")).unwrap();
+        let clean: Vec<ArmState> = scenario().run(1).take(100).collect();
+        let noisy: Vec<ArmState> = s.run(1).take(100).collect();
+        let again: Vec<ArmState> = s.run(1).take(100).collect();
+        let mut differs = false;
+        for ((c, n), a) in clean.iter().zip(&noisy).zip(&again) {
+            for j in [0, 1, 4, 8] {
+                assert!((c.q[j] - n.q[j]).abs() <= 0.01);
+                differs |= c.q[j] != n.q[j];
+            }
+            assert_eq!(n.q[1].to_bits(), a.q[1].to_bits());
+        }
+        assert!(differs);
+    }
+}
