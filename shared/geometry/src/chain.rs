@@ -2,8 +2,8 @@
 //! model points, over every pair of links: the axis-to-axis distance of the seed paper and a
 //! surface distance of capsules around the links.
 
-use crate::real::Real;
-use crate::segment::{closest_params, closest_points, direction};
+use crate::real::{Lanes, Real};
+use crate::segment::{closest_params_prepared, closest_points, direction, PreparedSegment};
 use nalgebra::Point3;
 
 /// Seven arm links plus an optional instrument (tool) segment.
@@ -88,37 +88,116 @@ pub struct PairScan<R> {
     pub surface_pair: R,
 }
 
+/// Midpoint and half length of every link: a bounding sphere per link, so that the scans can
+/// skip pairs whose spheres prove they cannot beat the best pair found so far.
+/// A zero-length link (the Gen3's p5 = p6) is the end point of the link before it: it can never
+/// come strictly closer than that link as long as its capsule is no wider, so scans skip it.
+#[inline(always)]
+fn redundant<R: Real>(segments: &[PreparedSegment<R>], i: usize, radii: &[f64]) -> bool {
+    i > 0 && radii[i] <= radii[i - 1] && R::all_gt(R::splat(1e-300), segments[i].len_sq)
+}
+
+#[inline(always)]
+fn prepare<R: Real>(
+    p: &[[R; 3]],
+) -> (
+    [PreparedSegment<R>; MAX_LINKS],
+    [[R; 3]; MAX_LINKS],
+    [R; MAX_LINKS],
+) {
+    let half = R::splat(0.5);
+    let mut segments = [PreparedSegment::new(p[0], p[0]); MAX_LINKS];
+    let mut centres = [[R::splat(0.0); 3]; MAX_LINKS];
+    let mut radii = [R::splat(0.0); MAX_LINKS];
+    for i in 0..p.len() - 1 {
+        let s = PreparedSegment::new(p[i], p[i + 1]);
+        centres[i] = [
+            (p[i][0] + p[i + 1][0]) * half,
+            (p[i][1] + p[i + 1][1]) * half,
+            (p[i][2] + p[i + 1][2]) * half,
+        ];
+        radii[i] = s.len_sq.sqrt() * half;
+        segments[i] = s;
+    }
+    (segments, centres, radii)
+}
+
+#[inline(always)]
+fn centre_distance_sq<R: Real>(a: [R; 3], b: [R; 3]) -> R {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+}
+
 /// Axis-only scan over all link pairs: the smallest squared distance and its pair.
 #[inline(always)]
 pub fn scan_axis<R: Real>(a: &[[R; 3]], b: &[[R; 3]]) -> (R, R) {
+    let (sa, ca, ha) = prepare(a);
+    let (sb, cb, hb) = prepare(b);
+    let mut best_sq = R::splat(f64::INFINITY);
     let mut best = R::splat(f64::INFINITY);
     let mut pair = R::splat(0.0);
-    for i in 0..a.len() - 1 {
-        for j in 0..b.len() - 1 {
-            let d2 = closest_params(a[i], a[i + 1], b[j], b[j + 1]).2;
+    let none = [0.0; MAX_LINKS];
+    // Distal links first: they are usually the closest, which tightens the bound early.
+    for i in (0..a.len() - 1).rev() {
+        if redundant(&sa, i, &none) {
+            continue;
+        }
+        for j in (0..b.len() - 1).rev() {
+            if redundant(&sb, j, &none) {
+                continue;
+            }
+            // The spheres' gap is a lower bound of the pair's distance: skip when it exceeds
+            // the best distance in every lane (strictly, so no closer pair is ever skipped).
+            let reach = best + ha[i] + hb[j];
+            if R::all_gt(centre_distance_sq(ca[i], cb[j]), reach * reach) {
+                continue;
+            }
+            let d2 = closest_params_prepared(&sa[i], &sb[j]).2;
             let id = R::splat((i * MAX_LINKS + j) as f64);
-            pair = R::select_lt(d2, best, id, pair);
-            best = d2.min(best);
+            pair = R::select_lt(d2, best_sq, id, pair);
+            best_sq = d2.min(best_sq);
+            best = best_sq.sqrt();
         }
     }
-    (best, pair)
+    (best_sq, pair)
 }
 
 /// Axis and surface scan over all link pairs. `a` and `b` are the chains' points; the radii are
 /// per link.
 #[inline(always)]
 pub fn scan_pairs<R: Real>(a: &[[R; 3]], b: &[[R; 3]], ra: &[f64], rb: &[f64]) -> PairScan<R> {
+    let (sa, ca, ha) = prepare(a);
+    let (sb, cb, hb) = prepare(b);
+    let zero = R::splat(0.0);
     let mut axis_sq = R::splat(f64::INFINITY);
-    let mut axis_pair = R::splat(0.0);
+    let mut axis = R::splat(f64::INFINITY);
+    let mut axis_pair = zero;
     let mut surface = R::splat(f64::INFINITY);
-    let mut surface_pair = R::splat(0.0);
-    for i in 0..a.len() - 1 {
-        for j in 0..b.len() - 1 {
-            let d2 = closest_params(a[i], a[i + 1], b[j], b[j + 1]).2;
+    let mut surface_pair = zero;
+    for i in (0..a.len() - 1).rev() {
+        if redundant(&sa, i, ra) {
+            continue;
+        }
+        for j in (0..b.len() - 1).rev() {
+            if redundant(&sb, j, rb) {
+                continue;
+            }
+            let capsules = R::splat(ra[i] + rb[j]);
+            let centres = centre_distance_sq(ca[i], cb[j]);
+            let axis_reach = axis + ha[i] + hb[j];
+            let surface_reach = (surface + capsules + ha[i] + hb[j]).max(zero);
+            if R::all_gt(centres, axis_reach * axis_reach)
+                && R::all_gt(centres, surface_reach * surface_reach)
+            {
+                continue;
+            }
+            let d2 = closest_params_prepared(&sa[i], &sb[j]).2;
             let id = R::splat((i * MAX_LINKS + j) as f64);
             axis_pair = R::select_lt(d2, axis_sq, id, axis_pair);
             axis_sq = d2.min(axis_sq);
-            let ds = d2.sqrt() - R::splat(ra[i] + rb[j]);
+            let d = d2.sqrt();
+            axis = d.min(axis);
+            let ds = d - capsules;
             surface_pair = R::select_lt(ds, surface, id, surface_pair);
             surface = ds.min(surface);
         }
@@ -131,6 +210,95 @@ pub fn scan_pairs<R: Real>(a: &[[R; 3]], b: &[[R; 3]], ra: &[f64], rb: &[f64]) -
     }
 }
 
+/// Lanes of the single-configuration scan: one link of the first arm against up to 8 links of
+/// the second at once.
+type PairLanes = Lanes<MAX_LINKS>;
+
+/// Single-configuration scan, vectorised across link pairs instead of across configurations:
+/// each link of `a` is tested against all links of `b` in one lane-parallel closest-point query.
+/// Redundant zero-length links are replaced by a copy of a real link so that they neither cost
+/// the slow parallel-segment path nor change the result.
+#[inline(always)]
+fn scan_single(
+    a: &[[f64; 3]],
+    b: &[[f64; 3]],
+    ra: &[f64],
+    rb: &[f64],
+    surface_too: bool,
+) -> PairScan<f64> {
+    // Links of b that matter, padded by repeating the last one (a duplicate changes no minimum).
+    let mut lane_link = [0usize; MAX_LINKS];
+    let mut n = 0;
+    for j in 0..b.len() - 1 {
+        let len_sq = squared_length(b[j], b[j + 1]);
+        if !(j > 0 && rb[j] <= rb[j - 1] && len_sq < 1e-300) {
+            lane_link[n] = j;
+            n += 1;
+        }
+    }
+    for l in n..MAX_LINKS {
+        lane_link[l] = lane_link[n - 1];
+    }
+    let gather = |k: usize, c: usize| Lanes(std::array::from_fn(|l| b[lane_link[l] + k][c]));
+    let sb = PreparedSegment::new(
+        [gather(0, 0), gather(0, 1), gather(0, 2)],
+        [gather(1, 0), gather(1, 1), gather(1, 2)],
+    );
+    let rb_lanes = Lanes(std::array::from_fn(|l| rb[lane_link[l]]));
+    let ids = Lanes(std::array::from_fn(|l| lane_link[l] as f64));
+
+    let mut axis_sq = PairLanes::splat(f64::INFINITY);
+    let mut axis_pair = PairLanes::splat(0.0);
+    let mut surface = PairLanes::splat(f64::INFINITY);
+    let mut surface_pair = PairLanes::splat(0.0);
+    for i in 0..a.len() - 1 {
+        if i > 0 && ra[i] <= ra[i - 1] && squared_length(a[i], a[i + 1]) < 1e-300 {
+            continue;
+        }
+        let splat = |p: [f64; 3]| {
+            [
+                PairLanes::splat(p[0]),
+                PairLanes::splat(p[1]),
+                PairLanes::splat(p[2]),
+            ]
+        };
+        let sa = PreparedSegment::new(splat(a[i]), splat(a[i + 1]));
+        let d2 = closest_params_prepared(&sa, &sb).2;
+        let id = PairLanes::splat((i * MAX_LINKS) as f64) + ids;
+        axis_pair = PairLanes::select_lt(d2, axis_sq, id, axis_pair);
+        axis_sq = d2.min(axis_sq);
+        if surface_too {
+            let ds = d2.sqrt() - (PairLanes::splat(ra[i]) + rb_lanes);
+            surface_pair = PairLanes::select_lt(ds, surface, id, surface_pair);
+            surface = ds.min(surface);
+        }
+    }
+    // Horizontal minimum over the lanes; ties go to the lowest pair index for determinism.
+    let pick = |v: PairLanes, id: PairLanes| {
+        let mut best = (v.0[0], id.0[0]);
+        for l in 1..MAX_LINKS {
+            if v.0[l] < best.0 || (v.0[l] == best.0 && id.0[l] < best.1) {
+                best = (v.0[l], id.0[l]);
+            }
+        }
+        best
+    };
+    let (axis_sq, axis_pair) = pick(axis_sq, axis_pair);
+    let (surface, surface_pair) = pick(surface, surface_pair);
+    PairScan {
+        axis_sq,
+        axis_pair,
+        surface,
+        surface_pair,
+    }
+}
+
+#[inline(always)]
+fn squared_length(p: [f64; 3], q: [f64; 3]) -> f64 {
+    let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+}
+
 fn as_arrays(chain: &ArmChain) -> ([[f64; 3]; MAX_LINKS + 1], usize) {
     let mut out = [[0.0; 3]; MAX_LINKS + 1];
     for (o, p) in out.iter_mut().zip(&chain.points) {
@@ -140,19 +308,15 @@ fn as_arrays(chain: &ArmChain) -> ([[f64; 3]; MAX_LINKS + 1], usize) {
 }
 
 fn closest_of_pair(
-    a: &ArmChain,
-    b: &ArmChain,
+    a: &[[f64; 3]],
+    b: &[[f64; 3]],
     pair: f64,
     inflate: Option<(&LinkRadii, &LinkRadii)>,
 ) -> Closest {
     let pair = pair as usize;
     let (i, j) = (pair / MAX_LINKS, pair % MAX_LINKS);
-    let c = closest_points(
-        &a.points[i],
-        &a.points[i + 1],
-        &b.points[j],
-        &b.points[j + 1],
-    );
+    let p = |c: [f64; 3]| Point3::new(c[0], c[1], c[2]);
+    let c = closest_points(&p(a[i]), &p(a[i + 1]), &p(b[j]), &p(b[j + 1]));
     let (mut wa, mut wb, mut distance) = (c.on_a, c.on_b, c.distance);
     if let Some((ra, rb)) = inflate {
         // Witnesses move from the axes to the capsule surfaces along the connecting line.
@@ -170,23 +334,39 @@ fn closest_of_pair(
     }
 }
 
+/// Axis-to-axis minimum distance between two chains given as point arrays (2 to 9 points each).
+pub fn axis_distance_points(a: &[[f64; 3]], b: &[[f64; 3]]) -> Closest {
+    let none = [0.0; MAX_LINKS];
+    let scan = scan_single(a, b, &none, &none, false);
+    closest_of_pair(a, b, scan.axis_pair, None)
+}
+
+/// Axis-to-axis and capsule surface distances between two chains given as point arrays.
+pub fn arm_distance_points(
+    a: &[[f64; 3]],
+    b: &[[f64; 3]],
+    ra: &LinkRadii,
+    rb: &LinkRadii,
+) -> ArmDistance {
+    let scan = scan_single(a, b, &ra.0, &rb.0, true);
+    ArmDistance {
+        axis: closest_of_pair(a, b, scan.axis_pair, None),
+        surface: closest_of_pair(a, b, scan.surface_pair, Some((ra, rb))),
+    }
+}
+
 /// Axis-to-axis minimum distance between two arms, with the closest links and witness points.
 pub fn axis_distance(a: &ArmChain, b: &ArmChain) -> Closest {
     let (pa, na) = as_arrays(a);
     let (pb, nb) = as_arrays(b);
-    let (_, pair) = scan_axis(&pa[..na], &pb[..nb]);
-    closest_of_pair(a, b, pair, None)
+    axis_distance_points(&pa[..na], &pb[..nb])
 }
 
 /// Axis-to-axis and capsule surface distances between two arms.
 pub fn arm_distance(a: &ArmChain, b: &ArmChain, ra: &LinkRadii, rb: &LinkRadii) -> ArmDistance {
     let (pa, na) = as_arrays(a);
     let (pb, nb) = as_arrays(b);
-    let scan = scan_pairs(&pa[..na], &pb[..nb], &ra.0, &rb.0);
-    ArmDistance {
-        axis: closest_of_pair(a, b, scan.axis_pair, None),
-        surface: closest_of_pair(a, b, scan.surface_pair, Some((ra, rb))),
-    }
+    arm_distance_points(&pa[..na], &pb[..nb], ra, rb)
 }
 
 #[cfg(test)]

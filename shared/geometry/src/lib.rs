@@ -11,7 +11,8 @@ pub mod real;
 pub mod segment;
 
 pub use chain::{
-    arm_distance, axis_distance, ArmChain, ArmDistance, Closest, LinkRadii, MAX_LINKS,
+    arm_distance, arm_distance_points, axis_distance, axis_distance_points, ArmChain, ArmDistance,
+    Closest, LinkRadii, MAX_LINKS,
 };
 pub use real::{Lanes, Real};
 pub use segment::{closest_points, segment_distance_sq, SegmentClosest};

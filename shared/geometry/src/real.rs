@@ -23,6 +23,8 @@ pub trait Real:
     fn sin_cos(self) -> (Self, Self);
     /// `if a < b { x } else { y }`, lane by lane.
     fn select_lt(a: Self, b: Self, x: Self, y: Self) -> Self;
+    /// True when `a > b` in every lane: lets a kernel skip work that no lane needs.
+    fn all_gt(a: Self, b: Self) -> bool;
 
     #[inline(always)]
     fn clamp01(self) -> Self {
@@ -59,7 +61,8 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        f64::sin_cos(self)
+        // The polynomial, not libm: several times faster, and scalar and batch results agree.
+        sin_cos_poly(self)
     }
     #[inline(always)]
     fn select_lt(a: Self, b: Self, x: Self, y: Self) -> Self {
@@ -68,6 +71,10 @@ impl Real for f64 {
         } else {
             y
         }
+    }
+    #[inline(always)]
+    fn all_gt(a: Self, b: Self) -> bool {
+        a > b
     }
 }
 
@@ -152,6 +159,14 @@ impl<const L: usize> Real for Lanes<L> {
             out[i] = if a.0[i] < b.0[i] { x.0[i] } else { y.0[i] };
         }
         Lanes(out)
+    }
+    #[inline(always)]
+    fn all_gt(a: Self, b: Self) -> bool {
+        let mut all = true;
+        for i in 0..L {
+            all &= a.0[i] > b.0[i];
+        }
+        all
     }
 }
 

@@ -16,22 +16,79 @@ use nalgebra::{Point3, Vector3};
 /// Guards divisions by squared lengths; a segment shorter than ~1e-150 m is a point.
 const TINY: f64 = 1e-300;
 
+/// A segment prepared for many queries: start, direction, squared length and its guarded inverse.
+#[derive(Clone, Copy, Debug)]
+pub struct PreparedSegment<R> {
+    pub start: [R; 3],
+    pub dir: [R; 3],
+    pub len_sq: R,
+    pub inv_len_sq: R,
+}
+
+impl<R: Real> PreparedSegment<R> {
+    #[inline(always)]
+    pub fn new(p0: [R; 3], p1: [R; 3]) -> Self {
+        let dir = sub(p1, p0);
+        let len_sq = dot(dir, dir);
+        PreparedSegment {
+            start: p0,
+            dir,
+            len_sq,
+            inv_len_sq: R::splat(1.0) / len_sq.max(R::splat(TINY)),
+        }
+    }
+}
+
 /// Parameters of the closest points and the squared distance between them.
 #[inline(always)]
 pub fn closest_params<R: Real>(a0: [R; 3], a1: [R; 3], b0: [R; 3], b1: [R; 3]) -> (R, R, R) {
-    let da = sub(a1, a0);
-    let db = sub(b1, b0);
-    let r = sub(a0, b0);
-    let a = dot(da, da);
-    let e = dot(db, db);
+    closest_params_prepared(&PreparedSegment::new(a0, a1), &PreparedSegment::new(b0, b1))
+}
+
+/// [`closest_params`] for prepared segments: the per-segment terms are computed once per link
+/// instead of once per pair.
+#[inline(always)]
+pub fn closest_params_prepared<R: Real>(
+    sa: &PreparedSegment<R>,
+    sb: &PreparedSegment<R>,
+) -> (R, R, R) {
+    let (da, db) = (sa.dir, sb.dir);
+    let r = sub(sa.start, sb.start);
+    let (a, e) = (sa.len_sq, sb.len_sq);
+    let (inv_a, inv_e) = (sa.inv_len_sq, sb.inv_len_sq);
     let b = dot(da, db);
     let c = dot(da, r);
     let f = dot(db, r);
-    let tiny = R::splat(TINY);
-    let inv_a = R::splat(1.0) / a.max(tiny);
-    let inv_e = R::splat(1.0) / e.max(tiny);
-    // Denominator a e - b^2 >= 0 by Cauchy-Schwarz; rounding can make it slightly negative.
-    let inv_denom = R::splat(1.0) / (a * e - b * b).max(tiny);
+    // Denominator a e - b^2 = a e sin^2(angle) >= 0; rounding can make it slightly negative.
+    let denom = a * e - b * b;
+    let d = if R::all_gt(denom, R::splat(WELL_CONDITIONED) * a * e) {
+        // Clearly non-parallel in every lane: the stationary point in s, clamped, then the exact
+        // minimiser in t, clamped, then in s (Lumelsky; Ericson 5.1.9) reaches the minimum.
+        let s = ((b * f - c * e) / denom).clamp01();
+        let t = ((b * s + f) * inv_e).clamp01();
+        let s = ((b * t - c) * inv_a).clamp01();
+        (s, t)
+    } else {
+        five_candidates(a, b, c, e, f, inv_a, inv_e, denom.max(R::splat(TINY)))
+    };
+    let (s, t) = d;
+    // The distance itself from the vectors, not from the expanded quadratic: no cancellation.
+    let d = sub(add(r, scale(da, s)), scale(db, t));
+    (s, t, dot(d, d))
+}
+
+/// Below this value of sin^2 of the angle between the segments (about 0.06 degrees) or for a
+/// zero-length segment, the stationary point is ill-conditioned or not unique and the
+/// candidate method below decides.
+const WELL_CONDITIONED: f64 = 1e-6;
+
+/// Q(s, t) is convex: its minimum over the square is the stationary point or the clamped
+/// minimiser along one of the four edges. Evaluate all five feasible candidates and keep the
+/// best, which needs no case analysis and is exact for parallel and degenerate segments.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn five_candidates<R: Real>(a: R, b: R, c: R, e: R, f: R, inv_a: R, inv_e: R, denom: R) -> (R, R) {
+    let inv_denom = R::splat(1.0) / denom;
     // Q up to the constant |r|^2, which does not change the choice.
     let q =
         |s: R, t: R| s * (a * s - R::splat(2.0) * (b * t - c)) + t * (e * t - R::splat(2.0) * f);
@@ -53,9 +110,7 @@ pub fn closest_params<R: Real>(a0: [R; 3], a1: [R; 3], b0: [R; 3], b1: [R; 3]) -
         t = R::select_lt(v, best, ct, t);
         best = v.min(best);
     }
-    // The distance itself from the vectors, not from the expanded quadratic: no cancellation.
-    let d = sub(add(r, scale(da, s)), scale(db, t));
-    (s, t, dot(d, d))
+    (s, t)
 }
 
 /// Squared minimum distance between segments `a0-a1` and `b0-b1`.

@@ -73,9 +73,9 @@ fn evaluate_lanes(
     let (b, nb) = scene.chain_points(1, &q2, pos2, axes2);
     let scan = scan_pairs(&a[..na], &b[..nb], &scene.radii[0].0, &scene.radii[1].0);
     let axis = scan.axis_sq.sqrt();
-    for l in 0..BATCH_LANES {
+    for (l, row) in out.iter_mut().enumerate() {
         let pair = scan.axis_pair.0[l] as usize;
-        out[l] = DistanceRow {
+        *row = DistanceRow {
             axis: axis.0[l],
             surface: scan.surface.0[l],
             link_r1: (pair / MAX_LINKS + 1) as u8,

@@ -4,7 +4,7 @@
 use crate::base::BasePose;
 use crate::gen3::{add, fk_kernel, forward, scale, ArmPose, JOINTS, POINTS};
 use clearance_geometry::{
-    arm_distance, axis_distance, ArmChain, ArmDistance, Closest, LinkRadii, Real,
+    arm_distance, axis_distance_points, ArmChain, ArmDistance, Closest, LinkRadii, Real,
 };
 use nalgebra::Point3;
 
@@ -70,16 +70,17 @@ impl Scene {
         SceneResult { arms, distance }
     }
 
-    /// Axis-to-axis distance only, with the closest links and witness points.
+    /// Axis-to-axis distance only, with the closest links and witness points: the fast path,
+    /// straight from the kinematics kernel without building poses.
     pub fn axis_distance(
         &self,
         q1: &[f64; JOINTS],
         q2: &[f64; JOINTS],
         base2: &BasePose,
     ) -> Closest {
-        let a = forward(q1, &BasePose::IDENTITY);
-        let b = forward(q2, base2);
-        axis_distance(&self.chain(0, &a), &self.chain(1, &b))
+        let (a, na) = self.chain_points(0, q1, [0.0; 3], BasePose::IDENTITY.axes);
+        let (b, nb) = self.chain_points(1, q2, base2.position, base2.axes);
+        axis_distance_points(&a[..na], &b[..nb])
     }
 
     /// Chain points of one arm for the generic kernels: 8 model points, plus the tool tip when
