@@ -1,1 +1,81 @@
-fn main() {}
+//! clearance-alert: the alert stage of the clearance pipeline (docs/alert.md).
+
+mod convert;
+mod live;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use clearance_alert::{AlertConfig, SoundKind, StatusMode};
+use clearance_runtime::{create_node, logging, Isolation, Shutdown};
+use iceoryx2::prelude::ipc;
+use std::path::PathBuf;
+
+/// Fuses the analytical and neural clearance into SAFE / WARNING / FAULT and publishes Alert.
+#[derive(Parser, Debug)]
+#[command(name = "clearance-alert", version)]
+struct Args {
+    /// The pipeline TOML; this stage reads `[alert]` and `[isolation]` (defaults without it).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override `event_log`: where the JSONL transition log goes.
+    #[arg(long)]
+    event_log: Option<PathBuf>,
+    /// Override `sound`: null, wav or device.
+    #[arg(long, value_parser = parse_sound)]
+    sound: Option<SoundKind>,
+    /// Override `sound_dir` (the WAV sink's folder).
+    #[arg(long)]
+    sound_dir: Option<PathBuf>,
+    /// Override `status`: auto, plain or off.
+    #[arg(long, value_parser = parse_status)]
+    status: Option<StatusMode>,
+}
+
+fn parse_sound(s: &str) -> Result<SoundKind, String> {
+    match s {
+        "null" => Ok(SoundKind::Null),
+        "wav" => Ok(SoundKind::Wav),
+        "device" => Ok(SoundKind::Device),
+        _ => Err(format!("{s:?}: expected null, wav or device")),
+    }
+}
+
+fn parse_status(s: &str) -> Result<StatusMode, String> {
+    match s {
+        "auto" => Ok(StatusMode::Auto),
+        "plain" => Ok(StatusMode::Plain),
+        "off" => Ok(StatusMode::Off),
+        _ => Err(format!("{s:?}: expected auto, plain or off")),
+    }
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    logging::init("alert");
+    let (mut config, isolation) = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read config file {}", path.display()))?;
+            let config = AlertConfig::from_pipeline_str(&text)
+                .with_context(|| format!("config file {}: section [alert]", path.display()))?;
+            (config, Isolation::load(path)?)
+        }
+        None => (AlertConfig::default(), Isolation::default().with_env()),
+    };
+    if let Some(p) = args.event_log {
+        config.event_log = Some(p);
+    }
+    if let Some(s) = args.sound {
+        config.sound = s;
+    }
+    if let Some(d) = args.sound_dir {
+        config.sound_dir = d;
+    }
+    if let Some(s) = args.status {
+        config.status = s;
+    }
+    let shutdown = Shutdown::on_signals()?;
+    let node = create_node::<ipc::Service>("alert", &isolation.iox_config()?)?;
+    live::run(&node, config, &shutdown)?;
+    Ok(())
+}

@@ -3,23 +3,13 @@
 
 use std::path::Path as StdPath;
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 
-/// QoS the supervisor asks for when it opens (or is first to create) a pipeline topic. With
-/// open_or_create these are minimums, so they are generous enough for every stage's own request.
-pub const MAX_PUBLISHERS: usize = 2;
-pub const MAX_SUBSCRIBERS: usize = 8;
-pub const MAX_NODES: usize = 16;
-pub const SUBSCRIBER_BUFFER: usize = 16;
-pub const HISTORY: usize = 1;
-pub const MAX_LISTENERS: usize = 8;
-pub const MAX_NOTIFIERS: usize = 4;
-
-/// The iceoryx2 prefix and root path of one pipeline: the `[isolation]` table of the pipeline file,
-/// overridden by CLEARANCE_IOX_PREFIX / CLEARANCE_IOX_ROOT (tests set these per run).
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// The pipeline's isolation (`[isolation]` plus CLEARANCE_IOX_PREFIX / CLEARANCE_IOX_ROOT), as every
+/// stage reads it.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Isolation {
     pub prefix: Option<String>,
     pub root: Option<String>,
@@ -27,53 +17,20 @@ pub struct Isolation {
 
 impl Isolation {
     pub fn from_pipeline_file(path: &StdPath) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let value: toml::Table =
-            toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
-        let table = value.get("isolation").and_then(|v| v.as_table());
-        let field = |name: &str| -> Result<Option<String>> {
-            match table.and_then(|t| t.get(name)) {
-                None => Ok(None),
-                Some(toml::Value::String(s)) => Ok(Some(s.clone())),
-                Some(other) => Err(anyhow!(
-                    "{}: [isolation] {name}: expected a string, got {other}",
-                    path.display()
-                )),
-            }
-        };
-        let mut iso = Isolation {
-            prefix: field("prefix")?,
-            root: field("root")?.or(field("root_path")?),
-        };
-        if let Ok(p) = std::env::var("CLEARANCE_IOX_PREFIX") {
-            iso.prefix = Some(p);
-        }
-        if let Ok(r) = std::env::var("CLEARANCE_IOX_ROOT") {
-            iso.root = Some(r);
-        }
-        Ok(iso)
+        let iso = clearance_runtime::config::Isolation::load(path)?;
+        Ok(Self {
+            prefix: iso.prefix,
+            root: iso.root,
+        })
     }
 
-    /// The iceoryx2 config with this isolation applied (root path with a trailing '/').
+    /// The iceoryx2 config with this isolation applied.
     pub fn iceoryx_config(&self) -> Result<Config> {
-        let mut cfg = Config::default();
-        if let Some(prefix) = &self.prefix {
-            cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
-                anyhow!("[isolation] prefix {prefix:?} is not a valid file name: {e:?}")
-            })?;
+        Ok(clearance_runtime::config::Isolation {
+            prefix: self.prefix.clone(),
+            root: self.root.clone(),
         }
-        if let Some(root) = &self.root {
-            let root = if root.ends_with('/') {
-                root.clone()
-            } else {
-                format!("{root}/")
-            };
-            let path = iceoryx2::prelude::Path::new(root.as_bytes())
-                .map_err(|e| anyhow!("[isolation] root {root:?} is not a valid path: {e:?}"))?;
-            cfg.global.set_root_path(&path);
-        }
-        Ok(cfg)
+        .iox_config()?)
     }
 }
 
@@ -89,11 +46,6 @@ pub fn create_node(name: &str, cfg: &Config) -> Result<Node<ipc::Service>> {
         .map_err(|e| anyhow!("cannot create iceoryx2 node {name:?}: {e:?}"))
 }
 
-fn service_name(name: &str) -> Result<ServiceName> {
-    name.try_into()
-        .map_err(|e| anyhow!("service name {name:?}: {e:?}"))
-}
-
 /// A subscriber paired with the listener of the same-named event service.
 pub struct Watch<T: std::fmt::Debug + ZeroCopySend + 'static> {
     pub subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
@@ -104,23 +56,13 @@ pub fn watch<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
 ) -> Result<Watch<T>> {
-    let svc_name = service_name(name)?;
-    let pubsub = node
-        .service_builder(&svc_name)
-        .publish_subscribe::<T>()
-        .max_publishers(MAX_PUBLISHERS)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .max_nodes(MAX_NODES)
-        .history_size(HISTORY)
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .open_or_create()
-        .map_err(|e| anyhow!("cannot open topic {name}: {e:?}"))?;
+    let pubsub = clearance_runtime::ipc::pubsub::<ipc::Service, T>(node, name)?;
     let subscriber = pubsub
         .subscriber_builder()
-        .buffer_size(SUBSCRIBER_BUFFER)
+        .buffer_size(clearance_runtime::ipc::SUBSCRIBER_BUFFER)
         .create()
         .map_err(|e| anyhow!("cannot subscribe to {name}: {e:?}"))?;
-    let event = open_event(node, &svc_name, name)?;
+    let event = clearance_runtime::ipc::event::<ipc::Service>(node, name)?;
     let listener = event
         .listener_builder()
         .create()
@@ -129,20 +71,6 @@ pub fn watch<T: std::fmt::Debug + ZeroCopySend + 'static>(
         subscriber,
         listener,
     })
-}
-
-fn open_event(
-    node: &Node<ipc::Service>,
-    svc_name: &ServiceName,
-    name: &str,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
-    node.service_builder(svc_name)
-        .event()
-        .max_listeners(MAX_LISTENERS)
-        .max_notifiers(MAX_NOTIFIERS)
-        .max_nodes(MAX_NODES)
-        .open_or_create()
-        .map_err(|e| anyhow!("cannot open event service {name}: {e:?}"))
 }
 
 /// A publisher paired with the notifier of the same-named event service.
@@ -172,22 +100,12 @@ pub fn announce<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
 ) -> Result<Announce<T>> {
-    let svc_name = service_name(name)?;
-    let pubsub = node
-        .service_builder(&svc_name)
-        .publish_subscribe::<T>()
-        .max_publishers(MAX_PUBLISHERS)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .max_nodes(MAX_NODES)
-        .history_size(HISTORY)
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .open_or_create()
-        .map_err(|e| anyhow!("cannot open topic {name}: {e:?}"))?;
+    let pubsub = clearance_runtime::ipc::pubsub::<ipc::Service, T>(node, name)?;
     let publisher = pubsub
         .publisher_builder()
         .create()
         .map_err(|e| anyhow!("cannot publish on {name}: {e:?}"))?;
-    let notifier = open_event(node, &svc_name, name)?
+    let notifier = clearance_runtime::ipc::event::<ipc::Service>(node, name)?
         .notifier_builder()
         .create()
         .map_err(|e| anyhow!("cannot notify on {name}: {e:?}"))?;
@@ -226,4 +144,51 @@ pub fn alive_nodes(cfg: &Config) -> usize {
         CallbackProgression::Continue
     });
     alive
+}
+
+/// Number of nodes of any state under `cfg`.
+fn any_nodes(cfg: &Config) -> usize {
+    let mut n = 0;
+    let _ = Node::<ipc::Service>::list(cfg, |_| {
+        n += 1;
+        CallbackProgression::Continue
+    });
+    n
+}
+
+/// At the end of a run with its own prefix: once no node of that prefix is left, removes what
+/// iceoryx2 leaves behind per prefix (the `.global_mgmt` file in /dev/shm and the empty folders of
+/// the root path). Never touches the default prefix, which other programs share.
+pub fn remove_prefix_leftovers(iso: &Isolation, cfg: &Config) {
+    let Some(prefix) = iso.prefix.as_deref().filter(|p| !p.is_empty() && *p != "iox2_") else {
+        return;
+    };
+    if any_nodes(cfg) > 0 {
+        return;
+    }
+    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+        for e in entries.flatten() {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            if name.starts_with(prefix) && name.ends_with(".global_mgmt") {
+                if let Err(err) = std::fs::remove_file(e.path()) {
+                    tracing::warn!("cannot remove {}: {err}", e.path().display());
+                }
+            }
+        }
+    }
+    if let Some(root) = &iso.root {
+        remove_empty_dirs(StdPath::new(root));
+    }
+}
+
+fn remove_empty_dirs(dir: &StdPath) {
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            if e.path().is_dir() {
+                remove_empty_dirs(&e.path());
+            }
+        }
+    }
+    let _ = std::fs::remove_dir(dir); // fails (and is left) when not empty
 }

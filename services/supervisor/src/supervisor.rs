@@ -106,6 +106,7 @@ struct Supervisor {
     opts: Options,
     config_path: PathBuf,
     iox_cfg: iceoryx2::config::Config,
+    iso: Isolation,
     stages: Vec<StageRun>,
     health_seq: u64,
     health_dirty: bool,
@@ -118,6 +119,7 @@ impl Supervisor {
         opts: Options,
         config_path: PathBuf,
         binaries: Vec<PathBuf>,
+        iso: Isolation,
         iox_cfg: iceoryx2::config::Config,
     ) -> Result<Self> {
         let publishes: Vec<Option<String>> =
@@ -161,6 +163,7 @@ impl Supervisor {
             opts,
             config_path,
             iox_cfg,
+            iso,
             stages,
             health_seq: 0,
             health_dirty: true,
@@ -377,6 +380,7 @@ impl Supervisor {
         drop(health);
         drop(node);
         iox::remove_stale_nodes(&self.iox_cfg);
+        iox::remove_prefix_leftovers(&self.iso, &self.iox_cfg);
         let code = if gave_up.is_some() {
             ExitCode::GaveUp
         } else {

@@ -83,6 +83,9 @@ pub struct AlertConfig {
     pub status: StatusMode,
     /// Status line period (ms).
     pub status_interval_ms: u64,
+    /// Housekeeping tick of the live stage (ms): deadlines of Health and of pending neural
+    /// estimates, the status line, shutdown.
+    pub tick_ms: u64,
 }
 
 impl Default for AlertConfig {
@@ -107,6 +110,7 @@ impl Default for AlertConfig {
             sound_dir: PathBuf::from("alert-sounds"),
             status: StatusMode::Auto,
             status_interval_ms: 100,
+            tick_ms: 10,
         }
     }
 }
@@ -188,6 +192,7 @@ impl AlertConfig {
             ("analytical_budget_us", self.analytical_budget_us),
             ("neural_budget_us", self.neural_budget_us),
             ("status_interval_ms", self.status_interval_ms),
+            ("tick_ms", self.tick_ms),
         ] {
             if v == 0 {
                 return Err(bad(field, v, "must be > 0"));

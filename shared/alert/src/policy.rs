@@ -79,6 +79,8 @@ pub struct Decision {
     pub state: AlertState,
     /// The reasons active now plus those that raised the current state (kept while it is held).
     pub reasons: Reasons,
+    /// The reasons active now only: `state > active.state()` means the state is held.
+    pub active: Reasons,
     pub axis_m: f64,
     pub surface_m: f64,
     /// The fused neural estimate, if any.
@@ -201,6 +203,7 @@ impl Policy {
             t_ns: start_ns,
             state: AlertState::Fault,
             reasons: Reasons::STALE_INPUT,
+            active: Reasons::STALE_INPUT,
             axis_m: f64::NAN,
             surface_m: f64::NAN,
             neural_m: None,
@@ -495,6 +498,7 @@ impl Policy {
             t_ns,
             state,
             reasons: active | core.cause,
+            active,
             axis_m: a.axis_m,
             surface_m: a.surface_m,
             neural_m,
@@ -522,6 +526,7 @@ impl Policy {
             t_ns,
             state,
             reasons: active | self.core.cause,
+            active,
             source,
             provisional: false,
             ..self.last

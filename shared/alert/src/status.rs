@@ -159,6 +159,7 @@ mod tests {
             t_ns: 2,
             state,
             reasons: Reasons::AXIS_BELOW,
+            active: Reasons::AXIS_BELOW,
             axis_m: 0.1834,
             surface_m: 0.0334,
             neural_m: neural,

@@ -1,14 +1,15 @@
 //! Exact minimum distance between two line segments.
 //!
 //! Minimises Q(s, t) = |a(s) - b(t)|^2 over (s, t) in [0, 1]^2 with a(s) = a0 + s (a1 - a0)
-//! and b(t) = b0 + t (b1 - b0). Q is a convex quadratic, so its minimum over the square is
-//! either the stationary point or the minimum along one of the four edges, and the minimum
-//! along an edge is the clamped one-dimensional stationary point (a point-to-segment distance).
-//! The routine evaluates all five feasible candidates and keeps the best, which is exact for
-//! crossing, parallel, collinear, nearly parallel and zero-length segments alike: no tolerance
-//! decides which case applies, so the distance is continuous as the segments move. Every branch
-//! is a select and every division is guarded, so finite input never yields NaN, and the same
-//! code runs on SIMD lanes.
+//! and b(t) = b0 + t (b1 - b0). For clearly non-parallel segments, the clamped stationary
+//! point followed by one exact coordinate step in t and one in s reaches the minimum (Lumelsky;
+//! Ericson, Real-Time Collision Detection 5.1.9). For nearly parallel, parallel, collinear and
+//! zero-length segments, where that stationary point is ill-conditioned or not unique, the
+//! routine instead uses that Q is convex: its minimum is the stationary point or the clamped
+//! minimiser along one of the four edges, and it keeps the best of these five feasible
+//! candidates. Both paths are exact, so the distance is continuous across the switch. Every
+//! branch is a select (or a branch taken by all SIMD lanes together) and every division is
+//! guarded: finite input never yields NaN, and the same code runs on SIMD lanes.
 
 use crate::real::Real;
 use nalgebra::{Point3, Vector3};
