@@ -1,0 +1,214 @@
+//! Helpers of the end-to-end tests: an isolated pipeline run (own iceoryx2 prefix and root path),
+//! locating the built binaries, starting the supervisor, reading Health, finding leftovers.
+//!
+//! The binaries are built before the tests (scripts/test):
+//! `cargo build --release -p clearance-supervisor` (and the stage packages); the tests look for them
+//! in $CLEARANCE_BIN_DIR, else target/release, else target/debug.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use clearance_messages::{services, Health};
+use clearance_supervisor::iox::{self, Isolation};
+use iceoryx2::prelude::*;
+
+static RUN_COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// The workspace's target directory, from this test executable's path (target/<profile>/deps/x).
+fn target_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("current exe");
+    exe.ancestors()
+        .find(|p| p.file_name().is_some_and(|n| n == "target"))
+        .map(Path::to_owned)
+        .unwrap_or_else(|| PathBuf::from("target"))
+}
+
+/// A pipeline binary built before the tests.
+pub fn binary(name: &str) -> Result<PathBuf> {
+    let mut dirs = Vec::new();
+    if let Ok(d) = std::env::var("CLEARANCE_BIN_DIR") {
+        dirs.push(PathBuf::from(d));
+    }
+    let target = target_dir();
+    dirs.push(target.join("release"));
+    dirs.push(target.join("debug"));
+    dirs.iter()
+        .map(|d| d.join(name))
+        .find(|p| p.is_file())
+        .ok_or_else(|| anyhow!("{name} not found in {dirs:?}: run `cargo build --release -p clearance-supervisor` (scripts/test does)"))
+}
+
+/// One isolated run: its own iceoryx2 prefix and root path, its own folder for files.
+pub struct Run {
+    pub prefix: String,
+    pub dir: PathBuf,
+    pub root: PathBuf,
+    pub config: PathBuf,
+    supervisor: Option<Child>,
+}
+
+impl Run {
+    /// Writes `config` (a pipeline TOML) into a fresh folder.
+    pub fn new(config: &str) -> Result<Self> {
+        let n = RUN_COUNTER.fetch_add(1, Ordering::SeqCst);
+        let prefix = format!("e2e{}x{n}_", std::process::id());
+        let dir = std::env::temp_dir().join(format!("clearance-{prefix}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)?;
+        let root = dir.join("iox");
+        let config_path = dir.join("pipeline.toml");
+        std::fs::write(&config_path, config)?;
+        Ok(Self {
+            prefix,
+            dir,
+            root,
+            config: config_path,
+            supervisor: None,
+        })
+    }
+
+    pub fn isolation(&self) -> Isolation {
+        Isolation {
+            prefix: Some(self.prefix.clone()),
+            root: Some(self.root.display().to_string()),
+        }
+    }
+
+    pub fn iox_config(&self) -> iceoryx2::config::Config {
+        self.isolation().iceoryx_config().expect("valid isolation")
+    }
+
+    /// The supervisor command for this run (isolation through the environment).
+    pub fn supervisor_command(&self) -> Result<Command> {
+        let mut cmd = Command::new(binary("clearance-supervisor")?);
+        cmd.arg("--config")
+            .arg(&self.config)
+            .arg("--summary-json")
+            .arg(self.dir.join("summary.json"))
+            .env("CLEARANCE_IOX_PREFIX", &self.prefix)
+            .env("CLEARANCE_IOX_ROOT", &self.root)
+            .env("RUST_LOG", "info")
+            .stdout(std::fs::File::create(self.dir.join("stdout.txt"))?)
+            .stderr(std::fs::File::create(self.dir.join("stderr.txt"))?);
+        Ok(cmd)
+    }
+
+    pub fn start_supervisor(&mut self) -> Result<u32> {
+        let child = self.supervisor_command()?.spawn().context("start the supervisor")?;
+        let pid = child.id();
+        self.supervisor = Some(child);
+        Ok(pid)
+    }
+
+    pub fn signal_supervisor(&self, signal: libc::c_int) {
+        if let Some(c) = &self.supervisor {
+            // SAFETY: plain syscall on our child.
+            unsafe { libc::kill(c.id() as libc::pid_t, signal) };
+        }
+    }
+
+    /// Waits for the supervisor to exit; its exit code.
+    pub fn wait_supervisor(&mut self, timeout: Duration) -> Result<i32> {
+        let child = self.supervisor.as_mut().ok_or_else(|| anyhow!("no supervisor started"))?;
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(status) = child.try_wait()? {
+                self.supervisor = None;
+                return status.code().ok_or_else(|| anyhow!("supervisor killed by a signal: {status:?}\n{}", self.logs()));
+            }
+            if Instant::now() > end {
+                bail!("supervisor still running after {timeout:?}\n{}", self.logs());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    pub fn summary(&self) -> Result<serde_json::Value> {
+        let text = std::fs::read_to_string(self.dir.join("summary.json")).with_context(|| format!("summary.json\n{}", self.logs()))?;
+        Ok(serde_json::from_str(&text)?)
+    }
+
+    pub fn logs(&self) -> String {
+        let read = |f: &str| std::fs::read_to_string(self.dir.join(f)).unwrap_or_default();
+        format!("--- stdout\n{}--- stderr\n{}", read("stdout.txt"), read("stderr.txt"))
+    }
+
+    /// Every iceoryx2 file of this run still present: /dev/shm entries with its prefix and any
+    /// file below its root path.
+    pub fn leftovers(&self) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().contains(&self.prefix) {
+                    found.push(e.path());
+                }
+            }
+        }
+        fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+            if let Ok(entries) = std::fs::read_dir(dir) {
+                for e in entries.flatten() {
+                    let p = e.path();
+                    if p.is_dir() {
+                        walk(&p, out);
+                    } else {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        walk(&self.root, &mut found);
+        found
+    }
+}
+
+impl Drop for Run {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.supervisor.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        for p in self.leftovers() {
+            let _ = std::fs::remove_file(p);
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// The test's own view of Health: a subscriber on the run's Health topic.
+pub struct HealthWatch {
+    _node: Node<ipc::Service>,
+    sub: iceoryx2::port::subscriber::Subscriber<ipc::Service, Health, ()>,
+}
+
+impl HealthWatch {
+    pub fn open(run: &Run) -> Result<Self> {
+        let node = iox::create_node("e2e-test", &run.iox_config())?;
+        let w = iox::watch::<Health>(&node, services::HEALTH)?;
+        Ok(Self { sub: w.subscriber, _node: node })
+    }
+
+    /// Polls Health until `pred` holds for a publication; that publication and when it was seen.
+    pub fn wait_for(&self, timeout: Duration, mut pred: impl FnMut(&Health) -> bool) -> Result<(Health, Instant)> {
+        let end = Instant::now() + timeout;
+        while Instant::now() < end {
+            while let Some(s) = self.sub.receive().map_err(|e| anyhow!("{e:?}"))? {
+                if pred(&s) {
+                    return Ok((*s, Instant::now()));
+                }
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        bail!("no Health publication matched within {timeout:?}")
+    }
+}
+
+/// Whether a process exists (and is not a zombie of ours).
+pub fn process_exists(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !stat.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'),
+        Err(_) => false,
+    }
+}
