@@ -97,7 +97,10 @@ impl Run {
     }
 
     pub fn start_supervisor(&mut self) -> Result<u32> {
-        let child = self.supervisor_command()?.spawn().context("start the supervisor")?;
+        let child = self
+            .supervisor_command()?
+            .spawn()
+            .context("start the supervisor")?;
         let pid = child.id();
         self.supervisor = Some(child);
         Ok(pid)
@@ -112,28 +115,41 @@ impl Run {
 
     /// Waits for the supervisor to exit; its exit code.
     pub fn wait_supervisor(&mut self, timeout: Duration) -> Result<i32> {
-        let child = self.supervisor.as_mut().ok_or_else(|| anyhow!("no supervisor started"))?;
+        let child = self
+            .supervisor
+            .as_mut()
+            .ok_or_else(|| anyhow!("no supervisor started"))?;
         let end = Instant::now() + timeout;
         loop {
             if let Some(status) = child.try_wait()? {
                 self.supervisor = None;
-                return status.code().ok_or_else(|| anyhow!("supervisor killed by a signal: {status:?}\n{}", self.logs()));
+                return status.code().ok_or_else(|| {
+                    anyhow!("supervisor killed by a signal: {status:?}\n{}", self.logs())
+                });
             }
             if Instant::now() > end {
-                bail!("supervisor still running after {timeout:?}\n{}", self.logs());
+                bail!(
+                    "supervisor still running after {timeout:?}\n{}",
+                    self.logs()
+                );
             }
             std::thread::sleep(Duration::from_millis(20));
         }
     }
 
     pub fn summary(&self) -> Result<serde_json::Value> {
-        let text = std::fs::read_to_string(self.dir.join("summary.json")).with_context(|| format!("summary.json\n{}", self.logs()))?;
+        let text = std::fs::read_to_string(self.dir.join("summary.json"))
+            .with_context(|| format!("summary.json\n{}", self.logs()))?;
         Ok(serde_json::from_str(&text)?)
     }
 
     pub fn logs(&self) -> String {
         let read = |f: &str| std::fs::read_to_string(self.dir.join(f)).unwrap_or_default();
-        format!("--- stdout\n{}--- stderr\n{}", read("stdout.txt"), read("stderr.txt"))
+        format!(
+            "--- stdout\n{}--- stderr\n{}",
+            read("stdout.txt"),
+            read("stderr.txt")
+        )
     }
 
     /// Every iceoryx2 file of this run still present: /dev/shm entries with its prefix and any
@@ -187,11 +203,18 @@ impl HealthWatch {
     pub fn open(run: &Run) -> Result<Self> {
         let node = iox::create_node("e2e-test", &run.iox_config())?;
         let w = iox::watch::<Health>(&node, services::HEALTH)?;
-        Ok(Self { sub: w.subscriber, _node: node })
+        Ok(Self {
+            sub: w.subscriber,
+            _node: node,
+        })
     }
 
     /// Polls Health until `pred` holds for a publication; that publication and when it was seen.
-    pub fn wait_for(&self, timeout: Duration, mut pred: impl FnMut(&Health) -> bool) -> Result<(Health, Instant)> {
+    pub fn wait_for(
+        &self,
+        timeout: Duration,
+        mut pred: impl FnMut(&Health) -> bool,
+    ) -> Result<(Health, Instant)> {
         let end = Instant::now() + timeout;
         while Instant::now() < end {
             while let Some(s) = self.sub.receive().map_err(|e| anyhow!("{e:?}"))? {
@@ -208,7 +231,12 @@ impl HealthWatch {
 /// Whether a process exists (and is not a zombie of ours).
 pub fn process_exists(pid: u32) -> bool {
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(stat) => !stat.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'),
+        Ok(stat) => !stat
+            .rsplit(')')
+            .next()
+            .unwrap_or("")
+            .trim_start()
+            .starts_with('Z'),
         Err(_) => false,
     }
 }

@@ -34,7 +34,11 @@ restart = {{ mode = "on-failure", backoff_ms = 50, backoff_max_ms = 400, max_res
 
 #[test]
 fn no_sample_lost_at_1khz_over_10s() {
-    let mut run = Run::new(&pipeline(r#""--rate-hz", "1000", "--samples", "10000""#, "")).unwrap();
+    let mut run = Run::new(&pipeline(
+        r#""--rate-hz", "1000", "--samples", "10000""#,
+        "",
+    ))
+    .unwrap();
     run.start_supervisor().unwrap();
     let code = run.wait_supervisor(Duration::from_secs(25)).unwrap();
     assert_eq!(code, 0, "{}", run.logs());
@@ -44,8 +48,15 @@ fn no_sample_lost_at_1khz_over_10s() {
     assert_eq!(t["topic"], "clearance/arm_state");
     assert_eq!(t["received"], 10000, "{s:#}");
     assert_eq!(t["lost"], 0, "{s:#}");
-    assert_eq!((t["first_seq"].as_u64(), t["last_seq"].as_u64()), (Some(1), Some(10000)));
-    assert!(run.leftovers().is_empty(), "left behind: {:?}", run.leftovers());
+    assert_eq!(
+        (t["first_seq"].as_u64(), t["last_seq"].as_u64()),
+        (Some(1), Some(10000))
+    );
+    assert!(
+        run.leftovers().is_empty(),
+        "left behind: {:?}",
+        run.leftovers()
+    );
 }
 
 #[test]
@@ -54,23 +65,35 @@ fn kill_9_is_a_fault_at_once_then_restart_and_healthy_again() {
     run.start_supervisor().unwrap();
     let health = HealthWatch::open(&run).unwrap();
     let alive = |h: &clearance_messages::Health| {
-        h.stage("acquire").is_some_and(|s| s.is_healthy() && s.pid != 0)
+        h.stage("acquire")
+            .is_some_and(|s| s.is_healthy() && s.pid != 0)
     };
-    let (h, _) = health.wait_for(Duration::from_secs(10), alive).expect("acquire alive");
+    let (h, _) = health
+        .wait_for(Duration::from_secs(10), alive)
+        .expect("acquire alive");
     let first_pid = h.stage("acquire").unwrap().pid;
 
     // SAFETY: plain syscall on a child of our supervisor.
     unsafe { libc::kill(first_pid as i32, libc::SIGKILL) };
     let killed_at = Instant::now();
     let (h, seen) = health
-        .wait_for(Duration::from_secs(5), |h| h.stage("acquire").is_some_and(|s| s.faults & fault::CRASHED != 0))
+        .wait_for(Duration::from_secs(5), |h| {
+            h.stage("acquire")
+                .is_some_and(|s| s.faults & fault::CRASHED != 0)
+        })
         .expect("a CRASHED fault in Health");
     let budget = Duration::from_millis(20); // the stage's deadline_ms
-    assert!(seen - killed_at <= budget, "fault reported after {:?}", seen - killed_at);
+    assert!(
+        seen - killed_at <= budget,
+        "fault reported after {:?}",
+        seen - killed_at
+    );
     assert_ne!(h.faults, 0, "the pipeline-wide fault bits carry the crash");
 
     let (h, _) = health
-        .wait_for(Duration::from_secs(5), |h| alive(h) && h.stage("acquire").unwrap().pid != first_pid)
+        .wait_for(Duration::from_secs(5), |h| {
+            alive(h) && h.stage("acquire").unwrap().pid != first_pid
+        })
         .expect("restarted and publishing again");
     let s = h.stage("acquire").unwrap();
     assert_eq!(s.restarts, 1);
@@ -78,7 +101,12 @@ fn kill_9_is_a_fault_at_once_then_restart_and_healthy_again() {
     assert!(!process_exists(first_pid));
 
     run.signal_supervisor(libc::SIGINT);
-    assert_eq!(run.wait_supervisor(Duration::from_secs(10)).unwrap(), 0, "{}", run.logs());
+    assert_eq!(
+        run.wait_supervisor(Duration::from_secs(10)).unwrap(),
+        0,
+        "{}",
+        run.logs()
+    );
     let summary = run.summary().unwrap();
     assert_eq!(summary["stages"][0]["crashes"], 1, "{summary:#}");
     assert_eq!(summary["stages"][0]["restarts"], 1, "{summary:#}");
@@ -91,17 +119,28 @@ fn ctrl_c_stops_every_child_and_leaves_no_iceoryx2_resource() {
     let pid = {
         let health = HealthWatch::open(&run).unwrap();
         let (h, _) = health
-            .wait_for(Duration::from_secs(10), |h| h.stage("acquire").is_some_and(|s| s.is_healthy()))
+            .wait_for(Duration::from_secs(10), |h| {
+                h.stage("acquire").is_some_and(|s| s.is_healthy())
+            })
             .expect("acquire alive");
         h.stage("acquire").unwrap().pid
     }; // the test's own node is gone before the check
     assert!(process_exists(pid));
     run.signal_supervisor(libc::SIGINT);
-    assert_eq!(run.wait_supervisor(Duration::from_secs(10)).unwrap(), 0, "{}", run.logs());
+    assert_eq!(
+        run.wait_supervisor(Duration::from_secs(10)).unwrap(),
+        0,
+        "{}",
+        run.logs()
+    );
     assert!(!process_exists(pid), "stage {pid} still running");
     let summary = run.summary().unwrap();
     assert_eq!(summary["stop_reason"], "signal");
-    assert!(run.leftovers().is_empty(), "left behind: {:?}", run.leftovers());
+    assert!(
+        run.leftovers().is_empty(),
+        "left behind: {:?}",
+        run.leftovers()
+    );
 }
 
 #[test]
@@ -109,7 +148,12 @@ fn restart_limit_ends_the_run_with_exit_code_3() {
     // A publisher that cannot start (bad argument) exits 2 at once, every time.
     let mut run = Run::new(&pipeline(r#""--no-such-flag""#, "")).unwrap();
     run.start_supervisor().unwrap();
-    assert_eq!(run.wait_supervisor(Duration::from_secs(15)).unwrap(), 3, "{}", run.logs());
+    assert_eq!(
+        run.wait_supervisor(Duration::from_secs(15)).unwrap(),
+        3,
+        "{}",
+        run.logs()
+    );
     let summary = run.summary().unwrap();
     assert_eq!(summary["gave_up"], "acquire");
     assert_eq!(summary["stages"][0]["restarts"], 3);
@@ -117,7 +161,8 @@ fn restart_limit_ends_the_run_with_exit_code_3() {
 
 #[test]
 fn config_errors_name_the_field_and_exit_2() {
-    let mut run = Run::new(&pipeline("", "").replace("deadline_ms = 20", "deadline_ms = 0")).unwrap();
+    let mut run =
+        Run::new(&pipeline("", "").replace("deadline_ms = 20", "deadline_ms = 0")).unwrap();
     run.start_supervisor().unwrap();
     assert_eq!(run.wait_supervisor(Duration::from_secs(10)).unwrap(), 2);
     let logs = run.logs();
@@ -126,8 +171,13 @@ fn config_errors_name_the_field_and_exit_2() {
 
 #[test]
 fn a_missing_stage_binary_exits_5() {
-    let mut run = Run::new(&pipeline("", "").replace(PUBLISHER, "clearance-no-such-stage")).unwrap();
+    let mut run =
+        Run::new(&pipeline("", "").replace(PUBLISHER, "clearance-no-such-stage")).unwrap();
     run.start_supervisor().unwrap();
     assert_eq!(run.wait_supervisor(Duration::from_secs(10)).unwrap(), 5);
-    assert!(run.logs().contains("clearance-no-such-stage"), "{}", run.logs());
+    assert!(
+        run.logs().contains("clearance-no-such-stage"),
+        "{}",
+        run.logs()
+    );
 }

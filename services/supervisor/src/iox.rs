@@ -160,7 +160,11 @@ fn any_nodes(cfg: &Config) -> usize {
 /// iceoryx2 leaves behind per prefix (the `.global_mgmt` file in /dev/shm and the empty folders of
 /// the root path). Never touches the default prefix, which other programs share.
 pub fn remove_prefix_leftovers(iso: &Isolation, cfg: &Config) {
-    let Some(prefix) = iso.prefix.as_deref().filter(|p| !p.is_empty() && *p != "iox2_") else {
+    let Some(prefix) = iso
+        .prefix
+        .as_deref()
+        .filter(|p| !p.is_empty() && *p != "iox2_")
+    else {
         return;
     };
     if any_nodes(cfg) > 0 {

@@ -96,8 +96,8 @@ pub fn run(opts: Options) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCod
         }
         stages.push(binary);
     }
-    let mut sup =
-        Supervisor::new(cfg, opts, config_path, stages, iso, iox_cfg).map_err(|e| (e, ExitCode::Ipc))?;
+    let mut sup = Supervisor::new(cfg, opts, config_path, stages, iso, iox_cfg)
+        .map_err(|e| (e, ExitCode::Ipc))?;
     sup.run()
 }
 
