@@ -1,0 +1,258 @@
+//! Between the pipeline's payloads (clearance-messages) and the policy's inputs and decisions.
+
+use clearance_alert::{AlertState, AnalyticalInput, Decision, HealthInput, NeuralInput, Reasons};
+use clearance_messages::alert::{estimates, reason};
+use clearance_messages::health::fault;
+use clearance_messages::{
+    Alert, AlertState as WireState, Clearance, Health, NeuralClearance, StageStatus, Stamps,
+    MAX_STAGES,
+};
+
+pub fn analytical(c: &Clearance) -> AnalyticalInput {
+    AnalyticalInput {
+        seq: c.seq,
+        t_acquired_ns: c.t_acquired_ns,
+        axis_m: c.axis.distance_m,
+        surface_m: c.surface.distance_m,
+        valid: c.is_valid(),
+        link_r1: c.axis.link[0],
+        link_r2: c.axis.link[1],
+    }
+}
+
+pub fn neural(n: &NeuralClearance) -> NeuralInput {
+    NeuralInput {
+        seq: n.seq,
+        t_acquired_ns: n.t_acquired_ns,
+        distance_m: n.predicted_m,
+        valid: n.is_valid(),
+    }
+}
+
+/// Process faults that mean a stage is not doing its job.
+const DOWN_FAULTS: u32 = fault::CRASHED
+    | fault::RESTARTING
+    | fault::DEAD
+    | fault::OUTPUT_SILENT
+    | fault::INPUT_CLOSED
+    | fault::START_FAILED;
+const BUDGET_FAULTS: u32 = fault::HOP_BUDGET | fault::END_TO_END_BUDGET;
+
+/// Reads Health into the policy's terms, remembering the budget-violation counters so that a
+/// violation between two Health reports is seen even when its fault bit has cleared again.
+#[derive(Debug)]
+pub struct HealthReader {
+    own_name: String,
+    violations: [u64; MAX_STAGES],
+}
+
+impl HealthReader {
+    pub fn new(own_name: &str) -> Self {
+        HealthReader {
+            own_name: own_name.to_owned(),
+            violations: [0; MAX_STAGES],
+        }
+    }
+
+    pub fn read(&mut self, h: &Health) -> HealthInput {
+        let mut out = HealthInput::default();
+        for (i, s) in h.stages().iter().enumerate() {
+            // This stage's own process state cannot be acted on from inside it.
+            let own = s.name() == self.own_name;
+            let down = s.status() != Some(StageStatus::Alive) || s.faults & DOWN_FAULTS != 0;
+            if down && !own {
+                out.stages_down |= 1 << i;
+            }
+            if s.faults & BUDGET_FAULTS != 0 || s.budget_violations > self.violations[i] {
+                out.budget_violated = true;
+            }
+            self.violations[i] = s.budget_violations;
+        }
+        out
+    }
+}
+
+/// The names of the stages whose bits are set, for logs.
+pub fn stage_names(h: &Health, bits: u32) -> String {
+    let names: Vec<&str> = h
+        .stages()
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| bits & (1 << i) != 0)
+        .map(|(_, s)| s.name())
+        .collect();
+    names.join(",")
+}
+
+fn wire_state(s: AlertState) -> WireState {
+    match s {
+        AlertState::Safe => WireState::Safe,
+        AlertState::Warning => WireState::Warning,
+        AlertState::Fault => WireState::Fault,
+    }
+}
+
+fn wire_reasons(d: &Decision) -> u32 {
+    const MAP: [(Reasons, u32); 10] = [
+        (Reasons::AXIS_BELOW, reason::AXIS_BELOW_THRESHOLD),
+        (Reasons::SURFACE_BELOW, reason::SURFACE_BELOW_THRESHOLD),
+        (Reasons::NEURAL_BELOW, reason::NEURAL_BELOW_THRESHOLD),
+        (Reasons::STALE_INPUT, reason::STALE_INPUT),
+        (Reasons::SEQ_GAP, reason::SAMPLES_LOST),
+        (Reasons::INVALID_DATA, reason::INVALID_DATA),
+        (Reasons::STAGE_DOWN, reason::STAGE_DOWN),
+        (Reasons::MISSED_BUDGET, reason::BUDGET_MISSED),
+        (Reasons::DISAGREEMENT, reason::DISAGREEMENT),
+        // A neural estimate persistently missing or late is a stale input.
+        (Reasons::NEURAL_MISSING, reason::STALE_INPUT),
+    ];
+    let mut bits = MAP
+        .iter()
+        .filter(|(r, _)| d.reasons.intersects(*r))
+        .fold(0, |b, (_, w)| b | w);
+    if d.state > d.active.state() {
+        bits |= reason::HELD;
+    }
+    bits
+}
+
+/// The Alert payload of a decision. `stamps` are the decided sample's (the alert stamp is set
+/// by the caller right before publishing).
+pub fn alert(d: &Decision, stamps: Stamps) -> Alert {
+    let mut est = 0;
+    if d.axis_m.is_finite() {
+        est |= estimates::AXIS;
+    }
+    if d.surface_m.is_finite() {
+        est |= estimates::SURFACE;
+    }
+    if d.neural_m.is_some() {
+        est |= estimates::NEURAL;
+    }
+    Alert {
+        seq: d.seq,
+        t_acquired_ns: d.t_acquired_ns,
+        stamps,
+        axis_m: d.axis_m,
+        surface_m: d.surface_m,
+        neural_m: d.neural_m.unwrap_or(f64::NAN),
+        state: wire_state(d.state) as u8,
+        _pad: [0; 3],
+        reason: wire_reasons(d),
+        estimates: est,
+        _pad2: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clearance_alert::DecisionSource;
+    use clearance_messages::geometry::VALID;
+    use clearance_messages::{ClosestPair, StageHealth};
+
+    fn clearance(axis: f64) -> Clearance {
+        Clearance {
+            seq: 9,
+            t_acquired_ns: 77,
+            stamps: Stamps::default(),
+            axis: ClosestPair {
+                distance_m: axis,
+                witness: [[0.0; 3]; 2],
+                link: [3, 8],
+                _pad: [0; 6],
+            },
+            surface: ClosestPair {
+                distance_m: axis - 0.15,
+                ..ClosestPair::NONE
+            },
+            flags: VALID,
+            reason: 0,
+        }
+    }
+
+    #[test]
+    fn clearance_validity_is_carried() {
+        let a = analytical(&clearance(0.3));
+        assert!(a.valid && a.seq == 9 && a.t_acquired_ns == 77);
+        assert_eq!((a.link_r1, a.link_r2), (3, 8));
+        let mut c = clearance(0.3);
+        c.reason = clearance_messages::reason::JOINTS_NOT_FINITE;
+        assert!(!analytical(&c).valid);
+        let mut c = clearance(0.3);
+        c.flags = 0;
+        assert!(!analytical(&c).valid);
+        let n = NeuralClearance::invalid(3, 4, Stamps::default(), 0);
+        assert!(!neural(&n).valid);
+    }
+
+    #[test]
+    fn health_marks_down_stages_but_not_itself() {
+        let mut h = Health::EMPTY;
+        let mut fk = StageHealth::new("fk");
+        fk.status = StageStatus::Alive as u8;
+        let mut alert_self = StageHealth::new("alert");
+        alert_self.status = StageStatus::Starting as u8;
+        let mut infer = StageHealth::new("infer");
+        infer.status = StageStatus::Alive as u8;
+        h.stages[0] = fk;
+        h.stages[1] = alert_self;
+        h.stages[2] = infer;
+        h.stage_count = 3;
+        let mut r = HealthReader::new("alert");
+        assert_eq!(r.read(&h), HealthInput::default());
+        h.stages[2].status = StageStatus::Restarting as u8;
+        h.stages[0].faults = fault::OUTPUT_SILENT;
+        let got = r.read(&h);
+        assert_eq!(got.stages_down, 0b101);
+        assert_eq!(stage_names(&h, got.stages_down), "fk,infer");
+        assert!(!got.budget_violated);
+        h.stages[0].faults = 0;
+        h.stages[2].status = StageStatus::Alive as u8;
+        h.stages[0].budget_violations = 1;
+        assert!(r.read(&h).budget_violated, "a new violation counts once");
+        assert!(!r.read(&h).budget_violated);
+        h.stages[1].faults = fault::END_TO_END_BUDGET;
+        assert!(r.read(&h).budget_violated, "own budget bits count");
+    }
+
+    #[test]
+    fn alert_payload_of_a_held_warning() {
+        let d = Decision {
+            seq: 5,
+            t_acquired_ns: 6,
+            t_ns: 7,
+            state: AlertState::Warning,
+            reasons: Reasons::AXIS_BELOW,
+            active: Reasons::NONE,
+            axis_m: 0.21,
+            surface_m: 0.06,
+            neural_m: Some(0.2),
+            link_r1: 1,
+            link_r2: 2,
+            source: DecisionSource::Analytical,
+            provisional: false,
+        };
+        let a = alert(&d, Stamps::default());
+        assert_eq!(a.state(), WireState::Warning);
+        assert_eq!(a.reason, reason::AXIS_BELOW_THRESHOLD | reason::HELD);
+        assert_eq!(
+            a.estimates,
+            estimates::AXIS | estimates::SURFACE | estimates::NEURAL
+        );
+        let stale = Decision {
+            state: AlertState::Fault,
+            reasons: Reasons::STALE_INPUT | Reasons::NEURAL_MISSING,
+            active: Reasons::STALE_INPUT,
+            axis_m: f64::NAN,
+            surface_m: f64::NAN,
+            neural_m: None,
+            ..d
+        };
+        let a = alert(&stale, Stamps::default());
+        assert_eq!(a.state(), WireState::Fault);
+        assert_eq!(a.reason, reason::STALE_INPUT);
+        assert_eq!(a.estimates, 0);
+        assert!(a.neural_m.is_nan());
+    }
+}

@@ -1,0 +1,266 @@
+//! The live alert stage: Clearance, NeuralClearance and Health in (a WaitSet with a deadline on
+//! the analytical input and an interval tick), Alert out, and the event log, the sound sink and
+//! the status line driven from the policy's decisions and transitions.
+//!
+//! Pending neural estimates are always taken before each analytical sample is decided, so a
+//! neural estimate published before its analytical sample is always fused at once; one that
+//! comes later re-decides its sample (the policy guarantees the same final state either way).
+
+use crate::convert;
+use anyhow::{Context, Result};
+use clearance_alert::status::StatusLine;
+use clearance_alert::{AlertConfig, Counters, Decision, DecisionSource, EventLog, Policy};
+use clearance_messages::{
+    monotonic_ns, services, Alert, Clearance, Health, NeuralClearance, Stage, Stamps,
+};
+use clearance_runtime::{Input, Output, Shutdown};
+use iceoryx2::prelude::*;
+use std::io::{IsTerminal, Stdout};
+use std::time::Duration;
+
+/// Counts of one run, logged at the end.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Summary {
+    pub alerts_published: u64,
+    pub transitions: u64,
+    pub policy: Counters,
+}
+
+/// Everything a decision drives.
+struct Fusion {
+    policy: Policy,
+    out: Output<ipc::Service, Alert>,
+    health_reader: convert::HealthReader,
+    /// Stamps of the latest analytical sample, for a neural re-decision of the same seq.
+    last_stamps: Stamps,
+    sink: Box<dyn clearance_alert::sound::SoundSink>,
+    event_log: Option<EventLog>,
+    log_failed: bool,
+    status: StatusLine<Stdout>,
+    summary: Summary,
+}
+
+impl Fusion {
+    /// A decision on a sample carries that sample's stamps; one on a deadline or on Health
+    /// carries no sample (t_acquired_ns = 0), so that it never counts as a latency.
+    fn publish(&mut self, d: &Decision, stamps: Stamps) -> Result<()> {
+        let mut alert = match d.source {
+            DecisionSource::Analytical | DecisionSource::Neural => convert::alert(d, stamps),
+            DecisionSource::Deadline | DecisionSource::Health => {
+                let mut a = convert::alert(d, Stamps::default());
+                a.t_acquired_ns = 0;
+                a
+            }
+        };
+        alert.stamps.set(Stage::Alert, monotonic_ns());
+        self.out.publish(alert)?;
+        self.summary.alerts_published += 1;
+        Ok(())
+    }
+
+    fn analytical(&mut self, c: &Clearance) -> Result<()> {
+        let d = self
+            .policy
+            .on_analytical(convert::analytical(c), monotonic_ns());
+        self.last_stamps = c.stamps;
+        self.publish(&d, c.stamps)?;
+        self.status
+            .record(Some(monotonic_ns().saturating_sub(c.t_acquired_ns)));
+        Ok(())
+    }
+
+    fn neural(&mut self, n: &NeuralClearance) -> Result<()> {
+        if let Some(d) = self.policy.on_neural(convert::neural(n), monotonic_ns()) {
+            let mut stamps = self.last_stamps;
+            stamps.set(Stage::Infer, n.stamps.get(Stage::Infer));
+            self.publish(&d, stamps)?;
+        }
+        Ok(())
+    }
+
+    fn health(&mut self, h: &Health) -> Result<()> {
+        let input = self.health_reader.read(h);
+        tracing::debug!(seq = h.seq, ?input, "Health");
+        if let Some(d) = self.policy.on_health(input, monotonic_ns()) {
+            tracing::warn!(
+                down = %convert::stage_names(h, input.stages_down),
+                budget = input.budget_violated,
+                "Health reports a fault: FAULT"
+            );
+            self.publish(&d, Stamps::default())?;
+        }
+        Ok(())
+    }
+
+    fn tick(&mut self) -> Result<()> {
+        if let Some(d) = self.policy.on_tick(monotonic_ns()) {
+            if d.active.contains(clearance_alert::Reasons::STALE_INPUT) {
+                tracing::warn!("an input fell silent beyond its deadline: FAULT");
+            }
+            self.publish(&d, Stamps::default())?;
+        }
+        Ok(())
+    }
+
+    /// Log and sound the transitions, draw the status line.
+    fn after(&mut self) -> Result<()> {
+        for t in self.policy.take_transitions() {
+            self.summary.transitions += 1;
+            tracing::info!(seq = t.seq, from = %t.from, to = %t.to, reasons = ?t.reasons, "alert transition");
+            self.sink.play(t.to);
+            if let Some(log) = &mut self.event_log {
+                if let Err(e) = log.write(&t) {
+                    if !self.log_failed {
+                        tracing::error!("{e}: transitions are no longer logged");
+                        self.log_failed = true;
+                    }
+                }
+            }
+        }
+        let counters = *self.policy.counters();
+        self.status.tick(
+            monotonic_ns(),
+            self.policy.last_decision(),
+            counters.warnings,
+            counters.faults,
+        )?;
+        Ok(())
+    }
+}
+
+/// Run until `shutdown` is requested.
+pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) -> Result<Summary> {
+    let clearance_in = Input::<ipc::Service, Clearance>::open(node, services::CLEARANCE)?;
+    let neural_in = if config.use_neural {
+        Some(Input::<ipc::Service, NeuralClearance>::open(
+            node,
+            services::NEURAL_CLEARANCE,
+        )?)
+    } else {
+        None
+    };
+    let health_in = Input::<ipc::Service, Health>::open(node, services::HEALTH)?;
+    let stdout = std::io::stdout();
+    let is_tty = stdout.is_terminal();
+    let mut f = Fusion {
+        policy: Policy::new(config.clone(), monotonic_ns()),
+        out: Output::<ipc::Service, Alert>::open(node, services::ALERT)?,
+        health_reader: convert::HealthReader::new(Stage::Alert.name()),
+        last_stamps: Stamps::default(),
+        sink: clearance_alert::sound::open(config.sound, &config.sound_dir),
+        event_log: match &config.event_log {
+            Some(path) => Some(EventLog::create(path)?),
+            None => None,
+        },
+        log_failed: false,
+        status: StatusLine::new(stdout, config.status, is_tty, config.status_interval_ms),
+        summary: Summary::default(),
+    };
+    tracing::info!(
+        warn_axis_m = config.warn_axis_m,
+        clear_axis_m = config.clear_axis_m,
+        warn_surface_m = ?config.warn_surface_m,
+        use_neural = config.use_neural,
+        deadline_ms = config.analytical_deadline_ms,
+        event_log = ?config.event_log,
+        sound = %f.sink.describe(),
+        "alert stage running"
+    );
+
+    let iox = |what: &str| {
+        let what = what.to_owned();
+        move |e: iceoryx2::waitset::WaitSetAttachmentError| anyhow::anyhow!("{what}: {e:?}")
+    };
+    let ws = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow::anyhow!("create waitset: {e:?}"))?;
+    let clearance_guard = ws
+        .attach_deadline(
+            clearance_in.listener(),
+            Duration::from_millis(config.analytical_deadline_ms),
+        )
+        .map_err(iox("attach the Clearance deadline"))?;
+    let neural_guard = match &neural_in {
+        Some(n) => Some(
+            ws.attach_notification(n.listener())
+                .map_err(iox("attach NeuralClearance"))?,
+        ),
+        None => None,
+    };
+    let health_guard = ws
+        .attach_notification(health_in.listener())
+        .map_err(iox("attach Health"))?;
+    let tick_guard = ws
+        .attach_interval(Duration::from_millis(config.tick_ms))
+        .map_err(iox("attach the interval"))?;
+
+    // Consumers learn the start-up state (FAULT until data flows) at once.
+    let start = *f.policy.last_decision();
+    f.publish(&start, Stamps::default())?;
+
+    let failure: std::cell::RefCell<Option<anyhow::Error>> = Default::default();
+    let mut on_event = |id: WaitSetAttachmentId<ipc::Service>| {
+        let step = (|| -> Result<()> {
+            let mut inner: Result<()> = Ok(());
+            let mut keep = |r: Result<()>| {
+                if let Err(e) = r {
+                    if inner.is_ok() {
+                        inner = Err(e);
+                    }
+                }
+            };
+            if let Some(n) = &neural_in {
+                if neural_guard.as_ref().is_some_and(|g| id.has_event_from(g))
+                    || id.has_event_from(&clearance_guard)
+                {
+                    n.drain(|s| keep(f.neural(s)))?;
+                }
+            }
+            if id.has_event_from(&clearance_guard) {
+                clearance_in.drain(|c| {
+                    // Neural estimates published before this sample are taken first.
+                    if let Some(n) = &neural_in {
+                        let drained = n.drain(|s| keep(f.neural(s)));
+                        keep(drained.map(|_| ()).map_err(Into::into));
+                    }
+                    keep(f.analytical(c));
+                })?;
+            } else if id.has_missed_deadline(&clearance_guard) {
+                keep(f.tick());
+            }
+            if id.has_event_from(&health_guard) {
+                health_in.drain(|h| keep(f.health(h)))?;
+            }
+            if id.has_event_from(&tick_guard) {
+                keep(f.tick());
+            }
+            keep(f.after());
+            inner
+        })();
+        if let Err(e) = step {
+            failure.borrow_mut().get_or_insert(e);
+        }
+        if failure.borrow().is_some() || shutdown.requested() {
+            CallbackProgression::Stop
+        } else {
+            CallbackProgression::Continue
+        }
+    };
+
+    while failure.borrow().is_none() && !shutdown.requested() {
+        if let Err(e) = ws.wait_and_process(&mut on_event) {
+            failure
+                .borrow_mut()
+                .get_or_insert(anyhow::anyhow!("waitset: {e:?}"));
+        }
+    }
+    drop(on_event);
+    let _ = f.status.finish();
+    f.summary.policy = *f.policy.counters();
+    tracing::info!(summary = ?f.summary, "alert stage stopped");
+    match failure.into_inner() {
+        Some(e) => Err(e).context("alert stage"),
+        None => Ok(f.summary),
+    }
+}
