@@ -1,0 +1,13 @@
+//! Labelled two-arm configurations for training and evaluating the neural estimate: sampled by
+//! a seeded protocol (gen3.md's uniform protocol by default, plus an optional share of
+//! near-collision samples), labelled with the exact distances of `distance_batch`, encoded with
+//! clearance-neural's feature encodings, and written as .npy files with a metadata JSON.
+
+pub mod generate;
+pub mod npy;
+pub mod protocol;
+pub mod write;
+
+pub use generate::{generate, Dataset, GenerateError};
+pub use protocol::{Protocol, Range};
+pub use write::{write_dataset, Metadata, WriteError};

@@ -1,0 +1,81 @@
+//! A minimal writer of NumPy .npy files (format 1.0, C order, little endian).
+
+use std::io::{self, Write};
+
+/// Element types written by this crate.
+pub trait Element: Copy {
+    const DESCR: &'static str;
+    fn write_le(values: &[Self], out: &mut impl Write) -> io::Result<()>;
+}
+
+macro_rules! element {
+    ($t:ty, $d:expr) => {
+        impl Element for $t {
+            const DESCR: &'static str = $d;
+            fn write_le(values: &[Self], out: &mut impl Write) -> io::Result<()> {
+                let mut buf = Vec::with_capacity(values.len().min(1 << 16) * size_of::<$t>());
+                for chunk in values.chunks(1 << 16) {
+                    buf.clear();
+                    for v in chunk {
+                        buf.extend_from_slice(&v.to_le_bytes());
+                    }
+                    out.write_all(&buf)?;
+                }
+                Ok(())
+            }
+        }
+    };
+}
+element!(f64, "<f8");
+element!(f32, "<f4");
+element!(u8, "|u1");
+
+/// Writes `values` with the given shape (its product must be `values.len()`).
+pub fn write<T: Element>(out: &mut impl Write, shape: &[usize], values: &[T]) -> io::Result<()> {
+    assert_eq!(
+        shape.iter().product::<usize>(),
+        values.len(),
+        "shape and length agree"
+    );
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let shape = match dims.len() {
+        1 => format!("({},)", dims[0]),
+        _ => format!("({})", dims.join(", ")),
+    };
+    let mut header = format!(
+        "{{'descr': '{}', 'fortran_order': False, 'shape': {shape}, }}",
+        T::DESCR
+    );
+    // Magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64.
+    let total = 10 + header.len() + 1;
+    header.push_str(&" ".repeat((64 - total % 64) % 64));
+    header.push('\n');
+    out.write_all(b"\x93NUMPY\x01\x00")?;
+    out.write_all(&(header.len() as u16).to_le_bytes())?;
+    out.write_all(header.as_bytes())?;
+    T::write_le(values, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_is_aligned_and_data_follows() {
+        let mut out = Vec::new();
+        write(&mut out, &[2, 3], &[1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap();
+        assert_eq!(&out[..8], b"\x93NUMPY\x01\x00");
+        let len = u16::from_le_bytes([out[8], out[9]]) as usize;
+        assert_eq!((10 + len) % 64, 0);
+        let header = std::str::from_utf8(&out[10..10 + len]).unwrap();
+        assert!(header.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }"));
+        assert!(header.ends_with('\n'));
+        assert_eq!(out.len(), 10 + len + 24);
+        assert_eq!(&out[10 + len + 4..10 + len + 8], &2.0f32.to_le_bytes());
+        let mut out = Vec::new();
+        write(&mut out, &[1], &[7u8]).unwrap();
+        assert!(std::str::from_utf8(&out[10..60])
+            .unwrap()
+            .contains("'shape': (1,)"));
+    }
+}

@@ -1,0 +1,175 @@
+//! Writes a dataset as .npy files plus `metadata.json` into a directory.
+
+use crate::generate::Dataset;
+use crate::npy;
+use crate::protocol::Protocol;
+use clearance_neural::encoding::RAW_COLUMNS;
+use serde::Serialize;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+#[error("cannot write {path}: {source}")]
+pub struct WriteError {
+    pub path: PathBuf,
+    pub source: std::io::Error,
+}
+
+#[derive(Debug, Serialize)]
+pub struct LabelStats {
+    pub min: f64,
+    pub max: f64,
+    pub mean: f64,
+    pub median: f64,
+    pub below_0_2m: usize,
+    pub share_below_0_2m: f64,
+}
+
+impl LabelStats {
+    pub fn of(values: &[f64]) -> LabelStats {
+        let mut sorted = values.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let n = sorted.len().max(1) as f64;
+        let below = values.iter().filter(|&&v| v < 0.2).count();
+        LabelStats {
+            min: sorted.first().copied().unwrap_or(f64::NAN),
+            max: sorted.last().copied().unwrap_or(f64::NAN),
+            mean: values.iter().sum::<f64>() / n,
+            median: sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
+            below_0_2m: below,
+            share_below_0_2m: below as f64 / n,
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+pub struct FileEntry {
+    pub file: String,
+    pub dtype: String,
+    pub shape: Vec<usize>,
+    pub description: String,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Metadata {
+    pub format: &'static str,
+    pub protocol: Protocol,
+    pub seed: u64,
+    pub rows: usize,
+    pub near_rows: usize,
+    pub near_candidates_drawn: usize,
+    pub input_columns: Vec<String>,
+    pub axis_distance_m: LabelStats,
+    pub surface_distance_m: LabelStats,
+    pub files: Vec<FileEntry>,
+    pub generator: String,
+    pub seconds: f64,
+}
+
+pub fn input_columns() -> Vec<String> {
+    let mut cols: Vec<String> = ["base_x", "base_y", "base_z", "base_yaw"]
+        .map(String::from)
+        .into();
+    for arm in 1..=2 {
+        cols.extend((1..=7).map(|j| format!("r{arm}_q{j}")));
+    }
+    cols
+}
+
+/// Feature file name of an encoding.
+pub fn features_file(encoding: clearance_neural::Encoding) -> String {
+    format!("features_{}.npy", encoding.name())
+}
+
+pub fn write_dataset(
+    dir: &Path,
+    data: &Dataset,
+    protocol: &Protocol,
+    seed: u64,
+    seconds: f64,
+) -> Result<Metadata, WriteError> {
+    std::fs::create_dir_all(dir).map_err(|source| WriteError {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let n = data.rows;
+    let mut files = Vec::new();
+    let mut put = |name: String,
+                   dtype: &str,
+                   shape: Vec<usize>,
+                   description: String,
+                   w: &dyn Fn(&mut BufWriter<File>) -> std::io::Result<()>| {
+        let path = dir.join(&name);
+        let result = File::create(&path).and_then(|f| {
+            let mut out = BufWriter::with_capacity(1 << 20, f);
+            w(&mut out)?;
+            out.flush()
+        });
+        result.map_err(|source| WriteError { path, source })?;
+        files.push(FileEntry {
+            file: name,
+            dtype: dtype.into(),
+            shape,
+            description,
+        });
+        Ok::<(), WriteError>(())
+    };
+    put(
+        "inputs.npy".into(),
+        "float64",
+        vec![n, RAW_COLUMNS],
+        "base pose and joint angles, input_columns order (m, rad)".into(),
+        &|o| npy::write(o, &[n, RAW_COLUMNS], &data.inputs),
+    )?;
+    put(
+        "axis_distance.npy".into(),
+        "float64",
+        vec![n],
+        "axis-to-axis minimum distance (m), the paper's quantity".into(),
+        &|o| npy::write(o, &[n], &data.axis),
+    )?;
+    put(
+        "surface_distance.npy".into(),
+        "float64",
+        vec![n],
+        "capsule surface distance with the Gen3 link radii (m)".into(),
+        &|o| npy::write(o, &[n], &data.surface),
+    )?;
+    put(
+        "closest_links.npy".into(),
+        "uint8",
+        vec![n, 2],
+        "closest link of robot 1 and robot 2 on the axis model, 1-based".into(),
+        &|o| npy::write(o, &[n, 2], &data.links),
+    )?;
+    for (encoding, features) in &data.features {
+        let f = encoding.features();
+        put(
+            features_file(*encoding),
+            "float32",
+            vec![n, f],
+            format!("network input, encoding {encoding} (clearance-neural)"),
+            &|o| npy::write(o, &[n, f], features),
+        )?;
+    }
+    let meta = Metadata {
+        format: "clearance-dataset 1",
+        protocol: protocol.clone(),
+        seed,
+        rows: n,
+        near_rows: data.near_rows,
+        near_candidates_drawn: data.near_candidates,
+        input_columns: input_columns(),
+        axis_distance_m: LabelStats::of(&data.axis),
+        surface_distance_m: LabelStats::of(&data.surface),
+        files,
+        generator: format!("clearance-dataset {}", env!("CARGO_PKG_VERSION")),
+        seconds,
+    };
+    let path = dir.join("metadata.json");
+    let text = serde_json::to_string_pretty(&meta).expect("metadata serialises");
+    std::fs::write(&path, text + "\n").map_err(|source| WriteError { path, source })?;
+    Ok(meta)
+}
