@@ -74,8 +74,9 @@ mod tests {
         assert_eq!(&out[10 + len + 4..10 + len + 8], &2.0f32.to_le_bytes());
         let mut out = Vec::new();
         write(&mut out, &[1], &[7u8]).unwrap();
-        assert!(std::str::from_utf8(&out[10..60])
-            .unwrap()
-            .contains("'shape': (1,)"));
+        let len = u16::from_le_bytes([out[8], out[9]]) as usize;
+        let header = std::str::from_utf8(&out[10..10 + len]).unwrap();
+        assert!(header.contains("'descr': '|u1'") && header.contains("'shape': (1,)"));
+        assert_eq!(out[10 + len..], [7]);
     }
 }
