@@ -82,7 +82,9 @@ impl<'a> Line<'a> {
         for (field, &slot) in columns.slot_of_field.iter().enumerate() {
             // Fast path: an unquoted number directly followed by a comma or the line end.
             if slot != NOT_NEEDED {
-                if let Ok((v, n)) = fast_float2::parse_partial::<f64, _>(&line[pos..]) {
+                if let Some((v, n)) = parse_plain_decimal(&line[pos..])
+                    .or_else(|| fast_float2::parse_partial::<f64, _>(&line[pos..]).ok())
+                {
                     let end = pos + n;
                     let at_end = end == line.len();
                     if (at_end || line[end] == b',') && v.is_finite() && n > 0 {
@@ -172,6 +174,52 @@ impl<'a> Line<'a> {
             problem: problem.into(),
         }
     }
+}
+
+/// Powers of ten that are exact doubles.
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// The common case of a CSV number, `[-+]digits[.digits]` followed by a comma or the end,
+/// with at most 2^53 as its digits read as an integer: then `digits / 10^fraction` is one
+/// correctly rounded division of two exact doubles, the same value a full parser gives, at a
+/// fraction of the cost. `None` for anything else (the caller falls back to the full parser).
+#[inline]
+fn parse_plain_decimal(s: &[u8]) -> Option<(f64, usize)> {
+    let (negative, mut i) = match s.first() {
+        Some(b'-') => (true, 1),
+        Some(b'+') => (false, 1),
+        _ => (false, 0),
+    };
+    let mut mantissa: u64 = 0;
+    let mut digits = read_digits(s, &mut i, &mut mantissa);
+    let mut fraction = 0;
+    if s.get(i) == Some(&b'.') {
+        i += 1;
+        fraction = read_digits(s, &mut i, &mut mantissa);
+        digits += fraction;
+    }
+    let ends = i == s.len() || s[i] == b',';
+    if digits == 0 || digits > 19 || fraction >= POW10.len() || mantissa > 1 << 53 || !ends {
+        return None;
+    }
+    let v = mantissa as f64 / POW10[fraction];
+    Some((if negative { -v } else { v }, i))
+}
+
+/// Appends the run of decimal digits at `s[*i..]` to `mantissa` (wrapping: the caller rejects
+/// more than 19 digits) and returns how many there were. (An eight-bytes-at-a-time SWAR
+/// version measured slower on the short numbers of typical files.)
+#[inline]
+fn read_digits(s: &[u8], i: &mut usize, mantissa: &mut u64) -> usize {
+    let start = *i;
+    while let Some(d) = s.get(*i).map(|b| b.wrapping_sub(b'0')).filter(|d| *d < 10) {
+        *mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
+        *i += 1;
+    }
+    *i - start
 }
 
 /// Output text of one chunk.
@@ -295,6 +343,67 @@ mod tests {
         assert!(parse("a,b", "\"1,2", &["b"])
             .unwrap_err()
             .contains("not closed"));
+    }
+
+    #[test]
+    fn plain_decimals_parse_exactly_like_the_full_parser() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut texts: Vec<String> = ["0", "-0", "+1.5", ".5", "5.", "007.250", "9007199254740992"]
+            .map(String::from)
+            .into();
+        for _ in 0..200_000 {
+            let v: f64 = rng.gen_range(-10.0..10.0) * 10f64.powi(rng.gen_range(-3..4));
+            let decimals = rng.gen_range(0..18);
+            texts.push(format!("{v:.decimals$}"));
+            texts.push(format!("{v}"));
+            // Followed by more fields, so that the eight-byte path runs to the number's end.
+            let t = format!("{v:.decimals$}");
+            let line = format!("{t},1.25,-3");
+            let (got, n) = parse_plain_decimal(line.as_bytes()).unwrap_or((f64::NAN, 0));
+            if n > 0 {
+                assert_eq!(
+                    got.to_bits(),
+                    fast_float2::parse::<f64, _>(&t).unwrap().to_bits(),
+                    "{line}"
+                );
+                assert_eq!(n, t.len());
+            }
+        }
+        for t in &texts {
+            let full: f64 = fast_float2::parse(t).unwrap();
+            match parse_plain_decimal(t.as_bytes()) {
+                Some((v, n)) => {
+                    assert_eq!(v.to_bits(), full.to_bits(), "{t}");
+                    assert_eq!(n, t.len());
+                }
+                None => assert!(
+                    t.bytes().filter(u8::is_ascii_digit).count() > 15,
+                    "{t} should take the fast path"
+                ),
+            }
+        }
+        for t in [
+            "",
+            "-",
+            ".",
+            "1e5",
+            "1.5x",
+            "nan",
+            "12345678901234567890",
+            "1.5 ",
+        ] {
+            assert_eq!(parse_plain_decimal(t.as_bytes()), None, "{t}");
+        }
+        assert_eq!(parse_plain_decimal(b"2.5,x"), Some((2.5, 3)));
+        assert_eq!(
+            parse_plain_decimal(b"12345678.87654321,9"),
+            Some((12345678.87654321, 17))
+        );
+        assert_eq!(
+            parse_plain_decimal(b"-0.000001,-0.100000,1"),
+            Some((-1e-6, 9))
+        );
     }
 
     #[test]
