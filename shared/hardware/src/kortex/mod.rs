@@ -1,0 +1,8 @@
+//! Kinova Kortex API over TCP 10000 and UDP 10001 (reference/kortex.md).
+
+pub mod client;
+pub mod sim;
+pub mod wire;
+
+pub use client::{ArmClient, ArmConfig, ArmReading, ArmStats, Credentials, KortexError, ReadingSource, SessionOptions};
+pub use wire::{DecodeError, JointFeedback};
