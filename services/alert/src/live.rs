@@ -255,7 +255,6 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
                 .get_or_insert(anyhow::anyhow!("waitset: {e:?}"));
         }
     }
-    drop(on_event);
     let _ = f.status.finish();
     f.summary.policy = *f.policy.counters();
     tracing::info!(summary = ?f.summary, "alert stage stopped");

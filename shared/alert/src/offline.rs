@@ -44,13 +44,7 @@ pub fn replay(config: &AlertConfig, samples: &[OfflineSample]) -> (Vec<Decision>
         d.provisional = false;
         decisions.push(d);
     }
-    // Settle the last sample (no neural estimate will come now).
-    policy.on_tick(
-        samples
-            .last()
-            .map_or(start, |s| s.t_ns)
-            .saturating_add(config.neural_budget_us * 1_000 + 1),
-    );
+    policy.finish();
     (decisions, policy.take_transitions())
 }
 

@@ -356,6 +356,14 @@ impl Policy {
         None
     }
 
+    /// No more input will come (end of a replay or of a run): the pending decision, if any,
+    /// becomes final without its neural estimate.
+    pub fn finish(&mut self) {
+        if let Some(p) = self.pending.take() {
+            self.finalize_missing(p);
+        }
+    }
+
     /// A Health report arrived at `t_ns`. Returns a decision when it changed the state.
     pub fn on_health(&mut self, health: HealthInput, t_ns: u64) -> Option<Decision> {
         self.last_health_ns = t_ns;
