@@ -1,1 +1,124 @@
-fn main() {}
+//! clearance-sim-ndi: a simulated NDI position sensor (Combined API over TCP) for tests and
+//! hardware-free demos of the `kortex` backend's base poses.
+//!
+//! `clearance-sim-ndi [--port 0] [--tool "qw,qx,qy,qz,tx,ty,tz"]... [--missing N]
+//!  [--out-of-volume N] [--corrupt-every N] [--silent-after-s S]`
+//!
+//! Prints `tcp=ADDR` on stdout once it listens. Tool poses: quaternion (scalar first) and
+//! translation in mm, as the tracker reports them. Runs until SIGINT/SIGTERM.
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use clearance_hardware::ndi::sim::{SimBehaviour, SimNdi, SimTool};
+use clearance_hardware::ndi::MarkerPose;
+use std::io::Write;
+use std::net::IpAddr;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+#[derive(Parser, Debug)]
+#[command(
+    version,
+    about = "simulated NDI position sensor (Combined API over TCP)"
+)]
+struct Args {
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: IpAddr,
+    /// TCP port (Vega: 8765); 0 = ephemeral.
+    #[arg(long, default_value_t = 0)]
+    port: u16,
+    /// A tool pose "qw,qx,qy,qz,tx,ty,tz" (mm), one per tool, in handle order.
+    #[arg(long = "tool")]
+    tools: Vec<String>,
+    /// Report tool N (1-based) as missing.
+    #[arg(long)]
+    missing: Vec<usize>,
+    /// Report tool N (1-based) as partially out of volume.
+    #[arg(long)]
+    out_of_volume: Vec<usize>,
+    /// Corrupt the CRC of every N-th BX reply (0 = never).
+    #[arg(long, default_value_t = 0)]
+    corrupt_every: u64,
+    /// Stop answering BX after this many seconds.
+    #[arg(long)]
+    silent_after_s: Option<f64>,
+    #[arg(long, default_value_t = 60.0)]
+    rate_hz: f64,
+}
+
+fn parse_tool(s: &str) -> Result<MarkerPose> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--tool {s:?}: not 7 numbers"))?;
+    if v.len() != 7 {
+        bail!(
+            "--tool {s:?}: expected qw,qx,qy,qz,tx,ty,tz (7 numbers), got {}",
+            v.len()
+        );
+    }
+    Ok(MarkerPose {
+        q: [v[0], v[1], v[2], v[3]],
+        t_mm: [v[4], v[5], v[6]],
+        error_mm: 0.15,
+    })
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    let mut tools = args
+        .tools
+        .iter()
+        .map(|s| parse_tool(s))
+        .collect::<Result<Vec<_>>>()?;
+    if tools.is_empty() {
+        // Two markers: robot 1's at the tracker's origin and robot 2's 0.8 m to the side.
+        tools.push(parse_tool("1,0,0,0,0,0,-1500")?);
+        tools.push(parse_tool("1,0,0,0,800,0,-1500")?);
+    }
+    let tools = tools
+        .into_iter()
+        .enumerate()
+        .map(|(i, pose)| SimTool {
+            pose,
+            missing: args.missing.contains(&(i + 1)),
+            out_of_volume: args.out_of_volume.contains(&(i + 1)),
+        })
+        .collect();
+    let sim = SimNdi::start(
+        args.bind,
+        args.port,
+        SimBehaviour {
+            tools,
+            rate_hz: args.rate_hz,
+            corrupt_every: args.corrupt_every,
+            silent: false,
+        },
+    )
+    .context("bind the simulator's socket")?;
+    let stop = sim.stop_flag();
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).context("signal handler")?;
+    println!("tcp={}", sim.addr());
+    std::io::stdout().flush()?;
+    let start = Instant::now();
+    let mut silent = false;
+    while !stop.load(Ordering::SeqCst) {
+        if !silent
+            && args
+                .silent_after_s
+                .is_some_and(|s| start.elapsed().as_secs_f64() >= s)
+        {
+            sim.update(|b| b.silent = true);
+            silent = true;
+            tracing::info!("sim-ndi now silent");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    tracing::info!(bx_served = sim.bx_served(), "sim-ndi stopped");
+    Ok(())
+}

@@ -121,7 +121,9 @@ impl BasePoseHold {
         };
         let result = marker(1, m1).and_then(|a| {
             let b = marker(2, m2)?;
-            Ok(BasePose::from_isometry(&base2_in_base1(&a, &b, &self.cal1, &self.cal2)))
+            Ok(BasePose::from_isometry(&base2_in_base1(
+                &a, &b, &self.cal1, &self.cal2,
+            )))
         });
         self.frames += 1;
         self.invalid_frames += u64::from(result.is_err());
@@ -161,11 +163,16 @@ mod tests {
     #[test]
     fn base_transform_recovers_a_known_rotated_base() {
         // Ground truth: robot 2 at (0.9, 0.1, 0) rotated 180 deg about z and tilted 5 deg.
-        let truth = Isometry3::new(Vector3::new(0.9, 0.1, 0.0), Vector3::z() * std::f64::consts::PI)
-            * Isometry3::rotation(Vector3::x() * 5f64.to_radians());
+        let truth = Isometry3::new(
+            Vector3::new(0.9, 0.1, 0.0),
+            Vector3::z() * std::f64::consts::PI,
+        ) * Isometry3::rotation(Vector3::x() * 5f64.to_radians());
         let b1_ndi = Isometry3::new(Vector3::new(-0.3, 0.2, -1.6), Vector3::new(0.1, -0.2, 0.3));
         let b2_ndi = b1_ndi * truth;
-        let cal1 = Calibration { translation_m: [0.05, 0.0, 0.2], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] };
+        let cal1 = Calibration {
+            translation_m: [0.05, 0.0, 0.2],
+            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+        };
         let r = UnitQuaternion::from_euler_angles(0.0, 0.3, 0.0);
         let cal2 = Calibration {
             translation_m: [0.0, 0.06, 0.15],
@@ -183,20 +190,39 @@ mod tests {
 
     #[test]
     fn missing_out_of_volume_and_stale_poses_are_invalid() {
-        let cal = Calibration { translation_m: [0.0; 3], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] };
+        let cal = Calibration {
+            translation_m: [0.0; 3],
+            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+        };
         let mut hold = BasePoseHold::new(&cal, &cal, 20.0).unwrap();
         assert_eq!(hold.at(0), Err(BaseInvalid::NoPoseYet));
-        let p = MarkerPose { q: [1.0, 0.0, 0.0, 0.0], t_mm: [0.0; 3], error_mm: 0.1 };
+        let p = MarkerPose {
+            q: [1.0, 0.0, 0.0, 0.0],
+            t_mm: [0.0; 3],
+            error_mm: 0.1,
+        };
         hold.update(0, &Ok(p), &Ok(p));
         assert!(hold.at(19_000_000).is_ok());
-        assert!(matches!(hold.at(21_000_000), Err(BaseInvalid::Stale { .. })));
+        assert!(matches!(
+            hold.at(21_000_000),
+            Err(BaseInvalid::Stale { .. })
+        ));
         hold.update(30_000_000, &Ok(p), &Err(PoseProblem::Missing));
         assert_eq!(hold.at(30_000_001), Err(BaseInvalid::Missing { robot: 2 }));
         hold.update(40_000_000, &Err(PoseProblem::OutOfVolume), &Ok(p));
-        assert_eq!(hold.at(40_000_001), Err(BaseInvalid::OutOfVolume { robot: 1 }));
-        let bad = MarkerPose { q: [0.5, 0.0, 0.0, 0.0], ..p };
+        assert_eq!(
+            hold.at(40_000_001),
+            Err(BaseInvalid::OutOfVolume { robot: 1 })
+        );
+        let bad = MarkerPose {
+            q: [0.5, 0.0, 0.0, 0.0],
+            ..p
+        };
         hold.update(50_000_000, &Ok(bad), &Ok(p));
-        assert!(matches!(hold.at(50_000_001), Err(BaseInvalid::BadPose { robot: 1, .. })));
+        assert!(matches!(
+            hold.at(50_000_001),
+            Err(BaseInvalid::BadPose { robot: 1, .. })
+        ));
         assert_eq!((hold.frames, hold.invalid_frames), (4, 3));
     }
 }

@@ -62,7 +62,10 @@ pub enum KortexError {
         timeout: Duration,
     },
     #[error("{peer}: malformed frame: {source}")]
-    Decode { peer: SocketAddr, source: DecodeError },
+    Decode {
+        peer: SocketAddr,
+        source: DecodeError,
+    },
     #[error("{peer}: {function:#x} refused: error {code}, sub-error {sub_code}: {message}")]
     Remote {
         peer: SocketAddr,
@@ -168,7 +171,11 @@ pub struct TcpSession {
 }
 
 impl TcpSession {
-    pub fn connect(peer: SocketAddr, creds: &Credentials, opts: &SessionOptions) -> Result<Self, KortexError> {
+    pub fn connect(
+        peer: SocketAddr,
+        creds: &Credentials,
+        opts: &SessionOptions,
+    ) -> Result<Self, KortexError> {
         let io = |op| move |source| KortexError::Io { peer, op, source };
         let stream = TcpStream::connect_timeout(&peer, opts.call_timeout).map_err(io("connect"))?;
         stream.set_nodelay(true).map_err(io("set_nodelay"))?;
@@ -201,7 +208,11 @@ impl TcpSession {
         let h = HeaderFields::request(self.session_id, id, function, payload.len());
         self.stream
             .write_all(&wire::tcp_wrap(&wire::encode_frame(&h, payload)))
-            .map_err(|source| KortexError::Io { peer, op: "send", source })?;
+            .map_err(|source| KortexError::Io {
+                peer,
+                op: "send",
+                source,
+            })?;
         self.last_sent = Instant::now();
         let deadline = Instant::now() + self.opts.call_timeout;
         loop {
@@ -212,16 +223,31 @@ impl TcpSession {
         }
     }
 
-    fn read_frame(&mut self, function: u32, deadline: Instant) -> Result<DecodedFrame, KortexError> {
+    fn read_frame(
+        &mut self,
+        function: u32,
+        deadline: Instant,
+    ) -> Result<DecodedFrame, KortexError> {
         let mut prefix = [0u8; wire::TCP_PREFIX_LEN];
         self.read_exact_by(&mut prefix, function, deadline)?;
-        let len = wire::parse_tcp_prefix(&prefix).map_err(|source| KortexError::Decode { peer: self.peer, source })?;
+        let len = wire::parse_tcp_prefix(&prefix).map_err(|source| KortexError::Decode {
+            peer: self.peer,
+            source,
+        })?;
         let mut body = vec![0u8; len];
         self.read_exact_by(&mut body, function, deadline)?;
-        wire::decode_frame(&body).map_err(|source| KortexError::Decode { peer: self.peer, source })
+        wire::decode_frame(&body).map_err(|source| KortexError::Decode {
+            peer: self.peer,
+            source,
+        })
     }
 
-    fn read_exact_by(&mut self, buf: &mut [u8], function: u32, deadline: Instant) -> Result<(), KortexError> {
+    fn read_exact_by(
+        &mut self,
+        buf: &mut [u8],
+        function: u32,
+        deadline: Instant,
+    ) -> Result<(), KortexError> {
         let peer = self.peer;
         let mut done = 0;
         while done < buf.len() {
@@ -234,8 +260,18 @@ impl TcpSession {
                     })
                 }
                 Ok(n) => done += n,
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => {}
-                Err(source) => return Err(KortexError::Io { peer, op: "receive", source }),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                    ) => {}
+                Err(source) => {
+                    return Err(KortexError::Io {
+                        peer,
+                        op: "receive",
+                        source,
+                    })
+                }
             }
             if done < buf.len() && Instant::now() >= deadline {
                 return Err(KortexError::Timeout {
@@ -261,7 +297,10 @@ impl TcpSession {
     /// Base.GetMeasuredJointAngles: the slow (~40 Hz) fallback, rad in (-pi, pi].
     pub fn joint_angles(&mut self) -> Result<[f64; 7], KortexError> {
         let f = self.call(uid::GET_MEASURED_JOINT_ANGLES, &[])?;
-        wire::decode_joint_angles(&f.payload).map_err(|source| KortexError::Decode { peer: self.peer, source })
+        wire::decode_joint_angles(&f.payload).map_err(|source| KortexError::Decode {
+            peer: self.peer,
+            source,
+        })
     }
 
     /// CloseSession, best effort.
@@ -289,9 +328,13 @@ impl UdpSession {
         stats: &mut ArmStats,
     ) -> Result<Self, KortexError> {
         let io = |op| move |source| KortexError::Io { peer, op, source };
-        let local: SocketAddr = if peer.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" }
-            .parse()
-            .expect("literal");
+        let local: SocketAddr = if peer.is_ipv4() {
+            "0.0.0.0:0"
+        } else {
+            "[::]:0"
+        }
+        .parse()
+        .expect("literal");
         let socket = UdpSocket::bind(local).map_err(io("bind"))?;
         socket.connect(peer).map_err(io("connect"))?;
         let mut s = UdpSession {
@@ -334,22 +377,45 @@ impl UdpSession {
         let h = HeaderFields::request(self.session_id, id, function, payload.len());
         self.socket
             .send(&wire::encode_frame(&h, payload))
-            .map_err(|source| KortexError::Io { peer, op: "send", source })?;
+            .map_err(|source| KortexError::Io {
+                peer,
+                op: "send",
+                source,
+            })?;
         let deadline = Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                return Err(KortexError::Timeout { peer, function, timeout });
+                return Err(KortexError::Timeout {
+                    peer,
+                    function,
+                    timeout,
+                });
             }
             self.socket
                 .set_read_timeout(Some(left))
-                .map_err(|source| KortexError::Io { peer, op: "set_read_timeout", source })?;
+                .map_err(|source| KortexError::Io {
+                    peer,
+                    op: "set_read_timeout",
+                    source,
+                })?;
             let n = match self.socket.recv(&mut self.buf) {
                 Ok(n) => n,
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => {
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                    ) =>
+                {
                     continue
                 }
-                Err(source) => return Err(KortexError::Io { peer, op: "receive", source }),
+                Err(source) => {
+                    return Err(KortexError::Io {
+                        peer,
+                        op: "receive",
+                        source,
+                    })
+                }
             };
             let f = match wire::decode_frame(&self.buf[..n]) {
                 Ok(f) => f,
@@ -368,7 +434,10 @@ impl UdpSession {
     pub fn refresh_feedback(&mut self, stats: &mut ArmStats) -> Result<JointFeedback, KortexError> {
         let timeout = self.opts.request_timeout;
         let f = self.request(uid::REFRESH_FEEDBACK, &[], timeout, stats)?;
-        wire::decode_feedback(&f.payload).map_err(|source| KortexError::Decode { peer: self.peer, source })
+        wire::decode_feedback(&f.payload).map_err(|source| KortexError::Decode {
+            peer: self.peer,
+            source,
+        })
     }
 }
 
@@ -543,7 +612,12 @@ impl ArmClient {
             }
             if self.udp.is_none() {
                 let addr = self.cfg.resolve(self.cfg.udp_port)?;
-                self.udp = Some(UdpSession::connect(addr, &self.creds, &opts, &mut self.stats)?);
+                self.udp = Some(UdpSession::connect(
+                    addr,
+                    &self.creds,
+                    &opts,
+                    &mut self.stats,
+                )?);
                 self.consecutive_timeouts = 0;
             }
             Ok(())
@@ -558,7 +632,8 @@ impl ArmClient {
             }
             Err(e) => {
                 self.stats.connect_failures += 1;
-                self.next_attempt = Instant::now() + Duration::from_millis(self.cfg.reconnect_backoff_ms);
+                self.next_attempt =
+                    Instant::now() + Duration::from_millis(self.cfg.reconnect_backoff_ms);
                 tracing::warn!(host = %self.cfg.host, error = %e, "kortex connect failed");
             }
         }
@@ -570,8 +645,12 @@ impl ArmClient {
     /// for reconnection when it is unusable.
     pub fn poll(&mut self) -> Result<ArmReading, KortexError> {
         if (self.tcp.is_none() || self.udp.is_none()) && Instant::now() >= self.next_attempt {
-            // A failed UDP session still leaves the TCP fallback below.
-            let _ = self.connect();
+            if let Err(e) = self.connect() {
+                // A failed UDP session still leaves the TCP fallback below.
+                if self.tcp.is_none() {
+                    return Err(e);
+                }
+            }
         }
         if let Some(tcp) = self.tcp.as_mut() {
             match tcp.keep_alive_if_idle(Duration::from_millis(self.cfg.keepalive_idle_ms)) {
@@ -605,13 +684,16 @@ impl ArmClient {
                             self.consecutive_timeouts >= self.cfg.max_consecutive_timeouts
                         }
                         KortexError::Io { .. } => true,
-                        KortexError::Remote { sub_code, .. } => *sub_code == wire::error_code::SUB_NO_SESSION as u16,
+                        KortexError::Remote { sub_code, .. } => {
+                            *sub_code == wire::error_code::SUB_NO_SESSION as u16
+                        }
                         _ => false,
                     };
                     if unusable {
                         tracing::warn!(host = %self.cfg.host, error = %e, "kortex UDP session dropped");
                         self.udp = None;
-                        self.next_attempt = Instant::now() + Duration::from_millis(self.cfg.reconnect_backoff_ms);
+                        self.next_attempt =
+                            Instant::now() + Duration::from_millis(self.cfg.reconnect_backoff_ms);
                     }
                     Err(e)
                 }

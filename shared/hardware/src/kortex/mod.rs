@@ -4,5 +4,8 @@ pub mod client;
 pub mod sim;
 pub mod wire;
 
-pub use client::{ArmClient, ArmConfig, ArmReading, ArmStats, Credentials, KortexError, ReadingSource, SessionOptions};
+pub use client::{
+    ArmClient, ArmConfig, ArmReading, ArmStats, Credentials, KortexError, ReadingSource,
+    SessionOptions,
+};
 pub use wire::{DecodeError, JointFeedback};

@@ -40,7 +40,10 @@ pub struct Sampled {
 impl Trajectory for Sampled {
     fn at(&self, t: Duration) -> ([f64; 7], [f64; 7]) {
         let i = (t.as_secs_f64() * self.rate_hz) as usize;
-        match self.samples.get(i.min(self.samples.len().saturating_sub(1))) {
+        match self
+            .samples
+            .get(i.min(self.samples.len().saturating_sub(1)))
+        {
             Some(s) => *s,
             None => ([0.0; 7], [0.0; 7]),
         }
@@ -174,12 +177,20 @@ fn error_response(req: &HeaderFields, session: u16, sub: u32, text: &str) -> Vec
         error_sub_string: text.into(),
     }
     .encode_to_vec();
-    let h = HeaderFields::response_to(req, session, (error_code::DEVICE as u16, sub as u16), payload.len());
+    let h = HeaderFields::response_to(
+        req,
+        session,
+        (error_code::DEVICE as u16, sub as u16),
+        payload.len(),
+    );
     wire::encode_frame(&h, &payload)
 }
 
 fn ok_response(req: &HeaderFields, session: u16, payload: &[u8]) -> Vec<u8> {
-    wire::encode_frame(&HeaderFields::response_to(req, session, (0, 0), payload.len()), payload)
+    wire::encode_frame(
+        &HeaderFields::response_to(req, session, (0, 0), payload.len()),
+        payload,
+    )
 }
 
 impl SimGen3 {
@@ -259,7 +270,9 @@ fn accept_loop(listener: TcpListener, s: Arc<Shared>) {
                 let s = s.clone();
                 conns.push(std::thread::spawn(move || serve_tcp(stream, s)));
             }
-            Err(e) if e.kind() == ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(5)),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(5))
+            }
             Err(e) => {
                 tracing::warn!(error = %e, "sim-gen3 accept");
                 std::thread::sleep(Duration::from_millis(20));
@@ -283,7 +296,10 @@ fn take_tcp_frame(buf: &mut Vec<u8>) -> Option<Result<DecodedFrame, wire::Decode
     if buf.len() < wire::TCP_PREFIX_LEN + len {
         return None;
     }
-    let frame: Vec<u8> = buf.drain(..wire::TCP_PREFIX_LEN + len).skip(wire::TCP_PREFIX_LEN).collect();
+    let frame: Vec<u8> = buf
+        .drain(..wire::TCP_PREFIX_LEN + len)
+        .skip(wire::TCP_PREFIX_LEN)
+        .collect();
     Some(wire::decode_frame(&frame))
 }
 
@@ -297,7 +313,14 @@ fn serve_tcp(mut stream: TcpStream, s: Arc<Shared>) {
         match stream.read(&mut chunk) {
             Ok(0) => return,
             Ok(n) => buf.extend_from_slice(&chunk[..n]),
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                continue
+            }
             Err(_) => return,
         }
         while let Some(frame) = take_tcp_frame(&mut buf) {
@@ -326,14 +349,24 @@ fn handle(s: &Shared, f: &DecodedFrame, session: &mut Option<u16>, tcp: bool) ->
     if h.function_uid == uid::CREATE_SESSION {
         if !s.login(&f.payload) {
             s.counters.refused_logins.fetch_add(1, Ordering::Relaxed);
-            return Some(error_response(h, 0, error_code::SUB_NOT_AUTHENTICATED, "session not authenticated"));
+            return Some(error_response(
+                h,
+                0,
+                error_code::SUB_NOT_AUTHENTICATED,
+                "session not authenticated",
+            ));
         }
         let id = s.new_session();
         *session = Some(id);
         return Some(ok_response(h, id, &[]));
     }
     let Some(id) = *session else {
-        return Some(error_response(h, 0, error_code::SUB_NO_SESSION, "no session"));
+        return Some(error_response(
+            h,
+            0,
+            error_code::SUB_NO_SESSION,
+            "no session",
+        ));
     };
     match (h.function_uid, tcp) {
         (uid::KEEP_ALIVE, _) => {
@@ -345,7 +378,9 @@ fn handle(s: &Shared, f: &DecodedFrame, session: &mut Option<u16>, tcp: bool) ->
             Some(ok_response(h, id, &[]))
         }
         (uid::GET_MEASURED_JOINT_ANGLES, true) => {
-            s.counters.joint_angle_requests.fetch_add(1, Ordering::Relaxed);
+            s.counters
+                .joint_angle_requests
+                .fetch_add(1, Ordering::Relaxed);
             Some(ok_response(h, id, &s.joint_angles()))
         }
         (uid::REFRESH_FEEDBACK, false) => {
@@ -392,8 +427,9 @@ fn udp_loop(socket: UdpSocket, s: Arc<Shared>, imp: Impairments) {
         };
         if f.header.function_uid == uid::REFRESH_FEEDBACK && f.header.error_code == 0 {
             n_feedback += 1;
-            let every = imp.drop_every > 0 && n_feedback % imp.drop_every == 0;
-            if every || (imp.drop_probability > 0.0 && rng.gen_bool(imp.drop_probability.min(1.0))) {
+            let every = imp.drop_every > 0 && n_feedback.is_multiple_of(imp.drop_every);
+            if every || (imp.drop_probability > 0.0 && rng.gen_bool(imp.drop_probability.min(1.0)))
+            {
                 s.counters.feedback_dropped.fetch_add(1, Ordering::Relaxed);
                 continue;
             }

@@ -235,7 +235,12 @@ pub struct HeaderFields {
 
 impl HeaderFields {
     /// A request header (version 1, device 0) for `function_uid`.
-    pub fn request(session_id: u16, message_id: u16, function_uid: u32, payload_len: usize) -> Self {
+    pub fn request(
+        session_id: u16,
+        message_id: u16,
+        function_uid: u32,
+        payload_len: usize,
+    ) -> Self {
         HeaderFields {
             frame_type: FrameType::Request,
             device_id: 0,
@@ -250,7 +255,12 @@ impl HeaderFields {
     }
 
     /// The response to `req`, with an error code (0 = success).
-    pub fn response_to(req: &HeaderFields, session_id: u16, error: (u16, u16), payload_len: usize) -> Self {
+    pub fn response_to(
+        req: &HeaderFields,
+        session_id: u16,
+        error: (u16, u16),
+        payload_len: usize,
+    ) -> Self {
         HeaderFields {
             frame_type: FrameType::Response,
             error_code: error.0,
@@ -376,7 +386,10 @@ pub fn decode_tcp_frame(bytes: &[u8]) -> Result<DecodedFrame, DecodeError> {
     decode_frame(body)
 }
 
-pub fn decode_message<M: Message + Default>(what: &'static str, bytes: &[u8]) -> Result<M, DecodeError> {
+pub fn decode_message<M: Message + Default>(
+    what: &'static str,
+    bytes: &[u8],
+) -> Result<M, DecodeError> {
     M::decode(bytes).map_err(|e| DecodeError::Protobuf {
         what,
         message: e.to_string(),
@@ -422,7 +435,12 @@ pub fn decode_joint_angles(bytes: &[u8]) -> Result<[f64; 7], DecodeError> {
             ja.joint_angles.len()
         )));
     }
-    let first = ja.joint_angles.iter().map(|j| j.joint_identifier).min().unwrap_or(0);
+    let first = ja
+        .joint_angles
+        .iter()
+        .map(|j| j.joint_identifier)
+        .min()
+        .unwrap_or(0);
     let mut q = [f64::NAN; 7];
     for j in &ja.joint_angles {
         let i = j.joint_identifier.wrapping_sub(first) as usize;
@@ -478,18 +496,27 @@ mod tests {
 
     #[test]
     fn tcp_prefix_checks_magic_and_length() {
-        let framed = tcp_wrap(&encode_frame(&HeaderFields::request(1, 1, uid::KEEP_ALIVE, 0), &[]));
+        let framed = tcp_wrap(&encode_frame(
+            &HeaderFields::request(1, 1, uid::KEEP_ALIVE, 0),
+            &[],
+        ));
         assert!(decode_tcp_frame(&framed).is_ok());
         let mut bad = framed.clone();
         bad[3] ^= 1;
-        assert!(matches!(decode_tcp_frame(&bad), Err(DecodeError::BadMagic(_))));
+        assert!(matches!(
+            decode_tcp_frame(&bad),
+            Err(DecodeError::BadMagic(_))
+        ));
         assert!(matches!(
             decode_tcp_frame(&framed[..framed.len() - 1]),
             Err(DecodeError::Truncated { .. })
         ));
         let mut huge = framed;
         huge[8..12].copy_from_slice(&(1u32 << 30).to_be_bytes());
-        assert!(matches!(decode_tcp_frame(&huge), Err(DecodeError::TooLong(_))));
+        assert!(matches!(
+            decode_tcp_frame(&huge),
+            Err(DecodeError::TooLong(_))
+        ));
     }
 
     #[test]
@@ -525,7 +552,10 @@ mod tests {
             base: None,
             actuators: vec![ActuatorFeedback::default(); 6],
         };
-        assert_eq!(decode_feedback(&fb.encode_to_vec()), Err(DecodeError::ActuatorCount(6)));
+        assert_eq!(
+            decode_feedback(&fb.encode_to_vec()),
+            Err(DecodeError::ActuatorCount(6))
+        );
         let mut h = HeaderFields::request(1, 1, uid::REFRESH_FEEDBACK, 0);
         h.payload_len = 3;
         assert!(matches!(

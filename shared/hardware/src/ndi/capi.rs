@@ -14,7 +14,11 @@ pub fn crc16(data: &[u8]) -> u16 {
     for &b in data {
         crc ^= b as u16;
         for _ in 0..8 {
-            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xA001 } else { crc >> 1 };
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xA001
+            } else {
+                crc >> 1
+            };
         }
     }
     crc
@@ -90,7 +94,9 @@ pub fn bx_total_len(head: &[u8]) -> Option<Result<usize, CapiError>> {
     let check = || {
         let start = u16le(head, 0)?;
         if start != BX_START {
-            return Err(CapiError::Malformed(format!("BX start {start:04X}, expected A5C4")));
+            return Err(CapiError::Malformed(format!(
+                "BX start {start:04X}, expected A5C4"
+            )));
         }
         let computed = crc16(&head[..4]);
         let received = u16le(head, 4)?;
@@ -104,9 +110,13 @@ pub fn bx_total_len(head: &[u8]) -> Option<Result<usize, CapiError>> {
 
 /// Decode a complete BX reply: header, both CRCs, every handle.
 pub fn decode_bx(b: &[u8]) -> Result<BxReply, CapiError> {
-    let total = bx_total_len(b).ok_or_else(|| CapiError::Malformed(format!("BX reply of {} bytes", b.len())))??;
+    let total = bx_total_len(b)
+        .ok_or_else(|| CapiError::Malformed(format!("BX reply of {} bytes", b.len())))??;
     if b.len() != total {
-        return Err(CapiError::Malformed(format!("BX reply of {} bytes, header says {total}", b.len())));
+        return Err(CapiError::Malformed(format!(
+            "BX reply of {} bytes, header says {total}",
+            b.len()
+        )));
     }
     let body = &b[6..total - 2];
     let computed = crc16(body);
@@ -114,12 +124,18 @@ pub fn decode_bx(b: &[u8]) -> Result<BxReply, CapiError> {
     if computed != received {
         return Err(CapiError::Crc { computed, received });
     }
-    let n = *body.first().ok_or_else(|| CapiError::Malformed("BX body empty".into()))? as usize;
+    let n = *body
+        .first()
+        .ok_or_else(|| CapiError::Malformed("BX body empty".into()))? as usize;
     let mut at = 1;
     let mut tools = Vec::with_capacity(n);
     for _ in 0..n {
-        let handle = *body.get(at).ok_or_else(|| CapiError::Malformed(format!("truncated at byte {at}")))?;
-        let status = *body.get(at + 1).ok_or_else(|| CapiError::Malformed(format!("truncated at byte {}", at + 1)))?;
+        let handle = *body
+            .get(at)
+            .ok_or_else(|| CapiError::Malformed(format!("truncated at byte {at}")))?;
+        let status = *body
+            .get(at + 1)
+            .ok_or_else(|| CapiError::Malformed(format!("truncated at byte {}", at + 1)))?;
         at += 2;
         let mut pose = match status {
             0x01 => {
@@ -148,7 +164,11 @@ pub fn decode_bx(b: &[u8]) -> Result<BxReply, CapiError> {
                 });
                 continue;
             }
-            s => return Err(CapiError::Malformed(format!("handle {handle:02X}: unknown status {s:02X}"))),
+            s => {
+                return Err(CapiError::Malformed(format!(
+                    "handle {handle:02X}: unknown status {s:02X}"
+                )))
+            }
         };
         let port_status = u32le(body, at)?;
         let frame = u32le(body, at + 4)?;
@@ -165,9 +185,15 @@ pub fn decode_bx(b: &[u8]) -> Result<BxReply, CapiError> {
     }
     let system_status = u16le(body, at)?;
     if at + 2 != body.len() {
-        return Err(CapiError::Malformed(format!("{} trailing bytes in BX body", body.len() - at - 2)));
+        return Err(CapiError::Malformed(format!(
+            "{} trailing bytes in BX body",
+            body.len() - at - 2
+        )));
     }
-    Ok(BxReply { tools, system_status })
+    Ok(BxReply {
+        tools,
+        system_status,
+    })
 }
 
 /// Encode a BX reply (for the simulator and tests).
@@ -205,12 +231,16 @@ pub fn encode_bx(reply: &BxReply) -> Vec<u8> {
 
 /// Check a text reply ("<reply><CRC16 hex4>", CR removed) and return the reply text.
 pub fn check_text_reply(command: &str, line: &[u8]) -> Result<String, CapiError> {
-    let text = std::str::from_utf8(line).map_err(|_| CapiError::Malformed("reply is not text".into()))?;
+    let text =
+        std::str::from_utf8(line).map_err(|_| CapiError::Malformed("reply is not text".into()))?;
     if text.len() < 4 || !text.is_char_boundary(text.len() - 4) {
-        return Err(CapiError::Malformed(format!("reply {text:?} too short for a CRC")));
+        return Err(CapiError::Malformed(format!(
+            "reply {text:?} too short for a CRC"
+        )));
     }
     let (body, crc) = text.split_at(text.len() - 4);
-    let received = u16::from_str_radix(crc, 16).map_err(|_| CapiError::Malformed(format!("reply CRC {crc:?} is not hex")))?;
+    let received = u16::from_str_radix(crc, 16)
+        .map_err(|_| CapiError::Malformed(format!("reply CRC {crc:?} is not hex")))?;
     let computed = crc16(body.as_bytes());
     if computed != received {
         return Err(CapiError::Crc { computed, received });
@@ -239,7 +269,9 @@ impl CapiClient {
         let io = |e: std::io::Error| CapiError::Io(peer, e.to_string());
         let stream = TcpStream::connect_timeout(&peer, timeout).map_err(io)?;
         stream.set_nodelay(true).map_err(io)?;
-        stream.set_read_timeout(Some(Duration::from_millis(5))).map_err(io)?;
+        stream
+            .set_read_timeout(Some(Duration::from_millis(5)))
+            .map_err(io)?;
         Ok(CapiClient {
             peer,
             stream,
@@ -270,7 +302,14 @@ impl CapiClient {
                 self.buf.extend_from_slice(&chunk[..n]);
                 Ok(())
             }
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => Ok(()),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(())
+            }
             Err(e) => Err(CapiError::Io(self.peer, e.to_string())),
         }
     }
@@ -325,7 +364,8 @@ impl CapiClient {
             if self.buf.starts_with(b"ERROR") {
                 if let Some(cr) = self.buf.iter().position(|&b| b == b'\r') {
                     let line: Vec<u8> = self.buf.drain(..=cr).collect();
-                    return check_text_reply(CMD, &line[..line.len() - 1]).and_then(|r| Err(CapiError::Malformed(r)));
+                    return check_text_reply(CMD, &line[..line.len() - 1])
+                        .and_then(|r| Err(CapiError::Malformed(r)));
                 }
             } else if let Some(total) = bx_total_len(&self.buf) {
                 let total = total?;
@@ -351,7 +391,10 @@ mod tests {
     fn crc16_is_the_ndi_polynomial() {
         // CRC-16/ARC check value.
         assert_eq!(crc16(b"123456789"), 0xBB3D);
-        assert_eq!(encode_command("INIT:"), format!("INIT:{:04X}\r", crc16(b"INIT:")).into_bytes());
+        assert_eq!(
+            encode_command("INIT:"),
+            format!("INIT:{:04X}\r", crc16(b"INIT:")).into_bytes()
+        );
     }
 
     #[test]
@@ -363,10 +406,30 @@ mod tests {
         };
         let reply = BxReply {
             tools: vec![
-                BxTool { handle: 1, pose: Ok(pose), port_status: 0x31, frame: 77 },
-                BxTool { handle: 2, pose: Err(PoseProblem::Missing), port_status: 0x01, frame: 77 },
-                BxTool { handle: 3, pose: Ok(pose), port_status: PORT_PARTIALLY_OUT_OF_VOLUME, frame: 77 },
-                BxTool { handle: 4, pose: Err(PoseProblem::Disabled), port_status: 0, frame: 0 },
+                BxTool {
+                    handle: 1,
+                    pose: Ok(pose),
+                    port_status: 0x31,
+                    frame: 77,
+                },
+                BxTool {
+                    handle: 2,
+                    pose: Err(PoseProblem::Missing),
+                    port_status: 0x01,
+                    frame: 77,
+                },
+                BxTool {
+                    handle: 3,
+                    pose: Ok(pose),
+                    port_status: PORT_PARTIALLY_OUT_OF_VOLUME,
+                    frame: 77,
+                },
+                BxTool {
+                    handle: 4,
+                    pose: Err(PoseProblem::Disabled),
+                    port_status: 0,
+                    frame: 0,
+                },
             ],
             system_status: 0,
         };
@@ -389,8 +452,14 @@ mod tests {
         let err = format!("ERROR0D{:04X}", crc16(b"ERROR0D"));
         assert_eq!(
             check_text_reply("PINIT:01", err.as_bytes()),
-            Err(CapiError::ErrorReply { command: "PINIT:01".into(), code: "0D".into() })
+            Err(CapiError::ErrorReply {
+                command: "PINIT:01".into(),
+                code: "0D".into()
+            })
         );
-        assert!(matches!(check_text_reply("INIT:", b"OKAY0000"), Err(CapiError::Crc { .. })));
+        assert!(matches!(
+            check_text_reply("INIT:", b"OKAY0000"),
+            Err(CapiError::Crc { .. })
+        ));
     }
 }

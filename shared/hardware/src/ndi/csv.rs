@@ -50,7 +50,9 @@ pub struct TrackRow {
 }
 
 fn is_port(cell: &str) -> bool {
-    cell.trim_start().get(..4).is_some_and(|p| p.eq_ignore_ascii_case("port"))
+    cell.trim_start()
+        .get(..4)
+        .is_some_and(|p| p.eq_ignore_ascii_case("port"))
 }
 
 /// "Port 0x01: tool s/n:123" -> "0x01".
@@ -60,11 +62,16 @@ fn port_id(cell: &str) -> String {
 }
 
 fn cells(line: &str) -> Vec<&str> {
-    line.trim_end_matches(['\r', '\n']).split(',').map(|c| c.trim().trim_matches('"')).collect()
+    line.trim_end_matches(['\r', '\n'])
+        .split(',')
+        .map(|c| c.trim().trim_matches('"'))
+        .collect()
 }
 
 /// Field names after Frame (and Time) that every block has.
-const POSE_FIELDS: [&str; 10] = ["Face", "State", "Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz", "Error"];
+const POSE_FIELDS: [&str; 10] = [
+    "Face", "State", "Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz", "Error",
+];
 
 pub fn parse_header(path: &Path, line: &str) -> Result<TrackLayout, NdiCsvError> {
     let c = cells(line);
@@ -77,17 +84,32 @@ pub fn parse_header(path: &Path, line: &str) -> Result<TrackLayout, NdiCsvError>
     };
     let starts: Vec<usize> = (0..c.len()).filter(|&i| is_port(c[i])).collect();
     let Some(&first) = starts.first() else {
-        return Err(err(None, "Port", "no \"Port\" column: not an NDI Track export".into()));
+        return Err(err(
+            None,
+            "Port",
+            "no \"Port\" column: not an NDI Track export".into(),
+        ));
     };
     let at = |i: usize| c.get(i).copied().unwrap_or("");
     if !at(first + 1).eq_ignore_ascii_case("frame") {
-        return Err(err(Some(first + 2), "Frame", format!("expected \"Frame\" after the Port column, found {:?}", at(first + 1))));
+        return Err(err(
+            Some(first + 2),
+            "Frame",
+            format!(
+                "expected \"Frame\" after the Port column, found {:?}",
+                at(first + 1)
+            ),
+        ));
     }
     let has_time = at(first + 2).to_ascii_lowercase().starts_with("time");
     let base = first + 2 + usize::from(has_time);
     for (k, name) in POSE_FIELDS.iter().enumerate() {
         if !at(base + k).eq_ignore_ascii_case(name) {
-            return Err(err(Some(base + k + 1), name, format!("expected {name:?}, found {:?}", at(base + k))));
+            return Err(err(
+                Some(base + k + 1),
+                name,
+                format!("expected {name:?}, found {:?}", at(base + k)),
+            ));
         }
     }
     let has_markers = at(base + POSE_FIELDS.len()).eq_ignore_ascii_case("markers");
@@ -99,7 +121,12 @@ pub fn parse_header(path: &Path, line: &str) -> Result<TrackLayout, NdiCsvError>
 }
 
 /// Parse one data row (`line_no` 1-based, for errors).
-pub fn parse_row(layout: &TrackLayout, path: &Path, line_no: usize, line: &str) -> Result<TrackRow, NdiCsvError> {
+pub fn parse_row(
+    layout: &TrackLayout,
+    path: &Path,
+    line_no: usize,
+    line: &str,
+) -> Result<TrackRow, NdiCsvError> {
     let c = cells(line);
     let err = |column: usize, field: &str, message: String| NdiCsvError {
         path: path.to_owned(),
@@ -112,20 +139,31 @@ pub fn parse_row(layout: &TrackLayout, path: &Path, line_no: usize, line: &str) 
     let mut i = c.iter().position(|x| is_port(x)).unwrap_or(c.len());
     while i < c.len() {
         if !is_port(c[i]) {
-            return Err(err(i, "Port", format!("expected a \"Port\" label, found {:?}", c[i])));
+            return Err(err(
+                i,
+                "Port",
+                format!("expected a \"Port\" label, found {:?}", c[i]),
+            ));
         }
         let field = |k: usize, name: &str| -> Result<&str, NdiCsvError> {
-            c.get(i + k).copied().ok_or_else(|| err(i + k, name, "row ends early".into()))
+            c.get(i + k)
+                .copied()
+                .ok_or_else(|| err(i + k, name, "row ends early".into()))
         };
         let number = |k: usize, name: &str| -> Result<f64, NdiCsvError> {
             let s = field(k, name)?;
-            s.parse::<f64>().map_err(|_| err(i + k, name, format!("not a number: {s:?}")))
+            s.parse::<f64>()
+                .map_err(|_| err(i + k, name, format!("not a number: {s:?}")))
         };
         let frame_s = field(1, "Frame")?;
         let frame = frame_s
             .parse::<u64>()
             .map_err(|_| err(i + 1, "Frame", format!("not a frame number: {frame_s:?}")))?;
-        let time_s = if layout.has_time { Some(number(2, "Time [sec]")?) } else { None };
+        let time_s = if layout.has_time {
+            Some(number(2, "Time [sec]")?)
+        } else {
+            None
+        };
         let b = 2 + usize::from(layout.has_time);
         let state = field(b + 1, "State")?.to_string();
         let pose = match state.to_ascii_lowercase().as_str() {
@@ -158,7 +196,11 @@ pub fn parse_row(layout: &TrackLayout, path: &Path, line_no: usize, line: &str) 
                 .ok_or_else(|| err(next, "Markers", format!("not a marker count: {m:?}")))?;
             next += 1 + 4 * n;
             if next > c.len() {
-                return Err(err(c.len(), "Markers", format!("{n} markers announced, row ends early")));
+                return Err(err(
+                    c.len(),
+                    "Markers",
+                    format!("{n} markers announced, row ends early"),
+                ));
             }
         }
         tools.push(TrackTool {
@@ -180,14 +222,24 @@ pub fn parse_row(layout: &TrackLayout, path: &Path, line_no: usize, line: &str) 
             line: line_no,
             column: None,
             field: "Port".into(),
-            message: format!("{} tool blocks, the header has {}", tools.len(), layout.tools.len()),
+            message: format!(
+                "{} tool blocks, the header has {}",
+                tools.len(),
+                layout.tools.len()
+            ),
         });
     }
-    Ok(TrackRow { line: line_no, tools })
+    Ok(TrackRow {
+        line: line_no,
+        tools,
+    })
 }
 
 /// Read a whole export.
-pub fn parse_track_csv(path: &Path, text: &str) -> Result<(TrackLayout, Vec<TrackRow>), NdiCsvError> {
+pub fn parse_track_csv(
+    path: &Path,
+    text: &str,
+) -> Result<(TrackLayout, Vec<TrackRow>), NdiCsvError> {
     let mut lines = text.lines().enumerate();
     let (_, header) = lines.next().ok_or_else(|| NdiCsvError {
         path: path.to_owned(),
@@ -242,7 +294,7 @@ mod tests {
         assert_eq!(t.frame, 100);
         let p = t.pose.unwrap();
         assert_eq!(p.t_mm, [800.0, 0.0, -1500.0]);
-        assert!((p.q[3] - 0.7071068).abs() < 1e-9);
+        assert!((p.q[3] - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-7);
         assert_eq!(rows[1].tools[1].pose, Err(PoseProblem::Missing));
         assert!(rows[1].tools[0].pose.is_ok());
         assert_eq!(rows[2].tools[0].pose, Err(PoseProblem::OutOfVolume));
@@ -265,13 +317,21 @@ mod tests {
         let bad = OLD.replace("1.5,2.5", "1.5,abc");
         let e = parse_track_csv(Path::new("x.csv"), &bad).unwrap_err();
         assert_eq!((e.line, e.column, e.field.as_str()), (2, Some(11), "Ty"));
-        assert!(e.to_string().contains("x.csv: line 2, column 11: Ty"), "{e}");
+        assert!(
+            e.to_string().contains("x.csv: line 2, column 11: Ty"),
+            "{e}"
+        );
         let short = "Tools,Port 0x0A: tool,Frame,Face,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error\n1,Port 0x0A: tool,7,0,OK,1,0\n";
         let e = parse_track_csv(Path::new("s.csv"), short).unwrap_err();
         assert!(e.message.contains("ends early"), "{e}");
         let e = parse_header(Path::new("h.csv"), "a,b,c").unwrap_err();
         assert!(e.message.contains("Port"));
-        let too_many = NEW.lines().take(2).collect::<Vec<_>>().join("\n").replace("OK,1,2,3,OK,4,5,6", "OK,1,2,3");
+        let too_many = NEW
+            .lines()
+            .take(2)
+            .collect::<Vec<_>>()
+            .join("\n")
+            .replace("OK,1,2,3,OK,4,5,6", "OK,1,2,3");
         assert!(parse_track_csv(Path::new("m.csv"), &too_many).is_err());
     }
 }

@@ -85,7 +85,12 @@ impl Drop for SimNdi {
     }
 }
 
-fn accept_loop(listener: TcpListener, stop: Arc<AtomicBool>, b: Arc<Mutex<SimBehaviour>>, n: Arc<AtomicU64>) {
+fn accept_loop(
+    listener: TcpListener,
+    stop: Arc<AtomicBool>,
+    b: Arc<Mutex<SimBehaviour>>,
+    n: Arc<AtomicU64>,
+) {
     let start = Instant::now();
     let mut conns = Vec::new();
     while !stop.load(Ordering::Relaxed) {
@@ -94,7 +99,9 @@ fn accept_loop(listener: TcpListener, stop: Arc<AtomicBool>, b: Arc<Mutex<SimBeh
                 let (s, b, n) = (stop.clone(), b.clone(), n.clone());
                 conns.push(std::thread::spawn(move || serve(stream, s, b, n, start)));
             }
-            Err(e) if e.kind() == ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(5)),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(5))
+            }
             Err(_) => std::thread::sleep(Duration::from_millis(20)),
         }
     }
@@ -125,7 +132,13 @@ fn parse_command(line: &str) -> Result<(String, String), &'static str> {
     }
 }
 
-fn serve(mut stream: TcpStream, stop: Arc<AtomicBool>, b: Arc<Mutex<SimBehaviour>>, served: Arc<AtomicU64>, start: Instant) {
+fn serve(
+    mut stream: TcpStream,
+    stop: Arc<AtomicBool>,
+    b: Arc<Mutex<SimBehaviour>>,
+    served: Arc<AtomicU64>,
+    start: Instant,
+) {
     let _ = stream.set_read_timeout(Some(Duration::from_millis(20)));
     let _ = stream.set_nodelay(true);
     let mut buf = Vec::new();
@@ -137,7 +150,14 @@ fn serve(mut stream: TcpStream, stop: Arc<AtomicBool>, b: Arc<Mutex<SimBehaviour
         match stream.read(&mut chunk) {
             Ok(0) => return,
             Ok(n) => buf.extend_from_slice(&chunk[..n]),
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                continue
+            }
             Err(_) => return,
         }
         while let Some(cr) = buf.iter().position(|&c| c == b'\r') {
@@ -179,13 +199,25 @@ fn serve(mut stream: TcpStream, stop: Arc<AtomicBool>, b: Arc<Mutex<SimBehaviour
                             .enumerate()
                             .map(|(i, t)| BxTool {
                                 handle: i as u8 + 1,
-                                pose: if t.missing { Err(PoseProblem::Missing) } else { Ok(t.pose) },
-                                port_status: 0x31 | if t.out_of_volume { PORT_PARTIALLY_OUT_OF_VOLUME } else { 0 },
+                                pose: if t.missing {
+                                    Err(PoseProblem::Missing)
+                                } else {
+                                    Ok(t.pose)
+                                },
+                                port_status: 0x31
+                                    | if t.out_of_volume {
+                                        PORT_PARTIALLY_OUT_OF_VOLUME
+                                    } else {
+                                        0
+                                    },
                                 frame,
                             })
                             .collect();
-                        let mut bytes = encode_bx(&BxReply { tools, system_status: 0 });
-                        if beh.corrupt_every > 0 && n_bx % beh.corrupt_every == 0 {
+                        let mut bytes = encode_bx(&BxReply {
+                            tools,
+                            system_status: 0,
+                        });
+                        if beh.corrupt_every > 0 && n_bx.is_multiple_of(beh.corrupt_every) {
                             let last = bytes.len() - 1;
                             bytes[last] ^= 0xFF;
                         }
