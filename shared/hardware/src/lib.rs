@@ -10,6 +10,7 @@
 //! `fuzz_decoders` test and fuzz/).
 
 pub mod base_pose;
+pub mod fuzz_entry;
 pub mod kortex;
 pub mod ndi;
 
