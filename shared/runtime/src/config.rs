@@ -81,6 +81,34 @@ impl Isolation {
     }
 }
 
+impl Isolation {
+    /// Files of this prefix left in /dev/shm (after a clean run: only iceoryx2's 16-byte
+    /// global management file).
+    pub fn shm_files(&self) -> Vec<std::path::PathBuf> {
+        let Some(prefix) = &self.prefix else {
+            return Vec::new();
+        };
+        let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+            return Vec::new();
+        };
+        dir.filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().starts_with(prefix.as_str()))
+            .map(|e| e.path())
+            .collect()
+    }
+
+    /// Remove this prefix's shared memory and the root folder together (tests, after every
+    /// process of the run has exited).
+    pub fn remove_all(&self) {
+        for f in self.shm_files() {
+            let _ = std::fs::remove_file(f);
+        }
+        if let Some(root) = &self.root {
+            let _ = std::fs::remove_dir_all(root);
+        }
+    }
+}
+
 /// Settings every stage section has (flatten it into the stage's own section struct).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(default)]

@@ -1,0 +1,133 @@
+//! The distance stage: the exact minimum distance between the arms over all link pairs, axis to
+//! axis (the paper's line-segment model) and between capsule surfaces with per-link radii,
+//! with the closest links and witness points (ArmGeometry -> Clearance). Invalid in, invalid
+//! out (reasons carried); a non-finite result is COMPUTE_FAILED.
+//!
+//! Its section of the pipeline TOML:
+//! ```toml
+//! [distance]
+//! input_deadline_ms = 100      # runtime StageSettings (also tick_ms, health_stage)
+//! health_stage = "fk"
+//! radii = "gen3"               # capsule radii: "gen3" (mesh fit) or "paper" (75 mm)
+//! # link_radii_m = [0.062, 0.063, 0.063, 0.063, 0.063, 0.054, 0.054, 0.005]  # overrides radii, links 1..7 + tool
+//! ```
+
+use clearance_geometry::{arm_distance, ArmChain, Closest, LinkRadii, MAX_LINKS};
+use clearance_messages::geometry::VALID;
+use clearance_messages::{
+    reason, services, ArmGeometry, Clearance, ClosestPair, Stage as StageId, MODEL_POINTS,
+};
+use clearance_runtime::{Stage, StageSettings};
+use nalgebra::Point3;
+use serde::Deserialize;
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RadiiPreset {
+    #[default]
+    Gen3,
+    Paper,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(default)]
+pub struct DistanceConfig {
+    #[serde(flatten)]
+    pub stage: StageSettings,
+    pub radii: RadiiPreset,
+    pub link_radii_m: Option<[f64; MAX_LINKS]>,
+}
+
+impl Default for DistanceConfig {
+    fn default() -> Self {
+        DistanceConfig {
+            stage: StageSettings {
+                health_stage: "fk".into(),
+                ..StageSettings::default()
+            },
+            radii: RadiiPreset::Gen3,
+            link_radii_m: None,
+        }
+    }
+}
+
+impl DistanceConfig {
+    pub fn link_radii(&self) -> Result<LinkRadii, String> {
+        match self.link_radii_m {
+            Some(r) => match r.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+                Some(i) => Err(format!(
+                    "[distance] link_radii_m[{i}] = {} must be a finite radius >= 0 m",
+                    r[i]
+                )),
+                None => Ok(LinkRadii(r)),
+            },
+            None => Ok(match self.radii {
+                RadiiPreset::Gen3 => LinkRadii::GEN3,
+                RadiiPreset::Paper => LinkRadii::PAPER,
+            }),
+        }
+    }
+}
+
+pub struct DistanceStage {
+    radii: LinkRadii,
+}
+
+fn pair(c: &Closest) -> ClosestPair {
+    let w = |p: &Point3<f64>| [p.x, p.y, p.z];
+    ClosestPair {
+        distance_m: c.distance,
+        witness: [w(&c.witness_a), w(&c.witness_b)],
+        link: [c.link_a, c.link_b],
+        _pad: [0; 6],
+    }
+}
+
+fn chain(g: &ArmGeometry, arm: usize) -> ArmChain {
+    let mut pts = [Point3::origin(); MODEL_POINTS];
+    let src = g.chain(arm);
+    for (dst, p) in pts.iter_mut().zip(src) {
+        *dst = Point3::new(p[0], p[1], p[2]);
+    }
+    ArmChain::new(&pts[..src.len()])
+}
+
+impl DistanceStage {
+    pub fn new(radii: LinkRadii) -> Self {
+        DistanceStage { radii }
+    }
+
+    /// The clearance of valid geometry (also used offline by tests).
+    pub fn clearance(&self, g: &ArmGeometry) -> Clearance {
+        let mut c = Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason);
+        if (0..2).any(|arm| g.chain(arm).len() < 2) {
+            c.reason |= reason::COMPUTE_FAILED;
+            return c;
+        }
+        let d = arm_distance(&chain(g, 0), &chain(g, 1), &self.radii, &self.radii);
+        c.axis = pair(&d.axis);
+        c.surface = pair(&d.surface);
+        if c.axis.distance_m.is_finite() && c.surface.distance_m.is_finite() {
+            c.flags = VALID;
+        } else {
+            c.reason |= reason::COMPUTE_FAILED;
+        }
+        c
+    }
+}
+
+impl Stage for DistanceStage {
+    type In = ArmGeometry;
+    type Out = Clearance;
+    const STAGE: StageId = StageId::Distance;
+    const INPUT: &'static str = services::ARM_GEOMETRY;
+    const OUTPUT: &'static str = services::CLEARANCE;
+
+    fn process(&mut self, g: &ArmGeometry) -> Clearance {
+        if g.is_valid() {
+            self.clearance(g)
+        } else {
+            Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason)
+        }
+    }
+}

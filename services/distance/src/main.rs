@@ -1,0 +1,38 @@
+//! clearance-distance: ArmGeometry ("clearance/arm_geometry") -> Clearance
+//! ("clearance/clearance"). `clearance-distance --config pipeline.toml`; reads [distance] (see
+//! the crate docs) and [isolation]. Exit codes: 0 stopped by SIGINT/SIGTERM, 1 error.
+
+use anyhow::Result;
+use clap::Parser;
+use clearance_distance::{DistanceConfig, DistanceStage};
+use clearance_runtime::{create_node, load_section, logging, run_stage, Isolation, Shutdown};
+use iceoryx2::prelude::*;
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(version, about = "clearance distance stage")]
+struct Args {
+    /// The pipeline TOML; this stage reads [distance] and [isolation].
+    #[arg(long)]
+    config: PathBuf,
+}
+
+fn run(args: &Args) -> Result<()> {
+    let cfg: DistanceConfig = load_section(&args.config, "distance")?;
+    let radii = cfg.link_radii().map_err(anyhow::Error::msg)?;
+    let shutdown = Shutdown::on_signals()?;
+    let iso = Isolation::load(&args.config)?;
+    let node = create_node::<ipc::Service>("distance", &iso.iox_config()?)?;
+    run_stage(&node, &mut DistanceStage::new(radii), &cfg.stage, &shutdown)?;
+    Ok(())
+}
+
+fn main() {
+    let args = Args::parse();
+    logging::init("distance");
+    if let Err(e) = run(&args) {
+        tracing::error!("{e:#}");
+        eprintln!("clearance-distance: error: {e:#}");
+        std::process::exit(1);
+    }
+}
