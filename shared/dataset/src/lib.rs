@@ -6,8 +6,10 @@
 pub mod generate;
 pub mod npy;
 pub mod protocol;
+pub mod read;
 pub mod write;
 
 pub use generate::{generate, Dataset, GenerateError};
 pub use protocol::{Protocol, Range};
+pub use read::Labelled;
 pub use write::{write_dataset, Metadata, WriteError};

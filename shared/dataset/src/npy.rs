@@ -80,3 +80,72 @@ mod tests {
         assert_eq!(out[10 + len..], [7]);
     }
 }
+
+/// Reads a little-endian float64 .npy file (C order): its shape and values.
+pub fn read_f64(path: &std::path::Path) -> Result<(Vec<usize>, Vec<f64>), String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let bad = |why: &str| format!("{}: not a float64 .npy file this reader accepts ({why})", path.display());
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(bad("no .npy magic"));
+    }
+    let (header_len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        _ => return Err(bad("unknown version")),
+    };
+    let header = bytes
+        .get(start..start + header_len)
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or_else(|| bad("truncated header"))?;
+    if !header.contains("'descr': '<f8'") {
+        return Err(bad("dtype is not <f8"));
+    }
+    if header.contains("'fortran_order': True") {
+        return Err(bad("Fortran order"));
+    }
+    let shape_text = header
+        .split("'shape': (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| bad("no shape"))?;
+    let shape: Vec<usize> = shape_text
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().map_err(|_| bad("shape is not integers")))
+        .collect::<Result<_, _>>()?;
+    let data = &bytes[start + header_len..];
+    let count: usize = shape.iter().product();
+    if data.len() != count * 8 {
+        return Err(bad(&format!("{} data bytes for shape {shape:?}", data.len())));
+    }
+    let values = data
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    Ok((shape, values))
+}
+
+#[cfg(test)]
+mod read_tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_clear_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.npy");
+        let mut out = Vec::new();
+        write(&mut out, &[2, 2], &[1.0f64, -2.0, 3.5, 4.0]).unwrap();
+        std::fs::write(&path, &out).unwrap();
+        assert_eq!(read_f64(&path).unwrap(), (vec![2, 2], vec![1.0, -2.0, 3.5, 4.0]));
+        let mut out = Vec::new();
+        write(&mut out, &[2], &[1.0f32, 2.0]).unwrap();
+        std::fs::write(&path, &out).unwrap();
+        assert!(read_f64(&path).unwrap_err().contains("dtype"));
+        std::fs::write(&path, b"hello").unwrap();
+        assert!(read_f64(&path).unwrap_err().contains("magic"));
+    }
+}

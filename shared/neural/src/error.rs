@@ -18,6 +18,12 @@ pub enum NeuralError {
     Tract { path: PathBuf, message: String },
     #[error("input {field} is {value}, which is not a finite number")]
     InvalidInput { field: String, value: f64 },
+    #[error("row {row}: {source}")]
+    Row {
+        /// 0-based index of the row in the batch.
+        row: usize,
+        source: Box<NeuralError>,
+    },
     #[error("model output is {0}, which is not a finite number")]
     InvalidOutput(f32),
 }

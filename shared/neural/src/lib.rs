@@ -15,3 +15,10 @@ pub use signature::Signature;
 
 /// The model shipped with the repository, relative to the workspace root.
 pub const DEFAULT_MODEL: &str = "models/clearance-axis.onnx";
+
+/// The shipped model in this source tree (for tools run from a checkout).
+pub fn default_model_path() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(DEFAULT_MODEL)
+}

@@ -1,6 +1,6 @@
 //! A trained model loaded with tract-onnx and checked against its model card.
 
-use crate::encoding::{RawInput, MAX_FEATURES};
+use crate::encoding::{RawInput, MAX_FEATURES, RAW_COLUMNS};
 use crate::error::NeuralError;
 use crate::signature::Signature;
 use std::path::{Path, PathBuf};
@@ -127,6 +127,55 @@ impl Model {
             }
         }
         Ok(())
+    }
+
+    /// Predicted distances of raw rows in the CSV order (`RAW_COLUMNS` numbers each), on
+    /// `threads` threads. Fails on the first row that cannot be encoded, naming it.
+    pub fn predict_raw_rows(
+        &self,
+        raw: &[f64],
+        out: &mut [f64],
+        threads: usize,
+    ) -> Result<(), NeuralError> {
+        assert_eq!(raw.len(), out.len() * RAW_COLUMNS, "one output per raw row");
+        let encoding = self.signature.encoding;
+        let n = encoding.features();
+        let per = out.len().div_ceil(threads.max(1)).max(BATCH_ROWS);
+        std::thread::scope(|s| {
+            let jobs: Vec<_> = raw
+                .chunks(per * RAW_COLUMNS)
+                .zip(out.chunks_mut(per))
+                .enumerate()
+                .map(|(t, (raw, out))| {
+                    s.spawn(move || -> Result<(), NeuralError> {
+                        let mut features = vec![0f32; BATCH_ROWS * n];
+                        for (c, (raw, out)) in raw
+                            .chunks(BATCH_ROWS * RAW_COLUMNS)
+                            .zip(out.chunks_mut(BATCH_ROWS))
+                            .enumerate()
+                        {
+                            for (i, (row, f)) in raw
+                                .chunks_exact(RAW_COLUMNS)
+                                .zip(features.chunks_exact_mut(n))
+                                .enumerate()
+                            {
+                                encoding
+                                    .encode_row(row.try_into().unwrap(), f)
+                                    .map_err(|e| NeuralError::Row {
+                                        row: t * per + c * BATCH_ROWS + i,
+                                        source: Box::new(e),
+                                    })?;
+                            }
+                            self.predict_features(&features[..out.len() * n], out)?;
+                        }
+                        Ok(())
+                    })
+                })
+                .collect();
+            jobs.into_iter()
+                .map(|j| j.join().expect("prediction thread panicked"))
+                .collect::<Result<(), _>>()
+        })
     }
 
     fn run(&self, plan: &Plan, rows: usize, features: &[f32]) -> Result<Vec<f32>, NeuralError> {

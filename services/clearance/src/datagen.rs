@@ -1,0 +1,109 @@
+//! `clearance datagen`: labelled configurations for training and evaluation (clearance-dataset),
+//! with a progress bar.
+
+use anyhow::Context;
+use clearance_dataset::{generate, write_dataset, Protocol, Range};
+use clearance_kinematics::Scene;
+use clearance_neural::Encoding;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Output directory (created): .npy files and metadata.json.
+    #[arg(short, long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Number of samples.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub rows: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Share of samples drawn conditioned on an axis distance below --near-below (0 = the plain
+    /// uniform protocol of gen3.md, the held-out protocol).
+    #[arg(long, default_value_t = 0.0)]
+    pub near_share: f64,
+    /// Upper bound of the near-collision band (m).
+    #[arg(long, default_value_t = 0.25)]
+    pub near_below: f64,
+    /// Robot 2's base x range (m), LO,HI.
+    #[arg(long, value_name = "LO,HI", default_value = "0.4,1.2")]
+    pub base_x: String,
+    #[arg(long, value_name = "LO,HI", default_value = "-0.4,0.4")]
+    pub base_y: String,
+    #[arg(long, value_name = "LO,HI", default_value = "-0.05,0.05")]
+    pub base_z: String,
+    /// Robot 2's base yaw range (rad).
+    #[arg(long, value_name = "LO,HI", default_value = "-3.141592653589793,3.141592653589793")]
+    pub base_yaw: String,
+    /// Feature encodings to write (comma-separated): sincos8, sincos14+base, fkpoints48,
+    /// fkpoints48+mid49.
+    #[arg(long, value_name = "LIST", default_value = "fkpoints48+mid49")]
+    pub encodings: String,
+    /// Worker threads (default: one per core).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Never draw the progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+fn range(flag: &str, text: &str) -> anyhow::Result<Range> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let parse = |s: &str| {
+        s.parse::<f64>()
+            .with_context(|| format!("--{flag} {text:?}: {s:?} is not a number"))
+    };
+    anyhow::ensure!(parts.len() == 2, "--{flag} {text:?}: expected LO,HI");
+    Ok(Range::new(parse(parts[0])?, parse(parts[1])?))
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.rows > 0, "--rows must be at least 1");
+    let threads = crate::eval::threads(args.threads)?;
+    let protocol = Protocol {
+        name: if args.near_share > 0.0 { "uniform+near" } else { "uniform" }.into(),
+        base_x: range("base-x", &args.base_x)?,
+        base_y: range("base-y", &args.base_y)?,
+        base_z: range("base-z", &args.base_z)?,
+        base_yaw: range("base-yaw", &args.base_yaw)?,
+        near_share: args.near_share,
+        near_below_m: args.near_below,
+        ..Protocol::uniform()
+    };
+    let encodings = args
+        .encodings
+        .split(',')
+        .map(|s| Encoding::parse(s.trim()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let bar = if args.no_progress {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(args.rows as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} samples {per_sec} eta {eta}")
+            .expect("valid template"),
+    );
+    let started = Instant::now();
+    let data = generate(
+        &protocol,
+        &Scene::default(),
+        args.rows,
+        args.seed,
+        &encodings,
+        threads,
+        &|done| bar.set_position(done as u64),
+    )?;
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    let meta = write_dataset(&args.out, &data, &protocol, args.seed, seconds)?;
+    eprintln!(
+        "{} samples ({} near-collision) in {seconds:.2} s -> {}; axis distance below 0.2 m: {:.1}%, median {:.3} m",
+        meta.rows,
+        meta.near_rows,
+        args.out.display(),
+        100.0 * meta.axis_distance_m.share_below_0_2m,
+        meta.axis_distance_m.median
+    );
+    Ok(())
+}

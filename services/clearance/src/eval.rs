@@ -1,0 +1,100 @@
+//! `clearance eval`: metrics of the neural estimate (tract) against the exact distances of a
+//! `clearance datagen` dataset: regression errors, error by band, and the warning rule at the
+//! paper's 0.2 m and at the model's safety operating threshold; a table on stdout, JSON on request.
+
+use crate::predict::ModelArgs;
+use anyhow::Context;
+use clearance_dataset::Labelled;
+use clearance_neural::metrics::{threshold_for_recall, Report};
+use clearance_neural::Model;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Dataset directory written by `clearance datagen` (held out from training).
+    #[arg(long, value_name = "DIR")]
+    pub data: PathBuf,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Use only the first N rows.
+    #[arg(long, value_name = "N")]
+    pub rows: Option<usize>,
+    /// Write the metrics as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Also report the warning threshold this set would need for this recall at 0.2 m.
+    #[arg(long, value_name = "RECALL", default_value_t = 0.999)]
+    pub recall: f64,
+    /// Worker threads (default: one per core).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+}
+
+#[derive(Serialize)]
+struct Output<'a> {
+    model: &'a str,
+    encoding: &'a str,
+    data: String,
+    seconds: f64,
+    threshold_for_recall: f64,
+    recall_target: f64,
+    #[serde(flatten)]
+    report: &'a Report,
+}
+
+pub fn threads(option: Option<usize>) -> anyhow::Result<usize> {
+    let n = option.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    anyhow::ensure!(n > 0, "--threads must be at least 1");
+    Ok(n)
+}
+
+/// The truth the model was trained for, from its card.
+pub fn truth<'a>(model: &Model, data: &'a Labelled) -> anyhow::Result<&'a [f64]> {
+    match model.signature().quantity.as_str() {
+        "axis_distance_m" => Ok(&data.axis),
+        "surface_distance_m" => Ok(&data.surface),
+        other => anyhow::bail!("model predicts {other:?}, which datasets do not label"),
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.recall > 0.0 && args.recall <= 1.0,
+        "--recall must be in (0, 1], got {}",
+        args.recall
+    );
+    let threads = threads(args.threads)?;
+    let model = args.model.load()?;
+    let data = Labelled::read(&args.data, args.rows).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(data.rows > 0, "{}: no rows", args.data.display());
+    let truth = truth(&model, &data)?;
+    let started = Instant::now();
+    let mut pred = vec![0.0; data.rows];
+    model.predict_raw_rows(&data.inputs, &mut pred, threads)?;
+    let seconds = started.elapsed().as_secs_f64();
+    let sig = model.signature();
+    let report = Report::of(&pred, truth, sig.paper_threshold_m, sig.safety_threshold_m);
+    let needed = threshold_for_recall(&pred, truth, sig.paper_threshold_m, args.recall);
+    println!("model {} on {} ({} rows, {:.1} s)", sig.id, args.data.display(), data.rows, seconds);
+    print!("{}", report.table());
+    println!(
+        "{:<28} {needed:.4} m (for recall {} at {} m on this set)",
+        "threshold this set needs", args.recall, sig.paper_threshold_m
+    );
+    if let Some(path) = &args.json {
+        let out = Output {
+            model: &sig.id,
+            encoding: sig.encoding.name(),
+            data: args.data.display().to_string(),
+            seconds,
+            threshold_for_recall: needed,
+            recall_target: args.recall,
+            report: &report,
+        };
+        let text = serde_json::to_string_pretty(&out)?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

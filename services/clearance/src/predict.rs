@@ -1,0 +1,127 @@
+//! `clearance predict`: the neural estimate of every row (tract-onnx), with the warning flag of
+//! the model's safety operating threshold (from its model card).
+
+use crate::config::ConfigColumns;
+use crate::engine_args::{log_report, IoArgs};
+use clearance_csvio::{Chunk, CsvError, Processor, RowOutput};
+use clearance_neural::{Model, RawInput};
+use std::path::PathBuf;
+use std::time::Instant;
+
+pub const COLUMNS: [&str; 2] = ["predicted_distance_m", "neural_warning"];
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub io: IoArgs,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Warn below this predicted distance (m) instead of the card's safety operating threshold.
+    #[arg(long, value_name = "M")]
+    pub threshold: Option<f64>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ModelArgs {
+    /// ONNX model with its card (same stem, .toml) beside it; default: the shipped model.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+}
+
+impl ModelArgs {
+    pub fn load(&self) -> anyhow::Result<Model> {
+        let path = self
+            .model
+            .clone()
+            .unwrap_or_else(clearance_neural::default_model_path);
+        let model = Model::load(&path)?;
+        let s = model.signature();
+        tracing::info!(
+            "model {} ({}, encoding {}, safety threshold {} m)",
+            s.id,
+            path.display(),
+            s.encoding,
+            s.safety_threshold_m
+        );
+        Ok(model)
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let model = args.model.load()?;
+    let threshold = args
+        .threshold
+        .unwrap_or(model.signature().safety_threshold_m);
+    anyhow::ensure!(
+        threshold.is_finite() && threshold > 0.0,
+        "--threshold must be a positive number of metres, got {threshold}"
+    );
+    let (reader, output, options) = args.io.open()?;
+    let predict = Predict {
+        columns: ConfigColumns::resolve(reader.header())?,
+        model,
+        threshold,
+    };
+    let report = reader.transform(output, &COLUMNS, &predict, &options)?;
+    log_report(&report, started);
+    Ok(())
+}
+
+struct Predict {
+    columns: ConfigColumns,
+    model: Model,
+    threshold: f64,
+}
+
+#[derive(Default)]
+struct Scratch {
+    features: Vec<f32>,
+    predicted: Vec<f64>,
+}
+
+impl Processor for Predict {
+    type Scratch = Scratch;
+    type Summary = ();
+
+    fn process(
+        &self,
+        chunk: &Chunk<'_>,
+        scratch: &mut Scratch,
+        out: &mut RowOutput,
+        _: &mut (),
+    ) -> Result<(), CsvError> {
+        let encoding = self.model.signature().encoding;
+        let n = encoding.features();
+        scratch.features.clear();
+        let mut rows = 0;
+        for line in chunk.lines() {
+            let config = self.columns.parse(&line)?;
+            let base = config.base_pose();
+            let start = scratch.features.len();
+            scratch.features.resize(start + n, 0.0);
+            let input = RawInput {
+                q1: &config.row.q1,
+                q2: &config.row.q2,
+                base: &base,
+            };
+            encoding
+                .encode(input, &mut scratch.features[start..])
+                .map_err(|e| line.row_error(e.to_string()))?;
+            rows += 1;
+        }
+        scratch.predicted.resize(rows, 0.0);
+        if let Some(first) = chunk.lines().next() {
+            // A model failure is not a row's fault; it is reported at the chunk's first row.
+            self.model
+                .predict_features(&scratch.features, &mut scratch.predicted)
+                .map_err(|e| first.row_error(format!("model failed on the rows from here: {e}")))?;
+        }
+        for (line, &d) in chunk.lines().zip(&scratch.predicted) {
+            out.row(&line, |a| {
+                a.f64(d).int(u8::from(d < self.threshold));
+            });
+        }
+        Ok(())
+    }
+}
