@@ -2,10 +2,14 @@
 //! Each subcommand lives in its own module; add a command by adding a variant and a module.
 
 mod config;
+mod datagen;
 mod distance;
 mod engine_args;
+mod eval;
 mod fk;
+mod importance;
 mod limits;
+mod predict;
 mod scene_args;
 
 use clap::{Parser, Subcommand};
@@ -38,6 +42,14 @@ enum Command {
     Fk(fk::Args),
     /// Append axis_distance_m, surface_distance_m, link_r1, link_r2 (closest links, 1..7, 8 = tool).
     Distance(distance::Args),
+    /// Generate a labelled dataset (.npy + metadata.json) for training and evaluation.
+    Datagen(datagen::Args),
+    /// Append predicted_distance_m and neural_warning (the neural estimate, tract-onnx).
+    Predict(predict::Args),
+    /// Metrics of the neural estimate on a held-out dataset (table, JSON).
+    Eval(eval::Args),
+    /// Permutation importance of each input column (drop in R^2).
+    Importance(importance::Args),
 }
 
 fn main() -> ExitCode {
@@ -46,6 +58,10 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Fk(args) => fk::run(args),
         Command::Distance(args) => distance::run(args),
+        Command::Datagen(args) => datagen::run(args),
+        Command::Predict(args) => predict::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Importance(args) => importance::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
