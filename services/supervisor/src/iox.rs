@@ -5,6 +5,7 @@ use std::path::Path as StdPath;
 
 use anyhow::{anyhow, Result};
 use iceoryx2::config::Config;
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
 /// The pipeline's isolation (`[isolation]` plus CLEARANCE_IOX_PREFIX / CLEARANCE_IOX_ROOT), as every
@@ -195,4 +196,18 @@ fn remove_empty_dirs(dir: &StdPath) {
         }
     }
     let _ = std::fs::remove_dir(dir); // fails (and is left) when not empty
+}
+
+/// Process ids of the nodes under `cfg` that are alive (a stage is up once its node exists).
+pub fn alive_node_pids(cfg: &Config) -> Vec<u32> {
+    let mut pids = Vec::new();
+    let _ = Node::<ipc::Service>::list(cfg, |state| {
+        if let NodeState::Alive(view) = state {
+            if let Ok(pid) = view.id().pid::<ipc::Service>() {
+                pids.push(pid.value() as u32);
+            }
+        }
+        CallbackProgression::Continue
+    });
+    pids
 }

@@ -13,7 +13,7 @@ pub struct Latency {
 }
 
 /// Percentiles of a [`Latency`] in microseconds, as printed and written to JSON.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct LatencyReport {
     pub name: String,
     pub count: u64,

@@ -25,6 +25,7 @@ const WAKE_SERVICE: &str = "clearance/supervisor_wake";
 const STARTUP_GRACE: Duration = Duration::from_secs(5);
 /// After a restart, the input of the stages downstream shows "recovered" this long.
 const RECOVERED_FOR: Duration = Duration::from_secs(1);
+const NODE_CHECK_PERIOD: Duration = Duration::from_millis(2);
 
 struct StageRun {
     cfg: StageConfig,
@@ -111,6 +112,7 @@ struct Supervisor {
     health_seq: u64,
     health_dirty: bool,
     started: Instant,
+    last_node_check: Option<Instant>,
 }
 
 impl Supervisor {
@@ -168,6 +170,7 @@ impl Supervisor {
             health_seq: 0,
             health_dirty: true,
             started: Instant::now(),
+            last_node_check: None,
         })
     }
 
@@ -259,6 +262,13 @@ impl Supervisor {
         while stop_reason.is_none() {
             let now = Instant::now();
             let mut timeout = self.cfg.tick();
+            if self
+                .stages
+                .iter()
+                .any(|s| s.pid.is_some() && s.status != StageStatus::Alive)
+            {
+                timeout = timeout.min(NODE_CHECK_PERIOD);
+            }
             for s in &self.stages {
                 if let Some(due) = s.restart_due {
                     timeout = timeout.min(due.saturating_duration_since(now));
@@ -349,6 +359,7 @@ impl Supervisor {
             if tick {
                 self.on_tick(&topics, now);
             }
+            self.check_started(now);
             // No Health while draining: the finished source is not a fault and must not look like one.
             if drain_until.is_none() && (tick || self.health_dirty) {
                 self.publish_health(&health, &topics);
@@ -439,6 +450,7 @@ impl Supervisor {
         if !s.flowing_since_start && s.pid.is_some() {
             s.flowing_since_start = true;
             s.status = StageStatus::Alive;
+            // Fresh data from the restarted stage: its crash is over.
             if s.sticky != 0 {
                 tracing::info!(stage = s.cfg.name, "publishing again");
                 s.sticky = 0;
@@ -529,10 +541,35 @@ impl Supervisor {
                 s.recovered_until = None;
                 self.health_dirty = true;
             }
-            // A stage without a topic is alive as soon as it runs.
-            if s.topic.is_none() && s.pid.is_some() && s.status != StageStatus::Alive {
-                s.status = StageStatus::Alive;
-                self.health_dirty = true;
+        }
+    }
+
+    /// A started stage is Alive once its iceoryx2 node exists (checked at most every 2 ms while a
+    /// stage is starting: Node::list costs about 0.1 ms).
+    fn check_started(&mut self, now: Instant) {
+        let starting = self
+            .stages
+            .iter()
+            .any(|s| s.pid.is_some() && s.status != StageStatus::Alive);
+        if !starting
+            || self
+                .last_node_check
+                .is_some_and(|t| now.duration_since(t) < NODE_CHECK_PERIOD)
+        {
+            return;
+        }
+        self.last_node_check = Some(now);
+        let pids = iox::alive_node_pids(&self.iox_cfg);
+        for s in &mut self.stages {
+            if let Some(pid) = s.pid {
+                if s.status != StageStatus::Alive && pids.contains(&pid) {
+                    tracing::info!(stage = s.cfg.name, pid, "up");
+                    s.status = StageStatus::Alive;
+                    if s.topic.is_none() {
+                        s.sticky = 0;
+                    }
+                    self.health_dirty = true;
+                }
             }
         }
     }
