@@ -6,6 +6,7 @@ pub mod pacing;
 pub mod paper;
 pub mod recording;
 pub mod scenario;
+pub mod track_import;
 
 pub use recording::{read_recording, RecordedSample, RecordingWriter};
 pub use scenario::{Fault, FaultKind, Scenario, ScenarioError, ScenarioRun, Segment};

@@ -1,0 +1,258 @@
+//! Offline conversion of a real session into a recording (docs/recording.md): an NDI Track CSV
+//! export (the markers of both bases) plus a joint log of both arms, aligned by host time. The
+//! replay backend then plays it through the pipeline like a live session.
+//!
+//! Joint log format: CSV with header `t_s,r1_q1..r1_q7,r2_q1..r2_q7` and optionally
+//! `r1_dq1..r2_dq7`; angles in rad, velocities in rad/s, `t_s` in seconds on the same host clock
+//! as the Track export's `Time [sec]` column (both are host epoch time on the cart).
+//! Base poses follow the same rules as live: the newest tracker row at or before each joint
+//! sample, invalid when a marker is missing or out of volume, or older than `max_age_ms`.
+
+use crate::recording::{RecordingError, RecordingWriter};
+use clearance_hardware::base_pose::{BasePoseHold, Calibration, PoseError};
+use clearance_hardware::ndi::csv::{read_track_csv, NdiCsvError};
+use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum ImportError {
+    #[error(transparent)]
+    Track(#[from] NdiCsvError),
+    #[error("{path}: the Track export has no \"Time [sec]\" column, so it cannot be aligned with the joint log")]
+    NoTime { path: PathBuf },
+    #[error("{path}: {found} tool blocks, need 2 (robot 1's marker, then robot 2's)")]
+    Tools { path: PathBuf, found: usize },
+    #[error("joint log {path}: {message}")]
+    JointHeader { path: PathBuf, message: String },
+    #[error("joint log {path}: line {line}, column {column}: {message}")]
+    JointField {
+        path: PathBuf,
+        line: usize,
+        column: String,
+        message: String,
+    },
+    #[error("joint log {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("calibration: {0}")]
+    Calibration(#[from] PoseError),
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+}
+
+/// Convert; returns the number of samples written and how many had no valid base pose.
+pub fn import(
+    track_csv: &Path,
+    joint_log: &Path,
+    calibration: [Calibration; 2],
+    max_age_ms: f64,
+    out: &Path,
+) -> Result<(u64, u64), ImportError> {
+    let (layout, rows) = read_track_csv(track_csv)?;
+    if !layout.has_time {
+        return Err(ImportError::NoTime {
+            path: track_csv.to_owned(),
+        });
+    }
+    if layout.tools.len() != 2 {
+        return Err(ImportError::Tools {
+            path: track_csv.to_owned(),
+            found: layout.tools.len(),
+        });
+    }
+    let text = std::fs::read_to_string(joint_log).map_err(|source| ImportError::Io {
+        path: joint_log.to_owned(),
+        source,
+    })?;
+    let joints = parse_joint_log(joint_log, &text)?;
+    let Some(t0) = joints.first().map(|j| j.t_s) else {
+        return Err(ImportError::JointHeader {
+            path: joint_log.to_owned(),
+            message: "no samples".into(),
+        });
+    };
+    let ns = |t_s: f64| ((t_s - t0) * 1e9).round().max(0.0) as u64 + 1;
+    let mut hold = BasePoseHold::new(&calibration[0], &calibration[1], max_age_ms)?;
+    let mut writer = RecordingWriter::create(out)?;
+    let mut next_row = 0;
+    let mut t_base = 0;
+    let mut invalid = 0;
+    for (k, j) in joints.iter().enumerate() {
+        // Feed every tracker row up to this joint sample's time into the hold.
+        while let Some(r) = rows.get(next_row) {
+            let t = r.tools[0].time_s.unwrap_or(f64::INFINITY);
+            if t > j.t_s {
+                break;
+            }
+            t_base = ns(t.max(t0));
+            hold.update(t_base, &r.tools[0].pose, &r.tools[1].pose);
+            next_row += 1;
+        }
+        let t = ns(j.t_s);
+        let mut s = ArmState::empty(k as u64 + 1, SourceKind::Kortex);
+        s.t_acquired_ns = t;
+        s.t_source_ns = t;
+        s.q = j.q;
+        s.dq = j.dq;
+        let base = hold.at(t);
+        if let Ok(p) = &base {
+            s.base2 = RigidTransform::from_base_pose(p);
+        } else {
+            s.reason |= reason::SOURCE_FAULT;
+            invalid += 1;
+        }
+        s.validate(base.is_ok());
+        writer.write(&s, [t, t, if base.is_ok() { t_base } else { 0 }])?;
+    }
+    writer.finish()?;
+    Ok((joints.len() as u64, invalid))
+}
+
+struct JointRow {
+    t_s: f64,
+    q: [f64; 14],
+    dq: [f64; 14],
+}
+
+fn parse_joint_log(path: &Path, text: &str) -> Result<Vec<JointRow>, ImportError> {
+    let mut lines = text.lines().enumerate();
+    let header: Vec<&str> = lines
+        .next()
+        .map(|(_, l)| l.split(',').map(str::trim).collect())
+        .unwrap_or_default();
+    let col = |name: &str| header.iter().position(|h| *h == name);
+    let need = |name: String| {
+        col(&name).ok_or_else(|| ImportError::JointHeader {
+            path: path.to_owned(),
+            message: format!("missing column {name:?}"),
+        })
+    };
+    let t_col = need("t_s".into())?;
+    let mut q_cols = Vec::with_capacity(14);
+    let mut dq_cols = Vec::with_capacity(14);
+    for arm in 1..=2 {
+        for j in 1..=7 {
+            q_cols.push(need(format!("r{arm}_q{j}"))?);
+            dq_cols.push(col(&format!("r{arm}_dq{j}")));
+        }
+    }
+    let mut out = Vec::new();
+    let mut last_t = f64::NEG_INFINITY;
+    for (i, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let num = |c: usize| -> Result<f64, ImportError> {
+            let err = |message: String| ImportError::JointField {
+                path: path.to_owned(),
+                line: i + 1,
+                column: header[c].to_string(),
+                message,
+            };
+            let s = f.get(c).ok_or_else(|| err("row ends early".into()))?;
+            let v: f64 = s.parse().map_err(|_| err(format!("not a number: {s:?}")))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(err(format!("not finite: {s:?}")))
+            }
+        };
+        let t_s = num(t_col)?;
+        if t_s < last_t {
+            return Err(ImportError::JointField {
+                path: path.to_owned(),
+                line: i + 1,
+                column: "t_s".into(),
+                message: format!("time goes backwards ({t_s} after {last_t})"),
+            });
+        }
+        last_t = t_s;
+        let mut q = [0.0; 14];
+        let mut dq = [f64::NAN; 14];
+        for k in 0..14 {
+            q[k] = num(q_cols[k])?;
+            if let Some(c) = dq_cols[k] {
+                dq[k] = num(c)?;
+            }
+        }
+        out.push(JointRow { t_s, q, dq });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::read_recording;
+
+    const TRACK: &str = "Tools,Port 0x01: b1,Frame,Time [sec],Face,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error,Markers,Port 0x02: b2,Frame,Time [sec],Face,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error,Markers\n\
+2,Port 0x01: b1,1,100.000,0,OK,1,0,0,0,0,0,-1500,0.1,0,Port 0x02: b2,1,100.000,0,OK,1,0,0,0,900,0,-1500,0.1,0\n\
+2,Port 0x01: b1,2,100.017,0,OK,1,0,0,0,0,0,-1500,0.1,0,Port 0x02: b2,2,100.017,0,Missing,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,0\n";
+
+    fn joint_log(rows: &[(f64, f64)]) -> String {
+        let mut s = String::from("t_s");
+        for a in 1..=2 {
+            for j in 1..=7 {
+                s += &format!(",r{a}_q{j}");
+            }
+        }
+        s += "\n";
+        for (t, q) in rows {
+            s += &format!("{t}");
+            for _ in 0..14 {
+                s += &format!(",{q}");
+            }
+            s += "\n";
+        }
+        s
+    }
+
+    #[test]
+    fn track_csv_and_joint_log_become_a_recording_with_invalid_bases_marked() {
+        let dir = std::env::temp_dir().join(format!("clearance-import-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (track, joints, out) = (
+            dir.join("track.csv"),
+            dir.join("joints.csv"),
+            dir.join("rec.csv"),
+        );
+        std::fs::write(&track, TRACK).unwrap();
+        // Before the first tracker row, two with the good row, one after the missing marker.
+        std::fs::write(
+            &joints,
+            joint_log(&[
+                (99.999, 0.1),
+                (100.001, 0.2),
+                (100.010, 0.3),
+                (100.020, 0.4),
+            ]),
+        )
+        .unwrap();
+        let ident = Calibration {
+            translation_m: [0.0; 3],
+            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+        };
+        let (n, invalid) = import(&track, &joints, [ident, ident], 50.0, &out).unwrap();
+        assert_eq!((n, invalid), (4, 2));
+        let rec = read_recording(&out).unwrap();
+        assert_eq!(rec.len(), 4);
+        assert!(!rec[0].state.is_valid(), "no tracker row yet");
+        assert!(rec[1].state.is_valid() && rec[2].state.is_valid());
+        assert!((rec[1].state.base2.position[0] - 0.9).abs() < 1e-9);
+        assert!((rec[2].state.q[0] - 0.3).abs() < 1e-12);
+        assert!(!rec[3].state.is_valid(), "marker 2 missing");
+        assert_eq!(rec[2].t_receive_ns - rec[1].t_receive_ns, 9_000_000);
+        let bad = joint_log(&[(1.0, 0.1)]).replace(",0.1\n", ",x\n");
+        std::fs::write(&joints, bad).unwrap();
+        let e = import(&track, &joints, [ident, ident], 50.0, &out).unwrap_err();
+        assert!(
+            e.to_string().contains("line 2, column r2_q7: not a number"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
