@@ -1,0 +1,179 @@
+//! The infer stage: the neural estimate of the axis distance from the joint angles and base
+//! pose (ArmState -> NeuralClearance), with tract-onnx through clearance-neural. It subscribes
+//! to ArmState directly, so it runs in parallel with fk + distance, not after them.
+//!
+//! The model's signature (encoding, input and output shapes, estimated quantity) is fixed in
+//! config and checked against the model card at load: a mismatch stops the stage with an error
+//! naming the field, the expected and the found value.
+//!
+//! Its section of the pipeline TOML:
+//! ```toml
+//! [infer]
+//! input_deadline_ms = 100               # runtime StageSettings (also tick_ms, health_stage)
+//! health_stage = "acquire"
+//! model = "models/clearance-axis.onnx"  # its card is models/clearance-axis.toml
+//! encoding = "fkpoints48"               # expected signature; omit a key to accept the card's
+//! input_shape = [1, 48]
+//! output_shape = [1, 1]
+//! quantity = "axis_distance_m"
+//! ```
+
+use clearance_messages::geometry::VALID;
+use clearance_messages::{
+    fixed_str, reason, services, ArmState, NeuralClearance, Stage as StageId,
+};
+use clearance_neural::{Model, Signature};
+use clearance_runtime::{Stage, StageSettings};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(default)]
+pub struct InferConfig {
+    #[serde(flatten)]
+    pub stage: StageSettings,
+    pub model: PathBuf,
+    pub encoding: Option<String>,
+    pub input_shape: Option<[usize; 2]>,
+    pub output_shape: Option<[usize; 2]>,
+    pub quantity: Option<String>,
+}
+
+impl Default for InferConfig {
+    fn default() -> Self {
+        InferConfig {
+            stage: StageSettings {
+                health_stage: "acquire".into(),
+                ..StageSettings::default()
+            },
+            model: PathBuf::from(clearance_neural::DEFAULT_MODEL),
+            encoding: None,
+            input_shape: None,
+            output_shape: None,
+            quantity: None,
+        }
+    }
+}
+
+impl InferConfig {
+    /// The card's signature against the one fixed in config.
+    pub fn check_signature(&self, model: &Path, sig: &Signature) -> Result<(), String> {
+        let mismatch = |field: &str, want: String, found: String| {
+            Err(format!(
+                "model {} does not have the signature [infer] expects: {field} is {found}, config says {want}",
+                model.display()
+            ))
+        };
+        if let Some(e) = &self.encoding {
+            if e != sig.encoding.name() {
+                return mismatch(
+                    "encoding",
+                    format!("{e:?}"),
+                    format!("{:?}", sig.encoding.name()),
+                );
+            }
+        }
+        if let Some(s) = self.input_shape {
+            if s != sig.input_shape {
+                return mismatch(
+                    "input_shape",
+                    format!("{s:?}"),
+                    format!("{:?}", sig.input_shape),
+                );
+            }
+        }
+        if let Some(s) = self.output_shape {
+            if s != sig.output_shape {
+                return mismatch(
+                    "output_shape",
+                    format!("{s:?}"),
+                    format!("{:?}", sig.output_shape),
+                );
+            }
+        }
+        if let Some(q) = &self.quantity {
+            if q != &sig.quantity {
+                return mismatch("quantity", format!("{q:?}"), format!("{:?}", sig.quantity));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// FNV-1a 64 of the model file: the model id carried in every NeuralClearance.
+pub fn model_id(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+pub struct InferStage {
+    model: Model,
+    model_id: u64,
+    model_name: [u8; clearance_messages::MODEL_NAME_LEN],
+    failures: u64,
+}
+
+impl InferStage {
+    /// Load `cfg.model` (resolved by the caller), check its signature against the config.
+    pub fn load(cfg: &InferConfig, model_path: &Path) -> Result<Self, String> {
+        let model = Model::load(model_path).map_err(|e| e.to_string())?;
+        cfg.check_signature(model_path, model.signature())?;
+        let bytes = std::fs::read(model_path)
+            .map_err(|e| format!("cannot read {}: {e}", model_path.display()))?;
+        let stem = model_path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Ok(InferStage {
+            model,
+            model_id: model_id(&bytes),
+            model_name: fixed_str(&stem),
+            failures: 0,
+        })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    pub fn model_id(&self) -> u64 {
+        self.model_id
+    }
+}
+
+impl Stage for InferStage {
+    type In = ArmState;
+    type Out = NeuralClearance;
+    const STAGE: StageId = StageId::Infer;
+    const INPUT: &'static str = services::ARM_STATE;
+    const OUTPUT: &'static str = services::NEURAL_CLEARANCE;
+
+    fn process(&mut self, s: &ArmState) -> NeuralClearance {
+        let mut n = NeuralClearance::invalid(s.seq, s.t_acquired_ns, s.stamps, s.reason);
+        n.model_id = self.model_id;
+        n.model_name = self.model_name;
+        if !s.is_valid() {
+            return n;
+        }
+        match self
+            .model
+            .predict(&s.q1(), &s.q2(), &s.base2.to_base_pose())
+        {
+            Ok(d) if d.is_finite() => {
+                n.predicted_m = d;
+                n.flags = VALID;
+            }
+            Ok(_) => n.reason |= reason::MODEL_FAILED,
+            Err(e) => {
+                n.reason |= reason::MODEL_FAILED;
+                self.failures += 1;
+                // Rate-limited: the first failure and then every 1000th.
+                if self.failures % 1000 == 1 {
+                    tracing::warn!(seq = s.seq, failures = self.failures, "model failed: {e}");
+                }
+            }
+        }
+        n
+    }
+}

@@ -1,0 +1,65 @@
+//! clearance-infer: ArmState ("clearance/arm_state") -> NeuralClearance
+//! ("clearance/neural_clearance"). `clearance-infer --config pipeline.toml [--model FILE]`;
+//! reads [infer] (see the crate docs) and [isolation]. Exit codes: 0 stopped by SIGINT/SIGTERM,
+//! 1 error (including a model whose signature does not match the config).
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use clearance_infer::{InferConfig, InferStage};
+use clearance_runtime::{create_node, load_section, logging, run_stage, Isolation, Shutdown};
+use iceoryx2::prelude::*;
+use std::path::{Path, PathBuf};
+
+#[derive(Parser, Debug)]
+#[command(version, about = "clearance neural inference stage")]
+struct Args {
+    /// The pipeline TOML; this stage reads [infer] and [isolation].
+    #[arg(long)]
+    config: PathBuf,
+    /// The ONNX model (overrides [infer] model).
+    #[arg(long)]
+    model: Option<PathBuf>,
+}
+
+/// A relative path: as given if it exists from the CWD, else next to the config file.
+fn resolve(path: &Path, config: &Path) -> PathBuf {
+    if path.is_absolute() || path.exists() {
+        return path.to_owned();
+    }
+    match config.parent() {
+        Some(dir) => dir.join(path),
+        None => path.to_owned(),
+    }
+}
+
+fn run(args: &Args) -> Result<()> {
+    let mut cfg: InferConfig = load_section(&args.config, "infer")?;
+    if let Some(m) = &args.model {
+        cfg.model = m.clone();
+    }
+    let path = resolve(&cfg.model, &args.config);
+    let mut stage = InferStage::load(&cfg, &path)
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("[infer] model = {:?}", cfg.model))?;
+    tracing::info!(
+        model = %path.display(),
+        id = format!("{:016x}", stage.model_id()),
+        encoding = stage.model().signature().encoding.name(),
+        "model loaded"
+    );
+    let shutdown = Shutdown::on_signals()?;
+    let iso = Isolation::load(&args.config)?;
+    let node = create_node::<ipc::Service>("infer", &iso.iox_config()?)?;
+    run_stage(&node, &mut stage, &cfg.stage, &shutdown)?;
+    Ok(())
+}
+
+fn main() {
+    let args = Args::parse();
+    logging::init("infer");
+    if let Err(e) = run(&args) {
+        tracing::error!("{e:#}");
+        eprintln!("clearance-infer: error: {e:#}");
+        std::process::exit(1);
+    }
+}
