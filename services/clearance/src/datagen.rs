@@ -33,7 +33,11 @@ pub struct Args {
     #[arg(long, value_name = "LO,HI", default_value = "-0.05,0.05")]
     pub base_z: String,
     /// Robot 2's base yaw range (rad).
-    #[arg(long, value_name = "LO,HI", default_value = "-3.141592653589793,3.141592653589793")]
+    #[arg(
+        long,
+        value_name = "LO,HI",
+        default_value = "-3.141592653589793,3.141592653589793"
+    )]
     pub base_yaw: String,
     /// Feature encodings to write (comma-separated): sincos8, sincos14+base, fkpoints48,
     /// fkpoints48+mid49.
@@ -61,7 +65,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.rows > 0, "--rows must be at least 1");
     let threads = crate::eval::threads(args.threads)?;
     let protocol = Protocol {
-        name: if args.near_share > 0.0 { "uniform+near" } else { "uniform" }.into(),
+        name: if args.near_share > 0.0 {
+            "uniform+near"
+        } else {
+            "uniform"
+        }
+        .into(),
         base_x: range("base-x", &args.base_x)?,
         base_y: range("base-y", &args.base_y)?,
         base_z: range("base-z", &args.base_z)?,

@@ -77,7 +77,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let sig = model.signature();
     let report = Report::of(&pred, truth, sig.paper_threshold_m, sig.safety_threshold_m);
     let needed = threshold_for_recall(&pred, truth, sig.paper_threshold_m, args.recall);
-    println!("model {} on {} ({} rows, {:.1} s)", sig.id, args.data.display(), data.rows, seconds);
+    println!(
+        "model {} on {} ({} rows, {:.1} s)",
+        sig.id,
+        args.data.display(),
+        data.rows,
+        seconds
+    );
     print!("{}", report.table());
     println!(
         "{:<28} {needed:.4} m (for recall {} at {} m on this set)",

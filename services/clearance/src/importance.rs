@@ -46,7 +46,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = threads(args.threads)?;
     let model = args.model.load()?;
     let data = Labelled::read(&args.data, Some(args.rows)).map_err(anyhow::Error::msg)?;
-    anyhow::ensure!(data.rows > 1, "{}: need at least 2 rows", args.data.display());
+    anyhow::ensure!(
+        data.rows > 1,
+        "{}: need at least 2 rows",
+        args.data.display()
+    );
     let truth = truth(&model, &data)?;
     let mut pred = vec![0.0; data.rows];
     model.predict_raw_rows(&data.inputs, &mut pred, threads)?;
@@ -55,7 +59,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut results = Vec::new();
     let mut shuffled = data.inputs.clone();
     for (c, column) in input_columns().into_iter().enumerate() {
-        let mut values: Vec<f64> = (0..data.rows).map(|i| data.inputs[i * RAW_COLUMNS + c]).collect();
+        let mut values: Vec<f64> = (0..data.rows)
+            .map(|i| data.inputs[i * RAW_COLUMNS + c])
+            .collect();
         values.shuffle(&mut rng);
         for (i, v) in values.iter().enumerate() {
             shuffled[i * RAW_COLUMNS + c] = *v;

@@ -84,7 +84,12 @@ mod tests {
 /// Reads a little-endian float64 .npy file (C order): its shape and values.
 pub fn read_f64(path: &std::path::Path) -> Result<(Vec<usize>, Vec<f64>), String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let bad = |why: &str| format!("{}: not a float64 .npy file this reader accepts ({why})", path.display());
+    let bad = |why: &str| {
+        format!(
+            "{}: not a float64 .npy file this reader accepts ({why})",
+            path.display()
+        )
+    };
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err(bad("no .npy magic"));
     }
@@ -120,7 +125,10 @@ pub fn read_f64(path: &std::path::Path) -> Result<(Vec<usize>, Vec<f64>), String
     let data = &bytes[start + header_len..];
     let count: usize = shape.iter().product();
     if data.len() != count * 8 {
-        return Err(bad(&format!("{} data bytes for shape {shape:?}", data.len())));
+        return Err(bad(&format!(
+            "{} data bytes for shape {shape:?}",
+            data.len()
+        )));
     }
     let values = data
         .chunks_exact(8)
@@ -140,7 +148,10 @@ mod read_tests {
         let mut out = Vec::new();
         write(&mut out, &[2, 2], &[1.0f64, -2.0, 3.5, 4.0]).unwrap();
         std::fs::write(&path, &out).unwrap();
-        assert_eq!(read_f64(&path).unwrap(), (vec![2, 2], vec![1.0, -2.0, 3.5, 4.0]));
+        assert_eq!(
+            read_f64(&path).unwrap(),
+            (vec![2, 2], vec![1.0, -2.0, 3.5, 4.0])
+        );
         let mut out = Vec::new();
         write(&mut out, &[2], &[1.0f32, 2.0]).unwrap();
         std::fs::write(&path, &out).unwrap();

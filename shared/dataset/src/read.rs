@@ -29,7 +29,11 @@ impl Labelled {
             let path = dir.join(name);
             let (s, mut v) = read_f64(&path)?;
             if s != [shape[0]] {
-                return Err(format!("{}: shape {s:?}, expected [{}]", path.display(), shape[0]));
+                return Err(format!(
+                    "{}: shape {s:?}, expected [{}]",
+                    path.display(),
+                    shape[0]
+                ));
             }
             v.truncate(rows);
             Ok(v)

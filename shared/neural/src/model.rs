@@ -173,8 +173,7 @@ impl Model {
                 })
                 .collect();
             jobs.into_iter()
-                .map(|j| j.join().expect("prediction thread panicked"))
-                .collect::<Result<(), _>>()
+                .try_for_each(|j| j.join().expect("prediction thread panicked"))
         })
     }
 
