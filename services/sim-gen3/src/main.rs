@@ -26,6 +26,10 @@ use std::time::Duration;
 #[derive(Parser, Debug)]
 #[command(version, about = "simulated Kinova Gen3 (Kortex API on TCP and UDP)")]
 struct Args {
+    /// Accepted and ignored, so that the supervisor can start the simulator as a stage (it
+    /// passes `--config <pipeline.toml>` first).
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
     #[arg(long, default_value = "127.0.0.1")]
     bind: IpAddr,
     /// TCP port (Kortex: 10000); 0 = ephemeral.

@@ -22,6 +22,10 @@ use std::time::{Duration, Instant};
     about = "simulated NDI position sensor (Combined API over TCP)"
 )]
 struct Args {
+    /// Accepted and ignored, so that the supervisor can start the simulator as a stage (it
+    /// passes `--config <pipeline.toml>` first).
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
     #[arg(long, default_value = "127.0.0.1")]
     bind: IpAddr,
     /// TCP port (Vega: 8765); 0 = ephemeral.
