@@ -92,11 +92,20 @@ impl Fusion {
         Ok(())
     }
 
+    /// Deadlines; while an input is silent the FAULT is re-published every tick, so that
+    /// consumers of Alert get a positive FAULT rather than silence.
     fn tick(&mut self) -> Result<()> {
         if let Some(d) = self.policy.on_tick(monotonic_ns()) {
             if d.active.contains(clearance_alert::Reasons::STALE_INPUT) {
                 tracing::warn!("an input fell silent beyond its deadline: FAULT");
             }
+            self.publish(&d, Stamps::default())?;
+        } else if self.policy.silent() {
+            let d = Decision {
+                t_ns: monotonic_ns(),
+                source: DecisionSource::Deadline,
+                ..*self.policy.last_decision()
+            };
             self.publish(&d, Stamps::default())?;
         }
         Ok(())

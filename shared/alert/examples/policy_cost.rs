@@ -12,7 +12,10 @@ fn main() {
     let mut policy = Policy::new(AlertConfig::default(), 0);
     let ms = 1_000_000u64;
     let mut warnings = 0u64;
-    for (label, neural_first) in [("neural first", true), ("neural second (re-decided)", false)] {
+    for (label, neural_first) in [
+        ("neural first", true),
+        ("neural second (re-decided)", false),
+    ] {
         let start = Instant::now();
         let first = if neural_first { 1 } else { n + 1 };
         for seq in first..first + n {

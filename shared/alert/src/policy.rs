@@ -239,6 +239,11 @@ impl Policy {
         self.core.state
     }
 
+    /// The analytical input (or a required Health) is silent beyond its deadline.
+    pub fn silent(&self) -> bool {
+        self.stale || self.health_silent
+    }
+
     /// The latest decision (provisional or final).
     pub fn last_decision(&self) -> &Decision {
         &self.last

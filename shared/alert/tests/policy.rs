@@ -196,7 +196,9 @@ fn silence_on_the_analytical_input_is_a_fault() {
     let mut p = safe_policy(config());
     // Deadline 20 ms after the last sample (arrived at 2 ms).
     assert_eq!(p.on_tick(22 * MS), None);
+    assert!(!p.silent());
     let d = p.on_tick(22 * MS + 1).expect("stale raises FAULT");
+    assert!(p.silent());
     assert_eq!((d.state, d.source), (Fault, DecisionSource::Deadline));
     assert!(d.reasons.contains(Reasons::STALE_INPUT));
     assert_eq!(
@@ -206,6 +208,7 @@ fn silence_on_the_analytical_input_is_a_fault() {
     );
     // Fresh samples: FAULT until fault_hold_samples of them, and no gap.
     assert_eq!(states(&mut p, 3, &[1.0, 1.0, 1.0]), [Fault, Safe, Safe]);
+    assert!(!p.silent());
     assert_eq!(p.counters().stale, 1);
 }
 
