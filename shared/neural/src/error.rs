@@ -18,6 +18,8 @@ pub enum NeuralError {
     Tract { path: PathBuf, message: String },
     #[error("input {field} is {value}, which is not a finite number")]
     InvalidInput { field: String, value: f64 },
+    #[error("expected {expected} features (the model's encoding), got {got}")]
+    FeatureCount { expected: usize, got: usize },
     #[error("row {row}: {source}")]
     Row {
         /// 0-based index of the row in the batch.

@@ -90,7 +90,19 @@ impl Model {
         self.signature
             .encoding
             .encode(RawInput { q1, q2, base }, &mut features)?;
-        let input = Tensor::from_shape(&[1, n], &features[..n]).map_err(|e| self.tract_err(e))?;
+        self.predict_encoded(&features[..n])
+    }
+
+    /// Predicted distance (m) of one row of already encoded features (single-sample plan).
+    pub fn predict_encoded(&self, features: &[f32]) -> Result<f64, NeuralError> {
+        let n = self.signature.encoding.features();
+        if features.len() != n {
+            return Err(NeuralError::FeatureCount {
+                expected: n,
+                got: features.len(),
+            });
+        }
+        let input = Tensor::from_shape(&[1, n], features).map_err(|e| self.tract_err(e))?;
         let mut state = self
             .single
             .lock()
