@@ -415,6 +415,10 @@ fn live_stage_matches_the_offline_policy_and_fails_safe() {
         "{:?}",
         t.elapsed()
     );
+    // ... re-published every tick while the silence lasts.
+    let b = peer.wait_for(Duration::from_secs(2), |a| a.t_acquired_ns == 0);
+    assert_eq!(b.state(), AlertState::Fault);
+    assert!(b.stamps.alert_ns > a.stamps.alert_ns);
 
     let status = run.terminate();
     assert!(status.success(), "{status:?}: {}", run.stderr());
