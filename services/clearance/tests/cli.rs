@@ -3,6 +3,7 @@
 use clearance_kinematics::{forward, BasePose, Scene, Tool};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::f64::consts::PI;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -26,9 +27,9 @@ fn random_config(rng: &mut ChaCha8Rng) -> Vec<f64> {
         rng.gen_range(0.4..1.2),
         rng.gen_range(-0.4..0.4),
         rng.gen_range(-0.05..0.05),
-        rng.gen_range(-3.14..3.14),
+        rng.gen_range(-PI..PI),
     ];
-    let limits = [3.14, 2.24, 3.14, 2.57, 3.14, 2.09, 3.14];
+    let limits = [PI, 2.24, PI, 2.57, PI, 2.09, PI];
     for _ in 0..2 {
         v.extend(limits.iter().map(|l| rng.gen_range(-l..*l)));
     }
