@@ -17,6 +17,9 @@
 //! subscriber_wait_ms = 10000       # ... at most this long (then start anyway, with a warning)
 //! start_delay_ms = 0               # sleep before the first sample
 //! at_end = "exit"                  # after the last sample: "exit", "repeat" (seq continues) or "idle"
+//! realtime_priority = 0            # opt-in SCHED_FIFO priority (0 = off), as for every stage
+//! cpu = 0                          # opt-in CPU pinning (absent = off)
+//! lock_memory = false              # opt-in mlockall
 //! ```
 //! Exit codes: 0 done or stopped by SIGINT/SIGTERM, 1 error (config, file, iceoryx2).
 
@@ -25,7 +28,9 @@ use clap::Parser;
 use clearance_acquire::pacing::{sleep_until_or, Pacer};
 use clearance_acquire::{read_recording, RecordingWriter, Scenario};
 use clearance_messages::{monotonic_ns, services, ArmState};
-use clearance_runtime::{create_node, load_section, logging, Isolation, Output, Shutdown};
+use clearance_runtime::{
+    create_node, load_section, logging, realtime, Isolation, Output, Shutdown, StageSettings,
+};
 use iceoryx2::prelude::*;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -87,6 +92,9 @@ struct AcquireConfig {
     subscriber_wait_ms: u64,
     start_delay_ms: u64,
     at_end: AtEnd,
+    realtime_priority: u32,
+    cpu: Option<usize>,
+    lock_memory: bool,
 }
 
 impl Default for AcquireConfig {
@@ -103,6 +111,9 @@ impl Default for AcquireConfig {
             subscriber_wait_ms: 10_000,
             start_delay_ms: 0,
             at_end: AtEnd::Exit,
+            realtime_priority: 0,
+            cpu: None,
+            lock_memory: false,
         }
     }
 }
@@ -242,6 +253,15 @@ fn run(args: &Args) -> Result<()> {
     };
 
     let shutdown = Shutdown::on_signals()?;
+    realtime::apply(
+        "acquire",
+        &StageSettings {
+            realtime_priority: cfg.realtime_priority,
+            cpu: cfg.cpu,
+            lock_memory: cfg.lock_memory,
+            ..StageSettings::default()
+        },
+    );
     let iso = Isolation::load(&args.config)?;
     let node = create_node::<ipc::Service>("acquire", &iso.iox_config()?)?;
     let out = Output::<ipc::Service, ArmState>::open(&node, services::ARM_STATE)?;

@@ -8,6 +8,9 @@
 //! [fk]
 //! input_deadline_ms = 100         # StageSettings, flattened into every stage's section
 //! health_stage = "acquire"        # upstream stage watched in Health
+//! realtime_priority = 0           # opt-in SCHED_FIFO priority (0 = off)
+//! cpu = 1                         # opt-in CPU pinning (absent = off)
+//! lock_memory = false             # opt-in mlockall
 //! ```
 
 use crate::error::RuntimeError;
@@ -121,6 +124,12 @@ pub struct StageSettings {
     /// The upstream stage whose Health is watched: while it is not alive, outputs carry
     /// reason UPSTREAM_DOWN. Empty = not watched.
     pub health_stage: String,
+    /// Opt-in real time: SCHED_FIFO priority (1..99), 0 = normal scheduling.
+    pub realtime_priority: u32,
+    /// Opt-in: pin the stage to this CPU.
+    pub cpu: Option<usize>,
+    /// Opt-in: mlockall the stage's memory.
+    pub lock_memory: bool,
 }
 
 impl Default for StageSettings {
@@ -129,6 +138,9 @@ impl Default for StageSettings {
             input_deadline_ms: 100,
             tick_ms: 50,
             health_stage: String::new(),
+            realtime_priority: 0,
+            cpu: None,
+            lock_memory: false,
         }
     }
 }

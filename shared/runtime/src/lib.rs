@@ -20,6 +20,7 @@ pub mod config;
 pub mod error;
 pub mod ipc;
 pub mod logging;
+pub mod realtime;
 pub mod shutdown;
 pub mod stage;
 

@@ -132,6 +132,7 @@ where
     } else {
         Some(Input::<S, Health>::open(node, services::HEALTH)?)
     };
+    crate::realtime::apply(name, settings);
     stage.start().map_err(|message| RuntimeError::Stage {
         stage: name,
         message,
