@@ -424,27 +424,18 @@ fn live_stage_matches_the_offline_policy_and_fails_safe() {
     assert!(status.success(), "{status:?}: {}", run.stderr());
 
     // The event log: the offline transitions, then the fail-safe ones.
-    let logged: Vec<(u64, String, String)> = std::fs::read_to_string(&events)
+    use clearance_alert::AlertState as P;
+    let logged: Vec<(u64, P, P)> = clearance_alert::event_log::read(&events)
         .unwrap()
-        .lines()
-        .map(|l| {
-            let v: serde_json::Value = serde_json::from_str(l).unwrap();
-            (
-                v["seq"].as_u64().unwrap(),
-                v["from"].as_str().unwrap().to_owned(),
-                v["to"].as_str().unwrap().to_owned(),
-            )
-        })
-        .collect();
-    let want: Vec<(u64, String, String)> = offline_log
         .iter()
-        .map(|t| (t.seq, t.from.name().to_owned(), t.to.name().to_owned()))
+        .map(|t| (t.seq, t.from, t.to))
         .collect();
+    let want: Vec<(u64, P, P)> = offline_log.iter().map(|t| (t.seq, t.from, t.to)).collect();
     assert_eq!(&logged[..want.len()], &want[..]);
-    let rest: Vec<&str> = logged[want.len()..].iter().map(|l| l.2.as_str()).collect();
+    let rest: Vec<P> = logged[want.len()..].iter().map(|l| l.2).collect();
     assert_eq!(
         rest,
-        ["FAULT", "SAFE", "FAULT", "SAFE", "FAULT"],
+        [P::Fault, P::Safe, P::Fault, P::Safe, P::Fault],
         "{logged:?}"
     );
 
@@ -454,7 +445,7 @@ fn live_stage_matches_the_offline_policy_and_fails_safe() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     wavs.sort();
-    let raised = logged.iter().filter(|l| l.2 != "SAFE").count();
+    let raised = logged.iter().filter(|l| l.2 != P::Safe).count();
     assert_eq!(wavs.len(), raised, "{wavs:?}");
     assert!(wavs.iter().any(|w| w.ends_with("WARNING.wav")));
     assert!(wavs.iter().any(|w| w.ends_with("FAULT.wav")));

@@ -2,6 +2,8 @@
 //! the fields). Each line is flushed at once: transitions are rare and must survive a crash.
 
 use crate::policy::Transition;
+use crate::reasons::AlertState;
+use serde::Deserialize;
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -13,6 +15,47 @@ pub enum EventLogError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("event log {path}: line {line}: {message}")]
+    Parse {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+}
+
+/// One line of an event log read back (e.g. to check that a replay reproduces a recorded run:
+/// compare `(seq, from, to)`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+pub struct LoggedTransition {
+    pub seq: u64,
+    pub t_ns: u64,
+    pub t_acquired_ns: u64,
+    pub from: AlertState,
+    pub to: AlertState,
+    pub reason_bits: u32,
+    pub axis_m: Option<f64>,
+    pub surface_m: Option<f64>,
+    pub neural_m: Option<f64>,
+    pub source: String,
+}
+
+/// Read an event log written by [`EventLog`]; an error names the line.
+pub fn read(path: &Path) -> Result<Vec<LoggedTransition>, EventLogError> {
+    let text = std::fs::read_to_string(path).map_err(|source| EventLogError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| EventLogError::Parse {
+                path: path.to_owned(),
+                line: i + 1,
+                message: e.to_string(),
+            })
+        })
+        .collect()
 }
 
 pub struct EventLog {
@@ -71,7 +114,7 @@ impl EventLog {
 mod tests {
     use super::*;
     use crate::policy::DecisionSource;
-    use crate::reasons::{AlertState, Reasons};
+    use crate::reasons::Reasons;
 
     #[test]
     fn writes_one_json_object_per_line() {
@@ -114,6 +157,21 @@ mod tests {
         assert_eq!(lines[0]["surface_m"], serde_json::Value::Null);
         assert_eq!(lines[0]["source"], "analytical");
         assert_eq!(lines[1]["seq"], 43);
+        let back = read(&path).unwrap();
+        assert_eq!(back.len(), 2);
+        assert_eq!(
+            (back[0].seq, back[0].from, back[0].to),
+            (42, AlertState::Safe, AlertState::Warning)
+        );
+        assert_eq!(back[0].reason_bits, reasons.bits());
+        assert_eq!(back[1].neural_m, Some(0.18));
+        std::fs::write(
+            &path,
+            format!("{}\n{{\"seq\": 1}}\n", text.lines().next().unwrap()),
+        )
+        .unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(e.contains("line 2") && e.contains("events.jsonl"), "{e}");
     }
 
     #[test]

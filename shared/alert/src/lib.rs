@@ -16,7 +16,7 @@ pub mod status;
 pub mod tone;
 
 pub use config::{AlertConfig, ConfigError, SoundKind, StatusMode};
-pub use event_log::{EventLog, EventLogError};
+pub use event_log::{EventLog, EventLogError, LoggedTransition};
 pub use offline::{final_states, replay, OfflineSample};
 pub use policy::{
     AnalyticalInput, Counters, Decision, DecisionSource, HealthInput, NeuralInput, Policy,
