@@ -97,6 +97,7 @@ fn trajectory(args: &Args) -> Result<Arc<dyn Trajectory>> {
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let args = Args::parse();
     let credentials = Credentials::from_config_or_env(None);

@@ -72,6 +72,7 @@ fn parse_tool(s: &str) -> Result<MarkerPose> {
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let args = Args::parse();
     let mut tools = args

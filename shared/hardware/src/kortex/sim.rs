@@ -425,7 +425,7 @@ fn udp_loop(socket: UdpSocket, s: Arc<Shared>, imp: Impairments) {
             Some(id) => sessions.insert(from, id),
             None => sessions.remove(&from),
         };
-        if f.header.function_uid == uid::REFRESH_FEEDBACK && f.header.error_code == 0 {
+        if f.header.function_uid == uid::REFRESH_FEEDBACK && session.is_some() {
             n_feedback += 1;
             let every = imp.drop_every > 0 && n_feedback.is_multiple_of(imp.drop_every);
             if every || (imp.drop_probability > 0.0 && rng.gen_bool(imp.drop_probability.min(1.0)))
@@ -447,7 +447,7 @@ fn udp_loop(socket: UdpSocket, s: Arc<Shared>, imp: Impairments) {
                 let _ = socket.send_to(&reply, from);
             }
         }
-        if f.header.function_uid == uid::REFRESH_FEEDBACK {
+        if f.header.function_uid == uid::REFRESH_FEEDBACK && session.is_some() {
             s.counters.feedback_sent.fetch_add(1, Ordering::Relaxed);
         }
     }
