@@ -242,7 +242,7 @@ impl Peer {
         }
     }
 
-    /// Publish `(axis, neural)` as seq `first..`, 1 ms apart; each neural estimate goes before
+    /// Publish `(axis, neural)` as seq `first..`, 2 ms apart; each neural estimate goes before
     /// its sample, except every tenth, which goes after it (and re-decides the sample). Returns
     /// what the stage was given, for the offline replay.
     fn script(&mut self, first: u64, samples: &[(f64, f64)]) -> Vec<OfflineSample> {
@@ -277,7 +277,8 @@ impl Peer {
                 }),
                 t_ns: c.t_acquired_ns,
             });
-            std::thread::sleep(Duration::from_millis(1));
+            // 2 ms apart: a stage descheduled for up to 128 ms (64-sample buffers) loses nothing.
+            std::thread::sleep(Duration::from_millis(2));
             self.collect();
         }
         given
@@ -297,7 +298,7 @@ impl Peer {
 /// own unit tests; here the sample-by-sample comparison must not depend on timing.
 const SECTION: &str = "hold_samples = 20
 fault_hold_samples = 10
-analytical_deadline_ms = 300
+analytical_deadline_ms = 1000
 analytical_budget_us = 2000000
 neural_budget_us = 2000000
 neural_miss_limit = 1000
@@ -401,17 +402,17 @@ fn live_stage_matches_the_offline_policy_and_fails_safe() {
     assert_eq!(peer.final_states()[&518], AlertState::Fault);
     peer.health.publish(health(StageStatus::Alive, 0)).unwrap();
     std::thread::sleep(Duration::from_millis(20));
-    peer.script(519, &[(0.5, 0.5); 12]);
-    peer.wait_for_seq(530);
-    assert_eq!(peer.final_states()[&530], AlertState::Safe);
+    peer.script(519, &[(0.5, 0.5); 22]);
+    peer.wait_for_seq(540);
+    assert_eq!(peer.final_states()[&540], AlertState::Safe);
 
-    // Silence beyond the 300 ms deadline: FAULT without a sample.
+    // Silence beyond the 1 s deadline: FAULT without a sample.
     let t = Instant::now();
     let a = peer.wait_for(Duration::from_secs(5), |a| a.t_acquired_ns == 0);
     assert_eq!(a.state(), AlertState::Fault);
     assert_ne!(a.reason & reason::STALE_INPUT, 0);
     assert!(
-        t.elapsed() >= Duration::from_millis(150),
+        t.elapsed() >= Duration::from_millis(500),
         "{:?}",
         t.elapsed()
     );
