@@ -470,6 +470,31 @@ mod tests {
     }
 
     #[test]
+    fn fixed_base_without_arms_is_never_valid() {
+        let cfg = KortexSection {
+            // Nothing listens on port 1: the arms never answer.
+            arms: vec![ArmConfig::new("127.0.0.1", 1, 1); 2],
+            tracker: TrackerConfig {
+                mode: TrackerMode::Fixed,
+                base2: Some(BaseSpec {
+                    xyz: [1.2, 0.0, 0.0],
+                    rpy: [0.0, 0.0, 0.0],
+                }),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let src = KortexSource::start(&cfg).unwrap();
+        std::thread::sleep(Duration::from_millis(30));
+        let (s, t) = src.sample(1, clearance_hardware::monotonic_ns());
+        assert!(!s.is_valid());
+        assert!(s.flags & flags::BASE_VALID != 0 && s.flags & flags::JOINTS_VALID == 0);
+        assert!(s.reason & reason::SOURCE_FAULT != 0);
+        assert_eq!(t, [0, 0, 0]);
+        assert!(src.stats()[0].connect_failures >= 1);
+    }
+
+    #[test]
     fn setup_errors_are_clear() {
         let e = KortexSource::start(&KortexSection::default())
             .err()
