@@ -52,19 +52,25 @@ if [[ $apt == 1 ]]; then
 fi
 
 if [[ $build == 1 ]]; then
-    # Build as the invoking user, not root, so target/ stays theirs.
-    run_as=()
-    [[ -n ${SUDO_USER:-} && $EUID -eq 0 ]] && run_as=(sudo -u "$SUDO_USER" -H)
+    # Build as the invoking user, not root, so target/ stays theirs (and their rustup's cargo,
+    # which sudo's secure_path does not see, is used).
+    as_user() {
+        if [[ -n ${SUDO_USER:-} && $EUID -eq 0 ]]; then
+            sudo -u "$SUDO_USER" -H bash -lc "cd $(printf '%q' "$repo") && $(printf '%q ' "$@")"
+        else
+            (cd "$repo" && "$@")
+        fi
+    }
     packages=()
     for b in "${binaries[@]}"; do
         # Package names match binary names; skip any this checkout does not have.
-        if (cd "$repo" && "${run_as[@]}" cargo pkgid -q -p "$b" >/dev/null 2>&1); then
+        if as_user cargo pkgid -q -p "$b" >/dev/null 2>&1; then
             packages+=(-p "$b")
         else
             echo "install.sh: no package $b in this checkout, skipped" >&2
         fi
     done
-    (cd "$repo" && "${run_as[@]}" cargo build --release --locked "${packages[@]}")
+    as_user cargo build --release --locked "${packages[@]}"
 fi
 
 install -d "$destdir$prefix/bin" "$destdir$prefix/share/doc" "$destdir$prefix/share/models" \
