@@ -101,6 +101,8 @@ impl Stage for FkStage {
     const OUTPUT: &'static str = services::ARM_GEOMETRY;
 
     fn process(&mut self, s: &ArmState) -> ArmGeometry {
+        // Do not trust the publisher's flags: recheck the data.
+        let s = &s.revalidated();
         if s.is_valid() {
             self.geometry(s)
         } else {
@@ -167,6 +169,13 @@ mod tests {
         assert!(!g.is_valid());
         assert_eq!(g.reason, reason::JOINTS_NOT_FINITE);
         assert_eq!(g.seq, 7);
+        // Flags that claim validity for NaN data are not trusted.
+        let mut lying = state([0.0; 14]);
+        lying.q[3] = f64::NAN;
+        assert!(lying.is_valid());
+        let g = stage.process(&lying);
+        assert!(!g.is_valid());
+        assert_eq!(g.reason, reason::JOINTS_NOT_FINITE);
         assert!(FkConfig {
             tool_length_m: [-1.0, 0.0],
             ..FkConfig::default()

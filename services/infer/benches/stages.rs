@@ -17,9 +17,11 @@ fn stages(c: &mut Criterion) {
     let mut fk = FkStage::new(&FkConfig::default());
     let mut distance = DistanceStage::new(DistanceConfig::default().link_radii().unwrap());
     let geometry: Vec<_> = states.iter().map(|s| fk.process(s)).collect();
-    let mut infer =
-        InferStage::load(&InferConfig::default(), &clearance_neural::default_model_path())
-            .unwrap();
+    let mut infer = InferStage::load(
+        &InferConfig::default(),
+        &clearance_neural::default_model_path(),
+    )
+    .unwrap();
     let mut i = 0;
     let mut next = || {
         i = (i + 1) % states.len();

@@ -150,6 +150,8 @@ impl Stage for InferStage {
     const OUTPUT: &'static str = services::NEURAL_CLEARANCE;
 
     fn process(&mut self, s: &ArmState) -> NeuralClearance {
+        // Do not trust the publisher's flags: recheck the data.
+        let s = &s.revalidated();
         let mut n = NeuralClearance::invalid(s.seq, s.t_acquired_ns, s.stamps, s.reason);
         n.model_id = self.model_id;
         n.model_name = self.model_name;

@@ -181,6 +181,14 @@ impl ArmState {
         self.reason = r;
     }
 
+    /// A copy with flags and reasons recomputed from the data (a consumer's check that does not
+    /// trust the publisher's flags; a base the publisher marked missing stays missing).
+    pub fn revalidated(&self) -> ArmState {
+        let mut s = *self;
+        s.validate(self.flags & flags::BASE_VALID != 0);
+        s
+    }
+
     /// Usable for a distance decision: joints finite and in limits, base valid, and no
     /// blocking reason.
     pub fn is_valid(&self) -> bool {

@@ -142,14 +142,16 @@ pub struct Input<S: IoxService, T: Debug + ZeroCopySend + 'static> {
 
 impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
     pub fn open(node: &Node<S>, name: &str) -> Result<Self> {
-        let subscriber = pubsub::<S, T>(node, name)?
-            .subscriber_builder()
-            .create()
-            .map_err(iox(format!("create subscriber on {name:?}")))?;
+        // Listener first: once the subscriber is visible (wait_for_subscribers), the
+        // publisher's notifications reach us.
         let listener = event(node, name)?
             .listener_builder()
             .create()
             .map_err(iox(format!("create listener on {name:?}")))?;
+        let subscriber = pubsub::<S, T>(node, name)?
+            .subscriber_builder()
+            .create()
+            .map_err(iox(format!("create subscriber on {name:?}")))?;
         Ok(Input {
             name: name.to_owned(),
             subscriber,

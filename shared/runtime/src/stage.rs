@@ -171,8 +171,13 @@ where
 
     let mut on_event = |id: WaitSetAttachmentId<S>| {
         let step = (|| -> Result<()> {
-            if id.has_event_from(&input_guard) {
-                input.drain(|sample| {
+            let event = id.has_event_from(&input_guard);
+            let missed = id.has_missed_deadline(&input_guard);
+            // On a missed deadline drain too: a sample published before our listener existed
+            // sits in the subscriber without a notification.
+            let mut drained = 0;
+            if event || missed {
+                drained = input.drain(|sample| {
                     summary.received += 1;
                     let mut extra = if down { reason::UPSTREAM_DOWN } else { 0 };
                     match seq.observe(sample.seq()) {
@@ -212,7 +217,8 @@ where
                         }
                     }
                 })?;
-            } else if id.has_missed_deadline(&input_guard) {
+            }
+            if missed && drained == 0 {
                 summary.deadline_misses += 1;
                 if !stale {
                     stale = true;
