@@ -48,7 +48,8 @@ impl Sim {
 
     fn client(&self, password: &str) -> ArmClient {
         let mut cfg = ArmConfig::new("127.0.0.1", self.tcp.port(), self.udp.port());
-        cfg.request_timeout_us = 50_000;
+        // Far beyond scheduling delays on a loaded CI machine: only injected drops time out.
+        cfg.request_timeout_us = 200_000;
         cfg.credentials = Some(Credentials {
             username: "admin".into(),
             password: password.into(),

@@ -92,7 +92,8 @@ fn injected_loss_gives_exact_timeout_counts() {
         drop_every: 10,
         ..Default::default()
     });
-    let mut c = client_for(&s, 30);
+    // 100 ms: far beyond any scheduling delay, so only the injected drops time out.
+    let mut c = client_for(&s, 100);
     let mut lost = 0;
     for _ in 0..200 {
         match c.poll() {
