@@ -7,7 +7,7 @@
 //! ```toml
 //! [acquire]
 //! backend = "mock"                 # "mock" or "replay"
-//! scenario = "config/scenarios/approach.toml"   # mock: the script (relative: to the CWD, else to the config's folder)
+//! scenario = "config/scenarios/approach.toml"   # mock: the script (relative: from the CWD, the config's folder or its parent)
 //! rate_hz = 1000                   # mock: overrides the scenario's rate
 //! replay = "session.csv"           # replay: a recording (docs/recording.md)
 //! replay_timing = "original"       # replay: "original" (recorded receive times) or "fast"
@@ -115,17 +115,6 @@ impl Default for AcquireConfig {
             cpu: None,
             lock_memory: false,
         }
-    }
-}
-
-/// A relative path: as given if it exists from the CWD, else next to the config file.
-fn resolve(path: &Path, config: &Path) -> PathBuf {
-    if path.is_absolute() || path.exists() {
-        return path.to_owned();
-    }
-    match config.parent() {
-        Some(dir) => dir.join(path),
-        None => path.to_owned(),
     }
 }
 
@@ -240,7 +229,8 @@ fn run(args: &Args) -> Result<()> {
             let path = cfg.scenario.as_ref().context(
                 "[acquire] backend = \"mock\" needs scenario = \"<file>\" or --scenario",
             )?;
-            let mut s = Scenario::load(&resolve(path, &args.config))?;
+            let mut s =
+                Scenario::load(&clearance_runtime::config::resolve_path(path, &args.config))?;
             if let Some(rate) = cfg.rate_hz {
                 if !(rate.is_finite() && rate > 0.0 && rate <= 100_000.0) {
                     bail!("[acquire] rate_hz = {rate} must be in (0, 100000]");
@@ -300,7 +290,12 @@ fn run(args: &Args) -> Result<()> {
                 .replay
                 .as_ref()
                 .context("[acquire] backend = \"replay\" needs replay = \"<file>\" or --replay")?;
-            run_replay(&resolve(path, &args.config), &cfg, &mut sink, &shutdown)?
+            run_replay(
+                &clearance_runtime::config::resolve_path(path, &args.config),
+                &cfg,
+                &mut sink,
+                &shutdown,
+            )?
         }
     }
     if let Some(r) = sink.record.take() {

@@ -11,7 +11,7 @@
 //! [infer]
 //! input_deadline_ms = 100               # runtime StageSettings (also tick_ms, health_stage)
 //! health_stage = "acquire"
-//! model = "models/clearance-axis.onnx"  # its card is models/clearance-axis.toml
+//! model = "models/clearance-axis.onnx"  # card: models/clearance-axis.toml; relative: from the CWD, the config's folder or its parent
 //! encoding = "fkpoints48"               # expected signature; omit a key to accept the card's
 //! input_shape = [1, 48]
 //! output_shape = [1, 1]

@@ -8,7 +8,7 @@ use clap::Parser;
 use clearance_infer::{InferConfig, InferStage};
 use clearance_runtime::{create_node, load_section, logging, run_stage, Isolation, Shutdown};
 use iceoryx2::prelude::*;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
 #[command(version, about = "clearance neural inference stage")]
@@ -21,23 +21,12 @@ struct Args {
     model: Option<PathBuf>,
 }
 
-/// A relative path: as given if it exists from the CWD, else next to the config file.
-fn resolve(path: &Path, config: &Path) -> PathBuf {
-    if path.is_absolute() || path.exists() {
-        return path.to_owned();
-    }
-    match config.parent() {
-        Some(dir) => dir.join(path),
-        None => path.to_owned(),
-    }
-}
-
 fn run(args: &Args) -> Result<()> {
     let mut cfg: InferConfig = load_section(&args.config, "infer")?;
     if let Some(m) = &args.model {
         cfg.model = m.clone();
     }
-    let path = resolve(&cfg.model, &args.config);
+    let path = clearance_runtime::config::resolve_path(&cfg.model, &args.config);
     let mut stage = InferStage::load(&cfg, &path)
         .map_err(anyhow::Error::msg)
         .with_context(|| format!("[infer] model = {:?}", cfg.model))?;

@@ -190,6 +190,20 @@ pub fn parse_section<T: DeserializeOwned + Default>(
     }
 }
 
+/// A relative path from a config file: the first that exists of `path` from the CWD, next to
+/// the config file, and in the config folder's parent (the repository root for config/*.toml);
+/// `path` itself when none exists (the caller's error then names it).
+pub fn resolve_path(path: &StdPath, config: &StdPath) -> std::path::PathBuf {
+    if path.is_absolute() || path.exists() {
+        return path.to_owned();
+    }
+    let dir = config.parent().unwrap_or(StdPath::new(""));
+    [dir.join(path), dir.join("..").join(path)]
+        .into_iter()
+        .find(|p| p.exists())
+        .unwrap_or_else(|| path.to_owned())
+}
+
 /// A unique name fragment for tests: the process id and a counter.
 pub fn unique_suffix() -> String {
     use std::sync::atomic::{AtomicU32, Ordering};
@@ -236,6 +250,21 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("pipeline.toml"), "{err}");
+    }
+
+    #[test]
+    fn relative_paths_resolve_from_the_config() {
+        let dir = std::env::temp_dir().join(format!("clr-resolve-{}", unique_suffix()));
+        std::fs::create_dir_all(dir.join("config/scenarios")).unwrap();
+        std::fs::write(dir.join("config/scenarios/a.toml"), "").unwrap();
+        std::fs::write(dir.join("config/b.toml"), "").unwrap();
+        let cfg = dir.join("config/demo.toml");
+        let a = resolve_path(StdPath::new("config/scenarios/a.toml"), &cfg);
+        assert!(a.exists(), "{a:?}");
+        assert!(resolve_path(StdPath::new("b.toml"), &cfg).exists());
+        let missing = resolve_path(StdPath::new("nope.toml"), &cfg);
+        assert_eq!(missing, StdPath::new("nope.toml"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
