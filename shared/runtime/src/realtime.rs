@@ -62,9 +62,20 @@ mod tests {
     #[test]
     fn off_by_default_and_pinning_works() {
         assert_eq!(apply("t", &StageSettings::default()), Applied::default());
-        // Pinning to CPU 0 is always permitted for an unprivileged thread in this process.
+        // Pinning to a CPU of our own affinity mask is always permitted.
+        // SAFETY: sched_getaffinity fills the set we own.
+        let allowed = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            assert_eq!(
+                libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set),
+                0
+            );
+            (0..libc::CPU_SETSIZE as usize)
+                .find(|&c| libc::CPU_ISSET(c, &set))
+                .unwrap()
+        };
         let s = StageSettings {
-            cpu: Some(0),
+            cpu: Some(allowed),
             ..StageSettings::default()
         };
         let handle = std::thread::spawn(move || apply("t", &s));
