@@ -240,3 +240,51 @@ pub fn process_exists(pid: u32) -> bool {
         Err(_) => false,
     }
 }
+
+/// The repository's config folder (scenario files).
+pub fn config_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../config")
+}
+
+/// One line of the alert stage's JSONL event log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LoggedTransition {
+    pub seq: u64,
+    pub from: String,
+    pub to: String,
+    pub source: String,
+}
+
+pub fn read_event_log(path: &Path) -> Result<Vec<LoggedTransition>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .enumerate()
+        .map(|(i, l)| {
+            let v: serde_json::Value =
+                serde_json::from_str(l).with_context(|| format!("{}:{}", path.display(), i + 1))?;
+            let s = |k: &str| {
+                v[k].as_str()
+                    .map(str::to_owned)
+                    .ok_or_else(|| anyhow!("{}:{}: no {k}", path.display(), i + 1))
+            };
+            Ok(LoggedTransition {
+                seq: v["seq"]
+                    .as_u64()
+                    .ok_or_else(|| anyhow!("{}:{}: no seq", path.display(), i + 1))?,
+                from: s("from")?,
+                to: s("to")?,
+                source: s("source")?,
+            })
+        })
+        .collect()
+}
+
+/// The state in force at `seq` given the transitions (the initial state is FAULT).
+pub fn state_at(transitions: &[LoggedTransition], seq: u64) -> &str {
+    transitions
+        .iter()
+        .take_while(|t| t.seq <= seq)
+        .last()
+        .map_or("FAULT", |t| t.to.as_str())
+}

@@ -1,7 +1,7 @@
 //! The supervisor with the design's mock publisher as its stage: real processes, real shared memory,
 //! each test in its own iceoryx2 prefix and root path.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use clearance_e2e::{process_exists, HealthWatch, Run};
 use clearance_messages::health::fault;
@@ -73,21 +73,19 @@ fn kill_9_is_a_fault_at_once_then_restart_and_healthy_again() {
         .expect("acquire alive");
     let first_pid = h.stage("acquire").unwrap().pid;
 
+    let killed_ns = clearance_messages::monotonic_ns();
     // SAFETY: plain syscall on a child of our supervisor.
     unsafe { libc::kill(first_pid as i32, libc::SIGKILL) };
-    let killed_at = Instant::now();
-    let (h, seen) = health
+    let (h, _) = health
         .wait_for(Duration::from_secs(5), |h| {
             h.stage("acquire")
                 .is_some_and(|s| s.faults & fault::CRASHED != 0)
         })
         .expect("a CRASHED fault in Health");
     let budget = Duration::from_millis(20); // the stage's deadline_ms
-    assert!(
-        seen - killed_at <= budget,
-        "fault reported after {:?}",
-        seen - killed_at
-    );
+                                            // From the supervisor's own publish stamp, so that a slow test process cannot blur it.
+    let after = Duration::from_nanos(h.t_acquired_ns.saturating_sub(killed_ns));
+    assert!(after <= budget, "fault published {after:?} after the kill");
     assert_ne!(h.faults, 0, "the pipeline-wide fault bits carry the crash");
 
     let (h, _) = health

@@ -51,8 +51,8 @@ pub fn compute_floor(samples: u64) -> LatencyReport {
                 axis_m: r.distance.axis.distance,
                 surface_m: r.distance.surface.distance,
                 valid: s.is_valid(),
-                link_r1: r.distance.axis.link_a as u8,
-                link_r2: r.distance.axis.link_b as u8,
+                link_r1: r.distance.axis.link_a,
+                link_r2: r.distance.axis.link_b,
             },
             t0,
         );

@@ -461,10 +461,16 @@ impl Supervisor {
     }
 
     fn on_deadline(&mut self, topic: &mut dyn Topic, now: Instant, draining: bool) {
-        let s = &mut self.stages[topic.stage_index()];
+        let i = topic.stage_index();
+        // Silence caused upstream is the upstream stage's miss, not this one's.
+        let input_silent = self.stages[i].inputs.iter().any(|&u| {
+            let up = &self.stages[u];
+            up.output_silent || !up.flowing_since_start || up.pid.is_none()
+        });
+        let s = &mut self.stages[i];
         let expected = s.pid.is_some()
             && (s.flowing_since_start || now.duration_since(s.started_at) > STARTUP_GRACE);
-        if draining || !expected {
+        if draining || !expected || input_silent {
             return;
         }
         s.deadline_misses += 1;
