@@ -104,3 +104,99 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli<A: clap::Args> {
+        #[command(flatten)]
+        args: A,
+    }
+
+    fn parse<A: clap::Args>(args: &[&str]) -> A {
+        Cli::<A>::parse_from(std::iter::once("clearance").chain(args.iter().copied())).args
+    }
+
+    #[test]
+    fn datagen_then_eval_then_importance_with_the_shipped_model() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("set");
+        let data_s = data.to_str().unwrap();
+        crate::datagen::run(parse(&[
+            "--out",
+            data_s,
+            "--rows",
+            "3000",
+            "--seed",
+            "5",
+            "--near-share",
+            "0.2",
+            "--encodings",
+            "fkpoints48,sincos8",
+            "--no-progress",
+        ]))
+        .unwrap();
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(data.join("metadata.json")).unwrap())
+                .unwrap();
+        assert_eq!(meta["rows"], 3000);
+        assert_eq!(meta["protocol"]["near_share"], 0.2);
+        assert!(data.join("features_sincos8.npy").exists());
+
+        let json = dir.path().join("eval.json");
+        super::run(parse(&[
+            "--data",
+            data_s,
+            "--json",
+            json.to_str().unwrap(),
+            "--threads",
+            "2",
+        ]))
+        .unwrap();
+        let eval: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(eval["rows"], 3000);
+        // The shipped model is a real estimate: far better than predicting the mean.
+        assert!(eval["r2"].as_f64().unwrap() > 0.9, "{eval}");
+        let at = &eval["at_paper_threshold"];
+        let total: u64 = ["tp", "fp", "fn_", "tn"]
+            .iter()
+            .map(|k| at[k].as_u64().unwrap())
+            .sum();
+        assert_eq!(total, 3000);
+
+        let imp = dir.path().join("imp.json");
+        crate::importance::run(parse(&[
+            "--data",
+            data_s,
+            "--rows",
+            "1000",
+            "--json",
+            imp.to_str().unwrap(),
+        ]))
+        .unwrap();
+        let imp: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&imp).unwrap()).unwrap();
+        let cols = imp["columns"].as_array().unwrap();
+        assert_eq!(cols.len(), 18);
+        let drop = |name: &str| {
+            cols.iter().find(|c| c["column"] == name).unwrap()["drop_in_r2"]
+                .as_f64()
+                .unwrap()
+        };
+        // q7 moves no model point; the shoulder joints matter (the paper's finding).
+        assert!(drop("r1_q7").abs() < 1e-9, "{imp}");
+        assert!(drop("r1_q1") > 0.1 && drop("r2_q2") > 0.1, "{imp}");
+    }
+
+    #[test]
+    fn missing_dataset_is_named() {
+        let err = super::run(parse(&["--data", "/nonexistent/set"])).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("/nonexistent/set/inputs.npy"),
+            "{err:#}"
+        );
+    }
+}

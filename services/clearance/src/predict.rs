@@ -125,3 +125,72 @@ impl Processor for Predict {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use clearance_kinematics::BasePose;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    const HEADER: &str = "id,base_x,base_y,base_z,base_yaw,r1_q1,r1_q2,r1_q3,r1_q4,r1_q5,r1_q6,r1_q7,r2_q1,r2_q2,r2_q3,r2_q4,r2_q5,r2_q6,r2_q7";
+
+    fn predict(csv: &str) -> anyhow::Result<String> {
+        let dir = tempfile::tempdir().unwrap();
+        let (input, output) = (dir.path().join("in.csv"), dir.path().join("out.csv"));
+        std::fs::write(&input, csv).unwrap();
+        let args = [
+            "clearance",
+            "-i",
+            input.to_str().unwrap(),
+            "-o",
+            output.to_str().unwrap(),
+        ];
+        run(Cli::parse_from(args).args)?;
+        Ok(std::fs::read_to_string(output).unwrap())
+    }
+
+    #[test]
+    fn appends_prediction_and_warning_equal_to_the_library() {
+        let rows = [
+            "a,0.8,0.1,0,0.5,0.1,0.5,0,1.2,0,0.3,0,3.0,0.4,0,1.0,0,0.2,0",
+            "b,0.5,0,0,3.14159,0,1.0,0,1.5,0,0.5,0,0,1.0,0,1.5,0,0.5,0",
+        ];
+        let out = predict(&format!("{HEADER}\n{}\n{}\n", rows[0], rows[1])).unwrap();
+        let mut lines = out.lines();
+        assert_eq!(
+            lines.next().unwrap(),
+            format!("{HEADER},predicted_distance_m,neural_warning")
+        );
+        let model = Model::load(clearance_neural::default_model_path()).unwrap();
+        for (line, row) in lines.zip(rows) {
+            assert!(line.starts_with(row));
+            let v: Vec<f64> = row.split(',').skip(1).map(|x| x.parse().unwrap()).collect();
+            let base = BasePose::from_xyz_yaw(v[0], v[1], v[2], v[3]);
+            let expected = model
+                .predict(
+                    v[4..11].try_into().unwrap(),
+                    v[11..18].try_into().unwrap(),
+                    &base,
+                )
+                .unwrap();
+            let fields: Vec<&str> = line.rsplitn(3, ',').collect();
+            let got: f64 = fields[1].parse().unwrap();
+            assert!((got - expected).abs() < 1e-5, "{got} vs {expected}");
+            let warn = u8::from(expected < model.signature().safety_threshold_m);
+            assert_eq!(fields[0], warn.to_string());
+        }
+    }
+
+    #[test]
+    fn bad_cell_is_named() {
+        let csv = format!("{HEADER}\na,0.8,0.1,0,0.5,0.1,0.5,0,1.2,0,0.3,0,3.0,x,0,1.0,0,0.2,0\n");
+        let err = format!("{:#}", predict(&csv).unwrap_err());
+        assert!(err.contains("row") && err.contains("r2_q2"), "{err}");
+    }
+}
