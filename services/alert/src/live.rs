@@ -126,12 +126,10 @@ impl Fusion {
                 }
             }
         }
-        let counters = *self.policy.counters();
         self.status.tick(
             monotonic_ns(),
             self.policy.last_decision(),
-            counters.warnings,
-            counters.faults,
+            self.policy.counters(),
         )?;
         Ok(())
     }

@@ -3,7 +3,7 @@
 //! interval.
 
 use crate::config::StatusMode;
-use crate::policy::Decision;
+use crate::policy::{Counters, Decision};
 use std::io::Write;
 
 /// The line for one interval.
@@ -15,8 +15,8 @@ pub struct StatusSnapshot {
     /// Acquisition-to-alert latency over the interval: the latest and the largest (µs).
     pub latency_us: Option<f64>,
     pub max_latency_us: Option<f64>,
-    pub warnings: u64,
-    pub faults: u64,
+    /// WARNING and FAULT entries and neural misses so far.
+    pub counters: Counters,
 }
 
 fn metres(v: Option<f64>) -> String {
@@ -34,11 +34,11 @@ fn micros(v: Option<f64>) -> String {
 }
 
 /// One line, fixed width, no newline:
-/// `WARNING axis  0.183 m surf  0.033 m nn  0.190 m | 1000 Hz | lat    42/  120 µs | seq 12345 | W 3 F 1 | axis_below`
+/// `WARNING axis  0.183 m surf  0.033 m nn  0.190 m | 1000 Hz | lat    42/  120 µs | seq 12345 | W 3 F 1 | nn miss 0 late 0 | axis_below`
 pub fn format_status(s: &StatusSnapshot) -> String {
     let d = &s.decision;
     format!(
-        "{:<7} axis {} surf {} nn {} | {:4.0} Hz | lat {}/{} µs | seq {} | W {} F {} | {}",
+        "{:<7} axis {} surf {} nn {} | {:4.0} Hz | lat {}/{} µs | seq {} | W {} F {} | nn miss {} late {} | {}",
         d.state.name(),
         metres(Some(d.axis_m)),
         metres(Some(d.surface_m)),
@@ -47,8 +47,10 @@ pub fn format_status(s: &StatusSnapshot) -> String {
         micros(s.latency_us),
         micros(s.max_latency_us),
         d.seq,
-        s.warnings,
-        s.faults,
+        s.counters.warnings,
+        s.counters.faults,
+        s.counters.neural_missing,
+        s.counters.neural_late,
         d.reasons.describe(),
     )
 }
@@ -96,8 +98,7 @@ impl<W: Write> StatusLine<W> {
         &mut self,
         now_ns: u64,
         decision: &Decision,
-        warnings: u64,
-        faults: u64,
+        counters: &Counters,
     ) -> std::io::Result<Option<String>> {
         let Some(last) = self.last_draw_ns else {
             self.last_draw_ns = Some(now_ns);
@@ -113,8 +114,7 @@ impl<W: Write> StatusLine<W> {
             rate_hz: self.samples as f64 * 1e9 / elapsed as f64,
             latency_us: self.latest_latency_ns.map(us),
             max_latency_us: self.max_latency_ns.map(us),
-            warnings,
-            faults,
+            counters: *counters,
         });
         if self.redraw {
             // Pad over a longer previous line.
@@ -177,20 +177,23 @@ mod tests {
             rate_hz: 999.6,
             latency_us: Some(42.4),
             max_latency_us: Some(120.0),
-            warnings: 3,
-            faults: 1,
+            counters: Counters {
+                warnings: 3,
+                faults: 1,
+                neural_missing: 7,
+                ..Counters::default()
+            },
         });
         assert_eq!(
             line,
-            "WARNING axis  0.183 m surf  0.033 m nn  0.190 m | 1000 Hz | lat    42/  120 µs | seq 12345 | W 3 F 1 | axis_below"
+            "WARNING axis  0.183 m surf  0.033 m nn  0.190 m | 1000 Hz | lat    42/  120 µs | seq 12345 | W 3 F 1 | nn miss 7 late 0 | axis_below"
         );
         let no_nn = format_status(&StatusSnapshot {
             decision: decision(AlertState::Fault, None),
             rate_hz: 0.0,
             latency_us: None,
             max_latency_us: None,
-            warnings: 0,
-            faults: 0,
+            counters: Counters::default(),
         });
         assert!(
             no_nn.starts_with("FAULT   axis  0.183 m") && no_nn.contains("nn     -- m"),
@@ -203,35 +206,48 @@ mod tests {
         let d = decision(AlertState::Safe, None);
         let mut plain = StatusLine::new(Vec::new(), StatusMode::Auto, false, 100);
         assert_eq!(
-            plain.tick(0, &d, 0, 0).unwrap(),
+            plain.tick(0, &d, &Counters::default()).unwrap(),
             None,
             "first call starts the interval"
         );
         for _ in 0..50 {
             plain.record(Some(30_000));
         }
-        assert_eq!(plain.tick(50_000_000, &d, 0, 0).unwrap(), None, "too early");
-        let line = plain.tick(100_000_000, &d, 0, 0).unwrap().unwrap();
+        assert_eq!(
+            plain.tick(50_000_000, &d, &Counters::default()).unwrap(),
+            None,
+            "too early"
+        );
+        let line = plain
+            .tick(100_000_000, &d, &Counters::default())
+            .unwrap()
+            .unwrap();
         assert!(
             line.contains(" 500 Hz") && line.contains("lat    30/   30 µs"),
             "{line}"
         );
-        plain.tick(200_000_000, &d, 0, 0).unwrap().unwrap();
+        plain
+            .tick(200_000_000, &d, &Counters::default())
+            .unwrap()
+            .unwrap();
         let text = String::from_utf8(plain.into_inner()).unwrap();
         assert_eq!(text.lines().count(), 2);
         assert!(!text.contains('\r'));
 
         let mut tty = StatusLine::new(Vec::new(), StatusMode::Auto, true, 100);
-        tty.tick(0, &d, 0, 0).unwrap();
-        tty.tick(100_000_000, &d, 0, 0).unwrap();
-        tty.tick(200_000_000, &d, 0, 0).unwrap();
+        tty.tick(0, &d, &Counters::default()).unwrap();
+        tty.tick(100_000_000, &d, &Counters::default()).unwrap();
+        tty.tick(200_000_000, &d, &Counters::default()).unwrap();
         tty.finish().unwrap();
         let text = String::from_utf8(tty.into_inner()).unwrap();
         assert_eq!(text.matches('\r').count(), 2);
         assert_eq!(text.matches('\n').count(), 1);
 
         let mut off = StatusLine::new(Vec::new(), StatusMode::Off, true, 100);
-        off.tick(0, &d, 0, 0).unwrap();
-        assert_eq!(off.tick(1_000_000_000, &d, 0, 0).unwrap(), None);
+        off.tick(0, &d, &Counters::default()).unwrap();
+        assert_eq!(
+            off.tick(1_000_000_000, &d, &Counters::default()).unwrap(),
+            None
+        );
     }
 }
