@@ -1,0 +1,97 @@
+//! The kernels of benches/kernels.rs timed by the thread's CPU clock instead of the wall clock:
+//! on a machine shared with other jobs the wall clock also counts the time the thread waited
+//! for a core, its CPU time does not. Prints the median of 7 repeats in ns per configuration.
+//!   cargo run --release -p clearance-bench-micro --example cpu_time
+
+use clearance_bench_micro::uniform_configs;
+use clearance_geometry::{arm_distance, axis_distance, ArmChain, LinkRadii};
+use clearance_kinematics::{distance_batch, forward, BasePose, DistanceRow, Scene};
+use std::hint::black_box;
+
+fn thread_cpu_ns() -> u64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "CLOCK_THREAD_CPUTIME_ID");
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+}
+
+/// Median CPU ns per configuration of `f`, which evaluates `per_call` configurations.
+fn measure(name: &str, per_call: usize, mut f: impl FnMut()) {
+    let calls = (2_000_000 / per_call).max(1);
+    for _ in 0..calls / 10 {
+        f(); // warm up
+    }
+    let mut samples: Vec<f64> = (0..7)
+        .map(|_| {
+            let start = thread_cpu_ns();
+            for _ in 0..calls {
+                f();
+            }
+            (thread_cpu_ns() - start) as f64 / (calls * per_call) as f64
+        })
+        .collect();
+    samples.sort_by(f64::total_cmp);
+    println!("{name:<40} {:>8.1} ns per configuration", samples[3]);
+}
+
+fn main() {
+    const N: usize = 1024;
+    let configs = uniform_configs(N, 42);
+    let bases: Vec<BasePose> = configs
+        .iter()
+        .map(|r| BasePose::from_xyz_yaw(r.base[0], r.base[1], r.base[2], r.base[3]))
+        .collect();
+    let chains: Vec<(ArmChain, ArmChain)> = configs
+        .iter()
+        .zip(&bases)
+        .map(|(r, b)| {
+            (
+                ArmChain::new(&forward(&r.q1, &BasePose::IDENTITY).points),
+                ArmChain::new(&forward(&r.q2, b).points),
+            )
+        })
+        .collect();
+    let scene = Scene::default();
+    let mut k = 0;
+    let mut next = move || {
+        k = (k + 1) % N;
+        k
+    };
+    measure("fk_both_arms", 1, || {
+        let i = next();
+        black_box((
+            forward(black_box(&configs[i].q1), &BasePose::IDENTITY),
+            forward(black_box(&configs[i].q2), &bases[i]),
+        ));
+    });
+    measure("axis_distance_given_points", 1, || {
+        let (a, b) = &chains[next()];
+        black_box(axis_distance(black_box(a), black_box(b)));
+    });
+    measure("axis_and_surface_distance_given_points", 1, || {
+        let (a, b) = &chains[next()];
+        black_box(arm_distance(
+            black_box(a),
+            black_box(b),
+            &LinkRadii::GEN3,
+            &LinkRadii::GEN3,
+        ));
+    });
+    measure("fk_plus_axis_distance_scalar", 1, || {
+        let i = next();
+        black_box(scene.axis_distance(black_box(&configs[i].q1), &configs[i].q2, &bases[i]));
+    });
+    measure("fk_plus_axis_and_surface_scalar", 1, || {
+        let i = next();
+        black_box(scene.evaluate(black_box(&configs[i].q1), &configs[i].q2, &bases[i]));
+    });
+    let mut out = vec![DistanceRow::default(); N];
+    measure("batch_fk_plus_axis_and_surface", N, || {
+        distance_batch(&scene, black_box(&configs), &mut out);
+        black_box(&out);
+    });
+}
