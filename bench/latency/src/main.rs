@@ -99,11 +99,6 @@ fn main() -> Result<()> {
     let run_prefix = format!("bench{}_", std::process::id());
     let run_root = std::env::temp_dir().join(format!("clearance-{run_prefix}"));
     let result = bench(&args, &run_prefix, &run_root);
-    let leftover = Isolation {
-        prefix: Some(run_prefix),
-        root: Some(run_root.display().to_string()),
-    };
-    let _ = leftover; // the supervisor removes its own resources; nothing else to clean
     let _ = std::fs::remove_dir_all(&run_root);
     result
 }
@@ -111,9 +106,10 @@ fn main() -> Result<()> {
 fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
     let own = std::env::current_exe()?;
     let bin_dir = own.parent().context("exe dir")?.to_owned();
+    let iox_root = root.join("iox");
     let env = [
         ("CLEARANCE_IOX_PREFIX", prefix.to_string()),
-        ("CLEARANCE_IOX_ROOT", root.display().to_string()),
+        ("CLEARANCE_IOX_ROOT", iox_root.display().to_string()),
     ];
 
     eprintln!("compute floor ...");
