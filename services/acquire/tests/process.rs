@@ -75,6 +75,7 @@ fn publishes_records_and_replays_every_sample() {
         prefix: Some(format!("acq{id}_")),
         root: Some(root.clone()),
     };
+    let _cleanup = clearance_runtime::config::RemoveOnDrop(iso.clone());
     std::fs::create_dir_all(&root).unwrap();
     let scenario_path = format!("{root}short.toml");
     std::fs::write(&scenario_path, SCENARIO).unwrap();

@@ -29,6 +29,7 @@ fn distance_process_at_1khz_loses_nothing() {
         prefix: Some(format!("dst{id}_")),
         root: Some(format!("/tmp/clearance-distance-test-{id}/")),
     };
+    let _cleanup = clearance_runtime::config::RemoveOnDrop(iso.clone());
     let root = iso.root.clone().unwrap();
     std::fs::create_dir_all(&root).unwrap();
     let config = format!("{root}pipeline.toml");

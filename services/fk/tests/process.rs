@@ -17,6 +17,7 @@ fn fk_process_maps_every_sample() {
         prefix: Some(format!("fkt{id}_")),
         root: Some(format!("/tmp/clearance-fk-test-{id}/")),
     };
+    let _cleanup = clearance_runtime::config::RemoveOnDrop(iso.clone());
     std::fs::create_dir_all(iso.root.as_ref().unwrap()).unwrap();
     let config = format!("{}pipeline.toml", iso.root.as_ref().unwrap());
     std::fs::write(

@@ -35,6 +35,7 @@ fn infer_process_predicts_every_sample() {
         prefix: Some(format!("inf{id}_")),
         root: Some(format!("/tmp/clearance-infer-test-{id}/")),
     };
+    let _cleanup = clearance_runtime::config::RemoveOnDrop(iso.clone());
     let root = iso.root.clone().unwrap();
     std::fs::create_dir_all(&root).unwrap();
     let config = format!("{root}pipeline.toml");

@@ -112,6 +112,16 @@ impl Isolation {
     }
 }
 
+/// Calls [`Isolation::remove_all`] when dropped, also when a test panics. Declare it before
+/// the nodes and child processes of the run so that it drops after them.
+pub struct RemoveOnDrop(pub Isolation);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        self.0.remove_all();
+    }
+}
+
 /// Settings every stage section has (flatten it into the stage's own section struct).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(default)]
