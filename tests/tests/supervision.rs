@@ -47,6 +47,7 @@ fn no_sample_lost_at_1khz_over_10s() {
     let t = &s["topics"][0];
     assert_eq!(t["topic"], "clearance/arm_state");
     assert_eq!(t["received"], 10000, "{s:#}");
+    assert_eq!(t["seqs"], 10000, "{s:#}");
     assert_eq!(t["lost"], 0, "{s:#}");
     assert_eq!(
         (t["first_seq"].as_u64(), t["last_seq"].as_u64()),

@@ -219,7 +219,7 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
         .and_then(|t| t["received"].as_u64())
         .unwrap_or(0);
     let received = topic("clearance/alert")
-        .and_then(|t| t["received"].as_u64())
+        .and_then(|t| t["seqs"].as_u64())
         .unwrap_or(0);
     let lost: u64 = summary["topics"]
         .as_array()

@@ -107,6 +107,9 @@ pub struct TopicCounters {
     pub topic: String,
     pub stage: String,
     pub received: u64,
+    /// Distinct seqs received (the alert re-decides a seq when its neural estimate arrives and
+    /// publishes decisions on deadlines and Health, so it sends more samples than seqs).
+    pub seqs: u64,
     /// Samples missing by seq (gaps seen by the supervisor's subscriber).
     pub lost: u64,
     pub first_seq: u64,
@@ -189,6 +192,9 @@ impl<T: Stamped> Topic for Watched<T> {
                 d.lost += seq - c.last_seq - 1;
             }
             // A restarted acquire starts again from 1: count from there, not as a gap.
+            if seq != 0 && (c.received == 0 || seq != c.last_seq) {
+                c.seqs += 1;
+            }
             c.last_seq = seq;
             c.received += 1;
             let (t_acq, stamps) = (sample.t_acquired_ns(), *sample.stamps());

@@ -68,15 +68,16 @@ impl Summary {
         }
         let _ = writeln!(
             w,
-            "{:<28} {:>9} {:>7} {:>11} {:>11}",
-            "topic", "samples", "lost", "first..last", "deadline"
+            "{:<28} {:>9} {:>9} {:>7} {:>13} {:>9}",
+            "topic", "samples", "seqs", "lost", "first..last", "deadline"
         );
         for t in &self.topics {
             let _ = writeln!(
                 w,
-                "{:<28} {:>9} {:>7} {:>11} {:>11}",
+                "{:<28} {:>9} {:>9} {:>7} {:>13} {:>9}",
                 t.topic,
                 t.received,
+                t.seqs,
                 t.lost,
                 format!("{}..{}", t.first_seq, t.last_seq),
                 t.deadline_misses
