@@ -6,7 +6,7 @@
 //! Its section of the pipeline TOML (all keys optional):
 //! ```toml
 //! [acquire]
-//! backend = "mock"                 # "mock" or "replay"
+//! backend = "mock"                 # "mock", "replay" or "kortex" (real arms: [kortex], docs/hardware.md)
 //! scenario = "config/scenarios/approach.toml"   # mock: the script (relative: from the CWD, the config's folder or its parent)
 //! rate_hz = 1000                   # mock: overrides the scenario's rate
 //! replay = "session.csv"           # replay: a recording (docs/recording.md)
@@ -25,6 +25,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
+use clearance_acquire::kortex::{KortexSection, KortexSource};
 use clearance_acquire::pacing::{sleep_until_or, Pacer};
 use clearance_acquire::{read_recording, RecordingWriter, Scenario};
 use clearance_messages::{monotonic_ns, services, ArmState};
@@ -59,6 +60,8 @@ enum Backend {
     #[default]
     Mock,
     Replay,
+    /// Real arms over the Kortex API and the NDI tracker ([kortex] section, src/kortex.rs).
+    Kortex,
 }
 
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
@@ -126,7 +129,13 @@ struct Sink {
 }
 
 impl Sink {
-    fn publish(&mut self, mut s: ArmState) -> Result<()> {
+    fn publish(&mut self, s: ArmState) -> Result<()> {
+        self.publish_with_sources(s, None)
+    }
+
+    /// Publish; `t_sources` = receive times of arm 1, arm 2 and the base for the recording
+    /// (None: the publish time for all three).
+    fn publish_with_sources(&mut self, mut s: ArmState, t_sources: Option<[u64; 3]>) -> Result<()> {
         let now = monotonic_ns();
         s.t_acquired_ns = now;
         s.stamps = Default::default();
@@ -134,7 +143,7 @@ impl Sink {
         self.out.publish(s)?;
         self.published += 1;
         if let Some(r) = &mut self.record {
-            r.write(&s, [s.t_acquired_ns; 3])?;
+            r.write(&s, t_sources.unwrap_or([s.t_acquired_ns; 3]))?;
         }
         Ok(())
     }
@@ -198,6 +207,24 @@ fn run_replay(
     Ok(())
 }
 
+fn run_kortex(config: &Path, sink: &mut Sink, shutdown: &Shutdown) -> Result<()> {
+    let section: KortexSection = load_section(config, "kortex")?;
+    let source = KortexSource::start(&section)?;
+    tracing::info!(rate_hz = section.rate_hz, tracker = ?section.tracker.mode, "kortex backend");
+    let mut pacer = Pacer::new(source.period.as_nanos() as u64);
+    let stop = || shutdown.requested();
+    let mut seq = 1;
+    while pacer.wait(stop) {
+        let (s, t_sources) = source.sample(seq, monotonic_ns());
+        sink.publish_with_sources(s, Some(t_sources))?;
+        seq += 1;
+    }
+    for (i, st) in source.stats().iter().enumerate() {
+        tracing::info!(arm = i + 1, ?st, "kortex arm statistics");
+    }
+    Ok(())
+}
+
 fn main() {
     let args = Args::parse();
     logging::init("acquire");
@@ -239,7 +266,7 @@ fn run(args: &Args) -> Result<()> {
             }
             Some(s)
         }
-        Backend::Replay => None,
+        Backend::Replay | Backend::Kortex => None,
     };
 
     let shutdown = Shutdown::on_signals()?;
@@ -285,6 +312,7 @@ fn run(args: &Args) -> Result<()> {
             tracing::info!(scenario = %s.name, rate_hz = s.rate_hz, samples = s.len(), "mock backend");
             run_mock(s, &cfg, &mut sink, &shutdown)?
         }
+        (None, Backend::Kortex) => run_kortex(&args.config, &mut sink, &shutdown)?,
         (None, _) => {
             let path = cfg
                 .replay
