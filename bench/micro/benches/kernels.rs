@@ -4,7 +4,9 @@
 
 use clearance_bench_micro::uniform_configs;
 use clearance_geometry::{arm_distance, axis_distance, ArmChain, LinkRadii};
-use clearance_kinematics::{distance_batch, forward, BasePose, DistanceRow, Scene};
+use clearance_kinematics::{
+    axis_distance_batch, distance_batch, forward, AxisRow, BasePose, DistanceRow, Scene,
+};
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use std::time::Duration;
 
@@ -83,6 +85,10 @@ fn kernels(c: &mut Criterion) {
     let mut out = vec![DistanceRow::default(); N];
     g.bench_function("fk_plus_axis_and_surface_1024_configurations", |b| {
         b.iter(|| distance_batch(&scene, black_box(&configs), &mut out))
+    });
+    let mut axis_out = vec![AxisRow::default(); N];
+    g.bench_function("fk_plus_axis_1024_configurations", |b| {
+        b.iter(|| axis_distance_batch(&scene, black_box(&configs), &mut axis_out))
     });
     g.finish();
 }

@@ -5,7 +5,9 @@
 
 use clearance_bench_micro::uniform_configs;
 use clearance_geometry::{arm_distance, axis_distance, ArmChain, LinkRadii};
-use clearance_kinematics::{distance_batch, forward, BasePose, DistanceRow, Scene};
+use clearance_kinematics::{
+    axis_distance_batch, distance_batch, forward, AxisRow, BasePose, DistanceRow, Scene,
+};
 use std::hint::black_box;
 
 fn thread_cpu_ns() -> u64 {
@@ -93,5 +95,10 @@ fn main() {
     measure("batch_fk_plus_axis_and_surface", N, || {
         distance_batch(&scene, black_box(&configs), &mut out);
         black_box(&out);
+    });
+    let mut axis_out = vec![AxisRow::default(); N];
+    measure("batch_fk_plus_axis", N, || {
+        axis_distance_batch(&scene, black_box(&configs), &mut axis_out);
+        black_box(&axis_out);
     });
 }

@@ -9,7 +9,9 @@ pub mod limits;
 pub mod scene;
 
 pub use base::BasePose;
-pub use batch::{distance_batch, ConfigRow, DistanceRow, BATCH_LANES};
+pub use batch::{
+    axis_distance_batch, distance_batch, AxisRow, ConfigRow, DistanceRow, BATCH_LANES,
+};
 pub use gen3::{forward, ArmPose, JOINTS, POINTS};
 pub use limits::{check_limits, wrap_angle, LimitViolation, JOINT_LIMITS};
 pub use scene::{Scene, SceneResult, Tool};
