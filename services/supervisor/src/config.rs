@@ -53,6 +53,10 @@ pub struct SupervisorConfig {
     /// Latency budgets measured from the payload stamps.
     #[serde(default)]
     pub budgets: Budgets,
+    /// Real-time settings of the supervisor itself (its watchers must keep up with the stages
+    /// when those run SCHED_FIFO, or it loses samples from its subscriber buffers).
+    #[serde(default)]
+    pub realtime: Realtime,
     /// Where to write the summary as JSON (optional; the text summary always goes to stdout).
     #[serde(default)]
     pub summary_json: Option<PathBuf>,

@@ -176,6 +176,10 @@ impl Supervisor {
 
     fn run(&mut self) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCode)> {
         let ipc = |e: anyhow::Error| (e, ExitCode::Ipc);
+        // Before any thread exists, so that the reaper and waker threads inherit it.
+        for w in children::apply_realtime(std::process::id(), &self.cfg.realtime) {
+            tracing::warn!("supervisor: {w}; running with normal scheduling");
+        }
         let removed = iox::remove_stale_nodes(&self.iox_cfg);
         if removed > 0 {
             tracing::info!("removed the stale iceoryx2 resources of {removed} dead node(s) from an earlier run");
