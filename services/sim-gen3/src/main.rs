@@ -26,8 +26,9 @@ use std::time::Duration;
 #[derive(Parser, Debug)]
 #[command(version, about = "simulated Kinova Gen3 (Kortex API on TCP and UDP)")]
 struct Args {
-    /// Accepted and ignored, so that the supervisor can start the simulator as a stage (it
-    /// passes `--config <pipeline.toml>` first).
+    /// Set when the supervisor starts the simulator as a stage (it passes `--config
+    /// <pipeline.toml>` first): the simulator then registers an iceoryx2 node under the
+    /// pipeline's [isolation], which is how the supervisor sees a stage up. Nothing else is read.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
     #[arg(long, default_value = "127.0.0.1")]
@@ -100,6 +101,10 @@ fn main() -> Result<()> {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let args = Args::parse();
+    let _node = match &args.config {
+        Some(path) => Some(register_stage(path)?),
+        None => None,
+    };
     let credentials = Credentials::from_config_or_env(None);
     let credentials = Credentials {
         username: args.username.clone().unwrap_or(credentials.username),
@@ -137,4 +142,15 @@ fn main() -> Result<()> {
     );
     sim.stop();
     Ok(())
+}
+
+/// An iceoryx2 node under the pipeline's isolation, kept for the life of the process.
+fn register_stage(
+    config: &std::path::Path,
+) -> Result<iceoryx2::node::Node<iceoryx2::service::ipc::Service>> {
+    let iso = clearance_runtime::Isolation::load(config)?;
+    let name = format!("sim-{}", std::process::id());
+    Ok(clearance_runtime::create_node::<
+        iceoryx2::service::ipc::Service,
+    >(&name, &iso.iox_config()?)?)
 }

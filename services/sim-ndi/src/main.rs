@@ -22,8 +22,9 @@ use std::time::{Duration, Instant};
     about = "simulated NDI position sensor (Combined API over TCP)"
 )]
 struct Args {
-    /// Accepted and ignored, so that the supervisor can start the simulator as a stage (it
-    /// passes `--config <pipeline.toml>` first).
+    /// Set when the supervisor starts the simulator as a stage (it passes `--config
+    /// <pipeline.toml>` first): the simulator then registers an iceoryx2 node under the
+    /// pipeline's [isolation], which is how the supervisor sees a stage up. Nothing else is read.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
     #[arg(long, default_value = "127.0.0.1")]
@@ -75,6 +76,10 @@ fn main() -> Result<()> {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let args = Args::parse();
+    let _node = match &args.config {
+        Some(path) => Some(register_stage(path)?),
+        None => None,
+    };
     let mut tools = args
         .tools
         .iter()
@@ -126,4 +131,15 @@ fn main() -> Result<()> {
     }
     tracing::info!(bx_served = sim.bx_served(), "sim-ndi stopped");
     Ok(())
+}
+
+/// An iceoryx2 node under the pipeline's isolation, kept for the life of the process.
+fn register_stage(
+    config: &std::path::Path,
+) -> Result<iceoryx2::node::Node<iceoryx2::service::ipc::Service>> {
+    let iso = clearance_runtime::Isolation::load(config)?;
+    let name = format!("sim-{}", std::process::id());
+    Ok(clearance_runtime::create_node::<
+        iceoryx2::service::ipc::Service,
+    >(&name, &iso.iox_config()?)?)
 }
