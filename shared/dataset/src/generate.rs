@@ -195,7 +195,8 @@ pub fn encode_all(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clearance_kinematics::BasePose;
+    use clearance_geometry::closest_points;
+    use clearance_kinematics::{forward, BasePose};
 
     fn small(threads: usize, near_share: f64) -> Dataset {
         let protocol = Protocol {
@@ -238,7 +239,17 @@ mod tests {
             let exact = scene.evaluate(&q1, &q2, &base).distance;
             assert!((exact.axis.distance - d.axis[i]).abs() < 1e-9);
             assert!((exact.surface.distance - d.surface[i]).abs() < 1e-9);
-            assert_eq!(exact.axis.link_a, d.links[2 * i]);
+            // The reported pair is one that attains the minimum (ties, e.g. at the zero-length
+            // link 6, may name either neighbour).
+            let (la, lb) = (d.links[2 * i] as usize, d.links[2 * i + 1] as usize);
+            let a = forward(&q1, &BasePose::IDENTITY).points;
+            let b = forward(&q2, &base).points;
+            let pair = closest_points(&a[la - 1], &a[la], &b[lb - 1], &b[lb]).distance;
+            assert!(
+                (pair - d.axis[i]).abs() < 1e-9,
+                "links {la},{lb}: {pair} vs {}",
+                d.axis[i]
+            );
         }
     }
 
