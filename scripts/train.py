@@ -74,7 +74,8 @@ def load(dir_, encoding, limit=None):
     y = np.load(os.path.join(dir_, "axis_distance.npy"), mmap_mode="r")
     if limit:
         x, y = x[:limit], y[:limit]
-    return np.ascontiguousarray(x, dtype=np.float32), np.ascontiguousarray(y, dtype=np.float32)
+    # Copies: the memory maps are read-only, torch wants writable arrays.
+    return np.array(x, dtype=np.float32), np.array(y, dtype=np.float32)
 
 
 @torch.no_grad()
