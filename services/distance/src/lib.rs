@@ -12,11 +12,9 @@
 //! # link_radii_m = [0.062, 0.063, 0.063, 0.063, 0.063, 0.054, 0.054, 0.005]  # overrides radii, links 1..7 + tool
 //! ```
 
-use clearance_geometry::{arm_distance, ArmChain, Closest, LinkRadii, MAX_LINKS};
+use clearance_geometry::{arm_distance_points, Closest, LinkRadii, MAX_LINKS};
 use clearance_messages::geometry::VALID;
-use clearance_messages::{
-    reason, services, ArmGeometry, Clearance, ClosestPair, Stage as StageId, MODEL_POINTS,
-};
+use clearance_messages::{reason, services, ArmGeometry, Clearance, ClosestPair, Stage as StageId};
 use clearance_runtime::{Stage, StageSettings};
 use nalgebra::Point3;
 use serde::Deserialize;
@@ -83,15 +81,6 @@ fn pair(c: &Closest) -> ClosestPair {
     }
 }
 
-fn chain(g: &ArmGeometry, arm: usize) -> ArmChain {
-    let mut pts = [Point3::origin(); MODEL_POINTS];
-    let src = g.chain(arm);
-    for (dst, p) in pts.iter_mut().zip(src) {
-        *dst = Point3::new(p[0], p[1], p[2]);
-    }
-    ArmChain::new(&pts[..src.len()])
-}
-
 impl DistanceStage {
     pub fn new(radii: LinkRadii) -> Self {
         DistanceStage { radii }
@@ -104,7 +93,7 @@ impl DistanceStage {
             c.reason |= reason::COMPUTE_FAILED;
             return c;
         }
-        let d = arm_distance(&chain(g, 0), &chain(g, 1), &self.radii, &self.radii);
+        let d = arm_distance_points(g.chain(0), g.chain(1), &self.radii, &self.radii);
         c.axis = pair(&d.axis);
         c.surface = pair(&d.surface);
         if c.axis.distance_m.is_finite() && c.surface.distance_m.is_finite() {
