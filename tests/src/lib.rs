@@ -3,7 +3,8 @@
 //!
 //! The binaries are built before the tests (scripts/test):
 //! `cargo build --release -p clearance-supervisor` (and the stage packages); the tests look for them
-//! in $CLEARANCE_BIN_DIR, else target/release, else target/debug.
+//! in $CLEARANCE_BIN_DIR, else the release, else the debug directory of the target dir these tests
+//! were built in.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
@@ -17,13 +18,17 @@ use iceoryx2::prelude::*;
 
 static RUN_COUNTER: AtomicU32 = AtomicU32::new(0);
 
-/// The workspace's target directory, from this test executable's path (target/<profile>/deps/x).
-fn target_dir() -> PathBuf {
+/// The build profile directories to search: this test executable lives in
+/// <target>/<profile>/deps/, whatever the target directory is called (CARGO_TARGET_DIR).
+fn profile_dirs() -> Vec<PathBuf> {
     let exe = std::env::current_exe().expect("current exe");
-    exe.ancestors()
-        .find(|p| p.file_name().is_some_and(|n| n == "target"))
+    let target = exe
+        .parent()
+        .and_then(Path::parent)
+        .and_then(Path::parent)
         .map(Path::to_owned)
-        .unwrap_or_else(|| PathBuf::from("target"))
+        .unwrap_or_else(|| PathBuf::from("target"));
+    vec![target.join("release"), target.join("debug")]
 }
 
 /// A pipeline binary built before the tests.
@@ -32,9 +37,7 @@ pub fn binary(name: &str) -> Result<PathBuf> {
     if let Ok(d) = std::env::var("CLEARANCE_BIN_DIR") {
         dirs.push(PathBuf::from(d));
     }
-    let target = target_dir();
-    dirs.push(target.join("release"));
-    dirs.push(target.join("debug"));
+    dirs.extend(profile_dirs());
     dirs.iter()
         .map(|d| d.join(name))
         .find(|p| p.is_file())
