@@ -7,6 +7,7 @@ mod distance;
 mod engine_args;
 mod eval;
 mod fk;
+mod import_track;
 mod importance;
 mod limits;
 mod predict;
@@ -50,6 +51,8 @@ enum Command {
     Eval(eval::Args),
     /// Permutation importance of each input column (drop in R^2).
     Importance(importance::Args),
+    /// Convert an NDI Track CSV export plus a joint log into a recording for the replay backend.
+    ImportTrack(import_track::Args),
 }
 
 fn main() -> ExitCode {
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Command::Predict(args) => predict::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Importance(args) => importance::run(args),
+        Command::ImportTrack(args) => import_track::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,116 @@
+//! `clearance import-track` end to end: real files in, a recording out that the acquire crate's
+//! reader accepts, and clear errors for a config without calibrations.
+
+use clearance_acquire::recording::read_recording;
+use std::path::PathBuf;
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_clearance");
+
+// Two tracker frames 17 ms apart (60 Hz): both markers seen, then robot 2's marker missing.
+const TRACK: &str = "Tools,Port 0x01: b1,Frame,Time [sec],Face,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error,Markers,Port 0x02: b2,Frame,Time [sec],Face,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error,Markers\n\
+2,Port 0x01: b1,1,100.000,0,OK,1,0,0,0,0,0,-1500,0.1,0,Port 0x02: b2,1,100.000,0,OK,1,0,0,0,800,100,-1500,0.1,0\n\
+2,Port 0x01: b1,2,100.017,0,OK,1,0,0,0,0,0,-1500,0.1,0,Port 0x02: b2,2,100.017,0,Missing,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,-3.697314E28,0\n";
+
+const CONFIG: &str = "[kortex.tracker]\nmax_age_ms = 50.0\ncalibration = [\n  { translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] },\n  { translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] },\n]\n";
+
+fn joint_log(times: &[f64]) -> String {
+    let mut s = String::from("t_s");
+    for arm in 1..=2 {
+        for j in 1..=7 {
+            s += &format!(",r{arm}_q{j}");
+        }
+    }
+    s += "\n";
+    for (k, t) in times.iter().enumerate() {
+        s += &format!("{t}");
+        for _ in 0..14 {
+            s += &format!(",{}", 0.1 * k as f64);
+        }
+        s += "\n";
+    }
+    s
+}
+
+struct Dir(PathBuf);
+impl Dir {
+    fn new(tag: &str) -> Dir {
+        let d =
+            std::env::temp_dir().join(format!("clearance-import-cli-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        Dir(d)
+    }
+    fn file(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+}
+impl Drop for Dir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[test]
+fn track_export_and_joint_log_become_a_replayable_recording() {
+    let dir = Dir::new("ok");
+    let track = dir.file("track.csv", TRACK);
+    let joints = dir.file("joints.csv", &joint_log(&[100.002, 100.010, 100.020]));
+    let config = dir.file("cart.toml", CONFIG);
+    let out = dir.0.join("session.rec.csv");
+    let o = Command::new(BIN)
+        .args(["import-track", "--track"])
+        .arg(&track)
+        .arg("--joints")
+        .arg(&joints)
+        .arg("--config")
+        .arg(&config)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("3 samples, 1 of them without a valid base pose"),
+        "{stderr}"
+    );
+    let rec = read_recording(&out).unwrap();
+    assert_eq!(rec.len(), 3);
+    assert!(rec[0].state.is_valid() && rec[1].state.is_valid());
+    // Robot 2's marker at (800, 100) mm in the tracker frame, both calibrations identity.
+    assert!((rec[0].state.base2.position[0] - 0.8).abs() < 1e-9);
+    assert!((rec[0].state.base2.position[1] - 0.1).abs() < 1e-9);
+    assert!(
+        !rec[2].state.is_valid(),
+        "robot 2's marker is missing in the newest tracker frame"
+    );
+}
+
+#[test]
+fn a_config_without_calibrations_is_a_clear_error() {
+    let dir = Dir::new("bad");
+    let track = dir.file("track.csv", TRACK);
+    let joints = dir.file("joints.csv", &joint_log(&[100.002]));
+    let config = dir.file("demo.toml", "[acquire]\nbackend = \"mock\"\n");
+    let out = dir.0.join("session.rec.csv");
+    let o = Command::new(BIN)
+        .args(["import-track", "--track"])
+        .arg(&track)
+        .arg("--joints")
+        .arg(&joints)
+        .arg("--config")
+        .arg(&config)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        stderr.contains("demo.toml: no [kortex.tracker] table"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "no recording is written on error");
+}
