@@ -410,3 +410,111 @@ fn kill_9_of_each_stage_is_fault_then_restart_and_safe_only_after_fresh_data() {
         run.leftovers()
     );
 }
+
+/// The hardware path end to end: two simulated Gen3 arms and a simulated NDI tracker on
+/// loopback (real sockets), acquire's `kortex` backend recording what it received, fk, distance
+/// and alert. The live alert transitions must equal those the library computes offline from the
+/// very samples acquire took from the simulators' trajectories.
+#[test]
+fn kortex_backend_with_simulated_arms_and_tracker_alerts_as_computed_offline() {
+    let mut live = Run::new("").unwrap();
+    let recording = live.dir.join("kortex-session.csv");
+    // Ports of this run's own (tests of other processes may run at the same time).
+    let base = 23000 + (std::process::id() % 500) as u16 * 20;
+    let approach = scenario("approach.toml");
+    let acquire = format!("backend = \"kortex\"\nrecord = \"{}\"", recording.display());
+    let kortex = format!(
+        r#"
+[kortex]
+rate_hz = 1000
+arm_max_age_ms = 200
+
+[[kortex.arm]]
+host = "127.0.0.1"
+tcp_port = {a1t}
+udp_port = {a1u}
+request_timeout_us = 50000
+reconnect_backoff_ms = 100
+
+[[kortex.arm]]
+host = "127.0.0.1"
+tcp_port = {a2t}
+udp_port = {a2u}
+request_timeout_us = 50000
+reconnect_backoff_ms = 100
+
+[kortex.tracker]
+mode = "capi"
+host = "127.0.0.1"
+port = {ndi}
+poll_hz = 60
+timeout_ms = 200
+max_age_ms = 500
+reconnect_backoff_ms = 100
+calibration = [
+    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
+    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
+]
+"#,
+        a1t = base,
+        a1u = base + 1,
+        a2t = base + 10,
+        a2u = base + 11,
+        ndi = base + 19,
+    );
+    let mut text = pipeline(&live, &acquire, NO_RESTART);
+    // The kortex source runs until stopped: the simulators play the 9 s approach, then hold.
+    text = text.replace("finishes_run = true", "finishes_run = false");
+    text = text.replace("tick_ms = 50", "tick_ms = 50\nmax_seconds = 12");
+    // The simulators start first, as stages of the same supervisor (robot 2's marker 1.2 m along
+    // x and turned 180 degrees about z: the scenario's base).
+    let sims = format!(
+        r#"
+[[supervisor.stages]]
+name = "sim-arm1"
+binary = "clearance-sim-gen3"
+args = ["--tcp-port", "{a1t}", "--udp-port", "{a1u}", "--scenario", "{approach}", "--arm", "1"]
+
+[[supervisor.stages]]
+name = "sim-arm2"
+binary = "clearance-sim-gen3"
+args = ["--tcp-port", "{a2t}", "--udp-port", "{a2u}", "--scenario", "{approach}", "--arm", "2"]
+
+[[supervisor.stages]]
+name = "sim-ndi"
+binary = "clearance-sim-ndi"
+args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,1200,0,-1500"]
+"#,
+        a1t = base,
+        a1u = base + 1,
+        a2t = base + 10,
+        a2u = base + 11,
+        ndi = base + 19,
+    );
+    let first_stage = text.find("[[supervisor.stages]]").unwrap();
+    text.insert_str(first_stage, &sims);
+    text.push_str(&kortex);
+    std::fs::write(&live.config, text).unwrap();
+
+    live.start_supervisor().unwrap();
+    let code = live.wait_supervisor(Duration::from_secs(40)).unwrap();
+    assert_eq!(code, 0, "{}", live.logs());
+    assert!(
+        live.leftovers().is_empty(),
+        "left behind: {:?}",
+        live.leftovers()
+    );
+    let live_log = read_event_log(&live.dir.join("alert-events.jsonl")).unwrap();
+    let live_t = on_samples(&live_log);
+    assert!(
+        live_t.iter().any(|t| t.2 == "WARNING"),
+        "the simulated approach must warn: {live_t:?}\n{}",
+        live.logs()
+    );
+    let (offline_t, axis) = offline_transitions(&recording, &alert_config(&live));
+    assert!(axis.len() > 8000, "{} samples recorded", axis.len());
+    assert_eq!(
+        live_t, offline_t,
+        "live alert transitions differ from the offline library"
+    );
+}
