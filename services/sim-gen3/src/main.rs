@@ -102,7 +102,7 @@ fn main() -> Result<()> {
         .init();
     let args = Args::parse();
     let _node = match &args.config {
-        Some(path) => Some(register_stage(path)?),
+        Some(path) => Some(clearance_runtime::register_presence(path, "sim-gen3")?),
         None => None,
     };
     let credentials = Credentials::from_config_or_env(None);
@@ -142,15 +142,4 @@ fn main() -> Result<()> {
     );
     sim.stop();
     Ok(())
-}
-
-/// An iceoryx2 node under the pipeline's isolation, kept for the life of the process.
-fn register_stage(
-    config: &std::path::Path,
-) -> Result<iceoryx2::node::Node<iceoryx2::service::ipc::Service>> {
-    let iso = clearance_runtime::Isolation::load(config)?;
-    let name = format!("sim-{}", std::process::id());
-    Ok(clearance_runtime::create_node::<
-        iceoryx2::service::ipc::Service,
-    >(&name, &iso.iox_config()?)?)
 }

@@ -32,6 +32,17 @@ pub fn create_node<S: IoxService>(name: &str, cfg: &Config) -> Result<Node<S>> {
         .map_err(iox(format!("create node {name:?}")))
 }
 
+/// A node under the pipeline's isolation (from `config` and the environment) for a process that
+/// only has to be seen alive by the supervisor, such as a hardware simulator started as a stage.
+/// Named `<role>-<pid>`; keep it for the life of the process.
+pub fn register_presence(config: &std::path::Path, role: &str) -> Result<Node<ipc::Service>> {
+    let isolation = crate::config::Isolation::load(config)?;
+    create_node::<ipc::Service>(
+        &format!("{role}-{}", std::process::id()),
+        &isolation.iox_config()?,
+    )
+}
+
 fn service_name(name: &str) -> Result<ServiceName> {
     ServiceName::new(name).map_err(iox(format!("service name {name:?}")))
 }

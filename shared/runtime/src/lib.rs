@@ -26,7 +26,7 @@ pub mod stage;
 
 pub use config::{load_section, Isolation, StageSettings};
 pub use error::RuntimeError;
-pub use ipc::{create_node, Input, Output};
+pub use ipc::{create_node, register_presence, Input, Output};
 pub use shutdown::Shutdown;
 pub use stage::{run_stage, RunSummary, Sample, Stage};
 
