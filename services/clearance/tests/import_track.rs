@@ -2,8 +2,8 @@
 //! reader accepts, and clear errors for a config without calibrations.
 
 use clearance_acquire::recording::read_recording;
-use std::path::PathBuf;
-use std::process::Command;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 const BIN: &str = env!("CARGO_BIN_EXE_clearance");
 
@@ -52,6 +52,20 @@ impl Drop for Dir {
     }
 }
 
+fn import_track(track: &Path, joints: &Path, config: &Path, out: &Path) -> Output {
+    Command::new(BIN)
+        .args(["import-track", "--track"])
+        .arg(track)
+        .arg("--joints")
+        .arg(joints)
+        .arg("--config")
+        .arg(config)
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn track_export_and_joint_log_become_a_replayable_recording() {
     let dir = Dir::new("ok");
@@ -59,17 +73,7 @@ fn track_export_and_joint_log_become_a_replayable_recording() {
     let joints = dir.file("joints.csv", &joint_log(&[100.002, 100.010, 100.020]));
     let config = dir.file("cart.toml", CONFIG);
     let out = dir.0.join("session.rec.csv");
-    let o = Command::new(BIN)
-        .args(["import-track", "--track"])
-        .arg(&track)
-        .arg("--joints")
-        .arg(&joints)
-        .arg("--config")
-        .arg(&config)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = import_track(&track, &joints, &config, &out);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     assert!(
@@ -95,17 +99,7 @@ fn a_config_without_calibrations_is_a_clear_error() {
     let joints = dir.file("joints.csv", &joint_log(&[100.002]));
     let config = dir.file("demo.toml", "[acquire]\nbackend = \"mock\"\n");
     let out = dir.0.join("session.rec.csv");
-    let o = Command::new(BIN)
-        .args(["import-track", "--track"])
-        .arg(&track)
-        .arg("--joints")
-        .arg(&joints)
-        .arg("--config")
-        .arg(&config)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = import_track(&track, &joints, &config, &out);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(
