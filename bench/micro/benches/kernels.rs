@@ -2,8 +2,8 @@
 //! the scalar path, and the SIMD batch path. Inputs cycle through 1024 uniform configurations
 //! so that branch prediction cannot learn one case.
 
-use clearance_bench_micro::uniform_configs;
-use clearance_geometry::{arm_distance, axis_distance, ArmChain, LinkRadii};
+use clearance_bench_micro::{kernel_inputs, KernelInputs};
+use clearance_geometry::{arm_distance, axis_distance, LinkRadii};
 use clearance_kinematics::{
     axis_distance_batch, distance_batch, forward, AxisRow, BasePose, DistanceRow, Scene,
 };
@@ -13,21 +13,11 @@ use std::time::Duration;
 const N: usize = 1024;
 
 fn kernels(c: &mut Criterion) {
-    let configs = uniform_configs(N, 42);
-    let bases: Vec<BasePose> = configs
-        .iter()
-        .map(|r| BasePose::from_xyz_yaw(r.base[0], r.base[1], r.base[2], r.base[3]))
-        .collect();
-    let chains: Vec<(ArmChain, ArmChain)> = configs
-        .iter()
-        .zip(&bases)
-        .map(|(r, b)| {
-            (
-                ArmChain::new(&forward(&r.q1, &BasePose::IDENTITY).points),
-                ArmChain::new(&forward(&r.q2, b).points),
-            )
-        })
-        .collect();
+    let KernelInputs {
+        configs,
+        bases,
+        chains,
+    } = kernel_inputs(N, 42);
     let scene = Scene::default();
     let mut g = c.benchmark_group("per_configuration");
     g.throughput(Throughput::Elements(1));

@@ -3,8 +3,8 @@
 //! for a core, its CPU time does not. Prints the median of 7 repeats in ns per configuration.
 //!   cargo run --release -p clearance-bench-micro --example cpu_time
 
-use clearance_bench_micro::uniform_configs;
-use clearance_geometry::{arm_distance, axis_distance, ArmChain, LinkRadii};
+use clearance_bench_micro::{kernel_inputs, KernelInputs};
+use clearance_geometry::{arm_distance, axis_distance, LinkRadii};
 use clearance_kinematics::{
     axis_distance_batch, distance_batch, forward, AxisRow, BasePose, DistanceRow, Scene,
 };
@@ -42,21 +42,11 @@ fn measure(name: &str, per_call: usize, mut f: impl FnMut()) {
 
 fn main() {
     const N: usize = 1024;
-    let configs = uniform_configs(N, 42);
-    let bases: Vec<BasePose> = configs
-        .iter()
-        .map(|r| BasePose::from_xyz_yaw(r.base[0], r.base[1], r.base[2], r.base[3]))
-        .collect();
-    let chains: Vec<(ArmChain, ArmChain)> = configs
-        .iter()
-        .zip(&bases)
-        .map(|(r, b)| {
-            (
-                ArmChain::new(&forward(&r.q1, &BasePose::IDENTITY).points),
-                ArmChain::new(&forward(&r.q2, b).points),
-            )
-        })
-        .collect();
+    let KernelInputs {
+        configs,
+        bases,
+        chains,
+    } = kernel_inputs(N, 42);
     let scene = Scene::default();
     let mut k = 0;
     let mut next = move || {

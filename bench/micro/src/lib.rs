@@ -2,7 +2,8 @@
 //! the uniform protocol of gen3.md (each joint uniform in its range, robot 2's base uniform in
 //! x 0.4..1.2 m, y -0.4..0.4 m, z -0.05..0.05 m, yaw -pi..pi).
 
-use clearance_kinematics::{ConfigRow, JOINTS, JOINT_LIMITS};
+use clearance_geometry::ArmChain;
+use clearance_kinematics::{forward, BasePose, ConfigRow, JOINTS, JOINT_LIMITS};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -12,6 +13,37 @@ use std::io::{self, Write};
 pub fn uniform_configs(n: usize, seed: u64) -> Vec<ConfigRow> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..n).map(|_| uniform_config(&mut rng)).collect()
+}
+
+/// What the kernel benchmarks time: configurations, robot 2's base poses, and both arms' chains.
+pub struct KernelInputs {
+    pub configs: Vec<ConfigRow>,
+    pub bases: Vec<BasePose>,
+    pub chains: Vec<(ArmChain, ArmChain)>,
+}
+
+/// `n` uniform configurations from `seed`, with their base poses and forward kinematics.
+pub fn kernel_inputs(n: usize, seed: u64) -> KernelInputs {
+    let configs = uniform_configs(n, seed);
+    let bases: Vec<BasePose> = configs
+        .iter()
+        .map(|r| BasePose::from_xyz_yaw(r.base[0], r.base[1], r.base[2], r.base[3]))
+        .collect();
+    let chains = configs
+        .iter()
+        .zip(&bases)
+        .map(|(r, b)| {
+            (
+                ArmChain::new(&forward(&r.q1, &BasePose::IDENTITY).points),
+                ArmChain::new(&forward(&r.q2, b).points),
+            )
+        })
+        .collect();
+    KernelInputs {
+        configs,
+        bases,
+        chains,
+    }
 }
 
 pub fn uniform_config(rng: &mut impl Rng) -> ConfigRow {
