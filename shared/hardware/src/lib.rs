@@ -13,6 +13,7 @@ pub mod base_pose;
 pub mod fuzz_entry;
 pub mod kortex;
 pub mod ndi;
+mod sim_io;
 
 /// CLOCK_MONOTONIC in nanoseconds (the clock of every receive time in this crate, the same
 /// clock as `clearance_messages::monotonic_ns`).

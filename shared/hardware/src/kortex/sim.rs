@@ -9,7 +9,7 @@ use prost::Message;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::HashMap;
-use std::io::{ErrorKind, Read, Write};
+use std::io::{ErrorKind, Write};
 use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
@@ -310,18 +310,8 @@ fn serve_tcp(mut stream: TcpStream, s: Arc<Shared>) {
     let mut chunk = [0u8; 4096];
     let mut session: Option<u16> = None;
     while !s.stop.load(Ordering::Relaxed) {
-        match stream.read(&mut chunk) {
-            Ok(0) => return,
-            Ok(n) => buf.extend_from_slice(&chunk[..n]),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                ) =>
-            {
-                continue
-            }
-            Err(_) => return,
+        if !crate::sim_io::read_into(&mut stream, &mut chunk, &mut buf) {
+            return;
         }
         while let Some(frame) = take_tcp_frame(&mut buf) {
             let Ok(f) = frame else {

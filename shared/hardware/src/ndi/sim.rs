@@ -4,7 +4,7 @@
 
 use super::capi::{crc16, encode_bx, BxReply, BxTool, PORT_PARTIALLY_OUT_OF_VOLUME};
 use super::{MarkerPose, PoseProblem};
-use std::io::{ErrorKind, Read, Write};
+use std::io::{ErrorKind, Write};
 use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -147,18 +147,8 @@ fn serve(
     let mut tracking = false;
     let mut n_bx = 0u64;
     while !stop.load(Ordering::Relaxed) {
-        match stream.read(&mut chunk) {
-            Ok(0) => return,
-            Ok(n) => buf.extend_from_slice(&chunk[..n]),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                ) =>
-            {
-                continue
-            }
-            Err(_) => return,
+        if !crate::sim_io::read_into(&mut stream, &mut chunk, &mut buf) {
+            return;
         }
         while let Some(cr) = buf.iter().position(|&c| c == b'\r') {
             let line: Vec<u8> = buf.drain(..=cr).collect();
