@@ -93,7 +93,7 @@ fn kill_9_is_a_fault_at_once_then_restart_and_healthy_again() {
         .wait_for(Duration::from_secs(5), |h| {
             alive(h) && h.stage("acquire").unwrap().pid != first_pid
         })
-        .expect("restarted and publishing again");
+        .unwrap_or_else(|e| panic!("restarted and publishing again: {e}\n{}", run.logs()));
     let s = h.stage("acquire").unwrap();
     assert_eq!(s.restarts, 1);
     assert_eq!(s.status(), Some(StageStatus::Alive));

@@ -13,8 +13,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
+use clearance_messages::services;
 use clearance_supervisor::children::apply_realtime;
-use clearance_supervisor::config::Realtime;
+use clearance_supervisor::config::{Realtime, SupervisorConfig};
 use clearance_supervisor::iox::Isolation;
 use clearance_supervisor::latency::LatencyReport;
 use serde::Serialize;
@@ -32,7 +33,7 @@ struct Args {
     #[arg(long, default_value_t = 10.0)]
     floor_seconds: f64,
     /// The pipeline file.
-    #[arg(long, default_value = "config/bench.toml")]
+    #[arg(long, default_value = "config/bench-rt.toml")]
     config: PathBuf,
     /// Where to write the figures as JSON.
     #[arg(long)]
@@ -115,9 +116,14 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
     eprintln!("compute floor ...");
     let compute = floors::compute_floor(20_000);
 
+    // The raw hop runs where the pipeline's first hop runs: the publisher placed like acquire
+    // and the subscriber like fk (CPUs and SCHED_FIFO priority from the same file).
+    let (pub_rt, sub_rt) = first_hop_placement(&args.config)?;
     eprintln!(
-        "IPC floor: {} s at 1 kHz between two processes pinned to CPU 1 and 0 ...",
-        args.floor_seconds
+        "IPC floor: {} s at 1 kHz, publisher {} -> subscriber {} ...",
+        args.floor_seconds,
+        describe(&pub_rt),
+        describe(&sub_rt)
     );
     let sub = Command::new(&own)
         .args(["--config"])
@@ -126,7 +132,7 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
         .envs(env.clone())
         .stdout(Stdio::piped())
         .spawn()?;
-    pin(sub.id(), 1);
+    place(sub.id(), &sub_rt);
     std::thread::sleep(Duration::from_millis(200));
     let mut publ = Command::new(&own)
         .args(["--config"])
@@ -134,7 +140,7 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
         .args(["ipc-pub", &format!("{}", args.floor_seconds)])
         .envs(env.clone())
         .spawn()?;
-    pin(publ.id(), 0);
+    place(publ.id(), &pub_rt);
     let pub_status = publ.wait()?;
     let out = sub.wait_with_output()?;
     if !pub_status.success() || !out.status.success() {
@@ -259,13 +265,39 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
     Ok(())
 }
 
-fn pin(pid: u32, cpu: usize) {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let rt = Realtime {
-        cpus: vec![cpu % cpus],
-        ..Realtime::default()
+/// CPUs and scheduling of the acquire stage (the publisher of arm_state) and of the fk stage (its
+/// reader that publishes arm_geometry) in the pipeline file; CPU 0 and 1 where a stage sets none.
+fn first_hop_placement(config: &Path) -> Result<(Realtime, Realtime)> {
+    let cfg = SupervisorConfig::load(config)?;
+    let find = |test: &dyn Fn(&clearance_supervisor::config::StageConfig) -> bool, cpu: usize| {
+        let mut rt = cfg
+            .stages
+            .iter()
+            .find(|s| test(s))
+            .map(|s| s.realtime.clone())
+            .unwrap_or_default();
+        if rt.cpus.is_empty() {
+            rt.cpus = vec![cpu];
+        }
+        rt
     };
-    for w in apply_realtime(pid, &rt) {
+    let publishes = |s: &clearance_supervisor::config::StageConfig, topic: &str| {
+        s.publishes.as_deref() == Some(topic)
+    };
+    let publisher = find(&|s| publishes(s, services::ARM_STATE), 0);
+    let subscriber = find(&|s| publishes(s, services::ARM_GEOMETRY), 1);
+    Ok((publisher, subscriber))
+}
+
+fn describe(rt: &Realtime) -> String {
+    match rt.fifo_priority {
+        Some(p) => format!("on CPU {:?} SCHED_FIFO {p}", rt.cpus),
+        None => format!("on CPU {:?}", rt.cpus),
+    }
+}
+
+fn place(pid: u32, rt: &Realtime) {
+    for w in apply_realtime(pid, rt) {
         eprintln!("warning: {w}");
     }
 }

@@ -41,6 +41,11 @@ pub struct SupervisorConfig {
     /// Period of the Health heartbeat and of the stale-resource sweep (Node::list).
     #[serde(default = "default_tick_ms")]
     pub tick_ms: u64,
+    /// Period at which the supervisor drains the topics it watches and checks their deadlines.
+    /// It is not woken by each sample, so that it never competes with the stages for a core on
+    /// the sample path; the subscriber buffers (64 samples) hold far more than one period.
+    #[serde(default = "default_watch_ms")]
+    pub watch_ms: u64,
     /// Stop the run after this many seconds (0: run until a `finishes_run` stage ends or a signal).
     #[serde(default)]
     pub max_seconds: f64,
@@ -181,6 +186,9 @@ pub struct Realtime {
 fn default_tick_ms() -> u64 {
     100
 }
+fn default_watch_ms() -> u64 {
+    5
+}
 fn default_drain_ms() -> u64 {
     300
 }
@@ -244,6 +252,13 @@ impl SupervisorConfig {
         if self.tick_ms == 0 {
             return Err(invalid("tick_ms".into(), "must be at least 1".into()));
         }
+        // 64 samples of buffer at 1 kHz: a longer period would lose samples from the counts.
+        if !(1..=50).contains(&self.watch_ms) {
+            return Err(invalid(
+                "watch_ms".into(),
+                format!("{} is outside 1..=50", self.watch_ms),
+            ));
+        }
         if !(self.max_seconds >= 0.0 && self.max_seconds.is_finite()) {
             return Err(invalid(
                 "max_seconds".into(),
@@ -293,6 +308,10 @@ impl SupervisorConfig {
             }
         }
         Ok(())
+    }
+
+    pub fn watch(&self) -> Duration {
+        Duration::from_millis(self.watch_ms)
     }
 
     pub fn tick(&self) -> Duration {
@@ -362,6 +381,17 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(msg.contains("finishes_rn"), "{msg}");
+    }
+
+    #[test]
+    fn watch_period_defaults_to_5_ms_and_must_fit_the_buffers() {
+        let cfg = SupervisorConfig::parse(Path::new("t.toml"), MINIMAL).unwrap();
+        assert_eq!(cfg.watch(), Duration::from_millis(5));
+        let text = MINIMAL.replace("[supervisor]\n", "[supervisor]\nwatch_ms = 80\n");
+        let msg = SupervisorConfig::parse(Path::new("t.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("watch_ms") && msg.contains("80"), "{msg}");
     }
 
     #[test]

@@ -47,6 +47,28 @@ pub fn create_node(name: &str, cfg: &Config) -> Result<Node<ipc::Service>> {
         .map_err(|e| anyhow!("cannot create iceoryx2 node {name:?}: {e:?}"))
 }
 
+/// A subscriber without a listener: its owner drains it on its own period and is never woken by
+/// the publisher (the supervisor, so that it does not compete with the stages on every sample).
+/// The same-named event service is opened (created, before any stage starts) and held, so that a
+/// stage killed while it opens its ports can never leave that service half-created.
+pub struct Subscription<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    pub subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    pub event: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+}
+
+pub fn subscribe<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<Subscription<T>> {
+    let subscriber = clearance_runtime::ipc::pubsub::<ipc::Service, T>(node, name)?
+        .subscriber_builder()
+        .buffer_size(clearance_runtime::ipc::SUBSCRIBER_BUFFER)
+        .create()
+        .map_err(|e| anyhow!("cannot subscribe to {name}: {e:?}"))?;
+    let event = clearance_runtime::ipc::event::<ipc::Service>(node, name)?;
+    Ok(Subscription { subscriber, event })
+}
+
 /// A subscriber paired with the listener of the same-named event service.
 pub struct Watch<T: std::fmt::Debug + ZeroCopySend + 'static> {
     pub subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
@@ -57,12 +79,7 @@ pub fn watch<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
 ) -> Result<Watch<T>> {
-    let pubsub = clearance_runtime::ipc::pubsub::<ipc::Service, T>(node, name)?;
-    let subscriber = pubsub
-        .subscriber_builder()
-        .buffer_size(clearance_runtime::ipc::SUBSCRIBER_BUFFER)
-        .create()
-        .map_err(|e| anyhow!("cannot subscribe to {name}: {e:?}"))?;
+    let subscriber = subscribe::<T>(node, name)?.subscriber;
     let event = clearance_runtime::ipc::event::<ipc::Service>(node, name)?;
     let listener = event
         .listener_builder()

@@ -6,6 +6,7 @@
 
 pub mod children;
 pub mod config;
+pub mod deadline;
 pub mod exit_code;
 pub mod iox;
 pub mod latency;

@@ -7,12 +7,11 @@ use anyhow::{bail, Result};
 use clearance_messages::{
     services, Alert, AlertState, ArmGeometry, ArmState, Clearance, NeuralClearance, Stage, Stamps,
 };
-use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use serde::Serialize;
 
 use crate::config::{Budgets, StageConfig};
-use crate::iox::{watch, Watch};
+use crate::iox::{subscribe, Subscription};
 use crate::latency::{Latency, LatencyReport};
 
 /// The fields every pipeline payload shares.
@@ -151,7 +150,7 @@ impl AlertCounters {
 
 /// A watched topic of any payload type.
 pub trait Topic {
-    /// Takes every waiting sample (the caller drains the listener, so the WaitSet does not spin).
+    /// Takes every waiting sample.
     fn drain(&mut self, now: Instant) -> Drained;
     fn counters(&self) -> &TopicCounters;
     fn counters_mut(&mut self) -> &mut TopicCounters;
@@ -163,6 +162,8 @@ pub trait Topic {
 
 struct Watched<T: Stamped> {
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    /// Held so that the topic's event service exists for the whole run (see `subscribe`).
+    _event: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
     stage_index: usize,
     counters: TopicCounters,
     hop: Latency,
@@ -252,7 +253,7 @@ fn watched<T: Stamped>(
     stage_index: usize,
     stage: &StageConfig,
     end_to_end: Option<(&str, u64, Path)>,
-) -> Result<(Box<dyn Topic>, Listener<ipc::Service>)> {
+) -> Result<Box<dyn Topic>> {
     let Some((stamp_stage, hop_path)) = topic_paths(topic) else {
         bail!(
             "stage {}: publishes = {topic:?} is not a pipeline topic",
@@ -263,12 +264,10 @@ fn watched<T: Stamped>(
         None => format!("{} (sampling)", stamp_stage.name()),
         Some(from) => format!("{} -> {}", from.name(), stamp_stage.name()),
     };
-    let Watch {
-        subscriber,
-        listener,
-    } = watch::<T>(node, topic)?;
+    let Subscription { subscriber, event } = subscribe::<T>(node, topic)?;
     let topic_box: Box<dyn Topic> = Box::new(Watched::<T> {
         subscriber,
+        _event: event,
         stage_index,
         counters: TopicCounters {
             topic: topic.to_owned(),
@@ -282,7 +281,7 @@ fn watched<T: Stamped>(
             .map(|(name, budget_us, path)| (Latency::new(name, budget_us * 1000), path)),
         last_sample: None,
     });
-    Ok((topic_box, listener))
+    Ok(topic_box)
 }
 
 /// Opens a watcher for the topic a stage publishes.
@@ -292,7 +291,7 @@ pub fn open_topic(
     stage: &StageConfig,
     topic: &str,
     budgets: &Budgets,
-) -> Result<(Box<dyn Topic>, Listener<ipc::Service>)> {
+) -> Result<Box<dyn Topic>> {
     let acquired_to = |to| Path { from: None, to };
     match topic {
         services::ARM_STATE => watched::<ArmState>(node, topic, stage_index, stage, None),

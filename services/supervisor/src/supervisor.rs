@@ -13,6 +13,7 @@ use iceoryx2::prelude::*;
 
 use crate::children::{self, Exit, Reaper};
 use crate::config::{resolve_binary, StageConfig, SupervisorConfig};
+use crate::deadline::TopicDeadlines;
 use crate::exit_code::ExitCode;
 use crate::iox::{self, Announce, Isolation};
 use crate::monitor::{open_topic, Topic};
@@ -54,8 +55,8 @@ struct StageRun {
 
 /// What woke the main loop.
 enum Wake {
-    Topic(usize),
-    Deadline(usize),
+    /// The watch period: drain the topics, check their deadlines.
+    Watch,
     Tick,
     Notified,
 }
@@ -187,14 +188,14 @@ impl Supervisor {
         let node = iox::create_node("supervisor", &self.iox_cfg).map_err(ipc)?;
         let health: Announce<Health> = iox::announce(&node, services::HEALTH).map_err(ipc)?;
 
+        // The topics are drained every watch period, not on each sample: a listener would make
+        // every publish wake the supervisor, which then competes with the stages for a core.
         let mut topics: Vec<Box<dyn Topic>> = Vec::new();
-        let mut listeners = Vec::new();
         for (i, s) in self.cfg.stages.iter().enumerate() {
             if let Some(topic) = &s.publishes {
-                let (t, l) = open_topic(&node, i, s, topic, &self.cfg.budgets).map_err(ipc)?;
+                let t = open_topic(&node, i, s, topic, &self.cfg.budgets).map_err(ipc)?;
                 self.stages[i].topic = Some(topics.len());
                 topics.push(t);
-                listeners.push(l);
             }
         }
 
@@ -239,14 +240,16 @@ impl Supervisor {
         let tick_guard = ws
             .attach_interval(self.cfg.tick())
             .map_err(|e| ipc(anyhow!("WaitSet: {e:?}")))?;
-        let mut topic_guards = Vec::new();
-        for (ti, l) in listeners.iter().enumerate() {
-            let stage = &self.stages[topics[ti].stage_index()];
-            let g = ws
-                .attach_deadline(l, Duration::from_millis(stage.cfg.deadline_ms))
-                .map_err(|e| ipc(anyhow!("WaitSet: {e:?}")))?;
-            topic_guards.push(g);
-        }
+        let watch_guard = ws
+            .attach_interval(self.cfg.watch())
+            .map_err(|e| ipc(anyhow!("WaitSet: {e:?}")))?;
+        let mut deadlines = TopicDeadlines::new(
+            topics
+                .iter()
+                .map(|t| Duration::from_millis(self.stages[t.stage_index()].cfg.deadline_ms))
+                .collect(),
+            Instant::now(),
+        );
 
         for i in 0..self.stages.len() {
             if let Err(e) = self.start_stage(i, &reaper) {
@@ -288,14 +291,8 @@ impl Supervisor {
                         wakes.push(Wake::Notified);
                     } else if id.has_event_from(&tick_guard) {
                         wakes.push(Wake::Tick);
-                    } else {
-                        for (ti, g) in topic_guards.iter().enumerate() {
-                            if id.has_event_from(g) {
-                                wakes.push(Wake::Topic(ti));
-                            } else if id.has_missed_deadline(g) {
-                                wakes.push(Wake::Deadline(ti));
-                            }
-                        }
+                    } else if id.has_event_from(&watch_guard) {
+                        wakes.push(Wake::Watch);
                     }
                     CallbackProgression::Continue
                 },
@@ -305,22 +302,24 @@ impl Supervisor {
 
             let now = Instant::now();
             let mut tick = false;
+            let mut watch = false;
             for w in wakes.drain(..) {
                 match w {
                     Wake::Notified => {
                         let _ = wake_listener.try_wait(|_| {});
                     }
                     Wake::Tick => tick = true,
-                    Wake::Topic(ti) => {
-                        let _ = listeners[ti].try_wait(|_| {});
-                        self.on_samples(topics[ti].as_mut(), now);
-                    }
-                    Wake::Deadline(ti) => {
-                        self.on_deadline(topics[ti].as_mut(), now, drain_until.is_some())
+                    Wake::Watch => watch = true,
+                }
+            }
+            if watch || tick {
+                for (ti, topic) in topics.iter_mut().enumerate() {
+                    let fresh = self.on_samples(topic.as_mut(), now);
+                    if deadlines.missed(ti, fresh, now) {
+                        self.on_deadline(topic.as_mut(), now, drain_until.is_some());
                     }
                 }
             }
-            // Samples may also be waiting on topics whose wake was coalesced with a deadline.
             while let Ok(exit) = exits.try_recv() {
                 if let Some(r) = self.on_exit(exit, now, drain_until.is_some()) {
                     match r {
@@ -380,17 +379,16 @@ impl Supervisor {
         // Take the last samples in flight into the counts.
         let now = Instant::now();
         for t in topics.iter_mut() {
-            self.on_samples(t.as_mut(), now);
+            let _ = self.on_samples(t.as_mut(), now);
         }
         drop(reaper);
-        drop(topic_guards);
+        drop(watch_guard);
         drop(tick_guard);
         drop(wake_guard);
         drop(ws);
         drop(waker);
         let summary = self.summary(&topics, reason, gave_up.clone());
         drop(topics);
-        drop(listeners);
         drop(wake_listener);
         drop(health);
         drop(node);
@@ -426,10 +424,11 @@ impl Supervisor {
         Ok(())
     }
 
-    fn on_samples(&mut self, topic: &mut dyn Topic, now: Instant) {
+    /// Takes a topic's waiting samples; returns whether there were any.
+    fn on_samples(&mut self, topic: &mut dyn Topic, now: Instant) -> bool {
         let d = topic.drain(now);
         if d.samples == 0 {
-            return;
+            return false;
         }
         let s = &mut self.stages[topic.stage_index()];
         if d.hop_over_budget > 0 {
@@ -462,6 +461,7 @@ impl Supervisor {
             }
             self.health_dirty = true;
         }
+        true
     }
 
     fn on_deadline(&mut self, topic: &mut dyn Topic, now: Instant, draining: bool) {
