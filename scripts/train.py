@@ -24,6 +24,11 @@ PAPER_THRESHOLD_M = 0.2
 # distances near 0 do not sit in the sigmoid's flat tail.
 OUTPUT_OFFSET_M = -0.1
 OUTPUT_SCALE_M = 1.6
+# The proxy-residual output: the sampled link-pair distances of fkpoints48+sampled49 and the largest
+# correction the network may apply to their minimum.
+PROXY_FEATURES = slice(48, 97)
+PROXY_ENCODING = "fkpoints48+sampled49"
+CORRECTION_M = 0.1
 
 
 class Block(nn.Module):
@@ -41,10 +46,17 @@ class Block(nn.Module):
 
 
 class ClearanceNet(nn.Module):
-    """Normalise -> linear stem + BatchNorm + GELU -> residual blocks -> 64 head -> sigmoid."""
+    """Normalise -> linear stem + BatchNorm + GELU -> residual blocks -> 64 head -> output.
 
-    def __init__(self, features, width, blocks, mean, std):
+    Output "sigmoid": a sigmoid, scaled to metres by OUTPUT_OFFSET_M + OUTPUT_SCALE_M * output.
+    Output "proxy-residual": metres directly, the smallest of the encoding's 49 sampled link-pair
+    distances (inputs 48..96, fkpoints48+sampled49) plus a learned correction of at most
+    +-CORRECTION_M; the network learns where the sampling overestimates (crossing links near contact).
+    """
+
+    def __init__(self, features, width, blocks, mean, std, output="sigmoid"):
         super().__init__()
+        self.output = output
         self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
         self.register_buffer("inv_std", torch.as_tensor(1.0 / std, dtype=torch.float32))
         self.stem = nn.Sequential(nn.Linear(features, width), nn.BatchNorm1d(width), nn.GELU())
@@ -52,12 +64,20 @@ class ClearanceNet(nn.Module):
         self.head = nn.Sequential(nn.Linear(width, 64), nn.GELU(), nn.Linear(64, 1))
 
     def forward(self, x):
-        x = (x - self.mean) * self.inv_std
-        return torch.sigmoid(self.head(self.blocks(self.stem(x))))
+        h = self.head(self.blocks(self.stem((x - self.mean) * self.inv_std)))
+        if self.output == "proxy-residual":
+            proxy = torch.amin(x[:, PROXY_FEATURES], dim=1, keepdim=True)
+            return proxy + CORRECTION_M * torch.tanh(h)
+        return torch.sigmoid(h)
+
+    def scaling(self):
+        """(offset_m, scale_m) of the model card: distance = offset_m + scale_m * output."""
+        return (0.0, 1.0) if self.output == "proxy-residual" else (OUTPUT_OFFSET_M, OUTPUT_SCALE_M)
 
 
-def to_metres(raw):
-    return OUTPUT_OFFSET_M + OUTPUT_SCALE_M * raw
+def to_metres(model, raw):
+    offset, scale = model.scaling()
+    return offset + scale * raw
 
 
 def charbonnier(pred, target, weight, eps=1e-3):
@@ -81,7 +101,7 @@ def load(dir_, encoding, limit=None):
 @torch.no_grad()
 def predict(model, x, batch=8192):
     model.eval()
-    out = [to_metres(model(torch.from_numpy(x[i:i + batch])))[:, 0] for i in range(0, len(x), batch)]
+    out = [to_metres(model, model(torch.from_numpy(x[i:i + batch])))[:, 0] for i in range(0, len(x), batch)]
     return torch.cat(out).numpy().astype(np.float64)
 
 
@@ -118,6 +138,9 @@ def main():
     ap.add_argument("--encoding", default="fkpoints48+mid49")
     ap.add_argument("--arch", choices=["paper", "mlp"], default="mlp",
                     help="paper: 512 wide, 8 blocks; mlp: --width/--blocks")
+    ap.add_argument("--output", choices=["sigmoid", "proxy-residual"], default="sigmoid",
+                    help="proxy-residual: the minimum of the sampled link-pair distances plus a learned "
+                         f"correction (needs --encoding {PROXY_ENCODING})")
     ap.add_argument("--width", type=int, default=256)
     ap.add_argument("--blocks", type=int, default=4)
     ap.add_argument("--epochs", type=int, default=2500)
@@ -137,6 +160,8 @@ def main():
     args = ap.parse_args()
     if args.arch == "paper":
         args.width, args.blocks = 512, 8
+    if args.output == "proxy-residual" and args.encoding != PROXY_ENCODING:
+        ap.error(f"--output proxy-residual needs --encoding {PROXY_ENCODING}, got {args.encoding}")
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -145,7 +170,7 @@ def main():
     xv, yv = load(args.val, args.encoding)
     mean, std = x.mean(axis=0), x.std(axis=0)
     std[std < 1e-6] = 1.0  # constant features (robot 1's base point)
-    model = ClearanceNet(x.shape[1], args.width, args.blocks, mean, std)
+    model = ClearanceNet(x.shape[1], args.width, args.blocks, mean, std, args.output)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     xt, yt = torch.from_numpy(x), torch.from_numpy(y)
     # Validation during training on a fixed subset; the full set picks the threshold at the end.
@@ -164,7 +189,7 @@ def main():
                 g["lr"] = args.lr * 0.5 * (1 + math.cos(math.pi * frac))
             idx = perm[i:i + args.batch]
             target = yt[idx]
-            pred = to_metres(model(xt[idx]))[:, 0]
+            pred = to_metres(model, model(xt[idx]))[:, 0]
             loss = charbonnier(pred, target, near_weight(target, args.near_weight, args.near_band))
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -210,11 +235,11 @@ def export(model, args, stem, features, threshold, summary):
     torch.onnx.export(model, (example,), stem + ".onnx", input_names=["features"], output_names=["raw"],
                       dynamic_axes={"features": {0: "batch"}, "raw": {0: "batch"}}, dynamo=False,
                       opset_version=17)
-    write_card(stem, args, features, threshold, summary)
+    write_card(stem, args, model, features, threshold, summary)
     write_parity_fixture(model, args, stem)
 
 
-def write_card(stem, args, features, threshold, s):
+def write_card(stem, args, model, features, threshold, s):
     v, vs = s["val_at_0_2m"], s["val_at_safety"]
     with open(os.path.join(args.val, "metadata.json")) as f:
         val_meta = json.load(f)
@@ -224,11 +249,14 @@ def write_card(stem, args, features, threshold, s):
         "# Model card of the neural clearance estimate (read by clearance-neural: [model], [input],",
         "# [output], [threshold]; the rest is for people). Written by scripts/train.py.",
         "[model]", f'id = "{args.id}"', 'quantity = "axis_distance_m"',
-        f'description = "{args.arch} residual MLP {args.width}x{args.blocks} on {args.encoding}, '
+        f'description = "{args.arch} residual MLP {args.width}x{args.blocks} on {args.encoding}, {args.output} output, '
         f'{s["train_seconds"] / 60:.1f} min on {args.threads} CPU threads"', "",
         "[input]", f'encoding = "{args.encoding}"', f"shape = [1, {features}]", "",
-        "[output]", "# distance (m) = offset_m + scale_m * network output (a sigmoid)",
-        "shape = [1, 1]", f"scale_m = {OUTPUT_SCALE_M}", f"offset_m = {OUTPUT_OFFSET_M}", "",
+        "[output]", "# distance (m) = offset_m + scale_m * network output",
+        f'# output "{args.output}": ' + ("the minimum of the 49 sampled link-pair distances of the input plus a "
+                                        f"learned correction within +-{CORRECTION_M} m"
+                                        if args.output == "proxy-residual" else "a sigmoid"),
+        "shape = [1, 1]", f"scale_m = {model.scaling()[1]}", f"offset_m = {model.scaling()[0]}", "",
         "[threshold]", f"paper_m = {PAPER_THRESHOLD_M}", f"safety_operating_m = {threshold:.6f}",
         f"safety_recall_target = {args.safety_recall}",
         f'chosen_on = "validation set, {s["val_rows"]} rows, protocol {val_meta["protocol"]["name"]}, seed {val_meta["seed"]}"', "",

@@ -33,14 +33,22 @@ pub enum Encoding {
     /// FkPoints48, then the 49 distances between link midpoints (robot 1 link i, robot 2 link j,
     /// row-major): a cheap proxy, not the segment distances themselves (97).
     FkPoints48Mid49,
+    /// FkPoints48, then per link pair (row-major) the smallest of the 25 distances between 5
+    /// points spaced evenly along each link (ends included): a sampled proxy that overestimates
+    /// the segment distance by up to a few centimetres; no closest-point solving (97).
+    FkPoints48Sampled49,
 }
 
+/// Points sampled along each link by [`Encoding::FkPoints48Sampled49`].
+pub const LINK_SAMPLES: usize = 5;
+
 impl Encoding {
-    pub const ALL: [Encoding; 4] = [
+    pub const ALL: [Encoding; 5] = [
         Encoding::SinCos8,
         Encoding::SinCos14Base,
         Encoding::FkPoints48,
         Encoding::FkPoints48Mid49,
+        Encoding::FkPoints48Sampled49,
     ];
 
     pub fn name(self) -> &'static str {
@@ -49,6 +57,7 @@ impl Encoding {
             Encoding::SinCos14Base => "sincos14+base",
             Encoding::FkPoints48 => "fkpoints48",
             Encoding::FkPoints48Mid49 => "fkpoints48+mid49",
+            Encoding::FkPoints48Sampled49 => "fkpoints48+sampled49",
         }
     }
 
@@ -65,7 +74,7 @@ impl Encoding {
             Encoding::SinCos8 => 16,
             Encoding::SinCos14Base => 33,
             Encoding::FkPoints48 => 48,
-            Encoding::FkPoints48Mid49 => 97,
+            Encoding::FkPoints48Mid49 | Encoding::FkPoints48Sampled49 => 97,
         }
     }
 
@@ -100,7 +109,7 @@ impl Encoding {
                 out[31] = yaw.sin() as f32;
                 out[32] = yaw.cos() as f32;
             }
-            Encoding::FkPoints48 | Encoding::FkPoints48Mid49 => {
+            Encoding::FkPoints48 | Encoding::FkPoints48Mid49 | Encoding::FkPoints48Sampled49 => {
                 let (a, b) = arm_points(input);
                 for (k, p) in a.iter().chain(&b).enumerate() {
                     for d in 0..3 {
@@ -117,6 +126,21 @@ impl Encoding {
                             let mb = mid(&b, j);
                             let d2: f64 = (0..3).map(|d| (ma[d] - mb[d]).powi(2)).sum();
                             out[48 + JOINTS * i + j] = d2.sqrt() as f32;
+                        }
+                    }
+                }
+                if self == Encoding::FkPoints48Sampled49 {
+                    let (sa, sb) = (link_samples(&a), link_samples(&b));
+                    for i in 0..JOINTS {
+                        for j in 0..JOINTS {
+                            let mut best = f64::INFINITY;
+                            for pa in &sa[i] {
+                                for pb in &sb[j] {
+                                    let d2: f64 = (0..3).map(|d| (pa[d] - pb[d]).powi(2)).sum();
+                                    best = best.min(d2);
+                                }
+                            }
+                            out[48 + JOINTS * i + j] = best.sqrt() as f32;
                         }
                     }
                 }
@@ -162,6 +186,16 @@ fn arm_points(input: RawInput<'_>) -> ([[f64; 3]; POINTS], [[f64; 3]; POINTS]) {
     let (a, _) = fk_kernel(input.q1, [0.0; 3], BasePose::IDENTITY.axes);
     let (b, _) = fk_kernel(input.q2, input.base.position, input.base.axes);
     (a, b)
+}
+
+/// [`LINK_SAMPLES`] points spaced evenly along each of the 7 links of one arm, ends included.
+fn link_samples(pts: &[[f64; 3]; POINTS]) -> [[[f64; 3]; LINK_SAMPLES]; JOINTS] {
+    std::array::from_fn(|i| {
+        std::array::from_fn(|k| {
+            let t = k as f64 / (LINK_SAMPLES - 1) as f64;
+            std::array::from_fn(|d| pts[i][d] + t * (pts[i + 1][d] - pts[i][d]))
+        })
+    })
 }
 
 fn check_finite(input: RawInput<'_>) -> Result<(), NeuralError> {
@@ -239,6 +273,41 @@ mod tests {
         let ma = (a.points[2].coords + a.points[3].coords) * 0.5;
         let mb = (b.points[4].coords + b.points[5].coords) * 0.5;
         assert!((out[48 + 7 * 2 + 4] as f64 - (ma - mb).norm()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn sampled_proxy_bounds_the_segment_distance_from_above() {
+        use clearance_geometry::segment::segment_distance_sq;
+        let base = BasePose::from_xyz_yaw(0.8, -0.2, 0.03, 2.5);
+        let mut out = [0f32; MAX_FEATURES];
+        Encoding::FkPoints48Sampled49
+            .encode(input(&base), &mut out)
+            .unwrap();
+        let a = forward(&Q1, &BasePose::IDENTITY);
+        let b = forward(&Q2, &base);
+        for i in 0..JOINTS {
+            for j in 0..JOINTS {
+                let p = |v: &nalgebra::Point3<f64>| [v.x, v.y, v.z];
+                let exact = segment_distance_sq(
+                    p(&a.points[i]),
+                    p(&a.points[i + 1]),
+                    p(&b.points[j]),
+                    p(&b.points[j + 1]),
+                )
+                .sqrt();
+                let proxy = out[48 + JOINTS * i + j] as f64;
+                let len =
+                    (a.points[i + 1] - a.points[i]).norm() + (b.points[j + 1] - b.points[j]).norm();
+                assert!(proxy >= exact - 1e-6, "pair {i},{j}: {proxy} < {exact}");
+                assert!(
+                    proxy <= exact + len / 4.0 + 1e-6,
+                    "pair {i},{j}: {proxy} vs {exact}"
+                );
+            }
+        }
+        // The link ends are samples: link 1 of robot 1 starts at p0.
+        let d00 = (a.points[0] - b.points[0]).norm();
+        assert!(out[48] as f64 <= d00 + 1e-6);
     }
 
     #[test]

@@ -10,7 +10,7 @@ pub enum NeuralError {
     },
     #[error("model card {path}: {message}")]
     Card { path: PathBuf, message: String },
-    #[error("unknown feature encoding {0:?} (known: sincos8, sincos14+base, fkpoints48, fkpoints48+mid49)")]
+    #[error("unknown feature encoding {0:?} (known: sincos8, sincos14+base, fkpoints48, fkpoints48+mid49, fkpoints48+sampled49)")]
     UnknownEncoding(String),
     #[error("model {path} does not match its card: {message}")]
     SignatureMismatch { path: PathBuf, message: String },
