@@ -112,6 +112,43 @@ fn kill_9_is_a_fault_at_once_then_restart_and_healthy_again() {
 }
 
 #[test]
+fn a_live_but_silent_stage_misses_its_deadline_then_recovers() {
+    // 300 samples, 300 ms of silence (15 deadlines of 20 ms), then the rest.
+    let mut run = Run::new(&pipeline(
+        r#""--rate-hz", "1000", "--samples", "1500", "--pause-after", "300", "--pause-ms", "300""#,
+        "",
+    ))
+    .unwrap();
+    run.start_supervisor().unwrap();
+    let health = HealthWatch::open(&run).unwrap();
+    let silent = |h: &clearance_messages::Health| {
+        h.stage("acquire")
+            .is_some_and(|s| s.faults & fault::OUTPUT_SILENT != 0 && s.pid != 0)
+    };
+    let (h, _) = health
+        .wait_for(Duration::from_secs(10), silent)
+        .unwrap_or_else(|e| panic!("OUTPUT_SILENT in Health: {e}\n{}", run.logs()));
+    assert_ne!(
+        h.faults, 0,
+        "the pipeline-wide fault bits carry the silence"
+    );
+    health
+        .wait_for(Duration::from_secs(5), |h| {
+            h.stage("acquire").is_some_and(|s| s.is_healthy())
+        })
+        .unwrap_or_else(|e| panic!("healthy again after the pause: {e}\n{}", run.logs()));
+    assert_eq!(run.wait_supervisor(Duration::from_secs(20)).unwrap(), 0);
+    let s = run.summary().unwrap();
+    let misses = s["stages"][0]["deadline_misses"].as_u64().unwrap();
+    // 300 ms of silence against a 20 ms deadline, watched every 5 ms: 14 or 15 misses (fewer if
+    // a loaded machine delays the watch; never one per watch period, never none).
+    assert!((5..=16).contains(&misses), "{misses} misses: {s:#}");
+    assert_eq!(s["topics"][0]["lost"], 0, "{s:#}");
+    assert_eq!(s["topics"][0]["seqs"], 1500, "{s:#}");
+    assert_eq!(s["stages"][0]["crashes"], 0, "{s:#}");
+}
+
+#[test]
 fn ctrl_c_stops_every_child_and_leaves_no_iceoryx2_resource() {
     let mut run = Run::new(&pipeline(r#""--rate-hz", "1000""#, "")).unwrap();
     run.start_supervisor().unwrap();

@@ -22,6 +22,12 @@ struct Args {
     /// Samples to publish before exiting 0 (0: until SIGTERM).
     #[arg(long, default_value_t = 0)]
     samples: u64,
+    /// Fall silent (alive, publishing nothing) after this many samples...
+    #[arg(long, default_value_t = 0)]
+    pause_after: u64,
+    /// ...for this many milliseconds, then go on.
+    #[arg(long, default_value_t = 0)]
+    pause_ms: u64,
 }
 
 fn main() -> Result<()> {
@@ -33,9 +39,13 @@ fn main() -> Result<()> {
     let node = iox::create_node("mock-publisher", &cfg)?;
     let out = iox::announce::<ArmState>(&node, services::ARM_STATE)?;
     let period = Duration::from_secs_f64(1.0 / args.rate_hz);
-    let start = Instant::now();
+    let mut start = Instant::now();
     let mut seq = 0u64;
     while !stop.load(Ordering::SeqCst) && (args.samples == 0 || seq < args.samples) {
+        if args.pause_ms > 0 && seq == args.pause_after && seq > 0 {
+            std::thread::sleep(Duration::from_millis(args.pause_ms));
+            start += Duration::from_millis(args.pause_ms);
+        }
         seq += 1;
         let next = start + period.mul_f64(seq as f64);
         if let Some(wait) = next.checked_duration_since(Instant::now()) {
