@@ -2,6 +2,7 @@
 //! `tract-latency MODEL FEATURES.json ITERATIONS` prints one JSON line with median and p99 of
 //! the network alone (`predict_encoded`) and of encoding + network (`predict`).
 //! FEATURES.json is the parity fixture next to the model (raw inputs and their features).
+//! Freed heap memory is kept, as in the infer stage (clearance_runtime::heap).
 
 use anyhow::Context;
 use clearance_neural::encoding::{split_row, RAW_COLUMNS};
@@ -36,6 +37,8 @@ fn main() -> anyhow::Result<()> {
         args.len() == 4,
         "usage: tract-latency MODEL FIXTURE.json ITERATIONS"
     );
+    // The heap setting every stage runs with (clearance_runtime::heap).
+    clearance_runtime::heap::retain_freed_memory();
     let model = Model::load(&args[1])?;
     let text = std::fs::read_to_string(&args[2]).with_context(|| args[2].clone())?;
     let fixture: serde_json::Value = serde_json::from_str(&text)?;

@@ -218,18 +218,20 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
                 }
             };
             if let Some(n) = &neural_in {
-                if neural_guard.as_ref().is_some_and(|g| id.has_event_from(g))
-                    || id.has_event_from(&clearance_guard)
-                {
+                if neural_guard.as_ref().is_some_and(|g| id.has_event_from(g)) {
                     n.drain(|s| keep(f.neural(s)))?;
                 }
             }
             if id.has_event_from(&clearance_guard) {
+                // Neural estimates published before a sample are taken first; on the analytical
+                // path without a system call (their own wake-up consumes the notifications).
+                if let Some(n) = &neural_in {
+                    n.receive_pending(|s| keep(f.neural(s)))?;
+                }
                 clearance_in.drain(|c| {
-                    // Neural estimates published before this sample are taken first.
                     if let Some(n) = &neural_in {
-                        let drained = n.drain(|s| keep(f.neural(s)));
-                        keep(drained.map(|_| ()).map_err(Into::into));
+                        let taken = n.receive_pending(|s| keep(f.neural(s)));
+                        keep(taken.map(|_| ()).map_err(Into::into));
                     }
                     keep(f.analytical(c));
                 })?;

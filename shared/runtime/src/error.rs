@@ -42,3 +42,15 @@ pub(crate) fn iox<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E)
         detail: format!("{e:?}"),
     }
 }
+
+/// [`iox`] for the per-sample calls: the message (`"{what} {name}"`) is built only when the call
+/// failed, so that a sample costs no allocation.
+pub(crate) fn iox_at<'a, E: std::fmt::Debug>(
+    what: &'static str,
+    name: &'a str,
+) -> impl FnOnce(E) -> RuntimeError + 'a {
+    move |e| RuntimeError::Iox {
+        what: format!("{what} {name}"),
+        detail: format!("{e:?}"),
+    }
+}

@@ -2,7 +2,7 @@
 //! [`Output`] notifies it after each send and the [`Input`]'s listener wakes the WaitSet.
 //! All services are opened with the QoS below (`open_or_create`), so any process may come first.
 
-use crate::error::iox;
+use crate::error::{iox, iox_at};
 use crate::Result;
 use iceoryx2::config::Config;
 use iceoryx2::port::listener::Listener;
@@ -110,14 +110,14 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Output<S, T> {
         let sample = self
             .publisher
             .loan_uninit()
-            .map_err(iox(format!("loan on {}", self.name)))?;
+            .map_err(iox_at("loan on", &self.name))?;
         sample
             .write_payload(value)
             .send()
-            .map_err(iox(format!("send on {}", self.name)))?;
+            .map_err(iox_at("send on", &self.name))?;
         self.notifier
             .notify()
-            .map_err(iox(format!("notify on {}", self.name)))?;
+            .map_err(iox_at("notify on", &self.name))?;
         Ok(())
     }
 
@@ -175,17 +175,31 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
         &self.listener
     }
 
-    /// Consume all pending notifications, then hand every received sample to `f` in order.
+    /// Hand every received sample to `f` in order and consume the pending notifications.
     /// Always call this when the listener fired, or the WaitSet wakes again at once.
+    ///
+    /// Samples first: consuming the notifications is a system call, and it need not delay the
+    /// sample. Every notification consumed was sent after its sample, so the second pass takes
+    /// each sample whose notification the first pass had not yet seen.
     pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize> {
+        let mut n = self.receive_pending(&mut f)?;
         self.listener
             .try_wait(|_| {})
-            .map_err(iox(format!("listener on {}", self.name)))?;
+            .map_err(iox_at("listener on", &self.name))?;
+        n += self.receive_pending(&mut f)?;
+        Ok(n)
+    }
+
+    /// Hand the samples already received to `f` in order without consuming the listener's
+    /// notifications (no system call): for a second input read on another input's wake-up. The
+    /// notifications stay pending, so the WaitSet wakes for this input again and [`Self::drain`]
+    /// consumes them then.
+    pub fn receive_pending(&self, mut f: impl FnMut(&T)) -> Result<usize> {
         let mut n = 0;
         while let Some(sample) = self
             .subscriber
             .receive()
-            .map_err(iox(format!("receive on {}", self.name)))?
+            .map_err(iox_at("receive on", &self.name))?
         {
             f(&sample);
             n += 1;
@@ -200,7 +214,7 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
             if let Some(s) = self
                 .subscriber
                 .receive()
-                .map_err(iox(format!("receive on {}", self.name)))?
+                .map_err(iox_at("receive on", &self.name))?
             {
                 return Ok(Some(*s));
             }
@@ -210,7 +224,7 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
             }
             self.listener
                 .timed_wait(|_| {}, end - now)
-                .map_err(iox(format!("listener on {}", self.name)))?;
+                .map_err(iox_at("listener on", &self.name))?;
         }
     }
 
