@@ -12,7 +12,4 @@ cargo build --release -q -p clearance-bench-onnx
 pin=(taskset -c "$core")
 command -v taskset >/dev/null || pin=()
 "${pin[@]}" target/release/tract-latency "$model" "$fixture" "$n"
-# The same heap setting as tract-latency and the stages (clearance_runtime::heap), for glibc malloc;
-# onnxruntime's own arena does not depend on it.
-MALLOC_TRIM_THRESHOLD_=67108864 MALLOC_MMAP_THRESHOLD_=67108864 MALLOC_TOP_PAD_=16777216 \
 OMP_NUM_THREADS=1 "${pin[@]}" python3 bench/onnx/ort_latency.py "$model" "$fixture" "$n"

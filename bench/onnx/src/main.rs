@@ -2,12 +2,16 @@
 //! `tract-latency MODEL FEATURES.json ITERATIONS` prints one JSON line with median and p99 of
 //! the network alone (`predict_encoded`) and of encoding + network (`predict`).
 //! FEATURES.json is the parity fixture next to the model (raw inputs and their features).
-//! Freed heap memory is kept, as in the infer stage (clearance_runtime::heap).
+//! It runs with the infer stage's allocator (mimalloc).
 
 use anyhow::Context;
 use clearance_neural::encoding::{split_row, RAW_COLUMNS};
 use clearance_neural::Model;
 use std::time::Instant;
+
+// The infer stage's allocator (see services/infer/src/main.rs).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1]
@@ -37,8 +41,6 @@ fn main() -> anyhow::Result<()> {
         args.len() == 4,
         "usage: tract-latency MODEL FIXTURE.json ITERATIONS"
     );
-    // The heap setting every stage runs with (clearance_runtime::heap).
-    clearance_runtime::heap::retain_freed_memory();
     let model = Model::load(&args[1])?;
     let text = std::fs::read_to_string(&args[2]).with_context(|| args[2].clone())?;
     let fixture: serde_json::Value = serde_json::from_str(&text)?;

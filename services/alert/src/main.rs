@@ -74,7 +74,6 @@ fn main() -> Result<()> {
     if let Some(s) = args.status {
         config.status = s;
     }
-    clearance_runtime::heap::retain_freed_memory();
     let shutdown = Shutdown::on_signals()?;
     let node = create_node::<ipc::Service>("alert", &isolation.iox_config()?)?;
     live::run(&node, config, &shutdown)?;

@@ -10,6 +10,12 @@ use clearance_runtime::{create_node, load_section, logging, run_stage, Isolation
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 
+// tract allocates and frees its tensors on every call; with glibc malloc some calls then pay page
+// faults and heap trimming (single-sample p99 about 95 us here), with mimalloc they do not (about
+// 32 us; bench/onnx/run.sh).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser, Debug)]
 #[command(version, about = "clearance neural inference stage")]
 struct Args {

@@ -11,7 +11,7 @@
 //! - [`shutdown`]: SIGINT/SIGTERM through ctrlc setting a flag (iceoryx2's own signal handling
 //!   is disabled everywhere).
 //! - [`logging`]: tracing-subscriber init and iceoryx2's log level.
-//! - [`realtime`], [`heap`]: opt-in SCHED_FIFO, affinity, mlockall; freed heap memory kept.
+//! - [`realtime`]: opt-in SCHED_FIFO, CPU affinity, mlockall.
 //!
 //! Fail-safe rule of a stage whose input misses its deadline: it publishes nothing (it never
 //! invents a sample), logs the miss, and resumes on the next fresh sample. Downstream, the
@@ -19,7 +19,6 @@
 
 pub mod config;
 pub mod error;
-pub mod heap;
 pub mod ipc;
 pub mod logging;
 pub mod realtime;

@@ -12,13 +12,9 @@ pub struct Applied {
     pub locked: bool,
 }
 
-/// Apply the real-time settings of `s` to the calling thread / process. Freed heap memory is
-/// always kept (see [`crate::heap`]): it needs no privilege and costs nothing.
+/// Apply the real-time settings of `s` to the calling thread / process.
 pub fn apply(stage: &str, s: &StageSettings) -> Applied {
     let mut applied = Applied::default();
-    if !crate::heap::retain_freed_memory() {
-        tracing::debug!(stage, "the C library keeps its default heap trimming");
-    }
     if let Some(cpu) = s.cpu {
         // SAFETY: cpu_set_t is plain data; CPU_SET writes inside it; sched_setaffinity(0) is
         // this thread.
