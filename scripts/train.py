@@ -2,11 +2,11 @@
 """Train the neural clearance estimate on a `clearance datagen` dataset and export it to ONNX.
 
 The features are read from the dataset (features_<encoding>.npy), written by the Rust encoding of
-clearance-neural: this script never re-implements them. Normalisation and the output sigmoid live
+clearance-neural: this script never re-implements them. Normalisation and the output stage live
 inside the exported network; the model card records the output scaling and the thresholds.
 
-    python3 scripts/train.py --train DIR --val DIR --encoding fkpoints48+mid49 --arch mlp \
-        --width 256 --blocks 4 --minutes 40 --out models --id clearance-axis
+    python3 scripts/train.py --train DIR --val DIR --encoding fkpoints48+sampled49 \
+        --output proxy-residual --width 128 --blocks 4 --minutes 20 --out models --id clearance-axis
     python3 scripts/train.py ... --arch paper --encoding sincos8        # the paper's network exactly
 """
 import argparse
@@ -135,7 +135,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--train", required=True)
     ap.add_argument("--val", required=True, help="uniform-protocol validation set (>= 200k rows for the threshold)")
-    ap.add_argument("--encoding", default="fkpoints48+mid49")
+    ap.add_argument("--encoding", default="fkpoints48+sampled49")
     ap.add_argument("--arch", choices=["paper", "mlp"], default="mlp",
                     help="paper: 512 wide, 8 blocks; mlp: --width/--blocks")
     ap.add_argument("--output", choices=["sigmoid", "proxy-residual"], default="sigmoid",

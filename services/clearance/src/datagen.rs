@@ -40,8 +40,8 @@ pub struct Args {
     )]
     pub base_yaw: String,
     /// Feature encodings to write (comma-separated): sincos8, sincos14+base, fkpoints48,
-    /// fkpoints48+mid49, fkpoints48+sampled49.
-    #[arg(long, value_name = "LIST", default_value = "fkpoints48+mid49")]
+    /// fkpoints48+mid49, fkpoints48+sampled49 (the default: the shipped model's).
+    #[arg(long, value_name = "LIST", default_value = "fkpoints48+sampled49")]
     pub encodings: String,
     /// Worker threads (default: one per core).
     #[arg(long, value_name = "N")]
