@@ -45,14 +45,19 @@ impl Pacer {
         }
     }
 
-    /// Wait for the next tick; false if `stop` said so first.
+    /// Wait for the next tick; false if `stop` said so first. A tick more than one period late
+    /// (the process or the machine stalled) is taken at once and the schedule goes on from it:
+    /// the missed ticks are not made up in a burst, which would overflow the consumers' buffers
+    /// (64 samples) and lose samples; every sample is still published, later.
     pub fn wait(&mut self, stop: impl Fn() -> bool) -> bool {
-        let due = self.start_ns + self.k * self.period_ns;
-        self.k += 1;
+        let mut due = self.start_ns + self.k * self.period_ns;
         let now = monotonic_ns();
         if now > due + self.period_ns {
             self.late += 1;
+            self.start_ns += now - due;
+            due = now;
         }
+        self.k += 1;
         sleep_until_or(due, stop)
     }
 
@@ -92,5 +97,21 @@ mod tests {
         assert!(!p.wait(|| true));
         let elapsed = monotonic_ns() - t0;
         assert!(elapsed >= 20_000_000, "{elapsed}");
+    }
+
+    #[test]
+    fn a_stall_shifts_the_schedule_instead_of_a_burst() {
+        let mut p = Pacer::new(1_000_000);
+        assert!(p.wait(|| false));
+        std::thread::sleep(std::time::Duration::from_millis(30)); // a stall of 30 periods
+        assert!(p.wait(|| false)); // late: at once
+        assert_eq!(p.late, 1);
+        // The next ticks keep the period: 10 more take at least 10 ms (a burst would take none).
+        let t0 = monotonic_ns();
+        for _ in 0..10 {
+            assert!(p.wait(|| false));
+        }
+        assert!(monotonic_ns() - t0 >= 9_000_000);
+        assert_eq!(p.late, 1);
     }
 }
