@@ -225,9 +225,6 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
             if id.has_event_from(&clearance_guard) {
                 // Neural estimates published before a sample are taken first; on the analytical
                 // path without a system call (their own wake-up consumes the notifications).
-                if let Some(n) = &neural_in {
-                    n.receive_pending(|s| keep(f.neural(s)))?;
-                }
                 clearance_in.drain(|c| {
                     if let Some(n) = &neural_in {
                         let taken = n.receive_pending(|s| keep(f.neural(s)));
