@@ -36,8 +36,8 @@ use_neural = false
 event_log = "{dir}/alert-events.jsonl"
 sound = "null"
 status = "off"
-analytical_deadline_ms = 500
-analytical_budget_us = 2000000
+staleness_limit_ms = 500
+analytical_budget_us = 500000
 health_deadline_ms = 2000
 
 [supervisor]

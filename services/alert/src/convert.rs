@@ -57,9 +57,20 @@ impl HealthReader {
     pub fn read(&mut self, h: &Health) -> HealthInput {
         let mut out = HealthInput::default();
         for (i, s) in h.stages().iter().enumerate() {
+            // An observer (view, recorder) is off the safety path: its faults are shown in
+            // Health, never acted on here.
+            if s.is_observer() {
+                continue;
+            }
             // This stage's own process state cannot be acted on from inside it.
             let own = s.name() == self.own_name;
-            let down = s.status() != Some(StageStatus::Alive) || s.faults & DOWN_FAULTS != 0;
+            // The neural path's silence is judged by the policy itself (neural_missing).
+            let down_faults = if s.is_neural() {
+                DOWN_FAULTS & !(fault::OUTPUT_SILENT | fault::INPUT_CLOSED)
+            } else {
+                DOWN_FAULTS
+            };
+            let down = s.status() != Some(StageStatus::Alive) || s.faults & down_faults != 0;
             if down && !own {
                 out.stages_down |= 1 << i;
             }
@@ -103,8 +114,7 @@ fn wire_reasons(d: &Decision) -> u32 {
         (Reasons::STAGE_DOWN, reason::STAGE_DOWN),
         (Reasons::MISSED_BUDGET, reason::BUDGET_MISSED),
         (Reasons::DISAGREEMENT, reason::DISAGREEMENT),
-        // A neural estimate persistently missing or late is a stale input.
-        (Reasons::NEURAL_MISSING, reason::STALE_INPUT),
+        (Reasons::NEURAL_MISSING, reason::NEURAL_MISSING),
     ];
     let mut bits = MAP
         .iter()
@@ -217,6 +227,40 @@ mod tests {
     }
 
     #[test]
+    fn an_observer_stage_never_counts_as_down() {
+        let mut h = Health::EMPTY;
+        let mut view = StageHealth::new("view");
+        view.status = StageStatus::Dead as u8;
+        view.faults = fault::CRASHED | fault::DEAD | fault::HOP_BUDGET;
+        view.budget_violations = 3;
+        view.flags = clearance_messages::health::stage_flag::OBSERVER;
+        h.stages[0] = view;
+        h.stage_count = 1;
+        let mut r = HealthReader::new("alert");
+        assert_eq!(r.read(&h), HealthInput::default());
+        h.stages[0].flags = 0;
+        let got = r.read(&h);
+        assert_eq!(got.stages_down, 1);
+        assert!(got.budget_violated);
+    }
+
+    #[test]
+    fn a_slow_neural_stage_is_not_down_but_a_dead_one_is() {
+        let mut h = Health::EMPTY;
+        let mut infer = StageHealth::new("infer");
+        infer.status = StageStatus::Alive as u8;
+        infer.faults = fault::OUTPUT_SILENT;
+        infer.flags = clearance_messages::health::stage_flag::NEURAL;
+        h.stages[0] = infer;
+        h.stage_count = 1;
+        let mut r = HealthReader::new("alert");
+        assert_eq!(r.read(&h).stages_down, 0);
+        h.stages[0].faults = fault::CRASHED | fault::RESTARTING;
+        h.stages[0].status = StageStatus::Restarting as u8;
+        assert_eq!(r.read(&h).stages_down, 1);
+    }
+
+    #[test]
     fn alert_payload_of_a_held_warning() {
         let d = Decision {
             seq: 5,
@@ -251,7 +295,7 @@ mod tests {
         };
         let a = alert(&stale, Stamps::default());
         assert_eq!(a.state(), WireState::Fault);
-        assert_eq!(a.reason, reason::STALE_INPUT);
+        assert_eq!(a.reason, reason::STALE_INPUT | reason::NEURAL_MISSING);
         assert_eq!(a.estimates, 0);
         assert!(a.neural_m.is_nan());
     }

@@ -80,12 +80,15 @@ impl Fusion {
 
     fn health(&mut self, h: &Health) -> Result<()> {
         let input = self.health_reader.read(h);
+        self.status.set_detail(
+            (input.stages_down != 0)
+                .then(|| format!("down: {}", convert::stage_names(h, input.stages_down))),
+        );
         tracing::debug!(seq = h.seq, ?input, "Health");
         if let Some(d) = self.policy.on_health(input, monotonic_ns()) {
             tracing::warn!(
                 down = %convert::stage_names(h, input.stages_down),
-                budget = input.budget_violated,
-                "Health reports a fault: FAULT"
+                "Health reports a stage down: FAULT"
             );
             self.publish(&d, Stamps::default())?;
         }
@@ -97,7 +100,10 @@ impl Fusion {
     fn tick(&mut self) -> Result<()> {
         if let Some(d) = self.policy.on_tick(monotonic_ns()) {
             if d.active.contains(clearance_alert::Reasons::STALE_INPUT) {
-                tracing::warn!("an input fell silent beyond its deadline: FAULT");
+                tracing::warn!(
+                    staleness_limit_ms = self.policy.config().staleness_limit_ms,
+                    "no fresh analytical decision within the staleness limit (or Health silent): FAULT"
+                );
             }
             self.publish(&d, Stamps::default())?;
         } else if self.policy.silent() {
@@ -129,6 +135,7 @@ impl Fusion {
         self.status.tick(
             monotonic_ns(),
             self.policy.last_decision(),
+            self.policy.last_neural(),
             self.policy.counters(),
         )?;
         Ok(())
@@ -160,7 +167,8 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
             None => None,
         },
         log_failed: false,
-        status: StatusLine::new(stdout, config.status, is_tty, config.status_interval_ms),
+        status: StatusLine::new(stdout, config.status, is_tty, config.status_interval_ms)
+            .with_width(is_tty.then(terminal_columns).flatten()),
         summary: Summary::default(),
     };
     tracing::info!(
@@ -168,7 +176,7 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
         clear_axis_m = config.clear_axis_m,
         warn_surface_m = ?config.warn_surface_m,
         use_neural = config.use_neural,
-        deadline_ms = config.analytical_deadline_ms,
+        staleness_limit_ms = config.staleness_limit_ms,
         event_log = ?config.event_log,
         sound = %f.sink.describe(),
         "alert stage running"
@@ -182,11 +190,9 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| anyhow::anyhow!("create waitset: {e:?}"))?;
+    // While Clearance is silent the staleness limit is checked every fifth of it.
     let clearance_guard = ws
-        .attach_deadline(
-            clearance_in.listener(),
-            Duration::from_millis(config.analytical_deadline_ms),
-        )
+        .attach_deadline(clearance_in.listener(), config.staleness_check())
         .map_err(iox("attach the Clearance deadline"))?;
     let neural_guard = match &neural_in {
         Some(n) => Some(
@@ -267,5 +273,15 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
     match failure.into_inner() {
         Some(e) => Err(e).context("alert stage"),
         None => Ok(f.summary),
+    }
+}
+
+/// The width of the terminal on stdout, if it is one.
+fn terminal_columns() -> Option<usize> {
+    // SAFETY: TIOCGWINSZ only writes the winsize struct passed to it.
+    unsafe {
+        let mut ws: libc::winsize = std::mem::zeroed();
+        (libc::ioctl(libc::STDOUT_FILENO, libc::TIOCGWINSZ, &mut ws) == 0 && ws.ws_col > 0)
+            .then_some(ws.ws_col as usize)
     }
 }

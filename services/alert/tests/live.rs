@@ -298,7 +298,7 @@ impl Peer {
 /// own unit tests; here the sample-by-sample comparison must not depend on timing.
 const SECTION: &str = "hold_samples = 20
 fault_hold_samples = 10
-analytical_deadline_ms = 1000
+staleness_limit_ms = 3000
 analytical_budget_us = 2000000
 neural_budget_us = 2000000
 neural_miss_limit = 1000
@@ -406,7 +406,7 @@ fn live_stage_matches_the_offline_policy_and_fails_safe() {
     peer.wait_for_seq(540);
     assert_eq!(peer.final_states()[&540], AlertState::Safe);
 
-    // Silence beyond the 1 s deadline: FAULT without a sample.
+    // Silence beyond the 3 s staleness limit: FAULT without a sample.
     let t = Instant::now();
     let a = peer.wait_for(Duration::from_secs(5), |a| a.t_acquired_ns == 0);
     assert_eq!(a.state(), AlertState::Fault);

@@ -54,8 +54,17 @@ pub struct Exit {
 /// Starts `binary --config <config> <args..>` in its own process group (so that a terminal Ctrl-C
 /// reaches only the supervisor, which then stops the stages in order) and with a parent-death
 /// signal (so that no stage outlives a killed supervisor).
-pub fn spawn(stage: &StageConfig, binary: &Path, config: &Path) -> std::io::Result<u32> {
+/// `log`: where the stage's stderr (its log) goes; inherited when None.
+pub fn spawn(
+    stage: &StageConfig,
+    binary: &Path,
+    config: &Path,
+    log: Option<&std::fs::File>,
+) -> std::io::Result<u32> {
     let mut cmd = Command::new(binary);
+    if let Some(f) = log {
+        cmd.stderr(f.try_clone()?);
+    }
     cmd.arg("--config").arg(config).args(&stage.args);
     cmd.envs(&stage.env);
     cmd.env("CLEARANCE_STAGE", &stage.name);

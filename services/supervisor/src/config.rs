@@ -121,6 +121,14 @@ pub struct StageConfig {
     /// When this stage exits with status 0 the run is over (the mock scenario finished).
     #[serde(default)]
     pub finishes_run: bool,
+    /// Off the safety path (the view, the recorder): it only subscribes; its faults are shown in
+    /// Health and it is restarted like any stage, but the alert never goes FAULT for it.
+    #[serde(default)]
+    pub observer: bool,
+    /// `false`: listed but not started (e.g. the view in the bench configs; `--enable NAME`
+    /// starts it for one run).
+    #[serde(default = "default_enabled")]
+    pub enabled: bool,
     #[serde(default)]
     pub restart: RestartPolicy,
     #[serde(default)]
@@ -183,6 +191,9 @@ pub struct Realtime {
     pub mlockall: bool,
 }
 
+fn default_enabled() -> bool {
+    true
+}
 fn default_tick_ms() -> u64 {
     100
 }
@@ -310,6 +321,34 @@ impl SupervisorConfig {
         Ok(())
     }
 
+    /// Turns on the stages named in `names` (listed with `enabled = false`), then drops the
+    /// stages still disabled. An unknown name is an error.
+    pub fn apply_enabled(&mut self, path: &Path, names: &[String]) -> Result<(), ConfigError> {
+        for name in names {
+            let Some(s) = self.stages.iter_mut().find(|s| &s.name == name) else {
+                let known: Vec<&str> = self.stages.iter().map(|s| s.name.as_str()).collect();
+                return Err(ConfigError::Invalid {
+                    path: path.to_owned(),
+                    field: "stages".into(),
+                    reason: format!(
+                        "--enable {name}: no such stage (stages: {})",
+                        known.join(", ")
+                    ),
+                });
+            };
+            s.enabled = true;
+        }
+        self.stages.retain(|s| s.enabled);
+        if self.stages.is_empty() {
+            return Err(ConfigError::Invalid {
+                path: path.to_owned(),
+                field: "stages".into(),
+                reason: "every stage is disabled".into(),
+            });
+        }
+        Ok(())
+    }
+
     pub fn watch(&self) -> Duration {
         Duration::from_millis(self.watch_ms)
     }
@@ -392,6 +431,27 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(msg.contains("watch_ms") && msg.contains("80"), "{msg}");
+    }
+
+    #[test]
+    fn disabled_stages_are_dropped_unless_enabled_by_name() {
+        let text = format!(
+            "{MINIMAL}\n[[supervisor.stages]]\nname = \"view\"\nbinary = \"v\"\nobserver = true\nenabled = false\n"
+        );
+        let path = Path::new("t.toml");
+        let mut cfg = SupervisorConfig::parse(path, &text).unwrap();
+        assert!(cfg.stages[1].observer && !cfg.stages[0].observer);
+        cfg.clone().apply_enabled(path, &[]).map(|_| ()).unwrap();
+        let mut off = cfg.clone();
+        off.apply_enabled(path, &[]).unwrap();
+        assert_eq!(off.stages.len(), 1);
+        cfg.apply_enabled(path, &["view".into()]).unwrap();
+        assert_eq!(cfg.stages.len(), 2);
+        let err = off
+            .apply_enabled(path, &["viw".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("viw") && err.contains("acquire"), "{err}");
     }
 
     #[test]

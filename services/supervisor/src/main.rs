@@ -1,6 +1,7 @@
 use std::path::PathBuf;
 
 use clap::Parser;
+use clearance_supervisor::exit_code::ExitCode;
 use clearance_supervisor::supervisor::{self, Options};
 
 /// Runs the clearance pipeline from one TOML file and prints a summary at the end.
@@ -16,19 +17,56 @@ struct Args {
     /// Also write the summary as JSON to this file (overrides [supervisor] summary_json).
     #[arg(long)]
     summary_json: Option<PathBuf>,
+    /// Write every log (the supervisor's and each stage's stderr) to this file, appending, so
+    /// that the terminal shows only the status line and the summary.
+    #[arg(long, value_name = "FILE")]
+    log_file: Option<PathBuf>,
+    /// Start a stage listed with `enabled = false` (repeatable), e.g. `--enable view`.
+    #[arg(long, value_name = "STAGE")]
+    enable: Vec<String>,
 }
 
 fn main() {
     let args = Args::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    let log_file = match &args.log_file {
+        Some(path) => match std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+        {
+            Ok(f) => Some(f),
+            Err(e) => {
+                eprintln!(
+                    "clearance-supervisor: cannot open the log file {}: {e}",
+                    path.display()
+                );
+                std::process::exit(ExitCode::Config.code());
+            }
+        },
+        None => None,
+    };
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
+    match &log_file {
+        Some(f) => {
+            let f = f.try_clone().expect("a file handle clones");
+            tracing_subscriber::fmt()
+                .with_env_filter(filter)
+                .with_writer(std::sync::Mutex::new(f))
+                .with_ansi(false)
+                .init();
+        }
+        None => tracing_subscriber::fmt()
+            .with_env_filter(filter)
+            .with_writer(std::io::stderr)
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+            .init(),
+    }
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
     let opts = Options {
         config_path: args.config,
+        enable: args.enable,
+        log_file,
         max_seconds: args.max_seconds,
         summary_json: args.summary_json,
     };

@@ -63,14 +63,21 @@ enum Wake {
 
 pub struct Options {
     pub config_path: PathBuf,
+    /// Stages listed with `enabled = false` to start in this run.
+    pub enable: Vec<String>,
+    /// Where the stages' logs (their stderr) go; inherited when None. The supervisor's own log
+    /// is set up by the caller.
+    pub log_file: Option<std::fs::File>,
     pub max_seconds: Option<f64>,
     pub summary_json: Option<PathBuf>,
 }
 
 /// Runs the pipeline; returns the summary and the process exit code.
 pub fn run(opts: Options) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCode)> {
-    let cfg =
+    let mut cfg =
         SupervisorConfig::load(&opts.config_path).map_err(|e| (e.into(), ExitCode::Config))?;
+    cfg.apply_enabled(&opts.config_path, &opts.enable)
+        .map_err(|e| (e.into(), ExitCode::Config))?;
     let iso =
         Isolation::from_pipeline_file(&opts.config_path).map_err(|e| (e, ExitCode::Config))?;
     let iox_cfg = iso.iceoryx_config().map_err(|e| (e, ExitCode::Config))?;
@@ -404,9 +411,11 @@ impl Supervisor {
 
     fn start_stage(&mut self, i: usize, reaper: &Reaper) -> Result<()> {
         let s = &mut self.stages[i];
-        let pid = children::spawn(&s.cfg, &s.binary, &self.config_path).with_context(|| {
-            format!("stage {}: cannot start {}", s.cfg.name, s.binary.display())
-        })?;
+        let log = self.opts.log_file.as_ref();
+        let pid =
+            children::spawn(&s.cfg, &s.binary, &self.config_path, log).with_context(|| {
+                format!("stage {}: cannot start {}", s.cfg.name, s.binary.display())
+            })?;
         reaper.child_started();
         for w in children::apply_realtime(pid, &s.cfg.realtime) {
             tracing::warn!(stage = s.cfg.name, "{w}; running with normal scheduling");
@@ -633,7 +642,14 @@ impl Supervisor {
                 InputStatus::Flowing
             } as u8;
             sh.faults = self.stage_faults(i);
-            h.faults |= sh.faults;
+            if s.cfg.publishes.as_deref() == Some(services::NEURAL_CLEARANCE) {
+                sh.flags |= clearance_messages::health::stage_flag::NEURAL;
+            }
+            if s.cfg.observer {
+                sh.flags |= clearance_messages::health::stage_flag::OBSERVER;
+            } else {
+                h.faults |= sh.faults;
+            }
             h.stages[i] = sh;
         }
         if let Err(e) = health.send(h) {

@@ -57,16 +57,20 @@ pub struct AlertConfig {
     pub hold_samples: u32,
     /// Consecutive fresh, valid samples without any fault reason before FAULT may be left.
     pub fault_hold_samples: u32,
-    /// Analytical input silent for longer than this (ms): FAULT (stale input).
-    pub analytical_deadline_ms: u64,
-    /// An analytical sample older than this at arrival (acquisition to alert, µs): FAULT
-    /// (missed budget).
+    /// The staleness limit (ms): the system is blind, and FAULT (stale input), when the latest
+    /// fresh valid analytical decision is older than this, counted from the sample's
+    /// acquisition. Derived in docs/alert.md from the arms' closing speed and the margin the
+    /// threshold leaves; every latency budget is a fraction of it.
+    pub staleness_limit_ms: u64,
+    /// An analytical sample older than this at arrival (acquisition to alert, µs) is counted
+    /// and shown as a missed budget (a notice, not a FAULT while within the staleness limit).
     pub analytical_budget_us: u64,
     /// Fuse the neural estimate (false when the pipeline runs no infer stage).
     pub use_neural: bool,
     /// A neural estimate older than this at arrival (µs) is late and not fused.
     pub neural_budget_us: u64,
-    /// Consecutive samples without a timely, valid neural estimate before FAULT.
+    /// Consecutive samples without a timely, valid neural estimate before the neural path is
+    /// reported absent (the `neural_missing` notice; not a FAULT: the analytical path decides).
     pub neural_miss_limit: u32,
     /// |analytical axis - neural| above this (m) counts as a disagreement ...
     pub disagreement_m: f64,
@@ -97,8 +101,8 @@ impl Default for AlertConfig {
             clear_surface_m: None,
             hold_samples: 200,
             fault_hold_samples: 200,
-            analytical_deadline_ms: 20,
-            analytical_budget_us: 5_000,
+            staleness_limit_ms: 10,
+            analytical_budget_us: 2_000,
             use_neural: true,
             neural_budget_us: 2_000,
             neural_miss_limit: 100,
@@ -150,6 +154,13 @@ impl AlertConfig {
         })
     }
 
+    /// How often the live stage checks the staleness limit while the analytical input is
+    /// silent: a fifth of the limit (at least 1 ms), so that blindness is detected within
+    /// 1.2 x the limit of the last fresh sample's acquisition.
+    pub fn staleness_check(&self) -> std::time::Duration {
+        std::time::Duration::from_micros((self.staleness_limit_ms * 200).max(1000))
+    }
+
     /// Check every value; the error names the key and the value.
     pub fn validated(self) -> Result<Self, ConfigError> {
         fn bad(field: &'static str, value: impl ToString, why: &'static str) -> ConfigError {
@@ -188,7 +199,7 @@ impl AlertConfig {
         }
         positive("disagreement_m", self.disagreement_m)?;
         for (field, v) in [
-            ("analytical_deadline_ms", self.analytical_deadline_ms),
+            ("staleness_limit_ms", self.staleness_limit_ms),
             ("analytical_budget_us", self.analytical_budget_us),
             ("neural_budget_us", self.neural_budget_us),
             ("status_interval_ms", self.status_interval_ms),
@@ -197,6 +208,13 @@ impl AlertConfig {
             if v == 0 {
                 return Err(bad(field, v, "must be > 0"));
             }
+        }
+        if self.analytical_budget_us > self.staleness_limit_ms * 1000 {
+            return Err(bad(
+                "analytical_budget_us",
+                self.analytical_budget_us,
+                "must be within the staleness limit (staleness_limit_ms x 1000)",
+            ));
         }
         for (field, v) in [
             ("neural_miss_limit", self.neural_miss_limit),
@@ -252,10 +270,10 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("warn_axs_m"), "{e}");
-        let e = AlertConfig::from_section_str("analytical_deadline_ms = 0\n")
+        let e = AlertConfig::from_section_str("staleness_limit_ms = 0\n")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("analytical_deadline_ms"), "{e}");
+        assert!(e.contains("staleness_limit_ms"), "{e}");
         let e = AlertConfig::from_section_str("clear_surface_m = 0.1\n")
             .unwrap_err()
             .to_string();

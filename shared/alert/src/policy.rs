@@ -6,9 +6,11 @@
 //!   decided again from the state before it, with both estimates. The neural estimate only adds
 //!   reasons, so the fused state is never lower than the provisional one, and the final state of
 //!   every seq is the same whichever of the two estimates arrived first.
-//! - Faults (stale input, seq gaps, invalid data, dead stages, missed budgets, persistent
-//!   disagreement or missing neural estimates) raise FAULT at once; it is left only after
+//! - Faults (blindness: no fresh valid decision within the staleness limit; seq gaps, invalid
+//!   data, dead stages, persistent disagreement) raise FAULT at once; it is left only after
 //!   `fault_hold_samples` consecutive fresh samples without any fault reason.
+//! - Notices (a missed latency budget that left the decision fresh, an absent neural path) are
+//!   counted and carried in the reasons, but raise nothing: an alarm must mean something.
 //! - WARNING (either estimate below its threshold, with hysteresis) is left only after
 //!   `hold_samples` consecutive samples without any warning reason.
 //! - Before any data has arrived the state is FAULT (stale input): silence is never SAFE.
@@ -171,12 +173,18 @@ pub struct Policy {
     surface_clear_m: Option<f64>,
     core: Core,
     last_seq: Option<u64>,
-    last_analytical_ns: u64,
+    /// Acquisition time of the latest fresh, valid analytical sample (the start time before
+    /// any): the age of the decision is measured from it.
+    last_fresh_ns: u64,
     stale: bool,
     stages_down: u32,
+    /// The supervisor reported a missed budget: shown as a notice on the next decision.
+    health_budget_notice: bool,
     last_health_ns: u64,
     health_silent: bool,
     early_neural: VecDeque<NeuralInput>,
+    /// The latest fused neural estimate and its sample's acquisition time.
+    last_neural: Option<(f64, u64)>,
     pending: Option<Pending>,
     last: Decision,
     final_state: AlertState,
@@ -217,12 +225,14 @@ impl Policy {
             config,
             core,
             last_seq: None,
-            last_analytical_ns: start_ns,
+            last_fresh_ns: start_ns,
             stale: false,
             stages_down: 0,
+            health_budget_notice: false,
             last_health_ns: start_ns,
             health_silent: false,
             early_neural: VecDeque::with_capacity(EARLY_NEURAL_CAP),
+            last_neural: None,
             pending: None,
             last,
             final_state: AlertState::Fault,
@@ -239,7 +249,8 @@ impl Policy {
         self.core.state
     }
 
-    /// The analytical input (or a required Health) is silent beyond its deadline.
+    /// Blind (no fresh valid decision within the staleness limit), or a required Health is
+    /// silent beyond its deadline.
     pub fn silent(&self) -> bool {
         self.stale || self.health_silent
     }
@@ -247,6 +258,11 @@ impl Policy {
     /// The latest decision (provisional or final).
     pub fn last_decision(&self) -> &Decision {
         &self.last
+    }
+
+    /// The latest fused neural estimate (m) and the acquisition time of its sample (ns).
+    pub fn last_neural(&self) -> Option<(f64, u64)> {
+        self.last_neural
     }
 
     pub fn counters(&self) -> &Counters {
@@ -260,8 +276,6 @@ impl Policy {
 
     /// An analytical sample arrived at `t_ns`: decide it (the fast path).
     pub fn on_analytical(&mut self, input: AnalyticalInput, t_ns: u64) -> Decision {
-        self.last_analytical_ns = t_ns;
-        self.stale = false;
         if let Some(p) = self.pending.take() {
             self.finalize_missing(p);
         }
@@ -281,6 +295,7 @@ impl Policy {
             self.early_neural.pop_front();
             if n.seq == input.seq {
                 neural = NeuralStatus::Fused(n.distance_m);
+                self.last_neural = Some((n.distance_m, n.t_acquired_ns));
             }
         }
 
@@ -343,6 +358,7 @@ impl Policy {
                     self.core.state = p.decision.state;
                 }
                 self.counters.neural_fused += 1;
+                self.last_neural = Some((input.distance_m, input.t_acquired_ns));
                 self.record_final(&fused);
                 let raised = fused.state != p.decision.state;
                 self.last = fused;
@@ -374,15 +390,15 @@ impl Policy {
         self.last_health_ns = t_ns;
         self.health_silent = false;
         self.stages_down = health.stages_down;
-        let mut extra = Reasons::NONE;
         if health.budget_violated {
+            // Counted and shown with the next decision; blindness is judged by the age alone.
             self.counters.budget_misses += 1;
-            extra = Reasons::MISSED_BUDGET;
+            self.health_budget_notice = true;
         }
-        if self.stages_down == 0 && extra.is_empty() {
+        if self.stages_down == 0 {
             return None;
         }
-        self.external_step(extra, t_ns, DecisionSource::Health)
+        self.external_step(Reasons::NONE, t_ns, DecisionSource::Health)
     }
 
     /// Time passed (a deadline or a periodic tick at `t_ns`): checks the analytical and Health
@@ -396,9 +412,9 @@ impl Policy {
                 self.finalize_missing(p);
             }
         }
-        let analytical_silent = t_ns.saturating_sub(self.last_analytical_ns)
-            > self.config.analytical_deadline_ms * 1_000_000;
-        if analytical_silent && !self.stale {
+        let blind =
+            t_ns.saturating_sub(self.last_fresh_ns) > self.config.staleness_limit_ms * 1_000_000;
+        if blind && !self.stale {
             self.stale = true;
             self.counters.stale += 1;
         }
@@ -415,9 +431,9 @@ impl Policy {
         self.external_step(Reasons::NONE, t_ns, DecisionSource::Deadline)
     }
 
-    /// Fault reasons of a sample that do not depend on the policy state.
+    /// Fault and notice reasons of a sample that do not depend on the policy state.
     fn sample_faults(&mut self, input: &AnalyticalInput, t_ns: u64) -> Reasons {
-        let mut r = self.condition_faults();
+        let mut r = Reasons::NONE;
         if let Some(last) = self.last_seq {
             if input.seq != last.wrapping_add(1) {
                 r |= Reasons::SEQ_GAP;
@@ -431,11 +447,24 @@ impl Policy {
             r |= Reasons::INVALID_DATA;
             self.counters.invalid += 1;
         }
-        if t_ns.saturating_sub(input.t_acquired_ns) > self.config.analytical_budget_us * 1_000 {
+        let age_ns = t_ns.saturating_sub(input.t_acquired_ns);
+        if age_ns > self.config.staleness_limit_ms * 1_000_000 {
+            // Decided on data older than the limit: the system was blind meanwhile.
+            r |= Reasons::STALE_INPUT;
+            self.counters.stale += 1;
+        } else if age_ns > self.config.analytical_budget_us * 1_000 {
             r |= Reasons::MISSED_BUDGET;
             self.counters.budget_misses += 1;
         }
-        r
+        if std::mem::take(&mut self.health_budget_notice) {
+            r |= Reasons::MISSED_BUDGET;
+        }
+        if !r.intersects(Reasons::INVALID_DATA | Reasons::STALE_INPUT) {
+            // A fresh valid decision: the system sees again.
+            self.last_fresh_ns = self.last_fresh_ns.max(input.t_acquired_ns);
+            self.stale = false;
+        }
+        r | self.condition_faults()
     }
 
     /// Faults from lasting conditions: dead stages, silent Health, silent analytical input.
@@ -612,10 +641,12 @@ fn step(core: &mut Core, cfg: &AlertConfig, active: Reasons, sample: bool) -> Al
         _ if warning => AlertState::Warning,
         _ => AlertState::Safe,
     };
+    // Notices are shown while active, never held.
+    let raising = Reasons(active.0 & !Reasons::NOTICE_MASK.0);
     if next == core.state {
-        core.cause |= active;
+        core.cause |= raising;
     } else {
-        core.cause = active;
+        core.cause = raising;
     }
     core.state = next;
     next

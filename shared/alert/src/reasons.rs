@@ -37,7 +37,9 @@ impl std::fmt::Display for AlertState {
     }
 }
 
-/// Why the state is what it is: a bitmask. The first three bits raise WARNING, all others FAULT.
+/// Why the state is what it is: a bitmask. Warning reasons raise WARNING, fault reasons FAULT;
+/// notices (a missed latency budget, an absent neural path) raise nothing: they are counted and
+/// shown, because the analytical decision they accompany is still fresh and valid.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub struct Reasons(pub u32);
 
@@ -49,8 +51,9 @@ impl Reasons {
     pub const SURFACE_BELOW: Reasons = Reasons(1 << 1);
     /// The neural estimate is below the axis threshold.
     pub const NEURAL_BELOW: Reasons = Reasons(1 << 2);
-    /// The analytical input (or, when required, Health) is silent beyond its deadline, or no
-    /// data has arrived yet.
+    /// Blind: the latest fresh, valid analytical decision is older than the staleness limit
+    /// (the input fell silent, or a sample arrived older than the limit), Health (when required)
+    /// is silent beyond its deadline, or no data has arrived yet.
     pub const STALE_INPUT: Reasons = Reasons(1 << 3);
     /// A sample is missing: a gap or a step back in the sequence numbers.
     pub const SEQ_GAP: Reasons = Reasons(1 << 4);
@@ -58,17 +61,21 @@ impl Reasons {
     pub const INVALID_DATA: Reasons = Reasons(1 << 5);
     /// A pipeline stage is dead or restarting (from Health).
     pub const STAGE_DOWN: Reasons = Reasons(1 << 6);
-    /// A sample arrived older than its end-to-end budget, or the supervisor reported a missed budget.
+    /// Notice: a sample arrived older than its end-to-end budget (but within the staleness
+    /// limit), or the supervisor reported a missed hop or end-to-end budget.
     pub const MISSED_BUDGET: Reasons = Reasons(1 << 7);
     /// |analytical - neural| stayed above its bound for N consecutive samples.
     pub const DISAGREEMENT: Reasons = Reasons(1 << 8);
-    /// The neural estimate was missing, invalid or late for N consecutive samples.
+    /// Notice: the neural estimate was missing, invalid or late for N consecutive samples (the
+    /// second opinion is absent; the analytical path still decides).
     pub const NEURAL_MISSING: Reasons = Reasons(1 << 9);
 
     /// The reasons that raise WARNING.
     pub const WARNING_MASK: Reasons = Reasons(0b111);
     /// The reasons that raise FAULT.
-    pub const FAULT_MASK: Reasons = Reasons(0b11_1111_1000);
+    pub const FAULT_MASK: Reasons = Reasons(0b01_0111_1000);
+    /// The reasons that are counted and shown but raise nothing.
+    pub const NOTICE_MASK: Reasons = Reasons(0b10_1000_0000);
 
     const NAMES: [(Reasons, &'static str); 10] = [
         (Reasons::AXIS_BELOW, "axis_below"),
@@ -127,6 +134,32 @@ impl Reasons {
             .collect()
     }
 
+    /// What the set bits mean, in words for the operator, most severe first; "clear" when none.
+    pub fn words(self) -> String {
+        const WORDS: [(Reasons, &str); 10] = [
+            (Reasons::STALE_INPUT, "blind: no fresh data"),
+            (Reasons::STAGE_DOWN, "a stage is down"),
+            (Reasons::INVALID_DATA, "invalid data"),
+            (Reasons::SEQ_GAP, "samples lost"),
+            (Reasons::DISAGREEMENT, "estimates disagree"),
+            (Reasons::AXIS_BELOW, "arms too close"),
+            (Reasons::SURFACE_BELOW, "surfaces too close"),
+            (Reasons::NEURAL_BELOW, "network: too close"),
+            (Reasons::MISSED_BUDGET, "late sample"),
+            (Reasons::NEURAL_MISSING, "network absent"),
+        ];
+        let words: Vec<&str> = WORDS
+            .iter()
+            .filter(|(r, _)| self.intersects(*r))
+            .map(|(_, w)| *w)
+            .collect();
+        if words.is_empty() {
+            "clear".into()
+        } else {
+            words.join(", ")
+        }
+    }
+
     /// The names joined by '|', "none" when empty.
     pub fn describe(self) -> String {
         let names = self.names();
@@ -169,10 +202,14 @@ mod tests {
             .fold(Reasons::NONE, |a, (r, _)| a | *r);
         assert_eq!(
             all,
-            Reasons::WARNING_MASK | Reasons::FAULT_MASK,
-            "every reason is either a warning or a fault"
+            Reasons::WARNING_MASK | Reasons::FAULT_MASK | Reasons::NOTICE_MASK,
+            "every reason is a warning, a fault or a notice"
         );
         assert!((Reasons::WARNING_MASK & Reasons::FAULT_MASK).is_empty());
+        assert!((Reasons::WARNING_MASK & Reasons::NOTICE_MASK).is_empty());
+        assert!((Reasons::FAULT_MASK & Reasons::NOTICE_MASK).is_empty());
+        assert_eq!(Reasons::MISSED_BUDGET.state(), AlertState::Safe);
+        assert_eq!(Reasons::NEURAL_MISSING.state(), AlertState::Safe);
     }
 
     #[test]
@@ -188,6 +225,11 @@ mod tests {
             "neural_below|stale_input"
         );
         assert_eq!(Reasons::NONE.describe(), "none");
+        assert_eq!(
+            (Reasons::AXIS_BELOW | Reasons::STALE_INPUT).words(),
+            "blind: no fresh data, arms too close"
+        );
+        assert_eq!(Reasons::NONE.words(), "clear");
         assert!(AlertState::Safe < AlertState::Warning && AlertState::Warning < AlertState::Fault);
         for s in [AlertState::Safe, AlertState::Warning, AlertState::Fault] {
             assert_eq!(AlertState::from_code(s as u8), Some(s));

@@ -7,51 +7,67 @@ use crate::policy::{Counters, Decision};
 use std::io::Write;
 
 /// The line for one interval.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct StatusSnapshot {
     pub decision: Decision,
+    /// The latest fused neural estimate and its age now (ms), whether or not the current
+    /// decision fused one (a provisional decision has none yet).
+    pub neural: Option<(f64, f64)>,
     /// Analytical samples per second over the interval.
     pub rate_hz: f64,
     /// Acquisition-to-alert latency over the interval: the latest and the largest (µs).
     pub latency_us: Option<f64>,
     pub max_latency_us: Option<f64>,
-    /// WARNING and FAULT entries and neural misses so far.
+    /// WARNING and FAULT entries, budget misses and neural misses so far.
     pub counters: Counters,
+    /// Detail for the reasons (e.g. which stage is down), from the live stage.
+    pub detail: Option<String>,
 }
 
 fn metres(v: Option<f64>) -> String {
     match v {
-        Some(v) if v.is_finite() => format!("{v:6.3} m"),
-        _ => "    -- m".into(),
+        Some(v) if v.is_finite() => format!("{v:5.3}"),
+        _ => "  -- ".into(),
     }
 }
 
 fn micros(v: Option<f64>) -> String {
     match v {
-        Some(v) => format!("{v:5.0}"),
-        None => "   --".into(),
+        Some(v) => format!("{v:.0}"),
+        None => "--".into(),
     }
 }
 
-/// One line, fixed width, no newline:
-/// `WARNING axis  0.183 m surf  0.033 m nn  0.190 m | 1000 Hz | lat    42/  120 µs | seq 12345 | W 3 F 1 | nn miss 0 late 0 | axis_below`
+fn neural(n: Option<(f64, f64)>) -> String {
+    match n {
+        Some((d, age_ms)) if d.is_finite() => format!("{d:5.3} ({age_ms:.0} ms ago)"),
+        _ => "  --  (none yet)".into(),
+    }
+}
+
+/// One line, no newline: the state and what it means in words first, then the figures:
+/// `WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | 1000 Hz lat 42/120 µs | W 3 F 1 late 0 | nn miss 0 late 0`
 pub fn format_status(s: &StatusSnapshot) -> String {
     let d = &s.decision;
+    let mut words = d.reasons.words();
+    if let Some(detail) = &s.detail {
+        words = format!("{words} ({detail})");
+    }
     format!(
-        "{:<7} axis {} surf {} nn {} | {:4.0} Hz | lat {}/{} µs | seq {} | W {} F {} | nn miss {} late {} | {}",
+        "{:<7}  {} | axis {} surf {} nn {} m | {:4.0} Hz lat {}/{} µs | W {} F {} late {} | nn miss {} late {}",
         d.state.name(),
+        words,
         metres(Some(d.axis_m)),
         metres(Some(d.surface_m)),
-        metres(d.neural_m),
+        neural(s.neural),
         s.rate_hz,
         micros(s.latency_us),
         micros(s.max_latency_us),
-        d.seq,
         s.counters.warnings,
         s.counters.faults,
+        s.counters.budget_misses,
         s.counters.neural_missing,
         s.counters.neural_late,
-        d.reasons.describe(),
     )
 }
 
@@ -66,6 +82,10 @@ pub struct StatusLine<W: Write> {
     latest_latency_ns: Option<u64>,
     max_latency_ns: Option<u64>,
     last_len: usize,
+    /// Terminal columns: a redrawn line longer than the terminal would wrap and never be
+    /// redrawn in place, so it is cut to fit.
+    width: Option<usize>,
+    detail: Option<String>,
 }
 
 impl<W: Write> StatusLine<W> {
@@ -81,7 +101,20 @@ impl<W: Write> StatusLine<W> {
             latest_latency_ns: None,
             max_latency_ns: None,
             last_len: 0,
+            width: None,
+            detail: None,
         }
+    }
+
+    /// The terminal's width in columns (redrawn lines are cut to it).
+    pub fn with_width(mut self, columns: Option<usize>) -> Self {
+        self.width = columns.filter(|&c| c > 20);
+        self
+    }
+
+    /// Words shown after the reasons until changed (None: nothing).
+    pub fn set_detail(&mut self, detail: Option<String>) {
+        self.detail = detail;
     }
 
     /// Count an analytical sample and its acquisition-to-alert latency.
@@ -94,10 +127,12 @@ impl<W: Write> StatusLine<W> {
     }
 
     /// Draw if an interval has passed since the last line. Returns the line drawn.
+    /// `neural`: the latest fused neural estimate and the acquisition time of its sample.
     pub fn tick(
         &mut self,
         now_ns: u64,
         decision: &Decision,
+        neural: Option<(f64, u64)>,
         counters: &Counters,
     ) -> std::io::Result<Option<String>> {
         let Some(last) = self.last_draw_ns else {
@@ -109,13 +144,20 @@ impl<W: Write> StatusLine<W> {
             return Ok(None);
         }
         let us = |ns: u64| ns as f64 / 1_000.0;
-        let line = format_status(&StatusSnapshot {
+        let mut line = format_status(&StatusSnapshot {
             decision: *decision,
+            neural: neural.map(|(d, t)| (d, now_ns.saturating_sub(t) as f64 / 1e6)),
+            detail: self.detail.clone(),
             rate_hz: self.samples as f64 * 1e9 / elapsed as f64,
             latency_us: self.latest_latency_ns.map(us),
             max_latency_us: self.max_latency_ns.map(us),
             counters: *counters,
         });
+        if let (true, Some(w)) = (self.redraw, self.width) {
+            if line.chars().count() >= w {
+                line = line.chars().take(w - 1).collect();
+            }
+        }
         if self.redraw {
             // Pad over a longer previous line.
             let pad = self.last_len.saturating_sub(line.chars().count());
@@ -174,6 +216,7 @@ mod tests {
     fn line_shows_both_estimates_state_rate_and_latency() {
         let line = format_status(&StatusSnapshot {
             decision: decision(AlertState::Warning, Some(0.19)),
+            neural: Some((0.19, 1.2)),
             rate_hz: 999.6,
             latency_us: Some(42.4),
             max_latency_us: Some(120.0),
@@ -181,22 +224,29 @@ mod tests {
                 warnings: 3,
                 faults: 1,
                 neural_missing: 7,
+                budget_misses: 2,
                 ..Counters::default()
             },
+            detail: None,
         });
         assert_eq!(
             line,
-            "WARNING axis  0.183 m surf  0.033 m nn  0.190 m | 1000 Hz | lat    42/  120 µs | seq 12345 | W 3 F 1 | nn miss 7 late 0 | axis_below"
+            "WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | 1000 Hz lat 42/120 µs | W 3 F 1 late 2 | nn miss 7 late 0"
         );
+        let mut fault = decision(AlertState::Fault, None);
+        fault.reasons = Reasons::STAGE_DOWN;
         let no_nn = format_status(&StatusSnapshot {
-            decision: decision(AlertState::Fault, None),
+            decision: fault,
+            neural: None,
             rate_hz: 0.0,
             latency_us: None,
             max_latency_us: None,
             counters: Counters::default(),
+            detail: Some("infer".into()),
         });
         assert!(
-            no_nn.starts_with("FAULT   axis  0.183 m") && no_nn.contains("nn     -- m"),
+            no_nn.starts_with("FAULT    a stage is down (infer) | axis 0.183")
+                && no_nn.contains("nn   --  (none yet) m"),
             "{no_nn}"
         );
     }
@@ -206,7 +256,7 @@ mod tests {
         let d = decision(AlertState::Safe, None);
         let mut plain = StatusLine::new(Vec::new(), StatusMode::Auto, false, 100);
         assert_eq!(
-            plain.tick(0, &d, &Counters::default()).unwrap(),
+            plain.tick(0, &d, None, &Counters::default()).unwrap(),
             None,
             "first call starts the interval"
         );
@@ -214,20 +264,22 @@ mod tests {
             plain.record(Some(30_000));
         }
         assert_eq!(
-            plain.tick(50_000_000, &d, &Counters::default()).unwrap(),
+            plain
+                .tick(50_000_000, &d, None, &Counters::default())
+                .unwrap(),
             None,
             "too early"
         );
         let line = plain
-            .tick(100_000_000, &d, &Counters::default())
+            .tick(100_000_000, &d, None, &Counters::default())
             .unwrap()
             .unwrap();
         assert!(
-            line.contains(" 500 Hz") && line.contains("lat    30/   30 µs"),
+            line.contains(" 500 Hz") && line.contains("lat 30/30 µs"),
             "{line}"
         );
         plain
-            .tick(200_000_000, &d, &Counters::default())
+            .tick(200_000_000, &d, None, &Counters::default())
             .unwrap()
             .unwrap();
         let text = String::from_utf8(plain.into_inner()).unwrap();
@@ -235,18 +287,30 @@ mod tests {
         assert!(!text.contains('\r'));
 
         let mut tty = StatusLine::new(Vec::new(), StatusMode::Auto, true, 100);
-        tty.tick(0, &d, &Counters::default()).unwrap();
-        tty.tick(100_000_000, &d, &Counters::default()).unwrap();
-        tty.tick(200_000_000, &d, &Counters::default()).unwrap();
+        tty.tick(0, &d, None, &Counters::default()).unwrap();
+        tty.tick(100_000_000, &d, None, &Counters::default())
+            .unwrap();
+        tty.tick(200_000_000, &d, None, &Counters::default())
+            .unwrap();
         tty.finish().unwrap();
         let text = String::from_utf8(tty.into_inner()).unwrap();
         assert_eq!(text.matches('\r').count(), 2);
         assert_eq!(text.matches('\n').count(), 1);
 
+        let mut narrow =
+            StatusLine::new(Vec::new(), StatusMode::Auto, true, 100).with_width(Some(40));
+        narrow.tick(0, &d, None, &Counters::default()).unwrap();
+        let line = narrow
+            .tick(100_000_000, &d, None, &Counters::default())
+            .unwrap()
+            .unwrap();
+        assert_eq!(line.chars().count(), 39, "cut to the terminal: {line}");
+
         let mut off = StatusLine::new(Vec::new(), StatusMode::Off, true, 100);
-        off.tick(0, &d, &Counters::default()).unwrap();
+        off.tick(0, &d, None, &Counters::default()).unwrap();
         assert_eq!(
-            off.tick(1_000_000_000, &d, &Counters::default()).unwrap(),
+            off.tick(1_000_000_000, &d, None, &Counters::default())
+                .unwrap(),
             None
         );
     }

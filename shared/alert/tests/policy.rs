@@ -183,33 +183,31 @@ fn invalid_nan_negative_or_unstamped_data_is_a_fault() {
 }
 
 #[test]
-fn a_sample_older_than_its_budget_is_a_fault() {
+fn a_sample_over_its_budget_but_within_the_staleness_limit_is_a_notice_not_a_fault() {
     let mut p = safe_policy(config());
-    let d = p.on_analytical(sample(3, 1.0), 3 * MS + 5_000_001);
-    assert_eq!(d.state, Fault);
+    // Budget 2 ms, staleness limit 10 ms (defaults).
+    let d = p.on_analytical(sample(3, 1.0), 3 * MS + 5 * MS);
+    assert_eq!(d.state, Safe);
     assert!(d.reasons.contains(Reasons::MISSED_BUDGET));
     assert_eq!(p.counters().budget_misses, 1);
+    let d = p.on_analytical(sample(4, 1.0), 4 * MS + 100_000);
+    assert_eq!(d.state, Safe);
+    assert!(
+        !d.reasons.contains(Reasons::MISSED_BUDGET),
+        "a notice is shown while active, never held"
+    );
+    assert_eq!(p.counters().faults, 0);
 }
 
 #[test]
-fn silence_on_the_analytical_input_is_a_fault() {
+fn a_sample_older_than_the_staleness_limit_is_a_fault() {
     let mut p = safe_policy(config());
-    // Deadline 20 ms after the last sample (arrived at 2 ms).
-    assert_eq!(p.on_tick(22 * MS), None);
-    assert!(!p.silent());
-    let d = p.on_tick(22 * MS + 1).expect("stale raises FAULT");
-    assert!(p.silent());
-    assert_eq!((d.state, d.source), (Fault, DecisionSource::Deadline));
+    let d = p.on_analytical(sample(3, 1.0), 3 * MS + 10 * MS + 1);
+    assert_eq!(d.state, Fault);
     assert!(d.reasons.contains(Reasons::STALE_INPUT));
-    assert_eq!(
-        p.on_tick(40 * MS),
-        None,
-        "no new decision while it stays FAULT"
-    );
-    // Fresh samples: FAULT until fault_hold_samples of them, and no gap.
-    assert_eq!(states(&mut p, 3, &[1.0, 1.0, 1.0]), [Fault, Safe, Safe]);
-    assert!(!p.silent());
-    assert_eq!(p.counters().stale, 1);
+    assert!(!d.reasons.contains(Reasons::MISSED_BUDGET));
+    // Fresh samples clear it after the fault hold.
+    assert_eq!(states(&mut p, 4, &[1.0, 1.0]), [Fault, Safe]);
 }
 
 #[test]
@@ -233,27 +231,29 @@ fn a_dead_stage_is_a_fault_until_it_is_back_and_data_flows() {
 }
 
 #[test]
-fn a_budget_violation_from_health_is_a_fault_with_hold() {
+fn a_budget_violation_from_health_is_counted_and_shown_not_a_fault() {
     let mut p = safe_policy(config());
-    let d = p
-        .on_health(
-            HealthInput {
-                stages_down: 0,
-                budget_violated: true,
-            },
-            3 * MS,
-        )
-        .unwrap();
-    assert_eq!(d.state, Fault);
-    assert!(d.reasons.contains(Reasons::MISSED_BUDGET));
-    assert_eq!(states(&mut p, 3, &[1.0, 1.0]), [Fault, Safe]);
+    let d = p.on_health(
+        HealthInput {
+            stages_down: 0,
+            budget_violated: true,
+        },
+        3 * MS,
+    );
+    assert_eq!(d, None, "no decision of its own");
+    assert_eq!(p.counters().budget_misses, 1);
+    let d = p.on_analytical(sample(3, 1.0), 3 * MS + 100_000);
+    assert_eq!(d.state, Safe);
+    assert!(d.reasons.contains(Reasons::MISSED_BUDGET), "shown once");
+    assert_eq!(states(&mut p, 4, &[1.0]), [Safe]);
+    assert_eq!(p.counters().faults, 0);
 }
 
 #[test]
 fn silent_health_is_a_fault_when_required() {
     let mut cfg = config();
     cfg.health_deadline_ms = 50;
-    cfg.analytical_deadline_ms = 1000; // only Health falls silent here
+    cfg.staleness_limit_ms = 1000; // only Health falls silent here
     let mut p = Policy::new(cfg, 0);
     p.on_health(HealthInput::default(), 0);
     assert_eq!(states(&mut p, 1, &[1.0, 1.0]), [Fault, Safe]);
@@ -322,20 +322,26 @@ fn a_late_neural_estimate_is_counted_and_not_fused() {
 }
 
 #[test]
-fn persistently_missing_neural_estimates_are_a_fault() {
+fn persistently_missing_neural_estimates_are_a_notice_not_a_fault() {
     let mut p = safe_policy(neural_config());
     // Samples 1..2 already went without neural estimates (safe_policy): 2 misses counted when
     // sample 3 arrives; the third miss is counted at sample 4, and sample 5 sees >= 3.
     let got = states(&mut p, 3, &[1.0, 1.0, 1.0]);
-    assert_eq!(got, [Safe, Fault, Fault]);
+    assert_eq!(got, [Safe, Safe, Safe], "the analytical path still decides");
     assert!(p.last_decision().reasons.contains(Reasons::NEURAL_MISSING));
-    // Timely neural estimates again: FAULT until fault_hold_samples clean samples.
+    assert_eq!(p.counters().faults, 0);
+    // Timely neural estimates again: the notice goes with the next sample (the run as it stood
+    // before a sample counts for it).
     let mut out = vec![];
     for seq in 6..10 {
         p.on_neural(neural(seq, 1.0), seq * MS);
-        out.push(p.on_analytical(sample(seq, 1.0), seq * MS + 1000).state);
+        let d = p.on_analytical(sample(seq, 1.0), seq * MS + 1000);
+        out.push((d.state, d.reasons.contains(Reasons::NEURAL_MISSING)));
     }
-    assert_eq!(out, [Fault, Fault, Safe, Safe]);
+    assert_eq!(
+        out,
+        [(Safe, true), (Safe, false), (Safe, false), (Safe, false)]
+    );
 }
 
 #[test]

@@ -47,12 +47,16 @@ pub mod reason {
     pub const INVALID_DATA: u32 = 1 << 5;
     /// A stage is dead or restarting (Health).
     pub const STAGE_DOWN: u32 = 1 << 6;
-    /// A latency budget was missed (Health or own measurement).
+    /// Notice: a latency budget was missed (Health or own measurement) while the decision stayed
+    /// within the staleness limit. Counted and shown; it raises no state by itself.
     pub const BUDGET_MISSED: u32 = 1 << 7;
     /// Analytical and neural estimates disagree persistently.
     pub const DISAGREEMENT: u32 = 1 << 8;
     /// A sequence gap: samples were lost.
     pub const SAMPLES_LOST: u32 = 1 << 9;
+    /// Notice: the neural estimate has been absent (missing, late or invalid) for longer than
+    /// its limit; the analytical path still decides. Raises no state by itself.
+    pub const NEURAL_MISSING: u32 = 1 << 10;
 }
 
 /// Which estimates the decision used (`Alert::estimates`).

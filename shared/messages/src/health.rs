@@ -71,6 +71,16 @@ pub mod fault {
     pub const START_FAILED: u32 = 1 << 7;
 }
 
+/// Kinds of stage (`StageHealth::flags`).
+pub mod stage_flag {
+    /// Off the safety path (the view, the recorder): it only subscribes, so its faults are shown
+    /// and it is restarted like any stage, but they never make the alert state FAULT.
+    pub const OBSERVER: u8 = 1 << 0;
+    /// Publishes the neural estimate, the second opinion: its lateness or silence is the alert
+    /// stage's own `neural_missing` notice, not a FAULT; its death (crashed, dead) still is.
+    pub const NEURAL: u8 = 1 << 1;
+}
+
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("clearance::StageHealth")]
@@ -88,7 +98,9 @@ pub struct StageHealth {
     pub status: u8,
     /// [`InputStatus`] as u8.
     pub input: u8,
-    pub _pad: [u8; 2],
+    /// [`stage_flag`] bits (what kind of stage this is; fixed for a run).
+    pub flags: u8,
+    pub _pad: [u8; 1],
     /// [`fault`] bits currently active.
     pub faults: u32,
 }
@@ -103,7 +115,8 @@ impl StageHealth {
         last_seq: 0,
         status: 0,
         input: 0,
-        _pad: [0; 2],
+        flags: 0,
+        _pad: [0; 1],
         faults: 0,
     };
 
@@ -126,6 +139,16 @@ impl StageHealth {
         InputStatus::from_u8(self.input)
     }
 
+    /// Off the safety path: see [`stage_flag::OBSERVER`].
+    pub fn is_observer(&self) -> bool {
+        self.flags & stage_flag::OBSERVER != 0
+    }
+
+    /// Publishes the neural estimate: see [`stage_flag::NEURAL`].
+    pub fn is_neural(&self) -> bool {
+        self.flags & stage_flag::NEURAL != 0
+    }
+
     /// Alive with no active fault.
     pub fn is_healthy(&self) -> bool {
         self.status() == Some(StageStatus::Alive) && self.faults == 0
@@ -141,7 +164,7 @@ pub struct Health {
     pub stamps: Stamps,
     /// Number of entries of `stages` in use.
     pub stage_count: u32,
-    /// OR of every stage's faults.
+    /// OR of the faults of every stage on the safety path (observers excluded).
     pub faults: u32,
     pub stages: [StageHealth; MAX_STAGES],
 }
