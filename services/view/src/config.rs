@@ -1,0 +1,171 @@
+//! The `[view]` table of the pipeline TOML.
+//!
+//! ```toml
+//! [view]
+//! bind = "127.0.0.1:8080"           # the operator page (loopback only by default: docs/view.md)
+//! foxglove_bind = "127.0.0.1:8765"  # the Foxglove WebSocket endpoint; "" = off
+//! frame_hz = 50                     # display rate (the pipeline runs at 1 kHz)
+//! stale_ms = 300                    # no Alert for this long: the page says the feed stopped
+//! max_clients = 64                  # page connections served at once; more are refused
+//! ```
+//!
+//! The warning threshold shown on the plot is the alert stage's own (`[alert] warn_axis_m`), and
+//! the capsule radii are the distance stage's (`[distance] radii` / `link_radii_m`), read from
+//! the same file so that the picture matches what the pipeline computes.
+
+use std::net::SocketAddr;
+use std::path::Path;
+
+use clearance_geometry::LinkRadii;
+use serde::Deserialize;
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct ViewConfig {
+    pub bind: String,
+    pub foxglove_bind: String,
+    pub frame_hz: f64,
+    pub stale_ms: u64,
+    pub max_clients: usize,
+}
+
+impl Default for ViewConfig {
+    fn default() -> Self {
+        ViewConfig {
+            bind: "127.0.0.1:8080".into(),
+            foxglove_bind: "127.0.0.1:8765".into(),
+            frame_hz: 50.0,
+            stale_ms: 300,
+            max_clients: 64,
+        }
+    }
+}
+
+/// Everything wrong with the `[view]` table, named.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("[view] {key} = {value:?}: {why}")]
+    Invalid {
+        key: &'static str,
+        value: String,
+        why: &'static str,
+    },
+    #[error(transparent)]
+    Runtime(#[from] clearance_runtime::RuntimeError),
+    #[error("[distance]: {0}")]
+    Radii(String),
+    #[error("[alert]: {0}")]
+    Alert(String),
+}
+
+/// What the view needs from the whole pipeline file.
+#[derive(Clone, Debug)]
+pub struct Settings {
+    pub view: ViewConfig,
+    pub page_addr: SocketAddr,
+    /// None: the Foxglove endpoint is off.
+    pub foxglove_addr: Option<SocketAddr>,
+    pub radii: LinkRadii,
+    pub warn_axis_m: f64,
+}
+
+impl ViewConfig {
+    fn addr(key: &'static str, value: &str) -> Result<SocketAddr, ConfigError> {
+        value.parse().map_err(|_| ConfigError::Invalid {
+            key,
+            value: value.to_owned(),
+            why: "not an IP address and port, e.g. \"127.0.0.1:8080\"",
+        })
+    }
+
+    pub fn check(&self) -> Result<(SocketAddr, Option<SocketAddr>), ConfigError> {
+        if !(self.frame_hz.is_finite() && (1.0..=200.0).contains(&self.frame_hz)) {
+            return Err(ConfigError::Invalid {
+                key: "frame_hz",
+                value: self.frame_hz.to_string(),
+                why: "must be between 1 and 200",
+            });
+        }
+        if self.stale_ms == 0 {
+            return Err(ConfigError::Invalid {
+                key: "stale_ms",
+                value: "0".into(),
+                why: "must be at least 1",
+            });
+        }
+        if self.max_clients == 0 {
+            return Err(ConfigError::Invalid {
+                key: "max_clients",
+                value: "0".into(),
+                why: "must be at least 1",
+            });
+        }
+        let page = Self::addr("bind", &self.bind)?;
+        let foxglove = if self.foxglove_bind.is_empty() {
+            None
+        } else {
+            Some(Self::addr("foxglove_bind", &self.foxglove_bind)?)
+        };
+        if foxglove == Some(page) {
+            return Err(ConfigError::Invalid {
+                key: "foxglove_bind",
+                value: self.foxglove_bind.clone(),
+                why: "must differ from bind",
+            });
+        }
+        Ok((page, foxglove))
+    }
+}
+
+impl Settings {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let view: ViewConfig = clearance_runtime::load_section(path, "view")?;
+        let (page_addr, foxglove_addr) = view.check()?;
+        let distance: clearance_distance::DistanceConfig =
+            clearance_runtime::load_section(path, "distance")?;
+        let radii = distance.link_radii().map_err(ConfigError::Radii)?;
+        let text = std::fs::read_to_string(path).map_err(|source| {
+            clearance_runtime::RuntimeError::ConfigRead {
+                path: path.to_owned(),
+                source,
+            }
+        })?;
+        let alert = clearance_alert::AlertConfig::from_pipeline_str(&text)
+            .map_err(|e| ConfigError::Alert(e.to_string()))?;
+        Ok(Settings {
+            view,
+            page_addr,
+            foxglove_addr,
+            radii,
+            warn_axis_m: alert.warn_axis_m,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_and_errors_are_named() {
+        let (page, fox) = ViewConfig::default().check().unwrap();
+        assert_eq!(page.to_string(), "127.0.0.1:8080");
+        assert_eq!(fox.unwrap().port(), 8765);
+        let bad = ViewConfig {
+            bind: "localhost".into(),
+            ..ViewConfig::default()
+        };
+        let err = bad.check().unwrap_err().to_string();
+        assert!(err.contains("bind") && err.contains("localhost"), "{err}");
+        let off = ViewConfig {
+            foxglove_bind: String::new(),
+            ..ViewConfig::default()
+        };
+        assert_eq!(off.check().unwrap().1, None);
+        let slow = ViewConfig {
+            frame_hz: 0.0,
+            ..ViewConfig::default()
+        };
+        assert!(slow.check().unwrap_err().to_string().contains("frame_hz"));
+    }
+}

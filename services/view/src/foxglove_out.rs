@@ -1,0 +1,460 @@
+//! The Foxglove live endpoint (the official `foxglove` SDK's WebSocket server): both arms as
+//! capsules in a `SceneUpdate`, the closest pair as a line, the frames as `FrameTransforms`,
+//! and the distances, alert, health and latency as JSON messages Foxglove plots.
+//!
+//! Frames: `robot1_base` (robot 1's base, the frame every point of the pipeline is in; its
+//! parent `world` is the same frame), `robot1_flange` and `robot2_flange` (from ArmGeometry),
+//! `robot2_base` (position of robot 2's base origin; its orientation is not in the topics the
+//! view reads, so it is published with robot 1's orientation).
+//!
+//! Logging is non-blocking: the SDK queues per client and drops the oldest messages of a slow
+//! client; with no client connected a log call only checks that there is no sink.
+
+use std::sync::Arc;
+
+use foxglove::schemas::{
+    line_primitive, Color, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive,
+    Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Vector3,
+};
+use foxglove::{Channel, ChannelBuilder, Context, RawChannel, Schema};
+use serde_json::json;
+
+use crate::model::Frame;
+use clearance_messages::{ArmGeometry, RigidTransform};
+
+pub const TOPIC_ARMS: &str = "/clearance/arms";
+pub const TOPIC_CLOSEST: &str = "/clearance/closest_pair";
+pub const TOPIC_TF: &str = "/tf";
+pub const TOPIC_DISTANCES: &str = "/clearance/distances";
+pub const TOPIC_ALERT: &str = "/clearance/alert";
+pub const TOPIC_HEALTH: &str = "/clearance/health";
+pub const TOPIC_LATENCY: &str = "/clearance/latency";
+
+const ARM_COLOURS: [Color; 2] = [
+    Color {
+        r: 0.25,
+        g: 0.55,
+        b: 0.95,
+        a: 0.85,
+    },
+    Color {
+        r: 0.95,
+        g: 0.6,
+        b: 0.2,
+        a: 0.85,
+    },
+];
+const CLOSEST: Color = Color {
+    r: 0.95,
+    g: 0.1,
+    b: 0.1,
+    a: 1.0,
+};
+
+pub struct FoxgloveOut {
+    arms: Channel<SceneUpdate>,
+    closest: Channel<SceneUpdate>,
+    tf: Channel<FrameTransforms>,
+    distances: Arc<RawChannel>,
+    alert: Arc<RawChannel>,
+    health: Arc<RawChannel>,
+    latency: Arc<RawChannel>,
+}
+
+fn json_channel(
+    ctx: &Arc<Context>,
+    topic: &str,
+    name: &str,
+    schema: serde_json::Value,
+) -> anyhow::Result<Arc<RawChannel>> {
+    Ok(ChannelBuilder::new(topic)
+        .context(ctx)
+        .message_encoding("json")
+        .schema(Schema::new(
+            name,
+            "jsonschema",
+            serde_json::to_vec(&schema)?,
+        ))
+        .build_raw()?)
+}
+
+fn number_or_null() -> serde_json::Value {
+    json!({"type": ["number", "null"]})
+}
+
+impl FoxgloveOut {
+    pub fn new(ctx: &Arc<Context>) -> anyhow::Result<Self> {
+        let n = number_or_null;
+        Ok(FoxgloveOut {
+            arms: ChannelBuilder::new(TOPIC_ARMS).context(ctx).build(),
+            closest: ChannelBuilder::new(TOPIC_CLOSEST).context(ctx).build(),
+            tf: ChannelBuilder::new(TOPIC_TF).context(ctx).build(),
+            distances: json_channel(
+                ctx,
+                TOPIC_DISTANCES,
+                "clearance.Distances",
+                json!({"type": "object", "properties": {
+                    "axis_m": n(), "surface_m": n(), "neural_m": n(), "warn_m": {"type": "number"},
+                    "link_r1": {"type": "integer"}, "link_r2": {"type": "integer"}}}),
+            )?,
+            alert: json_channel(
+                ctx,
+                TOPIC_ALERT,
+                "clearance.Alert",
+                json!({"type": "object", "properties": {
+                    "state": {"type": "string"}, "level": {"type": "integer"},
+                    "live": {"type": "boolean"}, "seq": {"type": "integer"},
+                    "reasons": {"type": "array", "items": {"type": "string"}}}}),
+            )?,
+            health: json_channel(
+                ctx,
+                TOPIC_HEALTH,
+                "clearance.Health",
+                json!({"type": "object", "properties": {
+                    "live": {"type": "boolean"}, "unhealthy": {"type": "integer"},
+                    "stages": {"type": "array", "items": {"type": "object"}}}}),
+            )?,
+            latency: json_channel(
+                ctx,
+                TOPIC_LATENCY,
+                "clearance.Latency",
+                json!({"type": "object", "additionalProperties": n()}),
+            )?,
+        })
+    }
+
+    /// Log one display frame (and the geometry it shows) to every connected client.
+    pub fn log(&self, frame: &Frame, geometry: Option<&ArmGeometry>, radii: &[f64]) {
+        if let Some(g) = geometry {
+            if self.arms.has_sinks() {
+                self.arms.log(&arms_scene(g, frame, radii));
+            }
+            if self.tf.has_sinks() {
+                self.tf.log(&transforms(g));
+            }
+        }
+        if self.closest.has_sinks() {
+            self.closest.log(&closest_scene(frame));
+        }
+        let level = match frame.state {
+            "SAFE" => 0,
+            "WARNING" => 1,
+            "FAULT" => 2,
+            _ => 3,
+        };
+        let pair = frame.axis_pair.as_ref().map(|p| p.links);
+        let messages = [
+            (
+                &self.distances,
+                json!({"axis_m": frame.axis_m, "surface_m": frame.surface_m,
+                       "neural_m": frame.neural_m, "warn_m": frame.warn_m,
+                       "link_r1": pair.map(|l| l[0]), "link_r2": pair.map(|l| l[1])}),
+            ),
+            (
+                &self.alert,
+                json!({"state": frame.state, "level": level, "live": frame.live,
+                       "seq": frame.seq, "reasons": frame.reasons}),
+            ),
+            (
+                &self.health,
+                json!({"live": frame.health_live,
+                       "unhealthy": frame.health.iter().filter(|s| !s.healthy).count(),
+                       "stages": frame.health}),
+            ),
+            (
+                &self.latency,
+                serde_json::Value::Object(
+                    frame
+                        .latency_us
+                        .iter()
+                        .map(|(k, v)| (format!("{k}_us"), json!(v.map(|v| v[0]))))
+                        .collect(),
+                ),
+            ),
+        ];
+        for (channel, value) in messages {
+            if channel.has_sinks() {
+                if let Ok(bytes) = serde_json::to_vec(&value) {
+                    channel.log(&bytes);
+                }
+            }
+        }
+    }
+}
+
+fn v3(p: &[f64; 3]) -> Vector3 {
+    Vector3 {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+fn p3(p: &[f64; 3]) -> Point3 {
+    Point3 {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+const IDENTITY: Quaternion = Quaternion {
+    x: 0.0,
+    y: 0.0,
+    z: 0.0,
+    w: 1.0,
+};
+
+/// The rotation that takes +z onto the unit vector `d`.
+fn z_onto(d: [f64; 3]) -> Quaternion {
+    let w = 1.0 + d[2];
+    if w < 1e-9 {
+        return Quaternion {
+            x: 1.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+    }
+    let (x, y) = (-d[1], d[0]);
+    let n = (x * x + y * y + w * w).sqrt();
+    Quaternion {
+        x: x / n,
+        y: y / n,
+        z: 0.0,
+        w: w / n,
+    }
+}
+
+/// The quaternion of a rotation given by its columns (the frame's axes).
+fn quaternion(t: &RigidTransform) -> Quaternion {
+    let [x, y, z] = t.axes;
+    // m[row][col] with columns x, y, z.
+    let m = [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]];
+    let trace = m[0][0] + m[1][1] + m[2][2];
+    let q = if trace > 0.0 {
+        let s = (trace + 1.0).sqrt() * 2.0;
+        [
+            (m[2][1] - m[1][2]) / s,
+            (m[0][2] - m[2][0]) / s,
+            (m[1][0] - m[0][1]) / s,
+            0.25 * s,
+        ]
+    } else if m[0][0] > m[1][1] && m[0][0] > m[2][2] {
+        let s = (1.0 + m[0][0] - m[1][1] - m[2][2]).sqrt() * 2.0;
+        [
+            0.25 * s,
+            (m[0][1] + m[1][0]) / s,
+            (m[0][2] + m[2][0]) / s,
+            (m[2][1] - m[1][2]) / s,
+        ]
+    } else if m[1][1] > m[2][2] {
+        let s = (1.0 + m[1][1] - m[0][0] - m[2][2]).sqrt() * 2.0;
+        [
+            (m[0][1] + m[1][0]) / s,
+            0.25 * s,
+            (m[1][2] + m[2][1]) / s,
+            (m[0][2] - m[2][0]) / s,
+        ]
+    } else {
+        let s = (1.0 + m[2][2] - m[0][0] - m[1][1]).sqrt() * 2.0;
+        [
+            (m[0][2] + m[2][0]) / s,
+            (m[1][2] + m[2][1]) / s,
+            0.25 * s,
+            (m[1][0] - m[0][1]) / s,
+        ]
+    };
+    Quaternion {
+        x: q[0],
+        y: q[1],
+        z: q[2],
+        w: q[3],
+    }
+}
+
+fn sphere(at: &[f64; 3], radius: f64, color: Color) -> SpherePrimitive {
+    SpherePrimitive {
+        pose: Some(Pose {
+            position: Some(v3(at)),
+            orientation: Some(IDENTITY),
+        }),
+        size: Some(Vector3 {
+            x: 2.0 * radius,
+            y: 2.0 * radius,
+            z: 2.0 * radius,
+        }),
+        color: Some(color),
+    }
+}
+
+/// Each link of both arms as a capsule: a cylinder and a sphere at each end; the closest
+/// links (axis) in red.
+pub fn arms_scene(g: &ArmGeometry, frame: &Frame, radii: &[f64]) -> SceneUpdate {
+    let closest = frame.axis_pair.as_ref().map(|p| p.links);
+    let entities = (0..2)
+        .map(|arm| {
+            let chain = g.chain(arm);
+            let mut cylinders = Vec::new();
+            let mut spheres = Vec::new();
+            for (i, seg) in chain.windows(2).enumerate() {
+                let link = i + 1;
+                let r = radii.get(i).copied().unwrap_or(0.05).max(0.002);
+                let color = if closest.is_some_and(|l| l[arm] as usize == link) {
+                    CLOSEST
+                } else {
+                    ARM_COLOURS[arm]
+                };
+                let (a, b) = (seg[0], seg[1]);
+                let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                if len > 1e-9 {
+                    let mid = [
+                        (a[0] + b[0]) / 2.0,
+                        (a[1] + b[1]) / 2.0,
+                        (a[2] + b[2]) / 2.0,
+                    ];
+                    cylinders.push(CylinderPrimitive {
+                        pose: Some(Pose {
+                            position: Some(v3(&mid)),
+                            orientation: Some(z_onto([d[0] / len, d[1] / len, d[2] / len])),
+                        }),
+                        size: Some(Vector3 {
+                            x: 2.0 * r,
+                            y: 2.0 * r,
+                            z: len,
+                        }),
+                        bottom_scale: 1.0,
+                        top_scale: 1.0,
+                        color: Some(color),
+                    });
+                }
+                spheres.push(sphere(&a, r, color));
+                spheres.push(sphere(&b, r, color));
+            }
+            SceneEntity {
+                frame_id: "robot1_base".into(),
+                id: format!("arm{}", arm + 1),
+                cylinders,
+                spheres,
+                ..SceneEntity::default()
+            }
+        })
+        .collect();
+    SceneUpdate {
+        entities,
+        ..SceneUpdate::default()
+    }
+}
+
+/// The axis closest pair as a line between its witness points, with a sphere on each.
+pub fn closest_scene(frame: &Frame) -> SceneUpdate {
+    let mut entity = SceneEntity {
+        frame_id: "robot1_base".into(),
+        id: "closest_pair".into(),
+        ..SceneEntity::default()
+    };
+    if let Some(p) = &frame.axis_pair {
+        entity.lines.push(LinePrimitive {
+            r#type: line_primitive::Type::LineList as i32,
+            pose: Some(Pose {
+                position: Some(Vector3::default()),
+                orientation: Some(IDENTITY),
+            }),
+            thickness: 4.0,
+            scale_invariant: true,
+            points: p.witness.iter().map(p3).collect(),
+            color: Some(CLOSEST),
+            ..LinePrimitive::default()
+        });
+        for w in &p.witness {
+            entity.spheres.push(sphere(w, 0.015, CLOSEST));
+        }
+    }
+    SceneUpdate {
+        entities: vec![entity],
+        ..SceneUpdate::default()
+    }
+}
+
+pub fn transforms(g: &ArmGeometry) -> FrameTransforms {
+    let tf = |parent: &str, child: &str, t: Vector3, r: Quaternion| FrameTransform {
+        parent_frame_id: parent.into(),
+        child_frame_id: child.into(),
+        translation: Some(t),
+        rotation: Some(r),
+        ..FrameTransform::default()
+    };
+    FrameTransforms {
+        transforms: vec![
+            tf("world", "robot1_base", Vector3::default(), IDENTITY),
+            tf("robot1_base", "robot2_base", v3(&g.points[1][0]), IDENTITY),
+            tf(
+                "robot1_base",
+                "robot1_flange",
+                v3(&g.flange[0].position),
+                quaternion(&g.flange[0]),
+            ),
+            tf(
+                "robot1_base",
+                "robot2_flange",
+                v3(&g.flange[1].position),
+                quaternion(&g.flange[1]),
+            ),
+        ],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rotate(q: &Quaternion, v: [f64; 3]) -> [f64; 3] {
+        // v' = v + 2w (u x v) + 2 u x (u x v)
+        let u = [q.x, q.y, q.z];
+        let cross = |a: [f64; 3], b: [f64; 3]| {
+            [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ]
+        };
+        let t = cross(u, v);
+        let t2 = cross(u, t);
+        [0, 1, 2].map(|i| v[i] + 2.0 * q.w * t[i] + 2.0 * t2[i])
+    }
+
+    #[test]
+    fn z_goes_onto_the_link_direction() {
+        for d in [
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, -1.0],
+            [1.0, 0.0, 0.0],
+            [0.6, -0.8, 0.0],
+            [0.48, 0.6, 0.64],
+        ] {
+            let r = rotate(&z_onto(d), [0.0, 0.0, 1.0]);
+            for i in 0..3 {
+                assert!((r[i] - d[i]).abs() < 1e-9, "{d:?} -> {r:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn rotation_matrices_become_their_quaternions() {
+        // 90 degrees about z: x -> y, y -> -x.
+        let t = RigidTransform {
+            position: [0.0; 3],
+            axes: [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+        };
+        let q = quaternion(&t);
+        let r = rotate(&q, [1.0, 0.0, 0.0]);
+        assert!((r[1] - 1.0).abs() < 1e-9 && r[0].abs() < 1e-9, "{r:?}");
+        let flip = RigidTransform {
+            position: [0.0; 3],
+            axes: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+        };
+        let r = rotate(&quaternion(&flip), [0.0, 1.0, 0.0]);
+        assert!((r[1] + 1.0).abs() < 1e-9, "{r:?}");
+    }
+}

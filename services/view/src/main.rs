@@ -1,0 +1,110 @@
+//! clearance-view: `clearance-view --config pipeline.toml`; reads [view] (see the crate docs),
+//! [alert] warn_axis_m, [distance] radii and [isolation].
+//! Exit codes: 0 stopped by SIGINT/SIGTERM, 1 error (bad config, a port in use, ...).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result};
+use clap::Parser;
+use clearance_messages::monotonic_ns;
+use clearance_runtime::{create_node, logging, Isolation, Shutdown};
+use clearance_view::config::Settings;
+use clearance_view::feed::Feed;
+use clearance_view::foxglove_out::FoxgloveOut;
+use clearance_view::model::Model;
+use clearance_view::web;
+use iceoryx2::prelude::*;
+use tokio_tungstenite::tungstenite::Utf8Bytes;
+
+#[derive(Parser, Debug)]
+#[command(version, about = "clearance operator display and Foxglove endpoint")]
+struct Args {
+    /// The pipeline TOML; this process reads [view], [alert], [distance] and [isolation].
+    #[arg(long)]
+    config: PathBuf,
+}
+
+fn run(args: &Args) -> Result<()> {
+    let settings = Settings::load(&args.config)?;
+    let shutdown = Shutdown::on_signals()?;
+    let iso = Isolation::load(&args.config)?;
+    let node = create_node::<ipc::Service>("view", &iso.iox_config()?)?;
+    let feed = Feed::open(&node)?;
+    let mut model = Model::new(
+        settings.radii,
+        settings.warn_axis_m,
+        settings.view.stale_ms,
+        monotonic_ns(),
+    );
+
+    // The servers' threads; the iceoryx2 ports stay on this thread (they are !Send).
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("view-web")
+        .enable_all()
+        .build()
+        .context("start the server threads")?;
+    let page = runtime
+        .block_on(tokio::net::TcpListener::bind(settings.page_addr))
+        .with_context(|| format!("[view] bind = {:?}", settings.page_addr.to_string()))?;
+    let first = serde_json::to_string(&model.frame(monotonic_ns()))?;
+    let (frames, frames_rx) = tokio::sync::watch::channel(Utf8Bytes::from(first));
+    runtime.spawn(web::serve(page, frames_rx, settings.view.max_clients));
+    tracing::info!(url = %format!("http://{}/", settings.page_addr), "operator page");
+
+    let foxglove = match settings.foxglove_addr {
+        None => None,
+        Some(addr) => {
+            let ctx = foxglove::Context::new();
+            let out = FoxgloveOut::new(&ctx)?;
+            let server = runtime
+                .block_on(
+                    foxglove::WebSocketServer::new()
+                        .name("clearance")
+                        .bind(addr.ip().to_string(), addr.port())
+                        .context(&ctx)
+                        .tokio_runtime(runtime.handle())
+                        .start(),
+                )
+                .with_context(|| format!("[view] foxglove_bind = {:?}", addr.to_string()))?;
+            tracing::info!(url = %format!("ws://{addr}"), "Foxglove endpoint");
+            Some((out, server))
+        }
+    };
+
+    let period = Duration::from_secs_f64(1.0 / settings.view.frame_hz);
+    let mut next = Instant::now();
+    while !shutdown.requested() {
+        feed.poll(&mut model)?;
+        let frame = model.frame(monotonic_ns());
+        frames.send_replace(Utf8Bytes::from(serde_json::to_string(&frame)?));
+        if let Some((out, _)) = &foxglove {
+            out.log(&frame, model.geometry(), &model.radii().0);
+        }
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            // Descheduled for longer than a period: go on from now instead of a burst.
+            next = now;
+        }
+    }
+    if let Some((_, server)) = foxglove {
+        let _ = server.stop();
+    }
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    tracing::info!("view stopped");
+    Ok(())
+}
+
+fn main() {
+    let args = Args::parse();
+    logging::init("view");
+    if let Err(e) = run(&args) {
+        tracing::error!("{e:#}");
+        eprintln!("clearance-view: error: {e:#}");
+        std::process::exit(1);
+    }
+}

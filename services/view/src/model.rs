@@ -1,0 +1,393 @@
+//! The display model: the latest sample of every topic the view reads, decimated to one
+//! [`Frame`] per display period. Pure (times are passed in), so that the rules that matter
+//! are unit-tested: a state more severe than the latest one seen within the period is the one
+//! shown, and silence is shown as silence, never as the last state.
+
+use clearance_geometry::LinkRadii;
+use clearance_messages::{
+    Alert, AlertState, ArmGeometry, Clearance, ClosestPair, Health, NeuralClearance, Stage,
+};
+use serde::Serialize;
+
+use crate::words;
+
+/// Health is published every supervisor tick (100 ms): silent for this long, it is shown stale.
+const HEALTH_STALE_NS: u64 = 1_000_000_000;
+/// Latency maxima are kept over windows of this length (the page shows last and max).
+const LATENCY_WINDOW_NS: u64 = 1_000_000_000;
+
+/// The latency paths shown, in the page's order.
+pub const LATENCY_PATHS: [&str; 7] = [
+    "acquire",
+    "fk",
+    "distance",
+    "alert",
+    "end_to_end",
+    "infer",
+    "neural_end_to_end",
+];
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Window {
+    last_us: f64,
+    current_max_us: f64,
+    previous_max_us: f64,
+    window_start_ns: u64,
+    seen: bool,
+}
+
+impl Window {
+    fn add(&mut self, ns: u64, now_ns: u64) {
+        let us = ns as f64 / 1000.0;
+        if now_ns.saturating_sub(self.window_start_ns) >= LATENCY_WINDOW_NS {
+            self.previous_max_us = self.current_max_us;
+            self.current_max_us = 0.0;
+            self.window_start_ns = now_ns;
+        }
+        self.last_us = us;
+        self.current_max_us = self.current_max_us.max(us);
+        self.seen = true;
+    }
+
+    fn shown(&self) -> Option<[f64; 2]> {
+        self.seen
+            .then(|| [self.last_us, self.current_max_us.max(self.previous_max_us)])
+    }
+}
+
+/// What the page and the Foxglove endpoint show, at one instant.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Frame {
+    /// Milliseconds since the view started (the page's plot time axis).
+    pub t_ms: f64,
+    /// An Alert arrived within the staleness limit.
+    pub live: bool,
+    /// Milliseconds since the last Alert (null: none yet).
+    pub feed_age_ms: Option<f64>,
+    /// SAFE / WARNING / FAULT, or NO DATA when the feed is not live.
+    pub state: &'static str,
+    /// The last state received (also when the feed is not live).
+    pub last_state: Option<&'static str>,
+    /// The reasons in words.
+    pub reasons: Vec<String>,
+    pub seq: u64,
+    /// Distances, metres (null: not available).
+    pub axis_m: Option<f64>,
+    pub surface_m: Option<f64>,
+    pub neural_m: Option<f64>,
+    pub warn_m: f64,
+    /// The closest link pairs and witness points (from Clearance).
+    pub axis_pair: Option<Pair>,
+    pub surface_pair: Option<Pair>,
+    /// Per arm the chain's points (robot 1's frame); empty when no valid geometry.
+    pub arms: Vec<Vec<[f64; 3]>>,
+    /// Capsule radius of each link 1..8 (8 = tool).
+    pub radii: [f64; 8],
+    pub health: Vec<StageRow>,
+    pub health_live: bool,
+    /// Latency per path: [last, max over the last 1-2 s] in µs.
+    pub latency_us: Vec<(&'static str, Option<[f64; 2]>)>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Pair {
+    pub distance_m: f64,
+    /// 1-based links of robot 1 and robot 2 (8 = tool).
+    pub links: [u8; 2],
+    pub witness: [[f64; 3]; 2],
+}
+
+impl Pair {
+    fn of(p: &ClosestPair) -> Option<Pair> {
+        let finite = p.distance_m.is_finite() && p.witness.iter().flatten().all(|v| v.is_finite());
+        (finite && p.link[0] > 0 && p.link[1] > 0).then_some(Pair {
+            distance_m: p.distance_m,
+            links: p.link,
+            witness: p.witness,
+        })
+    }
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct StageRow {
+    pub name: String,
+    pub status: &'static str,
+    pub healthy: bool,
+    pub pid: u32,
+    pub restarts: u32,
+    pub faults: Vec<&'static str>,
+}
+
+/// The latest samples and what was seen since the last frame.
+#[derive(Debug)]
+pub struct Model {
+    radii: LinkRadii,
+    warn_m: f64,
+    stale_ns: u64,
+    start_ns: u64,
+    alert: Option<(Alert, u64)>,
+    /// The most severe Alert since the last frame (shown if more severe than the latest).
+    worst: Option<Alert>,
+    clearance: Option<Clearance>,
+    neural: Option<NeuralClearance>,
+    geometry: Option<ArmGeometry>,
+    health: Option<(Health, u64)>,
+    latency: [Window; 7],
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+impl Model {
+    pub fn new(radii: LinkRadii, warn_m: f64, stale_ms: u64, start_ns: u64) -> Self {
+        Model {
+            radii,
+            warn_m,
+            stale_ns: stale_ms * 1_000_000,
+            start_ns,
+            alert: None,
+            worst: None,
+            clearance: None,
+            neural: None,
+            geometry: None,
+            health: None,
+            latency: [Window::default(); 7],
+        }
+    }
+
+    pub fn on_alert(&mut self, a: &Alert, now_ns: u64) {
+        self.alert = Some((*a, now_ns));
+        if self.worst.is_none_or(|w| a.state() > w.state()) {
+            self.worst = Some(*a);
+        }
+        let s = &a.stamps;
+        let t = a.t_acquired_ns;
+        let hops = [
+            s.since_acquired_ns(t, Stage::Acquire),
+            s.hop_ns(Stage::Acquire, Stage::Fk),
+            s.hop_ns(Stage::Fk, Stage::Distance),
+            s.hop_ns(Stage::Distance, Stage::Alert),
+            s.since_acquired_ns(t, Stage::Alert),
+        ];
+        for (w, ns) in self.latency.iter_mut().zip(hops) {
+            if let Some(ns) = ns {
+                w.add(ns, now_ns);
+            }
+        }
+    }
+
+    pub fn on_clearance(&mut self, c: &Clearance) {
+        self.clearance = Some(*c);
+    }
+
+    pub fn on_neural(&mut self, n: &NeuralClearance, now_ns: u64) {
+        self.neural = Some(*n);
+        let s = &n.stamps;
+        if let Some(ns) = s.hop_ns(Stage::Acquire, Stage::Infer) {
+            self.latency[5].add(ns, now_ns);
+        }
+        if let Some(ns) = s.since_acquired_ns(n.t_acquired_ns, Stage::Infer) {
+            self.latency[6].add(ns, now_ns);
+        }
+    }
+
+    pub fn on_geometry(&mut self, g: &ArmGeometry) {
+        self.geometry = Some(*g);
+    }
+
+    pub fn on_health(&mut self, h: &Health, now_ns: u64) {
+        self.health = Some((*h, now_ns));
+    }
+
+    /// The latest valid geometry (for the 3D scene of the Foxglove endpoint).
+    pub fn geometry(&self) -> Option<&ArmGeometry> {
+        self.geometry.as_ref().filter(|g| g.is_valid())
+    }
+
+    pub fn radii(&self) -> &LinkRadii {
+        &self.radii
+    }
+
+    /// The frame for `now_ns`; starts a new decimation period.
+    pub fn frame(&mut self, now_ns: u64) -> Frame {
+        let worst = self.worst.take();
+        let age = self.alert.map(|(_, t)| now_ns.saturating_sub(t));
+        let live = age.is_some_and(|a| a <= self.stale_ns);
+        let latest = self.alert.map(|(a, _)| a);
+        // Within the period the most severe decision wins: a FAULT that lasted one sample
+        // between two frames is still shown for one frame.
+        let shown = match (latest, worst) {
+            (Some(l), Some(w)) if w.state() > l.state() => Some(w),
+            (l, _) => l,
+        };
+        let (state, reasons) = match (&shown, age) {
+            (Some(a), Some(_)) if live => (
+                a.state().name(),
+                words::alert_reasons(a.reason, self.warn_m),
+            ),
+            (Some(a), Some(age)) => (
+                "NO DATA",
+                vec![format!(
+                    "no decision from the pipeline for {:.1} s (last state {})",
+                    age as f64 / 1e9,
+                    a.state().name()
+                )],
+            ),
+            _ => (
+                "NO DATA",
+                vec!["waiting for the first decision of the pipeline".to_owned()],
+            ),
+        };
+        let clearance = self.clearance.filter(|c| c.is_valid());
+        let neural = self.neural.filter(|n| n.is_valid());
+        let alert_axis = shown.and_then(|a| finite(a.axis_m));
+        let health_live = self
+            .health
+            .is_some_and(|(_, t)| now_ns.saturating_sub(t) <= HEALTH_STALE_NS);
+        let health = self
+            .health
+            .map(|(h, _)| h.stages().iter().map(words::stage_row).collect())
+            .unwrap_or_default();
+        let mut radii = [0.0; 8];
+        radii.copy_from_slice(&self.radii.0[..8]);
+        Frame {
+            t_ms: now_ns.saturating_sub(self.start_ns) as f64 / 1e6,
+            live,
+            feed_age_ms: age.map(|a| a as f64 / 1e6),
+            state,
+            last_state: latest.map(|a| a.state().name()),
+            reasons,
+            seq: shown.map_or(0, |a| a.seq),
+            axis_m: clearance
+                .and_then(|c| finite(c.axis.distance_m))
+                .or(alert_axis),
+            surface_m: clearance.and_then(|c| finite(c.surface.distance_m)),
+            neural_m: neural.and_then(|n| finite(n.predicted_m)),
+            warn_m: self.warn_m,
+            axis_pair: clearance.and_then(|c| Pair::of(&c.axis)),
+            surface_pair: clearance.and_then(|c| Pair::of(&c.surface)),
+            arms: self
+                .geometry()
+                .map(|g| (0..2).map(|arm| g.chain(arm).to_vec()).collect())
+                .unwrap_or_default(),
+            radii,
+            health,
+            health_live,
+            latency_us: LATENCY_PATHS
+                .iter()
+                .zip(&self.latency)
+                .map(|(name, w)| (*name, w.shown()))
+                .collect(),
+        }
+    }
+
+    /// Whether the state shown is a live SAFE/WARNING/FAULT (for tests and logs).
+    pub fn live_state(&self, now_ns: u64) -> Option<AlertState> {
+        self.alert
+            .filter(|(_, t)| now_ns.saturating_sub(*t) <= self.stale_ns)
+            .map(|(a, _)| a.state())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clearance_messages::geometry::VALID;
+    use clearance_messages::{StageHealth, Stamps};
+
+    const MS: u64 = 1_000_000;
+
+    fn alert(seq: u64, state: AlertState, reason: u32) -> Alert {
+        Alert {
+            seq,
+            t_acquired_ns: 1000,
+            stamps: Stamps {
+                acquire_ns: 2000,
+                fk_ns: 3000,
+                distance_ns: 5000,
+                infer_ns: 0,
+                alert_ns: 9000,
+            },
+            axis_m: 0.3,
+            surface_m: 0.2,
+            neural_m: f64::NAN,
+            state: state as u8,
+            _pad: [0; 3],
+            reason,
+            estimates: 1,
+            _pad2: 0,
+        }
+    }
+
+    fn model() -> Model {
+        Model::new(LinkRadii::GEN3, 0.2, 300, 0)
+    }
+
+    #[test]
+    fn silence_is_no_data_never_the_last_state() {
+        let mut m = model();
+        let f = m.frame(10 * MS);
+        assert_eq!(f.state, "NO DATA");
+        assert!(!f.live);
+        m.on_alert(&alert(1, AlertState::Safe, 0), 20 * MS);
+        let f = m.frame(30 * MS);
+        assert_eq!((f.state, f.live), ("SAFE", true));
+        let f = m.frame(400 * MS);
+        assert_eq!(
+            (f.state, f.live, f.last_state),
+            ("NO DATA", false, Some("SAFE"))
+        );
+        assert!(f.reasons[0].contains("last state SAFE"), "{:?}", f.reasons);
+    }
+
+    #[test]
+    fn the_most_severe_state_of_a_period_is_shown_once() {
+        let mut m = model();
+        m.on_alert(&alert(1, AlertState::Safe, 0), MS);
+        m.on_alert(
+            &alert(
+                2,
+                AlertState::Fault,
+                clearance_messages::alert::reason::STALE_INPUT,
+            ),
+            2 * MS,
+        );
+        m.on_alert(&alert(3, AlertState::Safe, 0), 3 * MS);
+        let f = m.frame(4 * MS);
+        assert_eq!((f.state, f.seq), ("FAULT", 2));
+        assert!(!f.reasons.is_empty());
+        let f = m.frame(5 * MS);
+        assert_eq!((f.state, f.seq), ("SAFE", 3));
+    }
+
+    #[test]
+    fn latency_and_geometry_come_from_the_samples() {
+        let mut m = model();
+        m.on_alert(&alert(1, AlertState::Warning, 1), MS);
+        let f = m.frame(2 * MS);
+        let e2e = f
+            .latency_us
+            .iter()
+            .find(|(n, _)| *n == "end_to_end")
+            .unwrap();
+        assert_eq!(e2e.1, Some([8.0, 8.0]));
+        assert!(f.arms.is_empty());
+        let mut g = ArmGeometry::invalid(1, 0, Stamps::default(), 0);
+        g.flags = VALID;
+        g.point_count = [8, 9];
+        g.points = [[[0.5; 3]; 9]; 2];
+        m.on_geometry(&g);
+        let mut h = Health::EMPTY;
+        h.stage_count = 1;
+        h.stages[0] = StageHealth::new("fk");
+        m.on_health(&h, 2 * MS);
+        let f = m.frame(3 * MS);
+        assert_eq!((f.arms[0].len(), f.arms[1].len()), (8, 9));
+        assert_eq!(f.health[0].name, "fk");
+        assert!(f.health_live);
+        // Serialises (NaN-free) for the page.
+        let json = serde_json::to_string(&f).unwrap();
+        assert!(json.contains("\"state\":\"WARNING\""), "{json}");
+    }
+}

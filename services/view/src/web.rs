@@ -1,0 +1,252 @@
+//! The operator page: a small HTTP/1.1 server for the embedded assets and a WebSocket that
+//! pushes the display frames, on the tokio + tungstenite stack the Foxglove SDK already brings
+//! (no second server stack in the binary).
+//!
+//! Read-only by construction: GET only, fixed routes, anything a client sends on the WebSocket
+//! is read and dropped. Bounded by construction: at most `max_clients` connections (more are
+//! closed at once), a request head of at most 8 KiB read within 5 s, WebSocket messages from the
+//! client of at most 4 KiB, and per client one pending frame: the frames go through a
+//! `watch` channel that holds only the newest, so a client that reads slowly skips frames and a
+//! client that stops reading is dropped after [`WRITE_TIMEOUT`]. Nothing here touches the
+//! iceoryx2 side: the feed thread only replaces the newest frame.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+use futures_util::{SinkExt, StreamExt};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::{watch, Semaphore};
+use tokio_tungstenite::tungstenite::protocol::{Role, WebSocketConfig};
+use tokio_tungstenite::tungstenite::{handshake::derive_accept_key, Message, Utf8Bytes};
+use tokio_tungstenite::WebSocketStream;
+
+use crate::assets;
+
+const MAX_HEAD: usize = 8 * 1024;
+const HEAD_TIMEOUT: Duration = Duration::from_secs(5);
+/// A frame not taken by the client's socket within this time ends the connection.
+pub const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// The newest frame (JSON), shared by every client.
+pub type Frames = watch::Receiver<Utf8Bytes>;
+
+/// Serve the page on `listener` until the runtime stops.
+pub async fn serve(listener: TcpListener, frames: Frames, max_clients: usize) {
+    let slots = Arc::new(Semaphore::new(max_clients));
+    loop {
+        let (stream, peer) = match listener.accept().await {
+            Ok(c) => c,
+            Err(e) => {
+                // Out of file descriptors and the like: wait instead of spinning.
+                tracing::warn!(error = %e, "page: accept failed");
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                continue;
+            }
+        };
+        let Ok(slot) = slots.clone().try_acquire_owned() else {
+            tracing::warn!(%peer, max_clients, "page: too many clients, connection refused");
+            continue;
+        };
+        let frames = frames.clone();
+        tokio::spawn(async move {
+            let _slot = slot;
+            if let Err(e) = connection(stream, peer, frames).await {
+                tracing::debug!(%peer, error = %e, "page: connection ended");
+            }
+        });
+    }
+}
+
+/// The request head: method, path and the headers that matter here.
+#[derive(Debug, Default)]
+struct Head {
+    method: String,
+    path: String,
+    upgrade_websocket: bool,
+    websocket_key: Option<String>,
+}
+
+fn parse_head(buf: &[u8]) -> Result<Option<Head>, httparse::Error> {
+    let mut headers = [httparse::EMPTY_HEADER; 48];
+    let mut req = httparse::Request::new(&mut headers);
+    match req.parse(buf)? {
+        httparse::Status::Partial => Ok(None),
+        httparse::Status::Complete(_) => {
+            let mut head = Head {
+                method: req.method.unwrap_or("").to_owned(),
+                path: req.path.unwrap_or("").to_owned(),
+                ..Head::default()
+            };
+            for h in req.headers.iter() {
+                if h.name.eq_ignore_ascii_case("upgrade") {
+                    head.upgrade_websocket =
+                        String::from_utf8_lossy(h.value).eq_ignore_ascii_case("websocket");
+                } else if h.name.eq_ignore_ascii_case("sec-websocket-key") {
+                    head.websocket_key = Some(String::from_utf8_lossy(h.value).trim().to_owned());
+                }
+            }
+            Ok(Some(head))
+        }
+    }
+}
+
+async fn read_head(stream: &mut TcpStream) -> anyhow::Result<Head> {
+    let mut buf = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 1024];
+    loop {
+        let n = stream.read(&mut chunk).await?;
+        if n == 0 {
+            anyhow::bail!("closed before a complete request");
+        }
+        buf.extend_from_slice(&chunk[..n]);
+        match parse_head(&buf) {
+            Ok(Some(head)) => return Ok(head),
+            Ok(None) if buf.len() < MAX_HEAD => {}
+            Ok(None) => anyhow::bail!("request head over {MAX_HEAD} bytes"),
+            Err(e) => anyhow::bail!("bad request: {e}"),
+        }
+    }
+}
+
+async fn respond(
+    stream: &mut TcpStream,
+    status: &str,
+    content_type: &str,
+    body: &[u8],
+) -> anyhow::Result<()> {
+    let head = format!(
+        "HTTP/1.1 {status}\r\nContent-Type: {content_type}\r\nContent-Length: {}\r\n\
+         Cache-Control: no-store\r\nX-Content-Type-Options: nosniff\r\n\
+         Content-Security-Policy: default-src 'self'; img-src 'self' data:\r\n\
+         Connection: close\r\n\r\n",
+        body.len()
+    );
+    tokio::time::timeout(WRITE_TIMEOUT, async {
+        stream.write_all(head.as_bytes()).await?;
+        stream.write_all(body).await?;
+        stream.shutdown().await
+    })
+    .await??;
+    Ok(())
+}
+
+async fn connection(mut stream: TcpStream, peer: SocketAddr, frames: Frames) -> anyhow::Result<()> {
+    let _ = stream.set_nodelay(true);
+    let head = match tokio::time::timeout(HEAD_TIMEOUT, read_head(&mut stream)).await {
+        Ok(Ok(h)) => h,
+        Ok(Err(e)) => {
+            let _ = respond(
+                &mut stream,
+                "400 Bad Request",
+                "text/plain",
+                b"bad request\n",
+            )
+            .await;
+            return Err(e);
+        }
+        Err(_) => anyhow::bail!("no request within {HEAD_TIMEOUT:?}"),
+    };
+    if head.method != "GET" {
+        return respond(
+            &mut stream,
+            "405 Method Not Allowed",
+            "text/plain",
+            b"this page is read-only\n",
+        )
+        .await;
+    }
+    let path = head.path.split('?').next().unwrap_or("");
+    if path == "/ws" {
+        return match (head.upgrade_websocket, head.websocket_key) {
+            (true, Some(key)) => websocket(stream, peer, &key, frames).await,
+            _ => {
+                respond(
+                    &mut stream,
+                    "400 Bad Request",
+                    "text/plain",
+                    b"expected a WebSocket upgrade\n",
+                )
+                .await
+            }
+        };
+    }
+    if path == "/frame.json" {
+        let frame = frames.borrow().clone();
+        return respond(&mut stream, "200 OK", "application/json", frame.as_bytes()).await;
+    }
+    match assets::get(path) {
+        Some((content_type, body)) => respond(&mut stream, "200 OK", content_type, body).await,
+        None => respond(&mut stream, "404 Not Found", "text/plain", b"not found\n").await,
+    }
+}
+
+fn ws_config() -> WebSocketConfig {
+    WebSocketConfig::default()
+        .read_buffer_size(4 * 1024)
+        .write_buffer_size(0)
+        .max_write_buffer_size(256 * 1024)
+        .max_message_size(Some(4 * 1024))
+        .max_frame_size(Some(4 * 1024))
+}
+
+async fn websocket(
+    mut stream: TcpStream,
+    peer: SocketAddr,
+    key: &str,
+    mut frames: Frames,
+) -> anyhow::Result<()> {
+    let accept = derive_accept_key(key.as_bytes());
+    let response = format!(
+        "HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Accept: {accept}\r\n\r\n"
+    );
+    tokio::time::timeout(WRITE_TIMEOUT, stream.write_all(response.as_bytes())).await??;
+    let mut ws = WebSocketStream::from_raw_socket(stream, Role::Server, Some(ws_config())).await;
+    tracing::debug!(%peer, "page: client connected");
+    // The newest frame at once, then every new one.
+    frames.mark_changed();
+    loop {
+        tokio::select! {
+            incoming = ws.next() => match incoming {
+                // Read-only page: whatever the client sends is dropped; pings are answered
+                // by tungstenite on the next write.
+                Some(Ok(Message::Close(_))) | None => return Ok(()),
+                Some(Ok(_)) => {}
+                Some(Err(e)) => return Err(e.into()),
+            },
+            changed = frames.changed() => {
+                if changed.is_err() {
+                    let _ = ws.close(None).await;
+                    return Ok(());
+                }
+                let frame = frames.borrow_and_update().clone();
+                match tokio::time::timeout(WRITE_TIMEOUT, ws.send(Message::Text(frame))).await {
+                    Ok(Ok(())) => {}
+                    Ok(Err(e)) => return Err(e.into()),
+                    Err(_) => anyhow::bail!("client took no frame for {WRITE_TIMEOUT:?}: dropped"),
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn heads_parse_and_partial_heads_wait() {
+        let h = parse_head(
+            b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: WebSocket\r\nSec-WebSocket-Key: abc \r\n\r\n",
+        )
+        .unwrap()
+        .unwrap();
+        assert_eq!((h.method.as_str(), h.path.as_str()), ("GET", "/ws"));
+        assert!(h.upgrade_websocket);
+        assert_eq!(h.websocket_key.as_deref(), Some("abc"));
+        assert!(parse_head(b"GET / HTTP/1.1\r\nHost").unwrap().is_none());
+        assert!(parse_head(b"\x00\x01garbage\r\n\r\n").is_err());
+    }
+}
