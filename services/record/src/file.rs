@@ -1,0 +1,239 @@
+//! One MCAP file: a channel per topic with its JSON Schema, the attachments and metadata, and
+//! chunked, lz4-compressed messages.
+//!
+//! Crash safety: chunks are built in memory (the writer never seeks back to patch a chunk
+//! header) and written whole, with [`McapFile::flush`] closing the open chunk on a short period.
+//! After a kill -9 the file ends after the last complete chunk (or in the middle of the one
+//! being written): any MCAP reader that tolerates a missing footer, ours included
+//! ([`crate::read`]), reads every message up to there. With `fsync`, each flush is also on the
+//! disk, so a power cut loses at most one flush period.
+
+use crate::topics::TopicInfo;
+use mcap::records::{MessageHeader, Metadata};
+use mcap::write::NoSeek;
+use mcap::{Attachment, Compression, WriteOptions, Writer};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    #[error("recording {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("recording {path}: {source}")]
+    Mcap {
+        path: PathBuf,
+        source: mcap::McapError,
+    },
+}
+
+/// What every file of a run carries besides the messages.
+#[derive(Clone, Debug, Default)]
+pub struct FileOptions {
+    /// lz4 when true, uncompressed chunks otherwise.
+    pub compress: bool,
+    /// Target uncompressed chunk size, bytes.
+    pub chunk_bytes: u64,
+    /// (name, media type, bytes), e.g. the pipeline config and the model card.
+    pub attachments: Vec<(String, String, Vec<u8>)>,
+    /// One metadata record named "clearance".
+    pub metadata: BTreeMap<String, String>,
+    /// Add the derived 3D scene channel.
+    pub scene: bool,
+}
+
+pub struct McapFile {
+    path: PathBuf,
+    writer: Writer<NoSeek<File>>,
+    /// A second handle on the file for fsync and its size.
+    handle: File,
+    channels: Vec<u16>,
+    scene_channel: Option<u16>,
+    pub messages: u64,
+}
+
+impl McapFile {
+    /// Create `path` (never overwriting: an existing file is an error) with one channel per
+    /// topic, in order.
+    pub fn create(
+        path: &Path,
+        topics: &[TopicInfo],
+        opts: &FileOptions,
+    ) -> Result<Self, FileError> {
+        let io = |source| FileError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let mc = |source| FileError::Mcap {
+            path: path.to_owned(),
+            source,
+        };
+        let file = File::options()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(io)?;
+        let handle = file.try_clone().map_err(io)?;
+        let options = WriteOptions::new()
+            .compression(opts.compress.then_some(Compression::Lz4))
+            .chunk_size(Some(opts.chunk_bytes.max(4096)))
+            .disable_seeking(true)
+            .profile("")
+            .library(format!("clearance-record {}", env!("CARGO_PKG_VERSION")));
+        let mut writer = options.create(NoSeek::new(file)).map_err(mc)?;
+        let mut channels = Vec::with_capacity(topics.len());
+        for t in topics {
+            let schema = writer
+                .add_schema(t.schema_name, "jsonschema", t.schema.as_bytes())
+                .map_err(mc)?;
+            channels.push(
+                writer
+                    .add_channel(schema, t.service, "json", &BTreeMap::new())
+                    .map_err(mc)?,
+            );
+        }
+        let scene_channel = if opts.scene {
+            let schema = writer
+                .add_schema(
+                    crate::scene::SCHEMA_NAME,
+                    "jsonschema",
+                    crate::scene::schema().as_bytes(),
+                )
+                .map_err(mc)?;
+            Some(
+                writer
+                    .add_channel(schema, crate::topics::SCENE_TOPIC, "json", &BTreeMap::new())
+                    .map_err(mc)?,
+            )
+        } else {
+            None
+        };
+        let now = crate::clock::realtime_ns();
+        for (name, media_type, data) in &opts.attachments {
+            writer
+                .attach(&Attachment {
+                    log_time: 0,
+                    create_time: now,
+                    name: name.clone(),
+                    media_type: media_type.clone(),
+                    data: std::borrow::Cow::Borrowed(data),
+                })
+                .map_err(mc)?;
+        }
+        if !opts.metadata.is_empty() {
+            writer
+                .write_metadata(&Metadata {
+                    name: "clearance".into(),
+                    metadata: opts.metadata.clone(),
+                })
+                .map_err(mc)?;
+        }
+        // Header, schemas and channels on disk before the first message.
+        writer.flush().map_err(mc)?;
+        Ok(McapFile {
+            path: path.to_owned(),
+            writer,
+            handle,
+            channels,
+            scene_channel,
+            messages: 0,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Append one message of topic `topic` (index into the topics given to `create`).
+    pub fn write(
+        &mut self,
+        topic: usize,
+        seq: u64,
+        t_ns: u64,
+        data: &[u8],
+    ) -> Result<(), FileError> {
+        let channel_id = self.channels[topic];
+        self.write_channel(channel_id, seq, t_ns, data)
+    }
+
+    /// Append one message to the scene channel (ignored when the file has none).
+    pub fn write_scene(&mut self, seq: u64, t_ns: u64, data: &[u8]) -> Result<(), FileError> {
+        match self.scene_channel {
+            Some(id) => self.write_channel(id, seq, t_ns, data),
+            None => Ok(()),
+        }
+    }
+
+    fn write_channel(
+        &mut self,
+        channel_id: u16,
+        seq: u64,
+        t_ns: u64,
+        data: &[u8],
+    ) -> Result<(), FileError> {
+        let header = MessageHeader {
+            channel_id,
+            // MCAP's sequence is 32 bits; the full seq is in the message itself.
+            sequence: seq as u32,
+            log_time: t_ns,
+            publish_time: t_ns,
+        };
+        self.messages += 1;
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|source| FileError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
+    }
+
+    /// Close the open chunk and hand it to the kernel; with `fsync`, also to the disk.
+    pub fn flush(&mut self, fsync: bool) -> Result<(), FileError> {
+        self.writer.flush().map_err(|source| FileError::Mcap {
+            path: self.path.clone(),
+            source,
+        })?;
+        if fsync {
+            self.handle.sync_data().map_err(|source| FileError::Io {
+                path: self.path.clone(),
+                source,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Bytes on disk so far (the open chunk is not counted).
+    pub fn size(&self) -> u64 {
+        self.handle.metadata().map(|m| m.len()).unwrap_or(0)
+    }
+
+    /// Write the summary and footer: a complete, indexed file.
+    pub fn finish(mut self) -> Result<u64, FileError> {
+        let mc = |source| FileError::Mcap {
+            path: self.path.clone(),
+            source,
+        };
+        self.writer.finish().map_err(mc)?;
+        self.handle.sync_data().map_err(|source| FileError::Io {
+            path: self.path.clone(),
+            source,
+        })?;
+        Ok(self.size())
+    }
+}
+
+/// A new file name in `dir`: `<prefix>-<UTC date>T<time>Z-<part>.mcap`, never one that exists.
+pub fn next_path(dir: &Path, prefix: &str, part: u32) -> PathBuf {
+    let stamp = crate::clock::utc_stamp(crate::clock::realtime_ns());
+    let base = format!("{prefix}-{stamp}-{part:03}");
+    let mut p = dir.join(format!("{base}.mcap"));
+    let mut n = 1;
+    while p.exists() {
+        p = dir.join(format!("{base}.{n}.mcap"));
+        n += 1;
+    }
+    p
+}

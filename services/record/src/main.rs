@@ -1,0 +1,269 @@
+//! clearance-record: every sample of every topic into MCAP files (docs/recording.md).
+//!
+//! `clearance-record --config pipeline.toml [--dir DIR]`; its table is `[record]`
+//! (`clearance_record::config`). Started by the supervisor as an observer stage: it publishes
+//! nothing, and it never slows a stage (iceoryx2 subscribers with safe overflow never block a
+//! publisher; the receive loop only copies samples into a bounded queue; the disk is the writer
+//! thread's).
+//!
+//! On SIGINT/SIGTERM it reads what is left, finishes the file (summary and footer) and prints its
+//! summary: per topic received, written, dropped (queue full: the disk did not keep up) and lost
+//! (overwritten before it read them). Exit codes: 0 stopped, 1 error (config, iceoryx2, disk).
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use clearance_record::config::{CompressionKind, InferModel, RecordConfig};
+use clearance_record::file::FileOptions;
+use clearance_record::receive::{Drain, DrainError};
+use clearance_record::scene::SceneBuilder;
+use clearance_record::topics;
+use clearance_record::writer::{self, WriterReport, WriterSettings};
+use clearance_runtime::config::resolve_path;
+use clearance_runtime::{create_node, load_section, logging, Isolation, Shutdown};
+use iceoryx2::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+#[derive(Parser, Debug)]
+#[command(version, about = "clearance recorder: every topic into MCAP files")]
+struct Args {
+    /// The pipeline TOML; this process reads [record], [isolation], [distance] (capsule radii)
+    /// and [infer] (the model whose card it attaches).
+    #[arg(long)]
+    config: PathBuf,
+    /// Write the files here (overrides [record] dir).
+    #[arg(long)]
+    dir: Option<PathBuf>,
+}
+
+fn main() {
+    let args = Args::parse();
+    logging::init("record");
+    if let Err(e) = run(&args) {
+        tracing::error!("{e:#}");
+        eprintln!("clearance-record: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+/// The attachments: the pipeline config, the model card, and any `attach` files.
+fn attachments(args: &Args, cfg: &RecordConfig) -> Result<Vec<(String, String, Vec<u8>)>> {
+    let mut out = Vec::new();
+    let read = |p: &Path| {
+        std::fs::read(p).with_context(|| format!("[record] attach: cannot read {}", p.display()))
+    };
+    out.push((
+        "pipeline.toml".into(),
+        "application/toml".into(),
+        read(&args.config)?,
+    ));
+    let infer: InferModel = load_section(&args.config, "infer")?;
+    if let Some(model) = infer.model {
+        let card = resolve_path(&model.with_extension("toml"), &args.config);
+        match std::fs::read(&card) {
+            Ok(bytes) => out.push(("model-card.toml".into(), "application/toml".into(), bytes)),
+            Err(e) => tracing::warn!(card = %card.display(), error = %e, "model card not attached"),
+        }
+    }
+    for p in &cfg.attach {
+        let p = resolve_path(p, &args.config);
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        out.push((name, "application/octet-stream".into(), read(&p)?));
+    }
+    Ok(out)
+}
+
+fn run(args: &Args) -> Result<()> {
+    let mut cfg: RecordConfig = load_section(&args.config, "record")?;
+    if let Some(d) = &args.dir {
+        cfg.dir = d.clone();
+    }
+    if let Err(e) = cfg.validate() {
+        bail!("{}: {e}", args.config.display());
+    }
+    let distance: clearance_distance::DistanceConfig = load_section(&args.config, "distance")?;
+    let radii = distance
+        .link_radii()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.config.display()))?;
+
+    let mut metadata = BTreeMap::new();
+    metadata.insert("config".into(), args.config.display().to_string());
+    metadata.insert("recorder_pid".into(), std::process::id().to_string());
+    metadata.insert(
+        "log_time_clock".into(),
+        "CLOCK_MONOTONIC ns (publish stamp of the stage)".into(),
+    );
+    metadata.insert(
+        "started_utc".into(),
+        clearance_record::clock::utc_stamp(clearance_record::clock::realtime_ns()),
+    );
+    if let Ok(stage) = std::env::var("CLEARANCE_STAGE") {
+        metadata.insert("stage".into(), stage);
+    }
+    let settings = WriterSettings {
+        dir: cfg.dir.clone(),
+        prefix: cfg.prefix.clone(),
+        options: FileOptions {
+            compress: cfg.compression == CompressionKind::Lz4,
+            chunk_bytes: cfg.chunk_kib * 1024,
+            attachments: attachments(args, &cfg)?,
+            metadata,
+            scene: cfg.scene_hz > 0.0,
+        },
+        flush: Duration::from_millis(cfg.flush_ms),
+        fsync: cfg.fsync,
+        max_bytes: cfg.max_file_mb * 1024 * 1024,
+        max_age: Duration::from_secs(cfg.max_file_s),
+        scene: (cfg.scene_hz > 0.0).then(|| SceneBuilder::new(radii, cfg.scene_hz)),
+    };
+
+    let shutdown = Shutdown::on_signals()?;
+    let iso = Isolation::load(&args.config)?;
+    let node = create_node::<ipc::Service>(
+        &format!("record-{}", std::process::id()),
+        &iso.iox_config()?,
+    )?;
+    let info = topics::topics();
+    let (tx, rx) = crossbeam::channel::bounded(cfg.queue_samples);
+    let writer_topics = info.clone();
+    let writer = std::thread::Builder::new()
+        .name("record-writer".into())
+        .spawn(move || writer::run(rx, writer_topics, settings))
+        .context("start the writer thread")?;
+    // Subscribe only once the writer is up: the first file exists before the first sample.
+    let mut subs = topics::subscribe_all(&node)?;
+    tracing::info!(
+        topics = info.len(),
+        dir = %cfg.dir.display(),
+        poll_ms = cfg.poll_ms,
+        queue = cfg.queue_samples,
+        "recording"
+    );
+
+    let started = Instant::now();
+    let period = Duration::from_millis(cfg.poll_ms);
+    let mut next = Instant::now() + period;
+    let mut failure: Option<DrainError> = None;
+    'outer: loop {
+        for s in subs.iter_mut() {
+            if let Err(e) = s.drain(&tx) {
+                failure = Some(e);
+                break 'outer;
+            }
+        }
+        if shutdown.requested() {
+            // One last pass above has taken what was published before the signal.
+            break;
+        }
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+            next += period;
+        } else {
+            // Late (descheduled): no burst of catch-up passes, one pass now.
+            next = now + period;
+        }
+    }
+    drop(tx);
+    let report = writer
+        .join()
+        .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
+    let elapsed = started.elapsed();
+    print_summary(&subs, &info, report.as_ref().ok(), elapsed);
+    let report = report.context("writing the recording")?;
+    let _ = report;
+    if let Some(e) = failure {
+        return Err(e.into());
+    }
+    Ok(())
+}
+
+/// CPU time of this process (user + system), seconds.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage fills the struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return f64::NAN;
+    }
+    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
+    t(ru.ru_utime) + t(ru.ru_stime)
+}
+
+fn print_summary(
+    subs: &[Box<dyn Drain>],
+    info: &[topics::TopicInfo],
+    report: Option<&WriterReport>,
+    elapsed: Duration,
+) {
+    let secs = elapsed.as_secs_f64().max(1e-9);
+    let cpu = cpu_seconds();
+    let mut text = String::new();
+    use std::fmt::Write as _;
+    let _ = writeln!(text, "== clearance recorder summary ==");
+    let _ = writeln!(
+        text,
+        "ran {secs:.1} s, CPU {cpu:.2} s ({:.1} % of one core)",
+        100.0 * cpu / secs
+    );
+    let _ = writeln!(
+        text,
+        "{:<28} {:>10} {:>10} {:>9} {:>7} {:>8}",
+        "topic", "received", "written", "dropped", "lost", "restarts"
+    );
+    let (mut dropped, mut lost) = (0, 0);
+    for (i, s) in subs.iter().enumerate() {
+        let st = s.stats();
+        dropped += st.dropped;
+        lost += st.lost;
+        let written = report.map_or(0, |r| r.written.get(i).copied().unwrap_or(0));
+        let _ = writeln!(
+            text,
+            "{:<28} {:>10} {:>10} {:>9} {:>7} {:>8}",
+            info[i].service, st.received, written, st.dropped, st.lost, st.restarts
+        );
+    }
+    if let Some(r) = report {
+        let _ = writeln!(
+            text,
+            "{:<28} {:>10} {:>10}",
+            topics::SCENE_TOPIC,
+            "-",
+            r.scenes
+        );
+        let bytes: u64 = r.files.iter().map(|f| f.bytes).sum();
+        let _ = writeln!(
+            text,
+            "files: {} ({} bytes, {:.0} bytes/s)",
+            r.files.len(),
+            bytes,
+            bytes as f64 / secs
+        );
+        for f in &r.files {
+            let _ = writeln!(
+                text,
+                "  {} ({} messages, {} bytes)",
+                f.path.display(),
+                f.messages,
+                f.bytes
+            );
+        }
+    }
+    if dropped > 0 || lost > 0 {
+        tracing::warn!(dropped, lost, "the recording is NOT lossless");
+        let _ = writeln!(
+            text,
+            "NOT LOSSLESS: {dropped} samples dropped (disk too slow), {lost} lost (read too late)"
+        );
+    } else {
+        let _ = writeln!(
+            text,
+            "lossless: every received sample was written, no seq missing"
+        );
+    }
+    print!("{text}");
+    tracing::info!(dropped, lost, cpu_s = cpu, "recorder stopped");
+}

@@ -1,0 +1,244 @@
+//! The derived 3D scene: a `foxglove.SceneUpdate` (the well-known Foxglove schema, JSON
+//! encoding) with the capsules of both arms from ArmGeometry and the closest pair from
+//! Clearance, so that Foxglove's 3D panel shows the arms next to the plots.
+//!
+//! Foxglove has no capsule primitive: a capsule is a cylinder along the link plus a sphere of the
+//! same radius at each joint. Frame: robot 1's base (`robot1_base`).
+
+use clearance_geometry::LinkRadii;
+use clearance_messages::{ArmGeometry, Clearance};
+use serde_json::{json, Value};
+
+pub const SCHEMA_NAME: &str = "foxglove.SceneUpdate";
+pub const FRAME: &str = "robot1_base";
+
+/// Decimates the scene to `rate_hz` and builds it from the latest geometry of the same seq.
+pub struct SceneBuilder {
+    radii: LinkRadii,
+    period_ns: u64,
+    last_emit_ns: Option<u64>,
+    geometry: Option<ArmGeometry>,
+}
+
+impl SceneBuilder {
+    pub fn new(radii: LinkRadii, rate_hz: f64) -> Self {
+        let period_ns = if rate_hz > 0.0 {
+            (1e9 / rate_hz) as u64
+        } else {
+            u64::MAX
+        };
+        SceneBuilder {
+            radii,
+            period_ns,
+            last_emit_ns: None,
+            geometry: None,
+        }
+    }
+
+    pub fn on_geometry(&mut self, g: &ArmGeometry) {
+        self.geometry = Some(*g);
+    }
+
+    /// The scene for this Clearance when one is due (and the geometry of its seq is known):
+    /// its log time and JSON.
+    pub fn on_clearance(&mut self, c: &Clearance, out: &mut Vec<u8>) -> Option<u64> {
+        if self.period_ns == u64::MAX {
+            return None;
+        }
+        let t = c.stamps.distance_ns;
+        let g = self.geometry.filter(|g| g.seq == c.seq)?;
+        if let Some(last) = self.last_emit_ns {
+            if t < last + self.period_ns && t >= last {
+                return None;
+            }
+        }
+        self.last_emit_ns = Some(t);
+        out.clear();
+        serde_json::to_writer(&mut *out, &scene(&g, c, &self.radii)).expect("JSON value");
+        Some(t)
+    }
+}
+
+fn time(t_ns: u64) -> Value {
+    json!({"sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000})
+}
+
+fn point(p: &[f64; 3]) -> Value {
+    json!({"x": p[0], "y": p[1], "z": p[2]})
+}
+
+fn color(r: f64, g: f64, b: f64, a: f64) -> Value {
+    json!({"r": r, "g": g, "b": b, "a": a})
+}
+
+const IDENTITY: [f64; 4] = [0.0, 0.0, 0.0, 1.0];
+
+fn pose(p: &[f64; 3], q: [f64; 4]) -> Value {
+    json!({"position": point(p), "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}})
+}
+
+/// The rotation taking +z onto the unit vector `d` (a cylinder's axis is z), as x, y, z, w.
+fn z_to(d: [f64; 3]) -> [f64; 4] {
+    // Half-way quaternion: (cross(z, d), 1 + dot(z, d)), normalised.
+    let w = 1.0 + d[2];
+    if w < 1e-9 {
+        return [1.0, 0.0, 0.0, 0.0]; // d = -z: half a turn about x
+    }
+    let (x, y, z) = (-d[1], d[0], 0.0);
+    let n = (x * x + y * y + z * z + w * w).sqrt();
+    [x / n, y / n, z / n, w / n]
+}
+
+fn arm_entity(g: &ArmGeometry, arm: usize, radii: &LinkRadii, t_ns: u64) -> Value {
+    let c = if arm == 0 {
+        color(0.20, 0.45, 0.90, 0.6)
+    } else {
+        color(0.20, 0.75, 0.35, 0.6)
+    };
+    let pts = g.chain(arm);
+    let mut cylinders = Vec::new();
+    let mut spheres = Vec::new();
+    for (i, w) in pts.windows(2).enumerate() {
+        let r = radii.0.get(i).copied().unwrap_or(0.0);
+        let (a, b) = (w[0], w[1]);
+        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let mid = [
+            (a[0] + b[0]) / 2.0,
+            (a[1] + b[1]) / 2.0,
+            (a[2] + b[2]) / 2.0,
+        ];
+        let size = json!({"x": 2.0 * r, "y": 2.0 * r, "z": 2.0 * r});
+        spheres.push(json!({"pose": pose(&a, IDENTITY), "size": size, "color": c}));
+        spheres.push(json!({"pose": pose(&b, IDENTITY), "size": size, "color": c}));
+        if len > 1e-9 {
+            let dir = [d[0] / len, d[1] / len, d[2] / len];
+            cylinders.push(json!({
+                "pose": pose(&mid, z_to(dir)),
+                "size": {"x": 2.0 * r, "y": 2.0 * r, "z": len},
+                "bottom_scale": 1.0, "top_scale": 1.0, "color": c,
+            }));
+        }
+    }
+    json!({
+        "timestamp": time(t_ns), "frame_id": FRAME, "id": format!("arm{}", arm + 1),
+        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
+        "metadata": [{"key": "seq", "value": g.seq.to_string()}],
+        "arrows": [], "cubes": [], "spheres": spheres, "cylinders": cylinders,
+        "lines": [], "triangles": [], "texts": [], "models": [],
+    })
+}
+
+fn closest_entity(c: &Clearance, t_ns: u64) -> Value {
+    let p = &c.axis;
+    let ok = c.is_valid() && p.witness.iter().flatten().all(|v| v.is_finite());
+    let (lines, texts) = if ok {
+        let [a, b] = &p.witness;
+        let mid = [
+            (a[0] + b[0]) / 2.0,
+            (a[1] + b[1]) / 2.0,
+            (a[2] + b[2]) / 2.0,
+        ];
+        let red = color(0.95, 0.15, 0.10, 1.0);
+        (
+            vec![json!({
+                "type": 0, "pose": pose(&[0.0; 3], IDENTITY), "thickness": 4.0,
+                "scale_invariant": true, "points": [point(a), point(b)],
+                "color": red, "colors": [], "indices": [],
+            })],
+            vec![json!({
+                "pose": pose(&mid, IDENTITY), "billboard": true, "font_size": 14.0,
+                "scale_invariant": true, "color": red,
+                "text": format!("axis {:.3} m (links {} / {}), surface {:.3} m",
+                    p.distance_m, p.link[0], p.link[1], c.surface.distance_m),
+            })],
+        )
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    json!({
+        "timestamp": time(t_ns), "frame_id": FRAME, "id": "closest_pair",
+        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
+        "metadata": [{"key": "seq", "value": c.seq.to_string()}],
+        "arrows": [], "cubes": [], "spheres": [], "cylinders": [],
+        "lines": lines, "triangles": [], "texts": texts, "models": [],
+    })
+}
+
+/// The SceneUpdate for one sample.
+pub fn scene(g: &ArmGeometry, c: &Clearance, radii: &LinkRadii) -> Value {
+    let t = c.stamps.distance_ns;
+    let entities = if g.is_valid() {
+        vec![
+            arm_entity(g, 0, radii, t),
+            arm_entity(g, 1, radii, t),
+            closest_entity(c, t),
+        ]
+    } else {
+        vec![closest_entity(c, t)]
+    };
+    json!({"deletions": [], "entities": entities})
+}
+
+/// The JSON Schema registered for the scene channel: Foxglove recognises the channel by the schema
+/// name `foxglove.SceneUpdate`; this text describes the subset of its fields written here.
+pub fn schema() -> String {
+    let num = json!({"type": "number"});
+    let vec3 = json!({"type": "object", "properties": {"x": num, "y": num, "z": num}});
+    let quat = json!({"type": "object", "properties": {"x": num, "y": num, "z": num, "w": num}});
+    let pose = json!({"type": "object", "properties": {"position": vec3, "orientation": quat}});
+    let color = json!({"type": "object", "properties": {"r": num, "g": num, "b": num, "a": num}});
+    let time = json!({"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}});
+    let prim = |extra: Value| {
+        let mut p = json!({"pose": pose, "color": color});
+        for (k, v) in extra.as_object().unwrap() {
+            p[k] = v.clone();
+        }
+        json!({"type": "array", "items": {"type": "object", "properties": p}})
+    };
+    let entity = json!({
+        "type": "object",
+        "properties": {
+            "timestamp": time, "frame_id": {"type": "string"}, "id": {"type": "string"},
+            "lifetime": time, "frame_locked": {"type": "boolean"},
+            "metadata": {"type": "array", "items": {"type": "object", "properties": {"key": {"type": "string"}, "value": {"type": "string"}}}},
+            "spheres": prim(json!({"size": vec3})),
+            "cylinders": prim(json!({"size": vec3, "bottom_scale": num, "top_scale": num})),
+            "lines": prim(json!({"type": {"type": "integer"}, "thickness": num, "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": vec3}})),
+            "texts": prim(json!({"billboard": {"type": "boolean"}, "font_size": num, "scale_invariant": {"type": "boolean"}, "text": {"type": "string"}})),
+        }
+    });
+    json!({
+        "title": SCHEMA_NAME,
+        "description": "An update to the entities displayed in a 3D scene",
+        "type": "object",
+        "properties": {"deletions": {"type": "array"}, "entities": {"type": "array", "items": entity}},
+    })
+    .to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn z_maps_onto_the_direction() {
+        for d in [
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, -1.0],
+            [0.6, 0.0, 0.8],
+        ] {
+            let [x, y, z, w] = z_to(d);
+            // Rotate (0, 0, 1) by q: the third column of the rotation matrix.
+            let r = [
+                2.0 * (x * z + w * y),
+                2.0 * (y * z - w * x),
+                1.0 - 2.0 * (x * x + y * y),
+            ];
+            for i in 0..3 {
+                assert!((r[i] - d[i]).abs() < 1e-12, "{d:?} -> {r:?}");
+            }
+        }
+    }
+}

@@ -1,0 +1,148 @@
+//! The file format without processes: write, read back, cut short, damage.
+
+use clearance_messages::{ArmState, SourceKind};
+use clearance_record::file::{FileOptions, McapFile};
+use clearance_record::read::{for_each_message, read_arm_states, Ending, ReadError};
+use clearance_record::summary::summarize;
+use clearance_record::topics::{topics, Recorded};
+use std::path::Path;
+
+fn sample(seq: u64) -> ArmState {
+    let mut s = ArmState::empty(seq, SourceKind::Mock);
+    s.q = std::array::from_fn(|j| 0.01 * seq as f64 + 0.1 * j as f64 / 3.0);
+    s.dq = [0.0; 14];
+    s.t_acquired_ns = 1_000_000 * seq;
+    s.stamps.acquire_ns = 1_000_000 * seq + 5;
+    s.validate(true);
+    s
+}
+
+fn options() -> FileOptions {
+    FileOptions {
+        compress: true,
+        chunk_bytes: 16 * 1024,
+        attachments: vec![(
+            "pipeline.toml".into(),
+            "application/toml".into(),
+            b"[record]\n".to_vec(),
+        )],
+        metadata: [("k".to_string(), "v".to_string())].into(),
+        scene: true,
+    }
+}
+
+/// Writes `n` ArmStates; `finish` false leaves the file as a kill -9 would (after a flush).
+fn write(path: &Path, n: u64, finish: bool) {
+    let mut f = McapFile::create(path, &topics(), &options()).unwrap();
+    let mut buf = Vec::new();
+    for seq in 1..=n {
+        let s = sample(seq);
+        s.to_json(&mut buf);
+        f.write(0, seq, s.publish_ns(), &buf).unwrap();
+    }
+    f.flush(false).unwrap();
+    if finish {
+        f.finish().unwrap();
+    } else {
+        std::mem::forget(f);
+    }
+}
+
+#[test]
+fn round_trip_counts_and_replay_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.mcap");
+    write(&path, 2000, true);
+    let (samples, ending) = read_arm_states(&path).unwrap();
+    assert_eq!(ending, Ending::Complete);
+    assert_eq!(samples.len(), 2000);
+    for (i, r) in samples.iter().enumerate() {
+        let orig = sample(i as u64 + 1);
+        assert_eq!(r.state.q.map(f64::to_bits), orig.q.map(f64::to_bits));
+        assert_eq!(r.t_receive_ns, orig.t_acquired_ns);
+        assert_eq!(r.state.flags, orig.flags);
+    }
+    let s = summarize(&path).unwrap();
+    assert!(s.complete);
+    assert_eq!(s.topics.len(), 1);
+    assert_eq!(s.topics[0].messages, 2000);
+    assert_eq!(
+        (s.topics[0].first_seq, s.topics[0].last_seq),
+        (Some(1), Some(2000))
+    );
+    assert_eq!(s.topics[0].missing_seqs, 0);
+    assert_eq!(s.topics[0].log_time_reversals, 0);
+    // A file that exists is never overwritten.
+    assert!(McapFile::create(&path, &topics(), &options()).is_err());
+}
+
+#[test]
+fn a_file_left_by_a_crash_reads_up_to_its_last_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("crash.mcap");
+    write(&path, 3000, false);
+    let (samples, ending) = read_arm_states(&path).unwrap();
+    assert_eq!(ending, Ending::Truncated);
+    assert_eq!(samples.len(), 3000, "everything flushed is readable");
+
+    // Cut anywhere: never a panic, always a prefix of the samples, always "truncated".
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    let mut last = 0;
+    for len in (0..bytes.len()).step_by(bytes.len() / 37 + 1) {
+        std::fs::write(&cut, &bytes[..len]).unwrap();
+        match read_arm_states(&cut) {
+            Ok((s, e)) => {
+                assert_eq!(e, Ending::Truncated, "cut at {len}");
+                assert!(s.len() >= last, "cut at {len}");
+                last = s.len();
+                for (i, r) in s.iter().enumerate() {
+                    assert_eq!(r.state.seq, i as u64 + 1);
+                }
+            }
+            Err(e) => {
+                let m = e.to_string();
+                assert!(m.contains("cut.mcap"), "{m}");
+                assert!(len < 16, "cut at {len}: {m}");
+            }
+        }
+    }
+}
+
+#[test]
+fn damaged_and_foreign_files_are_named_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("good.mcap");
+    write(&path, 3000, true);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let mid = bytes.len() / 2;
+    for b in &mut bytes[mid..mid + 64] {
+        *b ^= 0x5a;
+    }
+    let bad = dir.path().join("damaged.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let e = read_arm_states(&bad).unwrap_err();
+    let m = e.to_string();
+    assert!(
+        m.contains("damaged.mcap") && m.contains("damaged after"),
+        "{m}"
+    );
+    assert!(
+        matches!(e, ReadError::Damaged { .. } | ReadError::Message { .. }),
+        "{e:?}"
+    );
+
+    let foreign = dir.path().join("notes.mcap");
+    std::fs::write(&foreign, b"seq,t_receive_ns\n1,2\n").unwrap();
+    let m = for_each_message(&foreign, |_| Ok(()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        m.contains("notes.mcap") && m.contains("not an MCAP file"),
+        "{m}"
+    );
+
+    let missing = dir.path().join("missing.mcap");
+    let m = summarize(&missing).unwrap_err().to_string();
+    assert!(m.contains("missing.mcap"), "{m}");
+}

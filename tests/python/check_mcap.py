@@ -1,0 +1,53 @@
+"""An independent reading of a clearance MCAP recording with the Python `mcap` package (Foxglove's
+reference reader), for tests/tests/record.rs. Prints one JSON object: the channels with their schema
+and encodings, per topic the message count, the seqs and whether log times never go backwards, the
+attachment and metadata names, and whether the file was complete.
+
+    .venv-test/bin/python tests/python/check_mcap.py FILE [--stream]
+
+--stream reads without the summary section (a file cut short by a crash has none) and stops at the
+first incomplete record.
+"""
+import json
+import sys
+
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
+
+
+def main():
+    path = sys.argv[1]
+    stream = "--stream" in sys.argv[2:]
+    out = {"channels": {}, "topics": {}, "attachments": [], "metadata": [], "complete": True, "error": None}
+    with open(path, "rb") as f:
+        reader = NonSeekingReader(f, validate_crcs=True) if stream else make_reader(f, validate_crcs=True)
+        last_log = {}
+        try:
+            for schema, channel, message in reader.iter_messages():
+                out["channels"][channel.topic] = {
+                    "schema": schema.name if schema else "",
+                    "schema_encoding": schema.encoding if schema else "",
+                    "message_encoding": channel.message_encoding,
+                    "schema_is_json": bool(schema) and isinstance(json.loads(schema.data), dict),
+                }
+                t = out["topics"].setdefault(channel.topic, {"count": 0, "seqs": [], "log_time_monotonic": True})
+                t["count"] += 1
+                body = json.loads(message.data)
+                if "seq" in body:
+                    t["seqs"].append(body["seq"])
+                if message.log_time < last_log.get(channel.id, 0):
+                    t["log_time_monotonic"] = False
+                last_log[channel.id] = message.log_time
+        except (McapError, EOFError, ValueError) as e:
+            out["complete"] = False
+            out["error"] = f"{type(e).__name__}: {e}"
+        if not stream:
+            for a in reader.iter_attachments():
+                out["attachments"].append(a.name)
+            for m in reader.iter_metadata():
+                out["metadata"].append({"name": m.name, "metadata": dict(m.metadata)})
+    json.dump(out, sys.stdout)
+
+
+if __name__ == "__main__":
+    main()
