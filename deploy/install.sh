@@ -9,7 +9,8 @@
 #
 # --realtime   also install the real-time drop-in (LimitRTPRIO, LimitMEMLOCK, CPUAffinity)
 # --no-build   do not run cargo; take the binaries from --bin-dir (default target/release)
-# --apt        apt-get install the build and runtime packages first
+# --apt        apt-get install the build and runtime packages first (alsa-utils: aplay, the
+#              player of the audible warning)
 # --enable     systemctl enable --now clearance after installing
 # An existing /etc/clearance/cart.toml is kept; the new one is written next to it as
 # cart.toml.new. The credentials file is created once, empty, mode 0600.
@@ -31,7 +32,7 @@ while [[ $# -gt 0 ]]; do
         --no-user) user=0 ;;
         --no-systemd) systemd=0 ;;
         --enable) enable=1 ;;
-        -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
         *) echo "install.sh: unknown option $1" >&2; exit 2 ;;
     esac
     shift
@@ -128,3 +129,4 @@ if [[ $systemd == 1 ]]; then
 fi
 echo "install.sh: installed $installed binaries to $destdir$prefix/bin; unit $unit_dir/clearance.service"
 echo "  start: systemctl start clearance   logs: journalctl -u clearance -f   health: $prefix/bin/clearance-health-check"
+echo "  sound: $prefix/bin/clearance-alert --config $etc/cart.toml --sound-test   (WARNING, then FAULT tone)"

@@ -29,6 +29,10 @@ struct Args {
     /// Override `status`: auto, plain or off.
     #[arg(long, value_parser = parse_status)]
     status: Option<StatusMode>,
+    /// Play the WARNING tone, then the FAULT tone, once each through the configured sink and
+    /// exit (non-zero when no tone could be sounded).
+    #[arg(long)]
+    sound_test: bool,
 }
 
 fn parse_sound(s: &str) -> Result<SoundKind, String> {
@@ -73,6 +77,16 @@ fn main() -> Result<()> {
     }
     if let Some(s) = args.status {
         config.status = s;
+    }
+    if args.sound_test {
+        match clearance_alert::sound::sound_test(config.sound, &config.sound_dir) {
+            Ok(lines) => lines.iter().for_each(|line| println!("{line}")),
+            Err(e) => {
+                eprintln!("clearance-alert --sound-test: {e}");
+                std::process::exit(1);
+            }
+        }
+        return Ok(());
     }
     let shutdown = Shutdown::on_signals()?;
     let node = create_node::<ipc::Service>("alert", &isolation.iox_config()?)?;

@@ -6,14 +6,18 @@
 //!   machines without a sound device); a transition writes one small file (~20 KB).
 //! - [`DeviceSink`] runs a background thread that pipes the tone, in a loop while the state lasts, to a
 //!   player process (`aplay`, `paplay` or `pw-play`); [`open`] falls back to null with a warning
-//!   where none is installed.
+//!   where none is installed (Debian: `apt-get install alsa-utils` for aplay). A player that
+//!   fails (no sound device) is reported once, with its own error, and tried again only at the
+//!   next change of state: the alert loop runs on either way.
+//!
+//! [`sound_test`] plays both tones once, in the foreground (`clearance-alert --sound-test`).
 
 use crate::config::SoundKind;
 use crate::reasons::AlertState;
 use crate::tone;
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::time::Duration;
 
@@ -42,12 +46,74 @@ pub fn open(kind: SoundKind, wav_dir: &Path) -> Box<dyn SoundSink> {
         SoundKind::Device => match DeviceSink::find_player() {
             Some(player) => Box::new(DeviceSink::spawn(player)),
             None => {
-                tracing::warn!(
-                    "sound: no aplay, paplay or pw-play on PATH: NO AUDIBLE WARNING on this machine"
-                );
+                tracing::warn!("sound: NO AUDIBLE WARNING: {NO_PLAYER}");
                 Box::new(NullSink)
             }
         },
+    }
+}
+
+/// Why the device sink is silent where no player is installed, and what to do about it.
+pub const NO_PLAYER: &str = "no aplay, paplay or pw-play on PATH \
+    (Debian: `sudo apt-get install alsa-utils`, or `deploy/install.sh --apt`)";
+
+/// Why `--sound-test` could not sound a tone.
+#[derive(Debug, thiserror::Error)]
+pub enum SoundTestError {
+    #[error("sound = null: nothing to play (choose --sound device or --sound wav)")]
+    NullSink,
+    #[error("NO AUDIBLE WARNING: {NO_PLAYER}")]
+    NoPlayer,
+    #[error("NO AUDIBLE WARNING: {0}")]
+    PlayerFailed(String),
+    #[error("cannot write the WAV files to {dir}: {source}")]
+    Wav {
+        dir: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// Plays one cycle of the WARNING tone, then one of the FAULT tone, through the sink `kind`
+/// names, waiting for each to finish; returns one line per tone saying where it went.
+pub fn sound_test(kind: SoundKind, wav_dir: &Path) -> Result<Vec<String>, SoundTestError> {
+    let states = [AlertState::Warning, AlertState::Fault];
+    match kind {
+        SoundKind::Null => Err(SoundTestError::NullSink),
+        SoundKind::Wav => {
+            let wav_error = |source| SoundTestError::Wav {
+                dir: wav_dir.to_owned(),
+                source,
+            };
+            let mut sink = WavFileSink::create(wav_dir).map_err(wav_error)?;
+            let mut lines = Vec::new();
+            for state in states {
+                let path = sink.write(state).map_err(wav_error)?;
+                lines.push(format!("{}: wrote {}", state.name(), path.display()));
+            }
+            Ok(lines)
+        }
+        SoundKind::Device => {
+            let player = DeviceSink::find_player().ok_or(SoundTestError::NoPlayer)?;
+            let mut lines = Vec::new();
+            for state in states {
+                let mut playing = start(&player, state)
+                    .map_err(|e| SoundTestError::PlayerFailed(spawn_failure(&player, &e)))?;
+                let status = playing.child.wait().map_err(|e| {
+                    SoundTestError::PlayerFailed(format!("{}: {e}", player.program.display()))
+                })?;
+                if !status.success() {
+                    return Err(SoundTestError::PlayerFailed(
+                        playing.failure(&player, status),
+                    ));
+                }
+                lines.push(format!(
+                    "{}: played via {}",
+                    state.name(),
+                    player.program.display()
+                ));
+            }
+            Ok(lines)
+        }
     }
 }
 
@@ -89,18 +155,26 @@ impl WavFileSink {
     }
 }
 
-impl SoundSink for WavFileSink {
-    fn play(&mut self, state: AlertState) {
-        if state == AlertState::Safe {
-            return;
-        }
+impl WavFileSink {
+    /// Writes the next numbered file with one cycle of `state`'s tone; returns its path.
+    fn write(&mut self, state: AlertState) -> std::io::Result<PathBuf> {
         self.played += 1;
         let path = self
             .dir
             .join(format!("{:04}-{}.wav", self.played, state.name()));
         let bytes = tone::wav_bytes(&tone::pattern(state), tone::SAMPLE_RATE);
-        if let Err(e) = std::fs::write(&path, bytes) {
-            tracing::warn!("sound: cannot write {}: {e}", path.display());
+        std::fs::write(&path, bytes)?;
+        Ok(path)
+    }
+}
+
+impl SoundSink for WavFileSink {
+    fn play(&mut self, state: AlertState) {
+        if state == AlertState::Safe {
+            return;
+        }
+        if let Err(e) = self.write(state) {
+            tracing::warn!("sound: cannot write to {}: {e}", self.dir.display());
         }
     }
     fn describe(&self) -> String {
@@ -183,10 +257,10 @@ impl Drop for DeviceSink {
 /// Keep the current state's tone playing, one cycle per player run, until the state changes.
 fn sound_loop(player: &Player, rx: Receiver<AlertState>) {
     let mut state = AlertState::Safe;
-    let mut child: Option<Child> = None;
-    let mut warned = false;
+    let mut playing: Option<Playing> = None;
+    let mut failures = FailureReport::default();
     loop {
-        let next = if child.is_some() {
+        let next = if playing.is_some() {
             match rx.recv_timeout(Duration::from_millis(20)) {
                 Ok(s) => Some(s),
                 Err(RecvTimeoutError::Timeout) => None,
@@ -206,62 +280,132 @@ fn sound_loop(player: &Player, rx: Receiver<AlertState>) {
         };
         if let Some(s) = next {
             if s != state {
-                stop(&mut child);
+                stop(&mut playing);
                 state = s;
             }
         }
-        if let Some(c) = &mut child {
-            if matches!(c.try_wait(), Ok(Some(_)) | Err(_)) {
-                child = None;
+        let failed = match playing.as_mut().map(|p| p.child.try_wait()) {
+            None | Some(Ok(None)) => None,
+            Some(Ok(Some(status))) => {
+                let finished = playing.take().expect("checked above");
+                (!status.success()).then(|| finished.failure(player, status))
             }
-        }
-        if child.is_none() && state != AlertState::Safe {
+            Some(Err(e)) => {
+                stop(&mut playing);
+                Some(format!("{}: {e}", player.program.display()))
+            }
+        };
+        let failed = failed.or_else(|| {
+            if playing.is_some() || state == AlertState::Safe {
+                return None;
+            }
             match start(player, state) {
-                Ok(c) => child = Some(c),
-                Err(e) => {
-                    if !warned {
-                        tracing::warn!(
-                            "sound: {} failed: {e}: NO AUDIBLE WARNING",
-                            player.program.display()
-                        );
-                        warned = true;
-                    }
-                    // Do not spin on a broken player: wait for the next state change.
-                    match rx.recv() {
-                        Ok(s) => state = s,
-                        Err(_) => break,
-                    }
+                Ok(p) => {
+                    playing = Some(p);
+                    None
                 }
+                Err(e) => Some(spawn_failure(player, &e)),
+            }
+        });
+        if let Some(why) = failed {
+            failures.report(&why);
+            // Do not respawn a failing player at loop speed: wait for the next state change.
+            match rx.recv() {
+                Ok(s) => state = s,
+                Err(_) => break,
             }
         }
     }
-    stop(&mut child);
+    stop(&mut playing);
 }
 
-fn start(player: &Player, state: AlertState) -> std::io::Result<Child> {
+/// One warning for the first failure of the player, the later ones at debug: a machine without
+/// a sound device would otherwise log at every change of state.
+#[derive(Default)]
+struct FailureReport {
+    warned: bool,
+}
+
+impl FailureReport {
+    fn report(&mut self, why: &str) {
+        if self.warned {
+            tracing::debug!("sound: the player failed again: {why}");
+        } else {
+            tracing::warn!("sound: NO AUDIBLE WARNING: {why}");
+            self.warned = true;
+        }
+    }
+}
+
+/// A running player and what it writes to stderr (read by a thread of its own, so that a player
+/// that leaves a daemon holding the pipe cannot block the sound loop).
+struct Playing {
+    child: Child,
+    stderr: Receiver<String>,
+}
+
+impl Playing {
+    /// The player's exit status and the last line of its error output, for the log.
+    fn failure(self, player: &Player, status: ExitStatus) -> String {
+        let output = self
+            .stderr
+            .recv_timeout(Duration::from_millis(500))
+            .unwrap_or_default();
+        let last_line = output.lines().rev().map(str::trim).find(|l| !l.is_empty());
+        match last_line {
+            Some(line) => format!("{} failed ({status}): {line}", player.program.display()),
+            None => format!("{} failed ({status})", player.program.display()),
+        }
+    }
+}
+
+fn spawn_failure(player: &Player, e: &std::io::Error) -> String {
+    format!("cannot run {}: {e}", player.program.display())
+}
+
+fn start(player: &Player, state: AlertState) -> std::io::Result<Playing> {
     let mut child = Command::new(&player.program)
         .args(&player.args)
         .stdin(Stdio::piped())
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()?;
-    let wav = tone::wav_bytes(&tone::pattern(state), tone::SAMPLE_RATE);
-    let mut stdin = child.stdin.take().expect("stdin is piped");
-    // One cycle is ~20 KB: within a pipe buffer's reach, written from this thread only.
-    let written = stdin.write_all(&wav);
-    drop(stdin);
-    if let Err(e) = written {
+    let mut stderr = child.stderr.take().expect("stderr is piped");
+    let (tx, rx) = mpsc::sync_channel(1);
+    let reader = std::thread::Builder::new()
+        .name("alert-sound-err".into())
+        .spawn(move || {
+            let mut text = String::new();
+            // Bounded: only the last line is reported.
+            let _ = (&mut stderr).take(64 * 1024).read_to_string(&mut text);
+            let _ = tx.send(text);
+        });
+    if let Err(e) = reader {
         let _ = child.kill();
         let _ = child.wait();
         return Err(e);
     }
-    Ok(child)
+    let wav = tone::wav_bytes(&tone::pattern(state), tone::SAMPLE_RATE);
+    let mut stdin = child.stdin.take().expect("stdin is piped");
+    // One cycle is ~20 KB: within a pipe buffer's reach, written from this thread only. A player
+    // that exits at once (no device) closes the pipe: its exit status says why, not this write.
+    let written = stdin.write_all(&wav);
+    drop(stdin);
+    let playing = Playing { child, stderr: rx };
+    match written {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            let mut playing = Some(playing);
+            stop(&mut playing);
+            Err(e)
+        }
+        _ => Ok(playing),
+    }
 }
 
-fn stop(child: &mut Option<Child>) {
-    if let Some(mut c) = child.take() {
-        let _ = c.kill();
-        let _ = c.wait();
+fn stop(playing: &mut Option<Playing>) {
+    if let Some(mut p) = playing.take() {
+        let _ = p.child.kill();
+        let _ = p.child.wait();
     }
 }
 
@@ -335,5 +479,86 @@ mod tests {
             open(SoundKind::Null, Path::new("/")).describe(),
             "null (silent)"
         );
+    }
+
+    /// A player that cannot open a device (like aplay on a machine without sound) is run once
+    /// per state change, not respawned in a loop, and its own error is what the report says.
+    #[test]
+    fn a_failing_player_is_retried_only_at_the_next_state_change() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        let player = Player {
+            program: "/bin/sh".into(),
+            args: vec![
+                "-c".into(),
+                format!(
+                    "cat > /dev/null; echo run >> '{}'; echo 'ALSA lib: noise' >&2; \
+                     echo 'aplay: main:831: audio open error: No such file or directory' >&2; exit 1",
+                    runs.display()
+                ),
+            ],
+        };
+        let count = || {
+            std::fs::read_to_string(&runs)
+                .map(|t| t.lines().count())
+                .unwrap_or(0)
+        };
+        let wait_for = |n: usize| {
+            let deadline = Instant::now() + Duration::from_secs(20);
+            while count() < n {
+                assert!(
+                    Instant::now() < deadline,
+                    "the player ran {} times",
+                    count()
+                );
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        };
+        let mut sink = DeviceSink::spawn(player.clone());
+        sink.play(AlertState::Warning);
+        wait_for(1);
+        // A respawning loop would have run it dozens of times in this while.
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(count(), 1, "a failed player is not respawned at once");
+        sink.play(AlertState::Fault);
+        wait_for(2);
+        drop(sink);
+        assert_eq!(count(), 2);
+
+        let playing = start(&player, AlertState::Warning).unwrap();
+        let mut playing = playing;
+        let status = playing.child.wait().unwrap();
+        let why = playing.failure(&player, status);
+        assert!(
+            why.ends_with("aplay: main:831: audio open error: No such file or directory"),
+            "{why}"
+        );
+        assert!(why.contains("exit status: 1"), "{why}");
+    }
+
+    #[test]
+    fn sound_test_writes_both_tones_with_the_wav_sink() {
+        let dir = tempfile::tempdir().unwrap();
+        let lines = sound_test(SoundKind::Wav, dir.path()).unwrap();
+        assert_eq!(lines.len(), 2);
+        assert!(lines[0].starts_with("WARNING: wrote "), "{lines:?}");
+        assert!(lines[1].starts_with("FAULT: wrote "), "{lines:?}");
+        let sink = WavFileSink::create(dir.path()).unwrap();
+        let tones: Vec<Vec<i16>> = sink
+            .files()
+            .iter()
+            .map(|f| tone::parse_wav(&std::fs::read(f).unwrap()).unwrap().1)
+            .collect();
+        assert_eq!(
+            tones,
+            [
+                tone::pattern(AlertState::Warning),
+                tone::pattern(AlertState::Fault)
+            ]
+        );
+        assert!(matches!(
+            sound_test(SoundKind::Null, dir.path()),
+            Err(SoundTestError::NullSink)
+        ));
     }
 }
