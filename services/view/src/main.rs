@@ -3,6 +3,7 @@
 //! Exit codes: 0 stopped by SIGINT/SIGTERM, 1 error (bad config, a port in use, ...).
 
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result};
@@ -45,31 +46,50 @@ fn run(args: &Args) -> Result<()> {
         .enable_all()
         .build()
         .context("start the server threads")?;
-    let page = runtime
-        .block_on(tokio::net::TcpListener::bind(settings.page_addr))
-        .with_context(|| format!("[view] bind = {:?}", settings.page_addr.to_string()))?;
     let first = serde_json::to_string(&model.frame(monotonic_ns()))?;
     let (frames, frames_rx) = tokio::sync::watch::channel(Utf8Bytes::from(first));
-    runtime.spawn(web::serve(page, frames_rx, settings.view.max_clients));
-    tracing::info!(url = %format!("http://{}/", settings.page_addr), "operator page");
+    runtime.spawn(web::bind_and_serve(
+        settings.page_addr,
+        frames_rx,
+        settings.view.max_clients,
+    ));
 
+    // A port in use must not crash-loop the view: both servers retry their bind.
+    let foxglove_server = Arc::new(Mutex::new(None));
     let foxglove = match settings.foxglove_addr {
         None => None,
         Some(addr) => {
             let ctx = foxglove::Context::new();
             let out = FoxgloveOut::new(&ctx)?;
-            let server = runtime
-                .block_on(
-                    foxglove::WebSocketServer::new()
+            let handle = runtime.handle().clone();
+            let slot = foxglove_server.clone();
+            runtime.spawn(async move {
+                let mut warned = false;
+                loop {
+                    let started = foxglove::WebSocketServer::new()
                         .name("clearance")
                         .bind(addr.ip().to_string(), addr.port())
                         .context(&ctx)
-                        .tokio_runtime(runtime.handle())
-                        .start(),
-                )
-                .with_context(|| format!("[view] foxglove_bind = {:?}", addr.to_string()))?;
-            tracing::info!(url = %format!("ws://{addr}"), "Foxglove endpoint");
-            Some((out, server))
+                        .tokio_runtime(&handle)
+                        .start()
+                        .await;
+                    match started {
+                        Ok(server) => {
+                            tracing::info!(url = %format!("ws://{addr}"), "Foxglove endpoint");
+                            *slot.lock().unwrap_or_else(|e| e.into_inner()) = Some(server);
+                            return;
+                        }
+                        Err(e) => {
+                            if !warned {
+                                tracing::error!(%addr, error = %e, "[view] foxglove_bind: cannot start; retrying every 2 s");
+                                warned = true;
+                            }
+                            tokio::time::sleep(web::BIND_RETRY).await;
+                        }
+                    }
+                }
+            });
+            Some(out)
         }
     };
 
@@ -79,7 +99,7 @@ fn run(args: &Args) -> Result<()> {
         feed.poll(&mut model)?;
         let frame = model.frame(monotonic_ns());
         frames.send_replace(Utf8Bytes::from(serde_json::to_string(&frame)?));
-        if let Some((out, _)) = &foxglove {
+        if let Some(out) = &foxglove {
             out.log(&frame, model.geometry(), &model.radii().0);
         }
         next += period;
@@ -91,7 +111,11 @@ fn run(args: &Args) -> Result<()> {
             next = now;
         }
     }
-    if let Some((_, server)) = foxglove {
+    if let Some(server) = foxglove_server
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .take()
+    {
         let _ = server.stop();
     }
     runtime.shutdown_timeout(Duration::from_secs(1));

@@ -32,6 +32,39 @@ pub const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
 /// The newest frame (JSON), shared by every client.
 pub type Frames = watch::Receiver<Utf8Bytes>;
 
+/// How often a bind that failed (the port in use, the address not yet up) is tried again.
+pub const BIND_RETRY: Duration = Duration::from_secs(2);
+
+/// Bind `addr`, retrying every [`BIND_RETRY`] while it fails: the view keeps running (and
+/// shows in Health as alive) instead of exiting into a restart loop.
+pub async fn bind_with_retry(addr: SocketAddr, what: &'static str) -> TcpListener {
+    let mut warned = false;
+    loop {
+        match TcpListener::bind(addr).await {
+            Ok(l) => {
+                if warned {
+                    tracing::info!(%addr, what, "bound at last");
+                }
+                return l;
+            }
+            Err(e) => {
+                if !warned {
+                    tracing::error!(%addr, what, error = %e, "cannot bind; retrying every 2 s");
+                    warned = true;
+                }
+                tokio::time::sleep(BIND_RETRY).await;
+            }
+        }
+    }
+}
+
+/// Bind `addr` (retrying) and serve the page until the runtime stops.
+pub async fn bind_and_serve(addr: SocketAddr, frames: Frames, max_clients: usize) {
+    let listener = bind_with_retry(addr, "operator page").await;
+    tracing::info!(url = %format!("http://{addr}/"), "operator page");
+    serve(listener, frames, max_clients).await
+}
+
 /// Serve the page on `listener` until the runtime stops.
 pub async fn serve(listener: TcpListener, frames: Frames, max_clients: usize) {
     let slots = Arc::new(Semaphore::new(max_clients));
