@@ -1,5 +1,5 @@
 //! Inputs shared by the microbenchmarks and the CLI throughput script: configurations drawn by
-//! the uniform protocol of gen3.md (each joint uniform in its range, robot 2's base uniform in
+//! the uniform protocol of docs/gen3.md (each joint uniform in its range, robot 2's base uniform in
 //! x 0.4..1.2 m, y -0.4..0.4 m, z -0.05..0.05 m, yaw -pi..pi).
 
 use clearance_geometry::ArmChain;

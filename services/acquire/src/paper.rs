@@ -1,4 +1,4 @@
-//! The paper's ten experimental configurations (reference/paper.md, table "RobotConf"), radians:
+//! The paper's ten experimental configurations (docs/paper.md, table "RobotConf"), radians:
 //! robot 1 joints 1..7 then robot 2 joints 1..7.
 
 pub const PAPER_CONFIGURATIONS: [[f64; 14]; 10] = [

@@ -19,7 +19,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Share of samples drawn conditioned on an axis distance below --near-below (0 = the plain
-    /// uniform protocol of gen3.md, the held-out protocol).
+    /// uniform protocol of docs/gen3.md, the held-out protocol).
     #[arg(long, default_value_t = 0.0)]
     pub near_share: f64,
     /// Upper bound of the near-collision band (m).

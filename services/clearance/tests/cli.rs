@@ -21,7 +21,7 @@ fn header() -> String {
     h.join(",")
 }
 
-/// One random configuration by the uniform protocol of gen3.md, as 18 values.
+/// One random configuration by the uniform protocol of docs/gen3.md, as 18 values.
 fn random_config(rng: &mut ChaCha8Rng) -> Vec<f64> {
     let mut v = vec![
         rng.gen_range(0.4..1.2),

@@ -1,5 +1,5 @@
 //! Labelled two-arm configurations for training and evaluating the neural estimate: sampled by
-//! a seeded protocol (gen3.md's uniform protocol by default, plus an optional share of
+//! a seeded protocol (docs/gen3.md's uniform protocol by default, plus an optional share of
 //! near-collision samples), labelled with the exact distances of `distance_batch`, encoded with
 //! clearance-neural's feature encodings, and written as .npy files with a metadata JSON.
 

@@ -42,7 +42,7 @@ pub struct Protocol {
 }
 
 impl Protocol {
-    /// gen3.md's uniform protocol, the held-out evaluation protocol.
+    /// docs/gen3.md's uniform protocol, the held-out evaluation protocol.
     pub fn uniform() -> Self {
         Protocol {
             name: "uniform".into(),

@@ -40,7 +40,7 @@ impl ArmChain {
 pub struct LinkRadii(pub [f64; MAX_LINKS]);
 
 impl LinkRadii {
-    /// Enclosing radii of the ros_kortex Gen3 meshes (gen3.md) mapped onto the DH segments:
+    /// Enclosing radii of the ros_kortex Gen3 meshes (docs/gen3.md) mapped onto the DH segments:
     /// each segment takes the largest mesh it passes through. Link 1 spans base and shoulder,
     /// links 2-5 the half arms and forearm, links 6-7 the spherical wrist and bracelet.
     /// The tool defaults to a 5 mm laparoscopic instrument shaft.

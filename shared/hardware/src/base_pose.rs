@@ -1,4 +1,4 @@
-//! Robot 2's base in robot 1's base frame from the tracked markers (reference/ndi.md, the seed
+//! Robot 2's base in robot 1's base frame from the tracked markers (docs/hardware.md, the seed
 //! paper's Eqs. HNDI1, HNDI2, HR12, with the full rotation kept), and the hold that serves the
 //! 60 Hz tracker poses to 1 kHz joint samples with a staleness limit.
 

@@ -1,4 +1,4 @@
-//! Gen3 forward kinematics from the classic DH table (gen3.md):
+//! Gen3 forward kinematics from the classic DH table (docs/gen3.md):
 //! T_i = Rz(theta_i) Tz(d_i) Rx(alpha_i) (all a_i = 0), after a fixed base row Rx(pi).
 
 use crate::base::BasePose;
@@ -124,7 +124,7 @@ mod tests {
     fn home_configuration_matches_gen3_reference() {
         let q = [0.0f64, 15.0, 180.0, 230.0, 0.0, 55.0, 90.0].map(f64::to_radians);
         let f = forward(&q, &BasePose::IDENTITY).flange.translation.vector;
-        // gen3.md quotes 0.1 mm precision.
+        // docs/gen3.md quotes 0.1 mm precision.
         assert!(
             (f - Vector3::new(0.4566, 0.0010, 0.4338)).norm() < 1.5e-4,
             "{f:?}"

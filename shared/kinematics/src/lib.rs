@@ -1,4 +1,4 @@
-//! Forward kinematics of the Kinova Gen3 7-DOF arm (classic DH table of gen3.md), joint-limit
+//! Forward kinematics of the Kinova Gen3 7-DOF arm (classic DH table of docs/gen3.md), joint-limit
 //! checks, optional instrument segments, and the two-arm scene: both arms in robot 1's base
 //! frame and the exact minimum distance between them, for one configuration or a batch.
 

@@ -1,4 +1,4 @@
-//! Joint limits of the Gen3 (URDF values, gen3.md). Joints 1, 3, 5 and 7 are continuous.
+//! Joint limits of the Gen3 (URDF values, docs/gen3.md). Joints 1, 3, 5 and 7 are continuous.
 
 use crate::gen3::JOINTS;
 use std::f64::consts::PI;

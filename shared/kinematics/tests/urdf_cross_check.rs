@@ -1,5 +1,5 @@
 //! Independent cross-check of the DH forward kinematics against the URDF chain of the Gen3
-//! (ros_kortex gen3_macro.xacro, gen3.md): origin xyz + rpy per joint, rotation about local z.
+//! (ros_kortex gen3_macro.xacro, docs/gen3.md): origin xyz + rpy per joint, rotation about local z.
 
 use clearance_kinematics::{forward, BasePose, JOINT_LIMITS};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -53,7 +53,7 @@ fn dh_flange_agrees_with_urdf_chain() {
             worst_position.max((dh.translation.vector - urdf.translation.vector).norm());
         worst_angle = worst_angle.max(dh.rotation.angle_to(&urdf.rotation));
     }
-    // gen3.md: the DH table leaves out 0.175 mm wrist offsets and rounds to 0.1 mm (0.48 mm seen).
+    // docs/gen3.md: the DH table leaves out 0.175 mm wrist offsets and rounds to 0.1 mm (0.48 mm seen).
     assert!(
         worst_position < 1e-3,
         "worst flange position difference {worst_position} m"
@@ -66,7 +66,7 @@ fn dh_flange_agrees_with_urdf_chain() {
 
 #[test]
 fn urdf_chain_reproduces_reference_poses() {
-    // Guards the reference implementation itself against the gen3.md values.
+    // Guards the reference implementation itself against the docs/gen3.md values.
     let zero = urdf_flange(&[0.0; 7]).translation.vector;
     assert!(
         (zero - Vector3::new(0.0, -0.0246, 1.1873)).norm() < 1e-3,

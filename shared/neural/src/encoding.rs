@@ -10,7 +10,7 @@ use clearance_kinematics::{BasePose, JOINTS, POINTS};
 /// Largest feature vector of any encoding.
 pub const MAX_FEATURES: usize = 97;
 
-/// Raw columns of one configuration, in the CSV order of design.md:
+/// Raw columns of one configuration, in the CSV order of docs/architecture.md:
 /// base_x, base_y, base_z, base_yaw, r1_q1..r1_q7, r2_q1..r2_q7.
 pub const RAW_COLUMNS: usize = 4 + 2 * JOINTS;
 

@@ -4,7 +4,7 @@
 //! else: the ports, the WaitSet with a deadline on the input and an interval tick, stamping the
 //! stage's publish time, sequence-gap detection, Health of the upstream stage, and shutdown.
 //!
-//! Fail-safe behaviour (design.md: silence is never SAFE):
+//! Fail-safe behaviour (docs/architecture.md: silence is never SAFE):
 //! - input deadline missed: publish nothing, log once per silence, count it; resume on the next
 //!   fresh sample (downstream deadlines turn the silence into FAULT);
 //! - a gap in `seq` (samples lost upstream): the output carries reason SEQ_GAP (invalid);

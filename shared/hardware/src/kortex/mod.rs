@@ -1,4 +1,4 @@
-//! Kinova Kortex API over TCP 10000 and UDP 10001 (reference/kortex.md).
+//! Kinova Kortex API over TCP 10000 and UDP 10001 (docs/hardware.md).
 
 pub mod client;
 pub mod sim;

@@ -1,4 +1,4 @@
-//! The Kortex API wire format (reference/kortex.md): the 12-byte TCP prefix, the Frame/Header/Error
+//! The Kortex API wire format (docs/hardware.md): the 12-byte TCP prefix, the Frame/Header/Error
 //! envelope, header bit fields, function UIDs and the message subset this client uses, as
 //! hand-written prost structs (unknown fields are skipped on decode).
 

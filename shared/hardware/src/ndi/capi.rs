@@ -1,5 +1,5 @@
 //! The NDI Combined API over TCP (Vega, port 8765): commands with CRC16, text replies with their
-//! CRC checked, ERRORxx surfaced, and the binary BX reply decoded (reference/ndi.md).
+//! CRC checked, ERRORxx surfaced, and the binary BX reply decoded (docs/hardware.md).
 
 use super::{is_bad_float, MarkerPose, PoseProblem, ToolPose};
 use std::io::{ErrorKind, Read, Write};

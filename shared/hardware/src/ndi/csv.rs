@@ -1,4 +1,4 @@
-//! NDI Track (ToolBox) CSV import, both formats of reference/ndi.md: with Time and marker columns
+//! NDI Track (ToolBox) CSV import, both formats of docs/hardware.md: with Time and marker columns
 //! and the older one without. Header names repeat (State, Tx, ...), so every field is found by
 //! its position relative to its tool's "Port" column; the per-row marker count shifts the blocks
 //! that follow, so each row's blocks are located by their "Port" cells.

@@ -1,4 +1,4 @@
-//! NDI optical tracker (reference/ndi.md): NDI Track CSV import and the Combined API over TCP.
+//! NDI optical tracker (docs/hardware.md): NDI Track CSV import and the Combined API over TCP.
 
 pub mod capi;
 pub mod csv;
