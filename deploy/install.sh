@@ -64,11 +64,14 @@ if [[ $build == 1 ]]; then
     }
     packages=()
     for b in "${binaries[@]}"; do
-        # Package names match binary names; skip any this checkout does not have.
-        if as_user cargo pkgid -q -p "$b" >/dev/null 2>&1; then
-            packages+=(-p "$b")
+        # Package names match binary names, except the alert stage's (the package
+        # clearance-alert is its library); skip any this checkout does not have.
+        p=$b
+        [[ $b == clearance-alert ]] && p=clearance-alert-stage
+        if as_user cargo pkgid -q -p "$p" >/dev/null 2>&1; then
+            packages+=(-p "$p")
         else
-            echo "install.sh: no package $b in this checkout, skipped" >&2
+            echo "install.sh: no package $p in this checkout, skipped" >&2
         fi
     done
     as_user cargo build --release --locked "${packages[@]}"
