@@ -38,6 +38,13 @@ struct Args {
     /// Where to write the figures as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Pipeline runs of `--seconds` each; the headline figures are their medians.
+    #[arg(long, default_value_t = 1)]
+    runs: usize,
+    /// Compare with this stage started (listed with `enabled = false` in the config, e.g. the
+    /// view or the recorder; repeatable): every run is done twice, without and with, alternating.
+    #[arg(long = "with", value_name = "STAGE")]
+    with: Vec<String>,
 }
 
 #[derive(Subcommand)]
@@ -66,10 +73,12 @@ struct Targets {
     cost_per_hop_le_1_25x_raw_hop: bool,
 }
 
+/// One pipeline run.
 #[derive(Serialize)]
-struct Figures {
+struct RunFigures {
+    /// The stages started beyond the config's enabled ones.
+    with: Vec<String>,
     seconds: f64,
-    cpus: usize,
     end_to_end: Option<LatencyReport>,
     neural: Option<LatencyReport>,
     hops: Vec<LatencyReport>,
@@ -77,12 +86,50 @@ struct Figures {
     samples_received: u64,
     samples_lost: u64,
     processes: Vec<ProcessFigures>,
+    /// FAULT entries while running, less the start-up FAULT: with no fault injected, each is a
+    /// false alarm.
+    false_faults: u64,
+    false_faults_per_hour: f64,
+    /// Alert samples per state and FAULT entries by reason (from the supervisor's summary).
+    alert_states: Value,
+    /// End-to-end p99 over the raw iceoryx2 hop's p99 of the same invocation.
+    end_to_end_p99_over_raw_hop_p99: f64,
+    /// Neural end-to-end p99 over the analytical end-to-end p99.
+    neural_p99_over_end_to_end_p99: f64,
+    pipeline_cost_per_hop_us: f64,
+    cost_per_hop_over_raw_hop: f64,
+}
+
+/// Medians over the runs of one kind (without or with the `--with` stages).
+#[derive(Serialize)]
+struct Medians {
+    with: Vec<String>,
+    runs: usize,
+    end_to_end_p50_us: f64,
+    end_to_end_p99_us: f64,
+    end_to_end_p999_us: f64,
+    neural_p99_us: f64,
+    end_to_end_p99_over_raw_hop_p99: f64,
+    cost_per_hop_over_raw_hop: f64,
+    false_faults_per_hour: f64,
+    samples_lost: u64,
+}
+
+#[derive(Serialize)]
+struct Figures {
+    seconds: f64,
+    cpus: usize,
+    load_average_1min_at_start: f64,
+    runs: Vec<RunFigures>,
+    medians: Vec<Medians>,
+    /// With `--with`: median end-to-end p99 with the stages over without (target <= 1.1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    with_over_without_end_to_end_p99: Option<f64>,
+    false_faults_per_hour: f64,
     compute_floor: LatencyReport,
     ipc_floor: LatencyReport,
     ipc_floor_lost: u64,
-    /// (end-to-end p50 - compute floor p50) / hops on the analytical path.
-    pipeline_cost_per_hop_us: f64,
-    cost_per_hop_over_raw_hop: f64,
+    /// The targets, judged on the medians of the runs without `--with` stages.
     targets: Targets,
 }
 
@@ -153,22 +200,131 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
     let ipc_floor: LatencyReport = serde_json::from_value(ipc["report"].clone())?;
     let ipc_lost = ipc["lost"].as_u64().unwrap_or(0);
 
-    eprintln!(
-        "pipeline: {} s at 1 kHz under the supervisor ({}) ...",
-        args.seconds,
-        args.config.display()
-    );
+    let load = procstat::load_average_1min();
+    let mut runs = Vec::new();
+    for i in 0..args.runs.max(1) {
+        let mut kinds = vec![Vec::new()];
+        if !args.with.is_empty() {
+            kinds.push(args.with.clone());
+        }
+        // Alternate which kind goes first, so that a drift of the machine hits both alike.
+        if i % 2 == 1 {
+            kinds.reverse();
+        }
+        for with in kinds {
+            eprintln!(
+                "pipeline run {}/{}: {} s at 1 kHz under the supervisor ({}){} ...",
+                i + 1,
+                args.runs.max(1),
+                args.seconds,
+                args.config.display(),
+                if with.is_empty() {
+                    String::new()
+                } else {
+                    format!(" with {}", with.join(", "))
+                }
+            );
+            runs.push(run_pipeline(
+                args, &bin_dir, root, &env, &with, &compute, &ipc_floor,
+            )?);
+        }
+    }
+    let base: Vec<&RunFigures> = runs.iter().filter(|r| r.with.is_empty()).collect();
+    let mut medians = vec![medians_of(&base, Vec::new())];
+    let mut with_over_without = None;
+    if !args.with.is_empty() {
+        let with: Vec<&RunFigures> = runs.iter().filter(|r| !r.with.is_empty()).collect();
+        let m = medians_of(&with, args.with.clone());
+        with_over_without = Some(m.end_to_end_p99_us / medians[0].end_to_end_p99_us);
+        medians.push(m);
+    }
+    let m0 = &medians[0];
+    let figures = Figures {
+        seconds: args.seconds,
+        cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
+        load_average_1min_at_start: load,
+        targets: Targets {
+            end_to_end_p99_le_150us: m0.end_to_end_p99_us <= 150.0,
+            end_to_end_p999_le_500us: m0.end_to_end_p999_us <= 500.0,
+            no_sample_lost: runs.iter().all(|r| {
+                r.samples_lost == 0 && r.samples_sent > 0 && r.samples_received >= r.samples_sent
+            }),
+            cost_per_hop_le_1_25x_raw_hop: m0.cost_per_hop_over_raw_hop <= 1.25,
+        },
+        false_faults_per_hour: m0.false_faults_per_hour,
+        runs,
+        medians,
+        with_over_without_end_to_end_p99: with_over_without,
+        compute_floor: compute,
+        ipc_floor,
+        ipc_floor_lost: ipc_lost,
+    };
+    print_table(&figures);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&figures)?)?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+fn medians_of(runs: &[&RunFigures], with: Vec<String>) -> Medians {
+    let of = |f: &dyn Fn(&RunFigures) -> f64| median(runs.iter().map(|r| f(r)).collect());
+    let e2e =
+        |r: &RunFigures, f: fn(&LatencyReport) -> f64| r.end_to_end.as_ref().map_or(f64::NAN, f);
+    Medians {
+        with,
+        runs: runs.len(),
+        end_to_end_p50_us: of(&|r| e2e(r, |l| l.p50_us)),
+        end_to_end_p99_us: of(&|r| e2e(r, |l| l.p99_us)),
+        end_to_end_p999_us: of(&|r| e2e(r, |l| l.p999_us)),
+        neural_p99_us: of(&|r| r.neural.as_ref().map_or(f64::NAN, |l| l.p99_us)),
+        end_to_end_p99_over_raw_hop_p99: of(&|r| r.end_to_end_p99_over_raw_hop_p99),
+        cost_per_hop_over_raw_hop: of(&|r| r.cost_per_hop_over_raw_hop),
+        false_faults_per_hour: of(&|r| r.false_faults_per_hour),
+        samples_lost: runs.iter().map(|r| r.samples_lost).sum(),
+    }
+}
+
+/// One run of the pipeline under the supervisor, measured.
+fn run_pipeline(
+    args: &Args,
+    bin_dir: &Path,
+    root: &Path,
+    env: &[(&str, String); 2],
+    with: &[String],
+    compute: &LatencyReport,
+    ipc_floor: &LatencyReport,
+) -> Result<RunFigures> {
     let summary_path = root.join("summary.json");
     std::fs::create_dir_all(root)?;
+    let _ = std::fs::remove_file(&summary_path);
     let supervisor = bin_dir.join("clearance-supervisor");
-    let mut sup = Command::new(&supervisor)
-        .arg("--config")
+    let mut cmd = Command::new(&supervisor);
+    cmd.arg("--config")
         .arg(&args.config)
         .arg("--max-seconds")
         .arg(format!("{}", args.seconds))
         .arg("--summary-json")
-        .arg(&summary_path)
-        .envs(env)
+        .arg(&summary_path);
+    for stage in with {
+        cmd.arg("--enable").arg(stage);
+    }
+    let mut sup = cmd
+        .envs(env.iter().cloned())
         .env("RUST_LOG", "warn")
         .stdout(Stdio::null())
         .spawn()
@@ -224,45 +380,40 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
     let sent = topic("clearance/arm_state")
         .and_then(|t| t["received"].as_u64())
         .unwrap_or(0);
-    let received = topic("clearance/alert")
-        .and_then(|t| t["seqs"].as_u64())
-        .unwrap_or(0);
+    let alert = topic("clearance/alert");
+    let received = alert.as_ref().and_then(|t| t["seqs"].as_u64()).unwrap_or(0);
     let lost: u64 = summary["topics"]
         .as_array()
         .map(|ts| ts.iter().filter_map(|t| t["lost"].as_u64()).sum())
         .unwrap_or(0);
+    // The first FAULT is the start-up state (no data yet): not an alarm.
+    let false_faults = summary["faults_entered_while_running"]
+        .as_u64()
+        .unwrap_or(0)
+        .saturating_sub(1);
+    let run_s = summary["seconds"].as_f64().unwrap_or(args.seconds);
 
     let e2e_p50 = end_to_end.as_ref().map_or(f64::NAN, |l| l.p50_us);
+    let e2e_p99 = end_to_end.as_ref().map_or(f64::NAN, |l| l.p99_us);
     let cost_per_hop = (e2e_p50 - compute.p50_us) / 3.0; // acquire -> fk -> distance -> alert
-    let ratio = cost_per_hop / ipc_floor.p50_us;
-    let figures = Figures {
-        seconds: args.seconds,
-        cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
-        targets: Targets {
-            end_to_end_p99_le_150us: end_to_end.as_ref().is_some_and(|l| l.p99_us <= 150.0),
-            end_to_end_p999_le_500us: end_to_end.as_ref().is_some_and(|l| l.p999_us <= 500.0),
-            no_sample_lost: lost == 0 && sent > 0 && received >= sent,
-            cost_per_hop_le_1_25x_raw_hop: ratio <= 1.25,
-        },
-        end_to_end,
-        neural,
-        hops,
+    Ok(RunFigures {
+        with: with.to_vec(),
+        seconds: run_s,
         samples_sent: sent,
         samples_received: received,
         samples_lost: lost,
         processes,
-        compute_floor: compute,
-        ipc_floor,
-        ipc_floor_lost: ipc_lost,
+        false_faults,
+        false_faults_per_hour: false_faults as f64 * 3600.0 / run_s.max(1e-9),
+        alert_states: alert.map(|a| a["alerts"].clone()).unwrap_or(Value::Null),
+        end_to_end_p99_over_raw_hop_p99: e2e_p99 / ipc_floor.p99_us,
+        neural_p99_over_end_to_end_p99: neural.as_ref().map_or(f64::NAN, |l| l.p99_us) / e2e_p99,
         pipeline_cost_per_hop_us: cost_per_hop,
-        cost_per_hop_over_raw_hop: ratio,
-    };
-    print_table(&figures);
-    if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&figures)?)?;
-        eprintln!("wrote {}", path.display());
-    }
-    Ok(())
+        cost_per_hop_over_raw_hop: cost_per_hop / ipc_floor.p50_us,
+        end_to_end,
+        neural,
+        hops,
+    })
 }
 
 /// CPUs and scheduling of the acquire stage (the publisher of arm_state) and of the fk stage (its
@@ -314,35 +465,70 @@ fn read_children(parent: u32) -> Vec<(u32, String, procstat::ProcSample)> {
 }
 
 fn print_table(f: &Figures) {
-    println!("pipeline {} s at 1 kHz on {} CPUs", f.seconds, f.cpus);
-    println!("{}", LatencyReport::header());
-    for l in f
-        .end_to_end
-        .iter()
-        .chain(f.neural.iter())
-        .chain(f.hops.iter())
-    {
-        println!("{}", l.row());
+    for r in &f.runs {
+        println!(
+            "run: {} s at 1 kHz on {} CPUs{}",
+            r.seconds.round(),
+            f.cpus,
+            if r.with.is_empty() {
+                String::new()
+            } else {
+                format!(", with {}", r.with.join(", "))
+            }
+        );
+        println!("{}", LatencyReport::header());
+        for l in r
+            .end_to_end
+            .iter()
+            .chain(r.neural.iter())
+            .chain(r.hops.iter())
+        {
+            println!("{}", l.row());
+        }
+        println!(
+            "samples sent {} received {} lost {}; false FAULTs {} ({:.1} per hour); e2e p99 / raw hop p99 {:.2}; neural p99 / e2e p99 {:.2}",
+            r.samples_sent,
+            r.samples_received,
+            r.samples_lost,
+            r.false_faults,
+            r.false_faults_per_hour,
+            r.end_to_end_p99_over_raw_hop_p99,
+            r.neural_p99_over_end_to_end_p99
+        );
+        println!(
+            "{:<24} {:>7} {:>8} {:>12} {:>10} {:>10}",
+            "process", "pid", "cpu %", "rss start kB", "rss end kB", "peak kB"
+        );
+        for p in &r.processes {
+            println!(
+                "{:<24} {:>7} {:>8.1} {:>12} {:>10} {:>10}",
+                p.name, p.pid, p.cpu_percent, p.rss_start_kb, p.rss_end_kb, p.peak_rss_kb
+            );
+        }
     }
     println!("{}", f.compute_floor.row());
     println!("{}", f.ipc_floor.row());
     println!(
-        "samples sent {} received {} lost {}; IPC floor lost {}",
-        f.samples_sent, f.samples_received, f.samples_lost, f.ipc_floor_lost
+        "IPC floor lost {}; load average at start {:.2}",
+        f.ipc_floor_lost, f.load_average_1min_at_start
     );
-    println!(
-        "pipeline cost per hop {:.1} µs = {:.2} x the raw hop (p50 {:.1} µs)",
-        f.pipeline_cost_per_hop_us, f.cost_per_hop_over_raw_hop, f.ipc_floor.p50_us
-    );
-    println!(
-        "{:<24} {:>7} {:>8} {:>12} {:>10} {:>10}",
-        "process", "pid", "cpu %", "rss start kB", "rss end kB", "peak kB"
-    );
-    for p in &f.processes {
+    for m in &f.medians {
         println!(
-            "{:<24} {:>7} {:>8.1} {:>12} {:>10} {:>10}",
-            p.name, p.pid, p.cpu_percent, p.rss_start_kb, p.rss_end_kb, p.peak_rss_kb
+            "median of {} run(s){}: e2e p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs, e2e p99 = {:.2} x raw hop p99, cost per hop {:.2} x raw hop, neural p99 {:.1} µs, false FAULTs {:.1} per hour, lost {}",
+            m.runs,
+            if m.with.is_empty() { String::new() } else { format!(" with {}", m.with.join(", ")) },
+            m.end_to_end_p50_us,
+            m.end_to_end_p99_us,
+            m.end_to_end_p999_us,
+            m.end_to_end_p99_over_raw_hop_p99,
+            m.cost_per_hop_over_raw_hop,
+            m.neural_p99_us,
+            m.false_faults_per_hour,
+            m.samples_lost
         );
+    }
+    if let Some(r) = f.with_over_without_end_to_end_p99 {
+        println!("end-to-end p99 with / without: {r:.2} (target <= 1.1)");
     }
     println!(
         "targets: e2e p99 <= 150 µs: {}, p99.9 <= 500 µs: {}, no sample lost: {}, cost per hop <= 1.25 x raw: {}",

@@ -71,3 +71,11 @@ pub fn clock_ticks_per_second() -> f64 {
         100.0
     }
 }
+
+/// The 1-minute load average (NaN when /proc/loadavg cannot be read).
+pub fn load_average_1min() -> f64 {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(f64::NAN)
+}

@@ -19,6 +19,16 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 fn time_each(
     iterations: usize,
+    f: impl FnMut(usize) -> anyhow::Result<f64>,
+) -> anyhow::Result<(f64, f64, f64)> {
+    time_each_paced(iterations, None, f)
+}
+
+/// `pause`: sleep this long before each timed call, as the infer stage sleeps between samples
+/// at 1 kHz (the caches and the core go cold meanwhile).
+fn time_each_paced(
+    iterations: usize,
+    pause: Option<std::time::Duration>,
     mut f: impl FnMut(usize) -> anyhow::Result<f64>,
 ) -> anyhow::Result<(f64, f64, f64)> {
     let mut checksum = 0.0;
@@ -27,6 +37,9 @@ fn time_each(
     }
     let mut us = Vec::with_capacity(iterations);
     for i in 0..iterations {
+        if let Some(p) = pause {
+            std::thread::sleep(p);
+        }
         let t = Instant::now();
         checksum += f(i)?;
         us.push(t.elapsed().as_secs_f64() * 1e6);
@@ -83,12 +96,21 @@ fn main() -> anyhow::Result<()> {
         let (base, q1, q2) = split_row(&raw[i % raw.len()]);
         Ok(model.predict(&q1, &q2, &base)?)
     })?;
+    // As in the pipeline: one call per millisecond, the thread asleep in between.
+    let paced_n = iterations.min(3000);
+    let (paced_p50, paced_p99, _) =
+        time_each_paced(paced_n, Some(std::time::Duration::from_micros(900)), |i| {
+            let (base, q1, q2) = split_row(&raw[i % raw.len()]);
+            Ok(model.predict(&q1, &q2, &base)?)
+        })?;
     println!(
         "{}",
         serde_json::json!({
             "runtime": "tract", "model": model.signature().id, "iterations": iterations,
             "network_median_us": net_p50, "network_p99_us": net_p99,
             "encode_and_network_median_us": full_p50, "encode_and_network_p99_us": full_p99,
+            "paced_1khz_encode_and_network_median_us": paced_p50,
+            "paced_1khz_encode_and_network_p99_us": paced_p99,
         })
     );
     Ok(())

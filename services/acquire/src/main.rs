@@ -160,7 +160,7 @@ fn run_mock(
     let stop = || shutdown.requested();
     let mut first_seq = 1;
     loop {
-        for s in scenario.run(first_seq) {
+        for mut s in scenario.run(first_seq) {
             if let Some(pause) = scenario.pause_before(s.seq - first_seq + 1) {
                 tracing::info!(seq = s.seq, ?pause, "scripted pause");
                 pacer.delay(pause.as_nanos() as u64);
@@ -168,10 +168,15 @@ fn run_mock(
             if !pacer.wait(stop) {
                 return Ok(());
             }
+            s.late_ticks = saturating_u32(pacer.late);
             sink.publish(s)?;
         }
         if pacer.late > 0 {
-            tracing::warn!(late = pacer.late, "ticks started more than one period late");
+            tracing::info!(
+                late = pacer.late,
+                shifted_ticks = pacer.shifted_ticks,
+                "ticks published more than one period late (the schedule shifted after each)"
+            );
         }
         match cfg.at_end {
             AtEnd::Repeat => first_seq += scenario.len(),
@@ -215,7 +220,8 @@ fn run_kortex(config: &Path, sink: &mut Sink, shutdown: &Shutdown) -> Result<()>
     let stop = || shutdown.requested();
     let mut seq = 1;
     while pacer.wait(stop) {
-        let (s, t_sources) = source.sample(seq, monotonic_ns());
+        let (mut s, t_sources) = source.sample(seq, monotonic_ns());
+        s.late_ticks = saturating_u32(pacer.late);
         sink.publish_with_sources(s, Some(t_sources))?;
         seq += 1;
     }
@@ -223,6 +229,10 @@ fn run_kortex(config: &Path, sink: &mut Sink, shutdown: &Shutdown) -> Result<()>
         tracing::info!(arm = i + 1, ?st, "kortex arm statistics");
     }
     Ok(())
+}
+
+fn saturating_u32(v: u64) -> u32 {
+    v.min(u64::from(u32::MAX)) as u32
 }
 
 fn main() {

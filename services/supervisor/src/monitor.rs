@@ -24,6 +24,14 @@ pub trait Stamped: std::fmt::Debug + ZeroCopySend + Copy + 'static {
     fn alert_state(&self) -> Option<AlertState> {
         None
     }
+    /// The alert reason bits, for Alert samples only.
+    fn alert_reason(&self) -> u32 {
+        0
+    }
+    /// The source's late ticks so far, for ArmState samples only.
+    fn late_ticks(&self) -> Option<u32> {
+        None
+    }
 }
 
 macro_rules! stamped {
@@ -41,8 +49,22 @@ macro_rules! stamped {
         }
     };
 }
-stamped!(ArmState);
 stamped!(ArmGeometry);
+
+impl Stamped for ArmState {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+    fn t_acquired_ns(&self) -> u64 {
+        self.t_acquired_ns
+    }
+    fn stamps(&self) -> &Stamps {
+        &self.stamps
+    }
+    fn late_ticks(&self) -> Option<u32> {
+        Some(self.late_ticks)
+    }
+}
 stamped!(Clearance);
 stamped!(NeuralClearance);
 
@@ -59,6 +81,9 @@ impl Stamped for Alert {
     }
     fn alert_state(&self) -> Option<AlertState> {
         Some(self.state())
+    }
+    fn alert_reason(&self) -> u32 {
+        self.reason
     }
 }
 
@@ -114,6 +139,15 @@ pub struct TopicCounters {
     pub first_seq: u64,
     pub last_seq: u64,
     pub deadline_misses: u64,
+    /// Samples per second between the first and the last sample (acquisition times).
+    pub effective_rate_hz: f64,
+    /// Source topic only: ticks published more than one period late (never skipped).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub late_ticks: Option<u64>,
+    #[serde(skip)]
+    first_t_ns: u64,
+    #[serde(skip)]
+    last_t_ns: u64,
     /// Alert topic only: samples per state and entries into WARNING / FAULT.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub alerts: Option<AlertCounters>,
@@ -126,12 +160,21 @@ pub struct AlertCounters {
     pub fault: u64,
     pub warnings_entered: u64,
     pub faults_entered: u64,
+    /// Entries into FAULT by the reasons that raised them (a reason name each).
+    pub fault_reasons: std::collections::BTreeMap<String, u64>,
     #[serde(skip)]
     last: Option<u8>,
 }
 
 impl AlertCounters {
-    fn record(&mut self, state: AlertState) {
+    fn record(&mut self, state: AlertState, reason: u32) {
+        if state == AlertState::Fault && self.last != Some(state as u8) {
+            for name in clearance_messages::alert::reason::names(reason) {
+                if name != "held" {
+                    *self.fault_reasons.entry(name.to_owned()).or_default() += 1;
+                }
+            }
+        }
         match state {
             AlertState::Safe => self.safe += 1,
             AlertState::Warning => self.warning += 1,
@@ -212,7 +255,20 @@ impl<T: Stamped> Topic for Watched<T> {
                 }
             }
             if let (Some(state), Some(a)) = (sample.alert_state(), c.alerts.as_mut()) {
-                a.record(state);
+                a.record(state, sample.alert_reason());
+            }
+            if let Some(late) = sample.late_ticks() {
+                c.late_ticks = Some(u64::from(late));
+            }
+            if t_acq != 0 {
+                if c.first_t_ns == 0 {
+                    c.first_t_ns = t_acq;
+                }
+                c.last_t_ns = c.last_t_ns.max(t_acq);
+                if c.seqs > 1 && c.last_t_ns > c.first_t_ns {
+                    c.effective_rate_hz =
+                        (c.seqs - 1) as f64 * 1e9 / (c.last_t_ns - c.first_t_ns) as f64;
+                }
             }
         }
         self.counters.lost += d.lost;

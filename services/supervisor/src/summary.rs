@@ -38,6 +38,9 @@ pub struct Summary {
     pub topics: Vec<TopicCounters>,
     pub latencies: Vec<LatencyReport>,
     pub health_published: u64,
+    /// Entries into FAULT seen on the alert topic before the stop began (the first is the
+    /// start-up FAULT, before data flows), for the false-FAULT rate.
+    pub faults_entered_while_running: Option<u64>,
     #[serde(skip)]
     pub json_path: Option<std::path::PathBuf>,
 }
@@ -65,22 +68,31 @@ impl Summary {
                 "alert samples: {} SAFE, {} WARNING, {} FAULT; entered WARNING {} times, FAULT {} times",
                 a.safe, a.warning, a.fault, a.warnings_entered, a.faults_entered
             );
+            for (name, n) in &a.fault_reasons {
+                let _ = writeln!(
+                    w,
+                    "  FAULT entered {n} times with {name}: {}",
+                    clearance_messages::alert::reason::words(name)
+                );
+            }
         }
         let _ = writeln!(
             w,
-            "{:<28} {:>9} {:>9} {:>7} {:>13} {:>9}",
-            "topic", "samples", "seqs", "lost", "first..last", "deadline"
+            "{:<28} {:>9} {:>9} {:>7} {:>13} {:>9} {:>8} {:>6}",
+            "topic", "samples", "seqs", "lost", "first..last", "deadline", "rate Hz", "late"
         );
         for t in &self.topics {
             let _ = writeln!(
                 w,
-                "{:<28} {:>9} {:>9} {:>7} {:>13} {:>9}",
+                "{:<28} {:>9} {:>9} {:>7} {:>13} {:>9} {:>8.1} {:>6}",
                 t.topic,
                 t.received,
                 t.seqs,
                 t.lost,
                 format!("{}..{}", t.first_seq, t.last_seq),
-                t.deadline_misses
+                t.deadline_misses,
+                t.effective_rate_hz,
+                t.late_ticks.map_or("-".to_string(), |l| l.to_string())
             );
         }
         let _ = writeln!(w, "{}", LatencyReport::header());
@@ -104,7 +116,11 @@ impl Summary {
                 s.last_exit.as_deref().unwrap_or("-")
             );
         }
-        let _ = writeln!(w, "budget violations: {}", self.budget_violations());
+        let _ = writeln!(
+            w,
+            "budget violations: {} (counted warnings: a FAULT only when the decision grew older than the staleness limit)",
+            self.budget_violations()
+        );
         if let Some(g) = &self.gave_up {
             let _ = writeln!(w, "gave up on stage {g}: restart limit reached");
         }

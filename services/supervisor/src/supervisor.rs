@@ -48,6 +48,9 @@ struct StageRun {
     budget_violations: u64,
     deadline_misses: u64,
     recovered_until: Option<Instant>,
+    /// Samples on its output since the last tick, and the rate they gave.
+    period_samples: u64,
+    rate_hz: f32,
     /// Indices of the stages whose topics this stage reads.
     inputs: Vec<usize>,
     topic: Option<usize>,
@@ -120,6 +123,7 @@ struct Supervisor {
     health_seq: u64,
     health_dirty: bool,
     started: Instant,
+    last_tick: Instant,
     last_node_check: Option<Instant>,
 }
 
@@ -165,6 +169,8 @@ impl Supervisor {
                 budget_violations: 0,
                 deadline_misses: 0,
                 recovered_until: None,
+                period_samples: 0,
+                rate_hz: 0.0,
                 topic: None,
             })
             .collect();
@@ -178,6 +184,7 @@ impl Supervisor {
             health_seq: 0,
             health_dirty: true,
             started: Instant::now(),
+            last_tick: Instant::now(),
             last_node_check: None,
         })
     }
@@ -382,6 +389,15 @@ impl Supervisor {
         }
         let reason = stop_reason.expect("loop ends with a reason");
         tracing::info!("stopping the pipeline ({reason:?})");
+        // What the alert decided while the pipeline ran (stopping it makes its input go silent,
+        // which is rightly a FAULT but no fault of the run).
+        let now = Instant::now();
+        for t in topics.iter_mut() {
+            let _ = self.on_samples(t.as_mut(), now);
+        }
+        let faults_while_running = topics
+            .iter()
+            .find_map(|t| t.counters().alerts.as_ref().map(|a| a.faults_entered));
         self.stop_all(&exits);
         // Take the last samples in flight into the counts.
         let now = Instant::now();
@@ -394,7 +410,8 @@ impl Supervisor {
         drop(wake_guard);
         drop(ws);
         drop(waker);
-        let summary = self.summary(&topics, reason, gave_up.clone());
+        let mut summary = self.summary(&topics, reason, gave_up.clone());
+        summary.faults_entered_while_running = faults_while_running;
         drop(topics);
         drop(wake_listener);
         drop(health);
@@ -440,6 +457,7 @@ impl Supervisor {
             return false;
         }
         let s = &mut self.stages[topic.stage_index()];
+        s.period_samples += d.samples;
         if d.hop_over_budget > 0 {
             s.budget_bits |= fault::HOP_BUDGET;
             s.budget_violations += d.hop_over_budget;
@@ -551,6 +569,14 @@ impl Supervisor {
     }
 
     fn on_tick(&mut self, _topics: &[Box<dyn Topic>], now: Instant) {
+        let period = now.duration_since(self.last_tick).as_secs_f64();
+        if period > 0.0 {
+            for s in &mut self.stages {
+                s.rate_hz = (s.period_samples as f64 / period) as f32;
+                s.period_samples = 0;
+            }
+        }
+        self.last_tick = now;
         let removed = iox::remove_stale_nodes(&self.iox_cfg);
         if removed > 0 {
             tracing::info!("removed the stale iceoryx2 resources of {removed} dead node(s)");
@@ -629,6 +655,11 @@ impl Supervisor {
             sh.budget_violations = s.budget_violations;
             sh.deadline_misses = s.deadline_misses;
             sh.last_seq = s.topic.map(|t| topics[t].counters().last_seq).unwrap_or(0);
+            sh.rate_hz = s.rate_hz;
+            sh.late_outputs = s
+                .topic
+                .and_then(|t| topics[t].counters().late_ticks)
+                .map_or(0, |l| l.min(u64::from(u32::MAX)) as u32);
             sh.status = s.status as u8;
             sh.input = if self.input_closed(i) {
                 InputStatus::Closed
@@ -734,6 +765,7 @@ impl Supervisor {
             topics: topics.iter().map(|t| t.counters().clone()).collect(),
             latencies,
             health_published: self.health_seq,
+            faults_entered_while_running: None,
             json_path: self
                 .opts
                 .summary_json

@@ -57,6 +57,48 @@ pub mod reason {
     /// Notice: the neural estimate has been absent (missing, late or invalid) for longer than
     /// its limit; the analytical path still decides. Raises no state by itself.
     pub const NEURAL_MISSING: u32 = 1 << 10;
+
+    /// Each bit with its name and what it means in words.
+    pub const ALL: [(u32, &str, &str); 11] = [
+        (AXIS_BELOW_THRESHOLD, "axis_below", "arms too close"),
+        (
+            SURFACE_BELOW_THRESHOLD,
+            "surface_below",
+            "surfaces too close",
+        ),
+        (NEURAL_BELOW_THRESHOLD, "neural_below", "network: too close"),
+        (HELD, "held", "held by hysteresis or hold time"),
+        (
+            STALE_INPUT,
+            "stale_input",
+            "blind: no fresh data within the staleness limit",
+        ),
+        (INVALID_DATA, "invalid_data", "invalid data"),
+        (STAGE_DOWN, "stage_down", "a stage is down"),
+        (BUDGET_MISSED, "missed_budget", "late sample (notice)"),
+        (
+            DISAGREEMENT,
+            "disagreement",
+            "analytical and neural estimates disagree",
+        ),
+        (SAMPLES_LOST, "seq_gap", "samples lost"),
+        (NEURAL_MISSING, "neural_missing", "network absent (notice)"),
+    ];
+
+    /// The names of the set bits, in bit order.
+    pub fn names(bits: u32) -> Vec<&'static str> {
+        ALL.iter()
+            .filter(|(b, _, _)| bits & b != 0)
+            .map(|(_, n, _)| *n)
+            .collect()
+    }
+
+    /// What a named bit means in words ("" for an unknown name).
+    pub fn words(name: &str) -> &'static str {
+        ALL.iter()
+            .find(|(_, n, _)| *n == name)
+            .map_or("", |(_, _, w)| *w)
+    }
 }
 
 /// Which estimates the decision used (`Alert::estimates`).

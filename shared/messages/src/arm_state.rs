@@ -118,7 +118,9 @@ pub struct ArmState {
     pub flags: u32,
     /// [`crate::reason`] bits; 0 when the sample is valid.
     pub reason: u32,
-    pub _pad2: u32,
+    /// Ticks of the source so far that were published more than one period late (acquire's
+    /// pacer; a late tick is published late, never skipped). Saturates.
+    pub late_ticks: u32,
 }
 
 impl ArmState {
@@ -136,7 +138,7 @@ impl ArmState {
             _pad: [0; 3],
             flags: 0,
             reason: reason::JOINTS_NOT_FINITE | reason::BASE_INVALID | reason::VELOCITIES_INVALID,
-            _pad2: 0,
+            late_ticks: 0,
         }
     }
 

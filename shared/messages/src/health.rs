@@ -103,6 +103,11 @@ pub struct StageHealth {
     pub _pad: [u8; 1],
     /// [`fault`] bits currently active.
     pub faults: u32,
+    /// Samples its output topic carried per second over the last Health period.
+    pub rate_hz: f32,
+    /// The source stage only: ticks published more than one period late so far (a late tick
+    /// is published late, never skipped; see acquire's pacer).
+    pub late_outputs: u32,
 }
 
 impl StageHealth {
@@ -118,6 +123,8 @@ impl StageHealth {
         flags: 0,
         _pad: [0; 1],
         faults: 0,
+        rate_hz: 0.0,
+        late_outputs: 0,
     };
 
     pub fn new(name: &str) -> Self {

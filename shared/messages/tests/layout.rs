@@ -13,8 +13,8 @@ fn sizes_and_alignment_are_stable() {
     assert_eq!(size_of::<Clearance>(), 8 + 8 + 40 + 128 + 8);
     assert_eq!(size_of::<NeuralClearance>(), 8 + 8 + 40 + 8 + 8 + 32 + 8);
     assert_eq!(size_of::<Alert>(), 8 + 8 + 40 + 24 + 16);
-    assert_eq!(size_of::<StageHealth>(), 64);
-    assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 64 * MAX_STAGES);
+    assert_eq!(size_of::<StageHealth>(), 72);
+    assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 72 * MAX_STAGES);
     for a in [
         align_of::<ArmState>(),
         align_of::<ArmGeometry>(),
