@@ -1,7 +1,9 @@
 //! The recording format (docs/recording.md): one CSV row per acquired sample with its receive
 //! time, both arms' joint feedback, robot 2's base pose and the per-source receive times.
 //! acquire writes it (`--record FILE`), the replay backend reads it, and the hardware backends
-//! record real sessions into it.
+//! record real sessions into it. A file named `*.mcap` is written as an MCAP recording of the
+//! ArmState channel instead (`clearance_record`), and any MCAP file (recognised by its magic
+//! bytes, e.g. a whole session written by clearance-record) is read from its ArmState channel.
 
 use clearance_messages::{reason, ArmState, SourceKind};
 use std::fmt::Write as _;
@@ -51,6 +53,9 @@ pub enum RecordingError {
         line: usize,
         message: String,
     },
+    /// An MCAP recording's error (it names the file).
+    #[error("{0}")]
+    Mcap(String),
 }
 
 /// One row of a recording.
@@ -82,11 +87,22 @@ fn source_of(name: &str) -> Option<SourceKind> {
     }
 }
 
-/// Streams samples into a recording file.
+/// Streams samples into a recording file: CSV, or MCAP when the name ends in `.mcap`.
 pub struct RecordingWriter {
     path: PathBuf,
-    out: std::io::BufWriter<std::fs::File>,
+    format: Format,
     line: String,
+}
+
+enum Format {
+    Csv(std::io::BufWriter<std::fs::File>),
+    Mcap(Box<clearance_record::file::ArmStateWriter>),
+}
+
+/// Whether `path` names an MCAP file (by its extension).
+pub fn is_mcap_name(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
 impl RecordingWriter {
@@ -95,19 +111,31 @@ impl RecordingWriter {
             path: path.to_owned(),
             source,
         };
-        let file = std::fs::File::create(path).map_err(io)?;
-        let mut out = std::io::BufWriter::with_capacity(1 << 16, file);
-        writeln!(out, "{}", columns().join(",")).map_err(io)?;
+        let format = if is_mcap_name(path) {
+            Format::Mcap(Box::new(
+                clearance_record::file::ArmStateWriter::create(path)
+                    .map_err(|e| RecordingError::Mcap(e.to_string()))?,
+            ))
+        } else {
+            let file = std::fs::File::create(path).map_err(io)?;
+            let mut out = std::io::BufWriter::with_capacity(1 << 16, file);
+            writeln!(out, "{}", columns().join(",")).map_err(io)?;
+            Format::Csv(out)
+        };
         Ok(RecordingWriter {
             path: path.to_owned(),
-            out,
+            format,
             line: String::with_capacity(1024),
         })
     }
 
-    /// Append one sample. `t_sources_ns` = receive time of each source (0 = unknown). Reuses
-    /// its line buffer: no allocation per sample.
+    /// Append one sample. `t_sources_ns` = receive time of each source (0 = unknown; CSV only).
+    /// Reuses its buffers: no allocation per sample.
     pub fn write(&mut self, s: &ArmState, t_sources_ns: [u64; 3]) -> Result<(), RecordingError> {
+        let out = match &mut self.format {
+            Format::Mcap(w) => return w.write(s).map_err(|e| RecordingError::Mcap(e.to_string())),
+            Format::Csv(out) => out,
+        };
         let l = &mut self.line;
         l.clear();
         let _ = write!(l, "{},{},{}", s.seq, s.t_acquired_ns, source_name(s.source));
@@ -122,25 +150,43 @@ impl RecordingWriter {
         let fault = u8::from(s.reason & reason::SOURCE_FAULT != 0);
         let [a, b, c] = t_sources_ns;
         let _ = writeln!(l, ",{a},{b},{c},{fault}");
-        self.out
-            .write_all(l.as_bytes())
+        out.write_all(l.as_bytes())
             .map_err(|source| RecordingError::Io {
                 path: self.path.clone(),
                 source,
             })
     }
 
-    pub fn finish(mut self) -> Result<(), RecordingError> {
-        self.out.flush().map_err(|source| RecordingError::Io {
-            path: self.path.clone(),
-            source,
-        })
+    pub fn finish(self) -> Result<(), RecordingError> {
+        match self.format {
+            Format::Mcap(w) => w.finish().map_err(|e| RecordingError::Mcap(e.to_string())),
+            Format::Csv(mut out) => out.flush().map_err(|source| RecordingError::Io {
+                path: self.path.clone(),
+                source,
+            }),
+        }
     }
 }
 
 /// Read a whole recording. Every sample gets source `replay` (its original source is dropped)
-/// and `t_source_ns` = its recorded receive time.
+/// and `t_source_ns` = its recorded receive time. An MCAP file gives its ArmState channel (a file
+/// cut short by a crash: up to its last complete chunk, with a warning).
 pub fn read_recording(path: &Path) -> Result<Vec<RecordedSample>, RecordingError> {
+    if clearance_record::file::is_mcap(path) {
+        let (samples, ending) = clearance_record::read_arm_states(path)
+            .map_err(|e| RecordingError::Mcap(e.to_string()))?;
+        if ending == clearance_record::Ending::Truncated {
+            tracing::warn!(file = %path.display(), samples = samples.len(), "{}", ending.describe());
+        }
+        return Ok(samples
+            .into_iter()
+            .map(|r| RecordedSample {
+                state: r.state,
+                t_receive_ns: r.t_receive_ns,
+                t_sources_ns: [0; 3],
+            })
+            .collect());
+    }
     let text = std::fs::read_to_string(path).map_err(|source| RecordingError::Io {
         path: path.to_owned(),
         source,
@@ -305,6 +351,36 @@ mod tests {
             assert_eq!(r.state.reason, orig.reason);
             assert_eq!(r.state.source_kind(), Some(SourceKind::Replay));
             assert_eq!(r.t_sources_ns[1], orig.t_acquired_ns + 1);
+        }
+        assert!(!back[2].state.is_valid() && !back[3].state.is_valid());
+    }
+
+    #[test]
+    fn mcap_round_trip_is_exact() {
+        let dir = std::env::temp_dir().join(format!("clr-rec-mcap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let mut w = RecordingWriter::create(&path).unwrap();
+        let mut samples: Vec<ArmState> = (1..=5).map(sample).collect();
+        samples[2].q[4] = f64::NAN;
+        samples[2].validate(true);
+        samples[3].reason |= reason::SOURCE_FAULT;
+        for s in &samples {
+            w.write(s, [0; 3]).unwrap();
+        }
+        w.finish().unwrap();
+        let back = read_recording(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(back.len(), 5);
+        for (orig, r) in samples.iter().zip(&back) {
+            assert_eq!(r.state.seq, orig.seq);
+            assert_eq!(r.t_receive_ns, orig.t_acquired_ns);
+            assert_eq!(r.state.q.map(f64::to_bits), orig.q.map(f64::to_bits));
+            assert_eq!(r.state.dq, orig.dq);
+            assert_eq!(r.state.base2, orig.base2);
+            assert_eq!(r.state.flags, orig.flags);
+            assert_eq!(r.state.reason, orig.reason);
+            assert_eq!(r.state.source_kind(), Some(SourceKind::Replay));
         }
         assert!(!back[2].state.is_valid() && !back[3].state.is_valid());
     }

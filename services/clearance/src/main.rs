@@ -11,6 +11,7 @@ mod import_track;
 mod importance;
 mod limits;
 mod predict;
+mod recording;
 mod scene_args;
 
 use clap::{Parser, Subcommand};
@@ -53,6 +54,8 @@ enum Command {
     Importance(importance::Args),
     /// Convert an NDI Track CSV export plus a joint log into a recording for the replay backend.
     ImportTrack(import_track::Args),
+    /// MCAP recordings: summary, export a topic to CSV, recover a file cut short.
+    Recording(recording::Args),
 }
 
 fn main() -> ExitCode {
@@ -66,6 +69,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(args),
         Command::Importance(args) => importance::run(args),
         Command::ImportTrack(args) => import_track::run(args),
+        Command::Recording(args) => recording::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -93,6 +93,46 @@ fn track_export_and_joint_log_become_a_replayable_recording() {
 }
 
 #[test]
+fn an_mcap_output_is_the_same_recording() {
+    let dir = Dir::new("mcap");
+    let track = dir.file("track.csv", TRACK);
+    let joints = dir.file("joints.csv", &joint_log(&[100.002, 100.010, 100.020]));
+    let config = dir.file("cart.toml", CONFIG);
+    let csv = dir.0.join("session.rec.csv");
+    let mcap = dir.0.join("session.mcap");
+    for out in [&csv, &mcap] {
+        let o = import_track(&track, &joints, &config, out);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert!(std::fs::read(&mcap).unwrap().starts_with(b"\x89MCAP0\r\n"));
+    let (a, b) = (
+        read_recording(&csv).unwrap(),
+        read_recording(&mcap).unwrap(),
+    );
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        let (p, q) = (&x.state, &y.state);
+        assert_eq!(p.q.map(f64::to_bits), q.q.map(f64::to_bits));
+        assert_eq!(p.dq.map(f64::to_bits), q.dq.map(f64::to_bits));
+        assert_eq!(
+            (p.seq, p.t_source_ns, p.base2, p.flags, p.reason),
+            (q.seq, q.t_source_ns, q.base2, q.flags, q.reason)
+        );
+        assert_eq!(x.t_receive_ns, y.t_receive_ns);
+    }
+    let o = Command::new(BIN)
+        .args(["recording", "summary"])
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("clearance/arm_state") && text.contains("1..3"),
+        "{text}"
+    );
+}
+
+#[test]
 fn a_config_without_calibrations_is_a_clear_error() {
     let dir = Dir::new("bad");
     let track = dir.file("track.csv", TRACK);

@@ -237,3 +237,64 @@ pub fn next_path(dir: &Path, prefix: &str, part: u32) -> PathBuf {
     }
     p
 }
+
+/// A recording of ArmState alone (`clearance-acquire --record FILE.mcap`, `clearance
+/// import-track -o FILE.mcap`): the same channel, schema and JSON as the recorder's, so the
+/// replay backend and the offline tools read both alike. Replaces an existing file at `path`.
+pub struct ArmStateWriter {
+    file: McapFile,
+    json: Vec<u8>,
+}
+
+impl ArmStateWriter {
+    pub fn create(path: &Path) -> Result<Self, FileError> {
+        match std::fs::remove_file(path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(source) => {
+                return Err(FileError::Io {
+                    path: path.to_owned(),
+                    source,
+                })
+            }
+        }
+        let topics: Vec<TopicInfo> = crate::topics::topics()
+            .into_iter()
+            .filter(|t| t.service == clearance_messages::services::ARM_STATE)
+            .collect();
+        let options = FileOptions {
+            compress: true,
+            chunk_bytes: 1 << 20,
+            ..FileOptions::default()
+        };
+        Ok(ArmStateWriter {
+            file: McapFile::create(path, &topics, &options)?,
+            json: Vec::with_capacity(2048),
+        })
+    }
+
+    /// Append one sample; its log time is its acquire stamp (else its acquisition time).
+    pub fn write(&mut self, s: &clearance_messages::ArmState) -> Result<(), FileError> {
+        crate::json::arm_state(s, &mut self.json);
+        let t = if s.stamps.acquire_ns != 0 {
+            s.stamps.acquire_ns
+        } else {
+            s.t_acquired_ns
+        };
+        self.file.write(0, s.seq, t, &self.json)
+    }
+
+    pub fn finish(self) -> Result<(), FileError> {
+        self.file.finish().map(|_| ())
+    }
+}
+
+/// Whether `path` starts with the MCAP magic bytes (false when it cannot be read).
+pub fn is_mcap(path: &Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .map(|()| magic == mcap::MAGIC)
+        .unwrap_or(false)
+}
