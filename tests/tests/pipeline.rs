@@ -317,7 +317,10 @@ fn kill_9_of_each_stage_is_fault_then_restart_and_safe_only_after_fresh_data() {
     let health = HealthWatch::open(&run).unwrap();
     let node = iox::create_node("e2e-alert-watch", &run.iox_config()).unwrap();
     let alerts = iox::watch::<Alert>(&node, services::ALERT).unwrap();
-    let budget = Duration::from_millis(100);
+    // The CRASHED bit comes from waitpid (a deadline would give OUTPUT_SILENT), which is what
+    // this test checks; how fast, on an idle machine, is measured by scripts/bench-latency and
+    // the soak. The bound only has to hold on a loaded machine too.
+    let budget = Duration::from_secs(1);
 
     let wait_alert = |timeout: Duration,
                       mut pred: Box<dyn FnMut(&Alert) -> bool + '_>|

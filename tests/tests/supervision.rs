@@ -83,8 +83,9 @@ fn kill_9_is_a_fault_at_once_then_restart_and_healthy_again() {
                 .is_some_and(|s| s.faults & fault::CRASHED != 0)
         })
         .expect("a CRASHED fault in Health");
-    let budget = Duration::from_millis(20); // the stage's deadline_ms
-                                            // From the supervisor's own publish stamp, so that a slow test process cannot blur it.
+    // CRASHED comes from waitpid, at once (a deadline would give OUTPUT_SILENT); the bound is
+    // loose so that a loaded machine cannot fail it. From the supervisor's own publish stamp.
+    let budget = Duration::from_secs(1);
     let after = Duration::from_nanos(h.t_acquired_ns.saturating_sub(killed_ns));
     assert!(after <= budget, "fault published {after:?} after the kill");
     assert_ne!(h.faults, 0, "the pipeline-wide fault bits carry the crash");

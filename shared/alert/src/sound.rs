@@ -446,8 +446,10 @@ mod tests {
         let mut sink = DeviceSink::spawn(player);
         let t = Instant::now();
         sink.play(AlertState::Fault);
+        // A blocking play() would wait for the looping tone forever; 2 s only guards against
+        // that without depending on how busy the machine is.
         assert!(
-            t.elapsed() < Duration::from_millis(50),
+            t.elapsed() < Duration::from_secs(2),
             "play() must not block"
         );
         let one_cycle = tone::wav_bytes(&tone::pattern(AlertState::Fault), tone::SAMPLE_RATE);
