@@ -1,0 +1,186 @@
+//! Mesh clearance between the two arms: the smallest signed distance over pairs of convex parts
+//! (GJK for separated parts, EPA's penetration depth, negative, for overlapping ones), with the
+//! closest bodies and witness points. The parts' enclosing capsules bound every pair from below;
+//! pairs are tried in the order of their bounds and the scan stops at the first bound that is not
+//! below the best distance found, so a configuration costs one to a few exact queries.
+
+use crate::frames::{dh_frames, BodyFrames};
+use crate::gjk::{signed_distance, Outcome};
+use crate::model::{BodyShape, MeshScene, Part, PartShape};
+use clearance_geometry::closest_points;
+use clearance_kinematics::{BasePose, JOINTS};
+use nalgebra::{Isometry3, Point3};
+use parry3d_f64::shape::SupportMap;
+
+/// Most bodies per arm: eight and an instrument.
+const MAX_BODIES: usize = 9;
+
+/// The mesh clearance of one configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeshClearance {
+    /// Metres, surface to surface; negative when two parts overlap (the penetration depth).
+    pub distance: f64,
+    /// Closest body of the first arm: 0 = base .. 7 = bracelet, 8 = tool.
+    pub body_a: u8,
+    /// Closest body of the second arm.
+    pub body_b: u8,
+    /// The closest points, in robot 1's base frame.
+    pub witness_a: Point3<f64>,
+    pub witness_b: Point3<f64>,
+    /// Exact (GJK/EPA) pair queries this configuration needed.
+    pub exact_queries: u8,
+}
+
+impl MeshClearance {
+    /// Nothing found yet.
+    const NONE: MeshClearance = MeshClearance {
+        distance: f64::INFINITY,
+        body_a: 0,
+        body_b: 0,
+        witness_a: Point3::new(0.0, 0.0, 0.0),
+        witness_b: Point3::new(0.0, 0.0, 0.0),
+        exact_queries: 0,
+    };
+}
+
+/// A pair of bodies and the capsule lower bound of their distance.
+#[derive(Clone, Copy, Debug, Default)]
+struct Candidate {
+    bound: f64,
+    a: u8,
+    b: u8,
+}
+
+impl MeshScene {
+    /// Mesh clearance of both arms at joint angles `q1`, `q2` with robot 2's base at `base2`.
+    pub fn clearance(
+        &self,
+        q1: &[f64; JOINTS],
+        q2: &[f64; JOINTS],
+        base2: &BasePose,
+    ) -> MeshClearance {
+        let fa = dh_frames(q1, &Isometry3::identity());
+        let fb = dh_frames(q2, &base2.to_isometry());
+        self.clearance_in_frames(&fa, &fb)
+    }
+
+    /// Mesh clearance from the body frames of both arms.
+    pub fn clearance_in_frames(&self, fa: &BodyFrames, fb: &BodyFrames) -> MeshClearance {
+        let (ba, bb) = (&self.arms[0].bodies, &self.arms[1].bodies);
+        let ends = |bodies: &[BodyShape], frames: &BodyFrames| {
+            let mut out = [(Point3::origin(), Point3::origin()); MAX_BODIES];
+            for (o, b) in out.iter_mut().zip(bodies) {
+                let f = &frames[b.frame()];
+                *o = (f * b.bound.a, f * b.bound.b);
+            }
+            out
+        };
+        let (ea, eb) = (ends(ba, fa), ends(bb, fb));
+        let mut candidates = [Candidate::default(); MAX_BODIES * MAX_BODIES];
+        let mut n = 0;
+        for (i, a) in ba.iter().enumerate() {
+            for (j, b) in bb.iter().enumerate() {
+                let axis = closest_points(&ea[i].0, &ea[i].1, &eb[j].0, &eb[j].1).distance;
+                candidates[n] = Candidate {
+                    bound: axis - a.bound.radius - b.bound.radius,
+                    a: i as u8,
+                    b: j as u8,
+                };
+                n += 1;
+            }
+        }
+        let candidates = &mut candidates[..n];
+        candidates.sort_unstable_by(|x, y| x.bound.total_cmp(&y.bound));
+        let mut best = MeshClearance::NONE;
+        for c in candidates.iter() {
+            if c.bound >= best.distance {
+                break;
+            }
+            let (a, b) = (&ba[c.a as usize], &bb[c.b as usize]);
+            let (fa, fb) = (&fa[a.frame()], &fb[b.frame()]);
+            for pa in &a.parts {
+                for pb in &b.parts {
+                    if a.parts.len() > 1 || b.parts.len() > 1 {
+                        let axis = closest_points(
+                            &(fa * pa.bound.a),
+                            &(fa * pa.bound.b),
+                            &(fb * pb.bound.a),
+                            &(fb * pb.bound.b),
+                        )
+                        .distance;
+                        if axis - pa.bound.radius - pb.bound.radius >= best.distance {
+                            continue;
+                        }
+                    }
+                    best.exact_queries += 1;
+                    if let Some((d, wa, wb)) = part_distance(pa, fa, pb, fb, best.distance) {
+                        if d < best.distance {
+                            best.distance = d;
+                            best.body_a = a.body;
+                            best.body_b = b.body;
+                            best.witness_a = wa;
+                            best.witness_b = wb;
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// The same minimum without bounds or culling: every pair of parts queried (the reference
+    /// for tests).
+    pub fn clearance_all_pairs(&self, fa: &BodyFrames, fb: &BodyFrames) -> MeshClearance {
+        let mut best = MeshClearance::NONE;
+        for a in &self.arms[0].bodies {
+            for b in &self.arms[1].bodies {
+                for pa in &a.parts {
+                    for pb in &b.parts {
+                        best.exact_queries = best.exact_queries.saturating_add(1);
+                        let (d, wa, wb) =
+                            part_distance(pa, &fa[a.frame()], pb, &fb[b.frame()], f64::MAX)
+                                .expect("no prediction limit");
+                        if d < best.distance {
+                            best = MeshClearance {
+                                distance: d,
+                                body_a: a.body,
+                                body_b: b.body,
+                                witness_a: wa,
+                                witness_b: wb,
+                                exact_queries: best.exact_queries,
+                            };
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Signed distance and witness points (world frame) of two parts placed at `fa` and `fb`, or
+/// `None` when GJK proves the distance exceeds `limit`.
+pub fn part_distance(
+    a: &Part,
+    fa: &Isometry3<f64>,
+    b: &Part,
+    fb: &Isometry3<f64>,
+    limit: f64,
+) -> Option<(f64, Point3<f64>, Point3<f64>)> {
+    let pos12 = fa.inv_mul(fb);
+    with_support(&a.shape, |ga| {
+        with_support(&b.shape, |gb| {
+            match signed_distance(&pos12, ga, gb, limit) {
+                Outcome::Closest(d, p1, p2) => Some((d, fa * p1, fa * p2)),
+                Outcome::Beyond => None,
+            }
+        })
+    })
+}
+
+fn with_support<T>(shape: &PartShape, f: impl FnOnce(&dyn SupportMap) -> T) -> T {
+    match shape {
+        PartShape::Hull(h) => f(&h.query()),
+        PartShape::Tool(c) => f(c),
+    }
+}

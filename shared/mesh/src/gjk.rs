@@ -1,0 +1,89 @@
+//! GJK distance between two support maps with an absolute tolerance, on parry's Voronoi simplex,
+//! and parry's EPA for the penetration depth of overlapping shapes.
+//!
+//! parry's own `gjk::closest_points` stops at a relative tolerance of about 5e-8, which on the
+//! finely tessellated round hulls costs dozens of iterations, and after 100 iterations reports
+//! "no intersection"; here the loop stops once the gap between its lower and upper bounds is
+//! below [`TOLERANCE`], and if it ever runs out of iterations it returns its lower bound, so that
+//! it never overstates a clearance.
+
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
+use parry3d_f64::query::epa::EPA;
+use parry3d_f64::query::gjk::{CSOPoint, VoronoiSimplex};
+use parry3d_f64::shape::SupportMap;
+
+/// Absolute accuracy of a separation distance, metres.
+pub const TOLERANCE: f64 = 1e-6;
+const MAX_ITERATIONS: usize = 64;
+
+/// Result of one query, points in the first shape's frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outcome {
+    /// Signed distance (negative: penetration depth) and the closest points.
+    Closest(f64, Point3<f64>, Point3<f64>),
+    /// Proven farther apart than the limit.
+    Beyond,
+}
+
+/// Signed distance of `g2` placed at `pos12` in `g1`'s frame, or `Beyond` when provably
+/// more than `limit` apart.
+pub fn signed_distance(
+    pos12: &Isometry3<f64>,
+    g1: &dyn SupportMap,
+    g2: &dyn SupportMap,
+    limit: f64,
+) -> Outcome {
+    let mut simplex = VoronoiSimplex::new();
+    let init = Unit::try_new(pos12.translation.vector, 1e-12).unwrap_or(Vector3::x_axis());
+    simplex.reset(CSOPoint::from_shapes(pos12, g1, g2, &init));
+    let mut lower = 0.0f64;
+    let mut proj = simplex.project_origin_and_reduce();
+    for _ in 0..MAX_ITERATIONS {
+        let Some((dir, upper)) = Unit::try_new_and_get(-proj.coords, 1e-12) else {
+            return overlap(pos12, g1, g2, &simplex);
+        };
+        let support = CSOPoint::from_shapes(pos12, g1, g2, &dir);
+        lower = lower.max(-dir.dot(&support.point.coords));
+        if lower > limit {
+            return Outcome::Beyond;
+        }
+        if upper - lower <= TOLERANCE || !simplex.add_point(support) {
+            let (p1, p2) = witnesses(&simplex);
+            return Outcome::Closest(upper, p1, p2);
+        }
+        proj = simplex.project_origin_and_reduce();
+        if simplex.dimension() == 3 {
+            // The origin is inside the tetrahedron: the shapes overlap.
+            return overlap(pos12, g1, g2, &simplex);
+        }
+    }
+    let (p1, p2) = witnesses(&simplex);
+    Outcome::Closest(lower, p1, p2)
+}
+
+fn overlap(
+    pos12: &Isometry3<f64>,
+    g1: &dyn SupportMap,
+    g2: &dyn SupportMap,
+    simplex: &VoronoiSimplex,
+) -> Outcome {
+    match EPA::new().closest_points(pos12, g1, g2, simplex) {
+        Some((p1, p2, normal)) => Outcome::Closest((p2 - p1).dot(&normal), p1, p2),
+        // EPA gives up only on touching, degenerate contacts: report contact.
+        None => {
+            let (p1, p2) = witnesses(simplex);
+            Outcome::Closest(0.0, p1, p2)
+        }
+    }
+}
+
+fn witnesses(simplex: &VoronoiSimplex) -> (Point3<f64>, Point3<f64>) {
+    let (mut p1, mut p2) = (Point3::origin(), Point3::origin());
+    for i in 0..simplex.dimension() + 1 {
+        let c = simplex.proj_coord(i);
+        let pt = simplex.point(i);
+        p1 += pt.orig1.coords * c;
+        p2 += pt.orig2.coords * c;
+    }
+    (p1, p2)
+}
