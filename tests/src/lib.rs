@@ -16,6 +16,8 @@ use clearance_messages::{services, Health};
 use clearance_supervisor::iox::{self, Isolation};
 use iceoryx2::prelude::*;
 
+pub mod browser;
+
 static RUN_COUNTER: AtomicU32 = AtomicU32::new(0);
 
 /// The build profile directories to search: this test executable lives in

@@ -3,7 +3,7 @@
 // Silence is shown as silence: no frame for LOST_MS means the display is not live.
 "use strict";
 
-const LOST_MS = 500;
+const LOST_MS = 350; // + the 50 ms watchdog period: said within 0.4 s
 const PLOT_S = 30;
 const $ = (id) => document.getElementById(id);
 
@@ -107,7 +107,7 @@ setInterval(() => {
     showState("NO DATA", frame === null ? "connecting to the view process" : why + last, "LOST", true);
     for (const id of ["axis", "surface", "neural"]) $(id).classList.add("old");
   }
-}, 100);
+}, 50);
 
 // ---- plot: the last 30 s -----------------------------------------------------------------
 function record(f) {

@@ -124,21 +124,40 @@ impl Settings {
         let distance: clearance_distance::DistanceConfig =
             clearance_runtime::load_section(path, "distance")?;
         let radii = distance.link_radii().map_err(ConfigError::Radii)?;
-        let text = std::fs::read_to_string(path).map_err(|source| {
-            clearance_runtime::RuntimeError::ConfigRead {
-                path: path.to_owned(),
-                source,
-            }
-        })?;
-        let alert = clearance_alert::AlertConfig::from_pipeline_str(&text)
-            .map_err(|e| ConfigError::Alert(e.to_string()))?;
+        let warn_axis_m = warn_threshold(path)?;
         Ok(Settings {
             view,
             page_addr,
             foxglove_addr,
             radii,
-            warn_axis_m: alert.warn_axis_m,
+            warn_axis_m,
         })
+    }
+}
+
+/// `[alert] warn_axis_m` (the alert's default when absent). Only this key is read: the view
+/// must not fail on the alert table's other keys (the alert stage checks those).
+fn warn_threshold(path: &Path) -> Result<f64, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| {
+        clearance_runtime::RuntimeError::ConfigRead {
+            path: path.to_owned(),
+            source,
+        }
+    })?;
+    let table: toml::Table =
+        toml::from_str(&text).map_err(|e| clearance_runtime::RuntimeError::ConfigParse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+    match table.get("alert").and_then(|a| a.get("warn_axis_m")) {
+        None => Ok(clearance_alert::AlertConfig::default().warn_axis_m),
+        Some(v) => v
+            .as_float()
+            .or_else(|| v.as_integer().map(|i| i as f64))
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .ok_or_else(|| {
+                ConfigError::Alert(format!("warn_axis_m = {v}: not a distance in metres > 0"))
+            }),
     }
 }
 

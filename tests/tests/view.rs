@@ -1,0 +1,587 @@
+//! The view (clearance-view) with the real pipeline under the supervisor: a real headless
+//! Chromium on the operator page, a Foxglove WebSocket client, misbehaving clients, and the
+//! proof that the view changes no alert decision (the alert log of a scripted run is the same
+//! without the view, with it, and with it killed mid-run).
+//!
+//! Generous deadlines and budgets (as in pipeline.rs): these tests check what is shown and
+//! decided, not how fast; figures measured on the way are printed, not asserted.
+
+use std::collections::HashSet;
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::time::{Duration, Instant};
+
+use clearance_e2e::browser::{http_get, screenshot_dir, Browser};
+use clearance_e2e::{config_dir, read_event_log, HealthWatch, LoggedTransition, Run};
+use clearance_messages::{services, Alert, AlertState, Clearance, Health};
+use clearance_supervisor::iox;
+use serde_json::Value;
+use tungstenite::client::IntoClientRequest;
+use tungstenite::Message;
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+struct Ports {
+    page: SocketAddr,
+    foxglove: SocketAddr,
+}
+
+impl Ports {
+    fn new() -> Self {
+        Ports {
+            page: ([127, 0, 0, 1], free_port()).into(),
+            foxglove: ([127, 0, 0, 1], free_port()).into(),
+        }
+    }
+}
+
+/// The mock approach (9 s) through fk, distance and alert (no neural estimate: the decisions
+/// are deterministic), plus the view when `view` is set. `drain_ms`: how long the pipeline
+/// runs on after the source stopped.
+fn pipeline(run: &Run, ports: &Ports, view: bool, drain_ms: u64) -> String {
+    let dir = run.dir.display();
+    let scenario = config_dir().join("scenarios/approach.toml");
+    let scenario = scenario.display();
+    let (page, foxglove) = (ports.page, ports.foxglove);
+    let view_stage = if view {
+        r#"
+[[supervisor.stages]]
+name = "view"
+binary = "clearance-view"
+observer = true
+restart = { mode = "on-failure", backoff_ms = 100, backoff_max_ms = 1000, max_restarts = 20 }
+"#
+    } else {
+        ""
+    };
+    format!(
+        r#"
+[acquire]
+backend = "mock"
+scenario = "{scenario}"
+wait_for_subscribers = 2
+start_delay_ms = 1000
+at_end = "exit"
+
+[fk]
+health_stage = "acquire"
+
+[distance]
+health_stage = "fk"
+radii = "gen3"
+
+[alert]
+use_neural = false
+event_log = "{dir}/alert-events.jsonl"
+sound = "null"
+status = "off"
+staleness_limit_ms = 500
+analytical_budget_us = 500000
+health_deadline_ms = 2000
+
+[view]
+bind = "{page}"
+foxglove_bind = "{foxglove}"
+
+[supervisor]
+tick_ms = 50
+drain_ms = {drain_ms}
+budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}
+
+[[supervisor.stages]]
+name = "acquire"
+binary = "clearance-acquire"
+publishes = "clearance/arm_state"
+deadline_ms = 500
+hop_budget_us = 2000000
+finishes_run = true
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "fk"
+binary = "clearance-fk"
+inputs = ["clearance/arm_state"]
+publishes = "clearance/arm_geometry"
+deadline_ms = 500
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "distance"
+binary = "clearance-distance"
+inputs = ["clearance/arm_geometry"]
+publishes = "clearance/clearance"
+deadline_ms = 500
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "alert"
+binary = "clearance-alert"
+inputs = ["clearance/clearance"]
+publishes = "clearance/alert"
+deadline_ms = 500
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+{view_stage}"#
+    )
+}
+
+/// Polls the view's /frame.json until it answers; the frame.
+fn wait_for_page(run: &Run, page: SocketAddr) -> Value {
+    let end = Instant::now() + Duration::from_secs(60);
+    loop {
+        if let Ok((200, body)) = http_get(page, "/frame.json") {
+            return serde_json::from_str(&body).expect("frame JSON");
+        }
+        assert!(Instant::now() < end, "page never up\n{}", run.logs());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn view_pid(health: &HealthWatch) -> (u32, u32) {
+    let (h, _) = health
+        .wait_for(Duration::from_secs(60), |h: &Health| {
+            h.stage("view").is_some_and(|s| s.pid != 0)
+        })
+        .expect("view in Health");
+    let s = h.stage("view").unwrap();
+    (s.pid, s.restarts)
+}
+
+fn rss_kib(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        })
+        .unwrap_or(0)
+}
+
+fn finish(run: &mut Run) -> Vec<LoggedTransition> {
+    let code = run.wait_supervisor(Duration::from_secs(90)).unwrap();
+    assert_eq!(code, 0, "{}", run.logs());
+    let summary = run.summary().unwrap();
+    for t in summary["topics"].as_array().unwrap() {
+        assert_eq!(t["lost"], 0, "{summary:#}");
+    }
+    assert!(run.leftovers().is_empty(), "{:?}", run.leftovers());
+    read_event_log(&run.dir.join("alert-events.jsonl")).unwrap()
+}
+
+/// The transitions up to the end of the scenario (the end-of-run silence is decided by a
+/// deadline whose timing is not part of the comparison).
+fn decided(log: &[LoggedTransition]) -> Vec<(u64, String, String, String)> {
+    let last = log.iter().map(|t| t.seq).max().unwrap_or(0);
+    log.iter()
+        .filter(|t| !(t.source == "deadline" && t.seq == last))
+        .map(|t| (t.seq, t.from.clone(), t.to.clone(), t.source.clone()))
+        .collect()
+}
+
+const PAGE_STATE: &str = "(() => { const a = document.getElementById('axis'); \
+     if (!a || !document.body) return null; \
+     return JSON.stringify({state: document.body.dataset.state, axis: a.dataset.value || null, \
+     text: a.textContent, reason: document.getElementById('reason').textContent}); })()";
+
+/// The page's state, distance and reason; None while the page is still loading.
+fn page_state(browser: &mut Browser) -> Option<Value> {
+    let v = browser.eval(PAGE_STATE).unwrap();
+    v.as_str().map(|s| serde_json::from_str(s).unwrap())
+}
+
+#[test]
+fn the_page_shows_the_approach_then_fault_then_the_lost_pipeline() {
+    let ports = Ports::new();
+    let mut run = Run::new("").unwrap();
+    std::fs::write(&run.config, pipeline(&run, &ports, true, 3000)).unwrap();
+    run.start_supervisor().unwrap();
+    wait_for_page(&run, ports.page);
+    let node = iox::create_node("e2e-view", &run.iox_config()).unwrap();
+    let clearance = iox::watch::<Clearance>(&node, services::CLEARANCE).unwrap();
+    let alert = iox::watch::<Alert>(&node, services::ALERT).unwrap();
+    let url = format!("http://{}/", ports.page);
+    let mut browser = Browser::open(&url, &run.dir).unwrap();
+    let shots = screenshot_dir();
+
+    let mut published: HashSet<u64> = HashSet::new();
+    let mut shown: Vec<f64> = Vec::new();
+    let mut seen_warning_at: Option<Instant> = None;
+    let mut alert_warning_at: Option<Instant> = None;
+    let mut approach_shot = false;
+    let mut fault_after_warning = false;
+    let end = Instant::now() + Duration::from_secs(90);
+    while !fault_after_warning {
+        assert!(
+            Instant::now() < end,
+            "no FAULT after WARNING\n{}",
+            run.logs()
+        );
+        while let Some(c) = clearance.subscriber.receive().unwrap() {
+            published.insert(c.axis.distance_m.to_bits());
+        }
+        while let Some(a) = alert.subscriber.receive().unwrap() {
+            if a.state() == AlertState::Warning && alert_warning_at.is_none() {
+                alert_warning_at = Some(Instant::now());
+            }
+        }
+        let Some(page) = page_state(&mut browser) else {
+            std::thread::sleep(Duration::from_millis(10));
+            continue;
+        };
+        if let Some(v) = page["axis"].as_str().and_then(|v| v.parse::<f64>().ok()) {
+            shown.push(v);
+        }
+        match page["state"].as_str().unwrap() {
+            "WARNING" => {
+                let first = *seen_warning_at.get_or_insert_with(Instant::now);
+                if !approach_shot && first.elapsed() > Duration::from_millis(300) {
+                    browser
+                        .screenshot(&shots.join("view-approach.png"))
+                        .unwrap();
+                    approach_shot = true;
+                }
+            }
+            "FAULT" if seen_warning_at.is_some() => {
+                fault_after_warning = true;
+                assert!(
+                    page["reason"].as_str().unwrap().contains("no fresh data"),
+                    "{page}"
+                );
+                browser.screenshot(&shots.join("view-fault.png")).unwrap();
+            }
+            _ => {}
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if let (Some(a), Some(p)) = (alert_warning_at, seen_warning_at) {
+        println!(
+            "WARNING on the Alert topic -> on the page: {:.0} ms (10 ms polling on both sides)",
+            p.saturating_duration_since(a).as_secs_f64() * 1e3
+        );
+    }
+    assert!(approach_shot, "the page never stayed in WARNING");
+    // The distance shown is a distance the Clearance topic published, exactly.
+    while let Some(c) = clearance.subscriber.receive().unwrap() {
+        published.insert(c.axis.distance_m.to_bits());
+    }
+    let distinct: HashSet<u64> = shown.iter().map(|v| v.to_bits()).collect();
+    assert!(
+        distinct.len() >= 10,
+        "the distance hardly moved: {distinct:?}"
+    );
+    let strangers: Vec<f64> = shown
+        .iter()
+        .filter(|v| !published.contains(&v.to_bits()))
+        .copied()
+        .collect();
+    assert!(
+        strangers.is_empty(),
+        "shown but never published: {strangers:?}"
+    );
+
+    // The run ends (drain_ms after the source stopped): the page must say it lost the pipeline.
+    drop(alert);
+    drop(clearance);
+    drop(node);
+    let code = run.wait_supervisor(Duration::from_secs(60)).unwrap();
+    assert_eq!(code, 0, "{}", run.logs());
+    let stopped = Instant::now();
+    let end = stopped + Duration::from_secs(30);
+    loop {
+        let page = page_state(&mut browser).expect("the page is loaded");
+        if page["state"] == "NO DATA" {
+            println!(
+                "pipeline stopped -> page says NO DATA: {:.0} ms",
+                stopped.elapsed().as_secs_f64() * 1e3
+            );
+            assert!(page["reason"].as_str().unwrap().contains("lost"), "{page}");
+            browser.screenshot(&shots.join("view-lost.png")).unwrap();
+            break;
+        }
+        assert!(Instant::now() < end, "the page still shows {page}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    println!("screenshots in {}", shots.display());
+}
+
+/// Reads Foxglove protocol messages until `f` returns Some.
+fn foxglove_until<T>(
+    ws: &mut tungstenite::WebSocket<tungstenite::stream::MaybeTlsStream<TcpStream>>,
+    timeout: Duration,
+    mut f: impl FnMut(&Message) -> Option<T>,
+) -> T {
+    let end = Instant::now() + timeout;
+    loop {
+        assert!(Instant::now() < end, "nothing matched within {timeout:?}");
+        let msg = ws.read().expect("foxglove read");
+        if let Some(v) = f(&msg) {
+            return v;
+        }
+    }
+}
+
+#[test]
+fn the_foxglove_endpoint_advertises_its_channels_and_the_messages_decode() {
+    use foxglove::schemas::{FrameTransforms, SceneUpdate};
+    use prost::Message as _;
+
+    let ports = Ports::new();
+    let mut run = Run::new("").unwrap();
+    std::fs::write(&run.config, pipeline(&run, &ports, true, 300)).unwrap();
+    run.start_supervisor().unwrap();
+    wait_for_page(&run, ports.page);
+    let mut request = format!("ws://{}", ports.foxglove)
+        .into_client_request()
+        .unwrap();
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let end = Instant::now() + Duration::from_secs(30);
+    let (mut ws, _) = loop {
+        match tungstenite::connect(request.clone()) {
+            Ok(c) => break c,
+            Err(e) => {
+                assert!(
+                    Instant::now() < end,
+                    "foxglove endpoint: {e}\n{}",
+                    run.logs()
+                );
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
+    };
+    if let tungstenite::stream::MaybeTlsStream::Plain(s) = ws.get_ref() {
+        s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    }
+    // serverInfo, then the advertised channels.
+    let mut channels: Vec<Value> = Vec::new();
+    let wanted = [
+        ("/clearance/arms", "foxglove.SceneUpdate", "protobuf"),
+        (
+            "/clearance/closest_pair",
+            "foxglove.SceneUpdate",
+            "protobuf",
+        ),
+        ("/tf", "foxglove.FrameTransforms", "protobuf"),
+        ("/clearance/distances", "clearance.Distances", "json"),
+        ("/clearance/alert", "clearance.Alert", "json"),
+        ("/clearance/health", "clearance.Health", "json"),
+        ("/clearance/latency", "clearance.Latency", "json"),
+    ];
+    foxglove_until(&mut ws, Duration::from_secs(30), |m| {
+        if let Message::Text(t) = m {
+            let v: Value = serde_json::from_str(t).unwrap();
+            if v["op"] == "advertise" {
+                channels.extend(v["channels"].as_array().unwrap().iter().cloned());
+            }
+        }
+        wanted
+            .iter()
+            .all(|(topic, _, _)| channels.iter().any(|c| c["topic"] == *topic))
+            .then_some(())
+    });
+    let id_of = |topic: &str| -> u64 {
+        let c = channels.iter().find(|c| c["topic"] == topic).unwrap();
+        let (_, schema, encoding) = wanted.iter().find(|w| w.0 == topic).unwrap();
+        assert_eq!(c["schemaName"], *schema, "{c}");
+        assert_eq!(c["encoding"], *encoding, "{c}");
+        c["id"].as_u64().unwrap()
+    };
+    let ids: Vec<u64> = wanted.iter().map(|w| id_of(w.0)).collect();
+    let subscribe = serde_json::json!({"op": "subscribe", "subscriptions":
+        ids.iter().enumerate().map(|(i, id)| serde_json::json!({"id": i as u32, "channelId": id})).collect::<Vec<_>>()});
+    ws.send(Message::text(subscribe.to_string())).unwrap();
+
+    // One decoded message of each channel (the arms once the approach is running).
+    let mut got = [false; 7];
+    foxglove_until(&mut ws, Duration::from_secs(60), |m| {
+        let Message::Binary(b) = m else { return None };
+        assert_eq!(b[0], 1, "message data opcode");
+        let sub = u32::from_le_bytes(b[1..5].try_into().unwrap()) as usize;
+        let payload = &b[13..];
+        match sub {
+            0 => {
+                let s = SceneUpdate::decode(payload).unwrap();
+                assert_eq!(s.entities.len(), 2);
+                for e in &s.entities {
+                    assert_eq!(e.frame_id, "robot1_base");
+                    assert!(e.cylinders.len() >= 7, "{} cylinders", e.cylinders.len());
+                }
+            }
+            1 => {
+                let s = SceneUpdate::decode(payload).unwrap();
+                assert_eq!(s.entities[0].id, "closest_pair");
+                if let Some(l) = s.entities[0].lines.first() {
+                    assert_eq!(l.points.len(), 2);
+                }
+            }
+            2 => {
+                let t = FrameTransforms::decode(payload).unwrap();
+                assert!(t
+                    .transforms
+                    .iter()
+                    .any(|t| t.child_frame_id == "robot2_base"));
+            }
+            3 => {
+                let v: Value = serde_json::from_slice(payload).unwrap();
+                assert!(v["axis_m"].is_number() && v["warn_m"] == 0.2, "{v}");
+            }
+            4 => {
+                let v: Value = serde_json::from_slice(payload).unwrap();
+                assert!(v["state"].is_string() && v["level"].is_number(), "{v}");
+            }
+            5 => {
+                let v: Value = serde_json::from_slice(payload).unwrap();
+                assert!(v["stages"].is_array(), "{v}");
+            }
+            6 => {
+                let v: Value = serde_json::from_slice(payload).unwrap();
+                assert!(v.get("end_to_end_us").is_some(), "{v}");
+            }
+            _ => panic!("unknown subscription {sub}"),
+        }
+        got[sub] = true;
+        got.iter().all(|g| *g).then_some(())
+    });
+    drop(ws);
+    finish(&mut run);
+}
+
+#[test]
+fn bad_clients_leave_the_view_and_the_pipeline_alone() {
+    let ports = Ports::new();
+    let mut run = Run::new("").unwrap();
+    std::fs::write(&run.config, pipeline(&run, &ports, true, 300)).unwrap();
+    run.start_supervisor().unwrap();
+    wait_for_page(&run, ports.page);
+    let health = HealthWatch::open(&run).unwrap();
+    let (pid, restarts) = view_pid(&health);
+    let rss_before = rss_kib(pid);
+    let ws_url = format!("ws://{}/ws", ports.page);
+
+    // 50 page clients at once, each taking a frame, all kept open.
+    let clients: Vec<_> = (0..50)
+        .map(|_| {
+            let (mut ws, _) = tungstenite::connect(ws_url.as_str()).expect("page client");
+            let frame = ws.read().expect("a frame");
+            assert!(frame.is_text());
+            ws
+        })
+        .collect();
+    // Clients that never read: their socket buffers fill, the view drops them.
+    let stuck: Vec<_> = (0..5)
+        .map(|_| {
+            tungstenite::connect(ws_url.as_str())
+                .expect("stuck client")
+                .0
+        })
+        .collect();
+    // Garbage: raw bytes instead of HTTP, a head that never ends, oversized and invalid
+    // WebSocket messages, a silent connection, a POST.
+    let mut junk = TcpStream::connect(ports.page).unwrap();
+    let _ = junk.write_all(&[0xff; 64 * 1024]);
+    let mut endless = TcpStream::connect(ports.page).unwrap();
+    let _ = endless.write_all(&b"GET / HTTP/1.1\r\nX: ".repeat(1)[..]);
+    let _ = endless.write_all(&[b'a'; 16 * 1024]);
+    let silent = TcpStream::connect(ports.page).unwrap();
+    let (mut big, _) = tungstenite::connect(ws_url.as_str()).unwrap();
+    let _ = big.send(Message::binary(vec![0u8; 1 << 20]));
+    let (mut chatty, _) = tungstenite::connect(ws_url.as_str()).unwrap();
+    for _ in 0..100 {
+        let _ = chatty.send(Message::text("{\"op\":\"stop the arms\"}"));
+    }
+    let mut post = TcpStream::connect(ports.page).unwrap();
+    post.write_all(b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\n\r\n")
+        .unwrap();
+    let mut answer = String::new();
+    let _ = post.read_to_string(&mut answer);
+    assert!(answer.starts_with("HTTP/1.1 405"), "{answer}");
+    let (code, _) = http_get(ports.page, "/../../etc/passwd").unwrap();
+    assert_eq!(code, 404);
+
+    // Long enough for the stuck clients to be dropped (2 s write timeout).
+    std::thread::sleep(Duration::from_secs(4));
+    let (status, body) = http_get(ports.page, "/frame.json").expect("page still served");
+    assert_eq!(status, 200);
+    let frame: Value = serde_json::from_str(&body).unwrap();
+    assert!(frame["state"].is_string());
+    let rss_after = rss_kib(pid);
+    println!("view RSS: {rss_before} kB before, {rss_after} kB with 50 clients and the bad ones");
+    assert!(
+        rss_after < rss_before + 128 * 1024,
+        "{rss_before} kB -> {rss_after} kB"
+    );
+    assert_eq!(view_pid(&health), (pid, restarts), "the view restarted");
+    drop((clients, stuck, junk, endless, silent, big, chatty));
+    let log = finish(&mut run);
+    // The decisions were taken on samples, none by a deadline or Health before the end.
+    let d = decided(&log);
+    assert!(
+        d.iter().all(|t| t.3 == "analytical"),
+        "a decision not on a sample: {d:?}"
+    );
+    let summary = run.summary().unwrap();
+    let view = summary["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "view")
+        .cloned()
+        .unwrap_or_default();
+    assert_eq!(view["restarts"], 0, "{summary:#}");
+}
+
+#[test]
+fn the_alert_log_is_the_same_without_the_view_with_it_and_with_it_killed() {
+    let run_once = |view: bool, kill: bool| -> Vec<(u64, String, String, String)> {
+        let ports = Ports::new();
+        let mut run = Run::new("").unwrap();
+        std::fs::write(&run.config, pipeline(&run, &ports, view, 300)).unwrap();
+        run.start_supervisor().unwrap();
+        if kill {
+            let health = HealthWatch::open(&run).unwrap();
+            let (pid, _) = view_pid(&health);
+            // Mid-run: once the arms are close.
+            let node = iox::create_node("e2e-kill", &run.iox_config()).unwrap();
+            let alert = iox::watch::<Alert>(&node, services::ALERT).unwrap();
+            let end = Instant::now() + Duration::from_secs(60);
+            'wait: loop {
+                while let Some(a) = alert.subscriber.receive().unwrap() {
+                    if a.state() == AlertState::Warning {
+                        break 'wait;
+                    }
+                }
+                assert!(Instant::now() < end, "no WARNING\n{}", run.logs());
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            // SAFETY: plain syscall on the view's pid (a child of our supervisor).
+            unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+            let (h, _) = health
+                .wait_for(Duration::from_secs(30), |h: &Health| {
+                    h.stage("view")
+                        .is_some_and(|s| s.restarts >= 1 && s.pid != 0 && s.pid != pid)
+                })
+                .expect("the view restarted");
+            assert!(h.stage("view").unwrap().is_observer());
+        }
+        let log = finish(&mut run);
+        decided(&log)
+    };
+    let without = run_once(false, false);
+    let with = run_once(true, false);
+    let killed = run_once(true, true);
+    assert!(
+        without.iter().any(|t| t.2 == "WARNING"),
+        "the scenario warns: {without:?}"
+    );
+    assert_eq!(without, with, "the view changed the alert log");
+    assert_eq!(without, killed, "killing the view changed the alert log");
+}
