@@ -29,6 +29,16 @@ fn time_each(
 fn time_each_paced(
     iterations: usize,
     pause: Option<std::time::Duration>,
+    f: impl FnMut(usize) -> anyhow::Result<f64>,
+) -> anyhow::Result<(f64, f64, f64)> {
+    time_each_warmed(iterations, pause, None, f)
+}
+
+/// As `time_each_paced`, with an untimed warm-up call `warm_before` ahead of each timed one.
+fn time_each_warmed(
+    iterations: usize,
+    pause: Option<std::time::Duration>,
+    warm_before: Option<std::time::Duration>,
     mut f: impl FnMut(usize) -> anyhow::Result<f64>,
 ) -> anyhow::Result<(f64, f64, f64)> {
     let mut checksum = 0.0;
@@ -39,6 +49,10 @@ fn time_each_paced(
     for i in 0..iterations {
         if let Some(p) = pause {
             std::thread::sleep(p);
+        }
+        if let Some(w) = warm_before {
+            checksum += f(i + 1)?;
+            std::thread::sleep(w);
         }
         let t = Instant::now();
         checksum += f(i)?;
@@ -103,9 +117,20 @@ fn main() -> anyhow::Result<()> {
             let (base, q1, q2) = split_row(&raw[i % raw.len()]);
             Ok(model.predict(&q1, &q2, &base)?)
         })?;
+    let (warm_p50, warm_p99, _) = time_each_warmed(
+        paced_n,
+        Some(std::time::Duration::from_micros(700)),
+        Some(std::time::Duration::from_micros(200)),
+        |i| {
+            let (base, q1, q2) = split_row(&raw[i % raw.len()]);
+            Ok(model.predict(&q1, &q2, &base)?)
+        },
+    )?;
     println!(
         "{}",
         serde_json::json!({
+            "paced_1khz_warmed_200us_before_median_us": warm_p50,
+            "paced_1khz_warmed_200us_before_p99_us": warm_p99,
             "runtime": "tract", "model": model.signature().id, "iterations": iterations,
             "network_median_us": net_p50, "network_p99_us": net_p99,
             "encode_and_network_median_us": full_p50, "encode_and_network_p99_us": full_p99,
