@@ -17,7 +17,9 @@ struct Args {
     /// The pipeline TOML; this stage reads `[alert]` and `[isolation]` (defaults without it).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Override `event_log`: where the JSONL transition log goes.
+    /// Override `event_log`: where the JSONL transition log goes. Without it, the environment
+    /// variable CLEARANCE_RUN_DIR (a folder of this run's own, set by scripts/demo) puts the
+    /// configured log file into that folder.
     #[arg(long)]
     event_log: Option<PathBuf>,
     /// Override `sound`: null, wav or device.
@@ -53,6 +55,14 @@ fn parse_status(s: &str) -> Result<StatusMode, String> {
     }
 }
 
+/// The configured event log's file name inside the run's folder.
+fn in_run_dir(dir: &std::ffi::OsStr, log: &std::path::Path) -> PathBuf {
+    let name = log
+        .file_name()
+        .map_or_else(|| "alert-events.jsonl".into(), |n| n.to_owned());
+    PathBuf::from(dir).join(name)
+}
+
 fn main() -> Result<()> {
     let args = Args::parse();
     logging::init("alert");
@@ -68,6 +78,8 @@ fn main() -> Result<()> {
     };
     if let Some(p) = args.event_log {
         config.event_log = Some(p);
+    } else if let Some(dir) = std::env::var_os("CLEARANCE_RUN_DIR").filter(|d| !d.is_empty()) {
+        config.event_log = config.event_log.map(|log| in_run_dir(&dir, &log));
     }
     if let Some(s) = args.sound {
         config.sound = s;

@@ -476,3 +476,41 @@ fn a_bad_alert_section_is_refused_with_the_key_named() {
         "{err}"
     );
 }
+
+/// CLEARANCE_RUN_DIR (scripts/demo sets one per run) puts the event log into the run's folder.
+#[test]
+fn the_run_dir_holds_the_event_log() {
+    let mut run = Run::new("rd");
+    let configured = run.path("elsewhere/alert-events.jsonl");
+    let config = run.write_config(&format!(
+        "event_log = \"{}\"\nstatus = \"off\"\n",
+        configured.display()
+    ));
+    let run_dir = run.path("run-1");
+    let child = Command::new(BIN)
+        .arg("--config")
+        .arg(&config)
+        .env("CLEARANCE_RUN_DIR", &run_dir)
+        .env_remove("CLEARANCE_IOX_PREFIX")
+        .env_remove("CLEARANCE_IOX_ROOT")
+        .stdout(Stdio::null())
+        .stderr(Stdio::from(
+            std::fs::File::create(run.path("stderr.txt")).unwrap(),
+        ))
+        .spawn()
+        .unwrap();
+    run.child = Some(child);
+    let log = run_dir.join("alert-events.jsonl");
+    let end = Instant::now() + Duration::from_secs(30);
+    while !log.exists() {
+        assert!(
+            Instant::now() < end,
+            "no {}: {}",
+            log.display(),
+            run.stderr()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(run.terminate().success(), "{}", run.stderr());
+    assert!(!configured.exists(), "the configured path was used too");
+}

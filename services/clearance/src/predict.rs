@@ -3,6 +3,7 @@
 
 use crate::config::ConfigColumns;
 use crate::engine_args::{log_report, IoArgs};
+use crate::limits::{warn_about, LimitReport, LimitsMode};
 use clearance_csvio::{Chunk, CsvError, Processor, RowOutput};
 use clearance_neural::{Model, RawInput};
 use std::path::PathBuf;
@@ -19,6 +20,9 @@ pub struct Args {
     /// Warn below this predicted distance (m) instead of the card's safety operating threshold.
     #[arg(long, value_name = "M")]
     pub threshold: Option<f64>,
+    /// Rows with joints outside the Gen3 limits: report (warn), fail (error) or accept (ignore).
+    #[arg(long, value_enum, default_value_t)]
+    pub limits: LimitsMode,
 }
 
 #[derive(clap::Args, Debug)]
@@ -58,12 +62,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--threshold must be a positive number of metres, got {threshold}"
     );
     let (reader, output, options) = args.io.open()?;
+    let file = reader.header().file().to_string();
     let predict = Predict {
         columns: ConfigColumns::resolve(reader.header())?,
         model,
         threshold,
+        limits: args.limits,
     };
     let report = reader.transform(output, &COLUMNS, &predict, &options)?;
+    warn_about(&report.summary, &file);
     log_report(&report, started);
     Ok(())
 }
@@ -72,6 +79,7 @@ struct Predict {
     columns: ConfigColumns,
     model: Model,
     threshold: f64,
+    limits: LimitsMode,
 }
 
 #[derive(Default)]
@@ -82,14 +90,14 @@ struct Scratch {
 
 impl Processor for Predict {
     type Scratch = Scratch;
-    type Summary = ();
+    type Summary = LimitReport;
 
     fn process(
         &self,
         chunk: &Chunk<'_>,
         scratch: &mut Scratch,
         out: &mut RowOutput,
-        _: &mut (),
+        limits: &mut LimitReport,
     ) -> Result<(), CsvError> {
         let encoding = self.model.signature().encoding;
         let n = encoding.features();
@@ -97,6 +105,7 @@ impl Processor for Predict {
         let mut rows = 0;
         for line in chunk.lines() {
             let config = self.columns.parse(&line)?;
+            self.limits.check(&line, &config.row, limits)?;
             let base = config.base_pose();
             let start = scratch.features.len();
             scratch.features.resize(start + n, 0.0);

@@ -128,6 +128,27 @@ fn missing_column_names_file_and_column() {
     assert!(err.contains(&input.display().to_string()), "{err}");
     assert!(err.contains("missing column \"r2_q7\""), "{err}");
     assert!(err.contains("the header has: base_x,"), "{err}");
+    // r1_q7 is a column of its own (and the other arm's): never the suggestion for r2_q7.
+    assert!(!err.contains("did you mean"), "{err}");
+}
+
+#[test]
+fn a_semicolon_separated_file_is_told_so() {
+    let text = format!(
+        "{}
+{}
+",
+        header(),
+        good_row()
+    )
+    .replace(',', ";");
+    let (err, _) = fails(&text);
+    assert!(
+        err.contains(
+            "missing column \"base_x\" (the file seems to use ';' as separator; clearance expects ',')"
+        ),
+        "{err}"
+    );
 }
 
 #[test]
@@ -510,6 +531,36 @@ fn limits_warn_error_and_ignore() {
     let err = stderr(&o);
     assert!(err.contains("row 3, column \"r1_q6\": joint 6"), "{err}");
     assert!(err.contains("by 0.1100 rad"), "{err}");
+    assert_eq!(dir.names(), ["in.csv"]);
+}
+
+#[test]
+fn predict_warns_about_joint_limits_like_distance() {
+    let dir = Dir::new();
+    let mut cells: Vec<String> = good_row().split(',').map(String::from).collect();
+    cells[9] = "2.2".into(); // r1_q6, limit 2.09
+    let text = format!("{}\n{}\n{}\n", header(), good_row(), cells.join(","));
+    let input = dir.file("in.csv", &text);
+    let out = dir.path("out.csv");
+    let o = run_file("predict", &input, &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("1 rows have joints outside their limits"),
+        "{err}"
+    );
+    assert!(
+        err.contains("row 3, column r1_q6: joint 6 is 2.2000 rad"),
+        "{err}"
+    );
+    std::fs::remove_file(&out).unwrap();
+    let o = run_file("predict", &input, &out, &["--limits", "error"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("row 3, column \"r1_q6\": joint 6"),
+        "{}",
+        stderr(&o)
+    );
     assert_eq!(dir.names(), ["in.csv"]);
 }
 

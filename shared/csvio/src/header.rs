@@ -74,7 +74,7 @@ impl Header {
             let name = name.as_ref();
             match self.index(name) {
                 Some(i) => fields.push(i),
-                None => return Err(self.missing(name)),
+                None => return Err(self.missing(name, wanted)),
             }
         }
         assert!(wanted.len() < NOT_NEEDED as usize, "too many columns");
@@ -89,11 +89,51 @@ impl Header {
         })
     }
 
-    fn missing(&self, name: &str) -> CsvError {
-        let close = self
-            .names
+    /// The error for the missing column `name` of `wanted`, with a hint: the separator, when
+    /// the whole header is one column holding `;`, a tab or `|`; else the closest header name
+    /// that is not itself a wanted column, and not the same name for the other arm
+    /// ("r1_q7" for "r2_q7").
+    fn missing<S: AsRef<str>>(&self, name: &str, wanted: &[S]) -> CsvError {
+        let hint = match self.foreign_separator() {
+            Some(sep) => {
+                format!(" (the file seems to use {sep} as separator; clearance expects ',')")
+            }
+            None => self
+                .close_match(name, wanted)
+                .map_or(String::new(), |n| format!(" (did you mean \"{n}\"?)")),
+        };
+        CsvError::MissingColumn {
+            file: self.file.clone(),
+            column: name.to_string(),
+            hint,
+            header: if self.names.is_empty() {
+                "no columns".to_string()
+            } else {
+                self.names.join(",")
+            },
+        }
+    }
+
+    /// `';'`, `tab` or `'|'` when the header is a single column that contains it.
+    fn foreign_separator(&self) -> Option<&'static str> {
+        let [only] = self.names.as_slice() else {
+            return None;
+        };
+        [(';', "';'"), ('\t', "tabs"), ('|', "'|'")]
+            .into_iter()
+            .find(|(c, _)| only.contains(*c))
+            .map(|(_, shown)| shown)
+    }
+
+    fn close_match<S: AsRef<str>>(&self, name: &str, wanted: &[S]) -> Option<&str> {
+        let is_wanted = |n: &str| wanted.iter().any(|w| w.as_ref() == n);
+        self.names
             .iter()
-            .filter(|n| !n.is_empty())
+            .filter(|n| !n.is_empty() && !is_wanted(n))
+            .filter(|n| match (arm_of(n), arm_of(name)) {
+                (Some(a), Some(b)) => a == b,
+                _ => true,
+            })
             .map(|n| {
                 // Same letters and digits (case, separators aside) first, then small typos.
                 let d = if normalized(n) == normalized(name) {
@@ -104,17 +144,18 @@ impl Header {
                 (d, n)
             })
             .filter(|(d, _)| *d <= 3)
-            .min_by_key(|(d, _)| *d);
-        CsvError::MissingColumn {
-            file: self.file.clone(),
-            column: name.to_string(),
-            hint: close.map_or(String::new(), |(_, n)| format!(" (did you mean \"{n}\"?)")),
-            header: if self.names.is_empty() {
-                "no columns".to_string()
-            } else {
-                self.names.join(",")
-            },
-        }
+            .min_by_key(|(d, _)| *d)
+            .map(|(_, n)| n.as_str())
+    }
+}
+
+/// The arm of a per-arm column name (`r1_q3`, `R2-dq1` → 1, 2), None for others.
+fn arm_of(name: &str) -> Option<char> {
+    let n = normalized(name);
+    let mut chars = n.chars();
+    match (chars.next(), chars.next(), chars.next()) {
+        (Some('r'), Some(d), Some(c)) if d.is_ascii_digit() && c.is_alphabetic() => Some(d),
+        _ => None,
     }
 }
 
@@ -178,6 +219,35 @@ mod tests {
         );
         let msg = h.columns(&["base_yaw"]).unwrap_err().to_string();
         assert!(!msg.contains("did you mean"), "{msg}");
+    }
+
+    #[test]
+    fn a_semicolon_or_tab_separated_file_is_named_as_such() {
+        let h = Header::parse("f.csv", b"base_x;base_y;base_z").unwrap();
+        let msg = h.columns(&["base_x"]).unwrap_err().to_string();
+        assert_eq!(
+            msg,
+            "f.csv: missing column \"base_x\" (the file seems to use ';' as separator; \
+             clearance expects ','); the header has: base_x;base_y;base_z"
+        );
+        let h = Header::parse("f.csv", b"base_x\tbase_y").unwrap();
+        let msg = h.columns(&["base_x"]).unwrap_err().to_string();
+        assert!(msg.contains("seems to use tabs as separator"), "{msg}");
+    }
+
+    #[test]
+    fn the_suggestion_is_never_another_wanted_column_nor_the_other_arm() {
+        let h = Header::parse("f.csv", b"r1_q6,r1_q7,r2_q6").unwrap();
+        let wanted = ["r1_q6", "r1_q7", "r2_q6", "r2_q7"];
+        let msg = h.columns(&wanted).unwrap_err().to_string();
+        assert!(msg.contains("missing column \"r2_q7\";"), "{msg}");
+        assert!(!msg.contains("did you mean"), "{msg}");
+        // A misspelling of the same arm's column is still suggested.
+        let h = Header::parse("f.csv", b"r1_q6,r1_q7,r2_q6,r2_q_7").unwrap();
+        let msg = h.columns(&wanted).unwrap_err().to_string();
+        assert!(msg.contains("(did you mean \"r2_q_7\"?)"), "{msg}");
+        assert_eq!(arm_of("R2-dq1"), Some('2'));
+        assert_eq!(arm_of("base_x"), None);
     }
 
     #[test]

@@ -147,6 +147,7 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Output<S, T> {
 /// A subscriber paired with a listener on the service of the same name.
 pub struct Input<S: IoxService, T: Debug + ZeroCopySend + 'static> {
     name: String,
+    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
     subscriber: Subscriber<S, T, ()>,
     listener: Listener<S>,
 }
@@ -159,15 +160,23 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
             .listener_builder()
             .create()
             .map_err(iox(format!("create listener on {name:?}")))?;
-        let subscriber = pubsub::<S, T>(node, name)?
+        let service = pubsub::<S, T>(node, name)?;
+        let subscriber = service
             .subscriber_builder()
             .create()
             .map_err(iox(format!("create subscriber on {name:?}")))?;
         Ok(Input {
             name: name.to_owned(),
+            service,
             subscriber,
             listener,
         })
+    }
+
+    /// Number of publishers currently connected to the service: 0 once the upstream process
+    /// has stopped (its ports are gone), which tells a clean stop from a silent publisher.
+    pub fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
     }
 
     /// The listener, to attach to a WaitSet.

@@ -5,8 +5,9 @@
 //! stage's publish time, sequence-gap detection, Health of the upstream stage, and shutdown.
 //!
 //! Fail-safe behaviour (docs/architecture.md: silence is never SAFE):
-//! - input deadline missed: publish nothing, log once per silence, count it; resume on the next
-//!   fresh sample (downstream deadlines turn the silence into FAULT);
+//! - input deadline missed: publish nothing, log once per silence (a warning only while the
+//!   pipeline runs: at info before the first sample and once the source stopped), count it;
+//!   resume on the next fresh sample (downstream deadlines turn the silence into FAULT);
 //! - a gap in `seq` (samples lost upstream): the output carries reason SEQ_GAP (invalid);
 //!   a smaller `seq` than before is a restarted source and starts a new stream;
 //! - the watched upstream stage dead or restarting in Health: outputs carry UPSTREAM_DOWN.
@@ -126,6 +127,9 @@ where
 {
     let name = T::STAGE.name();
     let input = Input::<S, T::In>::open(node, T::INPUT)?;
+    // The pipeline's source topic, to tell a stopped source two hops up from a silent upstream
+    // (a port factory only: no port, nothing received).
+    let source = crate::ipc::pubsub::<S, ArmState>(node, services::ARM_STATE)?;
     let output = Output::<S, T::Out>::open(node, T::OUTPUT)?;
     let health = if settings.health_stage.is_empty() {
         None
@@ -222,12 +226,29 @@ where
                 summary.deadline_misses += 1;
                 if !stale {
                     stale = true;
-                    tracing::warn!(
-                        stage = name,
-                        input = T::INPUT,
-                        deadline_ms = settings.input_deadline_ms,
-                        "input missed its deadline: publishing nothing until fresh data"
-                    );
+                    let deadline_ms = settings.input_deadline_ms;
+                    let upstream_publishers = input
+                        .publishers()
+                        .min(source.dynamic_config().number_of_publishers());
+                    match Silence::of(summary.received, upstream_publishers) {
+                        Silence::NotStarted => tracing::info!(
+                            stage = name,
+                            input = T::INPUT,
+                            deadline_ms,
+                            "input not flowing yet: waiting for its first sample"
+                        ),
+                        Silence::UpstreamStopped => tracing::info!(
+                            stage = name,
+                            input = T::INPUT,
+                            "input stopped: its publisher or the source is gone; publishing nothing until fresh data"
+                        ),
+                        Silence::Missed => tracing::warn!(
+                            stage = name,
+                            input = T::INPUT,
+                            deadline_ms,
+                            "input missed its deadline: publishing nothing until fresh data"
+                        ),
+                    }
                 }
             }
             if let (Some(h), Some(g)) = (&health, &health_guard) {
@@ -279,5 +300,43 @@ where
     match failure {
         Some(e) => Err(e),
         None => Ok(summary),
+    }
+}
+
+/// Why an input is silent past its deadline, for the log: only a live pipeline falling silent is
+/// a warning. Before the first sample (the source waits for its subscribers or its start delay)
+/// and once the upstream process or the source (acquire, whose ArmState feeds every path) has
+/// stopped — the end of a scenario, a clean stop — the silence is expected; each is still
+/// counted as a deadline miss, and a crash is the supervisor's to report.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Silence {
+    NotStarted,
+    UpstreamStopped,
+    Missed,
+}
+
+impl Silence {
+    /// `publishers`: the fewer of the input's and the source topic's publishers.
+    fn of(received: u64, publishers: usize) -> Silence {
+        if received == 0 {
+            Silence::NotStarted
+        } else if publishers == 0 {
+            Silence::UpstreamStopped
+        } else {
+            Silence::Missed
+        }
+    }
+}
+
+#[cfg(test)]
+mod silence_tests {
+    use super::Silence;
+
+    #[test]
+    fn only_a_live_publisher_falling_silent_is_a_missed_deadline() {
+        assert_eq!(Silence::of(0, 1), Silence::NotStarted);
+        assert_eq!(Silence::of(0, 0), Silence::NotStarted);
+        assert_eq!(Silence::of(10, 0), Silence::UpstreamStopped);
+        assert_eq!(Silence::of(10, 1), Silence::Missed);
     }
 }

@@ -143,3 +143,21 @@ fn stage_loop_stamps_flags_and_stops() {
     assert_eq!(summary.source_restarts, 1);
     assert!(summary.deadline_misses >= 1, "{summary:?}");
 }
+
+/// A stopped upstream is told from a silent one by its publisher being gone (the stage logs
+/// the first at info, the second as a missed deadline).
+#[test]
+fn an_input_sees_its_publisher_come_and_go() {
+    let iso = Isolation {
+        prefix: Some(format!("rp{}_", unique_suffix())),
+        root: None,
+    };
+    let cfg = iso.iox_config().unwrap();
+    let node = create_node::<local::Service>("pub_count", &cfg).unwrap();
+    let input = Input::<local::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
+    assert_eq!(input.publishers(), 0);
+    let output = Output::<local::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
+    assert_eq!(input.publishers(), 1);
+    drop(output);
+    assert_eq!(input.publishers(), 0);
+}
