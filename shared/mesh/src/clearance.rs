@@ -32,6 +32,12 @@ pub struct MeshClearance {
 }
 
 impl MeshClearance {
+    /// The same result with another query count (results compare equal across code paths).
+    pub fn with_queries(mut self, exact_queries: u8) -> Self {
+        self.exact_queries = exact_queries;
+        self
+    }
+
     /// Nothing found yet.
     const NONE: MeshClearance = MeshClearance {
         distance: f64::INFINITY,

@@ -4,8 +4,7 @@
 //! parry's own `gjk::closest_points` stops at a relative tolerance of about 5e-8, which on the
 //! finely tessellated round hulls costs dozens of iterations, and after 100 iterations reports
 //! "no intersection"; here the loop stops once the gap between its lower and upper bounds is
-//! below [`TOLERANCE`], and if it ever runs out of iterations it returns its lower bound, so that
-//! it never overstates a clearance.
+//! below [`TOLERANCE`] and returns the lower bound, so that it never overstates a clearance.
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use parry3d_f64::query::epa::EPA;
@@ -36,7 +35,9 @@ pub fn signed_distance(
     let mut simplex = VoronoiSimplex::new();
     let init = Unit::try_new(pos12.translation.vector, 1e-12).unwrap_or(Vector3::x_axis());
     simplex.reset(CSOPoint::from_shapes(pos12, g1, g2, &init));
-    let mut lower = 0.0f64;
+    // Every support point bounds the signed distance from below, penetration included: the
+    // origin lies at most -lower inside the supporting half-space.
+    let mut lower = f64::NEG_INFINITY;
     let mut proj = simplex.project_origin_and_reduce();
     for _ in 0..MAX_ITERATIONS {
         let Some((dir, upper)) = Unit::try_new_and_get(-proj.coords, 1e-12) else {
@@ -48,8 +49,9 @@ pub fn signed_distance(
             return Outcome::Beyond;
         }
         if upper - lower <= TOLERANCE || !simplex.add_point(support) {
+            // The lower bound, not the simplex's distance: a clearance is never overstated.
             let (p1, p2) = witnesses(&simplex);
-            return Outcome::Closest(upper, p1, p2);
+            return Outcome::Closest(lower.min(upper), p1, p2);
         }
         proj = simplex.project_origin_and_reduce();
         if simplex.dimension() == 3 {
