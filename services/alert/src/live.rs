@@ -97,13 +97,23 @@ impl Fusion {
 
     /// Deadlines; while an input is silent the FAULT is re-published every tick, so that
     /// consumers of Alert get a positive FAULT rather than silence.
-    fn tick(&mut self) -> Result<()> {
+    /// `upstream_present`: the Clearance topic still has a publisher (when it has none, the
+    /// pipeline is stopping or the distance stage is gone: FAULT all the same, logged quietly).
+    fn tick(&mut self, upstream_present: bool) -> Result<()> {
         if let Some(d) = self.policy.on_tick(monotonic_ns()) {
             if d.active.contains(clearance_alert::Reasons::STALE_INPUT) {
-                tracing::warn!(
-                    staleness_limit_ms = self.policy.config().staleness_limit_ms,
-                    "no fresh analytical decision within the staleness limit (or Health silent): FAULT"
-                );
+                let limit = self.policy.config().staleness_limit_ms;
+                if upstream_present {
+                    tracing::warn!(
+                        staleness_limit_ms = limit,
+                        "no fresh analytical decision within the staleness limit (or Health silent): FAULT"
+                    );
+                } else {
+                    tracing::info!(
+                        staleness_limit_ms = limit,
+                        "Clearance has no publisher (stopping, or the distance stage is gone): FAULT"
+                    );
+                }
             }
             self.publish(&d, Stamps::default())?;
         } else if self.policy.silent() {
@@ -239,13 +249,13 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
                     keep(f.analytical(c));
                 })?;
             } else if id.has_missed_deadline(&clearance_guard) {
-                keep(f.tick());
+                keep(f.tick(clearance_in.publishers() > 0));
             }
             if id.has_event_from(&health_guard) {
                 health_in.drain(|h| keep(f.health(h)))?;
             }
             if id.has_event_from(&tick_guard) {
-                keep(f.tick());
+                keep(f.tick(clearance_in.publishers() > 0));
             }
             keep(f.after());
             inner

@@ -267,7 +267,7 @@ impl Supervisor {
 
         for i in 0..self.stages.len() {
             if let Err(e) = self.start_stage(i, &reaper) {
-                self.stop_all(&exits);
+                self.stop_all(&exits, &mut topics);
                 return Err((e, ExitCode::SpawnFailed));
             }
         }
@@ -398,7 +398,7 @@ impl Supervisor {
         let faults_while_running = topics
             .iter()
             .find_map(|t| t.counters().alerts.as_ref().map(|a| a.faults_entered));
-        self.stop_all(&exits);
+        self.stop_all(&exits, &mut topics);
         // Take the last samples in flight into the counts.
         let now = Instant::now();
         for t in topics.iter_mut() {
@@ -690,7 +690,13 @@ impl Supervisor {
     }
 
     /// SIGTERM to each stage in config order (upstream first), SIGKILL after the grace time.
-    fn stop_all(&mut self, exits: &crossbeam::channel::Receiver<Exit>) {
+    /// The topics are drained meanwhile, so that the stages still running while the others stop
+    /// cannot overflow the watchers' buffers (which would count as lost samples).
+    fn stop_all(
+        &mut self,
+        exits: &crossbeam::channel::Receiver<Exit>,
+        topics: &mut [Box<dyn Topic>],
+    ) {
         let grace = Duration::from_millis(self.cfg.grace_ms);
         for i in 0..self.stages.len() {
             self.stages[i].restart_due = None;
@@ -710,13 +716,22 @@ impl Supervisor {
                     children::signal(pid, libc::SIGKILL);
                     killed = true;
                 }
-                match exits.recv_timeout(if killed {
+                let now = Instant::now();
+                for t in topics.iter_mut() {
+                    let _ = self.on_samples(t.as_mut(), now);
+                }
+                let wait = if killed {
                     Duration::from_secs(5)
                 } else {
                     left.max(Duration::from_millis(1))
-                }) {
+                };
+                match exits.recv_timeout(wait.min(self.cfg.watch())) {
                     Ok(exit) => self.record_stop(exit),
-                    Err(crossbeam::channel::RecvTimeoutError::Timeout) if killed => break,
+                    Err(crossbeam::channel::RecvTimeoutError::Timeout)
+                        if killed && Instant::now() >= deadline + Duration::from_secs(5) =>
+                    {
+                        break
+                    }
                     Err(crossbeam::channel::RecvTimeoutError::Timeout) => {}
                     Err(crossbeam::channel::RecvTimeoutError::Disconnected) => break,
                 }
