@@ -413,7 +413,8 @@ fn the_foxglove_endpoint_advertises_its_channels_and_the_messages_decode() {
                 assert_eq!(s.entities.len(), 2);
                 for e in &s.entities {
                     assert_eq!(e.frame_id, "robot1_base");
-                    assert!(e.cylinders.len() >= 7, "{} cylinders", e.cylinders.len());
+                    // 7 links, 2 spheres each; a link of zero length has no cylinder.
+                    assert!(e.spheres.len() >= 14 && e.cylinders.len() >= 6, "{e:?}");
                 }
             }
             1 => {
@@ -432,7 +433,11 @@ fn the_foxglove_endpoint_advertises_its_channels_and_the_messages_decode() {
             }
             3 => {
                 let v: Value = serde_json::from_slice(payload).unwrap();
-                assert!(v["axis_m"].is_number() && v["warn_m"] == 0.2, "{v}");
+                assert_eq!(v["warn_m"], 0.2, "{v}");
+                if v["axis_m"].is_null() {
+                    return None; // before the first sample
+                }
+                assert!(v["axis_m"].is_number(), "{v}");
             }
             4 => {
                 let v: Value = serde_json::from_slice(payload).unwrap();
@@ -489,7 +494,7 @@ fn bad_clients_leave_the_view_and_the_pipeline_alone() {
     let mut junk = TcpStream::connect(ports.page).unwrap();
     let _ = junk.write_all(&[0xff; 64 * 1024]);
     let mut endless = TcpStream::connect(ports.page).unwrap();
-    let _ = endless.write_all(&b"GET / HTTP/1.1\r\nX: ".repeat(1)[..]);
+    let _ = endless.write_all(b"GET / HTTP/1.1\r\nX: ");
     let _ = endless.write_all(&[b'a'; 16 * 1024]);
     let silent = TcpStream::connect(ports.page).unwrap();
     let (mut big, _) = tungstenite::connect(ws_url.as_str()).unwrap();
@@ -521,6 +526,7 @@ fn bad_clients_leave_the_view_and_the_pipeline_alone() {
     );
     assert_eq!(view_pid(&health), (pid, restarts), "the view restarted");
     drop((clients, stuck, junk, endless, silent, big, chatty));
+    drop(health);
     let log = finish(&mut run);
     // The decisions were taken on samples, none by a deadline or Health before the end.
     let d = decided(&log);

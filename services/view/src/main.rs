@@ -56,10 +56,13 @@ fn run(args: &Args) -> Result<()> {
 
     // A port in use must not crash-loop the view: both servers retry their bind.
     let foxglove_server = Arc::new(Mutex::new(None));
+    // The SDK's context must live as long as the process: its channels and the server only
+    // refer to it weakly (dropped, nothing is advertised).
+    let foxglove_ctx = foxglove::Context::new();
     let foxglove = match settings.foxglove_addr {
         None => None,
         Some(addr) => {
-            let ctx = foxglove::Context::new();
+            let ctx = foxglove_ctx.clone();
             let out = FoxgloveOut::new(&ctx)?;
             let handle = runtime.handle().clone();
             let slot = foxglove_server.clone();
@@ -119,6 +122,7 @@ fn run(args: &Args) -> Result<()> {
         let _ = server.stop();
     }
     runtime.shutdown_timeout(Duration::from_secs(1));
+    drop(foxglove_ctx);
     tracing::info!("view stopped");
     Ok(())
 }
