@@ -23,7 +23,8 @@ def main():
         reader = NonSeekingReader(f, validate_crcs=True) if stream else make_reader(f, validate_crcs=True)
         last_log = {}
         try:
-            for schema, channel, message in reader.iter_messages():
+            # File order: the log-time check must see the order the recorder wrote.
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
                 out["channels"][channel.topic] = {
                     "schema": schema.name if schema else "",
                     "schema_encoding": schema.encoding if schema else "",

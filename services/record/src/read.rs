@@ -57,6 +57,17 @@ impl Ending {
     }
 }
 
+/// Largest record or (de)compressed chunk we accept: ours are about 1 MiB. Without a limit a
+/// damaged length field makes the reader try to allocate it (an abort, not an error).
+pub const RECORD_LIMIT: usize = 256 << 20;
+
+/// The reader's options everywhere: chunk CRCs checked, record sizes bounded.
+pub fn reader_options() -> LinearReaderOptions {
+    LinearReaderOptions::default()
+        .with_validate_chunk_crcs(true)
+        .with_record_length_limit(RECORD_LIMIT)
+}
+
 /// One message handed to the caller.
 pub struct Msg<'a> {
     pub topic: &'a str,
@@ -75,7 +86,7 @@ pub fn for_each_message(
         path: path.to_owned(),
         source,
     })?;
-    let options = LinearReaderOptions::default().with_validate_chunk_crcs(true);
+    let options = crate::read::reader_options();
     let reader =
         mcap::io::MessageReader::new_with_options(BufReader::with_capacity(1 << 20, file), options);
     let mut n = 0u64;

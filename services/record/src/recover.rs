@@ -4,7 +4,6 @@
 //! Attachments and metadata are not copied.
 
 use crate::read::ReadError;
-use mcap::sans_io::LinearReaderOptions;
 use mcap::McapError;
 use std::io::BufReader;
 use std::path::Path;
@@ -37,7 +36,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<(u64, bool), RecoverError>
         .compression(Some(mcap::Compression::Lz4))
         .create(std::io::BufWriter::new(out))
         .map_err(|e| werr(e.to_string()))?;
-    let options = LinearReaderOptions::default().with_validate_chunk_crcs(true);
+    let options = crate::read::reader_options();
     let mut n = 0u64;
     let mut cut = false;
     for m in mcap::io::MessageReader::new_with_options(BufReader::new(file), options) {

@@ -132,6 +132,16 @@ fn damaged_and_foreign_files_are_named_errors() {
         "{e:?}"
     );
 
+    // A flipped bit anywhere (a bad length field included) is an answer, never an abort.
+    let good = std::fs::read(&path).unwrap();
+    for k in 1..60 {
+        let mut b = good.clone();
+        let at = k * good.len() / 60;
+        b[at] ^= 0x40;
+        std::fs::write(&bad, &b).unwrap();
+        let _ = read_arm_states(&bad);
+    }
+
     let foreign = dir.path().join("notes.mcap");
     std::fs::write(&foreign, b"seq,t_receive_ns\n1,2\n").unwrap();
     let m = for_each_message(&foreign, |_| Ok(()))

@@ -1,0 +1,380 @@
+//! The recorder under the supervisor: a real run recorded into MCAP and read back by an
+//! independent reader (the Python `mcap` package, installed by scripts/setup-test-python) and by
+//! ours; a replay of the recording reproduces the alert log; kill -9 of the recorder leaves a
+//! readable file and the restart starts a new one; a damaged file is a clear error.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use clearance_e2e::{binary, config_dir, read_event_log, HealthWatch, LoggedTransition, Run};
+use clearance_messages::services;
+use clearance_record::summary::summarize;
+use serde_json::Value;
+
+/// The pipeline of the run (mock or replay acquire, fk, distance, alert without the neural
+/// estimate) plus the recorder writing into the run's folder. `record_restart`: its restart policy.
+fn pipeline(run: &Run, acquire: &str, record_restart: &str) -> String {
+    let dir = run.dir.display();
+    format!(
+        r#"
+[acquire]
+{acquire}
+# fk, the supervisor and the recorder
+wait_for_subscribers = 3
+start_delay_ms = 1000
+
+[fk]
+health_stage = "acquire"
+
+[distance]
+health_stage = "fk"
+radii = "gen3"
+
+[alert]
+use_neural = false
+event_log = "{dir}/alert-events.jsonl"
+sound = "null"
+status = "off"
+staleness_limit_ms = 500
+analytical_budget_us = 500000
+health_deadline_ms = 2000
+
+[record]
+dir = "{dir}/recordings"
+flush_ms = 200
+fsync = false
+
+[supervisor]
+tick_ms = 50
+drain_ms = 500
+budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}
+
+[[supervisor.stages]]
+name = "acquire"
+binary = "clearance-acquire"
+publishes = "clearance/arm_state"
+deadline_ms = 500
+hop_budget_us = 2000000
+finishes_run = true
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "fk"
+binary = "clearance-fk"
+inputs = ["clearance/arm_state"]
+publishes = "clearance/arm_geometry"
+deadline_ms = 500
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "distance"
+binary = "clearance-distance"
+inputs = ["clearance/arm_geometry"]
+publishes = "clearance/clearance"
+deadline_ms = 500
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "alert"
+binary = "clearance-alert"
+inputs = ["clearance/clearance"]
+publishes = "clearance/alert"
+deadline_ms = 500
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+# Last: stopped last, so it records everything the others published.
+[[supervisor.stages]]
+name = "record"
+binary = "clearance-record"
+inputs = ["clearance/arm_state"]
+observer = true
+restart = {{ {record_restart} }}
+"#
+    )
+}
+
+fn scenario(name: &str) -> String {
+    config_dir()
+        .join("scenarios")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+fn recordings(run: &Run) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(run.dir.join("recordings"))
+        .map(|d| d.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    files.sort();
+    files
+}
+
+fn run_to_end(run: &mut Run) -> Vec<LoggedTransition> {
+    run.start_supervisor().unwrap();
+    let code = run.wait_supervisor(Duration::from_secs(60)).unwrap();
+    assert_eq!(code, 0, "{}", run.logs());
+    read_event_log(&run.dir.join("alert-events.jsonl"))
+        .unwrap_or_else(|e| panic!("{e:#}\n{}", run.logs()))
+}
+
+fn on_samples(log: &[LoggedTransition]) -> Vec<(u64, String, String)> {
+    log.iter()
+        .filter(|t| t.source == "analytical" || t.source == "neural")
+        .map(|t| (t.seq, t.from.clone(), t.to.clone()))
+        .collect()
+}
+
+/// The Python reader's view of `file` (JSON, see tests/python/check_mcap.py).
+fn python_read(file: &Path, stream: bool) -> Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let setup = Command::new(root.join("scripts/setup-test-python"))
+        .output()
+        .expect("run scripts/setup-test-python");
+    assert!(
+        setup.status.success(),
+        "scripts/setup-test-python failed:\n{}",
+        String::from_utf8_lossy(&setup.stderr)
+    );
+    let mut cmd = Command::new(root.join(".venv-test/bin/python"));
+    cmd.arg(root.join("tests/python/check_mcap.py")).arg(file);
+    if stream {
+        cmd.arg("--stream");
+    }
+    let o = cmd.output().unwrap();
+    assert!(
+        o.status.success(),
+        "check_mcap.py {}:\n{}",
+        file.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn seqs(py: &Value, topic: &str) -> Vec<u64> {
+    py["topics"][topic]["seqs"]
+        .as_array()
+        .map(|a| a.iter().filter_map(Value::as_u64).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_supervised_run_is_recorded_whole_and_its_replay_reproduces_the_alert_log() {
+    let mut live = Run::new("").unwrap();
+    let text = pipeline(
+        &live,
+        &format!(
+            "backend = \"mock\"\nscenario = \"{}\"",
+            scenario("approach.toml")
+        ),
+        "mode = \"never\"",
+    );
+    std::fs::write(&live.config, text).unwrap();
+    let live_log = run_to_end(&mut live);
+    let live_t = on_samples(&live_log);
+    assert!(live_t.iter().any(|t| t.2 == "WARNING"), "{live_t:?}");
+    let summary = live.summary().unwrap();
+    let files = recordings(&live);
+    assert_eq!(files.len(), 1, "{files:?}\n{}", live.logs());
+    let file = &files[0];
+
+    // The independent reader: channels, schemas, every seq, log times in order, attachments.
+    let py = python_read(file, false);
+    assert_eq!(py["complete"], true, "{py}");
+    for topic in services::ALL {
+        let c = &py["channels"][topic];
+        if topic == services::NEURAL_CLEARANCE {
+            continue; // no infer stage in this pipeline
+        }
+        assert_eq!(c["schema_encoding"], "jsonschema", "{topic}: {c}");
+        assert_eq!(c["message_encoding"], "json", "{topic}: {c}");
+        assert_eq!(c["schema_is_json"], true, "{topic}: {c}");
+        assert!(
+            c["schema"].as_str().unwrap().starts_with("clearance."),
+            "{c}"
+        );
+        assert_eq!(py["topics"][topic]["log_time_monotonic"], true, "{topic}");
+    }
+    assert_eq!(
+        py["channels"]["clearance/scene"]["schema"],
+        "foxglove.SceneUpdate"
+    );
+    assert!(py["topics"]["clearance/scene"]["count"].as_u64().unwrap() > 100);
+    let attachments: Vec<&str> = py["attachments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert!(attachments.contains(&"pipeline.toml"), "{attachments:?}");
+    for t in summary["topics"].as_array().unwrap() {
+        let topic = t["topic"].as_str().unwrap();
+        let n = t["last_seq"].as_u64().unwrap();
+        let recorded: BTreeSet<u64> = seqs(&py, topic).into_iter().filter(|&s| s != 0).collect();
+        let published: BTreeSet<u64> = (1..=n).collect();
+        assert_eq!(
+            recorded.len() as u64,
+            t["seqs"].as_u64().unwrap(),
+            "{topic}"
+        );
+        assert_eq!(
+            recorded, published,
+            "{topic}: a seq is missing from the file"
+        );
+        if topic != services::ALERT {
+            assert_eq!(
+                seqs(&py, topic).len() as u64,
+                n,
+                "{topic}: one message per seq"
+            );
+        }
+    }
+
+    // Ours agrees.
+    let ours = summarize(file).unwrap();
+    assert!(ours.complete);
+    for t in &ours.topics {
+        assert_eq!(t.missing_seqs, 0, "{}", t.topic);
+        assert_eq!(t.log_time_reversals, 0, "{}", t.topic);
+        assert_eq!(
+            t.messages,
+            py["topics"][&t.topic]["count"].as_u64().unwrap(),
+            "{}",
+            t.topic
+        );
+    }
+    let recorder_out = std::fs::read_to_string(live.dir.join("stdout.txt")).unwrap();
+    assert!(recorder_out.contains("lossless:"), "{recorder_out}");
+
+    // The replay of the MCAP file reproduces the live alert log exactly.
+    let mut replay = Run::new("").unwrap();
+    let text = pipeline(
+        &replay,
+        &format!(
+            "backend = \"replay\"\nreplay = \"{}\"\nreplay_timing = \"fast\"\nfast_period_us = 500",
+            file.display()
+        ),
+        "mode = \"never\"",
+    );
+    std::fs::write(&replay.config, text).unwrap();
+    let replay_log = run_to_end(&mut replay);
+    assert_eq!(
+        on_samples(&replay_log),
+        live_t,
+        "the replay's transitions differ"
+    );
+    assert!(replay.leftovers().is_empty(), "{:?}", replay.leftovers());
+}
+
+fn clearance_cli(args: &[&str]) -> std::process::Output {
+    Command::new(binary("clearance").unwrap())
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn kill_9_of_the_recorder_leaves_a_readable_file_and_its_restart_starts_a_new_one() {
+    let mut run = Run::new("").unwrap();
+    let text = pipeline(
+        &run,
+        &format!(
+            "backend = \"mock\"\nscenario = \"{}\"\nat_end = \"repeat\"",
+            scenario("approach.toml")
+        ),
+        "mode = \"on-failure\", backoff_ms = 50",
+    );
+    std::fs::write(&run.config, text).unwrap();
+    let health = HealthWatch::open(&run).unwrap();
+    run.start_supervisor().unwrap();
+    let (h, _) = health
+        .wait_for(Duration::from_secs(30), |h| {
+            h.stage("record").is_some_and(|s| s.pid != 0)
+                && h.stage("alert").is_some_and(|s| s.last_seq > 1500)
+        })
+        .unwrap();
+    let pid = h.stage("record").unwrap().pid;
+    // Wait until something was flushed, then kill -9.
+    let end = Instant::now() + Duration::from_secs(20);
+    while recordings(&run)
+        .first()
+        .is_none_or(|f| std::fs::metadata(f).map_or(0, |m| m.len()) < 100_000)
+    {
+        assert!(Instant::now() < end, "nothing flushed\n{}", run.logs());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: plain syscall on a process of this run.
+    unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+    health
+        .wait_for(Duration::from_secs(30), |h| {
+            h.stage("record")
+                .is_some_and(|s| s.pid != 0 && s.pid != pid && s.restarts >= 1)
+        })
+        .unwrap();
+    // Let the new recorder write a little, then stop the run.
+    let end = Instant::now() + Duration::from_secs(20);
+    while recordings(&run).len() < 2 {
+        assert!(Instant::now() < end, "no second file\n{}", run.logs());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    run.signal_supervisor(libc::SIGTERM);
+    run.wait_supervisor(Duration::from_secs(30)).unwrap();
+
+    let files = recordings(&run);
+    assert_eq!(files.len(), 2, "{files:?}");
+    let (killed, restarted) = (&files[0], &files[1]);
+
+    // The killed file: read by both readers up to its last complete chunk, every seq in order.
+    let ours = summarize(killed).unwrap();
+    assert!(!ours.complete);
+    let arm = ours
+        .topics
+        .iter()
+        .find(|t| t.topic == services::ARM_STATE)
+        .expect("ArmState in the killed file");
+    assert!(arm.messages > 500, "{arm:?}");
+    assert_eq!((arm.first_seq, arm.missing_seqs), (Some(1), 0), "{arm:?}");
+    let py = python_read(killed, true);
+    assert_eq!(py["complete"], false, "{py}");
+    let s = seqs(&py, services::ARM_STATE);
+    assert_eq!(s, (1..=s.len() as u64).collect::<Vec<_>>());
+    assert_eq!(s.len() as u64, arm.messages);
+
+    // The restart's file is complete and new.
+    assert!(summarize(restarted).unwrap().complete);
+    assert_eq!(python_read(restarted, false)["complete"], true);
+
+    // The CLI: a warning for the cut file, a named error for a damaged one.
+    let k = killed.to_str().unwrap();
+    let o = clearance_cli(&["recording", "summary", k]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("truncated"));
+    let mut bytes = std::fs::read(killed).unwrap();
+    // One bit inside a chunk's data (a chunk is ~100 kB, its header a few dozen bytes: the middle
+    // of the file is data). A bad record length would read as a cut, not as damage.
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x10;
+    let damaged = run.dir.join("damaged.mcap");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let o = clearance_cli(&["recording", "summary", damaged.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("damaged.mcap") && err.contains("damaged after"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+
+    // recover: a complete copy of what the cut file holds.
+    let recovered = run.dir.join("recovered.mcap");
+    let o = clearance_cli(&["recording", "recover", k, "-o", recovered.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = summarize(&recovered).unwrap();
+    assert!(r.complete);
+    assert_eq!(r.messages, ours.messages);
+}
