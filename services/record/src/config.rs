@@ -2,7 +2,8 @@
 //!
 //! ```toml
 //! [record]
-//! dir = "recordings"       # where the files go (relative: from the working directory); created
+//! dir = "recordings"       # where the files go (relative: from the working directory); created;
+//!                          # CLEARANCE_RUN_DIR (set by scripts/demo) wins: $CLEARANCE_RUN_DIR/recordings
 //! prefix = "clearance"     # file names: <prefix>-<UTC start>-<part>.mcap
 //! compression = "lz4"      # "lz4" or "none"
 //! chunk_kib = 1024         # target uncompressed chunk size

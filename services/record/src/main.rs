@@ -32,7 +32,7 @@ struct Args {
     /// and [infer] (the model whose card it attaches).
     #[arg(long)]
     config: PathBuf,
-    /// Write the files here (overrides [record] dir).
+    /// Write the files here (overrides [record] dir and CLEARANCE_RUN_DIR/recordings).
     #[arg(long)]
     dir: Option<PathBuf>,
 }
@@ -81,6 +81,9 @@ fn run(args: &Args) -> Result<()> {
     let mut cfg: RecordConfig = load_section(&args.config, "record")?;
     if let Some(d) = &args.dir {
         cfg.dir = d.clone();
+    } else if let Some(run_dir) = std::env::var_os("CLEARANCE_RUN_DIR").filter(|d| !d.is_empty()) {
+        // A folder of this run's own (scripts/demo sets one per run), as for the alert's log.
+        cfg.dir = PathBuf::from(run_dir).join("recordings");
     }
     if let Err(e) = cfg.validate() {
         bail!("{}: {e}", args.config.display());
