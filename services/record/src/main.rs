@@ -135,7 +135,10 @@ fn run(args: &Args) -> Result<()> {
     let writer_topics = info.clone();
     let writer = std::thread::Builder::new()
         .name("record-writer".into())
-        .spawn(move || writer::run(rx, writer_topics, settings))
+        .spawn(move || {
+            lower_this_threads_priority();
+            writer::run(rx, writer_topics, settings)
+        })
         .context("start the writer thread")?;
     // Subscribe only once the writer is up: the first file exists before the first sample.
     let mut subs = topics::subscribe_all(&node)?;
@@ -183,6 +186,20 @@ fn run(args: &Args) -> Result<()> {
         return Err(e.into());
     }
     Ok(())
+}
+
+/// Nice +10 for the calling thread only (Linux: a thread id is a process id to setpriority): the
+/// writer's bursts of JSON and lz4 must never keep the receive loop, pinned to the same CPU, from
+/// draining the 64-sample subscriber buffers in time. Best effort.
+fn lower_this_threads_priority() {
+    // SAFETY: plain syscalls on this thread.
+    let rc = unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10)
+    };
+    if rc != 0 {
+        tracing::warn!(error = %std::io::Error::last_os_error(), "cannot lower the writer thread's priority");
+    }
 }
 
 /// CPU time of this process (user + system), seconds.
