@@ -365,7 +365,9 @@ fn kill_9_of_the_recorder_leaves_a_readable_file_and_its_restart_starts_a_new_on
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{err}");
     assert!(
-        err.contains("damaged.mcap") && err.contains("damaged after"),
+        // named as damage to the records, or as the message it made unreadable
+        err.contains("damaged.mcap")
+            && (err.contains("damaged after") || err.contains(": message ")),
         "{err}"
     );
     assert!(!err.contains("panicked"), "{err}");
