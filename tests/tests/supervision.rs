@@ -197,6 +197,35 @@ fn restart_limit_ends_the_run_with_exit_code_3() {
 }
 
 #[test]
+fn an_observer_at_its_restart_limit_stays_down_and_the_run_goes_on() {
+    let observer = format!(
+        r#"
+[[supervisor.stages]]
+name = "view"
+binary = "{PUBLISHER}"
+args = ["--no-such-flag"]
+observer = true
+restart = {{ mode = "on-failure", backoff_ms = 50, backoff_max_ms = 100, max_restarts = 1 }}
+"#
+    );
+    let text = pipeline(r#""--rate-hz", "1000", "--samples", "3000""#, "") + &observer;
+    let mut run = Run::new(&text).unwrap();
+    run.start_supervisor().unwrap();
+    assert_eq!(
+        run.wait_supervisor(Duration::from_secs(20)).unwrap(),
+        0,
+        "{}",
+        run.logs()
+    );
+    let summary = run.summary().unwrap();
+    assert_eq!(summary["stop_reason"], "finished", "{summary:#}");
+    assert!(summary["gave_up"].is_null(), "{summary:#}");
+    assert_eq!(summary["stages"][1]["name"], "view");
+    assert_eq!(summary["stages"][1]["restarts"], 1, "{summary:#}");
+    assert_eq!(summary["topics"][0]["received"], 3000, "{summary:#}");
+}
+
+#[test]
 fn config_errors_name_the_field_and_exit_2() {
     let mut run =
         Run::new(&pipeline("", "").replace("deadline_ms = 20", "deadline_ms = 0")).unwrap();

@@ -555,6 +555,18 @@ impl Supervisor {
                 s.sticky |= fault::DEAD;
                 None
             }
+            Decision::GiveUp if s.cfg.observer => {
+                // Off the safety path: a crash-looping view or recorder must not stop the
+                // pipeline; it stays Dead in Health.
+                tracing::error!(
+                    stage = s.cfg.name,
+                    "{}; restart limit reached: the observer stays down, the pipeline runs on",
+                    exit.kind
+                );
+                s.status = StageStatus::Dead;
+                s.sticky |= fault::CRASHED | fault::DEAD;
+                None
+            }
             Decision::GiveUp => {
                 tracing::error!(
                     stage = s.cfg.name,
