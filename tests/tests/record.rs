@@ -355,10 +355,11 @@ fn kill_9_of_the_recorder_leaves_a_readable_file_and_its_restart_starts_a_new_on
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("truncated"));
     let mut bytes = std::fs::read(killed).unwrap();
-    // One bit inside a chunk's data (a chunk is ~100 kB, its header a few dozen bytes: the middle
-    // of the file is data). A bad record length would read as a cut, not as damage.
-    let mid = bytes.len() / 2;
-    bytes[mid] ^= 0x10;
+    // One bit inside the first chunk's compressed records (found by walking the records, so that
+    // it never lands on a length field, which would read as a cut, however much the recorder
+    // wrote before the kill on a busy machine).
+    let at = first_chunk_data_middle(&bytes).expect("a complete chunk in the killed file");
+    bytes[at] ^= 0x10;
     let damaged = run.dir.join("damaged.mcap");
     std::fs::write(&damaged, &bytes).unwrap();
     let o = clearance_cli(&["recording", "summary", damaged.to_str().unwrap()]);
@@ -379,4 +380,28 @@ fn kill_9_of_the_recorder_leaves_a_readable_file_and_its_restart_starts_a_new_on
     let r = summarize(&recovered).unwrap();
     assert!(r.complete);
     assert_eq!(r.messages, ours.messages);
+}
+
+/// The offset of the middle of the first Chunk record's compressed records (MCAP: 8 magic bytes,
+/// then records of opcode u8, length u64 LE, content; a Chunk, opcode 0x06, holds start and end
+/// time u64, uncompressed size u64, crc u32, the compression name (u32 length + bytes), then the
+/// records (u64 length + bytes)).
+fn first_chunk_data_middle(bytes: &[u8]) -> Option<usize> {
+    let u64_at =
+        |i: usize| Some(u64::from_le_bytes(bytes.get(i..i + 8)?.try_into().ok()?) as usize);
+    let u32_at =
+        |i: usize| Some(u32::from_le_bytes(bytes.get(i..i + 4)?.try_into().ok()?) as usize);
+    let mut pos = 8;
+    while pos + 9 <= bytes.len() {
+        let (op, len) = (bytes[pos], u64_at(pos + 1)?);
+        let content = pos + 9;
+        if op == 0x06 && content + len <= bytes.len() {
+            let name_len = u32_at(content + 28)?;
+            let records_len_at = content + 32 + name_len;
+            let records_len = u64_at(records_len_at)?;
+            return (records_len > 0).then_some(records_len_at + 8 + records_len / 2);
+        }
+        pos = content + len;
+    }
+    None
 }
