@@ -69,24 +69,6 @@ pub struct RecordedSample {
     pub t_sources_ns: [u64; 3],
 }
 
-fn source_name(source: u8) -> &'static str {
-    match SourceKind::from_u8(source) {
-        Some(SourceKind::Mock) => "mock",
-        Some(SourceKind::Replay) => "replay",
-        Some(SourceKind::Kortex) => "kortex",
-        None => "unknown",
-    }
-}
-
-fn source_of(name: &str) -> Option<SourceKind> {
-    match name {
-        "mock" => Some(SourceKind::Mock),
-        "replay" => Some(SourceKind::Replay),
-        "kortex" => Some(SourceKind::Kortex),
-        _ => None,
-    }
-}
-
 /// Streams samples into a recording file: CSV, or MCAP when the name ends in `.mcap`.
 pub struct RecordingWriter {
     path: PathBuf,
@@ -138,7 +120,13 @@ impl RecordingWriter {
         };
         let l = &mut self.line;
         l.clear();
-        let _ = write!(l, "{},{},{}", s.seq, s.t_acquired_ns, source_name(s.source));
+        let _ = write!(
+            l,
+            "{},{},{}",
+            s.seq,
+            s.t_acquired_ns,
+            SourceKind::name_of(s.source)
+        );
         for v in s.q.iter().chain(&s.dq).chain(&s.base2.position) {
             let _ = write!(l, ",{v}");
         }
@@ -269,7 +257,7 @@ pub fn parse_recording(text: &str, path: &Path) -> Result<Vec<RecordedSample>, R
         last_seq = seq;
         let t_receive_ns = int(1)?;
         let source = field(2).unwrap_or("");
-        if source_of(source).is_none() {
+        if SourceKind::from_name(source).is_none() {
             return Err(err(2, format!("{source:?} is not mock, replay or kortex")));
         }
         let mut s = ArmState::empty(seq, SourceKind::Replay);

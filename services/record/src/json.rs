@@ -46,24 +46,6 @@ fn transform(t: &RigidTransform) -> TransformOut<'_> {
     }
 }
 
-pub fn source_name(source: u8) -> &'static str {
-    match SourceKind::from_u8(source) {
-        Some(SourceKind::Mock) => "mock",
-        Some(SourceKind::Replay) => "replay",
-        Some(SourceKind::Kortex) => "kortex",
-        None => "unknown",
-    }
-}
-
-fn source_of(name: &str) -> Option<SourceKind> {
-    match name {
-        "mock" => Some(SourceKind::Mock),
-        "replay" => Some(SourceKind::Replay),
-        "kortex" => Some(SourceKind::Kortex),
-        _ => None,
-    }
-}
-
 fn reason_names(bits: u32) -> Vec<&'static str> {
     reason::names(bits).collect()
 }
@@ -93,7 +75,7 @@ pub fn arm_state(s: &ArmState, out: &mut Vec<u8>) {
         q: &s.q,
         dq: &s.dq,
         base2: transform(&s.base2),
-        source: source_name(s.source),
+        source: SourceKind::name_of(s.source),
         flags: s.flags,
         reason: s.reason,
         reason_names: reason_names(s.reason),
@@ -368,7 +350,7 @@ impl ArmStateIn {
         if self.seq == 0 {
             return Err("seq must be >= 1".into());
         }
-        if source_of(&self.source).is_none() {
+        if SourceKind::from_name(&self.source).is_none() {
             return Err(format!(
                 "source {:?} is not mock, replay or kortex",
                 self.source

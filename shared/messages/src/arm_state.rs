@@ -23,6 +23,26 @@ impl SourceKind {
             _ => None,
         }
     }
+
+    /// The name used in recordings ("mock", "replay", "kortex"; "unknown" for any other byte).
+    pub fn name_of(v: u8) -> &'static str {
+        match Self::from_u8(v) {
+            Some(SourceKind::Mock) => "mock",
+            Some(SourceKind::Replay) => "replay",
+            Some(SourceKind::Kortex) => "kortex",
+            None => "unknown",
+        }
+    }
+
+    /// The kind a recording names (the inverse of [`SourceKind::name_of`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "mock" => Some(SourceKind::Mock),
+            "replay" => Some(SourceKind::Replay),
+            "kortex" => Some(SourceKind::Kortex),
+            _ => None,
+        }
+    }
 }
 
 /// A rigid transform: a position and the columns of a rotation matrix (the frame's x, y and z
