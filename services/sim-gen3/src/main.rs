@@ -3,7 +3,13 @@
 //! demo of the `kortex` acquire backend.
 //!
 //! `clearance-sim-gen3 [--tcp-port 0] [--udp-port 0] [--scenario FILE --arm 1|2]
-//!  [--drop-every N] [--drop-probability P] [--delay-us D] [--jitter-us J] [--seed S]`
+//!  [--drop-every N] [--drop-probability P] [--delay-us D] [--jitter-us J] [--seed S]
+//!  [--control PATH]`
+//!
+//! `--control PATH`: a UNIX stream socket for faults at run time, one command per line, each
+//! answered `ok` or `error <why>`: `drop-link MS` (close every connection, refuse new ones for
+//! MS), `delay MS DURATION_MS` (every reply MS late for DURATION_MS), `refuse-login DURATION_MS`
+//! (the wrong-credentials answer to every login), `nan DURATION_MS` (NaN joint positions).
 //!
 //! Prints one line `tcp=ADDR udp=ADDR` on stdout once both sockets listen (port 0 = ephemeral).
 //! Credentials: --username/--password, else KORTEX_USERNAME/KORTEX_PASSWORD, else admin/admin;
@@ -16,6 +22,7 @@ use clearance_hardware::kortex::sim::{
     Impairments, Sampled, SimConfig, SimGen3, Still, Trajectory,
 };
 use clearance_hardware::kortex::Credentials;
+use clearance_hardware::sim_control::{ControlServer, Handler};
 use std::io::Write;
 use std::net::IpAddr;
 use std::path::PathBuf;
@@ -66,6 +73,9 @@ struct Args {
     jitter_us: u64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Fault-control socket (UNIX stream): see the module documentation.
+    #[arg(long)]
+    control: Option<PathBuf>,
 }
 
 fn trajectory(args: &Args) -> Result<Arc<dyn Trajectory>> {
@@ -124,6 +134,17 @@ fn main() -> Result<()> {
         },
     };
     let sim = SimGen3::start(cfg, trajectory(&args)?).context("bind the simulator's sockets")?;
+    let _control = match &args.control {
+        Some(path) => {
+            let faults = sim.faults();
+            let handler: Arc<Handler> = Arc::new(move |line: &str| faults.command(line));
+            Some(
+                ControlServer::start(path, handler)
+                    .with_context(|| format!("--control {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
     let stop = sim.stop_flag();
     let s = stop.clone();
     ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).context("signal handler")?;

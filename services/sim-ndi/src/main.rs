@@ -2,18 +2,27 @@
 //! hardware-free demos of the `kortex` backend's base poses.
 //!
 //! `clearance-sim-ndi [--port 0] [--tool "qw,qx,qy,qz,tx,ty,tz"]... [--missing N]
-//!  [--out-of-volume N] [--corrupt-every N] [--silent-after-s S]`
+//!  [--out-of-volume N] [--corrupt-every N] [--silent-after-s S] [--freeze-tag TAG]
+//!  [--control PATH]`
 //!
 //! Prints `tcp=ADDR` on stdout once it listens. Tool poses: quaternion (scalar first) and
-//! translation in mm, as the tracker reports them. Runs until SIGINT/SIGTERM.
+//! translation in mm, as the tracker reports them. Runs until SIGINT/SIGTERM. It speaks the
+//! Combined API as a Polaris Vega does (docs/hardware.md): PlusToolkit's ndicapi and
+//! scikit-surgerynditracker work against it.
+//!
+//! `--control PATH`: a UNIX stream socket for faults at run time, one command per line, each
+//! answered `ok` or `error <why>`: `silence MS` (answer nothing), `freeze MS` (the same frame
+//! number and poses), `out-of-volume MS` (every tool out of the measurement volume).
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use clearance_hardware::ndi::sim::{SimBehaviour, SimNdi, SimTool};
+use clearance_hardware::ndi::sim::{SimBehaviour, SimNdi, SimTool, DEFAULT_FREEZE_TAG};
 use clearance_hardware::ndi::MarkerPose;
+use clearance_hardware::sim_control::{ControlServer, Handler};
 use std::io::Write;
 use std::net::IpAddr;
 use std::sync::atomic::Ordering;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[derive(Parser, Debug)]
@@ -49,6 +58,12 @@ struct Args {
     silent_after_s: Option<f64>,
     #[arg(long, default_value_t = 60.0)]
     rate_hz: f64,
+    /// The firmware named by the `Freeze Tag` line of the VER:0 reply.
+    #[arg(long, default_value = DEFAULT_FREEZE_TAG)]
+    freeze_tag: String,
+    /// Fault-control socket (UNIX stream): see the module documentation.
+    #[arg(long)]
+    control: Option<std::path::PathBuf>,
 }
 
 fn parse_tool(s: &str) -> Result<MarkerPose> {
@@ -99,7 +114,7 @@ fn main() -> Result<()> {
             out_of_volume: args.out_of_volume.contains(&(i + 1)),
         })
         .collect();
-    let sim = SimNdi::start(
+    let sim = SimNdi::start_with_firmware(
         args.bind,
         args.port,
         SimBehaviour {
@@ -108,8 +123,20 @@ fn main() -> Result<()> {
             corrupt_every: args.corrupt_every,
             silent: false,
         },
+        &args.freeze_tag,
     )
     .context("bind the simulator's socket")?;
+    let _control = match &args.control {
+        Some(path) => {
+            let faults = sim.faults();
+            let handler: Arc<Handler> = Arc::new(move |line: &str| faults.command(line));
+            Some(
+                ControlServer::start(path, handler)
+                    .with_context(|| format!("--control {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
     let stop = sim.stop_flag();
     let s = stop.clone();
     ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).context("signal handler")?;
@@ -129,6 +156,6 @@ fn main() -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    tracing::info!(bx_served = sim.bx_served(), "sim-ndi stopped");
+    tracing::info!(frames_served = sim.bx_served(), "sim-ndi stopped");
     Ok(())
 }

@@ -75,3 +75,54 @@ fn bad_tool_argument_is_a_clear_error() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("7 numbers"), "{err}");
 }
+
+#[test]
+fn the_control_socket_silences_freezes_and_hides_the_tools() {
+    use clearance_hardware::sim_control::send_command;
+    let path = std::env::temp_dir().join(format!(
+        "clearance-sim-ndi-faults-{}.sock",
+        std::process::id()
+    ));
+    let (child, addr) = start(&["--control", path.to_str().unwrap()]);
+    let mut c = CapiClient::connect(addr, Duration::from_millis(300)).unwrap();
+    c.start_tracking(&[None, None]).unwrap();
+    let first = c.bx().unwrap();
+    assert!(first.tools.iter().all(|t| t.pose.is_ok()));
+
+    let reply = send_command(&path, "freeze").unwrap();
+    assert!(
+        reply.starts_with("error freeze takes 1 argument"),
+        "{reply}"
+    );
+    assert_eq!(send_command(&path, "freeze 600").unwrap(), "ok");
+    let a = c.bx().unwrap();
+    std::thread::sleep(Duration::from_millis(100)); // six frames at 60 Hz
+    let b = c.bx().unwrap();
+    assert_eq!(a, b, "frozen: the same frame number and poses");
+    // After the freeze the frame number advances again.
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while c.bx().unwrap().tools[0].frame == a.tools[0].frame {
+        assert!(std::time::Instant::now() < deadline, "still frozen");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+
+    assert_eq!(send_command(&path, "out-of-volume 400").unwrap(), "ok");
+    let bx = c.bx().unwrap();
+    assert!(
+        bx.tools
+            .iter()
+            .all(|t| t.pose == Err(PoseProblem::OutOfVolume)),
+        "{bx:?}"
+    );
+
+    assert_eq!(send_command(&path, "silence 500").unwrap(), "ok");
+    assert!(matches!(c.bx(), Err(CapiError::Timeout { .. })));
+    // Silence over: a fresh session tracks again.
+    std::thread::sleep(Duration::from_millis(500));
+    let mut c = CapiClient::connect(addr, Duration::from_millis(300)).unwrap();
+    c.start_tracking(&[None, None]).unwrap();
+    assert!(c.bx().unwrap().tools.iter().all(|t| t.pose.is_ok()));
+
+    assert_eq!(terminate(child), 0);
+    assert!(!path.exists(), "the control socket is removed at exit");
+}

@@ -4,7 +4,8 @@
 //! - [`ndi`]: NDI Track CSV import and a Combined API (TCP) client for the optical tracker,
 //!   plus a simulated position sensor ([`ndi::sim`]);
 //! - [`base_pose`]: robot 2's base in robot 1's frame from the tracked markers, held for the
-//!   1 kHz joint samples with a staleness limit.
+//!   1 kHz joint samples with a staleness limit;
+//! - [`sim_control`]: the simulators' fault-control socket (`--control PATH`).
 //!
 //! Every decoder returns a typed error on malformed input and never panics (see the
 //! `fuzz_decoders` test and fuzz/).
@@ -13,6 +14,7 @@ pub mod base_pose;
 pub mod fuzz_entry;
 pub mod kortex;
 pub mod ndi;
+pub mod sim_control;
 mod sim_io;
 
 /// CLOCK_MONOTONIC in nanoseconds (the clock of every receive time in this crate, the same

@@ -1,7 +1,9 @@
 //! A simulated Gen3 that speaks the Kortex wire protocol on real sockets: sessions over TCP and
 //! UDP (wrong credentials refused), KeepAlive, GetMeasuredJointAngles and RefreshFeedback from a
-//! joint trajectory, with injectable loss, delay and jitter. The library half of the
-//! clearance-sim-gen3 binary, also started as threads by tests.
+//! joint trajectory, with injectable loss, delay and jitter, and faults switched on for a while
+//! at run time ([`SimFaults`]: the link dropped, replies delayed, logins refused, NaN joints;
+//! the `--control` socket of clearance-sim-gen3). The library half of the clearance-sim-gen3
+//! binary, also started as threads by tests.
 
 use super::client::Credentials;
 use super::wire::{self, error_code, uid, DecodedFrame, FrameType, HeaderFields};
@@ -13,7 +15,7 @@ use std::io::{ErrorKind, Write};
 use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -104,6 +106,104 @@ pub struct SimCounters {
     pub malformed: AtomicU64,
 }
 
+/// Faults switched on for a while, at run time (the `--control` commands of clearance-sim-gen3).
+#[derive(Debug, Default)]
+pub struct SimFaults {
+    windows: Mutex<FaultWindows>,
+}
+
+#[derive(Debug, Default)]
+struct FaultWindows {
+    /// Every connection is closed and new ones refused until then.
+    link_down_until: Option<Instant>,
+    /// Bumped by each drop-link: a connection opened before it closes.
+    link_drops: u64,
+    /// Every reply delayed by `.0` until `.1`.
+    delay: Option<(Duration, Instant)>,
+    refuse_login_until: Option<Instant>,
+    nan_until: Option<Instant>,
+}
+
+fn active(until: Option<Instant>, now: Instant) -> bool {
+    until.is_some_and(|u| now < u)
+}
+
+impl SimFaults {
+    fn windows(&self) -> std::sync::MutexGuard<'_, FaultWindows> {
+        self.windows.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Close every client connection (TCP sessions and UDP sessions alike) and refuse new ones
+    /// for `down`.
+    pub fn drop_link(&self, down: Duration) {
+        let mut w = self.windows();
+        w.link_down_until = Some(Instant::now() + down);
+        w.link_drops += 1;
+    }
+
+    /// Delay each reply by `by` for `duration`.
+    pub fn delay(&self, by: Duration, duration: Duration) {
+        self.windows().delay = Some((by, Instant::now() + duration));
+    }
+
+    /// Answer every login with the wrong-credentials error for `duration`.
+    pub fn refuse_login(&self, duration: Duration) {
+        self.windows().refuse_login_until = Some(Instant::now() + duration);
+    }
+
+    /// Report NaN joint positions for `duration`.
+    pub fn nan(&self, duration: Duration) {
+        self.windows().nan_until = Some(Instant::now() + duration);
+    }
+
+    pub fn link_down(&self) -> bool {
+        active(self.windows().link_down_until, Instant::now())
+    }
+
+    pub fn link_drops(&self) -> u64 {
+        self.windows().link_drops
+    }
+
+    /// The extra delay of a reply sent now.
+    pub fn reply_delay(&self) -> Duration {
+        match self.windows().delay {
+            Some((by, until)) if Instant::now() < until => by,
+            _ => Duration::ZERO,
+        }
+    }
+
+    pub fn refusing_login(&self) -> bool {
+        active(self.windows().refuse_login_until, Instant::now())
+    }
+
+    pub fn nan_joints(&self) -> bool {
+        active(self.windows().nan_until, Instant::now())
+    }
+
+    /// One control command: `drop-link MS`, `delay MS DURATION_MS`, `refuse-login DURATION_MS`,
+    /// `nan DURATION_MS`. The error names what was wrong.
+    pub fn command(&self, line: &str) -> Result<(), String> {
+        use crate::sim_control::{millis_args, words};
+        let (name, args) = words(line);
+        match name {
+            "drop-link" => self.drop_link(millis_args(name, &args, 1)?[0]),
+            "delay" => {
+                let a = millis_args(name, &args, 2)?;
+                self.delay(a[0], a[1]);
+            }
+            "refuse-login" => self.refuse_login(millis_args(name, &args, 1)?[0]),
+            "nan" => self.nan(millis_args(name, &args, 1)?[0]),
+            "" => return Err("empty command".into()),
+            _ => {
+                return Err(format!(
+                    "unknown command {name:?} (drop-link MS, delay MS DURATION_MS, refuse-login DURATION_MS, nan DURATION_MS)"
+                ))
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A running simulated arm; stops (closing every socket) on [`SimGen3::stop`] or drop.
 pub struct SimGen3 {
     tcp_addr: SocketAddr,
@@ -111,6 +211,7 @@ pub struct SimGen3 {
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
     counters: Arc<SimCounters>,
+    faults: Arc<SimFaults>,
 }
 
 struct Shared {
@@ -121,6 +222,7 @@ struct Shared {
     next_session: AtomicU64,
     stop: Arc<AtomicBool>,
     counters: Arc<SimCounters>,
+    faults: Arc<SimFaults>,
 }
 
 impl Shared {
@@ -130,14 +232,26 @@ impl Shared {
     }
 
     fn login(&self, payload: &[u8]) -> bool {
+        if self.faults.refusing_login() {
+            return false;
+        }
         match wire::decode_message::<wire::CreateSessionInfo>("CreateSessionInfo", payload) {
             Ok(i) => i.username == self.creds.username && i.password == self.creds.password,
             Err(_) => false,
         }
     }
 
-    fn feedback(&self) -> Vec<u8> {
+    /// The trajectory now, NaN positions while the `nan` fault is on.
+    fn joints(&self) -> ([f64; 7], [f64; 7]) {
         let (q, dq) = self.trajectory.at(self.start.elapsed());
+        if self.faults.nan_joints() {
+            return ([f64::NAN; 7], dq);
+        }
+        (q, dq)
+    }
+
+    fn feedback(&self) -> Vec<u8> {
+        let (q, dq) = self.joints();
         let frame_id = self.frame_id.fetch_add(1, Ordering::Relaxed) as u32;
         wire::Feedback {
             frame_id,
@@ -157,7 +271,7 @@ impl Shared {
     }
 
     fn joint_angles(&self) -> Vec<u8> {
-        let (q, _) = self.trajectory.at(self.start.elapsed());
+        let (q, _) = self.joints();
         wire::JointAngles {
             joint_angles: (0..7)
                 .map(|j| wire::JointAngle {
@@ -203,6 +317,7 @@ impl SimGen3 {
         let udp_addr = udp.local_addr()?;
         let stop = Arc::new(AtomicBool::new(false));
         let counters = Arc::new(SimCounters::default());
+        let faults = Arc::new(SimFaults::default());
         let shared = Arc::new(Shared {
             creds: cfg.credentials.clone(),
             trajectory,
@@ -211,6 +326,7 @@ impl SimGen3 {
             next_session: AtomicU64::new(0),
             stop: stop.clone(),
             counters: counters.clone(),
+            faults: faults.clone(),
         });
         let mut threads = Vec::new();
         let s = shared.clone();
@@ -224,7 +340,13 @@ impl SimGen3 {
             stop,
             threads,
             counters,
+            faults,
         })
+    }
+
+    /// The faults to switch on while it runs.
+    pub fn faults(&self) -> Arc<SimFaults> {
+        self.faults.clone()
     }
 
     pub fn tcp_addr(&self) -> SocketAddr {
@@ -266,6 +388,10 @@ fn accept_loop(listener: TcpListener, s: Arc<Shared>) {
     let mut conns = Vec::new();
     while !s.stop.load(Ordering::Relaxed) {
         match listener.accept() {
+            Ok((stream, _)) if s.faults.link_down() => {
+                // The link is down: the connection is refused (closed at once).
+                let _ = stream.shutdown(std::net::Shutdown::Both);
+            }
             Ok((stream, _)) => {
                 let s = s.clone();
                 conns.push(std::thread::spawn(move || serve_tcp(stream, s)));
@@ -309,7 +435,11 @@ fn serve_tcp(mut stream: TcpStream, s: Arc<Shared>) {
     let mut buf = Vec::new();
     let mut chunk = [0u8; 4096];
     let mut session: Option<u16> = None;
+    let generation = s.faults.link_drops();
     while !s.stop.load(Ordering::Relaxed) {
+        if s.faults.link_drops() != generation {
+            break; // drop-link: this connection is cut
+        }
         if !crate::sim_io::read_into(&mut stream, &mut chunk, &mut buf) {
             return;
         }
@@ -322,6 +452,10 @@ fn serve_tcp(mut stream: TcpStream, s: Arc<Shared>) {
             let Some(reply) = handle(&s, &f, &mut session, true) else {
                 continue;
             };
+            let delay = s.faults.reply_delay();
+            if !delay.is_zero() {
+                std::thread::sleep(delay);
+            }
             if stream.write_all(&wire::tcp_wrap(&reply)).is_err() {
                 return;
             }
@@ -385,8 +519,9 @@ fn udp_loop(socket: UdpSocket, s: Arc<Shared>, imp: Impairments) {
     let mut sessions: HashMap<SocketAddr, u16> = HashMap::new();
     let mut rng = ChaCha8Rng::seed_from_u64(imp.seed);
     let mut buf = vec![0u8; wire::MAX_FRAME_LEN];
-    // Delayed responses go through a sender thread so that the receive loop never sleeps.
-    let delayed = (!imp.delay.is_zero() || !imp.jitter.is_zero()).then(|| {
+    // Delayed responses go through a sender thread so that the receive loop never sleeps
+    // (static impairments, or a `delay` fault switched on at run time).
+    let delayed = {
         let (tx, rx) = mpsc::channel::<(Instant, Vec<u8>, SocketAddr)>();
         let out = socket.try_clone().expect("clone UDP socket");
         let handle = std::thread::spawn(move || {
@@ -396,13 +531,21 @@ fn udp_loop(socket: UdpSocket, s: Arc<Shared>, imp: Impairments) {
             }
         });
         (tx, handle)
-    });
+    };
     let mut n_feedback = 0u64;
+    let mut generation = s.faults.link_drops();
     while !s.stop.load(Ordering::Relaxed) {
         let (n, from) = match socket.recv_from(&mut buf) {
             Ok(x) => x,
             Err(_) => continue,
         };
+        if s.faults.link_drops() != generation {
+            generation = s.faults.link_drops();
+            sessions.clear(); // drop-link: every UDP session is gone too
+        }
+        if s.faults.link_down() {
+            continue;
+        }
         let Ok(f) = wire::decode_frame(&buf[..n]) else {
             s.counters.malformed.fetch_add(1, Ordering::Relaxed);
             continue;
@@ -424,25 +567,22 @@ fn udp_loop(socket: UdpSocket, s: Arc<Shared>, imp: Impairments) {
                 continue;
             }
         }
-        match &delayed {
-            Some((tx, _)) => {
-                let extra = if imp.jitter.is_zero() {
-                    Duration::ZERO
-                } else {
-                    imp.jitter.mul_f64(rng.gen::<f64>())
-                };
-                let _ = tx.send((Instant::now() + imp.delay + extra, reply, from));
-            }
-            None => {
-                let _ = socket.send_to(&reply, from);
-            }
+        let jitter = if imp.jitter.is_zero() {
+            Duration::ZERO
+        } else {
+            imp.jitter.mul_f64(rng.gen::<f64>())
+        };
+        let delay = imp.delay + jitter + s.faults.reply_delay();
+        if delay.is_zero() {
+            let _ = socket.send_to(&reply, from);
+        } else {
+            let _ = delayed.0.send((Instant::now() + delay, reply, from));
         }
         if f.header.function_uid == uid::REFRESH_FEEDBACK && session.is_some() {
             s.counters.feedback_sent.fetch_add(1, Ordering::Relaxed);
         }
     }
-    if let Some((tx, handle)) = delayed {
-        drop(tx);
-        let _ = handle.join();
-    }
+    let (tx, handle) = delayed;
+    drop(tx);
+    let _ = handle.join();
 }

@@ -229,6 +229,227 @@ pub fn encode_bx(reply: &BxReply) -> Vec<u8> {
     out
 }
 
+/// A fixed-point field of a TX reply: sign and `digits` digits of `v * scale`.
+fn tx_number(v: f64, scale: f64, digits: usize) -> String {
+    let max = 10f64.powi(digits as i32) - 1.0;
+    let n = (v * scale).round().clamp(-max, max);
+    let sign = if n < 0.0 { '-' } else { '+' };
+    format!("{sign}{:0digits$}", n.abs() as u64)
+}
+
+/// The text of a TX reply (reply option 0x0001, transforms and status) without its CRC:
+/// the handle count, then per handle its number, the transform (Q0..Qz x 10000 in 6
+/// characters, Tx..Tz mm x 100 in 7, the error x 10000 in 6) or MISSING, the port status and
+/// the frame number (8 hex digits each) and a line feed; then the system status.
+pub fn encode_tx(tools: &[BxTool], system_status: u16) -> String {
+    let mut r = format!("{:02X}", tools.len());
+    for t in tools {
+        r += &format!("{:02X}", t.handle);
+        match t.pose {
+            Ok(p) => {
+                for q in p.q {
+                    r += &tx_number(q, 10_000.0, 5);
+                }
+                for x in p.t_mm {
+                    r += &tx_number(x, 100.0, 6);
+                }
+                r += &tx_number(p.error_mm, 10_000.0, 5);
+            }
+            Err(PoseProblem::Disabled) => r += "DISABLED",
+            Err(_) => r += "MISSING",
+        }
+        r += &format!("{:08X}{:08X}\n", t.port_status, t.frame);
+    }
+    r += &format!("{system_status:04X}");
+    r
+}
+
+/// BX2 (General Binary Format) component types.
+const GBF_FRAME: u16 = 0x0001;
+const GBF_6D: u16 = 0x0002;
+/// BX2 6D tool status: bit 8 transform missing; the low byte an error code.
+pub const BX2_MISSING: u16 = 0x0100;
+pub const BX2_OUT_OF_VOLUME: u16 = 0x0009;
+pub const BX2_TOOL_MISSING: u16 = 0x001F;
+
+/// One BX2 reply: the frame number and the 6D data of each tool.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bx2Reply {
+    pub frame: u32,
+    pub tools: Vec<BxTool>,
+}
+
+fn gbf_component(kind: u16, item_count: u32, items: &[u8]) -> Vec<u8> {
+    let mut c = Vec::with_capacity(12 + items.len());
+    c.extend_from_slice(&kind.to_le_bytes());
+    c.extend_from_slice(&(12 + items.len() as u32).to_le_bytes());
+    c.extend_from_slice(&0u16.to_le_bytes()); // item option
+    c.extend_from_slice(&item_count.to_le_bytes());
+    c.extend_from_slice(items);
+    c
+}
+
+fn gbf(components: &[Vec<u8>]) -> Vec<u8> {
+    let mut g = Vec::new();
+    g.extend_from_slice(&1u16.to_le_bytes()); // GBF version
+    g.extend_from_slice(&(components.len() as u16).to_le_bytes());
+    for c in components {
+        g.extend_from_slice(c);
+    }
+    g
+}
+
+/// A BX2 reply as a Vega sends it (as PlusToolkit/ndicapi parses it): the BX header (A5C4,
+/// length, header CRC), a GBF holding one passive frame component (type, sequence index,
+/// status, frame number, timestamp) whose payload is a GBF with the 6D component (per tool: a
+/// u16 handle, a u16 status, and unless missing 8 x f32 Q0..Qz, Tx..Tz, error), then the CRC.
+pub fn encode_bx2(frame: u32, timestamp: Duration, six_d: bool, tools: &[BxTool]) -> Vec<u8> {
+    let mut items = Vec::new();
+    for t in tools {
+        items.extend_from_slice(&u16::from(t.handle).to_le_bytes());
+        match t.pose {
+            Ok(p) => {
+                let status = if t.port_status & PORT_PARTIALLY_OUT_OF_VOLUME != 0 {
+                    0x0003 // partially out of the characterised volume
+                } else {
+                    0
+                };
+                items.extend_from_slice(&u16::to_le_bytes(status));
+                for v in p.q.iter().chain(&p.t_mm).chain([&p.error_mm]) {
+                    items.extend_from_slice(&(*v as f32).to_le_bytes());
+                }
+            }
+            Err(PoseProblem::OutOfVolume) => {
+                items.extend_from_slice(&(BX2_MISSING | BX2_OUT_OF_VOLUME).to_le_bytes())
+            }
+            Err(_) => items.extend_from_slice(&(BX2_MISSING | BX2_TOOL_MISSING).to_le_bytes()),
+        }
+    }
+    let inner = if six_d {
+        gbf(&[gbf_component(GBF_6D, tools.len() as u32, &items)])
+    } else {
+        gbf(&[])
+    };
+    let mut frame_item = vec![2u8, 0u8]; // passive frame, sequence index 0
+    frame_item.extend_from_slice(&0u16.to_le_bytes()); // frame status
+    frame_item.extend_from_slice(&frame.to_le_bytes());
+    frame_item.extend_from_slice(&(timestamp.as_secs() as u32).to_le_bytes());
+    frame_item.extend_from_slice(&timestamp.subsec_nanos().to_le_bytes());
+    frame_item.extend_from_slice(&inner);
+    let body = gbf(&[gbf_component(GBF_FRAME, 1, &frame_item)]);
+    let mut out = Vec::with_capacity(body.len() + 8);
+    out.extend_from_slice(&BX_START.to_le_bytes());
+    out.extend_from_slice(&(body.len() as u16).to_le_bytes());
+    let hcrc = crc16(&out);
+    out.extend_from_slice(&hcrc.to_le_bytes());
+    out.extend_from_slice(&body);
+    out.extend_from_slice(&crc16(&body).to_le_bytes());
+    out
+}
+
+/// Decode a BX2 reply (both CRCs checked): the first frame component's number and 6D tools.
+pub fn decode_bx2(b: &[u8]) -> Result<Bx2Reply, CapiError> {
+    let total = bx_total_len(b)
+        .ok_or_else(|| CapiError::Malformed(format!("BX2 reply of {} bytes", b.len())))??;
+    if b.len() != total {
+        return Err(CapiError::Malformed(format!(
+            "BX2 reply of {} bytes, header says {total}",
+            b.len()
+        )));
+    }
+    let body = &b[6..total - 2];
+    let computed = crc16(body);
+    let received = u16le(b, total - 2)?;
+    if computed != received {
+        return Err(CapiError::Crc { computed, received });
+    }
+    let mut reply = Bx2Reply {
+        frame: 0,
+        tools: Vec::new(),
+    };
+    let mut found_frame = false;
+    decode_gbf(body, 0, &mut reply, &mut found_frame)?;
+    if !found_frame {
+        return Err(CapiError::Malformed(
+            "BX2 reply without a frame component".into(),
+        ));
+    }
+    Ok(reply)
+}
+
+fn decode_gbf(
+    g: &[u8],
+    depth: u8,
+    reply: &mut Bx2Reply,
+    found_frame: &mut bool,
+) -> Result<(), CapiError> {
+    if depth > 2 {
+        return Err(CapiError::Malformed(
+            "BX2 components nested too deep".into(),
+        ));
+    }
+    let count = u16le(g, 2)? as usize;
+    let mut at = 4;
+    for _ in 0..count {
+        let kind = u16le(g, at)?;
+        let size = u32le(g, at + 2)? as usize;
+        let items = u32le(g, at + 8)? as usize;
+        let end = at
+            .checked_add(size)
+            .filter(|&e| size >= 12 && e <= g.len())
+            .ok_or_else(|| CapiError::Malformed(format!("BX2 component of {size} bytes")))?;
+        let data = &g[at + 12..end];
+        match kind {
+            GBF_FRAME if !*found_frame && items >= 1 => {
+                *found_frame = true;
+                reply.frame = u32le(data, 4)?;
+                decode_gbf(data.get(16..).unwrap_or(&[]), depth + 1, reply, found_frame)?;
+            }
+            GBF_6D => {
+                let mut k = 0;
+                for _ in 0..items {
+                    let handle = u16le(data, k)?;
+                    let status = u16le(data, k + 2)?;
+                    k += 4;
+                    let pose = if status & BX2_MISSING != 0 {
+                        if status & 0xFF == BX2_OUT_OF_VOLUME {
+                            Err(PoseProblem::OutOfVolume)
+                        } else {
+                            Err(PoseProblem::Missing)
+                        }
+                    } else {
+                        let mut v = [0.0; 8];
+                        for (j, slot) in v.iter_mut().enumerate() {
+                            *slot = f32le(data, k + 4 * j)?;
+                        }
+                        k += 32;
+                        if v.iter().any(|x| is_bad_float(*x)) {
+                            Err(PoseProblem::Missing)
+                        } else if status & 0xFF == 0x0003 {
+                            Err(PoseProblem::OutOfVolume)
+                        } else {
+                            Ok(MarkerPose {
+                                q: [v[0], v[1], v[2], v[3]],
+                                t_mm: [v[4], v[5], v[6]],
+                                error_mm: v[7],
+                            })
+                        }
+                    };
+                    reply.tools.push(BxTool {
+                        handle: handle as u8,
+                        pose,
+                        port_status: u32::from(status),
+                        frame: reply.frame,
+                    });
+                }
+            }
+            _ => {}
+        }
+        at = end;
+    }
+    Ok(())
+}
+
 /// Check a text reply ("<reply><CRC16 hex4>", CR removed) and return the reply text.
 pub fn check_text_reply(command: &str, line: &[u8]) -> Result<String, CapiError> {
     let text =
