@@ -6,6 +6,7 @@
 
 mod floors;
 mod procstat;
+mod stalls;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -45,6 +46,10 @@ struct Args {
     /// view or the recorder; repeatable): every run is done twice, without and with, alternating.
     #[arg(long = "with", value_name = "STAGE")]
     with: Vec<String>,
+    /// Leave out the machine-stall probe (one SCHED_FIFO 99 thread per CPU waking every 2 ms that
+    /// tells the FAULTs the machine caused from the pipeline's own).
+    #[arg(long)]
+    no_stall_probe: bool,
 }
 
 #[derive(Subcommand)]
@@ -90,6 +95,16 @@ struct RunFigures {
     /// false alarm.
     false_faults: u64,
     false_faults_per_hour: f64,
+    /// The FAULT entries of the alert's event log while running, each with the machine stall
+    /// inside its blind window.
+    faults: Vec<stalls::FaultEntry>,
+    /// FAULTs of blindness while the machine itself did not run a SCHED_FIFO 99 thread for at
+    /// least half the staleness limit (the stall probe): the machine's, not the pipeline's.
+    faults_explained_by_machine_stalls: u64,
+    /// The other FAULT entries per hour: the false alarms the pipeline is responsible for.
+    pipeline_false_faults_per_hour: f64,
+    /// The stall probe's figures per CPU (empty with --no-stall-probe).
+    machine_stalls: Vec<stalls::StallFigures>,
     /// Alert samples per state and FAULT entries by reason (from the supervisor's summary).
     alert_states: Value,
     /// End-to-end p99 over the raw iceoryx2 hop's p99 of the same invocation.
@@ -112,6 +127,7 @@ struct Medians {
     end_to_end_p99_over_raw_hop_p99: f64,
     cost_per_hop_over_raw_hop: f64,
     false_faults_per_hour: f64,
+    pipeline_false_faults_per_hour: f64,
     samples_lost: u64,
 }
 
@@ -126,6 +142,8 @@ struct Figures {
     #[serde(skip_serializing_if = "Option::is_none")]
     with_over_without_end_to_end_p99: Option<f64>,
     false_faults_per_hour: f64,
+    /// The same, less the FAULTs the machine's own stalls explain (see RunFigures).
+    pipeline_false_faults_per_hour: f64,
     compute_floor: LatencyReport,
     ipc_floor: LatencyReport,
     ipc_floor_lost: u64,
@@ -252,6 +270,7 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
             cost_per_hop_le_1_25x_raw_hop: m0.cost_per_hop_over_raw_hop <= 1.25,
         },
         false_faults_per_hour: m0.false_faults_per_hour,
+        pipeline_false_faults_per_hour: m0.pipeline_false_faults_per_hour,
         runs,
         medians,
         with_over_without_end_to_end_p99: with_over_without,
@@ -295,6 +314,7 @@ fn medians_of(runs: &[&RunFigures], with: Vec<String>) -> Medians {
         end_to_end_p99_over_raw_hop_p99: of(&|r| r.end_to_end_p99_over_raw_hop_p99),
         cost_per_hop_over_raw_hop: of(&|r| r.cost_per_hop_over_raw_hop),
         false_faults_per_hour: of(&|r| r.false_faults_per_hour),
+        pipeline_false_faults_per_hour: of(&|r| r.pipeline_false_faults_per_hour),
         samples_lost: runs.iter().map(|r| r.samples_lost).sum(),
     }
 }
@@ -323,6 +343,14 @@ fn run_pipeline(
     for stage in with {
         cmd.arg("--enable").arg(stage);
     }
+    let (event_log, staleness_limit_ns) = alert_event_log(&args.config)?;
+    let probe = (!args.no_stall_probe).then(|| {
+        let cpus: Vec<usize> =
+            (0..std::thread::available_parallelism().map_or(1, |n| n.get())).collect();
+        stalls::StallProbe::start(&cpus, 2_000_000)
+    });
+    let run_from_ns = clearance_messages::monotonic_ns();
+    let run_to_ns = run_from_ns + (args.seconds * 1e9) as u64;
     let mut sup = cmd
         .envs(env.iter().cloned())
         .env("RUST_LOG", "warn")
@@ -341,9 +369,18 @@ fn run_pipeline(
     let end_readings = read_children(sup_pid);
     let dt = start_at.elapsed().as_secs_f64();
     let status = sup.wait()?;
+    let (machine_stalls, stall_list) = probe.map(|p| p.finish()).unwrap_or_default();
     if !status.success() {
         bail!("the supervisor exited with {status}");
     }
+    // The alert writes the log anew each run; the time window keeps out anything older.
+    let faults = std::fs::read_to_string(&event_log)
+        .map(|log| stalls::faults_in_window(&log, run_from_ns, run_to_ns, &stall_list))
+        .unwrap_or_default();
+    let faults_explained_by_machine_stalls = faults
+        .iter()
+        .filter(|f| f.explained_by_machine(staleness_limit_ns))
+        .count() as u64;
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(&summary_path)?)?;
 
     let ticks = procstat::clock_ticks_per_second();
@@ -405,6 +442,14 @@ fn run_pipeline(
         processes,
         false_faults,
         false_faults_per_hour: false_faults as f64 * 3600.0 / run_s.max(1e-9),
+        pipeline_false_faults_per_hour: (faults.len() as u64)
+            .saturating_sub(faults_explained_by_machine_stalls)
+            as f64
+            * 3600.0
+            / run_s.max(1e-9),
+        faults,
+        faults_explained_by_machine_stalls,
+        machine_stalls,
         alert_states: alert.map(|a| a["alerts"].clone()).unwrap_or(Value::Null),
         end_to_end_p99_over_raw_hop_p99: e2e_p99 / ipc_floor.p99_us,
         neural_p99_over_end_to_end_p99: neural.as_ref().map_or(f64::NAN, |l| l.p99_us) / e2e_p99,
@@ -414,6 +459,26 @@ fn run_pipeline(
         neural,
         hops,
     })
+}
+
+/// The alert's event log (`[alert] event_log`, relative to the working directory) and staleness
+/// limit (`[alert] staleness_limit_ms`, default 10) of the pipeline file.
+fn alert_event_log(config: &Path) -> Result<(PathBuf, u64)> {
+    let text =
+        std::fs::read_to_string(config).with_context(|| format!("read {}", config.display()))?;
+    let doc: toml::Table = text
+        .parse()
+        .with_context(|| format!("parse {}", config.display()))?;
+    let alert = doc.get("alert").and_then(|a| a.as_table());
+    let log = alert
+        .and_then(|a| a.get("event_log"))
+        .and_then(|v| v.as_str())
+        .unwrap_or("alert-events.jsonl");
+    let limit_ms = alert
+        .and_then(|a| a.get("staleness_limit_ms"))
+        .and_then(|v| v.as_integer())
+        .unwrap_or(10);
+    Ok((PathBuf::from(log), limit_ms.max(0) as u64 * 1_000_000))
 }
 
 /// CPUs and scheduling of the acquire stage (the publisher of arm_state) and of the fk stage (its
@@ -495,6 +560,37 @@ fn print_table(f: &Figures) {
             r.end_to_end_p99_over_raw_hop_p99,
             r.neural_p99_over_end_to_end_p99
         );
+        if !r.machine_stalls.is_empty() {
+            let stalls: Vec<String> = r
+                .machine_stalls
+                .iter()
+                .map(|m| {
+                    format!(
+                        "CPU {}{}: {} over 1 ms, {} over 5 ms, {} over 10 ms, max {:.1} ms",
+                        m.cpu,
+                        if m.fifo {
+                            ""
+                        } else {
+                            " (no SCHED_FIFO: not conclusive)"
+                        },
+                        m.over_1ms,
+                        m.over_5ms,
+                        m.over_10ms,
+                        m.max_late_us / 1e3
+                    )
+                })
+                .collect();
+            println!(
+                "machine stalls (SCHED_FIFO 99 probe): {}",
+                stalls.join("; ")
+            );
+            println!(
+                "FAULT entries {}: {} explained by a machine stall, pipeline false FAULTs {:.1} per hour",
+                r.faults.len(),
+                r.faults_explained_by_machine_stalls,
+                r.pipeline_false_faults_per_hour
+            );
+        }
         println!(
             "{:<24} {:>7} {:>8} {:>12} {:>10} {:>10}",
             "process", "pid", "cpu %", "rss start kB", "rss end kB", "peak kB"
@@ -514,7 +610,7 @@ fn print_table(f: &Figures) {
     );
     for m in &f.medians {
         println!(
-            "median of {} run(s){}: e2e p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs, e2e p99 = {:.2} x raw hop p99, cost per hop {:.2} x raw hop, neural p99 {:.1} µs, false FAULTs {:.1} per hour, lost {}",
+            "median of {} run(s){}: e2e p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs, e2e p99 = {:.2} x raw hop p99, cost per hop {:.2} x raw hop, neural p99 {:.1} µs, false FAULTs {:.1} per hour ({:.1} the pipeline's), lost {}",
             m.runs,
             if m.with.is_empty() { String::new() } else { format!(" with {}", m.with.join(", ")) },
             m.end_to_end_p50_us,
@@ -524,6 +620,7 @@ fn print_table(f: &Figures) {
             m.cost_per_hop_over_raw_hop,
             m.neural_p99_us,
             m.false_faults_per_hour,
+            m.pipeline_false_faults_per_hour,
             m.samples_lost
         );
     }
