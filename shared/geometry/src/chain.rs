@@ -93,12 +93,12 @@ pub struct PairScan<R> {
 /// A zero-length link (the Gen3's p5 = p6) is the end point of the link before it: it can never
 /// come strictly closer than that link as long as its capsule is no wider, so scans skip it.
 #[inline(always)]
-fn redundant<R: Real>(segments: &[PreparedSegment<R>], i: usize, radii: &[f64]) -> bool {
+pub(crate) fn redundant<R: Real>(segments: &[PreparedSegment<R>], i: usize, radii: &[f64]) -> bool {
     i > 0 && radii[i] <= radii[i - 1] && R::all_gt(R::splat(1e-300), segments[i].len_sq)
 }
 
 #[inline(always)]
-fn prepare<R: Real>(
+pub(crate) fn prepare<R: Real>(
     p: &[[R; 3]],
 ) -> (
     [PreparedSegment<R>; MAX_LINKS],
@@ -123,7 +123,7 @@ fn prepare<R: Real>(
 }
 
 #[inline(always)]
-fn centre_distance_sq<R: Real>(a: [R; 3], b: [R; 3]) -> R {
+pub(crate) fn centre_distance_sq<R: Real>(a: [R; 3], b: [R; 3]) -> R {
     let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
     d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
 }
@@ -294,7 +294,7 @@ fn scan_single(
 }
 
 #[inline(always)]
-fn squared_length(p: [f64; 3], q: [f64; 3]) -> f64 {
+pub(crate) fn squared_length(p: [f64; 3], q: [f64; 3]) -> f64 {
     let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
     d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
 }
@@ -307,7 +307,7 @@ fn as_arrays(chain: &ArmChain) -> ([[f64; 3]; MAX_LINKS + 1], usize) {
     (out, chain.links + 1)
 }
 
-fn closest_of_pair(
+pub(crate) fn closest_of_pair(
     a: &[[f64; 3]],
     b: &[[f64; 3]],
     pair: f64,

@@ -15,7 +15,7 @@ use crate::real::Real;
 use nalgebra::{Point3, Vector3};
 
 /// Guards divisions by squared lengths; a segment shorter than ~1e-150 m is a point.
-const TINY: f64 = 1e-300;
+pub(crate) const TINY: f64 = 1e-300;
 
 /// A segment prepared for many queries: start, direction, squared length and its guarded inverse.
 #[derive(Clone, Copy, Debug)]
@@ -81,7 +81,7 @@ pub fn closest_params_prepared<R: Real>(
 /// Below this value of sin^2 of the angle between the segments (about 0.06 degrees) or for a
 /// zero-length segment, the stationary point is ill-conditioned or not unique and the
 /// candidate method below decides.
-const WELL_CONDITIONED: f64 = 1e-6;
+pub(crate) const WELL_CONDITIONED: f64 = 1e-6;
 
 /// Q(s, t) is convex: its minimum over the square is the stationary point or the clamped
 /// minimiser along one of the four edges. Evaluate all five feasible candidates and keep the

@@ -4,6 +4,7 @@
 use crate::gen3::{JOINTS, POINTS};
 use crate::scene::Scene;
 use clearance_geometry::chain::{scan_axis, scan_pairs};
+use clearance_geometry::scan_pairs_rates;
 use clearance_geometry::{Lanes, Real, MAX_LINKS};
 
 /// Configurations evaluated together (two AVX2 registers of f64).
@@ -37,7 +38,92 @@ pub struct AxisRow {
     pub link_r2: u8,
 }
 
+/// A configuration with the joint velocities of both arms (rad/s).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MotionRow {
+    pub config: ConfigRow,
+    pub dq1: [f64; JOINTS],
+    pub dq2: [f64; JOINTS],
+}
+
+/// Distances of one configuration and their rates of change (m/s, negative = closing).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DistanceRateRow {
+    pub distance: DistanceRow,
+    pub axis_rate: f64,
+    pub surface_rate: f64,
+}
+
 type V = Lanes<BATCH_LANES>;
+
+/// Axis and surface distance of every row with their rates; `out` must be as long as `rows`.
+pub fn distance_rate_batch(scene: &Scene, rows: &[MotionRow], out: &mut [DistanceRateRow]) {
+    for_each_lane_group(rows, out, |rows, out| {
+        let configs = rows.map(|r| r.config);
+        let lane = |f: &dyn Fn(&MotionRow) -> f64| Lanes(std::array::from_fn(|l| f(&rows[l])));
+        let dq1: [V; JOINTS] = std::array::from_fn(|j| lane(&|r| r.dq1[j]));
+        let dq2: [V; JOINTS] = std::array::from_fn(|j| lane(&|r| r.dq2[j]));
+        let (q1, q2, (pos2, axes2)) = (
+            joints(&configs, 1),
+            joints(&configs, 2),
+            base_lanes(&configs),
+        );
+        let (zero, one) = (V::splat(0.0), V::splat(1.0));
+        let identity = [[one, zero, zero], [zero, one, zero], [zero, zero, one]];
+        let (a, va, na) = scene.chain_motion(0, &q1, &dq1, [zero; 3], identity);
+        let (b, vb, nb) = scene.chain_motion(1, &q2, &dq2, pos2, axes2);
+        let scan = scan_pairs_rates(
+            &a[..na],
+            &va[..na],
+            &b[..nb],
+            &vb[..nb],
+            &scene.radii[0].0,
+            &scene.radii[1].0,
+        );
+        let axis = scan.axis_sq.sqrt();
+        for (l, row) in out.iter_mut().enumerate() {
+            let (link_r1, link_r2) = links(scan.axis_pair.0[l]);
+            *row = DistanceRateRow {
+                distance: DistanceRow {
+                    axis: axis.0[l],
+                    surface: scan.surface.0[l],
+                    link_r1,
+                    link_r2,
+                },
+                axis_rate: scan.axis_rate.0[l],
+                surface_rate: scan.surface_rate.0[l],
+            };
+        }
+    });
+}
+
+/// Joint angles of robot `arm` (1 or 2) of a group of rows, lane `l` holding row `l`.
+#[inline(always)]
+fn joints(rows: &[ConfigRow; BATCH_LANES], arm: usize) -> [V; JOINTS] {
+    std::array::from_fn(|j| {
+        Lanes(std::array::from_fn(|l| {
+            if arm == 1 {
+                rows[l].q1[j]
+            } else {
+                rows[l].q2[j]
+            }
+        }))
+    })
+}
+
+/// Robot 2's base (position and yaw axes) of a group of rows.
+#[inline(always)]
+fn base_lanes(rows: &[ConfigRow; BATCH_LANES]) -> ([V; 3], [[V; 3]; 3]) {
+    let lane = |f: &dyn Fn(&ConfigRow) -> f64| Lanes(std::array::from_fn(|l| f(&rows[l])));
+    let (sy, cy) = lane(&|r| r.base[3]).sin_cos();
+    let (zero, one) = (V::splat(0.0), V::splat(1.0));
+    let pos = [
+        lane(&|r| r.base[0]),
+        lane(&|r| r.base[1]),
+        lane(&|r| r.base[2]),
+    ];
+    (pos, [[cy, sy, zero], [-sy, cy, zero], [zero, zero, one]])
+}
 
 /// Axis and surface distance of every row; `out` must be as long as `rows`.
 pub fn distance_batch(scene: &Scene, rows: &[ConfigRow], out: &mut [DistanceRow]) {
@@ -76,10 +162,10 @@ pub fn axis_distance_batch(scene: &Scene, rows: &[ConfigRow], out: &mut [AxisRow
 
 /// Runs `kernel` on groups of `BATCH_LANES` rows; the last group is padded with copies of its
 /// last row and only the real rows are written back.
-fn for_each_lane_group<O: Copy + Default>(
-    rows: &[ConfigRow],
+fn for_each_lane_group<I: Copy, O: Copy + Default>(
+    rows: &[I],
     out: &mut [O],
-    kernel: impl Fn(&[ConfigRow; BATCH_LANES], &mut [O; BATCH_LANES]),
+    kernel: impl Fn(&[I; BATCH_LANES], &mut [O; BATCH_LANES]),
 ) {
     assert_eq!(rows.len(), out.len(), "one output row per input row");
     let mut chunks = rows.chunks_exact(BATCH_LANES);
@@ -133,6 +219,55 @@ mod tests {
     use crate::scene::Tool;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn rate_batch_equals_scalar_scene() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for scene in [
+            Scene::default(),
+            Scene {
+                tools: [Some(Tool { length: 0.25 }), None],
+                ..Scene::default()
+            },
+        ] {
+            let rows: Vec<MotionRow> = (0..203)
+                .map(|_| MotionRow {
+                    config: ConfigRow {
+                        base: [
+                            rng.gen_range(0.4..1.2),
+                            rng.gen_range(-0.4..0.4),
+                            rng.gen_range(-0.05..0.05),
+                            rng.gen_range(-3.2..3.2),
+                        ],
+                        q1: std::array::from_fn(|_| rng.gen_range(-3.2..3.2)),
+                        q2: std::array::from_fn(|_| rng.gen_range(-3.2..3.2)),
+                    },
+                    dq1: std::array::from_fn(|_| rng.gen_range(-1.3..1.3)),
+                    dq2: std::array::from_fn(|_| rng.gen_range(-1.3..1.3)),
+                })
+                .collect();
+            let mut out = vec![DistanceRateRow::default(); rows.len()];
+            distance_rate_batch(&scene, &rows, &mut out);
+            let configs: Vec<ConfigRow> = rows.iter().map(|r| r.config).collect();
+            let mut plain = vec![DistanceRow::default(); rows.len()];
+            distance_batch(&scene, &configs, &mut plain);
+            for ((r, o), p) in rows.iter().zip(&out).zip(&plain) {
+                let c = &r.config;
+                let base = BasePose::from_xyz_yaw(c.base[0], c.base[1], c.base[2], c.base[3]);
+                let s = scene.evaluate_rates(&c.q1, &r.dq1, &c.q2, &r.dq2, &base);
+                assert!((o.distance.axis - p.axis).abs() < 1e-12);
+                assert!((o.distance.surface - p.surface).abs() < 1e-12);
+                assert!((s.distance.axis.distance - o.distance.axis).abs() < 1e-12);
+                assert!(
+                    (s.axis_rate - o.axis_rate).abs() < 1e-9,
+                    "{} vs {}",
+                    s.axis_rate,
+                    o.axis_rate
+                );
+                assert!((s.surface_rate - o.surface_rate).abs() < 1e-9);
+            }
+        }
+    }
 
     #[test]
     fn batch_equals_scalar_scene() {

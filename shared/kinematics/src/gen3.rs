@@ -24,7 +24,7 @@ pub fn fk_kernel<R: Real>(
     base_axes: [[R; 3]; 3],
 ) -> ([[R; 3]; POINTS], [[R; 3]; 3]) {
     let [mut c0, mut c1, mut c2] = base_axes;
-    // Fixed base row: Rx(pi) flips the y and z axes.
+    // Fixed base row: Rx(pi) flips the y and z axes (also in fk_velocity_kernel).
     c1 = neg(c1);
     c2 = neg(c2);
     let mut p = base_pos;
@@ -37,23 +37,103 @@ pub fn fk_kernel<R: Real>(
             c = -c;
         }
         p = add(p, scale(c2, R::splat(DH_D[i])));
-        // Rz(theta)
-        let n0 = add(scale(c0, c), scale(c1, s));
-        let n1 = sub(scale(c1, c), scale(c0, s));
-        c0 = n0;
-        if i < JOINTS - 1 {
-            // Rx(pi/2): y' = z, z' = -y
-            let n2 = neg(n1);
-            c1 = c2;
-            c2 = n2;
-        } else {
-            // Rx(pi): y' = -y, z' = -z
-            c1 = neg(n1);
-            c2 = neg(c2);
-        }
+        [c0, c1, c2] = joint_rotation(i, [c0, c1, c2], s, c);
         points[i + 1] = p;
     }
     (points, [c0, c1, c2])
+}
+
+/// Frame i-1 to frame i: Rz(theta_i) about the current z axis, then the row's Rx(alpha).
+#[inline(always)]
+fn joint_rotation<R: Real>(i: usize, [c0, c1, c2]: [[R; 3]; 3], s: R, c: R) -> [[R; 3]; 3] {
+    // Rz(theta)
+    let n0 = add(scale(c0, c), scale(c1, s));
+    let n1 = sub(scale(c1, c), scale(c0, s));
+    if i < JOINTS - 1 {
+        // Rx(pi/2): y' = z, z' = -y
+        [n0, c2, neg(n1)]
+    } else {
+        // Rx(pi): y' = -y, z' = -z
+        [n0, neg(n1), neg(c2)]
+    }
+}
+
+/// The kinematics kernel with velocities: the model points, their velocities, the flange axes
+/// and the flange's angular velocity, from the joint angles `q` and joint velocities `dq`
+/// (rad/s), for a base that does not move.
+///
+/// The chain's own recursion, exact (no finite differences): joint i turns about the z axis of
+/// frame i-1, so the angular velocity of frame i is `w_i = w_(i-1) + dq_i z_(i-1)`; the origin of
+/// frame i is `p_i = p_(i-1) + d_i z_(i-1)` (Rz and Tz commute, so joint i does not move it), and
+/// `z_(i-1)` turns with frame i-1, so `v_i = v_(i-1) + w_(i-1) x (d_i z_(i-1))`.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+pub fn fk_velocity_kernel<R: Real>(
+    q: &[R; JOINTS],
+    dq: &[R; JOINTS],
+    base_pos: [R; 3],
+    base_axes: [[R; 3]; 3],
+) -> ([[R; 3]; POINTS], [[R; 3]; POINTS], [[R; 3]; 3], [R; 3]) {
+    let [c0, mut c1, mut c2] = base_axes;
+    c1 = neg(c1);
+    c2 = neg(c2);
+    let mut axes = [c0, c1, c2];
+    let zero = [R::splat(0.0); 3];
+    let (mut p, mut v, mut w) = (base_pos, zero, zero);
+    let mut points = [base_pos; POINTS];
+    let mut velocities = [zero; POINTS];
+    for i in 0..JOINTS {
+        let (mut s, mut c) = q[i].sin_cos();
+        if i > 0 {
+            s = -s;
+            c = -c;
+        }
+        let offset = scale(axes[2], R::splat(DH_D[i]));
+        p = add(p, offset);
+        v = add(v, cross(w, offset));
+        // theta = q (+ pi): d theta / dt = dq.
+        w = add(w, scale(axes[2], dq[i]));
+        axes = joint_rotation(i, axes, s, c);
+        points[i + 1] = p;
+        velocities[i + 1] = v;
+    }
+    (points, velocities, axes, w)
+}
+
+/// Model points of one arm with their velocities, in robot 1's base frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmMotion {
+    /// p0 (base origin) .. p7 (flange origin), metres.
+    pub points: [[f64; 3]; POINTS],
+    /// Velocity of each point, m/s (p0 is the base: 0).
+    pub velocities: [[f64; 3]; POINTS],
+    /// The flange's x, y and z axes.
+    pub flange_axes: [[f64; 3]; 3],
+    /// The flange's angular velocity, rad/s.
+    pub angular_velocity: [f64; 3],
+}
+
+impl ArmMotion {
+    /// Position and velocity of a point `length` metres along the flange z axis (a tool tip).
+    pub fn tool_tip(&self, length: f64) -> ([f64; 3], [f64; 3]) {
+        let z = scale(self.flange_axes[2], length);
+        (
+            add(self.points[POINTS - 1], z),
+            add(self.velocities[POINTS - 1], cross(self.angular_velocity, z)),
+        )
+    }
+}
+
+/// Forward kinematics with velocities of one arm whose (fixed) base sits at `base`.
+pub fn forward_velocity(q: &[f64; JOINTS], dq: &[f64; JOINTS], base: &BasePose) -> ArmMotion {
+    let (points, velocities, flange_axes, angular_velocity) =
+        fk_velocity_kernel(q, dq, base.position, base.axes);
+    ArmMotion {
+        points,
+        velocities,
+        flange_axes,
+        angular_velocity,
+    }
 }
 
 /// Model points and flange pose of one arm.
@@ -96,6 +176,14 @@ pub(crate) fn scale<R: Real>(a: [R; 3], k: R) -> [R; 3] {
 #[inline(always)]
 fn neg<R: Real>(a: [R; 3]) -> [R; 3] {
     [-a[0], -a[1], -a[2]]
+}
+#[inline(always)]
+pub(crate) fn cross<R: Real>(a: [R; 3], b: [R; 3]) -> [R; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 #[cfg(test)]
@@ -148,6 +236,89 @@ mod tests {
         for i in 0..POINTS {
             assert!((a.points[i] - b.points[i]).norm() < 1e-12);
         }
+    }
+
+    #[test]
+    fn velocity_kernel_has_the_same_points_and_axes() {
+        let q = [0.3, -1.1, 2.0, 0.7, -2.5, 1.2, 0.4];
+        let base = BasePose::from_xyz_rpy(0.8, -0.1, 0.02, 0.1, -0.2, 2.5);
+        let (points, axes) = fk_kernel(&q, base.position, base.axes);
+        let m = forward_velocity(&q, &[0.0; 7], &base);
+        assert_eq!(m.points, points);
+        assert_eq!(m.flange_axes, axes);
+        assert_eq!(m.velocities, [[0.0; 3]; POINTS]);
+    }
+
+    #[test]
+    fn point_velocities_match_central_differences() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let h = 1e-6;
+        for _ in 0..2000 {
+            let q: [f64; 7] = std::array::from_fn(|_| rng.gen_range(-3.2..3.2));
+            let dq: [f64; 7] = std::array::from_fn(|_| rng.gen_range(-1.4..1.4));
+            let base = BasePose::from_xyz_rpy(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                0.0,
+                rng.gen_range(-0.3..0.3),
+                rng.gen_range(-0.3..0.3),
+                rng.gen_range(-3.2..3.2),
+            );
+            let at = |t: f64| {
+                let qt: [f64; 7] = std::array::from_fn(|j| q[j] + dq[j] * t);
+                forward_velocity(&qt, &dq, &base)
+            };
+            let (m, plus, minus) = (at(0.0), at(h), at(-h));
+            let tool = 0.3;
+            for k in 0..=POINTS {
+                let (v, p1, p0) = if k < POINTS {
+                    (m.velocities[k], plus.points[k], minus.points[k])
+                } else {
+                    (
+                        m.tool_tip(tool).1,
+                        plus.tool_tip(tool).0,
+                        minus.tool_tip(tool).0,
+                    )
+                };
+                for c in 0..3 {
+                    let fd = (p1[c] - p0[c]) / (2.0 * h);
+                    assert!((fd - v[c]).abs() < 1e-7, "point {k}[{c}]: {} vs {fd}", v[c]);
+                }
+            }
+            // The flange's angular velocity turns its axes: dz/dt = w x z.
+            for a in 0..3 {
+                let turn = cross(m.angular_velocity, m.flange_axes[a]);
+                for (c, t) in turn.iter().enumerate() {
+                    let fd = (plus.flange_axes[a][c] - minus.flange_axes[a][c]) / (2.0 * h);
+                    assert!((fd - t).abs() < 1e-7);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn single_joint_velocities() {
+        // Joint 1 alone turns the arm about the base's vertical axis: each point moves at
+        // dq1 x its horizontal radius; q7 moves no model point (docs/gen3.md).
+        let q = [0.0, 0.5, 0.0, 1.0, 0.0, 0.8, 0.0];
+        let mut dq = [0.0; 7];
+        dq[0] = 0.5;
+        let m = forward_velocity(&q, &dq, &BasePose::IDENTITY);
+        for k in 0..POINTS {
+            let [x, y, _] = m.points[k];
+            let speed = m.velocities[k].iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!((speed - 0.5 * (x * x + y * y).sqrt()).abs() < 1e-12, "p{k}");
+            assert!(m.velocities[k][2].abs() < 1e-12);
+        }
+        let mut dq = [0.0; 7];
+        dq[6] = 1.0;
+        let m = forward_velocity(&q, &dq, &BasePose::IDENTITY);
+        assert_eq!(m.velocities, [[0.0; 3]; POINTS]);
+        assert!(
+            m.tool_tip(0.2).1.iter().all(|v| v.abs() < 1e-12),
+            "the tool lies on the q7 axis"
+        );
     }
 
     #[test]

@@ -1,6 +1,8 @@
 //! Forward kinematics of the Kinova Gen3 7-DOF arm (classic DH table of docs/gen3.md), joint-limit
 //! checks, optional instrument segments, and the two-arm scene: both arms in robot 1's base
-//! frame and the exact minimum distance between them, for one configuration or a batch.
+//! frame and the exact minimum distance between them, for one configuration or a batch; with
+//! joint velocities, the velocity of every model point and the exact rate of change of both
+//! distances.
 
 pub mod base;
 pub mod batch;
@@ -10,8 +12,9 @@ pub mod scene;
 
 pub use base::BasePose;
 pub use batch::{
-    axis_distance_batch, distance_batch, AxisRow, ConfigRow, DistanceRow, BATCH_LANES,
+    axis_distance_batch, distance_batch, distance_rate_batch, AxisRow, ConfigRow, DistanceRateRow,
+    DistanceRow, MotionRow, BATCH_LANES,
 };
-pub use gen3::{forward, ArmPose, JOINTS, POINTS};
+pub use gen3::{forward, forward_velocity, ArmMotion, ArmPose, JOINTS, POINTS};
 pub use limits::{check_limits, wrap_angle, LimitViolation, JOINT_LIMITS};
 pub use scene::{Scene, SceneResult, Tool};
