@@ -24,12 +24,22 @@
 //! ```
 //! Credentials: `credentials = { username, password }` per arm, else KORTEX_USERNAME /
 //! KORTEX_PASSWORD; never logged.
+//!
+//! Permanent errors (an arm refusing the login, a host name that does not resolve, an arm or
+//! tracker that does not speak the protocol) are set in every sample's `source_errors` while
+//! they last (the supervisor shows them in Health, the status line in words) and are retried at
+//! growing intervals up to `permanent_backoff_max_ms` (5 s). A tracker whose frame number
+//! stops advancing gives no fresh pose: the held pose ages from the reply that first carried
+//! that frame and goes stale after `max_age_ms`.
 
 use crate::scenario::BaseSpec;
 use clearance_hardware::base_pose::{BaseInvalid, BasePoseHold, Calibration};
-use clearance_hardware::kortex::{ArmClient, ArmConfig, ArmReading, ArmStats};
+use clearance_hardware::kortex::{
+    ArmClient, ArmConfig, ArmReading, ArmStats, KortexError, PermanentError,
+};
 use clearance_hardware::ndi::capi::{CapiClient, CapiError};
 use clearance_kinematics::BasePose;
+use clearance_messages::arm_state::source_error::{self, Device, Kind};
 use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
 use serde::Deserialize;
 use std::net::ToSocketAddrs;
@@ -79,6 +89,9 @@ pub struct TrackerConfig {
     pub timeout_ms: u64,
     pub max_age_ms: f64,
     pub reconnect_backoff_ms: u64,
+    /// After a permanent error (unknown host, unsupported firmware) the reconnection backs off
+    /// from `reconnect_backoff_ms`, doubling, up to this.
+    pub permanent_backoff_max_ms: u64,
     /// Marker-to-base calibration of robot 1 and robot 2 (H_mk^bk).
     pub calibration: Vec<Calibration>,
     /// Passive tool definitions (.rom) uploaded with PVWR, robot 1 then robot 2; empty = none.
@@ -97,6 +110,7 @@ impl Default for TrackerConfig {
             timeout_ms: 100,
             max_age_ms: 50.0,
             reconnect_backoff_ms: 500,
+            permanent_backoff_max_ms: 5_000,
             calibration: Vec::new(),
             roms: Vec::new(),
             base2: None,
@@ -128,6 +142,7 @@ pub enum KortexSetupError {
 struct ArmSlot {
     reading: Option<ArmReading>,
     stats: ArmStats,
+    permanent: Option<PermanentError>,
 }
 
 enum Base {
@@ -141,6 +156,8 @@ pub struct KortexSource {
     arms: [Arc<Mutex<ArmSlot>>; 2],
     base: Base,
     base_t_ns: Arc<Mutex<u64>>,
+    /// The tracker's permanent error ([`source_error::Kind`] bits; 0 = none).
+    tracker_error: Arc<Mutex<u32>>,
     arm_max_age_ns: u64,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
@@ -159,6 +176,7 @@ impl KortexSource {
         let stop = Arc::new(AtomicBool::new(false));
         let mut threads = Vec::new();
         let base_t_ns = Arc::new(Mutex::new(0u64));
+        let tracker_error = Arc::new(Mutex::new(0u32));
         let base = match cfg.tracker.mode {
             TrackerMode::Fixed => Base::Fixed(
                 cfg.tracker
@@ -190,8 +208,15 @@ impl KortexSource {
                         .collect::<Result<_, _>>()?
                 };
                 let hold = Arc::new(Mutex::new(hold));
-                let (h, s, tt, t2) = (hold.clone(), stop.clone(), base_t_ns.clone(), t.clone());
-                threads.push(std::thread::spawn(move || tracker_loop(t2, roms, h, tt, s)));
+                let shared = TrackerShared {
+                    hold: hold.clone(),
+                    base_t_ns: base_t_ns.clone(),
+                    error: tracker_error.clone(),
+                };
+                let (s, t2) = (stop.clone(), t.clone());
+                threads.push(std::thread::spawn(move || {
+                    tracker_loop(t2, roms, shared, s)
+                }));
                 Base::Tracked(hold)
             }
         };
@@ -204,6 +229,7 @@ impl KortexSource {
             arms,
             base,
             base_t_ns,
+            tracker_error,
             arm_max_age_ns: (cfg.arm_max_age_ms * 1e6) as u64,
             stop,
             threads,
@@ -251,11 +277,32 @@ impl KortexSource {
             }
         };
         s.t_source_ns = t[0];
-        if fault {
+        s.source_errors = self.source_errors();
+        if fault || s.source_errors != 0 {
             s.reason |= reason::SOURCE_FAULT;
         }
         s.validate(present);
         (s, t)
+    }
+
+    /// The permanent errors of the arms and the tracker now ([`source_error`] bits).
+    pub fn source_errors(&self) -> u32 {
+        let mut bits = 0;
+        for (i, slot) in self.arms.iter().enumerate() {
+            if let Some(p) = slot.lock().expect("arm lock").permanent {
+                bits |= source_error::bit(Device::arm(i), kind_of(p));
+            }
+        }
+        let tracker = *self.tracker_error.lock().expect("tracker lock");
+        bits | (tracker << (8 * Device::Tracker as u32))
+    }
+}
+
+fn kind_of(p: PermanentError) -> Kind {
+    match p {
+        PermanentError::AuthRefused => Kind::AuthRefused,
+        PermanentError::UnknownHost => Kind::UnknownHost,
+        PermanentError::WrongFirmware => Kind::WrongFirmware,
     }
 }
 
@@ -282,11 +329,13 @@ fn arm_loop(cfg: ArmConfig, period: Duration, slot: Arc<Mutex<ArmSlot>>, stop: A
                 s.reading = Some(*r);
             }
             s.stats = client.stats();
+            s.permanent = client.permanent_error();
         }
         if let Err(e) = result {
             errors += 1;
-            // Rate-limited: a dead arm at 1 kHz must not flood the journal.
-            if errors.is_power_of_two() {
+            // Rate-limited: a dead arm at 1 kHz must not flood the journal (the client logs
+            // its own connection failures).
+            if errors.is_power_of_two() && !matches!(e, KortexError::NotConnected(_)) {
                 tracing::warn!(%host, errors, error = %e, "kortex poll failed");
             }
         }
@@ -301,44 +350,104 @@ fn arm_loop(cfg: ArmConfig, period: Duration, slot: Arc<Mutex<ArmSlot>>, stop: A
     client.close();
 }
 
+/// What the tracker thread shares with the sampling side.
+struct TrackerShared {
+    hold: Arc<Mutex<BasePoseHold>>,
+    /// Receive time of the newest tracker frame (the first reply carrying its frame number).
+    base_t_ns: Arc<Mutex<u64>>,
+    /// Permanent error ([`Kind`] bits, 0 = none).
+    error: Arc<Mutex<u32>>,
+}
+
+/// Why a tracker session could not start, when retrying will not cure it.
+fn tracker_permanent(e: &CapiError) -> Option<Kind> {
+    match e {
+        // ERROR01: the command is unknown to this firmware (not the Combined API we speak).
+        CapiError::ErrorReply { code, .. } if code == "01" => Some(Kind::WrongFirmware),
+        _ => None,
+    }
+}
+
 fn tracker_loop(
     cfg: TrackerConfig,
     roms: Vec<Option<Vec<u8>>>,
-    hold: Arc<Mutex<BasePoseHold>>,
-    base_t_ns: Arc<Mutex<u64>>,
+    shared: TrackerShared,
     stop: Arc<AtomicBool>,
 ) {
     let period = Duration::from_secs_f64(1.0 / cfg.poll_hz.clamp(1.0, 1000.0));
     let timeout = Duration::from_millis(cfg.timeout_ms);
+    let max_age_ns = (cfg.max_age_ms * 1e6) as u64;
     let mut crc_errors = 0u64;
+    let mut failed_attempts = 0u32;
+    // The frame numbers of the newest new frame, kept across reconnections: a tracker that
+    // answers with the same frame number has measured nothing new.
+    let mut last_frames: Option<(u32, u32)> = None;
+    let mut frozen_logged = false;
+    let set_error = |bits: u32| *shared.error.lock().expect("tracker lock") = bits;
     while !stop.load(Ordering::Relaxed) {
         let addr = (cfg.host.as_str(), cfg.port)
             .to_socket_addrs()
             .ok()
             .and_then(|mut a| a.next());
-        let session = addr
-            .ok_or_else(|| {
-                CapiError::Malformed(format!("cannot resolve {}:{}", cfg.host, cfg.port))
-            })
-            .and_then(|a| CapiClient::connect(a, timeout))
-            .and_then(|mut c| c.start_tracking(&roms).map(|_| c));
+        let session = match addr {
+            None => Err((
+                format!("cannot resolve {}:{}", cfg.host, cfg.port),
+                Some(Kind::UnknownHost),
+            )),
+            Some(a) => CapiClient::connect(a, timeout)
+                .and_then(|mut c| c.start_tracking(&roms).map(|_| c))
+                .map_err(|e| (e.to_string(), tracker_permanent(&e))),
+        };
         let mut client = match session {
             Ok(c) => c,
-            Err(e) => {
-                tracing::warn!(error = %e, "tracker connect failed");
-                std::thread::sleep(Duration::from_millis(cfg.reconnect_backoff_ms));
+            Err((error, permanent)) => {
+                failed_attempts = failed_attempts.saturating_add(1);
+                let mut backoff = cfg.reconnect_backoff_ms.max(1);
+                if let Some(kind) = permanent {
+                    let doubled =
+                        backoff.saturating_mul(1u64 << failed_attempts.saturating_sub(1).min(20));
+                    backoff = doubled.min(cfg.permanent_backoff_max_ms.max(backoff));
+                    let before = *shared.error.lock().expect("tracker lock");
+                    set_error(kind as u32);
+                    if before != kind as u32 {
+                        tracing::error!(host = %cfg.host, %error, retry_in_ms = backoff, "tracker refuses us permanently: {}", kind.words());
+                    }
+                } else {
+                    set_error(0);
+                }
+                if failed_attempts.is_power_of_two() {
+                    tracing::warn!(%error, attempts = failed_attempts, retry_in_ms = backoff, "tracker connect failed");
+                }
+                sleep_unless_stopped(Duration::from_millis(backoff), &stop);
                 continue;
             }
         };
+        failed_attempts = 0;
+        set_error(0);
         tracing::info!(host = %cfg.host, "tracker tracking");
+        let mut last_new_ns = clearance_hardware::monotonic_ns();
         while !stop.load(Ordering::Relaxed) {
             match client.bx() {
                 Ok(bx) if bx.tools.len() >= 2 => {
                     let t = clearance_hardware::monotonic_ns();
-                    hold.lock()
-                        .expect("base lock")
-                        .update(t, &bx.tools[0].pose, &bx.tools[1].pose);
-                    *base_t_ns.lock().expect("base lock") = t;
+                    let frames = (bx.tools[0].frame, bx.tools[1].frame);
+                    if last_frames != Some(frames) {
+                        last_frames = Some(frames);
+                        last_new_ns = t;
+                        frozen_logged = false;
+                        shared.hold.lock().expect("base lock").update(
+                            t,
+                            &bx.tools[0].pose,
+                            &bx.tools[1].pose,
+                        );
+                        *shared.base_t_ns.lock().expect("base lock") = t;
+                    } else if !frozen_logged && t.saturating_sub(last_new_ns) > max_age_ns {
+                        frozen_logged = true;
+                        tracing::warn!(
+                            frame = frames.0,
+                            "tracker frame number not advancing: the base pose is stale"
+                        );
+                    }
                 }
                 Ok(bx) => tracing::warn!(
                     tools = bx.tools.len(),
@@ -358,6 +467,18 @@ fn tracker_loop(
             }
             std::thread::sleep(period);
         }
+    }
+}
+
+/// Sleep for `d`, waking early when `stop` is set (a long backoff must not delay the exit).
+fn sleep_unless_stopped(d: Duration, stop: &AtomicBool) {
+    let end = std::time::Instant::now() + d;
+    while !stop.load(Ordering::Relaxed) {
+        let left = end.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return;
+        }
+        std::thread::sleep(left.min(Duration::from_millis(20)));
     }
 }
 
@@ -466,6 +587,127 @@ mod tests {
             "no stale joints served"
         );
         assert_eq!(t[1], 0);
+        drop(src);
+    }
+
+    fn ident() -> Calibration {
+        Calibration {
+            translation_m: [0.0; 3],
+            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+        }
+    }
+
+    fn wait_for(src: &KortexSource, secs: u64, what: &str, ok: impl Fn(&ArmState) -> bool) {
+        let deadline = std::time::Instant::now() + Duration::from_secs(secs);
+        loop {
+            let (s, _) = src.sample(1, clearance_hardware::monotonic_ns());
+            if ok(&s) {
+                return;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "{what}: reason {}, source errors {:?}, stats {:?}",
+                reason::describe(s.reason),
+                source_error::describe(s.source_errors),
+                src.stats()
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn a_frozen_tracker_frame_goes_stale() {
+        let a1 = SimGen3::start(SimConfig::loopback(), Arc::new(Still(Q1))).unwrap();
+        let a2 = SimGen3::start(SimConfig::loopback(), Arc::new(Still(Q2))).unwrap();
+        let ndi = SimNdi::start(
+            [127, 0, 0, 1].into(),
+            0,
+            SimBehaviour {
+                tools: vec![tool([0.0, 0.0, -1500.0]), tool([900.0, 0.0, -1500.0])],
+                rate_hz: 60.0,
+                corrupt_every: 0,
+                silent: false,
+            },
+        )
+        .unwrap();
+        let cfg = KortexSection {
+            rate_hz: 500.0,
+            arm_max_age_ms: 50.0,
+            arms: vec![arm(&a1), arm(&a2)],
+            tracker: TrackerConfig {
+                host: "127.0.0.1".into(),
+                port: ndi.addr().port(),
+                poll_hz: 100.0,
+                max_age_ms: 60.0,
+                calibration: vec![ident(), ident()],
+                ..Default::default()
+            },
+        };
+        let src = KortexSource::start(&cfg).unwrap();
+        wait_valid(&src);
+        // The tracker keeps answering, with the same frame number: not fresh data.
+        ndi.faults().freeze(Duration::from_millis(1500));
+        wait_for(&src, 10, "stale while frozen", |s| {
+            !s.is_valid() && s.reason & reason::BASE_INVALID != 0
+        });
+        wait_for(&src, 20, "valid after the freeze", |s| s.is_valid());
+    }
+
+    #[test]
+    fn permanent_errors_are_reported_and_retried_slowly() {
+        let right = SimConfig {
+            credentials: clearance_hardware::kortex::Credentials {
+                username: "admin".into(),
+                password: "the-right-one".into(),
+            },
+            ..SimConfig::loopback()
+        };
+        let a1 = SimGen3::start(right, Arc::new(Still(Q1))).unwrap();
+        let a2 = SimGen3::start(SimConfig::loopback(), Arc::new(Still(Q2))).unwrap();
+        let mut wrong = arm(&a1);
+        wrong.credentials = Some(clearance_hardware::kortex::Credentials {
+            username: "admin".into(),
+            password: "admin".into(),
+        });
+        wrong.permanent_backoff_max_ms = 400;
+        let cfg = KortexSection {
+            rate_hz: 500.0,
+            arm_max_age_ms: 50.0,
+            arms: vec![wrong, arm(&a2)],
+            tracker: TrackerConfig {
+                host: "no-such-host.invalid".into(),
+                reconnect_backoff_ms: 20,
+                permanent_backoff_max_ms: 400,
+                calibration: vec![ident(), ident()],
+                ..Default::default()
+            },
+        };
+        let src = KortexSource::start(&cfg).unwrap();
+        let want = source_error::bit(Device::Arm1, Kind::AuthRefused)
+            | source_error::bit(Device::Tracker, Kind::UnknownHost);
+        wait_for(&src, 30, "both permanent errors", |s| {
+            s.source_errors == want && !s.is_valid() && s.reason & reason::SOURCE_FAULT != 0
+        });
+        let text = source_error::describe(src.source_errors()).unwrap();
+        assert!(
+            text.contains("arm 1: login refused") && text.contains("tracker: unknown host"),
+            "{text}"
+        );
+        // Backing off: from 20 ms doubling to 400 ms, not a login every 20 ms.
+        let before = a1
+            .counters()
+            .refused_logins
+            .load(std::sync::atomic::Ordering::Relaxed);
+        std::thread::sleep(Duration::from_millis(2000));
+        let during = a1
+            .counters()
+            .refused_logins
+            .load(std::sync::atomic::Ordering::Relaxed)
+            - before;
+        assert!(
+            (2..=8).contains(&during),
+            "{during} logins in 2 s (every 400 ms once backed off)"
+        );
         drop(src);
     }
 

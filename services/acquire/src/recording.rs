@@ -5,6 +5,7 @@
 //! ArmState channel instead (`clearance_record`), and any MCAP file (recognised by its magic
 //! bytes, e.g. a whole session written by clearance-record) is read from its ArmState channel.
 
+use clearance_messages::arm_state::flags;
 use clearance_messages::{reason, ArmState, SourceKind};
 use std::fmt::Write as _;
 use std::io::Write;
@@ -127,13 +128,22 @@ impl RecordingWriter {
             s.t_acquired_ns,
             SourceKind::name_of(s.source)
         );
-        for v in s.q.iter().chain(&s.dq).chain(&s.base2.position) {
+        for v in s.q.iter().chain(&s.dq) {
             let _ = write!(l, ",{v}");
         }
-        for i in 0..3 {
-            for j in 0..3 {
-                let _ = write!(l, ",{}", s.base2.axes[j][i]);
+        // A sample without a valid base pose has empty base fields (the format's "missing"):
+        // never the placeholder values a reader skipping `source_fault` would take for a pose.
+        if s.flags & flags::BASE_VALID != 0 {
+            for v in &s.base2.position {
+                let _ = write!(l, ",{v}");
             }
+            for i in 0..3 {
+                for j in 0..3 {
+                    let _ = write!(l, ",{}", s.base2.axes[j][i]);
+                }
+            }
+        } else {
+            l.push_str(",,,,,,,,,,,,");
         }
         let fault = u8::from(s.reason & reason::SOURCE_FAULT != 0);
         let [a, b, c] = t_sources_ns;
@@ -341,6 +351,41 @@ mod tests {
             assert_eq!(r.t_sources_ns[1], orig.t_acquired_ns + 1);
         }
         assert!(!back[2].state.is_valid() && !back[3].state.is_valid());
+    }
+
+    #[test]
+    fn a_sample_without_a_valid_base_has_empty_base_fields() {
+        let dir = std::env::temp_dir().join(format!("clr-rec-nobase-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.csv");
+        let mut w = RecordingWriter::create(&path).unwrap();
+        let good = sample(1);
+        // The tracker gave nothing: the base is the empty sample's placeholder (identity).
+        let mut missing = sample(2);
+        missing.base2 = RigidTransform::IDENTITY;
+        missing.reason |= reason::SOURCE_FAULT;
+        missing.validate(false);
+        w.write(&good, [0; 3]).unwrap();
+        w.write(&missing, [0; 3]).unwrap();
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let back = read_recording(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+        let base_cols: Vec<usize> = (0..rows[0].len())
+            .filter(|&i| rows[0][i].starts_with("base_"))
+            .collect();
+        assert_eq!(base_cols.len(), 12);
+        assert!(base_cols.iter().all(|&i| !rows[1][i].is_empty()));
+        assert!(
+            base_cols.iter().all(|&i| rows[2][i].is_empty()),
+            "no identity written for a missing base: {}",
+            text.lines().nth(2).unwrap()
+        );
+        assert!(back[0].state.is_valid());
+        assert!(!back[1].state.is_valid());
+        assert_ne!(back[1].state.reason & reason::BASE_INVALID, 0);
+        assert_ne!(back[1].state.reason & reason::SOURCE_FAULT, 0);
     }
 
     #[test]

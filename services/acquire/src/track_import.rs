@@ -6,11 +6,14 @@
 //! `r1_dq1..r2_dq7`; angles in rad, velocities in rad/s, `t_s` in seconds on the same host clock
 //! as the Track export's `Time [sec]` column (both are host epoch time on the cart).
 //! Base poses follow the same rules as live: the newest tracker row at or before each joint
-//! sample, invalid when a marker is missing or out of volume, or older than `max_age_ms`.
+//! sample, invalid when a marker is missing or out of volume, or older than `max_age_ms` by its
+//! own time (a repeated frame number is not new data); an invalid sample is written with empty
+//! base fields (docs/recording.md).
 
 use crate::recording::{RecordingError, RecordingWriter};
 use clearance_hardware::base_pose::{BasePoseHold, Calibration, PoseError};
-use clearance_hardware::ndi::csv::{read_track_csv, NdiCsvError};
+use clearance_hardware::ndi::csv::{read_track_csv, NdiCsvError, TrackRow};
+use clearance_hardware::ndi::ToolPose;
 use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -37,6 +40,19 @@ pub enum ImportError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("{path}: line {line}: {message}")]
+    TrackTime {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("{track} covers {:.3}..{:.3} s and {joints} covers {:.3}..{:.3} s (host time): they do not overlap, so no tracker row is fresh for any joint sample; are they from the same session?", track_range.0, track_range.1, joint_range.0, joint_range.1)]
+    NoOverlap {
+        track: PathBuf,
+        joints: PathBuf,
+        track_range: (f64, f64),
+        joint_range: (f64, f64),
+    },
     #[error("calibration: {0}")]
     Calibration(#[from] PoseError),
     #[error(transparent)]
@@ -44,6 +60,13 @@ pub enum ImportError {
 }
 
 /// Convert; returns the number of samples written and how many had no valid base pose.
+///
+/// Each joint sample gets the newest tracker row at or before its time, judged by the row's
+/// own `Time [sec]`: a row older than `max_age_ms` at the sample's time is stale (the sample
+/// is invalid), wherever in the files it falls, the first sample included. A row that repeats
+/// the previous row's frame numbers is no new data (the host polled faster than the tracker
+/// measured): the pose keeps the age of the row that first carried those frames. A Track
+/// export and a joint log whose time ranges do not overlap are refused.
 pub fn import(
     track_csv: &Path,
     joint_log: &Path,
@@ -63,32 +86,50 @@ pub fn import(
             found: layout.tools.len(),
         });
     }
+    let rows = timed_rows(track_csv, &rows)?;
     let text = std::fs::read_to_string(joint_log).map_err(|source| ImportError::Io {
         path: joint_log.to_owned(),
         source,
     })?;
     let joints = parse_joint_log(joint_log, &text)?;
-    let Some(t0) = joints.first().map(|j| j.t_s) else {
+    let (Some(first), Some(last)) = (joints.first(), joints.last()) else {
         return Err(ImportError::JointHeader {
             path: joint_log.to_owned(),
             message: "no samples".into(),
         });
     };
-    let ns = |t_s: f64| ((t_s - t0) * 1e9).round().max(0.0) as u64 + 1;
+    if let (Some(r0), Some(r1)) = (rows.first(), rows.last()) {
+        if r0.t_s > last.t_s || r1.t_s + max_age_ms / 1e3 < first.t_s {
+            return Err(ImportError::NoOverlap {
+                track: track_csv.to_owned(),
+                joints: joint_log.to_owned(),
+                track_range: (r0.t_s, r1.t_s),
+                joint_range: (first.t_s, last.t_s),
+            });
+        }
+    }
+    // One time origin for both files, at or before the earliest time in either, so that a row
+    // older than the first joint sample keeps its true age.
+    let origin = rows.first().map_or(first.t_s, |r| r.t_s.min(first.t_s));
+    let ns = |t_s: f64| ((t_s - origin) * 1e9).round().max(0.0) as u64 + 1;
     let mut hold = BasePoseHold::new(&calibration[0], &calibration[1], max_age_ms)?;
     let mut writer = RecordingWriter::create(out)?;
     let mut next_row = 0;
     let mut t_base = 0;
+    let mut last_frames = None;
     let mut invalid = 0;
     for (k, j) in joints.iter().enumerate() {
-        // Feed every tracker row up to this joint sample's time into the hold.
+        // Feed every tracker row up to this joint sample's time into the hold; a row with the
+        // same frame numbers as the one before is the same measurement again.
         while let Some(r) = rows.get(next_row) {
-            let t = r.tools[0].time_s.unwrap_or(f64::INFINITY);
-            if t > j.t_s {
+            if r.t_s > j.t_s {
                 break;
             }
-            t_base = ns(t.max(t0));
-            hold.update(t_base, &r.tools[0].pose, &r.tools[1].pose);
+            if last_frames != Some(r.frames) {
+                last_frames = Some(r.frames);
+                t_base = ns(r.t_s);
+                hold.update(t_base, r.poses[0], r.poses[1]);
+            }
             next_row += 1;
         }
         let t = ns(j.t_s);
@@ -109,6 +150,44 @@ pub fn import(
     }
     writer.finish()?;
     Ok((joints.len() as u64, invalid))
+}
+
+/// One tracker row as the import uses it: its time (the older of its two tools' times), the
+/// frame numbers of both tools and both poses.
+struct TimedRow<'a> {
+    t_s: f64,
+    frames: (u64, u64),
+    poses: [&'a ToolPose; 2],
+}
+
+fn timed_rows<'a>(path: &Path, rows: &'a [TrackRow]) -> Result<Vec<TimedRow<'a>>, ImportError> {
+    let mut out: Vec<TimedRow<'a>> = Vec::with_capacity(rows.len());
+    for r in rows {
+        let [a, b] = [&r.tools[0], &r.tools[1]];
+        let bad = |message: String| ImportError::TrackTime {
+            path: path.to_owned(),
+            line: r.line,
+            message,
+        };
+        let t_s = match (a.time_s, b.time_s) {
+            (Some(x), Some(y)) if x.is_finite() && y.is_finite() => x.min(y),
+            _ => return Err(bad("Time [sec] is not a finite number".into())),
+        };
+        if let Some(prev) = out.last() {
+            if t_s < prev.t_s {
+                return Err(bad(format!(
+                    "Time [sec] goes backwards ({t_s} after {})",
+                    prev.t_s
+                )));
+            }
+        }
+        out.push(TimedRow {
+            t_s,
+            frames: (a.frame, b.frame),
+            poses: [&a.pose, &b.pose],
+        });
+    }
+    Ok(out)
 }
 
 struct JointRow {
@@ -254,5 +333,142 @@ mod tests {
             "{e}"
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A Track export with both markers seen in every row: (time, frame number) per row.
+    fn track(rows: &[(f64, u64)]) -> String {
+        let mut s = TRACK.lines().next().unwrap().to_string() + "\n";
+        for (t, f) in rows {
+            s += &format!("2,Port 0x01: b1,{f},{t},0,OK,1,0,0,0,0,0,-1500,0.1,0,Port 0x02: b2,{f},{t},0,OK,1,0,0,0,900,0,-1500,0.1,0\n");
+        }
+        s
+    }
+
+    struct Files {
+        dir: PathBuf,
+    }
+
+    impl Files {
+        fn new(tag: &str) -> Files {
+            let dir =
+                std::env::temp_dir().join(format!("clearance-import-{tag}-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            Files { dir }
+        }
+
+        /// Import `track` and `joints`; the output's text and samples.
+        fn import(
+            &self,
+            track: &str,
+            joints: &str,
+        ) -> Result<(String, Vec<crate::recording::RecordedSample>), ImportError> {
+            let (t, j, o) = (
+                self.dir.join("track.csv"),
+                self.dir.join("joints.csv"),
+                self.dir.join("rec.csv"),
+            );
+            std::fs::write(&t, track).unwrap();
+            std::fs::write(&j, joints).unwrap();
+            let ident = Calibration {
+                translation_m: [0.0; 3],
+                quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+            };
+            import(&t, &j, [ident, ident], 50.0, &o)?;
+            Ok((
+                std::fs::read_to_string(&o).unwrap(),
+                read_recording(&o).unwrap(),
+            ))
+        }
+    }
+
+    impl Drop for Files {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+
+    #[test]
+    fn a_row_older_than_the_first_joint_sample_keeps_its_age() {
+        let f = Files::new("old-row");
+        // The first tracker row is 87 ms and 97 ms older than the first two joint samples;
+        // the next one is fresh for the third.
+        let (text, rec) = f
+            .import(
+                &track(&[(99.913, 1), (100.050, 2)]),
+                &joint_log(&[(100.000, 0.1), (100.010, 0.2), (100.060, 0.3)]),
+            )
+            .unwrap();
+        assert!(
+            rec[..2].iter().all(|r| !r.state.is_valid()),
+            "stale, not fresh"
+        );
+        assert!(rec[..2]
+            .iter()
+            .all(|r| r.state.reason & reason::SOURCE_FAULT != 0));
+        assert!(rec[2].state.is_valid(), "10 ms after the second row");
+        // Missing means the empty base fields, not an identity base.
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        let bx = header.iter().position(|h| *h == "base_x").unwrap();
+        let r00 = header.iter().position(|h| *h == "base_r00").unwrap();
+        for line in text.lines().skip(1).take(2) {
+            let cells: Vec<&str> = line.split(',').collect();
+            assert_eq!((cells[bx], cells[r00]), ("", ""), "{line}");
+        }
+        // 40 ms old at the first sample is fresh; 50.000 ms is the limit.
+        let (_, rec) = f
+            .import(
+                &track(&[(99.960, 1)]),
+                &joint_log(&[(100.000, 0.1), (100.011, 0.2)]),
+            )
+            .unwrap();
+        assert!(rec[0].state.is_valid() && !rec[1].state.is_valid());
+    }
+
+    #[test]
+    fn a_repeated_frame_number_is_not_fresh_data() {
+        let f = Files::new("frozen");
+        // The host polled three times while the tracker measured once (frame 5 at 100.000 s).
+        let (_, rec) = f
+            .import(
+                &track(&[(100.000, 5), (100.030, 5), (100.060, 5), (100.080, 6)]),
+                &joint_log(&[(100.045, 0.1), (100.070, 0.2), (100.085, 0.3)]),
+            )
+            .unwrap();
+        assert!(rec[0].state.is_valid(), "45 ms after frame 5 was measured");
+        assert!(
+            !rec[1].state.is_valid(),
+            "70 ms after frame 5, however recent the row repeating it"
+        );
+        assert!(rec[2].state.is_valid(), "frame 6 is new");
+    }
+
+    #[test]
+    fn mismatched_files_and_bad_times_are_refused() {
+        let f = Files::new("mismatch");
+        let e = f
+            .import(
+                &track(&[(100.0, 1), (100.017, 2)]),
+                &joint_log(&[(5000.0, 0.1), (5000.001, 0.2)]),
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("do not overlap"), "{e}");
+        // Every row older than max_age_ms at the first joint sample: no sample could be fresh.
+        let e = f
+            .import(&track(&[(99.9, 1)]), &joint_log(&[(100.0, 0.1)]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("do not overlap"), "{e}");
+        let e = f
+            .import(
+                &track(&[(100.0, 1), (99.0, 2)]),
+                &joint_log(&[(100.0, 0.1)]),
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 3") && e.contains("Time [sec] goes backwards"),
+            "{e}"
+        );
     }
 }

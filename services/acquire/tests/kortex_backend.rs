@@ -127,3 +127,98 @@ fn kortex_backend_records_real_protocol_samples_and_faults() {
     assert!(rows.last().unwrap().state.is_valid());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_refused_login_is_reported_backs_off_and_never_shows_the_password() {
+    use clearance_hardware::kortex::Credentials;
+    const SECRET: &str = "s3cret-WRONG-7319";
+    let right = SimConfig {
+        credentials: Credentials {
+            username: "admin".into(),
+            password: "the-right-one".into(),
+        },
+        ..SimConfig::loopback()
+    };
+    let a1 = SimGen3::start(right, Arc::new(Still(Q1))).unwrap();
+    let a2 = SimGen3::start(SimConfig::loopback(), Arc::new(Still(Q2))).unwrap();
+    let dir = std::env::temp_dir().join(format!("clearance-kortex-refused-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let iso = clearance_runtime::Isolation {
+        prefix: Some(format!("kr{}_", std::process::id())),
+        root: Some(format!("{}/", dir.join("iox").display())),
+    };
+    let _cleanup = clearance_runtime::config::RemoveOnDrop(iso);
+    let arm = |s: &SimGen3, password: &str| {
+        format!(
+            "[[kortex.arm]]\nhost = \"127.0.0.1\"\ntcp_port = {}\nudp_port = {}\nrequest_timeout_us = 50000\nreconnect_backoff_ms = 50\npermanent_backoff_max_ms = 800\ncredentials = {{ username = \"admin\", password = \"{password}\" }}\n",
+            s.tcp_addr().port(),
+            s.udp_addr().port()
+        )
+    };
+    let config = format!(
+        "[isolation]\nprefix = \"kr{pid}_\"\nroot = \"{root}/\"\n\n[acquire]\nbackend = \"kortex\"\n\n\
+         [kortex]\nrate_hz = 200\narm_max_age_ms = 50\n{a1}{a2}\n[kortex.tracker]\nmode = \"fixed\"\nbase2 = {{ xyz = [1.2, 0, 0], rpy = [0, 0, 3.14159] }}\n",
+        pid = std::process::id(),
+        root = dir.join("iox").display(),
+        a1 = arm(&a1, SECRET),
+        a2 = arm(&a2, "admin"),
+    );
+    let config_path = dir.join("pipeline.toml");
+    std::fs::write(&config_path, config).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_clearance-acquire"))
+        .arg("--config")
+        .arg(&config_path)
+        .env("RUST_LOG", "debug")
+        .env_remove("KORTEX_USERNAME")
+        .env_remove("KORTEX_PASSWORD")
+        .env_remove("CLEARANCE_IOX_PREFIX")
+        .env_remove("CLEARANCE_IOX_ROOT")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let refused = || {
+        a1.counters()
+            .refused_logins
+            .load(std::sync::atomic::Ordering::Relaxed)
+    };
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while refused() == 0 {
+        assert!(std::time::Instant::now() < deadline, "no login attempt");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let first = refused();
+    std::thread::sleep(Duration::from_millis(3000));
+    let in_3s = refused() - first;
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    let log =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    assert!(
+        !log.contains(SECRET),
+        "the password is in the output:\n{log}"
+    );
+    assert!(log.contains("refuses us permanently"), "{log}");
+    assert!(log.contains("login refused"), "{log}");
+    // 50 ms doubling to 800 ms: a handful of logins in 3 s, not one every 50 ms (60).
+    assert!((2..=10).contains(&in_3s), "{in_3s} logins in 3 s");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_kortex_configuration_debug_never_shows_a_password() {
+    let section: clearance_acquire::kortex::KortexSection = toml::from_str(
+        "[[arm]]\nhost = \"10.0.0.1\"\ncredentials = { username = \"u\", password = \"pw-9931\" }\n",
+    )
+    .unwrap();
+    let debug = format!("{section:?} {:?}", section.arms[0]);
+    assert!(!debug.contains("pw-9931"), "{debug}");
+    assert!(debug.contains("<redacted>"), "{debug}");
+}

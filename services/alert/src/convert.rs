@@ -83,6 +83,20 @@ impl HealthReader {
     }
 }
 
+/// The permanent source errors Health reports, in words, for the status line:
+/// "acquire: arm 1: login refused (check the credentials)"; None when there is none.
+pub fn source_errors(h: &Health) -> Option<String> {
+    let parts: Vec<String> = h
+        .stages()
+        .iter()
+        .filter_map(|s| {
+            clearance_messages::arm_state::source_error::describe(s.source_errors)
+                .map(|words| format!("{}: {words}", s.name()))
+        })
+        .collect();
+    (!parts.is_empty()).then(|| parts.join("; "))
+}
+
 /// The names of the stages whose bits are set, for logs.
 pub fn stage_names(h: &Health, bits: u32) -> String {
     let names: Vec<&str> = h
@@ -298,5 +312,21 @@ mod tests {
         assert_eq!(a.reason, reason::STALE_INPUT | reason::NEURAL_MISSING);
         assert_eq!(a.estimates, 0);
         assert!(a.neural_m.is_nan());
+    }
+
+    #[test]
+    fn permanent_source_errors_are_said_in_words() {
+        use clearance_messages::arm_state::source_error::{bit, Device, Kind};
+        let mut h = Health::EMPTY;
+        h.stage_count = 2;
+        h.stages[0] = StageHealth::new("acquire");
+        h.stages[1] = StageHealth::new("fk");
+        assert_eq!(source_errors(&h), None);
+        h.stages[0].source_errors = bit(Device::Arm1, Kind::AuthRefused);
+        h.stages[0].faults = fault::SOURCE_REFUSED;
+        assert_eq!(
+            source_errors(&h).unwrap(),
+            "acquire: arm 1: login refused (check the credentials)"
+        );
     }
 }

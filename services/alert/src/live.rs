@@ -80,10 +80,15 @@ impl Fusion {
 
     fn health(&mut self, h: &Health) -> Result<()> {
         let input = self.health_reader.read(h);
-        self.status.set_detail(
-            (input.stages_down != 0)
-                .then(|| format!("down: {}", convert::stage_names(h, input.stages_down))),
-        );
+        let down = (input.stages_down != 0)
+            .then(|| format!("down: {}", convert::stage_names(h, input.stages_down)));
+        // A permanent source error (login refused, unknown host, wrong firmware) is said first:
+        // it is what the operator must fix.
+        let detail = match (convert::source_errors(h), down) {
+            (Some(refused), Some(down)) => Some(format!("{refused}; {down}")),
+            (refused, down) => refused.or(down),
+        };
+        self.status.set_detail(detail);
         tracing::debug!(seq = h.seq, ?input, "Health");
         if let Some(d) = self.policy.on_health(input, monotonic_ns()) {
             tracing::warn!(

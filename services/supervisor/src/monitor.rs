@@ -32,6 +32,10 @@ pub trait Stamped: std::fmt::Debug + ZeroCopySend + Copy + 'static {
     fn late_ticks(&self) -> Option<u32> {
         None
     }
+    /// The source's permanent errors (`arm_state::source_error` bits), for ArmState only.
+    fn source_errors(&self) -> Option<u32> {
+        None
+    }
 }
 
 macro_rules! stamped {
@@ -63,6 +67,9 @@ impl Stamped for ArmState {
     }
     fn late_ticks(&self) -> Option<u32> {
         Some(self.late_ticks)
+    }
+    fn source_errors(&self) -> Option<u32> {
+        Some(self.source_errors)
     }
 }
 stamped!(Clearance);
@@ -144,6 +151,12 @@ pub struct TopicCounters {
     /// Source topic only: ticks published more than one period late (never skipped).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub late_ticks: Option<u64>,
+    /// Source topic only: the permanent source errors of the newest sample, and every one seen
+    /// during the run (`arm_state::source_error` bits).
+    #[serde(skip)]
+    pub source_errors: u32,
+    #[serde(skip_serializing_if = "is_zero")]
+    pub source_errors_seen: u32,
     #[serde(skip)]
     first_t_ns: u64,
     #[serde(skip)]
@@ -259,6 +272,10 @@ impl<T: Stamped> Topic for Watched<T> {
             }
             if let Some(late) = sample.late_ticks() {
                 c.late_ticks = Some(u64::from(late));
+            }
+            if let Some(errors) = sample.source_errors() {
+                c.source_errors = errors;
+                c.source_errors_seen |= errors;
             }
             if t_acq != 0 {
                 if c.first_t_ns == 0 {
@@ -380,4 +397,8 @@ pub fn open_topic(
             stage.name
         ),
     }
+}
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
 }

@@ -62,6 +62,17 @@ impl Summary {
             "ran {:.1} s, stopped: {:?}",
             self.seconds, self.stop_reason
         );
+        for t in &self.topics {
+            if let Some(words) =
+                clearance_messages::arm_state::source_error::describe(t.source_errors_seen)
+            {
+                let _ = writeln!(
+                    w,
+                    "{}: PERMANENT SOURCE ERROR during the run: {words}",
+                    t.stage
+                );
+            }
+        }
         if let Some(a) = self.topics.iter().find_map(|t| t.alerts.as_ref()) {
             let _ = writeln!(
                 w,

@@ -672,6 +672,9 @@ impl Supervisor {
                 .topic
                 .and_then(|t| topics[t].counters().late_ticks)
                 .map_or(0, |l| l.min(u64::from(u32::MAX)) as u32);
+            // The source's permanent errors (login refused, unknown host, wrong firmware): a
+            // state of their own in Health, said in words by the status line.
+            sh.source_errors = s.topic.map_or(0, |t| topics[t].counters().source_errors);
             sh.status = s.status as u8;
             sh.input = if self.input_closed(i) {
                 InputStatus::Closed
@@ -685,6 +688,9 @@ impl Supervisor {
                 InputStatus::Flowing
             } as u8;
             sh.faults = self.stage_faults(i);
+            if sh.source_errors != 0 {
+                sh.faults |= clearance_messages::health::fault::SOURCE_REFUSED;
+            }
             if s.cfg.publishes.as_deref() == Some(services::NEURAL_CLEARANCE) {
                 sh.flags |= clearance_messages::health::stage_flag::NEURAL;
             }

@@ -1,5 +1,7 @@
 //! ArmState: what acquire publishes, the joint feedback of both arms and robot 2's base pose.
 
+pub mod source_error;
+
 use crate::reason;
 use crate::stamps::Stamps;
 use clearance_kinematics::{check_limits, BasePose, JOINTS};
@@ -141,6 +143,10 @@ pub struct ArmState {
     /// Ticks of the source so far that were published more than one period late (acquire's
     /// pacer; a late tick is published late, never skipped). Saturates.
     pub late_ticks: u32,
+    /// [`source_error`] bits: permanent errors of the hardware source while they last
+    /// (login refused, unknown host, wrong firmware); 0 = none.
+    pub source_errors: u32,
+    pub _pad_end: [u8; 4],
 }
 
 impl ArmState {
@@ -159,6 +165,8 @@ impl ArmState {
             flags: 0,
             reason: reason::JOINTS_NOT_FINITE | reason::BASE_INVALID | reason::VELOCITIES_INVALID,
             late_ticks: 0,
+            source_errors: 0,
+            _pad_end: [0; 4],
         }
     }
 

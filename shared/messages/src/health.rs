@@ -69,6 +69,9 @@ pub mod fault {
     pub const INPUT_CLOSED: u32 = 1 << 6;
     /// It could not be started.
     pub const START_FAILED: u32 = 1 << 7;
+    /// Its hardware source refuses it permanently (login refused, unknown host, wrong
+    /// firmware; which, in `StageHealth::source_errors`): retrying will not cure it.
+    pub const SOURCE_REFUSED: u32 = 1 << 8;
 }
 
 /// Kinds of stage (`StageHealth::flags`).
@@ -108,6 +111,10 @@ pub struct StageHealth {
     /// The source stage only: ticks published more than one period late so far (a late tick
     /// is published late, never skipped; see acquire's pacer).
     pub late_outputs: u32,
+    /// The source stage only: [`crate::arm_state::source_error`] bits of its newest sample (permanent
+    /// errors of the hardware: login refused, unknown host, wrong firmware); 0 = none.
+    pub source_errors: u32,
+    pub _pad_end: [u8; 4],
 }
 
 impl StageHealth {
@@ -125,6 +132,8 @@ impl StageHealth {
         faults: 0,
         rate_hz: 0.0,
         late_outputs: 0,
+        source_errors: 0,
+        _pad_end: [0; 4],
     };
 
     pub fn new(name: &str) -> Self {

@@ -7,14 +7,14 @@ use std::mem::{align_of, size_of};
 fn sizes_and_alignment_are_stable() {
     assert_eq!(size_of::<Stamps>(), 40);
     assert_eq!(size_of::<RigidTransform>(), 96);
-    assert_eq!(size_of::<ArmState>(), 8 + 8 + 40 + 8 + 112 + 112 + 96 + 16);
+    assert_eq!(size_of::<ArmState>(), 8 + 8 + 40 + 8 + 112 + 112 + 96 + 16 + 8);
     assert_eq!(size_of::<ArmGeometry>(), 8 + 8 + 40 + 432 + 192 + 16);
     assert_eq!(size_of::<ClosestPair>(), 64);
     assert_eq!(size_of::<Clearance>(), 8 + 8 + 40 + 128 + 8);
     assert_eq!(size_of::<NeuralClearance>(), 8 + 8 + 40 + 8 + 8 + 32 + 8);
     assert_eq!(size_of::<Alert>(), 8 + 8 + 40 + 24 + 16);
-    assert_eq!(size_of::<StageHealth>(), 72);
-    assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 72 * MAX_STAGES);
+    assert_eq!(size_of::<StageHealth>(), 80);
+    assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 80 * MAX_STAGES);
     for a in [
         align_of::<ArmState>(),
         align_of::<ArmGeometry>(),

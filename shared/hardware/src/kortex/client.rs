@@ -80,10 +80,52 @@ pub enum KortexError {
     NotConnected(String),
 }
 
+/// An error that retrying does not cure: a distinct, visible state (docs/hardware.md), retried
+/// at growing intervals up to `permanent_backoff_max_ms`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PermanentError {
+    /// The arm refused the login: wrong user name or password.
+    AuthRefused,
+    /// The host name does not resolve.
+    UnknownHost,
+    /// The arm answers in a protocol version or with a command set we do not speak.
+    WrongFirmware,
+}
+
+impl std::fmt::Display for PermanentError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            PermanentError::AuthRefused => "login refused (wrong credentials)",
+            PermanentError::UnknownHost => "unknown host",
+            PermanentError::WrongFirmware => "unsupported firmware (protocol mismatch)",
+        })
+    }
+}
+
 impl KortexError {
     /// A refusal of CreateSession: wrong credentials.
     pub fn is_auth_refused(&self) -> bool {
-        matches!(self, KortexError::Remote { function, .. } if *function == uid::CREATE_SESSION)
+        self.permanent() == Some(PermanentError::AuthRefused)
+    }
+
+    /// The permanent kind of this error, if it is one.
+    pub fn permanent(&self) -> Option<PermanentError> {
+        match self {
+            KortexError::Remote { code, .. }
+                if u32::from(*code) == wire::error_code::UNSUPPORTED =>
+            {
+                Some(PermanentError::WrongFirmware)
+            }
+            KortexError::Remote { function, .. } if *function == uid::CREATE_SESSION => {
+                Some(PermanentError::AuthRefused)
+            }
+            KortexError::Decode {
+                source: DecodeError::Version(_),
+                ..
+            } => Some(PermanentError::WrongFirmware),
+            KortexError::Resolve(_) => Some(PermanentError::UnknownHost),
+            _ => None,
+        }
     }
 }
 
@@ -469,6 +511,11 @@ pub struct ArmConfig {
     pub session_inactivity_ms: u32,
     #[serde(default = "default_connection_inactivity")]
     pub connection_inactivity_ms: u32,
+    /// After a permanent error (login refused, unknown host, wrong firmware) the retries back
+    /// off from `reconnect_backoff_ms`, doubling, up to this (a wrong password is not tried
+    /// again every 200 ms).
+    #[serde(default = "default_permanent_backoff_max_ms")]
+    pub permanent_backoff_max_ms: u64,
 }
 
 fn default_tcp_port() -> u16 {
@@ -498,6 +545,9 @@ fn default_session_inactivity() -> u32 {
 fn default_connection_inactivity() -> u32 {
     20_000
 }
+fn default_permanent_backoff_max_ms() -> u64 {
+    5_000
+}
 
 impl ArmConfig {
     /// Defaults for `host` with the given ports.
@@ -514,6 +564,7 @@ impl ArmConfig {
             reconnect_backoff_ms: default_backoff_ms(),
             session_inactivity_ms: default_session_inactivity(),
             connection_inactivity_ms: default_connection_inactivity(),
+            permanent_backoff_max_ms: default_permanent_backoff_max_ms(),
         }
     }
 
@@ -570,6 +621,9 @@ pub struct ArmClient {
     consecutive_timeouts: u32,
     next_attempt: Instant,
     connected_once: bool,
+    /// Connection attempts failed in a row, and the permanent error of the last one.
+    failed_attempts: u32,
+    permanent: Option<PermanentError>,
 }
 
 impl ArmClient {
@@ -585,7 +639,27 @@ impl ArmClient {
             consecutive_timeouts: 0,
             next_attempt: Instant::now(),
             connected_once: false,
+            failed_attempts: 0,
+            permanent: None,
         }
+    }
+
+    /// The permanent error the last connection attempt ended with (None once connected).
+    pub fn permanent_error(&self) -> Option<PermanentError> {
+        self.permanent
+    }
+
+    /// The wait before the next attempt after `failed` attempts failed in a row: the backoff,
+    /// doubling after a permanent error up to `permanent_backoff_max_ms`.
+    fn retry_delay(&self, failed: u32, permanent: bool) -> Duration {
+        let base = self.cfg.reconnect_backoff_ms.max(1);
+        let ms = if permanent {
+            let doubled = base.saturating_mul(1u64 << failed.saturating_sub(1).min(20));
+            doubled.min(self.cfg.permanent_backoff_max_ms.max(base))
+        } else {
+            base
+        };
+        Duration::from_millis(ms)
     }
 
     pub fn stats(&self) -> ArmStats {
@@ -604,7 +678,7 @@ impl ArmClient {
     /// backoff so that a dead arm costs one attempt per backoff period.
     pub fn connect(&mut self) -> Result<(), KortexError> {
         let opts = self.cfg.options();
-        let result = (|| {
+        let result: Result<(), KortexError> = (|| {
             if self.tcp.is_none() {
                 self.udp = None;
                 let addr = self.cfg.resolve(self.cfg.tcp_port)?;
@@ -628,13 +702,39 @@ impl ArmClient {
                     self.stats.reconnects += 1;
                 }
                 self.connected_once = true;
+                if let Some(p) = self.permanent.take() {
+                    tracing::info!(host = %self.cfg.host, was = %p, "kortex arm accepts us again");
+                }
+                self.failed_attempts = 0;
                 tracing::info!(host = %self.cfg.host, "kortex sessions up");
             }
             Err(e) => {
                 self.stats.connect_failures += 1;
-                self.next_attempt =
-                    Instant::now() + Duration::from_millis(self.cfg.reconnect_backoff_ms);
-                tracing::warn!(host = %self.cfg.host, error = %e, "kortex connect failed");
+                self.failed_attempts = self.failed_attempts.saturating_add(1);
+                let permanent = e.permanent();
+                let delay = self.retry_delay(self.failed_attempts, permanent.is_some());
+                self.next_attempt = Instant::now() + delay;
+                let newly = permanent.is_some() && permanent != self.permanent;
+                self.permanent = permanent;
+                // Rate-limited: the first failure, each new permanent error, then at powers of
+                // two; the error text never holds the credentials.
+                if newly {
+                    tracing::error!(
+                        host = %self.cfg.host,
+                        error = %e,
+                        retry_in_ms = delay.as_millis() as u64,
+                        "kortex arm refuses us permanently: {}",
+                        permanent.expect("permanent")
+                    );
+                } else if self.failed_attempts.is_power_of_two() {
+                    tracing::warn!(
+                        host = %self.cfg.host,
+                        error = %e,
+                        attempts = self.failed_attempts,
+                        retry_in_ms = delay.as_millis() as u64,
+                        "kortex connect failed"
+                    );
+                }
             }
         }
         result

@@ -5,7 +5,7 @@ pub mod sim;
 pub mod wire;
 
 pub use client::{
-    ArmClient, ArmConfig, ArmReading, ArmStats, Credentials, KortexError, ReadingSource,
-    SessionOptions,
+    ArmClient, ArmConfig, ArmReading, ArmStats, Credentials, KortexError, PermanentError,
+    ReadingSource, SessionOptions,
 };
 pub use wire::{DecodeError, JointFeedback};
