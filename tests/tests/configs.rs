@@ -36,3 +36,257 @@ fn simulators_are_stopped_after_acquire() {
     }
     assert!(checked >= 3, "config/kortex-sim.toml has three simulators");
 }
+
+/// `clearance-supervisor --check FILE`: its exit code, stdout and stderr.
+fn check(path: &Path) -> (i32, String, String) {
+    let out = std::process::Command::new(clearance_e2e::binary("clearance-supervisor").unwrap())
+        .arg("--check")
+        .arg(path)
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Every pipeline file shipped in config/ passes `--check`; the other files there are scenarios.
+#[test]
+fn every_shipped_config_passes_check() {
+    let dir = clearance_e2e::config_dir();
+    let mut pipelines = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        if !text.lines().any(|l| l.trim() == "[supervisor]") {
+            clearance_acquire::Scenario::load(&path).unwrap_or_else(|e| {
+                panic!("{}: neither a pipeline nor a scenario: {e}", path.display())
+            });
+            continue;
+        }
+        let (code, stdout, stderr) = check(&path);
+        assert_eq!(code, 0, "{}:\n{stderr}", path.display());
+        assert!(stdout.contains(": ok ("), "{stdout}");
+        pipelines += 1;
+    }
+    assert!(pipelines >= 5, "demo, bench, bench-rt, cart, kortex-sim");
+}
+
+/// A small valid pipeline (no infer: the alert runs without the neural path) to break one way
+/// at a time.
+fn base() -> String {
+    let scenario = clearance_e2e::config_dir().join("scenarios/approach.toml");
+    format!(
+        r#"[isolation]
+prefix = "cfgcheck_"
+
+[acquire]
+backend = "mock"
+scenario = "{}"
+
+[alert]
+use_neural = false
+
+[supervisor]
+[[supervisor.stages]]
+name = "acquire"
+binary = "clearance-acquire"
+publishes = "clearance/arm_state"
+finishes_run = true
+
+[[supervisor.stages]]
+name = "fk"
+binary = "clearance-fk"
+inputs = ["clearance/arm_state"]
+publishes = "clearance/arm_geometry"
+
+[[supervisor.stages]]
+name = "distance"
+binary = "clearance-distance"
+inputs = ["clearance/arm_geometry"]
+publishes = "clearance/clearance"
+
+[[supervisor.stages]]
+name = "alert"
+binary = "clearance-alert"
+inputs = ["clearance/clearance"]
+publishes = "clearance/alert"
+"#,
+        scenario.display()
+    )
+}
+
+/// Each broken file: how it is broken from `base()`, and what the error must say.
+fn broken() -> Vec<(&'static str, String, Vec<&'static str>)> {
+    let b = base();
+    let append = |extra: &str| format!("{b}\n{extra}\n");
+    vec![
+        (
+            "misspelt table",
+            b.replace("[alert]", "[alrt]"),
+            vec!["[alrt]", "did you mean `alert`"],
+        ),
+        (
+            "misspelt isolation",
+            b.replace("[isolation]", "[isolaton]"),
+            vec!["did you mean `isolation`"],
+        ),
+        (
+            "misspelt key of a stage table",
+            append("[fk]\ninput_deadlne_ms = 5"),
+            vec!["[fk] input_deadlne_ms", "did you mean `input_deadline_ms`"],
+        ),
+        (
+            "misspelt backend",
+            b.replace("backend = \"mock\"", "backend = \"mok\""),
+            vec!["[acquire]", "did you mean `mock`"],
+        ),
+        (
+            "missing scenario file",
+            b.replace("scenarios/approach.toml", "scenarios/no-such.toml"),
+            vec!["[acquire] scenario", "not found"],
+        ),
+        (
+            "bad alert value",
+            b.replace("use_neural = false", "use_neural = false\nwarn_axis_m = 0.3"),
+            vec!["[alert] clear_axis_m", "must be >= warn_axis_m"],
+        ),
+        (
+            "misspelt alert key",
+            b.replace("use_neural = false", "use_neural = false\nwarn_axs_m = 0.3"),
+            vec!["did you mean `warn_axis_m`"],
+        ),
+        (
+            "misspelt stage key",
+            b.replace("finishes_run = true", "finishes_rn = true"),
+            vec!["finishes_rn", "did you mean `finishes_run`"],
+        ),
+        (
+            "unknown topic",
+            b.replace(
+                "inputs = [\"clearance/arm_state\"]",
+                "inputs = [\"clearance/arm_stat\"]",
+            ),
+            vec!["(fk).inputs", "did you mean `clearance/arm_state`"],
+        ),
+        (
+            "input without a publisher",
+            b.replace(
+                "inputs = [\"clearance/clearance\"]",
+                "inputs = [\"clearance/clearance\", \"clearance/neural_clearance\"]",
+            ),
+            vec!["(alert).inputs", "no enabled stage publishes it"],
+        ),
+        (
+            "health stage not upstream",
+            append("[distance]\nhealth_stage = \"acquire\""),
+            vec!["(distance).health_stage", "(fk)"],
+        ),
+        (
+            "cycle",
+            b.replace(
+                "inputs = [\"clearance/arm_state\"]",
+                "inputs = [\"clearance/clearance\"]",
+            )
+            ,
+            vec!["cycle", "fk -> distance -> fk"],
+        ),
+        (
+            "the safety path reads an observer",
+            b.replace(
+                "binary = \"clearance-fk\"",
+                "binary = \"clearance-fk\"\nobserver = true",
+            ),
+            vec!["(distance).inputs", "observer \"fk\""],
+        ),
+        (
+            "missing model",
+            append(
+                "[infer]\nmodel = \"models/no-such.onnx\"\n\n[[supervisor.stages]]\nname = \"infer\"\nbinary = \"clearance-infer\"\ninputs = [\"clearance/arm_state\"]\npublishes = \"clearance/neural_clearance\"",
+            ),
+            vec!["[infer] model", "no-such.onnx not found"],
+        ),
+        (
+            "the alert's neural input against use_neural",
+            b.replace("use_neural = false\n", ""),
+            vec!["(alert).inputs", "use_neural = true"],
+        ),
+        (
+            "a stage's real ports",
+            b.replace(
+                "publishes = \"clearance/arm_geometry\"",
+                "publishes = \"clearance/alert\"",
+            ),
+            vec!["(fk).publishes", "clearance-fk publishes \"clearance/arm_geometry\""],
+        ),
+        (
+            "not a pipeline file",
+            "[acquire]\nbackend = \"mock\"\n".into(),
+            vec!["no [supervisor] table"],
+        ),
+    ]
+}
+
+#[test]
+fn broken_configs_fail_check_with_exit_2_and_say_why() {
+    struct Dir(std::path::PathBuf);
+    impl Drop for Dir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+    let dir = Dir(std::env::temp_dir().join(format!("clearance-cfgcheck-{}", std::process::id())));
+    std::fs::create_dir_all(&dir.0).unwrap();
+    let good = dir.0.join("good.toml");
+    std::fs::write(&good, base()).unwrap();
+    let (code, _, stderr) = check(&good);
+    assert_eq!(code, 0, "the base must be valid:\n{stderr}");
+    for (what, text, wanted) in broken() {
+        let path = dir.0.join("broken.toml");
+        std::fs::write(&path, &text).unwrap();
+        let (code, _, stderr) = check(&path);
+        assert_eq!(code, 2, "{what}: exit {code}\n{stderr}");
+        assert!(stderr.contains("broken.toml"), "{what}: {stderr}");
+        for w in wanted {
+            assert!(stderr.contains(w), "{what}: no {w:?} in\n{stderr}");
+        }
+    }
+}
+
+/// A config error found at load is exit 2 before any stage starts, not a restart loop that ends
+/// in exit 3 (the restart limit).
+#[test]
+fn a_config_error_is_exit_2_at_load_not_a_restart_loop() {
+    let mut run =
+        clearance_e2e::Run::new(&base().replace("backend = \"mock\"", "backend = \"mok\""))
+            .unwrap();
+    run.start_supervisor().unwrap();
+    let code = run
+        .wait_supervisor(std::time::Duration::from_secs(20))
+        .unwrap();
+    assert_eq!(code, 2, "{}", run.logs());
+    assert!(run.logs().contains("did you mean `mock`"), "{}", run.logs());
+    assert!(run.leftovers().is_empty(), "{:?}", run.leftovers());
+}
+
+/// The port registry the supervisor checks `[[supervisor.stages]]` against is what the stages
+/// really open.
+#[test]
+fn the_port_registry_is_what_the_stages_open() {
+    use clearance_messages::topics::ports;
+    use clearance_runtime::Stage;
+    fn same<S: Stage>(stage: &str) {
+        let p = ports(stage).unwrap();
+        let inputs: Vec<&str> = p.inputs.iter().map(|t| t.name()).collect();
+        assert_eq!(inputs, [S::INPUT], "{stage}");
+        assert_eq!(p.publishes.map(|t| t.name()), Some(S::OUTPUT), "{stage}");
+    }
+    same::<clearance_fk::FkStage>("fk");
+    same::<clearance_distance::DistanceStage>("distance");
+    same::<clearance_infer::InferStage>("infer");
+}

@@ -28,12 +28,12 @@ use clap::Parser;
 use clearance_acquire::kortex::{KortexSection, KortexSource};
 use clearance_acquire::pacing::{sleep_until_or, Pacer};
 use clearance_acquire::{read_recording, RecordingWriter, Scenario};
+use clearance_config::stages::acquire::{AcquireConfig, AtEnd, Backend, Timing};
 use clearance_messages::{monotonic_ns, services, ArmState};
 use clearance_runtime::{
     create_node, load_section, logging, realtime, Isolation, Output, Shutdown, StageSettings,
 };
 use iceoryx2::prelude::*;
-use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -52,73 +52,6 @@ struct Args {
     /// Recording to replay (overrides [acquire] replay and selects the replay backend).
     #[arg(long)]
     replay: Option<PathBuf>,
-}
-
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-enum Backend {
-    #[default]
-    Mock,
-    Replay,
-    /// Real arms over the Kortex API and the NDI tracker ([kortex] section, src/kortex.rs).
-    Kortex,
-}
-
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-enum Timing {
-    #[default]
-    Original,
-    Fast,
-}
-
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-enum AtEnd {
-    #[default]
-    Exit,
-    Repeat,
-    Idle,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct AcquireConfig {
-    backend: Backend,
-    scenario: Option<PathBuf>,
-    rate_hz: Option<f64>,
-    replay: Option<PathBuf>,
-    replay_timing: Timing,
-    fast_period_us: u64,
-    record: Option<PathBuf>,
-    wait_for_subscribers: usize,
-    subscriber_wait_ms: u64,
-    start_delay_ms: u64,
-    at_end: AtEnd,
-    realtime_priority: u32,
-    cpu: Option<usize>,
-    lock_memory: bool,
-}
-
-impl Default for AcquireConfig {
-    fn default() -> Self {
-        AcquireConfig {
-            backend: Backend::Mock,
-            scenario: None,
-            rate_hz: None,
-            replay: None,
-            replay_timing: Timing::Original,
-            fast_period_us: 100,
-            record: None,
-            wait_for_subscribers: 0,
-            subscriber_wait_ms: 10_000,
-            start_delay_ms: 0,
-            at_end: AtEnd::Exit,
-            realtime_priority: 0,
-            cpu: None,
-            lock_memory: false,
-        }
-    }
 }
 
 /// Publishes samples and records them.
@@ -268,10 +201,10 @@ fn run(args: &Args) -> Result<()> {
             )?;
             let mut s =
                 Scenario::load(&clearance_runtime::config::resolve_path(path, &args.config))?;
+            if let Err(e) = cfg.check_rate() {
+                bail!("[acquire] {e}");
+            }
             if let Some(rate) = cfg.rate_hz {
-                if !(rate.is_finite() && rate > 0.0 && rate <= 100_000.0) {
-                    bail!("[acquire] rate_hz = {rate} must be in (0, 100000]");
-                }
                 s.rate_hz = rate;
             }
             Some(s)

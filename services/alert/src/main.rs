@@ -3,7 +3,7 @@
 mod convert;
 mod live;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Parser;
 use clearance_alert::{AlertConfig, SoundKind, StatusMode};
 use clearance_runtime::{create_node, logging, Isolation, Shutdown};
@@ -68,10 +68,10 @@ fn main() -> Result<()> {
     logging::init("alert");
     let (mut config, isolation) = match &args.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read config file {}", path.display()))?;
-            let config = AlertConfig::from_pipeline_str(&text)
-                .with_context(|| format!("config file {}: section [alert]", path.display()))?;
+            // Strict, as the supervisor checks it: unknown tables and keys are errors.
+            let doc = clearance_config::Document::load(path)?;
+            doc.check_tables(clearance_config::TABLES)?;
+            let config = clearance_config::check_alert(&doc)?;
             (config, Isolation::load(path)?)
         }
         None => (AlertConfig::default(), Isolation::default().with_env()),

@@ -6,7 +6,7 @@
 //! Its section of the pipeline TOML:
 //! ```toml
 //! [distance]
-//! input_deadline_ms = 100      # runtime StageSettings (also tick_ms, health_stage)
+//! input_deadline_ms = 100      # StageSettings (also tick_ms, health_stage, realtime_priority, cpu, lock_memory)
 //! health_stage = "fk"
 //! radii = "gen3"               # capsule radii: "gen3" (mesh fit) or "paper" (75 mm)
 //! # link_radii_m = [0.062, 0.063, 0.063, 0.063, 0.063, 0.054, 0.054, 0.005]  # overrides radii, links 1..7 + tool
@@ -15,56 +15,23 @@
 use clearance_geometry::{arm_distance_points, Closest, LinkRadii, MAX_LINKS};
 use clearance_messages::geometry::VALID;
 use clearance_messages::{reason, services, ArmGeometry, Clearance, ClosestPair, Stage as StageId};
-use clearance_runtime::{Stage, StageSettings};
+use clearance_runtime::Stage;
 use nalgebra::Point3;
-use serde::Deserialize;
 
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum RadiiPreset {
-    #[default]
-    Gen3,
-    Paper,
-}
+/// `[distance]`: its schema is in clearance-config (the supervisor checks it at load too).
+pub use clearance_config::stages::distance::{DistanceConfig, RadiiPreset};
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(default)]
-pub struct DistanceConfig {
-    #[serde(flatten)]
-    pub stage: StageSettings,
-    pub radii: RadiiPreset,
-    pub link_radii_m: Option<[f64; MAX_LINKS]>,
-}
+const _: () = assert!(clearance_config::stages::distance::LINKS == MAX_LINKS);
 
-impl Default for DistanceConfig {
-    fn default() -> Self {
-        DistanceConfig {
-            stage: StageSettings {
-                health_stage: "fk".into(),
-                ..StageSettings::default()
-            },
-            radii: RadiiPreset::Gen3,
-            link_radii_m: None,
-        }
-    }
-}
-
-impl DistanceConfig {
-    pub fn link_radii(&self) -> Result<LinkRadii, String> {
-        match self.link_radii_m {
-            Some(r) => match r.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
-                Some(i) => Err(format!(
-                    "[distance] link_radii_m[{i}] = {} must be a finite radius >= 0 m",
-                    r[i]
-                )),
-                None => Ok(LinkRadii(r)),
-            },
-            None => Ok(match self.radii {
-                RadiiPreset::Gen3 => LinkRadii::GEN3,
-                RadiiPreset::Paper => LinkRadii::PAPER,
-            }),
-        }
-    }
+/// The capsule radii `cfg` selects: its `link_radii_m` override, else its preset.
+pub fn link_radii(cfg: &DistanceConfig) -> Result<LinkRadii, String> {
+    Ok(match cfg.radii_override()? {
+        Some(r) => LinkRadii(r),
+        None => match cfg.radii {
+            RadiiPreset::Gen3 => LinkRadii::GEN3,
+            RadiiPreset::Paper => LinkRadii::PAPER,
+        },
+    })
 }
 
 pub struct DistanceStage {

@@ -4,8 +4,8 @@
 
 use anyhow::Result;
 use clap::Parser;
-use clearance_distance::{DistanceConfig, DistanceStage};
-use clearance_runtime::{create_node, load_section, logging, run_stage, Isolation, Shutdown};
+use clearance_distance::{link_radii, DistanceConfig, DistanceStage};
+use clearance_runtime::{create_node, load_table, logging, run_stage, Isolation, Shutdown};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 
@@ -18,8 +18,8 @@ struct Args {
 }
 
 fn run(args: &Args) -> Result<()> {
-    let cfg: DistanceConfig = load_section(&args.config, "distance")?;
-    let radii = cfg.link_radii().map_err(anyhow::Error::msg)?;
+    let cfg: DistanceConfig = load_table(&args.config)?;
+    let radii = link_radii(&cfg).map_err(anyhow::Error::msg)?;
     let shutdown = Shutdown::on_signals()?;
     let iso = Isolation::load(&args.config)?;
     let node = create_node::<ipc::Service>("distance", &iso.iox_config()?)?;

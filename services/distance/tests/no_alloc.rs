@@ -34,7 +34,8 @@ fn fk_and_distance_do_not_allocate_per_sample() {
         tool_length_m: [0.3, 0.3],
         ..FkConfig::default()
     });
-    let mut distance = DistanceStage::new(DistanceConfig::default().link_radii().unwrap());
+    let mut distance =
+        DistanceStage::new(clearance_distance::link_radii(&DistanceConfig::default()).unwrap());
     let mut sum = 0.0;
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     for s in &states {

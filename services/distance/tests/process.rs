@@ -81,7 +81,8 @@ fn distance_process_at_1khz_loses_nothing() {
         tools: [Some(Tool { length: 0.2 }); 2],
         radii: [clearance_geometry::LinkRadii::PAPER; 2],
     };
-    let offline = DistanceStage::new(DistanceConfig::default().link_radii().unwrap());
+    let offline =
+        DistanceStage::new(clearance_distance::link_radii(&DistanceConfig::default()).unwrap());
     let mut below = 0;
     for (s, c) in states.iter().zip(&received) {
         assert_eq!(c.seq, s.seq);

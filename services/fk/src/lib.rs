@@ -5,7 +5,7 @@
 //! Its section of the pipeline TOML:
 //! ```toml
 //! [fk]
-//! input_deadline_ms = 100     # runtime StageSettings (also tick_ms, health_stage)
+//! input_deadline_ms = 100     # StageSettings (also tick_ms, health_stage, realtime_priority, cpu, lock_memory)
 //! health_stage = "acquire"
 //! tool_length_m = [0.0, 0.0]  # instrument length per arm along the flange z axis; 0 = none
 //! ```
@@ -15,41 +15,10 @@ use clearance_messages::geometry::VALID;
 use clearance_messages::{
     reason, services, ArmGeometry, ArmState, RigidTransform, Stage as StageId, MODEL_POINTS,
 };
-use clearance_runtime::{Stage, StageSettings};
-use serde::Deserialize;
+use clearance_runtime::Stage;
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(default)]
-pub struct FkConfig {
-    #[serde(flatten)]
-    pub stage: StageSettings,
-    pub tool_length_m: [f64; 2],
-}
-
-impl Default for FkConfig {
-    fn default() -> Self {
-        FkConfig {
-            stage: StageSettings {
-                health_stage: "acquire".into(),
-                ..StageSettings::default()
-            },
-            tool_length_m: [0.0; 2],
-        }
-    }
-}
-
-impl FkConfig {
-    pub fn check(&self) -> Result<(), String> {
-        for (arm, l) in self.tool_length_m.iter().enumerate() {
-            if !(l.is_finite() && *l >= 0.0 && *l <= 2.0) {
-                return Err(format!(
-                    "[fk] tool_length_m[{arm}] = {l} must be in [0, 2] m"
-                ));
-            }
-        }
-        Ok(())
-    }
-}
+/// `[fk]`: its schema is in clearance-config (the supervisor checks it at load too).
+pub use clearance_config::stages::FkConfig;
 
 pub struct FkStage {
     tool_length_m: [f64; 2],

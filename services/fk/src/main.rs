@@ -5,7 +5,7 @@
 use anyhow::Result;
 use clap::Parser;
 use clearance_fk::{FkConfig, FkStage};
-use clearance_runtime::{create_node, load_section, logging, run_stage, Isolation, Shutdown};
+use clearance_runtime::{create_node, load_table, logging, run_stage, Isolation, Shutdown};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 
@@ -18,8 +18,7 @@ struct Args {
 }
 
 fn run(args: &Args) -> Result<()> {
-    let cfg: FkConfig = load_section(&args.config, "fk")?;
-    cfg.check().map_err(anyhow::Error::msg)?;
+    let cfg: FkConfig = load_table(&args.config)?;
     let shutdown = Shutdown::on_signals()?;
     let iso = Isolation::load(&args.config)?;
     let node = create_node::<ipc::Service>("fk", &iso.iox_config()?)?;

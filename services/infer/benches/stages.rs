@@ -15,7 +15,8 @@ fn stages(c: &mut Criterion) {
         .join("../../config/scenarios/random_walk.toml");
     let states: Vec<ArmState> = Scenario::load(&path).unwrap().run(1).take(1024).collect();
     let mut fk = FkStage::new(&FkConfig::default());
-    let mut distance = DistanceStage::new(DistanceConfig::default().link_radii().unwrap());
+    let mut distance =
+        DistanceStage::new(clearance_distance::link_radii(&DistanceConfig::default()).unwrap());
     let geometry: Vec<_> = states.iter().map(|s| fk.process(s)).collect();
     let mut infer = InferStage::load(
         &InferConfig::default(),

@@ -9,7 +9,7 @@
 //! Its section of the pipeline TOML:
 //! ```toml
 //! [infer]
-//! input_deadline_ms = 100               # runtime StageSettings (also tick_ms, health_stage)
+//! input_deadline_ms = 100               # StageSettings (also tick_ms, health_stage, realtime_priority, cpu, lock_memory)
 //! health_stage = "acquire"
 //! model = "models/clearance-axis.onnx"  # card: models/clearance-axis.toml; relative: from the CWD, the config's folder or its parent
 //! encoding = "fkpoints48"               # expected signature; omit a key to accept the card's
@@ -23,81 +23,53 @@ use clearance_messages::{
     fixed_str, reason, services, ArmState, NeuralClearance, Stage as StageId,
 };
 use clearance_neural::{Model, Signature};
-use clearance_runtime::{Stage, StageSettings};
-use serde::Deserialize;
-use std::path::{Path, PathBuf};
+use clearance_runtime::Stage;
+use std::path::Path;
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(default)]
-pub struct InferConfig {
-    #[serde(flatten)]
-    pub stage: StageSettings,
-    pub model: PathBuf,
-    pub encoding: Option<String>,
-    pub input_shape: Option<[usize; 2]>,
-    pub output_shape: Option<[usize; 2]>,
-    pub quantity: Option<String>,
-}
+/// `[infer]`: its schema is in clearance-config (the supervisor checks it at load too).
+pub use clearance_config::stages::InferConfig;
 
-impl Default for InferConfig {
-    fn default() -> Self {
-        InferConfig {
-            stage: StageSettings {
-                health_stage: "acquire".into(),
-                ..StageSettings::default()
-            },
-            model: PathBuf::from(clearance_neural::DEFAULT_MODEL),
-            encoding: None,
-            input_shape: None,
-            output_shape: None,
-            quantity: None,
+/// The card's signature against the one fixed in `[infer]`.
+pub fn check_signature(cfg: &InferConfig, model: &Path, sig: &Signature) -> Result<(), String> {
+    let mismatch = |field: &str, want: String, found: String| {
+        Err(format!(
+            "model {} does not have the signature [infer] expects: {field} is {found}, config says {want}",
+            model.display()
+        ))
+    };
+    if let Some(e) = &cfg.encoding {
+        if e != sig.encoding.name() {
+            return mismatch(
+                "encoding",
+                format!("{e:?}"),
+                format!("{:?}", sig.encoding.name()),
+            );
         }
     }
-}
-
-impl InferConfig {
-    /// The card's signature against the one fixed in config.
-    pub fn check_signature(&self, model: &Path, sig: &Signature) -> Result<(), String> {
-        let mismatch = |field: &str, want: String, found: String| {
-            Err(format!(
-                "model {} does not have the signature [infer] expects: {field} is {found}, config says {want}",
-                model.display()
-            ))
-        };
-        if let Some(e) = &self.encoding {
-            if e != sig.encoding.name() {
-                return mismatch(
-                    "encoding",
-                    format!("{e:?}"),
-                    format!("{:?}", sig.encoding.name()),
-                );
-            }
+    if let Some(s) = cfg.input_shape {
+        if s != sig.input_shape {
+            return mismatch(
+                "input_shape",
+                format!("{s:?}"),
+                format!("{:?}", sig.input_shape),
+            );
         }
-        if let Some(s) = self.input_shape {
-            if s != sig.input_shape {
-                return mismatch(
-                    "input_shape",
-                    format!("{s:?}"),
-                    format!("{:?}", sig.input_shape),
-                );
-            }
-        }
-        if let Some(s) = self.output_shape {
-            if s != sig.output_shape {
-                return mismatch(
-                    "output_shape",
-                    format!("{s:?}"),
-                    format!("{:?}", sig.output_shape),
-                );
-            }
-        }
-        if let Some(q) = &self.quantity {
-            if q != &sig.quantity {
-                return mismatch("quantity", format!("{q:?}"), format!("{:?}", sig.quantity));
-            }
-        }
-        Ok(())
     }
+    if let Some(s) = cfg.output_shape {
+        if s != sig.output_shape {
+            return mismatch(
+                "output_shape",
+                format!("{s:?}"),
+                format!("{:?}", sig.output_shape),
+            );
+        }
+    }
+    if let Some(q) = &cfg.quantity {
+        if q != &sig.quantity {
+            return mismatch("quantity", format!("{q:?}"), format!("{:?}", sig.quantity));
+        }
+    }
+    Ok(())
 }
 
 /// FNV-1a 64 of the model file: the model id carried in every NeuralClearance.
@@ -118,7 +90,7 @@ impl InferStage {
     /// Load `cfg.model` (resolved by the caller), check its signature against the config.
     pub fn load(cfg: &InferConfig, model_path: &Path) -> Result<Self, String> {
         let model = Model::load(model_path).map_err(|e| e.to_string())?;
-        cfg.check_signature(model_path, model.signature())?;
+        check_signature(cfg, model_path, model.signature())?;
         let bytes = std::fs::read(model_path)
             .map_err(|e| format!("cannot read {}: {e}", model_path.display()))?;
         let stem = model_path
@@ -177,5 +149,16 @@ impl Stage for InferStage {
             }
         }
         n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_config_default_model_is_the_shipped_one() {
+        assert_eq!(
+            clearance_config::stages::infer::DEFAULT_MODEL,
+            clearance_neural::DEFAULT_MODEL
+        );
     }
 }

@@ -6,7 +6,7 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use clearance_infer::{InferConfig, InferStage};
-use clearance_runtime::{create_node, load_section, logging, run_stage, Isolation, Shutdown};
+use clearance_runtime::{create_node, logging, read_table, run_stage, Isolation, Shutdown};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 
@@ -28,7 +28,7 @@ struct Args {
 }
 
 fn run(args: &Args) -> Result<()> {
-    let mut cfg: InferConfig = load_section(&args.config, "infer")?;
+    let mut cfg: InferConfig = read_table(&args.config)?;
     if let Some(m) = &args.model {
         cfg.model = m.clone();
     }

@@ -89,8 +89,7 @@ fn run(args: &Args) -> Result<()> {
         bail!("{}: {e}", args.config.display());
     }
     let distance: clearance_distance::DistanceConfig = load_section(&args.config, "distance")?;
-    let radii = distance
-        .link_radii()
+    let radii = clearance_distance::link_radii(&distance)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.config.display()))?;
 
     let mut metadata = BTreeMap::new();

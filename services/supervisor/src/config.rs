@@ -251,7 +251,7 @@ impl SupervisorConfig {
         Ok(cfg)
     }
 
-    fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+    pub(crate) fn validate(&self, path: &Path) -> Result<(), ConfigError> {
         let invalid = |field: String, reason: String| ConfigError::Invalid {
             path: path.to_owned(),
             field,

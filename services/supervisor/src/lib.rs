@@ -4,10 +4,12 @@
 //! cleans stale iceoryx2 resources, stops in order on Ctrl-C / SIGTERM and prints a summary.
 //! docs/pipeline.md describes the config and the exit codes ([`exit_code`]).
 
+pub mod check;
 pub mod children;
 pub mod config;
 pub mod deadline;
 pub mod exit_code;
+pub mod graph;
 pub mod iox;
 pub mod latency;
 pub mod monitor;

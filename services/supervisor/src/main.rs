@@ -9,8 +9,12 @@ use clearance_supervisor::supervisor::{self, Options};
 #[command(name = "clearance-supervisor", version)]
 struct Args {
     /// The pipeline file ([isolation], [supervisor] with its stages, and each stage's tables).
-    #[arg(long)]
-    config: PathBuf,
+    #[arg(long, required_unless_present = "check")]
+    config: Option<PathBuf>,
+    /// Check CONFIG (every table and key, each stage's table, the stage graph) without starting
+    /// anything: exit 0 when it is valid, 2 with every error on stderr.
+    #[arg(long, value_name = "CONFIG", conflicts_with = "config")]
+    check: Option<PathBuf>,
     /// Stop after this many seconds (overrides [supervisor] max_seconds).
     #[arg(long)]
     max_seconds: Option<f64>,
@@ -28,6 +32,12 @@ struct Args {
 
 fn main() {
     let args = Args::parse();
+    if let Some(path) = &args.check {
+        check_only(path, &args.enable);
+    }
+    let Some(config_path) = args.config else {
+        unreachable!("clap requires --config without --check");
+    };
     let log_file = match &args.log_file {
         Some(path) => match std::fs::OpenOptions::new()
             .create(true)
@@ -64,7 +74,7 @@ fn main() {
     }
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
     let opts = Options {
-        config_path: args.config,
+        config_path,
         enable: args.enable,
         log_file,
         max_seconds: args.max_seconds,
@@ -88,6 +98,27 @@ fn main() {
         Err((e, code)) => {
             eprintln!("clearance-supervisor: {e:#}");
             std::process::exit(code.code());
+        }
+    }
+}
+
+/// `--check CONFIG`: report and exit, starting nothing.
+fn check_only(path: &std::path::Path, enable: &[String]) -> ! {
+    match clearance_supervisor::check::check_file(path, enable) {
+        Ok(checked) => {
+            let s = &checked.supervisor;
+            let topics = s.stages.iter().filter(|st| st.publishes.is_some()).count();
+            println!(
+                "{}: ok ({} stages, {topics} topics)",
+                path.display(),
+                s.stages.len()
+            );
+            std::process::exit(ExitCode::Ok.code());
+        }
+        Err(errors) => {
+            eprint!("{}", clearance_supervisor::check::render(&errors));
+            eprintln!("{}: {} config error(s)", path.display(), errors.len());
+            std::process::exit(ExitCode::Config.code());
         }
     }
 }

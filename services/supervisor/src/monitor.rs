@@ -4,6 +4,7 @@
 use std::time::Instant;
 
 use anyhow::{bail, Result};
+use clearance_messages::Topic as Registered;
 use clearance_messages::{
     services, Alert, AlertState, ArmGeometry, ArmState, Clearance, NeuralClearance, Stage, Stamps,
 };
@@ -366,11 +367,18 @@ pub fn open_topic(
     budgets: &Budgets,
 ) -> Result<Box<dyn Topic>> {
     let acquired_to = |to| Path { from: None, to };
-    match topic {
-        services::ARM_STATE => watched::<ArmState>(node, topic, stage_index, stage, None),
-        services::ARM_GEOMETRY => watched::<ArmGeometry>(node, topic, stage_index, stage, None),
-        services::CLEARANCE => watched::<Clearance>(node, topic, stage_index, stage, None),
-        services::NEURAL_CLEARANCE => watched::<NeuralClearance>(
+    // The topic's payload type comes from the registry (checked at load: only known topics reach here).
+    let Some(known) = Registered::from_name(topic) else {
+        bail!(
+            "stage {}: publishes = {topic:?} is not a pipeline topic",
+            stage.name
+        );
+    };
+    match known {
+        Registered::ArmState => watched::<ArmState>(node, topic, stage_index, stage, None),
+        Registered::ArmGeometry => watched::<ArmGeometry>(node, topic, stage_index, stage, None),
+        Registered::Clearance => watched::<Clearance>(node, topic, stage_index, stage, None),
+        Registered::NeuralClearance => watched::<NeuralClearance>(
             node,
             topic,
             stage_index,
@@ -381,7 +389,7 @@ pub fn open_topic(
                 acquired_to(Stage::Infer),
             )),
         ),
-        services::ALERT => watched::<Alert>(
+        Registered::Alert => watched::<Alert>(
             node,
             topic,
             stage_index,
@@ -392,8 +400,8 @@ pub fn open_topic(
                 acquired_to(Stage::Alert),
             )),
         ),
-        other => bail!(
-            "stage {}: publishes = {other:?} is not a pipeline topic",
+        Registered::Health => bail!(
+            "stage {}: publishes = {topic:?}: Health is the supervisor's own topic",
             stage.name
         ),
     }

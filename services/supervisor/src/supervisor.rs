@@ -77,10 +77,20 @@ pub struct Options {
 
 /// Runs the pipeline; returns the summary and the process exit code.
 pub fn run(opts: Options) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCode)> {
-    let mut cfg =
-        SupervisorConfig::load(&opts.config_path).map_err(|e| (e.into(), ExitCode::Config))?;
-    cfg.apply_enabled(&opts.config_path, &opts.enable)
-        .map_err(|e| (e.into(), ExitCode::Config))?;
+    // Every table, key and the stage graph, before anything starts: a config error is exit 2
+    // here, never a stage that fails at its start and is restarted until the limit (exit 3).
+    let cfg = crate::check::check_file(&opts.config_path, &opts.enable)
+        .map_err(|errors| {
+            (
+                anyhow!(
+                    "{} config error(s):\n{}",
+                    errors.len(),
+                    crate::check::render(&errors).trim_end()
+                ),
+                ExitCode::Config,
+            )
+        })?
+        .supervisor;
     let iso =
         Isolation::from_pipeline_file(&opts.config_path).map_err(|e| (e, ExitCode::Config))?;
     let iox_cfg = iso.iceoryx_config().map_err(|e| (e, ExitCode::Config))?;

@@ -17,39 +17,15 @@ use std::net::SocketAddr;
 use std::path::Path;
 
 use clearance_geometry::LinkRadii;
-use serde::Deserialize;
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(default, deny_unknown_fields)]
-pub struct ViewConfig {
-    pub bind: String,
-    pub foxglove_bind: String,
-    pub frame_hz: f64,
-    pub stale_ms: u64,
-    pub max_clients: usize,
-}
-
-impl Default for ViewConfig {
-    fn default() -> Self {
-        ViewConfig {
-            bind: "127.0.0.1:8080".into(),
-            foxglove_bind: "127.0.0.1:8765".into(),
-            frame_hz: 50.0,
-            stale_ms: 300,
-            max_clients: 64,
-        }
-    }
-}
+/// The table's schema is in clearance-config (the supervisor checks it at load too).
+pub use clearance_config::stages::ViewConfig;
 
 /// Everything wrong with the `[view]` table, named.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("[view] {key} = {value:?}: {why}")]
-    Invalid {
-        key: &'static str,
-        value: String,
-        why: &'static str,
-    },
+    #[error("[view] {0}")]
+    Table(#[from] clearance_config::Invalid),
     #[error(transparent)]
     Runtime(#[from] clearance_runtime::RuntimeError),
     #[error("[distance]: {0}")]
@@ -69,61 +45,13 @@ pub struct Settings {
     pub warn_axis_m: f64,
 }
 
-impl ViewConfig {
-    fn addr(key: &'static str, value: &str) -> Result<SocketAddr, ConfigError> {
-        value.parse().map_err(|_| ConfigError::Invalid {
-            key,
-            value: value.to_owned(),
-            why: "not an IP address and port, e.g. \"127.0.0.1:8080\"",
-        })
-    }
-
-    pub fn check(&self) -> Result<(SocketAddr, Option<SocketAddr>), ConfigError> {
-        if !(self.frame_hz.is_finite() && (1.0..=200.0).contains(&self.frame_hz)) {
-            return Err(ConfigError::Invalid {
-                key: "frame_hz",
-                value: self.frame_hz.to_string(),
-                why: "must be between 1 and 200",
-            });
-        }
-        if self.stale_ms == 0 {
-            return Err(ConfigError::Invalid {
-                key: "stale_ms",
-                value: "0".into(),
-                why: "must be at least 1",
-            });
-        }
-        if self.max_clients == 0 {
-            return Err(ConfigError::Invalid {
-                key: "max_clients",
-                value: "0".into(),
-                why: "must be at least 1",
-            });
-        }
-        let page = Self::addr("bind", &self.bind)?;
-        let foxglove = if self.foxglove_bind.is_empty() {
-            None
-        } else {
-            Some(Self::addr("foxglove_bind", &self.foxglove_bind)?)
-        };
-        if foxglove == Some(page) {
-            return Err(ConfigError::Invalid {
-                key: "foxglove_bind",
-                value: self.foxglove_bind.clone(),
-                why: "must differ from bind",
-            });
-        }
-        Ok((page, foxglove))
-    }
-}
-
 impl Settings {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let view: ViewConfig = clearance_runtime::load_section(path, "view")?;
         let (page_addr, foxglove_addr) = view.check()?;
         let distance: clearance_distance::DistanceConfig =
             clearance_runtime::load_section(path, "distance")?;
-        let radii = distance.link_radii().map_err(ConfigError::Radii)?;
+        let radii = clearance_distance::link_radii(&distance).map_err(ConfigError::Radii)?;
         let warn_axis_m = warn_threshold(path)?;
         Ok(Settings {
             view,

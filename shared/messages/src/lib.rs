@@ -16,6 +16,7 @@ pub mod neural;
 pub mod reason;
 pub mod services;
 pub mod stamps;
+pub mod topics;
 
 pub use alert::{Alert, AlertState};
 pub use arm_state::{ArmState, RigidTransform, SourceKind};
@@ -25,6 +26,7 @@ pub use geometry::{ArmGeometry, MODEL_POINTS};
 pub use health::{Health, InputStatus, StageHealth, StageStatus, MAX_STAGES, STAGE_NAME_LEN};
 pub use neural::{NeuralClearance, MODEL_NAME_LEN};
 pub use stamps::{Stage, Stamps};
+pub use topics::{Payload, Topic};
 
 /// Number of joints of one arm.
 pub const JOINTS: usize = 7;

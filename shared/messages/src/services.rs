@@ -1,12 +1,15 @@
 //! Service names. Each pub-sub service has an event service of the same name: the publisher
 //! notifies it after every send so consumers wait on a listener instead of polling.
+//! The names are those of the [`crate::topics::Topic`] registry (each tied to its payload type).
 
-pub const ARM_STATE: &str = "clearance/arm_state";
-pub const ARM_GEOMETRY: &str = "clearance/arm_geometry";
-pub const CLEARANCE: &str = "clearance/clearance";
-pub const NEURAL_CLEARANCE: &str = "clearance/neural_clearance";
-pub const ALERT: &str = "clearance/alert";
-pub const HEALTH: &str = "clearance/health";
+use crate::topics::Topic;
+
+pub const ARM_STATE: &str = Topic::ArmState.name();
+pub const ARM_GEOMETRY: &str = Topic::ArmGeometry.name();
+pub const CLEARANCE: &str = Topic::Clearance.name();
+pub const NEURAL_CLEARANCE: &str = Topic::NeuralClearance.name();
+pub const ALERT: &str = Topic::Alert.name();
+pub const HEALTH: &str = Topic::Health.name();
 
 pub const ALL: [&str; 6] = [
     ARM_STATE,

@@ -1,4 +1,5 @@
-//! The pipeline TOML: each stage reads only its own section, plus `[isolation]`.
+//! The pipeline TOML: each stage reads only its own section, plus `[isolation]`, strictly
+//! (clearance-config: an unknown table or key is an error naming it, with the closest name).
 //!
 //! ```toml
 //! [isolation]
@@ -19,8 +20,9 @@ use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::Deserialize;
+
+pub use clearance_config::{resolve_path, StageSettings};
 use std::path::Path as StdPath;
-use std::time::Duration;
 
 pub const ENV_PREFIX: &str = "CLEARANCE_IOX_PREFIX";
 pub const ENV_ROOT: &str = "CLEARANCE_IOX_ROOT";
@@ -50,6 +52,32 @@ impl Isolation {
             self.root = Some(r);
         }
         self
+    }
+
+    /// The prefix a valid file name and the root a valid path (what [`Isolation::iox_config`]
+    /// needs), checked without creating anything.
+    pub fn check(&self) -> std::result::Result<(), clearance_config::Invalid> {
+        if let Some(prefix) = &self.prefix {
+            FileName::new(prefix.as_bytes()).map_err(|e| {
+                clearance_config::Invalid::new(
+                    "prefix",
+                    format!("{prefix:?} is not a valid file name ({e:?})"),
+                )
+            })?;
+        }
+        if let Some(root) = &self.root {
+            let mut r = root.clone();
+            if !r.ends_with('/') {
+                r.push('/');
+            }
+            Path::new(r.as_bytes()).map_err(|e| {
+                clearance_config::Invalid::new(
+                    "root",
+                    format!("{root:?} is not a valid path ({e:?})"),
+                )
+            })?;
+        }
+        Ok(())
     }
 
     /// An iceoryx2 config with this prefix and root path (defaults elsewhere).
@@ -122,57 +150,13 @@ impl Drop for RemoveOnDrop {
     }
 }
 
-/// Settings every stage section has (flatten it into the stage's own section struct).
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(default)]
-pub struct StageSettings {
-    /// The input must deliver a sample at least this often (ms); a miss stops publishing until
-    /// fresh data arrives and is logged.
-    pub input_deadline_ms: u64,
-    /// Interval of the housekeeping tick (shutdown flag, Health), ms.
-    pub tick_ms: u64,
-    /// The upstream stage whose Health is watched: while it is not alive, outputs carry
-    /// reason UPSTREAM_DOWN. Empty = not watched.
-    pub health_stage: String,
-    /// Opt-in real time: SCHED_FIFO priority (1..99), 0 = normal scheduling.
-    pub realtime_priority: u32,
-    /// Opt-in: pin the stage to this CPU.
-    pub cpu: Option<usize>,
-    /// Opt-in: mlockall the stage's memory.
-    pub lock_memory: bool,
-}
-
-impl Default for StageSettings {
-    fn default() -> Self {
-        StageSettings {
-            input_deadline_ms: 100,
-            tick_ms: 50,
-            health_stage: String::new(),
-            realtime_priority: 0,
-            cpu: None,
-            lock_memory: false,
-        }
-    }
-}
-
-impl StageSettings {
-    pub fn input_deadline(&self) -> Duration {
-        Duration::from_millis(self.input_deadline_ms.max(1))
-    }
-
-    pub fn tick(&self) -> Duration {
-        Duration::from_millis(self.tick_ms.max(1))
-    }
-}
-
 /// Deserialize section `section` of the TOML file `path` into `T` (T::default() when the file
-/// has no such section). Errors name the file, the section and the offending key.
+/// has no such section), strictly: an unknown table anywhere in the file, or an unknown key in
+/// this section, is an error naming the file, the line, the table and the key.
 pub fn load_section<T: DeserializeOwned + Default>(path: &StdPath, section: &str) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(|source| RuntimeError::ConfigRead {
-        path: path.to_owned(),
-        source,
-    })?;
-    parse_section(&text, path, section)
+    let doc = clearance_config::Document::load(path)?;
+    doc.check_tables(clearance_config::TABLES)?;
+    Ok(doc.table(section)?)
 }
 
 /// [`load_section`] on text already read; `path` only names the source in errors.
@@ -181,37 +165,25 @@ pub fn parse_section<T: DeserializeOwned + Default>(
     path: &StdPath,
     section: &str,
 ) -> Result<T> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| RuntimeError::ConfigParse {
-        path: path.to_owned(),
-        message: e.to_string(),
-    })?;
-    match table.get(section) {
-        None => Ok(T::default()),
-        Some(value) => {
-            value
-                .clone()
-                .try_into()
-                .map_err(|e: toml::de::Error| RuntimeError::ConfigSection {
-                    path: path.to_owned(),
-                    section: section.to_owned(),
-                    message: e.to_string(),
-                })
-        }
-    }
+    let doc = clearance_config::Document::parse(path, text)?;
+    doc.check_tables(clearance_config::TABLES)?;
+    Ok(doc.table(section)?)
 }
 
-/// A relative path from a config file: the first that exists of `path` from the CWD, next to
-/// the config file, and in the config folder's parent (the repository root for config/*.toml);
-/// `path` itself when none exists (the caller's error then names it).
-pub fn resolve_path(path: &StdPath, config: &StdPath) -> std::path::PathBuf {
-    if path.is_absolute() || path.exists() {
-        return path.to_owned();
-    }
-    let dir = config.parent().unwrap_or(StdPath::new(""));
-    [dir.join(path), dir.join("..").join(path)]
-        .into_iter()
-        .find(|p| p.exists())
-        .unwrap_or_else(|| path.to_owned())
+/// A stage's own [`clearance_config::Table`] from the file `path`, read strictly and verified
+/// (the same check the supervisor runs at load).
+pub fn load_table<T: clearance_config::Table>(path: &StdPath) -> Result<T> {
+    let doc = clearance_config::Document::load(path)?;
+    doc.check_tables(clearance_config::TABLES)?;
+    Ok(doc.load_table()?)
+}
+
+/// [`load_table`] without the verification (for a stage whose command line overrides values
+/// it checks itself, such as infer's `--model`).
+pub fn read_table<T: clearance_config::Table>(path: &StdPath) -> Result<T> {
+    let doc = clearance_config::Document::load(path)?;
+    doc.check_tables(clearance_config::TABLES)?;
+    Ok(doc.read_table()?)
 }
 
 /// A unique name fragment for tests: the process id and a counter.
@@ -260,6 +232,22 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("pipeline.toml"), "{err}");
+    }
+
+    #[test]
+    fn unknown_tables_and_keys_are_errors_with_the_closest_name() {
+        let p = StdPath::new("pipeline.toml");
+        let err = parse_section::<Isolation>("[isolaton]\nprefix = \"x_\"\n", p, "isolation")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("[isolaton]") && err.contains("did you mean `isolation`"),
+            "{err}"
+        );
+        let err = parse_section::<Isolation>("[isolation]\nprefx = \"x_\"\n", p, "isolation")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("did you mean `prefix`"), "{err}");
     }
 
     #[test]

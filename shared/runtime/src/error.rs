@@ -16,6 +16,9 @@ pub enum RuntimeError {
         section: String,
         message: String,
     },
+    /// A pipeline file's table or key is wrong (file, line, table, key and the closest name).
+    #[error(transparent)]
+    Config(Box<clearance_config::ConfigError>),
     #[error("isolation setting {what} = {value:?}: {message}")]
     Isolation {
         what: &'static str,
@@ -32,6 +35,12 @@ pub enum RuntimeError {
         stage: &'static str,
         message: String,
     },
+}
+
+impl From<clearance_config::ConfigError> for RuntimeError {
+    fn from(e: clearance_config::ConfigError) -> Self {
+        RuntimeError::Config(Box::new(e))
+    }
 }
 
 /// Map an iceoryx2 error (they implement Debug) into [`RuntimeError::Iox`].

@@ -21,15 +21,19 @@ pub const MAX_NOTIFIERS: usize = 8;
 pub const MAX_LISTENERS: usize = 8;
 pub const MAX_NODES: usize = 16;
 
-/// A node named `name` with iceoryx2's signal handling disabled (we own the signals).
+/// A node named `name` with iceoryx2's signal handling disabled (we own the signals). When the
+/// process exits, the last process of the prefix removes what iceoryx2 leaves of it
+/// ([`crate::leftovers`]).
 pub fn create_node<S: IoxService>(name: &str, cfg: &Config) -> Result<Node<S>> {
     let node_name = NodeName::new(name).map_err(iox(format!("node name {name:?}")))?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
         .config(cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()
-        .map_err(iox(format!("create node {name:?}")))
+        .map_err(iox(format!("create node {name:?}")))?;
+    crate::leftovers::remove_at_exit::<S>(cfg);
+    Ok(node)
 }
 
 /// A node under the pipeline's isolation (from `config` and the environment) for a process that

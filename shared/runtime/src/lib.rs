@@ -12,6 +12,7 @@
 //!   is disabled everywhere).
 //! - [`logging`]: tracing-subscriber init and iceoryx2's log level.
 //! - [`realtime`]: opt-in SCHED_FIFO, CPU affinity, mlockall.
+//! - [`leftovers`]: the last process of an isolation prefix removes what iceoryx2 leaves of it.
 //!
 //! Fail-safe rule of a stage whose input misses its deadline: it publishes nothing (it never
 //! invents a sample), logs the miss, and resumes on the next fresh sample. Downstream, the
@@ -20,12 +21,13 @@
 pub mod config;
 pub mod error;
 pub mod ipc;
+pub mod leftovers;
 pub mod logging;
 pub mod realtime;
 pub mod shutdown;
 pub mod stage;
 
-pub use config::{load_section, Isolation, StageSettings};
+pub use config::{load_section, load_table, read_table, Isolation, StageSettings};
 pub use error::RuntimeError;
 pub use ipc::{create_node, register_presence, Input, Output};
 pub use shutdown::Shutdown;

@@ -1,0 +1,218 @@
+//! The whole pipeline file checked at load, before anything starts (and by `--check CONFIG`):
+//! every table and key strict, each stage's own table parsed and verified as the stage will
+//! (so that a wrong value is exit 2 here, never a restart loop), and the graph of the stages.
+
+use std::path::Path;
+
+use clearance_config::{ConfigError, Document, Invalid, TABLES};
+
+use crate::config::{self, SupervisorConfig};
+use crate::graph;
+
+/// A pipeline file that passed every check.
+#[derive(Debug)]
+pub struct Checked {
+    pub supervisor: SupervisorConfig,
+}
+
+/// Checks `path` with the stages named in `enable` turned on; every error found, or the config.
+pub fn check_file(path: &Path, enable: &[String]) -> Result<Checked, Vec<ConfigError>> {
+    let doc = Document::load(path).map_err(|e| vec![e])?;
+    check_document(&doc, enable)
+}
+
+pub fn check_document(doc: &Document, enable: &[String]) -> Result<Checked, Vec<ConfigError>> {
+    if !doc.has("supervisor") {
+        // Its other tables would only add noise (a scenario file has none of ours).
+        return Err(vec![ConfigError::file(
+            doc.path(),
+            "no [supervisor] table: not a pipeline file (docs/pipeline.md)",
+        )]);
+    }
+    let mut errors = doc.unknown_tables(TABLES);
+    let supervisor = supervisor_table(doc, enable, &mut errors);
+
+    if let Err(e) = doc
+        .table::<clearance_runtime::Isolation>("isolation")
+        .and_then(|iso| iso.check().map_err(|e| doc.invalid("isolation", e)))
+    {
+        errors.push(e);
+    }
+    let acquire_overridden = supervisor.as_ref().is_some_and(|s| {
+        s.stages.iter().any(|st| {
+            graph::table_of(&st.binary) == Some("acquire")
+                && st.args.iter().any(|a| a == "--scenario" || a == "--replay")
+        })
+    });
+    for (table, check) in clearance_config::STAGE_TABLE_CHECKS {
+        let used = supervisor.as_ref().is_some_and(|s| {
+            s.stages
+                .iter()
+                .any(|st| graph::table_of(&st.binary) == Some(*table))
+        });
+        // A table is checked where it is written or where a stage will read it (its defaults
+        // must then work: `[acquire]` absent is the mock backend without a scenario).
+        if !(doc.has(table) || used) {
+            continue;
+        }
+        let result = if *table == "acquire" && acquire_overridden {
+            doc.table::<clearance_config::stages::AcquireConfig>(table)
+                .map(|_| ())
+        } else {
+            check(doc)
+        };
+        if let Err(e) = result {
+            errors.push(e);
+        }
+    }
+    if let Err(e) = acquire_sources(doc, acquire_overridden) {
+        errors.push(e);
+    }
+
+    if let Some(cfg) = &supervisor {
+        let nodes: Vec<graph::Node> = cfg
+            .stages
+            .iter()
+            .map(|s| graph::Node {
+                stage: s,
+                health_stage: health_stage(doc, &s.binary),
+            })
+            .collect();
+        for e in graph::check(&nodes) {
+            errors.push(doc.invalid("supervisor", e));
+        }
+        for (i, s) in cfg.stages.iter().enumerate() {
+            if let Some(e) = neural_input(doc, i, s) {
+                errors.push(doc.invalid("supervisor", e));
+            }
+        }
+    }
+    match (supervisor, errors.is_empty()) {
+        (Some(supervisor), true) => Ok(Checked { supervisor }),
+        _ => Err(errors),
+    }
+}
+
+/// `[supervisor]` read strictly, validated, with the enabled set applied.
+fn supervisor_table(
+    doc: &Document,
+    enable: &[String],
+    errors: &mut Vec<ConfigError>,
+) -> Option<SupervisorConfig> {
+    if !doc.has("supervisor") {
+        errors.push(ConfigError::file(
+            doc.path(),
+            "no [supervisor] table: not a pipeline file (see docs/pipeline.md)",
+        ));
+        return None;
+    }
+    let mut cfg: SupervisorConfig = match doc.table_opt("supervisor", &[]) {
+        Ok(cfg) => cfg?,
+        Err(e) => {
+            errors.push(e);
+            return None;
+        }
+    };
+    let located = |e: config::ConfigError| match e {
+        config::ConfigError::Invalid { field, reason, .. } => {
+            doc.invalid("supervisor", Invalid::new(field, reason))
+        }
+        other => ConfigError::file(doc.path(), other.to_string()),
+    };
+    if let Err(e) = cfg.validate(doc.path()) {
+        errors.push(located(e));
+        return None;
+    }
+    if let Err(e) = cfg.apply_enabled(doc.path(), enable) {
+        errors.push(located(e));
+        return None;
+    }
+    Some(cfg)
+}
+
+/// The `health_stage` a stage's own table sets (with that table's default), for the stages
+/// that have one.
+fn health_stage(doc: &Document, binary: &str) -> Option<String> {
+    use clearance_config::stages::{DistanceConfig, FkConfig, InferConfig};
+    // An unreadable table is reported by its own check; the graph then uses the default.
+    match graph::table_of(binary)? {
+        "fk" => Some(doc.read_table::<FkConfig>().unwrap_or_default().stage),
+        "distance" => Some(doc.read_table::<DistanceConfig>().unwrap_or_default().stage),
+        "infer" => Some(doc.read_table::<InferConfig>().unwrap_or_default().stage),
+        _ => None,
+    }
+    .map(|s| s.health_stage)
+}
+
+/// The alert reads the neural estimate exactly when `[alert] use_neural` says so: its entry must
+/// list that input then, and only then.
+fn neural_input(doc: &Document, i: usize, stage: &config::StageConfig) -> Option<Invalid> {
+    if graph::table_of(&stage.binary) != Some("alert") {
+        return None;
+    }
+    let use_neural = doc
+        .table::<clearance_alert::AlertConfig>("alert")
+        .unwrap_or_default()
+        .use_neural;
+    let neural = clearance_messages::Topic::NeuralClearance.name();
+    let listed = stage.inputs.iter().any(|t| t == neural);
+    let why = match (use_neural, listed) {
+        (true, false) => format!(
+            "[alert] use_neural = true (the default): list {neural:?} here, or set use_neural = false"
+        ),
+        (false, true) => format!("[alert] use_neural = false: the alert does not read {neural:?}"),
+        _ => return None,
+    };
+    Some(Invalid::new(
+        format!("stages[{i}] ({}).inputs", stage.name),
+        why,
+    ))
+}
+
+/// What `[acquire]` reads beyond its own table: the mock scenario (parsed and checked as acquire
+/// will) and, for the kortex backend, the `[kortex]` table (its schema is the acquire crate's).
+fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> {
+    use clearance_config::stages::acquire::{AcquireConfig, Backend};
+    let Ok(cfg) = doc.table::<AcquireConfig>("acquire") else {
+        return Ok(()); // reported by the table's own check
+    };
+    if doc.has("kortex") || cfg.backend == Backend::Kortex {
+        doc.table::<clearance_acquire::kortex::KortexSection>("kortex")?;
+    }
+    if let (Backend::Mock, Some(scenario), false) = (cfg.backend, &cfg.scenario, overridden) {
+        let path = doc.resolve(scenario);
+        if path.is_file() {
+            clearance_acquire::Scenario::load(&path)
+                .map_err(|e| doc.invalid("acquire", Invalid::new("scenario", e.to_string())))?;
+        }
+    }
+    Ok(())
+}
+
+/// The report of `--check`: one line per error.
+pub fn render(errors: &[ConfigError]) -> String {
+    let mut out = String::new();
+    for e in errors {
+        out.push_str(&format!("error: {e}\n"));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_known_table_is_checked() {
+        let mut checked: Vec<&str> = clearance_config::STAGE_TABLE_CHECKS
+            .iter()
+            .map(|(n, _)| *n)
+            .collect();
+        // Checked here: isolation, supervisor, and kortex (with acquire's sources).
+        checked.extend(["isolation", "supervisor", "kortex"]);
+        checked.sort();
+        let mut known = TABLES.to_vec();
+        known.sort();
+        assert_eq!(checked, known);
+    }
+}

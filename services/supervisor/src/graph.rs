@@ -1,0 +1,378 @@
+//! The pipeline graph of `[[supervisor.stages]]`, checked before anything starts: every topic a
+//! name of the registry (clearance_messages::Topic, each tied to its payload type), every input
+//! with exactly one publisher, no topic published twice, the supervisor's own Health published
+//! by nobody else, each stage's `health_stage` one of its inputs' publishers, no cycle, and no
+//! observer publishing what the safety path reads.
+
+use std::collections::BTreeMap;
+
+use clearance_config::Invalid;
+use clearance_messages::Topic;
+
+use crate::config::StageConfig;
+
+/// A stage's place in the graph: its config and the `health_stage` its own table sets (None:
+/// the stage has no such key, e.g. acquire, the alert or a test publisher).
+pub struct Node<'a> {
+    pub stage: &'a StageConfig,
+    pub health_stage: Option<String>,
+}
+
+/// Every error of the graph, each naming the stage (`stages[i] (name).key`) and what is wrong.
+pub fn check(nodes: &[Node]) -> Vec<Invalid> {
+    let mut errors = Vec::new();
+    let key = |i: usize, k: &str| format!("stages[{i}] ({}).{k}", nodes[i].stage.name);
+    let names = Topic::names();
+
+    // The pipeline's own binaries read and publish what they do, whatever the file says.
+    for (i, n) in nodes.iter().enumerate() {
+        errors.extend(check_ports(n, &key(i, "")));
+    }
+
+    // Topics known, and who publishes each.
+    let mut publisher: BTreeMap<Topic, usize> = BTreeMap::new();
+    for (i, n) in nodes.iter().enumerate() {
+        let Some(name) = &n.stage.publishes else {
+            continue;
+        };
+        match Topic::from_name(name) {
+            None => errors.push(Invalid::not_one_of(
+                key(i, "publishes"),
+                "topic",
+                name,
+                &names,
+            )),
+            Some(Topic::Health) => errors.push(Invalid::new(
+                key(i, "publishes"),
+                format!("{name:?} is the supervisor's own topic"),
+            )),
+            Some(t) => {
+                if let Some(&first) = publisher.get(&t) {
+                    errors.push(Invalid::new(
+                        key(i, "publishes"),
+                        format!(
+                            "{name:?} is already published by stage {:?}: every topic has one publisher",
+                            nodes[first].stage.name
+                        ),
+                    ));
+                } else {
+                    publisher.insert(t, i);
+                }
+            }
+        }
+    }
+
+    // Every input known and published (Health: by the supervisor itself).
+    let mut upstream: Vec<Vec<usize>> = vec![Vec::new(); nodes.len()];
+    for (i, n) in nodes.iter().enumerate() {
+        for (j, name) in n.stage.inputs.iter().enumerate() {
+            if n.stage.inputs[..j].contains(name) {
+                errors.push(Invalid::new(
+                    key(i, "inputs"),
+                    format!("{name:?} is listed twice"),
+                ));
+                continue;
+            }
+            match Topic::from_name(name) {
+                None => errors.push(Invalid::not_one_of(key(i, "inputs"), "topic", name, &names)),
+                Some(Topic::Health) => {}
+                Some(t) => match publisher.get(&t) {
+                    None => errors.push(Invalid::new(
+                        key(i, "inputs"),
+                        format!("{name:?}: no enabled stage publishes it"),
+                    )),
+                    Some(&p) if p == i => errors.push(Invalid::new(
+                        key(i, "inputs"),
+                        format!("{name:?} is this stage's own output"),
+                    )),
+                    Some(&p) => {
+                        upstream[i].push(p);
+                        if nodes[p].stage.observer && !n.stage.observer {
+                            errors.push(Invalid::new(
+                                key(i, "inputs"),
+                                format!(
+                                    "{name:?} is published by the observer {:?}: the safety path reads nothing from an observer",
+                                    nodes[p].stage.name
+                                ),
+                            ));
+                        }
+                    }
+                },
+            }
+        }
+    }
+
+    // health_stage: the stage that publishes one of this stage's inputs.
+    for (i, n) in nodes.iter().enumerate() {
+        let Some(h) = n.health_stage.as_deref().filter(|h| !h.is_empty()) else {
+            continue;
+        };
+        let candidates: Vec<&str> = upstream[i]
+            .iter()
+            .map(|&p| nodes[p].stage.name.as_str())
+            .collect();
+        if !candidates.contains(&h) {
+            let table = table_of(&n.stage.binary).unwrap_or("its table");
+            let mut e = Invalid::new(
+                key(i, "health_stage"),
+                format!(
+                    "[{table}] health_stage = {h:?} is not the publisher of one of its inputs ({})",
+                    if candidates.is_empty() {
+                        "it has none".to_owned()
+                    } else {
+                        candidates.join(", ")
+                    }
+                ),
+            );
+            e.suggestion = clearance_config::suggest::closest(h, &candidates);
+            errors.push(e);
+        }
+    }
+
+    if let Some(cycle) = find_cycle(&upstream) {
+        let path: Vec<&str> = cycle
+            .iter()
+            .map(|&i| nodes[i].stage.name.as_str())
+            .collect();
+        errors.push(Invalid::new(
+            "stages",
+            format!("the inputs form a cycle: {}", path.join(" -> ")),
+        ));
+    }
+    errors
+}
+
+/// A stage entry of one of the pipeline's own binaries against its real ports.
+fn check_ports(n: &Node, key: &str) -> Vec<Invalid> {
+    let mut errors = Vec::new();
+    let Some(ports) = table_of(&n.stage.binary).and_then(clearance_messages::topics::ports) else {
+        return errors;
+    };
+    let key = |k: &str| format!("{key}{k}");
+    let want = ports.publishes.map(|t| t.name());
+    if n.stage.publishes.as_deref() != want {
+        errors.push(Invalid::new(
+            key("publishes"),
+            format!(
+                "{} publishes {}, not {}",
+                n.stage.binary,
+                want.map_or("nothing".into(), |t| format!("{t:?}")),
+                n.stage
+                    .publishes
+                    .as_deref()
+                    .map_or("nothing".into(), |t| format!("{t:?}"))
+            ),
+        ));
+    }
+    for t in ports.inputs {
+        if !n.stage.inputs.iter().any(|i| i == t.name()) {
+            errors.push(Invalid::new(
+                key("inputs"),
+                format!("{} reads {:?}: list it", n.stage.binary, t.name()),
+            ));
+        }
+    }
+    for i in &n.stage.inputs {
+        let known = ports
+            .inputs
+            .iter()
+            .chain(ports.optional_inputs)
+            .any(|t| t.name() == i);
+        if !known && Topic::from_name(i).is_some() {
+            errors.push(Invalid::new(
+                key("inputs"),
+                format!("{} does not read {i:?}", n.stage.binary),
+            ));
+        }
+    }
+    errors
+}
+
+/// The table a stage binary reads (`clearance-fk` reads `[fk]`), where it is one of the
+/// pipeline's own stages.
+pub fn table_of(binary: &str) -> Option<&'static str> {
+    let file = std::path::Path::new(binary).file_name()?.to_str()?;
+    let table = file.strip_prefix("clearance-")?;
+    clearance_config::TABLES
+        .iter()
+        .copied()
+        .find(|t| *t == table && !matches!(*t, "isolation" | "supervisor" | "kortex"))
+}
+
+/// A cycle of the graph (`upstream[i]`: the stages stage `i` reads from), as the stages along it
+/// with the first repeated at the end.
+fn find_cycle(upstream: &[Vec<usize>]) -> Option<Vec<usize>> {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mark {
+        New,
+        OnPath,
+        Done,
+    }
+    fn visit(i: usize, up: &[Vec<usize>], mark: &mut [Mark], path: &mut Vec<usize>) -> bool {
+        mark[i] = Mark::OnPath;
+        path.push(i);
+        for &u in &up[i] {
+            let m = mark[u];
+            if m == Mark::OnPath {
+                let start = path.iter().position(|&p| p == u).unwrap_or(0);
+                path.drain(..start);
+                path.push(u);
+                return true;
+            }
+            if m == Mark::New && visit(u, up, mark, path) {
+                return true;
+            }
+        }
+        path.pop();
+        mark[i] = Mark::Done;
+        false
+    }
+    let mut mark = vec![Mark::New; upstream.len()];
+    for i in 0..upstream.len() {
+        let mut path = Vec::new();
+        if mark[i] == Mark::New && visit(i, upstream, &mut mark, &mut path) {
+            // The path runs downstream to upstream; show it in data-flow order.
+            path.reverse();
+            return Some(path);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stage(name: &str, inputs: &[&str], publishes: Option<&str>) -> StageConfig {
+        let text = format!(
+            "name = {name:?}\nbinary = \"clearance-{name}\"\ninputs = {inputs:?}\n{}",
+            publishes.map_or(String::new(), |p| format!("publishes = {p:?}\n"))
+        );
+        toml::from_str(&text).unwrap()
+    }
+
+    fn errors(stages: &[StageConfig], health: &[Option<&str>]) -> Vec<String> {
+        let nodes: Vec<Node> = stages
+            .iter()
+            .zip(health)
+            .map(|(s, h)| Node {
+                stage: s,
+                health_stage: h.map(str::to_owned),
+            })
+            .collect();
+        check(&nodes).iter().map(ToString::to_string).collect()
+    }
+
+    fn demo() -> Vec<StageConfig> {
+        vec![
+            stage("acquire", &[], Some("clearance/arm_state")),
+            stage(
+                "fk",
+                &["clearance/arm_state"],
+                Some("clearance/arm_geometry"),
+            ),
+            stage(
+                "distance",
+                &["clearance/arm_geometry"],
+                Some("clearance/clearance"),
+            ),
+            stage(
+                "infer",
+                &["clearance/arm_state"],
+                Some("clearance/neural_clearance"),
+            ),
+            stage(
+                "alert",
+                &["clearance/clearance", "clearance/neural_clearance"],
+                Some("clearance/alert"),
+            ),
+        ]
+    }
+
+    const HEALTH: [Option<&str>; 5] = [None, Some("acquire"), Some("fk"), Some("acquire"), None];
+
+    #[test]
+    fn the_demo_graph_is_valid() {
+        assert_eq!(errors(&demo(), &HEALTH), Vec::<String>::new());
+    }
+
+    #[test]
+    fn unknown_topics_are_named_with_the_closest() {
+        let mut s = demo();
+        s[1].inputs = vec!["clearance/arm_stat".into()];
+        let e = errors(&s, &[None; 5]);
+        assert!(
+            e.iter().any(|e| e.contains("stages[1] (fk).inputs")
+                && e.contains("did you mean `clearance/arm_state`")),
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn an_input_nobody_publishes_and_a_topic_published_twice() {
+        let mut s = demo();
+        s.remove(3); // no infer: the alert's neural input has no publisher
+        let e = errors(&s, &[None; 4]);
+        assert!(
+            e.iter()
+                .any(|e| e.contains("(alert).inputs") && e.contains("no enabled stage")),
+            "{e:?}"
+        );
+        let mut s = demo();
+        s[3].publishes = Some("clearance/arm_geometry".into());
+        let e = errors(&s, &[None; 5]);
+        assert!(
+            e.iter()
+                .any(|e| e.contains("already published by stage \"fk\"")),
+            "{e:?}"
+        );
+        let mut s = demo();
+        s[0].publishes = Some("clearance/health".into());
+        let e = errors(&s, &[None; 5]);
+        assert!(e.iter().any(|e| e.contains("supervisor's own")), "{e:?}");
+    }
+
+    #[test]
+    fn health_stage_must_publish_an_input() {
+        let mut h = HEALTH;
+        h[2] = Some("acquire"); // distance reads fk's output, not acquire's
+        let e = errors(&demo(), &h);
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert!(
+            e[0].contains("(distance).health_stage") && e[0].contains("(fk)"),
+            "{e:?}"
+        );
+        h[2] = Some("f");
+        let e = errors(&demo(), &h);
+        assert!(e[0].contains("did you mean `fk`"), "{e:?}");
+    }
+
+    #[test]
+    fn cycles_are_found() {
+        let mut s = demo();
+        s[1].inputs = vec!["clearance/clearance".into()];
+        let e = errors(&s, &[None; 5]);
+        assert!(
+            e.iter()
+                .any(|e| e.contains("cycle") && e.contains("fk -> distance -> fk")),
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn the_safety_path_reads_nothing_from_an_observer() {
+        let mut s = demo();
+        s[3].observer = true; // infer as an observer, read by the alert
+        let e = errors(&s, &[None; 5]);
+        assert!(e.iter().any(|e| e.contains("observer \"infer\"")), "{e:?}");
+    }
+
+    #[test]
+    fn tables_of_binaries() {
+        assert_eq!(table_of("clearance-fk"), Some("fk"));
+        assert_eq!(table_of("/x/target/release/clearance-alert"), Some("alert"));
+        assert_eq!(table_of("clearance-sim-gen3"), None);
+        assert_eq!(table_of("clearance-supervisor"), None);
+        assert_eq!(table_of("/tmp/mock-publisher"), None);
+    }
+}

@@ -1,0 +1,79 @@
+//! `[infer]`: the neural stage.
+//!
+//! ```toml
+//! [infer]
+//! input_deadline_ms = 100               # StageSettings (also tick_ms, health_stage, ...)
+//! health_stage = "acquire"
+//! model = "models/clearance-axis.onnx"  # card: models/clearance-axis.toml; relative: from the CWD, the config's folder or its parent
+//! encoding = "fkpoints48"               # expected signature; omit a key to accept the card's
+//! input_shape = [1, 48]
+//! output_shape = [1, 1]
+//! quantity = "axis_distance_m"
+//! ```
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{keys_of, Document, Invalid, StageSettings, Table};
+
+/// The model shipped with the repository (clearance_neural::DEFAULT_MODEL, which the infer
+/// crate asserts equal).
+pub const DEFAULT_MODEL: &str = "models/clearance-axis.onnx";
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct InferConfig {
+    #[serde(flatten)]
+    pub stage: StageSettings,
+    pub model: PathBuf,
+    pub encoding: Option<String>,
+    pub input_shape: Option<[usize; 2]>,
+    pub output_shape: Option<[usize; 2]>,
+    pub quantity: Option<String>,
+}
+
+impl Default for InferConfig {
+    fn default() -> Self {
+        InferConfig {
+            stage: StageSettings::watching("acquire"),
+            model: PathBuf::from(DEFAULT_MODEL),
+            encoding: None,
+            input_shape: None,
+            output_shape: None,
+            quantity: None,
+        }
+    }
+}
+
+impl Table for InferConfig {
+    const NAME: &'static str = "infer";
+
+    /// The model and its card must exist (their contents are checked by the stage at load).
+    fn verify(&self, doc: &Document) -> Result<(), Invalid> {
+        self.stage.verify()?;
+        let model = doc.resolve(&self.model);
+        if !model.is_file() {
+            return Err(Invalid::new(
+                "model",
+                format!("{} not found", self.model.display()),
+            ));
+        }
+        let card = model.with_extension("toml");
+        if !card.is_file() {
+            return Err(Invalid::new(
+                "model",
+                format!("its model card {} not found", card.display()),
+            ));
+        }
+        Ok(())
+    }
+
+    fn keys() -> Vec<String> {
+        keys_of::<Self>()
+    }
+
+    fn finish(&mut self, raw: &toml::Table) {
+        self.stage.finish(raw, "acquire");
+    }
+}
