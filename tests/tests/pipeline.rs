@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use clearance_alert::{offline, AlertConfig, AnalyticalInput, OfflineSample};
+use clearance_alert::{offline, AlertConfig, AnalyticalInput, OfflineSample, RateInput};
 use clearance_e2e::{config_dir, read_event_log, state_at, HealthWatch, LoggedTransition, Run};
 use clearance_kinematics::Scene;
 use clearance_messages::health::fault;
@@ -134,18 +134,31 @@ fn offline_transitions(
         .map(|r| {
             let s = &r.state;
             let valid = s.is_valid();
-            let (axis_m, surface_m, l1, l2) = if valid {
-                let d = scene
-                    .evaluate(&s.q1(), &s.q2(), &s.base2.to_base_pose())
-                    .distance;
-                (
+            // With valid joint velocities the pipeline also computes the distance rates (and
+            // its distances with the same kernel): the prediction decides too.
+            let velocities = s.dq.iter().all(|v| v.is_finite());
+            let (d, rate) = if valid && velocities {
+                let (dq1, dq2) = (s.dq[..7].try_into().unwrap(), s.dq[7..].try_into().unwrap());
+                let r = scene.evaluate_rates(&s.q1(), dq1, &s.q2(), dq2, &s.base2.to_base_pose());
+                let rate = RateInput {
+                    axis_m_s: r.axis_rate,
+                    surface_m_s: r.surface_rate,
+                };
+                (Some(r.distance), Some(rate))
+            } else if valid {
+                let d = scene.evaluate(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+                (Some(d.distance), None)
+            } else {
+                (None, None)
+            };
+            let (axis_m, surface_m, l1, l2) = match d {
+                Some(d) => (
                     d.axis.distance,
                     d.surface.distance,
                     d.axis.link_a,
                     d.axis.link_b,
-                )
-            } else {
-                (f64::NAN, f64::NAN, 0, 0)
+                ),
+                None => (f64::NAN, f64::NAN, 0, 0),
             };
             axis.push(axis_m);
             OfflineSample::analytical(AnalyticalInput {
@@ -157,6 +170,7 @@ fn offline_transitions(
                 link_r1: l1,
                 link_r2: l2,
             })
+            .with_rate(rate)
         })
         .collect();
     let (_, transitions) = offline::replay(alert, &offline);

@@ -5,9 +5,11 @@
 use clearance_bench_micro::{kernel_inputs, KernelInputs};
 use clearance_geometry::{arm_distance, axis_distance, LinkRadii};
 use clearance_kinematics::{
-    axis_distance_batch, distance_batch, forward, AxisRow, BasePose, DistanceRow, Scene,
+    axis_distance_batch, distance_batch, distance_rate_batch, forward, AxisRow, BasePose,
+    DistanceRateRow, DistanceRow, MotionRow, Scene,
 };
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
+use rand::{Rng, SeedableRng};
 use std::time::Duration;
 
 const N: usize = 1024;
@@ -68,6 +70,28 @@ fn kernels(c: &mut Criterion) {
             scene.evaluate(black_box(&r.q1), black_box(&r.q2), &bases[k])
         })
     });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
+    let motions: Vec<MotionRow> = configs
+        .iter()
+        .map(|c| MotionRow {
+            config: *c,
+            dq1: std::array::from_fn(|_| rng.gen_range(-1.3..1.3)),
+            dq2: std::array::from_fn(|_| rng.gen_range(-1.3..1.3)),
+        })
+        .collect();
+    g.bench_function("fk_plus_axis_and_surface_with_rates_scalar", |b| {
+        b.iter(|| {
+            let k = next();
+            let m = &motions[k];
+            scene.evaluate_rates(
+                black_box(&m.config.q1),
+                &m.dq1,
+                black_box(&m.config.q2),
+                &m.dq2,
+                &bases[k],
+            )
+        })
+    });
     g.finish();
 
     let mut g = c.benchmark_group("batch");
@@ -76,6 +100,11 @@ fn kernels(c: &mut Criterion) {
     g.bench_function("fk_plus_axis_and_surface_1024_configurations", |b| {
         b.iter(|| distance_batch(&scene, black_box(&configs), &mut out))
     });
+    let mut rate_out = vec![DistanceRateRow::default(); N];
+    g.bench_function(
+        "fk_plus_axis_and_surface_with_rates_1024_configurations",
+        |b| b.iter(|| distance_rate_batch(&scene, black_box(&motions), &mut rate_out)),
+    );
     let mut axis_out = vec![AxisRow::default(); N];
     g.bench_function("fk_plus_axis_1024_configurations", |b| {
         b.iter(|| axis_distance_batch(&scene, black_box(&configs), &mut axis_out))

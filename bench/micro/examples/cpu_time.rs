@@ -4,10 +4,12 @@
 //!   cargo run --release -p clearance-bench-micro --example cpu_time
 
 use clearance_bench_micro::{kernel_inputs, KernelInputs};
-use clearance_geometry::{arm_distance, axis_distance, LinkRadii};
+use clearance_geometry::{arm_distance, arm_distance_rate_points, axis_distance, LinkRadii};
 use clearance_kinematics::{
-    axis_distance_batch, distance_batch, forward, AxisRow, BasePose, DistanceRow, Scene,
+    axis_distance_batch, distance_batch, distance_rate_batch, forward, forward_velocity, AxisRow,
+    BasePose, DistanceRateRow, DistanceRow, MotionRow, Scene,
 };
+use rand::{Rng, SeedableRng};
 use std::hint::black_box;
 
 fn thread_cpu_ns() -> u64 {
@@ -90,5 +92,61 @@ fn main() {
     measure("batch_fk_plus_axis", N, || {
         axis_distance_batch(&scene, black_box(&configs), &mut axis_out);
         black_box(&axis_out);
+    });
+
+    // The same with joint velocities: point velocities and the rates of both distances
+    // (docs/prediction.md; the budget is 1.5 x the kernels above).
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
+    let motions: Vec<MotionRow> = configs
+        .iter()
+        .map(|c| MotionRow {
+            config: *c,
+            dq1: std::array::from_fn(|_| rng.gen_range(-1.3..1.3)),
+            dq2: std::array::from_fn(|_| rng.gen_range(-1.3..1.3)),
+        })
+        .collect();
+    let moving: Vec<_> = motions
+        .iter()
+        .zip(&bases)
+        .map(|(m, b)| {
+            let a = forward_velocity(&m.config.q1, &m.dq1, &BasePose::IDENTITY);
+            let z = forward_velocity(&m.config.q2, &m.dq2, b);
+            (a.points, a.velocities, z.points, z.velocities)
+        })
+        .collect();
+    measure("fk_with_velocities_both_arms", 1, || {
+        let i = next();
+        let m = &motions[i];
+        black_box((
+            forward_velocity(black_box(&m.config.q1), &m.dq1, &BasePose::IDENTITY),
+            forward_velocity(black_box(&m.config.q2), &m.dq2, &bases[i]),
+        ));
+    });
+    measure("axis_and_surface_with_rates_given_points", 1, || {
+        let (a, va, b, vb) = &moving[next()];
+        black_box(arm_distance_rate_points(
+            black_box(a),
+            va,
+            black_box(b),
+            vb,
+            &LinkRadii::GEN3,
+            &LinkRadii::GEN3,
+        ));
+    });
+    measure("fk_plus_axis_and_surface_with_rates", 1, || {
+        let i = next();
+        let m = &motions[i];
+        black_box(scene.evaluate_rates(
+            black_box(&m.config.q1),
+            &m.dq1,
+            &m.config.q2,
+            &m.dq2,
+            &bases[i],
+        ));
+    });
+    let mut rate_out = vec![DistanceRateRow::default(); N];
+    measure("batch_fk_plus_axis_and_surface_with_rates", N, || {
+        distance_rate_batch(&scene, black_box(&motions), &mut rate_out);
+        black_box(&rate_out);
     });
 }

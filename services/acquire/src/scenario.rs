@@ -3,7 +3,10 @@
 //! A scenario is a start configuration and a list of segments played in order at `rate_hz`
 //! (hold, smooth move, sinusoidal sweep, seeded random walk within joint and velocity limits,
 //! the paper's ten configurations), optional seeded joint noise, and injected faults (NaN or
-//! out-of-range joints, a pause). [`ScenarioRun`] yields the samples; it is a pure function of
+//! out-of-range joints, NaN joint velocities, a pause). The published joint velocities are the
+//! exact derivatives of the clean trajectory (of each segment's formula; the random walk is
+//! piecewise linear between samples and publishes the velocity of the step that led to the
+//! sample). [`ScenarioRun`] yields the samples; it is a pure function of
 //! the file, so tests compute the expected samples (and alerts) offline from the same code.
 
 use crate::paper::PAPER_CONFIGURATIONS;
@@ -79,6 +82,8 @@ pub enum FaultKind {
     OutOfRange,
     /// No sample for `duration_ms` before sample `at_seq` (a silent source).
     Pause,
+    /// The velocity of joint `joint` is NaN for `count` samples (the angles stay valid).
+    NanVelocity,
 }
 
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -335,15 +340,22 @@ impl ScenarioRun {
         }
     }
 
-    /// Clean joint angles of the current sample of the current segment.
-    fn step(&mut self) -> [f64; JOINTS2] {
+    /// Clean joint angles of the current sample of the current segment and their exact time
+    /// derivatives (rad/s).
+    fn step(&mut self) -> ([f64; JOINTS2], [f64; JOINTS2]) {
         let dt = 1.0 / self.rate_hz;
         let s = (self.k + 1) as f64 / self.n as f64;
         match &self.segments[self.seg] {
-            Segment::Hold { .. } => self.seg_start,
+            Segment::Hold { .. } => (self.seg_start, [0.0; JOINTS2]),
             Segment::Move { to, .. } => {
+                // w(s) = (1 - cos(pi s)) / 2 over the segment's n samples, s = (k + 1) / n.
                 let w = 0.5 - 0.5 * (PI * s).cos();
-                std::array::from_fn(|j| self.seg_start[j] + (to[j] - self.seg_start[j]) * w)
+                let dw_dt = 0.5 * PI * (PI * s).sin() * self.rate_hz / self.n as f64;
+                let delta: [f64; JOINTS2] = std::array::from_fn(|j| to[j] - self.seg_start[j]);
+                (
+                    std::array::from_fn(|j| self.seg_start[j] + delta[j] * w),
+                    std::array::from_fn(|j| delta[j] * dw_dt),
+                )
             }
             Segment::Sweep {
                 joints,
@@ -352,15 +364,19 @@ impl ScenarioRun {
                 ..
             } => {
                 let t = (self.k + 1) as f64 * dt;
+                let omega = 2.0 * PI / period_s;
                 let mut q = self.seg_start;
+                let mut dq = [0.0; JOINTS2];
                 for &j in joints {
-                    q[j - 1] += amplitude_rad * (2.0 * PI * t / period_s).sin();
+                    q[j - 1] += amplitude_rad * (omega * t).sin();
+                    dq[j - 1] += amplitude_rad * omega * (omega * t).cos();
                 }
-                q
+                (q, dq)
             }
             Segment::RandomWalk { max_velocity, .. } => {
                 let vmax = *max_velocity;
                 let mut q = self.q;
+                let mut dq = [0.0; JOINTS2];
                 for (j, qj) in q.iter_mut().enumerate() {
                     let dv = self.walk_rng.gen_range(-1.0..=1.0) * vmax * 0.02;
                     let mut v = (self.velocity[j] + dv).clamp(-vmax, vmax);
@@ -371,15 +387,18 @@ impl ScenarioRun {
                         next = *qj + v * dt;
                     }
                     self.velocity[j] = v;
-                    *qj = next.clamp(-bound, bound);
+                    let next = next.clamp(-bound, bound);
+                    // Linear between samples: the velocity of the step actually taken.
+                    dq[j] = (next - *qj) * self.rate_hz;
+                    *qj = next;
                 }
-                q
+                (q, dq)
             }
             Segment::Paper { .. } => unreachable!("expanded before use"),
         }
     }
 
-    fn apply_faults(&self, seq: u64, q: &mut [f64; JOINTS2]) {
+    fn apply_faults(&self, seq: u64, q: &mut [f64; JOINTS2], dq: &mut [f64; JOINTS2]) {
         let rel = seq - self.first_seq + 1;
         for f in &self.faults {
             if rel < f.at_seq || rel >= f.at_seq + f.count {
@@ -391,6 +410,7 @@ impl ScenarioRun {
                 FaultKind::OutOfRange => {
                     q[j] = JOINT_LIMITS[j % 7].expect("checked at load") + 0.5;
                 }
+                FaultKind::NanVelocity => dq[j] = f64::NAN,
                 FaultKind::Pause => {}
             }
         }
@@ -404,26 +424,19 @@ impl Iterator for ScenarioRun {
         if self.seg >= self.segments.len() {
             return None;
         }
-        let prev = self.q;
-        let clean = self.step();
+        let (clean, mut dq) = self.step();
         self.q = clean;
         let mut state = ArmState::empty(self.seq, SourceKind::Mock);
         state.base2 = self.base2;
-        state.dq = std::array::from_fn(|j| {
-            if self.seq == self.first_seq {
-                0.0
-            } else {
-                (clean[j] - prev[j]) * self.rate_hz
-            }
-        });
         let mut q = clean;
         if self.noise_rad > 0.0 {
             for v in q.iter_mut() {
                 *v += self.noise_rng.gen_range(-self.noise_rad..=self.noise_rad);
             }
         }
-        self.apply_faults(self.seq, &mut q);
+        self.apply_faults(self.seq, &mut q, &mut dq);
         state.q = q;
+        state.dq = dq;
         state.validate(true);
 
         self.seq += 1;
@@ -513,6 +526,72 @@ duration_ms = 250
         }
         // A later run continues the seq.
         assert_eq!(s.run(351).next().unwrap().seq, 351);
+    }
+
+    /// Moves and sweeps at 10 kHz: the published velocity is the derivative of the published
+    /// angles (central difference of the neighbouring samples, exact to O(dt^2)); the random
+    /// walk publishes exactly the slope of its last step.
+    #[test]
+    fn velocities_are_the_derivatives_of_the_trajectory() {
+        let text = r#"
+name = "d"
+rate_hz = 10000
+seed = 3
+base2 = { xyz = [1.2, 0.0, 0.0] }
+start = [0,0.2,0,0,0,0,0, 0,0.2,0,0,0,0,0]
+[[segment]]
+kind = "move"
+to = [0.5,0.75,-0.3,0.2,0,0.1,0, 0,0.75,0,-0.4,0,0,0.9]
+duration_s = 1.0
+[[segment]]
+kind = "sweep"
+joints = [1, 4, 12]
+amplitude_rad = 0.3
+period_s = 0.5
+duration_s = 1.0
+[[segment]]
+kind = "random_walk"
+max_velocity = 0.8
+duration_s = 0.5
+[[segment]]
+kind = "hold"
+duration_s = 0.1
+[[fault]]
+kind = "nan_velocity"
+at_seq = 100
+count = 3
+joint = 9
+"#;
+        let s = Scenario::parse(text, Path::new("d.toml")).unwrap();
+        let a: Vec<ArmState> = s.run(1).collect();
+        let rate = 10_000.0;
+        let mut checked = 0;
+        for k in 1..20_000 - 1 {
+            // Within one segment (the move is samples 0..10000, the sweep 10000..20000).
+            if k == 9_999 || k == 10_000 || (97..=104).contains(&k) {
+                continue;
+            }
+            for j in 0..14 {
+                let fd = (a[k + 1].q[j] - a[k - 1].q[j]) * rate / 2.0;
+                assert!(
+                    (fd - a[k].dq[j]).abs() < 1e-5,
+                    "sample {k} joint {j}: {} vs {fd}",
+                    a[k].dq[j]
+                );
+            }
+            checked += 1;
+        }
+        assert!(checked > 19_000);
+        for k in 20_000..25_000 {
+            for j in 0..14 {
+                assert_eq!(a[k].dq[j], (a[k].q[j] - a[k - 1].q[j]) * rate);
+            }
+        }
+        assert!(a[25_050].dq.iter().all(|v| *v == 0.0), "a hold is at rest");
+        // The velocity fault: NaN velocity, valid angles, VELOCITIES_INVALID only.
+        assert!(a[99].dq[8].is_nan() && a[101].dq[8].is_nan() && !a[102].dq[8].is_nan());
+        assert!(a[99].is_valid());
+        assert_eq!(a[99].reason, reason::VELOCITIES_INVALID);
     }
 
     #[test]

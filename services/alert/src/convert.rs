@@ -1,6 +1,8 @@
 //! Between the pipeline's payloads (clearance-messages) and the policy's inputs and decisions.
 
-use clearance_alert::{AlertState, AnalyticalInput, Decision, HealthInput, NeuralInput, Reasons};
+use clearance_alert::{
+    AlertState, AnalyticalInput, Decision, HealthInput, NeuralInput, RateInput, Reasons,
+};
 use clearance_messages::alert::{estimates, reason};
 use clearance_messages::health::fault;
 use clearance_messages::{
@@ -18,6 +20,14 @@ pub fn analytical(c: &Clearance) -> AnalyticalInput {
         link_r1: c.axis.link[0],
         link_r2: c.axis.link[1],
     }
+}
+
+/// The rates of a Clearance's distances, when it carries valid ones.
+pub fn rate(c: &Clearance) -> Option<RateInput> {
+    c.rates().map(|(axis_m_s, surface_m_s)| RateInput {
+        axis_m_s,
+        surface_m_s,
+    })
 }
 
 pub fn neural(n: &NeuralClearance) -> NeuralInput {
@@ -118,7 +128,7 @@ fn wire_state(s: AlertState) -> WireState {
 }
 
 fn wire_reasons(d: &Decision) -> u32 {
-    const MAP: [(Reasons, u32); 10] = [
+    const MAP: [(Reasons, u32); 13] = [
         (Reasons::AXIS_BELOW, reason::AXIS_BELOW_THRESHOLD),
         (Reasons::SURFACE_BELOW, reason::SURFACE_BELOW_THRESHOLD),
         (Reasons::NEURAL_BELOW, reason::NEURAL_BELOW_THRESHOLD),
@@ -129,6 +139,12 @@ fn wire_reasons(d: &Decision) -> u32 {
         (Reasons::MISSED_BUDGET, reason::BUDGET_MISSED),
         (Reasons::DISAGREEMENT, reason::DISAGREEMENT),
         (Reasons::NEURAL_MISSING, reason::NEURAL_MISSING),
+        (Reasons::PREDICTED_BELOW, reason::PREDICTED_BELOW),
+        (
+            Reasons::PREDICTION_UNAVAILABLE,
+            reason::PREDICTION_UNAVAILABLE,
+        ),
+        (Reasons::PREDICTION_MISSING, reason::PREDICTION_MISSING),
     ];
     let mut bits = MAP
         .iter()
@@ -153,6 +169,10 @@ pub fn alert(d: &Decision, stamps: Stamps) -> Alert {
     if d.neural_m.is_some() {
         est |= estimates::NEURAL;
     }
+    if d.prediction.is_some() {
+        est |= estimates::PREDICTION;
+    }
+    let p = d.prediction;
     Alert {
         seq: d.seq,
         t_acquired_ns: d.t_acquired_ns,
@@ -165,6 +185,9 @@ pub fn alert(d: &Decision, stamps: Stamps) -> Alert {
         reason: wire_reasons(d),
         estimates: est,
         _pad2: 0,
+        axis_rate_m_s: p.map_or(f64::NAN, |p| p.axis_rate_m_s),
+        predicted_axis_m: p.map_or(f64::NAN, |p| p.predicted_axis_m),
+        time_to_threshold_s: p.map_or(f64::NAN, |p| p.time_to_threshold_s),
     }
 }
 
@@ -190,8 +213,10 @@ mod tests {
                 distance_m: axis - 0.15,
                 ..ClosestPair::NONE
             },
-            flags: VALID,
+            flags: VALID | clearance_messages::clearance::RATES_VALID,
             reason: 0,
+            axis_rate_m_s: -0.4,
+            surface_rate_m_s: -0.3,
         }
     }
 
@@ -208,6 +233,14 @@ mod tests {
         assert!(!analytical(&c).valid);
         let n = NeuralClearance::invalid(3, 4, Stamps::default(), 0);
         assert!(!neural(&n).valid);
+        let r = rate(&clearance(0.3)).unwrap();
+        assert_eq!((r.axis_m_s, r.surface_m_s), (-0.4, -0.3));
+        let mut c = clearance(0.3);
+        c.flags = VALID;
+        assert_eq!(rate(&c), None, "no RATES_VALID, no rates");
+        let mut c = clearance(0.3);
+        c.axis_rate_m_s = f64::NAN;
+        assert_eq!(rate(&c), None);
     }
 
     #[test]
@@ -290,8 +323,10 @@ mod tests {
             link_r2: 2,
             source: DecisionSource::Analytical,
             provisional: false,
+            prediction: None,
         };
         let a = alert(&d, Stamps::default());
+        assert!(a.time_to_threshold_s.is_nan() && a.estimates & estimates::PREDICTION == 0);
         assert_eq!(a.state(), WireState::Warning);
         assert_eq!(a.reason, reason::AXIS_BELOW_THRESHOLD | reason::HELD);
         assert_eq!(
@@ -312,6 +347,24 @@ mod tests {
         assert_eq!(a.reason, reason::STALE_INPUT | reason::NEURAL_MISSING);
         assert_eq!(a.estimates, 0);
         assert!(a.neural_m.is_nan());
+        let approaching = Decision {
+            reasons: Reasons::PREDICTED_BELOW,
+            active: Reasons::PREDICTED_BELOW,
+            prediction: Some(clearance_alert::Prediction {
+                axis_rate_m_s: -0.9,
+                predicted_axis_m: 0.16,
+                predicted_surface_m: 0.01,
+                time_to_threshold_s: 0.1,
+            }),
+            ..d
+        };
+        let a = alert(&approaching, Stamps::default());
+        assert_eq!(a.reason, reason::PREDICTED_BELOW);
+        assert_ne!(a.estimates & estimates::PREDICTION, 0);
+        assert_eq!(
+            (a.axis_rate_m_s, a.predicted_axis_m, a.time_to_threshold_s),
+            (-0.9, 0.16, 0.1)
+        );
     }
 
     #[test]

@@ -59,9 +59,11 @@ impl Fusion {
     }
 
     fn analytical(&mut self, c: &Clearance) -> Result<()> {
-        let d = self
-            .policy
-            .on_analytical(convert::analytical(c), monotonic_ns());
+        let d = self.policy.on_analytical_with_rate(
+            convert::analytical(c),
+            convert::rate(c),
+            monotonic_ns(),
+        );
         self.last_stamps = c.stamps;
         self.publish(&d, c.stamps)?;
         self.status

@@ -142,6 +142,8 @@ fn clearance(seq: u64, axis: f64) -> Clearance {
         surface: pair(axis - 0.15),
         flags: VALID,
         reason: 0,
+        axis_rate_m_s: f64::NAN,
+        surface_rate_m_s: f64::NAN,
     }
 }
 
@@ -276,6 +278,7 @@ impl Peer {
                     valid: true,
                 }),
                 t_ns: c.t_acquired_ns,
+                rate: None,
             });
             // 2 ms apart: a stage descheduled for up to 128 ms (64-sample buffers) loses nothing.
             std::thread::sleep(Duration::from_millis(2));

@@ -1,13 +1,18 @@
 //! `clearance distance`: the exact minimum distance between the two arms of every row, on the
-//! axis (line-segment) model and the capsule surface model, with the closest link pair; with
-//! `--geometry mesh` also the surface clearance of the convex hulls of the Gen3 link meshes.
+//! axis (line-segment) model and the capsule surface model, with the closest link pair; when the
+//! input has the joint velocities `r1_dq1..r1_dq7,r2_dq1..r2_dq7` (rad/s), the exact rate of
+//! change of both distances; with `--geometry mesh` also the surface clearance of the convex
+//! hulls of the Gen3 link meshes.
 
 use crate::config::ConfigColumns;
 use crate::engine_args::{log_report, IoArgs};
 use crate::limits::{warn_about, LimitReport, LimitsMode};
 use crate::scene_args::SceneArgs;
-use clearance_csvio::{Chunk, CsvError, Processor, RowOutput};
-use clearance_kinematics::{distance_batch, ConfigRow, DistanceRow, Scene};
+use clearance_csvio::{Chunk, Columns, CsvError, Header, Line, Processor, RowOutput};
+use clearance_kinematics::{
+    distance_batch, distance_rate_batch, ConfigRow, DistanceRateRow, DistanceRow, MotionRow, Scene,
+    JOINTS,
+};
 use clearance_mesh::{Bracelet, MeshClearance, MeshScene};
 use std::time::Instant;
 
@@ -17,6 +22,40 @@ pub const COLUMNS: [&str; 4] = [
     "link_r1",
     "link_r2",
 ];
+
+/// Appended when the input has the joint velocities: d/dt of each minimum distance for its
+/// closest pair (m/s, negative = closing).
+pub const RATE_COLUMNS: [&str; 2] = ["axis_distance_rate_m_s", "surface_distance_rate_m_s"];
+
+/// r1_dq1..r1_dq7, r2_dq1..r2_dq7: the joint velocities (rad/s), in the order of the joints.
+pub fn velocity_column_names() -> Vec<String> {
+    (1..=2)
+        .flat_map(|arm| (1..=JOINTS).map(move |j| format!("r{arm}_dq{j}")))
+        .collect()
+}
+
+/// The velocity columns when the input has any of them (then all 14 must be there: a missing
+/// one is an error naming it).
+fn velocity_columns(header: &Header) -> Result<Option<Columns>, CsvError> {
+    let names = velocity_column_names();
+    if names.iter().any(|n| header.contains(n)) {
+        header.columns(&names).map(Some)
+    } else {
+        Ok(None)
+    }
+}
+
+fn parse_velocities(columns: &Columns, line: &Line<'_>) -> Result<JointVelocities, CsvError> {
+    let mut v = [0.0; 2 * JOINTS];
+    line.numbers(columns, &mut v)?;
+    let mut out = JointVelocities::default();
+    out.0.copy_from_slice(&v[..JOINTS]);
+    out.1.copy_from_slice(&v[JOINTS..]);
+    Ok(out)
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct JointVelocities([f64; JOINTS], [f64; JOINTS]);
 
 /// Appended by `--geometry mesh`; the bodies are 0 = base .. 7 = bracelet, 8 = tool.
 pub const MESH_COLUMNS: [&str; 3] = ["mesh_distance_m", "mesh_link_r1", "mesh_link_r2"];
@@ -74,12 +113,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let file = reader.header().file().to_string();
     let mesh = (args.geometry == Geometry::Mesh)
         .then(|| MeshScene::from_scene(&scene, [args.bracelet.bracelet(); 2]));
+    let velocities = velocity_columns(reader.header())?;
     let mut columns = COLUMNS.to_vec();
+    if velocities.is_some() {
+        columns.extend(RATE_COLUMNS);
+    }
     if mesh.is_some() {
         columns.extend(MESH_COLUMNS);
     }
     let distance = Distance {
         columns: ConfigColumns::resolve(reader.header())?,
+        velocities,
         scene,
         limits: args.limits,
         mesh,
@@ -92,6 +136,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 struct Distance {
     columns: ConfigColumns,
+    velocities: Option<Columns>,
     scene: Scene,
     limits: LimitsMode,
     mesh: Option<MeshScene>,
@@ -101,6 +146,8 @@ struct Distance {
 struct Scratch {
     rows: Vec<ConfigRow>,
     out: Vec<DistanceRow>,
+    motion: Vec<MotionRow>,
+    rates: Vec<DistanceRateRow>,
     mesh: Vec<MeshClearance>,
 }
 
@@ -117,6 +164,8 @@ impl Processor for Distance {
     ) -> Result<(), CsvError> {
         scratch.rows.clear();
         scratch.out.clear();
+        scratch.motion.clear();
+        scratch.rates.clear();
         scratch.mesh.clear();
         for line in chunk.lines() {
             let config = self.columns.parse(&line)?;
@@ -128,36 +177,77 @@ impl Processor for Distance {
                     &config.base_pose(),
                 ));
             }
-            if self.columns.full_rotation() {
+            let velocities = match &self.velocities {
+                Some(columns) => Some(parse_velocities(columns, &line)?),
+                None => None,
+            };
+            match (self.columns.full_rotation(), velocities) {
                 // Roll and pitch: the scalar path takes any base rotation.
-                let d = self
-                    .scene
-                    .evaluate(&config.row.q1, &config.row.q2, &config.base_pose())
-                    .distance;
-                scratch.out.push(DistanceRow {
-                    axis: d.axis.distance,
-                    surface: d.surface.distance,
-                    link_r1: d.axis.link_a,
-                    link_r2: d.axis.link_b,
-                });
-            } else {
-                scratch.rows.push(config.row);
+                (true, Some(JointVelocities(dq1, dq2))) => {
+                    let r = self.scene.evaluate_rates(
+                        &config.row.q1,
+                        &dq1,
+                        &config.row.q2,
+                        &dq2,
+                        &config.base_pose(),
+                    );
+                    scratch.rates.push(DistanceRateRow {
+                        distance: row_of(&r.distance),
+                        axis_rate: r.axis_rate,
+                        surface_rate: r.surface_rate,
+                    });
+                }
+                (true, None) => {
+                    let d = self
+                        .scene
+                        .evaluate(&config.row.q1, &config.row.q2, &config.base_pose())
+                        .distance;
+                    scratch.out.push(row_of(&d));
+                }
+                (false, Some(JointVelocities(dq1, dq2))) => scratch.motion.push(MotionRow {
+                    config: config.row,
+                    dq1,
+                    dq2,
+                }),
+                (false, None) => scratch.rows.push(config.row),
             }
         }
         if !self.columns.full_rotation() {
-            scratch
-                .out
-                .resize(scratch.rows.len(), DistanceRow::default());
-            distance_batch(&self.scene, &scratch.rows, &mut scratch.out);
+            if self.velocities.is_some() {
+                scratch
+                    .rates
+                    .resize(scratch.motion.len(), DistanceRateRow::default());
+                distance_rate_batch(&self.scene, &scratch.motion, &mut scratch.rates);
+            } else {
+                scratch
+                    .out
+                    .resize(scratch.rows.len(), DistanceRow::default());
+                distance_batch(&self.scene, &scratch.rows, &mut scratch.out);
+            }
+        }
+        if self.velocities.is_some() {
+            scratch.out.extend(scratch.rates.iter().map(|r| r.distance));
         }
         for (i, (line, d)) in chunk.lines().zip(&scratch.out).enumerate() {
             out.row(&line, |a| {
                 a.f64(d.axis).f64(d.surface).int(d.link_r1).int(d.link_r2);
+                if let Some(r) = scratch.rates.get(i) {
+                    a.f64(r.axis_rate).f64(r.surface_rate);
+                }
                 if let Some(m) = scratch.mesh.get(i) {
                     a.f64(m.distance).int(m.body_a).int(m.body_b);
                 }
             });
         }
         Ok(())
+    }
+}
+
+fn row_of(d: &clearance_geometry::ArmDistance) -> DistanceRow {
+    DistanceRow {
+        axis: d.axis.distance,
+        surface: d.surface.distance,
+        link_r1: d.axis.link_a,
+        link_r2: d.axis.link_b,
     }
 }

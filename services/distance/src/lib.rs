@@ -1,7 +1,9 @@
 //! The distance stage: the exact minimum distance between the arms over all link pairs, axis to
 //! axis (the paper's line-segment model) and between capsule surfaces with per-link radii,
-//! with the closest links and witness points (ArmGeometry -> Clearance). Invalid in, invalid
-//! out (reasons carried); a non-finite result is COMPUTE_FAILED.
+//! with the closest links and witness points (ArmGeometry -> Clearance), and, when the geometry
+//! carries point velocities, the exact rate of change of both distances (RATES_VALID; see
+//! shared/geometry's `rate` module and docs/prediction.md). Invalid in, invalid out (reasons
+//! carried); a non-finite distance is COMPUTE_FAILED; non-finite rates only leave RATES_VALID off.
 //!
 //! Its section of the pipeline TOML:
 //! ```toml
@@ -12,7 +14,10 @@
 //! # link_radii_m = [0.062, 0.063, 0.063, 0.063, 0.063, 0.054, 0.054, 0.005]  # overrides radii, links 1..7 + tool
 //! ```
 
-use clearance_geometry::{arm_distance_points, Closest, LinkRadii, MAX_LINKS};
+use clearance_geometry::{
+    arm_distance_points, arm_distance_rate_points, Closest, LinkRadii, MAX_LINKS,
+};
+use clearance_messages::clearance::RATES_VALID;
 use clearance_messages::geometry::VALID;
 use clearance_messages::{reason, services, ArmGeometry, Clearance, ClosestPair, Stage as StageId};
 use clearance_runtime::Stage;
@@ -60,11 +65,30 @@ impl DistanceStage {
             c.reason |= reason::COMPUTE_FAILED;
             return c;
         }
-        let d = arm_distance_points(g.chain(0), g.chain(1), &self.radii, &self.radii);
+        let d = if g.has_velocities() {
+            let r = arm_distance_rate_points(
+                g.chain(0),
+                g.chain_velocities(0),
+                g.chain(1),
+                g.chain_velocities(1),
+                &self.radii,
+                &self.radii,
+            );
+            c.axis_rate_m_s = r.axis_rate;
+            c.surface_rate_m_s = r.surface_rate;
+            r.distance
+        } else {
+            arm_distance_points(g.chain(0), g.chain(1), &self.radii, &self.radii)
+        };
         c.axis = pair(&d.axis);
         c.surface = pair(&d.surface);
         if c.axis.distance_m.is_finite() && c.surface.distance_m.is_finite() {
             c.flags = VALID;
+            if c.axis_rate_m_s.is_finite() && c.surface_rate_m_s.is_finite() {
+                c.flags |= RATES_VALID;
+            } else {
+                (c.axis_rate_m_s, c.surface_rate_m_s) = (f64::NAN, f64::NAN);
+            }
         } else {
             c.reason |= reason::COMPUTE_FAILED;
         }
@@ -85,5 +109,56 @@ impl Stage for DistanceStage {
         } else {
             Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clearance_fk::{FkConfig, FkStage};
+    use clearance_kinematics::{BasePose, Scene};
+    use clearance_messages::{ArmState, RigidTransform, SourceKind};
+
+    fn state(q: [f64; 14], dq: [f64; 14]) -> ArmState {
+        let mut s = ArmState::empty(5, SourceKind::Mock);
+        s.q = q;
+        s.dq = dq;
+        s.base2 = RigidTransform::from_base_pose(&BasePose::from_xyz_yaw(1.2, 0.0, 0.0, 3.1));
+        s.t_acquired_ns = 1;
+        s.validate(true);
+        s
+    }
+
+    #[test]
+    fn rates_are_the_scene_rates_and_absent_without_velocities() {
+        let fk = FkStage::new(&FkConfig::default());
+        let mut stage = DistanceStage::new(LinkRadii::GEN3);
+        let q: [f64; 14] = std::array::from_fn(|j| if j % 7 == 1 { 0.6 } else { 0.05 * j as f64 });
+        let dq: [f64; 14] = std::array::from_fn(|j| if j % 7 == 1 { 0.4 } else { 0.02 * j as f64 });
+        let s = state(q, dq);
+        let c = stage.process(&fk.geometry(&s));
+        assert!(c.is_valid());
+        let expected = Scene::default().evaluate_rates(
+            &s.q1(),
+            s.dq[..7].try_into().unwrap(),
+            &s.q2(),
+            s.dq[7..].try_into().unwrap(),
+            &s.base2.to_base_pose(),
+        );
+        let (axis_rate, surface_rate) = c.rates().expect("rates");
+        assert!((axis_rate - expected.axis_rate).abs() < 1e-12);
+        assert!((surface_rate - expected.surface_rate).abs() < 1e-12);
+        assert!(axis_rate < 0.0, "leaning in on joint 2 closes: {axis_rate}");
+        assert!((c.axis.distance_m - expected.distance.axis.distance).abs() < 1e-12);
+
+        let mut no_velocities = dq;
+        no_velocities[9] = f64::INFINITY;
+        let c = stage.process(&fk.geometry(&state(q, no_velocities)));
+        assert!(
+            c.is_valid(),
+            "velocities are informational for the distance"
+        );
+        assert_eq!(c.rates(), None);
+        assert!(c.axis_rate_m_s.is_nan() && c.flags & RATES_VALID == 0);
     }
 }

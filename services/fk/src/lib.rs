@@ -1,6 +1,9 @@
 //! The kinematics stage: forward kinematics of both arms into robot 1's base frame
-//! (ArmState -> ArmGeometry), with optional instrument tips. Invalid in, invalid out (the
-//! ArmState's reasons carried); a non-finite result is COMPUTE_FAILED.
+//! (ArmState -> ArmGeometry), with optional instrument tips, and the exact velocity of every
+//! point from the joint velocities (the chain's recursion; VELOCITIES_VALID when the joint
+//! velocities are valid, the points' velocities NaN otherwise: the geometry stays valid, only
+//! the prediction downstream is unavailable). Invalid in, invalid out (the ArmState's reasons
+//! carried); a non-finite result is COMPUTE_FAILED.
 //!
 //! Its section of the pipeline TOML:
 //! ```toml
@@ -10,8 +13,9 @@
 //! tool_length_m = [0.0, 0.0]  # instrument length per arm along the flange z axis; 0 = none
 //! ```
 
-use clearance_kinematics::{forward, BasePose, POINTS};
-use clearance_messages::geometry::VALID;
+use clearance_kinematics::{forward, forward_velocity, BasePose, POINTS};
+use clearance_messages::arm_state::flags as state_flags;
+use clearance_messages::geometry::{VALID, VELOCITIES_VALID};
 use clearance_messages::{
     reason, services, ArmGeometry, ArmState, RigidTransform, Stage as StageId, MODEL_POINTS,
 };
@@ -55,10 +59,41 @@ impl FkStage {
         let finite = (0..2).all(|arm| g.chain(arm).iter().flatten().all(|v| v.is_finite()));
         if finite {
             g.flags = VALID;
+            if s.flags & state_flags::VELOCITIES_VALID != 0 {
+                self.add_velocities(s, &bases, &mut g);
+            }
         } else {
             g.reason |= reason::COMPUTE_FAILED;
         }
         g
+    }
+
+    /// The velocity of every chain point (the tool tip included) from the joint velocities.
+    fn add_velocities(&self, s: &ArmState, bases: &[BasePose; 2], g: &mut ArmGeometry) {
+        let q = [s.q1(), s.q2()];
+        let dq: [[f64; 7]; 2] = [
+            s.dq[..7].try_into().expect("7 joints"),
+            s.dq[7..].try_into().expect("7 joints"),
+        ];
+        for arm in 0..2 {
+            let m = forward_velocity(&q[arm], &dq[arm], &bases[arm]);
+            g.point_velocities[arm][..POINTS].copy_from_slice(&m.velocities);
+            let length = self.tool_length_m[arm];
+            if length > 0.0 {
+                g.point_velocities[arm][POINTS] = m.tool_tip(length).1;
+            }
+        }
+        let finite = (0..2).all(|arm| {
+            g.chain_velocities(arm)
+                .iter()
+                .flatten()
+                .all(|v| v.is_finite())
+        });
+        if finite {
+            g.flags |= VELOCITIES_VALID;
+        } else {
+            g.point_velocities = [[[f64::NAN; 3]; MODEL_POINTS]; 2];
+        }
     }
 }
 
@@ -127,6 +162,45 @@ mod tests {
         let p7 = g.points[0][7];
         let len = (0..3).map(|i| (tip[i] - p7[i]).powi(2)).sum::<f64>().sqrt();
         assert!((len - 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn point_velocities_are_the_derivatives_of_the_points() {
+        let cfg = FkConfig {
+            tool_length_m: [0.0, 0.25],
+            ..FkConfig::default()
+        };
+        let mut stage = FkStage::new(&cfg);
+        let q: [f64; 14] = std::array::from_fn(|j| 0.2 - 0.11 * j as f64);
+        let dq: [f64; 14] = std::array::from_fn(|j| 0.9 - 0.13 * j as f64);
+        let h = 1e-6;
+        let at = |t: f64| {
+            let mut s = state(std::array::from_fn(|j| q[j] + dq[j] * t));
+            s.dq = dq;
+            s.validate(true);
+            s
+        };
+        let g = stage.process(&at(0.0));
+        let (plus, minus) = (stage.process(&at(h)), stage.process(&at(-h)));
+        assert!(g.has_velocities());
+        assert_eq!(g.point_count, [8, 9]);
+        for arm in 0..2 {
+            for k in 0..g.point_count[arm] as usize {
+                for c in 0..3 {
+                    let fd = (plus.points[arm][k][c] - minus.points[arm][k][c]) / (2.0 * h);
+                    let v = g.point_velocities[arm][k][c];
+                    assert!((fd - v).abs() < 1e-7, "arm {arm} point {k}: {v} vs {fd}");
+                }
+            }
+        }
+        // Invalid joint velocities: the geometry stays valid, without velocities.
+        let mut s = at(0.0);
+        s.dq[3] = f64::NAN;
+        s.validate(true);
+        let g = stage.process(&s);
+        assert!(g.is_valid() && !g.has_velocities());
+        assert!(g.point_velocities[0][0][0].is_nan());
+        assert_eq!(g.reason, reason::VELOCITIES_INVALID);
     }
 
     #[test]

@@ -95,6 +95,7 @@ struct ArmGeometryOut<'a> {
     flags: u32,
     reason: u32,
     valid: bool,
+    point_velocities: &'a [[[f64; 3]; clearance_messages::MODEL_POINTS]; 2],
 }
 
 pub fn arm_geometry(g: &ArmGeometry, out: &mut Vec<u8>) {
@@ -108,6 +109,7 @@ pub fn arm_geometry(g: &ArmGeometry, out: &mut Vec<u8>) {
         flags: g.flags,
         reason: g.reason,
         valid: g.is_valid(),
+        point_velocities: &g.point_velocities,
     };
     write(out, &v);
 }
@@ -137,6 +139,8 @@ struct ClearanceOut<'a> {
     flags: u32,
     reason: u32,
     valid: bool,
+    axis_rate_m_s: f64,
+    surface_rate_m_s: f64,
 }
 
 pub fn clearance(c: &Clearance, out: &mut Vec<u8>) {
@@ -149,6 +153,8 @@ pub fn clearance(c: &Clearance, out: &mut Vec<u8>) {
         flags: c.flags,
         reason: c.reason,
         valid: c.is_valid(),
+        axis_rate_m_s: c.axis_rate_m_s,
+        surface_rate_m_s: c.surface_rate_m_s,
     };
     write(out, &v);
 }
@@ -182,7 +188,7 @@ pub fn neural(n: &NeuralClearance, out: &mut Vec<u8>) {
 }
 
 /// Names of the alert's reason bits (`clearance_messages::alert::reason`).
-const ALERT_REASONS: [(u32, &str); 10] = [
+const ALERT_REASONS: [(u32, &str); 13] = [
     (alert::reason::AXIS_BELOW_THRESHOLD, "axis_below"),
     (alert::reason::SURFACE_BELOW_THRESHOLD, "surface_below"),
     (alert::reason::NEURAL_BELOW_THRESHOLD, "neural_below"),
@@ -193,6 +199,12 @@ const ALERT_REASONS: [(u32, &str); 10] = [
     (alert::reason::BUDGET_MISSED, "budget_missed"),
     (alert::reason::DISAGREEMENT, "disagreement"),
     (alert::reason::SAMPLES_LOST, "samples_lost"),
+    (alert::reason::PREDICTED_BELOW, "predicted_below"),
+    (
+        alert::reason::PREDICTION_UNAVAILABLE,
+        "prediction_unavailable",
+    ),
+    (alert::reason::PREDICTION_MISSING, "prediction_missing"),
 ];
 
 pub fn alert_reason_names(bits: u32) -> Vec<&'static str> {
@@ -216,6 +228,9 @@ struct AlertOut {
     reason: u32,
     reason_names: Vec<&'static str>,
     estimates: u32,
+    axis_rate_m_s: f64,
+    predicted_axis_m: f64,
+    time_to_threshold_s: f64,
 }
 
 pub fn alert(a: &Alert, out: &mut Vec<u8>) {
@@ -231,6 +246,9 @@ pub fn alert(a: &Alert, out: &mut Vec<u8>) {
         reason: a.reason,
         reason_names: alert_reason_names(a.reason),
         estimates: a.estimates,
+        axis_rate_m_s: a.axis_rate_m_s,
+        predicted_axis_m: a.predicted_axis_m,
+        time_to_threshold_s: a.time_to_threshold_s,
     };
     write(out, &v);
 }
@@ -466,6 +484,10 @@ pub fn arm_geometry_schema() -> String {
             ("flags", int()),
             ("reason", int()),
             ("valid", boolean()),
+            (
+                "point_velocities",
+                array(array(vec3(), clearance_messages::MODEL_POINTS), 2),
+            ),
         ]),
     )
 }
@@ -483,6 +505,8 @@ pub fn clearance_schema() -> String {
             ("flags", int()),
             ("reason", int()),
             ("valid", boolean()),
+            ("axis_rate_m_s", num()),
+            ("surface_rate_m_s", num()),
         ]),
     )
 }
@@ -521,6 +545,9 @@ pub fn alert_schema() -> String {
             ("reason", int()),
             ("reason_names", list(string())),
             ("estimates", int()),
+            ("axis_rate_m_s", num()),
+            ("predicted_axis_m", num()),
+            ("time_to_threshold_s", num()),
         ]),
     )
 }

@@ -317,6 +317,9 @@ mod tests {
             reason,
             estimates: 1,
             _pad2: 0,
+            axis_rate_m_s: f64::NAN,
+            predicted_axis_m: f64::NAN,
+            time_to_threshold_s: f64::NAN,
         }
     }
 

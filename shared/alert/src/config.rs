@@ -90,7 +90,20 @@ pub struct AlertConfig {
     /// Housekeeping tick of the live stage (ms): deadlines of Health and of pending neural
     /// estimates, the status line, shutdown.
     pub tick_ms: u64,
+    /// The stopping horizon (ms): WARNING (`predicted_below`) when the axis distance predicted
+    /// this far ahead at its current rate falls below `warn_axis_m`. The default is the sum of
+    /// the pipeline's worst fresh latency, the teleoperation stop and the Gen3's braking
+    /// (docs/prediction.md, with the figures used); 0 turns the prediction off.
+    pub horizon_ms: u64,
+    /// A sample without a prediction (its distance rates missing or invalid: joint velocities
+    /// invalid) is a FAULT (`prediction_missing`) instead of a notice.
+    pub prediction_required: bool,
 }
+
+/// The default stopping horizon (ms), derived in docs/prediction.md: 10 ms pipeline latency
+/// (the staleness limit: the oldest decision that is still fresh) + 20 ms teleoperation stop +
+/// 125 ms of Gen3 braking from 0.5 m/s, rounded up.
+pub const DEFAULT_HORIZON_MS: u64 = 160;
 
 impl Default for AlertConfig {
     fn default() -> Self {
@@ -115,6 +128,8 @@ impl Default for AlertConfig {
             status: StatusMode::Auto,
             status_interval_ms: 100,
             tick_ms: 10,
+            horizon_ms: DEFAULT_HORIZON_MS,
+            prediction_required: false,
         }
     }
 }
@@ -216,6 +231,20 @@ impl AlertConfig {
                 "must be within the staleness limit (staleness_limit_ms x 1000)",
             ));
         }
+        if self.horizon_ms > 10_000 {
+            return Err(bad(
+                "horizon_ms",
+                self.horizon_ms,
+                "must be at most 10000 (a linear prediction that far ahead means nothing)",
+            ));
+        }
+        if self.prediction_required && self.horizon_ms == 0 {
+            return Err(bad(
+                "prediction_required",
+                self.prediction_required,
+                "needs horizon_ms > 0 (0 turns the prediction off)",
+            ));
+        }
         for (field, v) in [
             ("neural_miss_limit", self.neural_miss_limit),
             ("disagreement_samples", self.disagreement_samples),
@@ -278,6 +307,19 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("warn_surface_m"), "{e}");
+        let e = AlertConfig::from_section_str("horizon_ms = 0\nprediction_required = true\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("prediction_required") && e.contains("horizon_ms"),
+            "{e}"
+        );
+        let e = AlertConfig::from_section_str("horizon_ms = 60000\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("horizon_ms = 60000"), "{e}");
+        let c = AlertConfig::from_section_str("horizon_ms = 0\n").unwrap();
+        assert_eq!(c.horizon_ms, 0);
         let e = AlertConfig::from_section_str("sound = \"loud\"\n")
             .unwrap_err()
             .to_string();

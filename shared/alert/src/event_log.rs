@@ -136,6 +136,9 @@ mod tests {
             link_r1: 4,
             link_r2: 8,
             source: DecisionSource::Analytical,
+            axis_rate_m_s: Some(-0.5),
+            predicted_axis_m: Some(0.11),
+            time_to_threshold_s: None,
         };
         log.write(&t).unwrap();
         log.write(&Transition {

@@ -15,11 +15,11 @@ pub mod sound;
 pub mod status;
 pub mod tone;
 
-pub use config::{AlertConfig, ConfigError, SoundKind, StatusMode};
+pub use config::{AlertConfig, ConfigError, SoundKind, StatusMode, DEFAULT_HORIZON_MS};
 pub use event_log::{EventLog, EventLogError, LoggedTransition};
 pub use offline::{final_states, replay, OfflineSample};
 pub use policy::{
     AnalyticalInput, Counters, Decision, DecisionSource, HealthInput, NeuralInput, Policy,
-    Transition,
+    Prediction, RateInput, Transition,
 };
 pub use reasons::{AlertState, Reasons};

@@ -2,7 +2,7 @@
 //! compare it with the live pipeline sample by sample, and replays use it to check a log.
 
 use crate::config::AlertConfig;
-use crate::policy::{AnalyticalInput, Decision, NeuralInput, Policy, Transition};
+use crate::policy::{AnalyticalInput, Decision, NeuralInput, Policy, RateInput, Transition};
 use crate::reasons::AlertState;
 use std::collections::BTreeMap;
 
@@ -15,6 +15,8 @@ pub struct OfflineSample {
     /// When the alert stage received the analytical sample (ns, same clock as `t_acquired_ns`;
     /// use `t_acquired_ns` itself when the arrival time is unknown: age 0).
     pub t_ns: u64,
+    /// The rates of the analytical distances, when the sample had them.
+    pub rate: Option<RateInput>,
 }
 
 impl OfflineSample {
@@ -24,7 +26,13 @@ impl OfflineSample {
             analytical,
             neural: None,
             t_ns: analytical.t_acquired_ns,
+            rate: None,
         }
+    }
+
+    /// The same sample with the rates of its distances.
+    pub fn with_rate(self, rate: Option<RateInput>) -> Self {
+        OfflineSample { rate, ..self }
     }
 }
 
@@ -40,7 +48,7 @@ pub fn replay(config: &AlertConfig, samples: &[OfflineSample]) -> (Vec<Decision>
         if let Some(n) = s.neural {
             policy.on_neural(n, s.t_ns);
         }
-        let mut d = policy.on_analytical(s.analytical, s.t_ns);
+        let mut d = policy.on_analytical_with_rate(s.analytical, s.rate, s.t_ns);
         d.provisional = false;
         decisions.push(d);
     }

@@ -14,6 +14,11 @@
 //! - WARNING (either estimate below its threshold, with hysteresis) is left only after
 //!   `hold_samples` consecutive samples without any warning reason.
 //! - Before any data has arrived the state is FAULT (stale input): silence is never SAFE.
+//! - Prediction: with the rates of the analytical distances, the distance `horizon_ms` ahead
+//!   (distance + rate x horizon) below the warning threshold is a warning reason
+//!   (`predicted_below`, same hysteresis and hold): it can only add a reason, so it raises the
+//!   state, never lowers it. A sample without valid rates has no prediction: a notice, or a
+//!   FAULT (`prediction_missing`) where `prediction_required`.
 
 use crate::config::AlertConfig;
 use crate::reasons::{AlertState, Reasons};
@@ -35,6 +40,28 @@ pub struct AnalyticalInput {
     /// The closest link pair (1-based, 8 = tool; 0 = unknown).
     pub link_r1: u8,
     pub link_r2: u8,
+}
+
+/// The rates of change of one sample's analytical distances (from the distance stage), m/s,
+/// negative = closing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RateInput {
+    pub axis_m_s: f64,
+    pub surface_m_s: f64,
+}
+
+/// What the rates say about the next `horizon_ms`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Prediction {
+    /// d/dt of the axis distance (m/s).
+    pub axis_rate_m_s: f64,
+    /// The axis distance predicted at the horizon, `axis + rate x horizon`, at least 0 (m).
+    pub predicted_axis_m: f64,
+    /// The surface distance predicted at the horizon (m).
+    pub predicted_surface_m: f64,
+    /// Time until the axis distance reaches `warn_axis_m` at the current rate (s): 0 at or
+    /// below it, infinite when it is not closing.
+    pub time_to_threshold_s: f64,
 }
 
 /// The neural estimate of one sample (from the infer stage).
@@ -92,6 +119,8 @@ pub struct Decision {
     pub source: DecisionSource,
     /// The neural estimate of this seq is still awaited (it may raise the state).
     pub provisional: bool,
+    /// The prediction of this sample, when it had valid rates and the prediction is on.
+    pub prediction: Option<Prediction>,
 }
 
 /// One change of the final state: a line of the event log.
@@ -110,6 +139,13 @@ pub struct Transition {
     pub link_r1: u8,
     pub link_r2: u8,
     pub source: DecisionSource,
+    /// The axis distance rate (m/s), when the decision had a prediction.
+    pub axis_rate_m_s: Option<f64>,
+    /// The axis distance predicted at the horizon (m), when the decision had a prediction.
+    pub predicted_axis_m: Option<f64>,
+    /// Time to the warning threshold at the current rate (s); null when not closing or
+    /// without a prediction.
+    pub time_to_threshold_s: Option<f64>,
 }
 
 /// Running counts, for the status line and the final summary.
@@ -129,6 +165,8 @@ pub struct Counters {
     pub stale: u64,
     pub warnings: u64,
     pub faults: u64,
+    /// Samples decided without a prediction (rates missing or invalid) while it was on.
+    pub prediction_unavailable: u64,
 }
 
 /// The part of the state that a sample changes; copied to decide a sample again.
@@ -162,6 +200,7 @@ struct Pending {
     before: Core,
     input: AnalyticalInput,
     external: Reasons,
+    prediction: Option<Prediction>,
     decision: Decision,
 }
 
@@ -219,6 +258,7 @@ impl Policy {
             link_r2: 0,
             source: DecisionSource::Deadline,
             provisional: false,
+            prediction: None,
         };
         Policy {
             surface_clear_m: config.surface_clear_m(),
@@ -274,13 +314,34 @@ impl Policy {
         std::mem::take(&mut self.transitions)
     }
 
-    /// An analytical sample arrived at `t_ns`: decide it (the fast path).
+    /// An analytical sample arrived at `t_ns`: decide it (the fast path). Without rates: with
+    /// the prediction on, the sample has none (see [`Policy::on_analytical_with_rate`]).
     pub fn on_analytical(&mut self, input: AnalyticalInput, t_ns: u64) -> Decision {
+        self.on_analytical_with_rate(input, None, t_ns)
+    }
+
+    /// An analytical sample with the rates of its distances arrived at `t_ns`: decide it.
+    pub fn on_analytical_with_rate(
+        &mut self,
+        input: AnalyticalInput,
+        rate: Option<RateInput>,
+        t_ns: u64,
+    ) -> Decision {
         if let Some(p) = self.pending.take() {
             self.finalize_missing(p);
         }
         self.counters.analytical += 1;
-        let external = self.sample_faults(&input, t_ns);
+        let mut external = self.sample_faults(&input, t_ns);
+        let prediction = self.predict(&input, rate);
+        let predicting = self.config.horizon_ms > 0;
+        if predicting && prediction.is_none() && !external.intersects(Reasons::INVALID_DATA) {
+            external |= if self.config.prediction_required {
+                Reasons::PREDICTION_MISSING
+            } else {
+                Reasons::PREDICTION_UNAVAILABLE
+            };
+            self.counters.prediction_unavailable += 1;
+        }
 
         // A neural estimate that came first is fused now; older early ones will never match.
         let mut neural = if !self.config.use_neural {
@@ -300,12 +361,20 @@ impl Policy {
         }
 
         let before = self.core;
-        let decision = self.decide(&input, external, neural, t_ns, DecisionSource::Analytical);
+        let decision = self.decide(
+            &input,
+            external,
+            prediction,
+            neural,
+            t_ns,
+            DecisionSource::Analytical,
+        );
         if matches!(neural, NeuralStatus::Pending) {
             self.pending = Some(Pending {
                 before,
                 input,
                 external,
+                prediction,
                 decision,
             });
         } else {
@@ -347,6 +416,7 @@ impl Policy {
                 let mut fused = self.decide(
                     &p.input,
                     p.external,
+                    p.prediction,
                     NeuralStatus::Fused(input.distance_m),
                     t_ns,
                     DecisionSource::Neural,
@@ -431,6 +501,36 @@ impl Policy {
         self.external_step(Reasons::NONE, t_ns, DecisionSource::Deadline)
     }
 
+    /// The prediction of a sample: none when the prediction is off, the sample's distances are
+    /// not usable, or its rates are missing or not finite.
+    fn predict(&self, a: &AnalyticalInput, rate: Option<RateInput>) -> Option<Prediction> {
+        let cfg = &self.config;
+        let rate = rate?;
+        let usable = cfg.horizon_ms > 0
+            && a.valid
+            && a.axis_m.is_finite()
+            && a.surface_m.is_finite()
+            && rate.axis_m_s.is_finite()
+            && rate.surface_m_s.is_finite();
+        if !usable {
+            return None;
+        }
+        let horizon_s = cfg.horizon_ms as f64 / 1000.0;
+        let time_to_threshold_s = if a.axis_m <= cfg.warn_axis_m {
+            0.0
+        } else if rate.axis_m_s < 0.0 {
+            (a.axis_m - cfg.warn_axis_m) / -rate.axis_m_s
+        } else {
+            f64::INFINITY
+        };
+        Some(Prediction {
+            axis_rate_m_s: rate.axis_m_s,
+            predicted_axis_m: (a.axis_m + rate.axis_m_s * horizon_s).max(0.0),
+            predicted_surface_m: a.surface_m + rate.surface_m_s * horizon_s,
+            time_to_threshold_s,
+        })
+    }
+
     /// Fault and notice reasons of a sample that do not depend on the policy state.
     fn sample_faults(&mut self, input: &AnalyticalInput, t_ns: u64) -> Reasons {
         let mut r = Reasons::NONE;
@@ -481,6 +581,7 @@ impl Policy {
         &mut self,
         a: &AnalyticalInput,
         external: Reasons,
+        prediction: Option<Prediction>,
         neural: NeuralStatus,
         t_ns: u64,
         source: DecisionSource,
@@ -501,6 +602,26 @@ impl Policy {
             }
             active |= core.below & (Reasons::AXIS_BELOW | Reasons::SURFACE_BELOW);
         }
+
+        // The predicted distances against the same thresholds and hysteresis: one more warning
+        // reason, so the prediction can raise the state and never lower it.
+        let predicted = match prediction {
+            Some(p) if analytical_ok => {
+                let held = core.below.contains(Reasons::PREDICTED_BELOW);
+                let axis = p.predicted_axis_m < cfg.warn_axis_m
+                    || (held && p.predicted_axis_m < cfg.clear_axis_m);
+                let surface = match (cfg.warn_surface_m, self.surface_clear_m) {
+                    (Some(warn), Some(clear)) => {
+                        p.predicted_surface_m < warn || (held && p.predicted_surface_m < clear)
+                    }
+                    _ => false,
+                };
+                axis || surface
+            }
+            _ => false,
+        };
+        core.below.set(Reasons::PREDICTED_BELOW, predicted);
+        active.set(Reasons::PREDICTED_BELOW, predicted);
 
         // The runs as they stood before this sample count too, so that a fused estimate never
         // clears a reason the provisional decision had.
@@ -548,6 +669,7 @@ impl Policy {
             link_r2: a.link_r2,
             source,
             provisional: matches!(neural, NeuralStatus::Pending),
+            prediction,
         }
     }
 
@@ -613,6 +735,9 @@ impl Policy {
             link_r1: d.link_r1,
             link_r2: d.link_r2,
             source: d.source,
+            axis_rate_m_s: d.prediction.map(|p| p.axis_rate_m_s),
+            predicted_axis_m: d.prediction.map(|p| p.predicted_axis_m),
+            time_to_threshold_s: d.prediction.and_then(|p| finite(p.time_to_threshold_s)),
         });
         self.final_state = d.state;
     }

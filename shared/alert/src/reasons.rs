@@ -69,15 +69,24 @@ impl Reasons {
     /// Notice: the neural estimate was missing, invalid or late for N consecutive samples (the
     /// second opinion is absent; the analytical path still decides).
     pub const NEURAL_MISSING: Reasons = Reasons(1 << 9);
+    /// The axis distance predicted over the stopping horizon (distance + rate x horizon; the
+    /// surface distance too where it has a threshold) is below the warning threshold, with the
+    /// same hysteresis: WARNING before the distance itself crosses.
+    pub const PREDICTED_BELOW: Reasons = Reasons(1 << 10);
+    /// Notice: no prediction for this sample (its distance rates are missing or invalid: joint
+    /// velocities invalid); the distance thresholds still decide.
+    pub const PREDICTION_UNAVAILABLE: Reasons = Reasons(1 << 11);
+    /// The prediction is required (`prediction_required`) and unavailable for this sample.
+    pub const PREDICTION_MISSING: Reasons = Reasons(1 << 12);
 
     /// The reasons that raise WARNING.
-    pub const WARNING_MASK: Reasons = Reasons(0b111);
+    pub const WARNING_MASK: Reasons = Reasons(0b100_0000_0111);
     /// The reasons that raise FAULT.
-    pub const FAULT_MASK: Reasons = Reasons(0b01_0111_1000);
+    pub const FAULT_MASK: Reasons = Reasons(0b1_0001_0111_1000);
     /// The reasons that are counted and shown but raise nothing.
-    pub const NOTICE_MASK: Reasons = Reasons(0b10_1000_0000);
+    pub const NOTICE_MASK: Reasons = Reasons(0b1010_1000_0000);
 
-    const NAMES: [(Reasons, &'static str); 10] = [
+    const NAMES: [(Reasons, &'static str); 13] = [
         (Reasons::AXIS_BELOW, "axis_below"),
         (Reasons::SURFACE_BELOW, "surface_below"),
         (Reasons::NEURAL_BELOW, "neural_below"),
@@ -88,6 +97,9 @@ impl Reasons {
         (Reasons::MISSED_BUDGET, "missed_budget"),
         (Reasons::DISAGREEMENT, "disagreement"),
         (Reasons::NEURAL_MISSING, "neural_missing"),
+        (Reasons::PREDICTED_BELOW, "predicted_below"),
+        (Reasons::PREDICTION_UNAVAILABLE, "prediction_unavailable"),
+        (Reasons::PREDICTION_MISSING, "prediction_missing"),
     ];
 
     pub fn bits(self) -> u32 {
@@ -136,17 +148,20 @@ impl Reasons {
 
     /// What the set bits mean, in words for the operator, most severe first; "clear" when none.
     pub fn words(self) -> String {
-        const WORDS: [(Reasons, &str); 10] = [
+        const WORDS: [(Reasons, &str); 13] = [
             (Reasons::STALE_INPUT, "blind: no fresh data"),
             (Reasons::STAGE_DOWN, "a stage is down"),
             (Reasons::INVALID_DATA, "invalid data"),
             (Reasons::SEQ_GAP, "samples lost"),
             (Reasons::DISAGREEMENT, "estimates disagree"),
+            (Reasons::PREDICTION_MISSING, "no prediction (required)"),
             (Reasons::AXIS_BELOW, "arms too close"),
             (Reasons::SURFACE_BELOW, "surfaces too close"),
             (Reasons::NEURAL_BELOW, "network: too close"),
+            (Reasons::PREDICTED_BELOW, "approaching fast"),
             (Reasons::MISSED_BUDGET, "late sample"),
             (Reasons::NEURAL_MISSING, "network absent"),
+            (Reasons::PREDICTION_UNAVAILABLE, "no prediction"),
         ];
         let words: Vec<&str> = WORDS
             .iter()
@@ -210,6 +225,11 @@ mod tests {
         assert!((Reasons::FAULT_MASK & Reasons::NOTICE_MASK).is_empty());
         assert_eq!(Reasons::MISSED_BUDGET.state(), AlertState::Safe);
         assert_eq!(Reasons::NEURAL_MISSING.state(), AlertState::Safe);
+        assert_eq!(Reasons::PREDICTED_BELOW.state(), AlertState::Warning);
+        assert_eq!(Reasons::PREDICTION_UNAVAILABLE.state(), AlertState::Safe);
+        assert_eq!(Reasons::PREDICTION_MISSING.state(), AlertState::Fault);
+        // The new bits come after the existing ones (the event log's reason_bits are stable).
+        assert_eq!(Reasons::PREDICTED_BELOW.bits(), 1 << 10);
     }
 
     #[test]

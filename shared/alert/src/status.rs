@@ -3,7 +3,7 @@
 //! interval.
 
 use crate::config::StatusMode;
-use crate::policy::{Counters, Decision};
+use crate::policy::{Counters, Decision, Prediction};
 use std::io::Write;
 
 /// The line for one interval.
@@ -45,8 +45,28 @@ fn neural(n: Option<(f64, f64)>) -> String {
     }
 }
 
+/// The prediction: the axis rate, the distance predicted at the horizon and the time to the
+/// threshold at the current rate (`--` when not closing); all `--` without a prediction.
+fn prediction(p: Option<Prediction>) -> String {
+    match p {
+        Some(p) => {
+            let ttt = if p.time_to_threshold_s.is_finite() {
+                format!("{:4.2} s", p.time_to_threshold_s.min(99.99))
+            } else {
+                "  -- ".into()
+            };
+            format!(
+                "rate {:+5.2} m/s pred {} m ttt {ttt}",
+                p.axis_rate_m_s,
+                metres(Some(p.predicted_axis_m))
+            )
+        }
+        None => "rate   --  m/s pred   --  m ttt   -- ".into(),
+    }
+}
+
 /// One line, no newline: the state and what it means in words first, then the figures:
-/// `WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | 1000 Hz lat 42/120 µs | W 3 F 1 late 0 | nn miss 0 late 0`
+/// `WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | rate -0.52 m/s pred 0.100 m ttt 0.00 s | 1000 Hz lat 42/120 µs | W 3 F 1 late 0 | nn miss 0 late 0`
 pub fn format_status(s: &StatusSnapshot) -> String {
     let d = &s.decision;
     let mut words = d.reasons.words();
@@ -54,12 +74,13 @@ pub fn format_status(s: &StatusSnapshot) -> String {
         words = format!("{words} ({detail})");
     }
     format!(
-        "{:<7}  {} | axis {} surf {} nn {} m | {:4.0} Hz lat {}/{} µs | W {} F {} late {} | nn miss {} late {}",
+        "{:<7}  {} | axis {} surf {} nn {} m | {} | {:4.0} Hz lat {}/{} µs | W {} F {} late {} | nn miss {} late {}",
         d.state.name(),
         words,
         metres(Some(d.axis_m)),
         metres(Some(d.surface_m)),
         neural(s.neural),
+        prediction(d.prediction),
         s.rate_hz,
         micros(s.latency_us),
         micros(s.max_latency_us),
@@ -209,6 +230,7 @@ mod tests {
             link_r2: 5,
             source: DecisionSource::Analytical,
             provisional: false,
+            prediction: None,
         }
     }
 
@@ -231,7 +253,48 @@ mod tests {
         });
         assert_eq!(
             line,
-            "WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | 1000 Hz lat 42/120 µs | W 3 F 1 late 2 | nn miss 7 late 0"
+            "WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | rate   --  m/s pred   --  m ttt   --  | 1000 Hz lat 42/120 µs | W 3 F 1 late 2 | nn miss 7 late 0"
+        );
+        let mut approaching = decision(AlertState::Warning, None);
+        approaching.reasons = Reasons::PREDICTED_BELOW;
+        approaching.axis_m = 0.3;
+        approaching.prediction = Some(Prediction {
+            axis_rate_m_s: -0.8,
+            predicted_axis_m: 0.172,
+            predicted_surface_m: 0.05,
+            time_to_threshold_s: 0.126,
+        });
+        let line = format_status(&StatusSnapshot {
+            decision: approaching,
+            neural: None,
+            rate_hz: 1000.0,
+            latency_us: None,
+            max_latency_us: None,
+            counters: Counters::default(),
+            detail: None,
+        });
+        assert!(
+            line.starts_with("WARNING  approaching fast | axis 0.300")
+                && line.contains("| rate -0.80 m/s pred 0.172 m ttt 0.13 s |"),
+            "{line}"
+        );
+        approaching.prediction = approaching.prediction.map(|p| Prediction {
+            axis_rate_m_s: 0.1,
+            time_to_threshold_s: f64::INFINITY,
+            ..p
+        });
+        let line = format_status(&StatusSnapshot {
+            decision: approaching,
+            neural: None,
+            rate_hz: 1000.0,
+            latency_us: None,
+            max_latency_us: None,
+            counters: Counters::default(),
+            detail: None,
+        });
+        assert!(
+            line.contains("rate +0.10 m/s pred 0.172 m ttt   --  |"),
+            "{line}"
         );
         let mut fault = decision(AlertState::Fault, None);
         fault.reasons = Reasons::STAGE_DOWN;

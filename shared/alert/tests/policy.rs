@@ -8,7 +8,8 @@ use AlertState::{Fault, Safe, Warning};
 
 const MS: u64 = 1_000_000;
 
-/// Small holds so that the rules show in a few samples.
+/// Small holds so that the rules show in a few samples; no prediction (tests/prediction.rs
+/// covers it), so that samples without rates carry no prediction notice.
 fn config() -> AlertConfig {
     AlertConfig {
         hold_samples: 3,
@@ -16,6 +17,7 @@ fn config() -> AlertConfig {
         neural_miss_limit: 3,
         disagreement_samples: 3,
         use_neural: false,
+        horizon_ms: 0,
         ..AlertConfig::default()
     }
 }
@@ -384,6 +386,7 @@ fn offline_replay_matches_the_live_order() {
                 neural: (!seq.is_multiple_of(7))
                     .then(|| neural(seq, a + 0.03 * ((seq % 5) as f64 - 2.0))),
                 t_ns: seq * MS + 200_000,
+                rate: None,
             }
         })
         .collect();

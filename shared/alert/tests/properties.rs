@@ -259,6 +259,7 @@ proptest! {
                     },
                     neural: nn.map(|d| NeuralInput { seq, t_acquired_ns: seq * MS, distance_m: d, valid: true }),
                     t_ns: seq * MS + 100_000,
+                    rate: None,
                 }
             })
             .collect();

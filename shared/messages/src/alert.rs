@@ -57,9 +57,17 @@ pub mod reason {
     /// Notice: the neural estimate has been absent (missing, late or invalid) for longer than
     /// its limit; the analytical path still decides. Raises no state by itself.
     pub const NEURAL_MISSING: u32 = 1 << 10;
+    /// The axis distance predicted over the stopping horizon (distance + rate x horizon) is
+    /// below the warning threshold (same hysteresis): WARNING before the distance itself is.
+    pub const PREDICTED_BELOW: u32 = 1 << 11;
+    /// Notice: no prediction for this sample (joint velocities missing or invalid); the
+    /// distance thresholds still decide. Raises no state by itself.
+    pub const PREDICTION_UNAVAILABLE: u32 = 1 << 12;
+    /// The prediction is required (`[alert] prediction_required`) and unavailable: FAULT.
+    pub const PREDICTION_MISSING: u32 = 1 << 13;
 
     /// Each bit with its name and what it means in words.
-    pub const ALL: [(u32, &str, &str); 11] = [
+    pub const ALL: [(u32, &str, &str); 14] = [
         (AXIS_BELOW_THRESHOLD, "axis_below", "arms too close"),
         (
             SURFACE_BELOW_THRESHOLD,
@@ -83,6 +91,21 @@ pub mod reason {
         ),
         (SAMPLES_LOST, "seq_gap", "samples lost"),
         (NEURAL_MISSING, "neural_missing", "network absent (notice)"),
+        (
+            PREDICTED_BELOW,
+            "predicted_below",
+            "approaching: predicted too close",
+        ),
+        (
+            PREDICTION_UNAVAILABLE,
+            "prediction_unavailable",
+            "no prediction (notice)",
+        ),
+        (
+            PREDICTION_MISSING,
+            "prediction_missing",
+            "required prediction unavailable",
+        ),
     ];
 
     /// The names of the set bits, in bit order.
@@ -106,6 +129,8 @@ pub mod estimates {
     pub const AXIS: u32 = 1 << 0;
     pub const SURFACE: u32 = 1 << 1;
     pub const NEURAL: u32 = 1 << 2;
+    /// The prediction (rate, predicted distance, time to threshold) is meaningful.
+    pub const PREDICTION: u32 = 1 << 3;
 }
 
 #[repr(C)]
@@ -129,6 +154,14 @@ pub struct Alert {
     /// [`estimates`] bits.
     pub estimates: u32,
     pub _pad2: u32,
+    /// d/dt of the axis distance (m/s, negative = closing); only with estimates::PREDICTION.
+    pub axis_rate_m_s: f64,
+    /// Axis distance predicted over the horizon, `axis_m + rate x horizon` (m); only with
+    /// estimates::PREDICTION.
+    pub predicted_axis_m: f64,
+    /// Time until the axis distance reaches the warning threshold at the current rate (s): 0 at
+    /// or below it, +infinity when not closing; NaN without estimates::PREDICTION.
+    pub time_to_threshold_s: f64,
 }
 
 impl Alert {

@@ -42,7 +42,16 @@ pub struct Clearance {
     pub flags: u32,
     /// [`crate::reason`] bits.
     pub reason: u32,
+    /// d/dt of `axis.distance_m` for its closest pair (m/s, negative = closing; the one-sided
+    /// rate, the most closing, where the pair switches: docs/prediction.md); only with
+    /// [`RATES_VALID`].
+    pub axis_rate_m_s: f64,
+    /// d/dt of `surface.distance_m` for its closest pair (m/s); only with [`RATES_VALID`].
+    pub surface_rate_m_s: f64,
 }
+
+/// Clearance: both rates are exact results of valid point velocities.
+pub const RATES_VALID: u32 = 1 << 1;
 
 impl Clearance {
     pub fn invalid(seq: u64, t_acquired_ns: u64, stamps: Stamps, reason: u32) -> Self {
@@ -54,10 +63,21 @@ impl Clearance {
             surface: ClosestPair::NONE,
             flags: 0,
             reason,
+            axis_rate_m_s: f64::NAN,
+            surface_rate_m_s: f64::NAN,
         }
     }
 
     pub fn is_valid(&self) -> bool {
         self.flags & VALID != 0 && self.reason & crate::reason::BLOCKING == 0
+    }
+
+    /// The rates of a valid sample, if they are there and finite.
+    pub fn rates(&self) -> Option<(f64, f64)> {
+        let ok = self.is_valid()
+            && self.flags & RATES_VALID != 0
+            && self.axis_rate_m_s.is_finite()
+            && self.surface_rate_m_s.is_finite();
+        ok.then_some((self.axis_rate_m_s, self.surface_rate_m_s))
     }
 }

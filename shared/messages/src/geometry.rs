@@ -9,6 +9,9 @@ pub const MODEL_POINTS: usize = 9;
 
 /// ArmGeometry / Clearance / NeuralClearance validity flag.
 pub const VALID: u32 = 1 << 0;
+/// ArmGeometry: `point_velocities` are the exact velocities of the points, from valid joint
+/// velocities (without it they are NaN and no distance rate can be computed).
+pub const VELOCITIES_VALID: u32 = 1 << 1;
 
 /// Both arms in robot 1's base frame.
 #[repr(C)]
@@ -30,6 +33,10 @@ pub struct ArmGeometry {
     /// [`crate::reason`] bits, carried from the ArmState plus fk's own.
     pub reason: u32,
     pub _pad2: u32,
+    /// Velocity of each point in `points` (m/s, robot 1's frame; the bases do not move), from
+    /// the joint velocities through the kinematic chain; meaningful only with
+    /// [`VELOCITIES_VALID`].
+    pub point_velocities: [[[f64; 3]; MODEL_POINTS]; 2],
 }
 
 impl ArmGeometry {
@@ -46,11 +53,23 @@ impl ArmGeometry {
             flags: 0,
             reason,
             _pad2: 0,
+            point_velocities: [[[f64::NAN; 3]; MODEL_POINTS]; 2],
         }
     }
 
     pub fn is_valid(&self) -> bool {
         self.flags & VALID != 0 && self.reason & crate::reason::BLOCKING == 0
+    }
+
+    /// Point velocities are there: VELOCITIES_VALID on valid geometry.
+    pub fn has_velocities(&self) -> bool {
+        self.is_valid() && self.flags & VELOCITIES_VALID != 0
+    }
+
+    /// The velocities of the chain points of `arm` (0 or 1).
+    pub fn chain_velocities(&self, arm: usize) -> &[[f64; 3]] {
+        let n = (self.point_count[arm] as usize).min(MODEL_POINTS);
+        &self.point_velocities[arm][..n]
     }
 
     /// The points of `arm` (0 or 1) that form its chain.

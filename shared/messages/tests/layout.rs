@@ -7,12 +7,15 @@ use std::mem::{align_of, size_of};
 fn sizes_and_alignment_are_stable() {
     assert_eq!(size_of::<Stamps>(), 40);
     assert_eq!(size_of::<RigidTransform>(), 96);
-    assert_eq!(size_of::<ArmState>(), 8 + 8 + 40 + 8 + 112 + 112 + 96 + 16 + 8);
-    assert_eq!(size_of::<ArmGeometry>(), 8 + 8 + 40 + 432 + 192 + 16);
+    assert_eq!(
+        size_of::<ArmState>(),
+        8 + 8 + 40 + 8 + 112 + 112 + 96 + 16 + 8
+    );
+    assert_eq!(size_of::<ArmGeometry>(), 8 + 8 + 40 + 432 + 192 + 16 + 432);
     assert_eq!(size_of::<ClosestPair>(), 64);
-    assert_eq!(size_of::<Clearance>(), 8 + 8 + 40 + 128 + 8);
+    assert_eq!(size_of::<Clearance>(), 8 + 8 + 40 + 128 + 8 + 16);
     assert_eq!(size_of::<NeuralClearance>(), 8 + 8 + 40 + 8 + 8 + 32 + 8);
-    assert_eq!(size_of::<Alert>(), 8 + 8 + 40 + 24 + 16);
+    assert_eq!(size_of::<Alert>(), 8 + 8 + 40 + 24 + 16 + 24);
     assert_eq!(size_of::<StageHealth>(), 80);
     assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 80 * MAX_STAGES);
     for a in [
@@ -104,6 +107,9 @@ fn alert_and_health_enums_fail_safe() {
         reason: 0,
         estimates: 0,
         _pad2: 0,
+        axis_rate_m_s: f64::NAN,
+        predicted_axis_m: f64::NAN,
+        time_to_threshold_s: f64::NAN,
     };
     assert_eq!(a.state(), AlertState::Fault);
     a.state = AlertState::Safe as u8;
