@@ -267,6 +267,56 @@ fn nan_and_out_of_range_joints_reach_alert_as_fault_never_safe() {
     assert!(left.seq >= 2050, "{log:?}");
 }
 
+/// The fast approach through the live pipeline: the joint velocities flow through fk and
+/// distance into the alert, whose first WARNING is the prediction's (`predicted_below`, with the
+/// predicted distance and the time to the threshold in the event log) well before the distance
+/// itself crosses 0.2 m, and the live sequence equals the offline library's.
+#[test]
+fn fast_approach_warns_on_the_prediction_before_the_threshold() {
+    let mut run = Run::new("").unwrap();
+    let recording = run.dir.join("session.csv");
+    let text = pipeline(
+        &run,
+        &format!(
+            "backend = \"mock\"\nscenario = \"{}\"\nrecord = \"{}\"",
+            scenario("fast_approach.toml"),
+            recording.display()
+        ),
+        NO_RESTART,
+    );
+    std::fs::write(&run.config, text).unwrap();
+    let live = on_samples(&run_to_end(&mut run));
+    let cfg = alert_config(&run);
+    assert!(cfg.horizon_ms > 0, "the prediction is on by default");
+    let (offline, axis) = offline_transitions(&recording, &cfg);
+    assert_eq!(
+        live, offline,
+        "live alert transitions differ from the offline library"
+    );
+    let text = std::fs::read_to_string(run.dir.join("alert-events.jsonl")).unwrap();
+    let first = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|v| v["to"] == "WARNING")
+        .expect("the fast approach warns");
+    assert_eq!(
+        first["reasons"],
+        serde_json::json!(["predicted_below"]),
+        "{first}"
+    );
+    let predicted = first["predicted_axis_m"].as_f64().unwrap();
+    let ttt = first["time_to_threshold_s"].as_f64().unwrap();
+    assert!(predicted < cfg.warn_axis_m && first["axis_m"].as_f64().unwrap() > cfg.warn_axis_m);
+    assert!(ttt > 0.0 && ttt < cfg.horizon_ms as f64 / 1000.0, "{first}");
+    // The first sample below the threshold (the recording's seqs start at 1).
+    let below = axis.iter().position(|d| *d < cfg.warn_axis_m).unwrap() as u64 + 1;
+    let seq = first["seq"].as_u64().unwrap();
+    assert!(
+        below >= seq + 100,
+        "predictive WARNING at seq {seq}, threshold crossed at {below}"
+    );
+}
+
 #[test]
 fn slow_noisy_threshold_crossing_warns_once_without_chattering() {
     let mut run = Run::new("").unwrap();
