@@ -16,14 +16,22 @@
 //! input_shape = [1, 48]
 //! output_shape = [1, 1]
 //! quantity = "axis_distance_m"
+//! anticipate_lead_us = 0                # opt-in: wake this long before the next sample is due,
+//!                                       # run the network once to warm it, poll for the sample
+//! anticipate_tail_us = 300              # ... and poll until this long after it was due
 //! ```
+//!
+//! Anticipation (docs/pipeline.md): asleep for a millisecond between samples, the network's
+//! weights (650 kB) leave the caches of a VM's core and one estimate takes about 85 us instead of
+//! 24 us, plus the wake-up of a halted vCPU. With `anticipate_lead_us` the stage runs warm for the
+//! sample that matters, at the price of one more network evaluation per sample and the polling.
 
 use clearance_messages::geometry::VALID;
 use clearance_messages::{
     fixed_str, reason, services, ArmState, NeuralClearance, Stage as StageId,
 };
 use clearance_neural::{Model, Signature};
-use clearance_runtime::Stage;
+use clearance_runtime::{Anticipation, Stage};
 use std::path::Path;
 
 /// `[infer]`: its schema is in clearance-config (the supervisor checks it at load too).
@@ -84,6 +92,9 @@ pub struct InferStage {
     model_id: u64,
     model_name: [u8; clearance_messages::MODEL_NAME_LEN],
     failures: u64,
+    anticipation: Option<Anticipation>,
+    /// The latest valid input, for the warm-up.
+    last_valid: Option<ArmState>,
 }
 
 impl InferStage {
@@ -102,6 +113,11 @@ impl InferStage {
             model_id: model_id(&bytes),
             model_name: fixed_str(&stem),
             failures: 0,
+            anticipation: (cfg.anticipate_lead_us > 0).then(|| Anticipation {
+                lead: std::time::Duration::from_micros(cfg.anticipate_lead_us),
+                tail: std::time::Duration::from_micros(cfg.anticipate_tail_us),
+            }),
+            last_valid: None,
         })
     }
 
@@ -130,6 +146,7 @@ impl Stage for InferStage {
         if !s.is_valid() {
             return n;
         }
+        self.last_valid = Some(*s);
         match self
             .model
             .predict(&s.q1(), &s.q2(), &s.base2.to_base_pose())
@@ -149,6 +166,21 @@ impl Stage for InferStage {
             }
         }
         n
+    }
+
+    fn anticipation(&self) -> Option<Anticipation> {
+        self.anticipation
+    }
+
+    /// One evaluation on the latest input, result dropped: the weights and the code are in the
+    /// caches when the next sample comes.
+    fn warm_up(&mut self) {
+        if let Some(s) = &self.last_valid {
+            let d = self
+                .model
+                .predict(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+            std::hint::black_box(d.ok());
+        }
     }
 }
 

@@ -31,6 +31,6 @@ pub use config::{load_section, load_table, read_table, Isolation, StageSettings}
 pub use error::RuntimeError;
 pub use ipc::{create_node, register_presence, Input, Output};
 pub use shutdown::Shutdown;
-pub use stage::{run_stage, RunSummary, Sample, Stage};
+pub use stage::{run_stage, Anticipation, RunSummary, Sample, Stage};
 
 pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;

@@ -11,6 +11,12 @@
 //! - a gap in `seq` (samples lost upstream): the output carries reason SEQ_GAP (invalid);
 //!   a smaller `seq` than before is a restarted source and starts a new stream;
 //! - the watched upstream stage dead or restarting in Health: outputs carry UPSTREAM_DOWN.
+//!
+//! Opt-in anticipation of a periodic input ([`Stage::anticipation`], docs/pipeline.md): a stage
+//! whose computation runs several times slower from cold caches (the neural network after a
+//! millisecond asleep on a VM: 24 us warm, 85 us cold) wakes `lead` before the next sample is
+//! due, warms up ([`Stage::warm_up`]) and polls its input until the sample arrives or `tail`
+//! after it was due. It costs CPU time every period; the other stages do not use it.
 
 use crate::config::StageSettings;
 use crate::error::{iox, RuntimeError};
@@ -26,10 +32,12 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::Service as IoxService;
 use iceoryx2::waitset::WaitSetRunResult;
 use std::fmt::Debug;
+use std::time::Duration;
 
 /// What the runtime needs to know about a payload.
 pub trait Sample: Debug + ZeroCopySend + Copy + 'static {
     fn seq(&self) -> u64;
+    fn t_acquired_ns(&self) -> u64;
     fn stamps_mut(&mut self) -> &mut Stamps;
     fn reason_mut(&mut self) -> &mut u32;
 }
@@ -38,6 +46,7 @@ macro_rules! impl_sample {
     ($($t:ty),*) => {$(
         impl Sample for $t {
             fn seq(&self) -> u64 { self.seq }
+            fn t_acquired_ns(&self) -> u64 { self.t_acquired_ns }
             fn stamps_mut(&mut self) -> &mut Stamps { &mut self.stamps }
             fn reason_mut(&mut self) -> &mut u32 { &mut self.reason }
         }
@@ -65,6 +74,75 @@ pub trait Stage {
 
     /// Called once when the loop ends.
     fn stop(&mut self) {}
+
+    /// Opt-in: anticipate the next sample of a periodic input (None: wait on the WaitSet only).
+    fn anticipation(&self) -> Option<Anticipation> {
+        None
+    }
+
+    /// Called `lead` before the next sample is due when anticipation is on: touch what
+    /// `process` needs (e.g. run the network once on the last input) so that it runs warm.
+    fn warm_up(&mut self) {}
+}
+
+/// When to wake before the next sample of a periodic input is due, and how long to poll for it
+/// after it was due before waiting on the WaitSet again.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Anticipation {
+    pub lead: Duration,
+    pub tail: Duration,
+}
+
+/// When the next sample of a periodic input is due, from the last 8 samples: the period is the
+/// median of their spacings, and the schedule's phase the earliest of them (a sample can be late,
+/// never early, so a late one moves the forecast not at all). None until a period is known.
+#[derive(Clone, Debug, Default)]
+pub struct Forecast {
+    /// (seq, acquisition time) of the latest samples of one stream, oldest first.
+    recent: Vec<(u64, u64)>,
+}
+
+impl Forecast {
+    const WINDOW: usize = 8;
+    /// Periods outside 0.1..100 ms are not a schedule (a stall, a slow source).
+    const PERIOD_NS: std::ops::RangeInclusive<u64> = 100_000..=100_000_000;
+
+    pub fn observe(&mut self, seq: u64, t_acquired_ns: u64) {
+        if let Some(&(last_seq, last_t)) = self.recent.last() {
+            let gap_ns = t_acquired_ns.saturating_sub(last_t);
+            if seq <= last_seq || gap_ns > *Self::PERIOD_NS.end() {
+                // A restarted source or a long silence: a new schedule.
+                self.recent.clear();
+            }
+        }
+        if self.recent.len() == Self::WINDOW {
+            self.recent.remove(0);
+        }
+        self.recent.push((seq, t_acquired_ns));
+    }
+
+    pub fn next_due_ns(&self) -> Option<u64> {
+        let mut periods = [0u64; Self::WINDOW];
+        let mut n = 0;
+        for w in self.recent.windows(2) {
+            let (ds, dt) = (w[1].0 - w[0].0, w[1].1.saturating_sub(w[0].1));
+            if ds == 1 && Self::PERIOD_NS.contains(&dt) {
+                periods[n] = dt;
+                n += 1;
+            }
+        }
+        if n == 0 {
+            return None;
+        }
+        let periods = &mut periods[..n];
+        periods.sort_unstable();
+        let period = periods[(n - 1) / 2];
+        let next_seq = self.recent.last()?.0 + 1;
+        self.recent
+            .iter()
+            .map(|&(seq, t)| t + (next_seq - seq) * period)
+            .min()
+    }
 }
 
 /// Counters of one run, logged at the end.
@@ -75,6 +153,10 @@ pub struct RunSummary {
     pub deadline_misses: u64,
     pub seq_gaps: u64,
     pub source_restarts: u64,
+    /// Anticipations (wake-ups before a forecast sample), and those in which the sample came
+    /// while polling.
+    pub anticipated: u64,
+    pub anticipation_hits: u64,
 }
 
 /// Tracks `seq` continuity of the input.
@@ -127,8 +209,6 @@ where
 {
     let name = T::STAGE.name();
     let input = Input::<S, T::In>::open(node, T::INPUT)?;
-    // The pipeline's source topic, to tell a stopped source two hops up from a silent upstream
-    // (a port factory only: no port, nothing received).
     let source = crate::ipc::pubsub::<S, ArmState>(node, services::ARM_STATE)?;
     let output = Output::<S, T::Out>::open(node, T::OUTPUT)?;
     let health = if settings.health_stage.is_empty() {
@@ -156,130 +236,88 @@ where
         ),
         None => None,
     };
-    let tick = ws
+    let _tick = ws
         .attach_interval(settings.tick())
         .map_err(iox("attach interval"))?;
+    let anticipation = stage.anticipation();
     tracing::info!(
         stage = name,
         input = T::INPUT,
         output = T::OUTPUT,
         deadline_ms = settings.input_deadline_ms,
+        anticipation = ?anticipation,
         "stage running"
     );
 
-    let mut summary = RunSummary::default();
-    let mut seq = SeqTracker::default();
-    let mut stale = false;
-    let mut down = false;
-    let mut failure: Option<RuntimeError> = None;
-
-    let mut on_event = |id: WaitSetAttachmentId<S>| {
-        let step = (|| -> Result<()> {
-            let event = id.has_event_from(&input_guard);
-            let missed = id.has_missed_deadline(&input_guard);
-            // On a missed deadline drain too: a sample published before our listener existed
-            // sits in the subscriber without a notification.
-            let mut drained = 0;
-            if event || missed {
-                drained = input.drain(|sample| {
-                    summary.received += 1;
-                    let mut extra = if down { reason::UPSTREAM_DOWN } else { 0 };
-                    match seq.observe(sample.seq()) {
-                        SeqEvent::Next => {}
-                        SeqEvent::Gap(lost) => {
-                            summary.seq_gaps += 1;
-                            extra |= reason::SEQ_GAP;
-                            tracing::warn!(
-                                stage = name,
-                                seq = sample.seq(),
-                                lost,
-                                "samples lost on the input"
-                            );
-                        }
-                        SeqEvent::Restart => {
-                            summary.source_restarts += 1;
-                            tracing::info!(
-                                stage = name,
-                                seq = sample.seq(),
-                                "input restarted its sequence"
-                            );
-                        }
-                    }
-                    if stale {
-                        stale = false;
-                        tracing::info!(stage = name, seq = sample.seq(), "input recovered");
-                    }
-                    let mut out = stage.process(sample);
-                    *out.reason_mut() |= extra;
-                    out.stamps_mut().set(T::STAGE, monotonic_ns());
-                    match output.publish(out) {
-                        Ok(()) => summary.published += 1,
-                        Err(e) => {
-                            if failure.is_none() {
-                                failure = Some(e);
-                            }
-                        }
-                    }
-                })?;
-            }
-            if missed && drained == 0 {
-                summary.deadline_misses += 1;
-                if !stale {
-                    stale = true;
-                    let deadline_ms = settings.input_deadline_ms;
-                    let upstream_publishers = input
-                        .publishers()
-                        .min(source.dynamic_config().number_of_publishers());
-                    match Silence::of(summary.received, upstream_publishers) {
-                        Silence::NotStarted => tracing::info!(
-                            stage = name,
-                            input = T::INPUT,
-                            deadline_ms,
-                            "input not flowing yet: waiting for its first sample"
-                        ),
-                        Silence::UpstreamStopped => tracing::info!(
-                            stage = name,
-                            input = T::INPUT,
-                            "input stopped: its publisher or the source is gone; publishing nothing until fresh data"
-                        ),
-                        Silence::Missed => tracing::warn!(
-                            stage = name,
-                            input = T::INPUT,
-                            deadline_ms,
-                            "input missed its deadline: publishing nothing until fresh data"
-                        ),
-                    }
-                }
-            }
-            if let (Some(h), Some(g)) = (&health, &health_guard) {
-                if id.has_event_from(g) {
-                    let mut latest = None;
-                    h.drain(|s| latest = Some(*s))?;
-                    if let Some(health) = latest {
-                        let now_down = upstream_down(&health, &settings.health_stage);
-                        if now_down != down {
-                            tracing::warn!(stage = name, upstream = %settings.health_stage, down = now_down, "upstream health changed");
-                            down = now_down;
-                        }
-                    }
-                }
-            }
-            let _ = &tick;
-            Ok(())
-        })();
-        if let Err(e) = step {
-            failure.get_or_insert(e);
-        }
-        if failure.is_some() || shutdown.requested() {
-            CallbackProgression::Stop
-        } else {
-            CallbackProgression::Continue
-        }
+    let mut flow = Flow {
+        name,
+        stage,
+        output: &output,
+        summary: RunSummary::default(),
+        seq: SeqTracker::default(),
+        stale: false,
+        down: false,
+        failure: None,
+        forecast: Forecast::default(),
+        anticipated: None,
     };
-
     let mut wait_error = None;
     loop {
-        match ws.wait_and_process(&mut on_event) {
+        // With anticipation, the wait ends `lead` before the next sample is due at the latest.
+        // Once per due time: a sample that does not come is waited for on the WaitSet.
+        let wake_at = anticipation.and_then(|a| {
+            let due = flow.forecast.next_due_ns()?;
+            (flow.anticipated != Some(due)).then(|| due.saturating_sub(a.lead.as_nanos() as u64))
+        });
+        let mut on_event = |id: WaitSetAttachmentId<S>| {
+            let step = (|| -> Result<()> {
+                let event = id.has_event_from(&input_guard);
+                let missed = id.has_missed_deadline(&input_guard);
+                let mut drained = 0;
+                if event || missed {
+                    drained = input.drain(|sample| flow.on_sample(sample))?;
+                }
+                if missed && drained == 0 {
+                    let publishers = input
+                        .publishers()
+                        .min(source.dynamic_config().number_of_publishers());
+                    flow.on_missed_deadline(settings.input_deadline_ms, publishers);
+                }
+                if let (Some(h), Some(g)) = (&health, &health_guard) {
+                    if id.has_event_from(g) {
+                        let mut latest = None;
+                        h.drain(|s| latest = Some(*s))?;
+                        if let Some(health) = latest {
+                            flow.on_health(&health, &settings.health_stage);
+                        }
+                    }
+                }
+                Ok(())
+            })();
+            if let Err(e) = step {
+                flow.failure.get_or_insert(e);
+            }
+            if flow.failure.is_some() || shutdown.requested() {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        };
+        let result = match wake_at {
+            // epoll waits whole milliseconds, rounded up: wait the whole ones on the WaitSet
+            // (events are handled meanwhile), sleep the rest to the exact time.
+            Some(t) => match t.saturating_sub(monotonic_ns()) / 1_000_000 {
+                0 => {
+                    sleep_until_ns(t);
+                    Ok(WaitSetRunResult::AllEventsHandled)
+                }
+                ms => {
+                    ws.wait_and_process_once_with_timeout(&mut on_event, Duration::from_millis(ms))
+                }
+            },
+            None => ws.wait_and_process_once(&mut on_event),
+        };
+        match result {
             Ok(WaitSetRunResult::AllEventsHandled) | Ok(WaitSetRunResult::Interrupt) => {}
             Ok(_) => break,
             Err(e) => {
@@ -290,16 +328,168 @@ where
                 break;
             }
         }
-        if shutdown.requested() {
+        if flow.failure.is_some() || shutdown.requested() {
             break;
         }
+        if let (Some(a), Some(t)) = (anticipation, wake_at) {
+            if monotonic_ns() >= t {
+                flow.anticipated = flow.forecast.next_due_ns();
+                if let Err(e) = flow.anticipate(&input, a, shutdown) {
+                    flow.failure.get_or_insert(e);
+                    break;
+                }
+            }
+        }
     }
-    let failure = failure.or(wait_error);
+    let failure = flow.failure.take().or(wait_error);
+    let summary = flow.summary;
     stage.stop();
     tracing::info!(stage = name, ?summary, "stage stopped");
     match failure {
         Some(e) => Err(e),
         None => Ok(summary),
+    }
+}
+
+/// Sleep until CLOCK_MONOTONIC reaches `t_ns` (at once if it has).
+fn sleep_until_ns(t_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: plain syscall on a timespec we own; a null remainder is allowed with ABSTIME. An
+    // EINTR only ends the sleep early (the caller then polls a little longer).
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        );
+    }
+}
+
+/// The state of a running stage between WaitSet wake-ups.
+struct Flow<'a, S: IoxService, T: Stage> {
+    name: &'static str,
+    stage: &'a mut T,
+    output: &'a Output<S, T::Out>,
+    summary: RunSummary,
+    seq: SeqTracker,
+    stale: bool,
+    down: bool,
+    failure: Option<RuntimeError>,
+    forecast: Forecast,
+    /// The due time of the latest anticipation.
+    anticipated: Option<u64>,
+}
+
+impl<S: IoxService, T: Stage> Flow<'_, S, T> {
+    /// One input sample: sequence checks, process, stamp, publish.
+    fn on_sample(&mut self, sample: &T::In) {
+        let name = self.name;
+        self.summary.received += 1;
+        self.forecast.observe(sample.seq(), sample.t_acquired_ns());
+        let mut extra = if self.down { reason::UPSTREAM_DOWN } else { 0 };
+        match self.seq.observe(sample.seq()) {
+            SeqEvent::Next => {}
+            SeqEvent::Gap(lost) => {
+                self.summary.seq_gaps += 1;
+                extra |= reason::SEQ_GAP;
+                tracing::warn!(
+                    stage = name,
+                    seq = sample.seq(),
+                    lost,
+                    "samples lost on the input"
+                );
+            }
+            SeqEvent::Restart => {
+                self.summary.source_restarts += 1;
+                tracing::info!(
+                    stage = name,
+                    seq = sample.seq(),
+                    "input restarted its sequence"
+                );
+            }
+        }
+        if self.stale {
+            self.stale = false;
+            tracing::info!(stage = name, seq = sample.seq(), "input recovered");
+        }
+        let mut out = self.stage.process(sample);
+        *out.reason_mut() |= extra;
+        out.stamps_mut().set(T::STAGE, monotonic_ns());
+        match self.output.publish(out) {
+            Ok(()) => self.summary.published += 1,
+            Err(e) => {
+                self.failure.get_or_insert(e);
+            }
+        }
+    }
+
+    /// The input's deadline passed with nothing received: count it, log once per silence.
+    fn on_missed_deadline(&mut self, deadline_ms: u64, upstream_publishers: usize) {
+        self.summary.deadline_misses += 1;
+        if self.stale {
+            return;
+        }
+        self.stale = true;
+        let (stage, input) = (self.name, T::INPUT);
+        match Silence::of(self.summary.received, upstream_publishers) {
+            Silence::NotStarted => tracing::info!(
+                stage,
+                input,
+                deadline_ms,
+                "input not flowing yet: waiting for its first sample"
+            ),
+            Silence::UpstreamStopped => tracing::info!(
+                stage,
+                input,
+                "input stopped: its publisher or the source is gone; publishing nothing until fresh data"
+            ),
+            Silence::Missed => tracing::warn!(
+                stage,
+                input,
+                deadline_ms,
+                "input missed its deadline: publishing nothing until fresh data"
+            ),
+        }
+    }
+
+    fn on_health(&mut self, health: &Health, upstream: &str) {
+        let now_down = upstream_down(health, upstream);
+        if now_down != self.down {
+            tracing::warn!(stage = self.name, upstream = %upstream, down = now_down, "upstream health changed");
+            self.down = now_down;
+        }
+    }
+
+    /// Woken `lead` before the next sample is due: warm up, then poll the input until a sample
+    /// arrives (handled at once, with its notifications) or `tail` after it was due.
+    fn anticipate(
+        &mut self,
+        input: &Input<S, T::In>,
+        a: Anticipation,
+        shutdown: &Shutdown,
+    ) -> Result<()> {
+        let Some(due) = self.forecast.next_due_ns() else {
+            return Ok(());
+        };
+        self.summary.anticipated += 1;
+        self.stage.warm_up();
+        let give_up = due + a.tail.as_nanos() as u64;
+        loop {
+            if input.receive_pending(|sample| self.on_sample(sample))? > 0 {
+                self.summary.anticipation_hits += 1;
+                // Consume the notifications of what was taken (and take anything newer).
+                input.drain(|sample| self.on_sample(sample))?;
+                return Ok(());
+            }
+            if monotonic_ns() >= give_up || shutdown.requested() {
+                return Ok(());
+            }
+            std::hint::spin_loop();
+        }
     }
 }
 
@@ -325,6 +515,43 @@ impl Silence {
         } else {
             Silence::Missed
         }
+    }
+}
+
+#[cfg(test)]
+mod forecast_tests {
+    use super::Forecast;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn the_next_sample_is_due_one_period_after_the_schedule_of_the_recent_ones() {
+        let mut f = Forecast::default();
+        assert_eq!(f.next_due_ns(), None);
+        f.observe(1, MS);
+        assert_eq!(f.next_due_ns(), None, "no period from one sample");
+        f.observe(2, 2 * MS);
+        assert_eq!(f.next_due_ns(), Some(3 * MS));
+        // A late sample (0.4 ms) moves nothing: the next one is due on the schedule.
+        f.observe(3, 3 * MS + 400_000);
+        assert_eq!(f.next_due_ns(), Some(4 * MS));
+        f.observe(4, 4 * MS + 10);
+        assert_eq!(f.next_due_ns(), Some(5 * MS));
+    }
+
+    #[test]
+    fn a_gap_keeps_the_schedule_a_restart_or_a_long_silence_starts_a_new_one() {
+        let mut f = Forecast::default();
+        f.observe(1, MS);
+        f.observe(2, 2 * MS);
+        f.observe(4, 4 * MS); // one sample lost: same schedule
+        assert_eq!(f.next_due_ns(), Some(5 * MS));
+        f.observe(1, 4 * MS + 500_000); // a restart
+        assert_eq!(f.next_due_ns(), None);
+        f.observe(2, 5 * MS + 500_000);
+        assert_eq!(f.next_due_ns(), Some(6 * MS + 500_000));
+        f.observe(3, 505 * MS); // 500 ms of silence
+        assert_eq!(f.next_due_ns(), None);
     }
 }
 

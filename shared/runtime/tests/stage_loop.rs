@@ -6,8 +6,8 @@ use clearance_messages::{
     SourceKind, Stage as StageId, StageHealth, StageStatus,
 };
 use clearance_runtime::{
-    config::unique_suffix, create_node, run_stage, Input, Isolation, Output, Shutdown, Stage,
-    StageSettings,
+    config::unique_suffix, create_node, run_stage, Anticipation, Input, Isolation, Output,
+    Shutdown, Stage, StageSettings,
 };
 use iceoryx2::prelude::*;
 use std::time::Duration;
@@ -160,4 +160,108 @@ fn an_input_sees_its_publisher_come_and_go() {
     assert_eq!(input.publishers(), 1);
     drop(output);
     assert_eq!(input.publishers(), 0);
+}
+
+/// Echo with anticipation: counts its warm-ups.
+struct Anticipating {
+    warm_ups: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl Stage for Anticipating {
+    type In = ArmState;
+    type Out = Clearance;
+    const STAGE: StageId = StageId::Distance;
+    const INPUT: &'static str = services::ARM_STATE;
+    const OUTPUT: &'static str = services::CLEARANCE;
+
+    fn process(&mut self, s: &ArmState) -> Clearance {
+        Echo.process(s)
+    }
+
+    fn anticipation(&self) -> Option<Anticipation> {
+        Some(Anticipation {
+            lead: Duration::from_micros(500),
+            tail: Duration::from_micros(300),
+        })
+    }
+
+    fn warm_up(&mut self) {
+        self.warm_ups
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// An anticipating stage takes every sample of a periodic input (on time, late and early), warms
+/// up before them, and once the input stops it waits instead of polling on.
+#[test]
+fn an_anticipating_stage_takes_every_sample_and_stops_polling_when_the_input_stops() {
+    use std::sync::atomic::Ordering;
+    let iso = Isolation {
+        prefix: Some(format!("rt{}_", unique_suffix())),
+        root: None,
+    };
+    let cfg = iso.iox_config().unwrap();
+    let shutdown = Shutdown::new();
+    let settings = StageSettings {
+        input_deadline_ms: 1000,
+        tick_ms: 50,
+        ..StageSettings::default()
+    };
+    let node = create_node::<local::Service>("test_driver", &cfg).unwrap();
+    let out = Input::<local::Service, Clearance>::open(&node, services::CLEARANCE).unwrap();
+    let arm = Output::<local::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
+    let warm_ups = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let (cfg2, sd2, set2, w2) = (
+        cfg.clone(),
+        shutdown.clone(),
+        settings.clone(),
+        warm_ups.clone(),
+    );
+    let worker = std::thread::spawn(move || {
+        let node = create_node::<local::Service>("anticipating_stage", &cfg2).unwrap();
+        run_stage(&node, &mut Anticipating { warm_ups: w2 }, &set2, &sd2)
+    });
+    assert!(arm.wait_for_subscribers(1, Duration::from_secs(5)));
+
+    // 200 samples every 2 ms, one of them 5 ms late and the one after it early (on schedule);
+    // each output read before the next sample (the test's reader buffers only 64).
+    let period = Duration::from_millis(2);
+    let start = std::time::Instant::now();
+    let mut seqs = Vec::new();
+    for seq in 1..=200u64 {
+        let mut due = start + period * seq as u32;
+        if seq == 100 {
+            due += Duration::from_millis(5);
+        }
+        std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
+        arm.publish(state(seq, seq as f64)).unwrap();
+        let c = out
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .expect("every sample comes out");
+        seqs.push(c.seq);
+    }
+    assert_eq!(seqs, (1..=200).collect::<Vec<_>>());
+    let warmed = warm_ups.load(Ordering::Relaxed);
+    assert!(warmed > 0, "the stage anticipated no sample");
+    // The input has stopped: at most one more anticipation (of the sample that never comes).
+    std::thread::sleep(Duration::from_millis(200));
+    let after = warm_ups.load(Ordering::Relaxed);
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(
+        warm_ups.load(Ordering::Relaxed),
+        after,
+        "still anticipating a stopped input"
+    );
+    assert!(
+        after <= warmed + 1,
+        "{after} warm-ups after the input stopped, {warmed} before"
+    );
+    shutdown.request();
+    let summary = worker.join().unwrap().unwrap();
+    assert_eq!((summary.received, summary.published), (200, 200));
+    assert!(
+        summary.anticipation_hits > 0 && summary.anticipation_hits <= summary.anticipated,
+        "{summary:?}"
+    );
 }

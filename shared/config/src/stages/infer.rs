@@ -9,6 +9,8 @@
 //! input_shape = [1, 48]
 //! output_shape = [1, 1]
 //! quantity = "axis_distance_m"
+//! anticipate_lead_us = 0                # opt-in anticipation (docs/pipeline.md); 0 = off
+//! anticipate_tail_us = 300
 //! ```
 
 use std::path::PathBuf;
@@ -31,6 +33,11 @@ pub struct InferConfig {
     pub input_shape: Option<[usize; 2]>,
     pub output_shape: Option<[usize; 2]>,
     pub quantity: Option<String>,
+    /// Opt-in anticipation: wake this long (µs) before the next sample is due, run the network
+    /// once to warm it and poll for the sample; 0 = off (docs/pipeline.md).
+    pub anticipate_lead_us: u64,
+    /// With anticipation: poll until this long (µs) after the sample was due, then wait.
+    pub anticipate_tail_us: u64,
 }
 
 impl Default for InferConfig {
@@ -42,6 +49,8 @@ impl Default for InferConfig {
             input_shape: None,
             output_shape: None,
             quantity: None,
+            anticipate_lead_us: 0,
+            anticipate_tail_us: 300,
         }
     }
 }
@@ -52,6 +61,15 @@ impl Table for InferConfig {
     /// The model and its card must exist (their contents are checked by the stage at load).
     fn verify(&self, doc: &Document) -> Result<(), Invalid> {
         self.stage.verify()?;
+        // Beyond a 10 ms period anticipation saves nothing worth its CPU time.
+        for (key, us) in [
+            ("anticipate_lead_us", self.anticipate_lead_us),
+            ("anticipate_tail_us", self.anticipate_tail_us),
+        ] {
+            if us > 10_000 {
+                return Err(Invalid::new(key, format!("{us} µs is above 10000")));
+            }
+        }
         let model = doc.resolve(&self.model);
         if !model.is_file() {
             return Err(Invalid::new(
