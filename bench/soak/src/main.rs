@@ -181,6 +181,8 @@ fn soak(args: &Args) -> Result<bool> {
                 "soak: not SAFE before {}: injected all the same",
                 fault.name
             );
+        } else if i > 0 {
+            readings.push(read_procs(&observer));
         }
         eprintln!("soak: [{}/{}] {}", i + 1, schedule.len(), fault.name);
         let inj = inject(fault, &observer, &run, disk.as_ref(), settle);
