@@ -6,7 +6,7 @@
 //! bytes, e.g. a whole session written by clearance-record) is read from its ArmState channel.
 
 use clearance_messages::arm_state::flags;
-use clearance_messages::{reason, ArmState, SourceKind};
+use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
 use std::fmt::Write as _;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -116,7 +116,17 @@ impl RecordingWriter {
     /// Reuses its buffers: no allocation per sample.
     pub fn write(&mut self, s: &ArmState, t_sources_ns: [u64; 3]) -> Result<(), RecordingError> {
         let out = match &mut self.format {
-            Format::Mcap(w) => return w.write(s).map_err(|e| RecordingError::Mcap(e.to_string())),
+            Format::Mcap(w) => {
+                // Missing in MCAP is null (NaN): never the placeholder base of an invalid one.
+                let mut s = *s;
+                if s.flags & flags::BASE_VALID == 0 {
+                    s.base2 = RigidTransform {
+                        position: [f64::NAN; 3],
+                        axes: [[f64::NAN; 3]; 3],
+                    };
+                }
+                return w.write(&s).map_err(|e| RecordingError::Mcap(e.to_string()));
+            }
             Format::Csv(out) => out,
         };
         let l = &mut self.line;

@@ -115,8 +115,19 @@ fn an_mcap_output_is_the_same_recording() {
         assert_eq!(p.q.map(f64::to_bits), q.q.map(f64::to_bits));
         assert_eq!(p.dq.map(f64::to_bits), q.dq.map(f64::to_bits));
         assert_eq!(
-            (p.seq, p.t_source_ns, p.base2, p.flags, p.reason),
-            (q.seq, q.t_source_ns, q.base2, q.flags, q.reason)
+            (p.seq, p.t_source_ns, p.flags, p.reason),
+            (q.seq, q.t_source_ns, q.flags, q.reason)
+        );
+        // Bit for bit: a missing base is NaN (empty CSV fields, JSON null) in both.
+        let bits = |position: [f64; 3], axes: [[f64; 3]; 3]| {
+            (
+                position.map(f64::to_bits),
+                axes.map(|c| c.map(f64::to_bits)),
+            )
+        };
+        assert_eq!(
+            bits(p.base2.position, p.base2.axes),
+            bits(q.base2.position, q.base2.axes)
         );
         assert_eq!(x.t_receive_ns, y.t_receive_ns);
     }
