@@ -3,6 +3,8 @@
 
     cargo run --release -p clearance --example prediction_eval -- /tmp/prediction
     python3 scripts/prediction-plots.py /tmp/prediction/fast_approach.csv docs/prediction-fast-approach.png
+    cargo run --release -p clearance --example prediction_eval -- /tmp/prediction approach
+    python3 scripts/prediction-plots.py /tmp/prediction/approach.csv docs/prediction-approach.png
 
 Needs scripts/requirements-prediction.txt (numpy, matplotlib, pinned)."""
 import sys
@@ -58,7 +60,8 @@ def main():
             ax.axvline(x, color=c, lw=0.8)
             ax.annotate(name, (x, ax.get_ylim()[1] * 0.92), rotation=90, ha="right",
                         va="top", fontsize=8, color=c)
-        ax.set_title(f"fast approach: the predictive warning leads the plain one by "
+        name = src.rsplit("/", 1)[-1].removesuffix(".csv").replace("_", " ")
+        ax.set_title(f"{name}: the predictive warning leads the plain one by "
                      f"{(first_plain - first_pred) * 1000:.0f} ms")
     ax.set_ylabel("m")
     ax.set_ylim(bottom=0)

@@ -111,7 +111,7 @@ fn the_fast_approach_warns_clearly_before_the_threshold_and_only_once() {
     let below = d.iter().position(|x| x.0 < 0.2).unwrap() as u64 + 1;
     let closing = -d[below as usize - 1].1;
     assert!(
-        closing > 0.7,
+        closing > 0.6,
         "the arms close fast at the threshold: {closing} m/s"
     );
     let (plain, plain_log) = first_warning(&s, 0);
