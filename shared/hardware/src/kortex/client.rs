@@ -846,3 +846,61 @@ impl ArmClient {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn permanent_errors_are_told_apart_from_transient_ones() {
+        let peer: SocketAddr = "127.0.0.1:10000".parse().unwrap();
+        let remote = |function, code| KortexError::Remote {
+            peer,
+            function,
+            code,
+            sub_code: 0,
+            message: String::new(),
+        };
+        assert_eq!(
+            remote(uid::CREATE_SESSION, wire::error_code::DEVICE as u16).permanent(),
+            Some(PermanentError::AuthRefused)
+        );
+        assert_eq!(
+            remote(uid::REFRESH_FEEDBACK, wire::error_code::UNSUPPORTED as u16).permanent(),
+            Some(PermanentError::WrongFirmware)
+        );
+        let version = KortexError::Decode {
+            peer,
+            source: DecodeError::Version(2),
+        };
+        assert_eq!(version.permanent(), Some(PermanentError::WrongFirmware));
+        assert_eq!(
+            KortexError::Resolve("arm-1.invalid:10000".into()).permanent(),
+            Some(PermanentError::UnknownHost)
+        );
+        let timeout = KortexError::Timeout {
+            peer,
+            function: uid::REFRESH_FEEDBACK,
+            timeout: Duration::from_millis(3),
+        };
+        assert_eq!(timeout.permanent(), None);
+        assert_eq!(
+            remote(uid::REFRESH_FEEDBACK, wire::error_code::DEVICE as u16).permanent(),
+            None
+        );
+    }
+
+    #[test]
+    fn permanent_errors_back_off_doubling_to_the_limit() {
+        let mut cfg = ArmConfig::new("127.0.0.1", 1, 1);
+        cfg.reconnect_backoff_ms = 200;
+        cfg.permanent_backoff_max_ms = 5_000;
+        let c = ArmClient::new(cfg);
+        let ms = |n, p| c.retry_delay(n, p).as_millis() as u64;
+        assert_eq!((ms(1, false), ms(7, false)), (200, 200));
+        assert_eq!(
+            [1, 2, 3, 4, 5, 6, 40].map(|n| ms(n, true)),
+            [200, 400, 800, 1600, 3200, 5000, 5000]
+        );
+    }
+}
