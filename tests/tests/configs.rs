@@ -70,9 +70,21 @@ fn every_shipped_config_passes_check() {
             continue;
         }
         let (code, stdout, stderr) = check(&path);
+        pipelines += 1;
+        // The cart's file names the files its installation provides (the tracker's tool
+        // definitions under /etc/clearance): absent on a development machine, and then the only
+        // errors allowed.
+        let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error: ")).collect();
+        if code == 2
+            && !errors.is_empty()
+            && errors
+                .iter()
+                .all(|e| e.contains(" /etc/clearance/") && e.contains("not found"))
+        {
+            continue;
+        }
         assert_eq!(code, 0, "{}:\n{stderr}", path.display());
         assert!(stdout.contains(": ok ("), "{stdout}");
-        pipelines += 1;
     }
     assert!(pipelines >= 5, "demo, bench, bench-rt, cart, kortex-sim");
 }
@@ -223,6 +235,18 @@ fn broken() -> Vec<(&'static str, String, Vec<&'static str>)> {
                 "publishes = \"clearance/alert\"",
             ),
             vec!["(fk).publishes", "clearance-fk publishes \"clearance/arm_geometry\""],
+        ),
+        (
+            "a kortex table the backend refuses",
+            b.replace("backend = \"mock\"", "backend = \"kortex\"")
+                + "\n[kortex]\n[[kortex.arm]]\nhost = \"127.0.0.1\"\n",
+            vec!["[kortex] arm", "needs exactly two [[kortex.arm]] tables"],
+        ),
+        (
+            "a misspelt kortex key",
+            b.replace("backend = \"mock\"", "backend = \"kortex\"")
+                + "\n[kortex]\nrate_hz = 1000\n[kortex.tracker]\nhots = \"x\"\n",
+            vec!["[kortex]", "did you mean `host`"],
         ),
         (
             "not a pipeline file",

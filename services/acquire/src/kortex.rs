@@ -164,8 +164,41 @@ pub struct KortexSource {
     pub period: Duration,
 }
 
+impl KortexSection {
+    /// What [`KortexSource::start`] refuses, checked without connecting to anything (the
+    /// supervisor checks it at load, so that a wrong table is a config error, not a restart loop).
+    pub fn check(&self) -> Result<(), KortexSetupError> {
+        if self.arms.len() != 2 {
+            return Err(KortexSetupError::ArmCount(self.arms.len()));
+        }
+        if !(self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
+            return Err(KortexSetupError::Rate(self.rate_hz));
+        }
+        let t = &self.tracker;
+        match t.mode {
+            TrackerMode::Fixed if t.base2.is_none() => return Err(KortexSetupError::NoFixedBase),
+            TrackerMode::Fixed => {}
+            TrackerMode::Capi => {
+                if t.calibration.len() != 2 {
+                    return Err(KortexSetupError::Calibrations(t.calibration.len()));
+                }
+                BasePoseHold::new(&t.calibration[0], &t.calibration[1], t.max_age_ms)
+                    .map_err(|e| KortexSetupError::BadCalibration(e.to_string()))?;
+                if let Some(p) = t.roms.iter().find(|p| !p.is_file()) {
+                    return Err(KortexSetupError::Rom {
+                        path: p.clone(),
+                        source: std::io::ErrorKind::NotFound.into(),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 impl KortexSource {
     pub fn start(cfg: &KortexSection) -> Result<Self, KortexSetupError> {
+        cfg.check()?;
         if cfg.arms.len() != 2 {
             return Err(KortexSetupError::ArmCount(cfg.arms.len()));
         }

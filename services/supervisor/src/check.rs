@@ -177,7 +177,12 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
         return Ok(()); // reported by the table's own check
     };
     if doc.has("kortex") || cfg.backend == Backend::Kortex {
-        doc.table::<clearance_acquire::kortex::KortexSection>("kortex")?;
+        let kortex: clearance_acquire::kortex::KortexSection = doc.table("kortex")?;
+        if cfg.backend == Backend::Kortex {
+            kortex
+                .check()
+                .map_err(|e| doc.invalid("kortex", kortex_error(e)))?;
+        }
     }
     if let (Backend::Mock, Some(scenario), false) = (cfg.backend, &cfg.scenario, overridden) {
         let path = doc.resolve(scenario);
@@ -187,6 +192,19 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
         }
     }
     Ok(())
+}
+
+/// A `[kortex]` setup error as the key it names.
+fn kortex_error(e: clearance_acquire::kortex::KortexSetupError) -> Invalid {
+    use clearance_acquire::kortex::KortexSetupError as K;
+    let key = match &e {
+        K::ArmCount(_) => "arm",
+        K::Rate(_) => "rate_hz",
+        K::Calibrations(_) | K::BadCalibration(_) => "tracker.calibration",
+        K::NoFixedBase => "tracker.base2",
+        K::Rom { .. } => "tracker.roms",
+    };
+    Invalid::new(key, e.to_string())
 }
 
 /// The report of `--check`: one line per error.
