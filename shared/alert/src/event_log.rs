@@ -65,7 +65,9 @@ pub struct EventLog {
 }
 
 impl EventLog {
-    /// Create (truncate) the log at `path`, creating its folder if needed.
+    /// Open the log at `path` for appending, creating it and its folder if needed: a restarted
+    /// alert stage must not erase what the one before it wrote (scripts/demo gives each run its
+    /// own folder; a fixed path keeps every run's transitions, each with its time).
     pub fn create(path: &Path) -> Result<Self, EventLogError> {
         let io = |source| EventLogError::Io {
             path: path.to_owned(),
@@ -76,8 +78,7 @@ impl EventLog {
         }
         let file = OpenOptions::new()
             .create(true)
-            .write(true)
-            .truncate(true)
+            .append(true)
             .open(path)
             .map_err(io)?;
         Ok(EventLog {
@@ -147,7 +148,19 @@ mod tests {
         })
         .unwrap();
         assert_eq!(log.lines(), 2);
-        let text = std::fs::read_to_string(&path).unwrap();
+        // A restarted alert stage opens the same log: it appends, never erases.
+        drop(log);
+        let mut again = EventLog::create(&path).unwrap();
+        again
+            .write(&Transition {
+                seq: 44,
+                ..t.clone()
+            })
+            .unwrap();
+        let reopened = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(reopened.lines().count(), 3, "{reopened}");
+        assert!(reopened.lines().last().unwrap().contains("\"seq\":44"));
+        let text: String = reopened.lines().take(2).map(|l| format!("{l}\n")).collect();
         let lines: Vec<serde_json::Value> = text
             .lines()
             .map(|l| serde_json::from_str(l).unwrap())
@@ -161,7 +174,7 @@ mod tests {
         assert_eq!(lines[0]["source"], "analytical");
         assert_eq!(lines[1]["seq"], 43);
         let back = read(&path).unwrap();
-        assert_eq!(back.len(), 2);
+        assert_eq!(back.len(), 3);
         assert_eq!(
             (back[0].seq, back[0].from, back[0].to),
             (42, AlertState::Safe, AlertState::Warning)
