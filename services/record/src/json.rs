@@ -253,7 +253,7 @@ pub fn alert(a: &Alert, out: &mut Vec<u8>) {
     write(out, &v);
 }
 
-const FAULTS: [(u32, &str); 8] = [
+const FAULTS: [(u32, &str); 9] = [
     (fault::CRASHED, "crashed"),
     (fault::RESTARTING, "restarting"),
     (fault::DEAD, "dead"),
@@ -262,6 +262,7 @@ const FAULTS: [(u32, &str); 8] = [
     (fault::END_TO_END_BUDGET, "end_to_end_budget"),
     (fault::INPUT_CLOSED, "input_closed"),
     (fault::START_FAILED, "start_failed"),
+    (fault::SOURCE_REFUSED, "source_refused"),
 ];
 
 fn fault_names(bits: u32) -> Vec<&'static str> {
@@ -284,6 +285,8 @@ struct StageOut<'a> {
     input: &'static str,
     faults: u32,
     fault_names: Vec<&'static str>,
+    /// Permanent errors of its hardware source (bits of `source_error`), 0 when none.
+    source_errors: u32,
 }
 
 fn stage(s: &StageHealth) -> StageOut<'_> {
@@ -309,6 +312,7 @@ fn stage(s: &StageHealth) -> StageOut<'_> {
         },
         faults: s.faults,
         fault_names: fault_names(s.faults),
+        source_errors: s.source_errors,
     }
 }
 
@@ -564,6 +568,7 @@ pub fn health_schema() -> String {
         ("input", string()),
         ("faults", int()),
         ("fault_names", list(string())),
+        ("source_errors", int()),
     ]);
     titled(
         "clearance.Health",

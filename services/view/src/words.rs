@@ -41,7 +41,7 @@ pub fn alert_reasons(bits: u32, warn_m: f64) -> Vec<String> {
 
 /// The fault bits of a stage in words.
 pub fn stage_faults(bits: u32) -> Vec<&'static str> {
-    const TABLE: [(u32, &str); 8] = [
+    const TABLE: [(u32, &str); 9] = [
         (fault::CRASHED, "crashed"),
         (fault::RESTARTING, "restarting"),
         (fault::DEAD, "dead"),
@@ -50,6 +50,10 @@ pub fn stage_faults(bits: u32) -> Vec<&'static str> {
         (fault::INPUT_CLOSED, "input closed"),
         (fault::HOP_BUDGET, "hop over budget"),
         (fault::END_TO_END_BUDGET, "end to end over budget"),
+        (
+            fault::SOURCE_REFUSED,
+            "source refuses it (check credentials, host, firmware)",
+        ),
     ];
     TABLE
         .iter()
