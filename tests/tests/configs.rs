@@ -74,7 +74,10 @@ fn every_shipped_config_passes_check() {
         // The cart's file names the files its installation provides (the tracker's tool
         // definitions under /etc/clearance): absent on a development machine, and then the only
         // errors allowed.
-        let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error: ")).collect();
+        let errors: Vec<&str> = stderr
+            .lines()
+            .filter(|l| l.starts_with("error: "))
+            .collect();
         if code == 2
             && !errors.is_empty()
             && errors
