@@ -258,7 +258,8 @@ where
         stale: false,
         down: false,
         failure: None,
-        forecast: Forecast::default(),
+        // Kept only for an anticipating stage: the others need no per-sample bookkeeping.
+        forecast: anticipation.map(|_| Forecast::default()),
         anticipated: None,
     };
     let mut wait_error = None;
@@ -266,7 +267,7 @@ where
         // With anticipation, the wait ends `lead` before the next sample is due at the latest.
         // Once per due time: a sample that does not come is waited for on the WaitSet.
         let wake_at = anticipation.and_then(|a| {
-            let due = flow.forecast.next_due_ns()?;
+            let due = flow.forecast.as_ref()?.next_due_ns()?;
             (flow.anticipated != Some(due)).then(|| due.saturating_sub(a.lead.as_nanos() as u64))
         });
         let mut on_event = |id: WaitSetAttachmentId<S>| {
@@ -333,7 +334,7 @@ where
         }
         if let (Some(a), Some(t)) = (anticipation, wake_at) {
             if monotonic_ns() >= t {
-                flow.anticipated = flow.forecast.next_due_ns();
+                flow.anticipated = flow.forecast.as_ref().and_then(Forecast::next_due_ns);
                 if let Err(e) = flow.anticipate(&input, a, shutdown) {
                     flow.failure.get_or_insert(e);
                     break;
@@ -379,7 +380,7 @@ struct Flow<'a, S: IoxService, T: Stage> {
     stale: bool,
     down: bool,
     failure: Option<RuntimeError>,
-    forecast: Forecast,
+    forecast: Option<Forecast>,
     /// The due time of the latest anticipation.
     anticipated: Option<u64>,
 }
@@ -389,7 +390,9 @@ impl<S: IoxService, T: Stage> Flow<'_, S, T> {
     fn on_sample(&mut self, sample: &T::In) {
         let name = self.name;
         self.summary.received += 1;
-        self.forecast.observe(sample.seq(), sample.t_acquired_ns());
+        if let Some(f) = &mut self.forecast {
+            f.observe(sample.seq(), sample.t_acquired_ns());
+        }
         let mut extra = if self.down { reason::UPSTREAM_DOWN } else { 0 };
         match self.seq.observe(sample.seq()) {
             SeqEvent::Next => {}
@@ -472,7 +475,7 @@ impl<S: IoxService, T: Stage> Flow<'_, S, T> {
         a: Anticipation,
         shutdown: &Shutdown,
     ) -> Result<()> {
-        let Some(due) = self.forecast.next_due_ns() else {
+        let Some(due) = self.forecast.as_ref().and_then(Forecast::next_due_ns) else {
             return Ok(());
         };
         self.summary.anticipated += 1;
