@@ -43,13 +43,19 @@ fn state(seq: u64, q0: f64) -> ArmState {
     s
 }
 
-#[test]
-fn stage_loop_stamps_flags_and_stops() {
-    let iso = Isolation {
+/// An iceoryx2 config under a prefix of this test's own.
+fn isolated_config() -> iceoryx2::config::Config {
+    Isolation {
         prefix: Some(format!("rt{}_", unique_suffix())),
         root: None,
-    };
-    let cfg = iso.iox_config().unwrap();
+    }
+    .iox_config()
+    .unwrap()
+}
+
+#[test]
+fn stage_loop_stamps_flags_and_stops() {
+    let cfg = isolated_config();
     let shutdown = Shutdown::new();
     let settings = StageSettings {
         input_deadline_ms: 30,
@@ -148,11 +154,7 @@ fn stage_loop_stamps_flags_and_stops() {
 /// the first at info, the second as a missed deadline).
 #[test]
 fn an_input_sees_its_publisher_come_and_go() {
-    let iso = Isolation {
-        prefix: Some(format!("rp{}_", unique_suffix())),
-        root: None,
-    };
-    let cfg = iso.iox_config().unwrap();
+    let cfg = isolated_config();
     let node = create_node::<local::Service>("pub_count", &cfg).unwrap();
     let input = Input::<local::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
     assert_eq!(input.publishers(), 0);
@@ -196,11 +198,7 @@ impl Stage for Anticipating {
 #[test]
 fn an_anticipating_stage_takes_every_sample_and_stops_polling_when_the_input_stops() {
     use std::sync::atomic::Ordering;
-    let iso = Isolation {
-        prefix: Some(format!("rt{}_", unique_suffix())),
-        root: None,
-    };
-    let cfg = iso.iox_config().unwrap();
+    let cfg = isolated_config();
     let shutdown = Shutdown::new();
     let settings = StageSettings {
         input_deadline_ms: 1000,
