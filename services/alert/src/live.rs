@@ -2,9 +2,13 @@
 //! the analytical input and an interval tick), Alert out, and the event log, the sound sink and
 //! the status line driven from the policy's decisions and transitions.
 //!
-//! Pending neural estimates are always taken before each analytical sample is decided, so a
-//! neural estimate published before its analytical sample is always fused at once; one that
-//! comes later re-decides its sample (the policy guarantees the same final state either way).
+//! The neural estimate never wakes the stage: it is read (without a system call) before each
+//! analytical sample is decided and at every other wake-up (tick, deadline, Health). Its arrival
+//! thus never preempts the analytical path, which runs at lower priorities on the same CPU
+//! (docs/pipeline.md, "The neural path"). A neural estimate published before its analytical
+//! sample is fused at once; one that comes later re-decides its sample when the next sample or
+//! the tick wakes the stage, within the neural budget at 1 kHz (the policy guarantees the same
+//! final state either way).
 
 use crate::convert;
 use anyhow::{Context, Result};
@@ -13,7 +17,7 @@ use clearance_alert::{AlertConfig, Counters, Decision, DecisionSource, EventLog,
 use clearance_messages::{
     monotonic_ns, services, Alert, Clearance, Health, NeuralClearance, Stage, Stamps,
 };
-use clearance_runtime::{Input, Output, Shutdown};
+use clearance_runtime::{Input, Output, PolledInput, Shutdown};
 use iceoryx2::prelude::*;
 use std::io::{IsTerminal, Stdout};
 use std::time::Duration;
@@ -163,7 +167,7 @@ impl Fusion {
 pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) -> Result<Summary> {
     let clearance_in = Input::<ipc::Service, Clearance>::open(node, services::CLEARANCE)?;
     let neural_in = if config.use_neural {
-        Some(Input::<ipc::Service, NeuralClearance>::open(
+        Some(PolledInput::<ipc::Service, NeuralClearance>::open(
             node,
             services::NEURAL_CLEARANCE,
         )?)
@@ -211,13 +215,6 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
     let clearance_guard = ws
         .attach_deadline(clearance_in.listener(), config.staleness_check())
         .map_err(iox("attach the Clearance deadline"))?;
-    let neural_guard = match &neural_in {
-        Some(n) => Some(
-            ws.attach_notification(n.listener())
-                .map_err(iox("attach NeuralClearance"))?,
-        ),
-        None => None,
-    };
     let health_guard = ws
         .attach_notification(health_in.listener())
         .map_err(iox("attach Health"))?;
@@ -240,23 +237,23 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
                     }
                 }
             };
-            if let Some(n) = &neural_in {
-                if neural_guard.as_ref().is_some_and(|g| id.has_event_from(g)) {
-                    n.drain(|s| keep(f.neural(s)))?;
+            // Neural estimates published before a sample are taken first, without a system call.
+            let take_neural = |f: &mut Fusion, keep: &mut dyn FnMut(Result<()>)| {
+                if let Some(n) = &neural_in {
+                    let taken = n.receive_pending(|s| keep(f.neural(s)));
+                    keep(taken.map(|_| ()).map_err(Into::into));
                 }
-            }
+            };
             if id.has_event_from(&clearance_guard) {
-                // Neural estimates published before a sample are taken first; on the analytical
-                // path without a system call (their own wake-up consumes the notifications).
                 clearance_in.drain(|c| {
-                    if let Some(n) = &neural_in {
-                        let taken = n.receive_pending(|s| keep(f.neural(s)));
-                        keep(taken.map(|_| ()).map_err(Into::into));
-                    }
+                    take_neural(&mut f, &mut keep);
                     keep(f.analytical(c));
                 })?;
-            } else if id.has_missed_deadline(&clearance_guard) {
-                keep(f.tick(clearance_in.publishers() > 0));
+            } else {
+                take_neural(&mut f, &mut keep);
+                if id.has_missed_deadline(&clearance_guard) {
+                    keep(f.tick(clearance_in.publishers() > 0));
+                }
             }
             if id.has_event_from(&health_guard) {
                 health_in.drain(|h| keep(f.health(h)))?;

@@ -116,6 +116,7 @@ impl InferStage {
             anticipation: (cfg.anticipate_lead_us > 0).then(|| Anticipation {
                 lead: std::time::Duration::from_micros(cfg.anticipate_lead_us),
                 tail: std::time::Duration::from_micros(cfg.anticipate_tail_us),
+                poll: std::time::Duration::from_micros(cfg.anticipate_poll_us),
             }),
             last_valid: None,
         })

@@ -148,11 +148,66 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Output<S, T> {
     }
 }
 
-/// A subscriber paired with a listener on the service of the same name.
-pub struct Input<S: IoxService, T: Debug + ZeroCopySend + 'static> {
+/// A subscriber without a listener: read when another input wakes the stage, never a wake-up of
+/// its own. For an input that must not preempt the stage's main one: the alert stage reads the
+/// neural estimate this way, so that its arrival never interrupts the analytical path
+/// (docs/pipeline.md, "The neural path").
+pub struct PolledInput<S: IoxService, T: Debug + ZeroCopySend + 'static> {
     name: String,
     service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
     subscriber: Subscriber<S, T, ()>,
+}
+
+impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> PolledInput<S, T> {
+    pub fn open(node: &Node<S>, name: &str) -> Result<Self> {
+        let service = pubsub::<S, T>(node, name)?;
+        let subscriber = service
+            .subscriber_builder()
+            .create()
+            .map_err(iox(format!("create subscriber on {name:?}")))?;
+        Ok(PolledInput {
+            name: name.to_owned(),
+            service,
+            subscriber,
+        })
+    }
+
+    /// Number of publishers currently connected to the service.
+    pub fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    /// Hand the samples already received to `f` in order (no system call).
+    pub fn receive_pending(&self, mut f: impl FnMut(&T)) -> Result<usize> {
+        let mut n = 0;
+        while let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(iox_at("receive on", &self.name))?
+        {
+            f(&sample);
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// The next sample already received, if any.
+    fn receive_one(&self) -> Result<Option<T>> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(iox_at("receive on", &self.name))?
+            .map(|s| *s))
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// A subscriber paired with a listener on the service of the same name.
+pub struct Input<S: IoxService, T: Debug + ZeroCopySend + 'static> {
+    polled: PolledInput<S, T>,
     listener: Listener<S>,
 }
 
@@ -164,15 +219,8 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
             .listener_builder()
             .create()
             .map_err(iox(format!("create listener on {name:?}")))?;
-        let service = pubsub::<S, T>(node, name)?;
-        let subscriber = service
-            .subscriber_builder()
-            .create()
-            .map_err(iox(format!("create subscriber on {name:?}")))?;
         Ok(Input {
-            name: name.to_owned(),
-            service,
-            subscriber,
+            polled: PolledInput::open(node, name)?,
             listener,
         })
     }
@@ -180,7 +228,7 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
     /// Number of publishers currently connected to the service: 0 once the upstream process
     /// has stopped (its ports are gone), which tells a clean stop from a silent publisher.
     pub fn publishers(&self) -> usize {
-        self.service.dynamic_config().number_of_publishers()
+        self.polled.publishers()
     }
 
     /// The listener, to attach to a WaitSet.
@@ -198,7 +246,7 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
         let mut n = self.receive_pending(&mut f)?;
         self.listener
             .try_wait(|_| {})
-            .map_err(iox_at("listener on", &self.name))?;
+            .map_err(iox_at("listener on", self.name()))?;
         n += self.receive_pending(&mut f)?;
         Ok(n)
     }
@@ -207,29 +255,16 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
     /// notifications (no system call): for a second input read on another input's wake-up. The
     /// notifications stay pending, so the WaitSet wakes for this input again and [`Self::drain`]
     /// consumes them then.
-    pub fn receive_pending(&self, mut f: impl FnMut(&T)) -> Result<usize> {
-        let mut n = 0;
-        while let Some(sample) = self
-            .subscriber
-            .receive()
-            .map_err(iox_at("receive on", &self.name))?
-        {
-            f(&sample);
-            n += 1;
-        }
-        Ok(n)
+    pub fn receive_pending(&self, f: impl FnMut(&T)) -> Result<usize> {
+        self.polled.receive_pending(f)
     }
 
     /// Wait up to `timeout` for the next sample (tests and tools; stages use the WaitSet loop).
     pub fn recv_timeout(&self, timeout: std::time::Duration) -> Result<Option<T>> {
         let end = std::time::Instant::now() + timeout;
         loop {
-            if let Some(s) = self
-                .subscriber
-                .receive()
-                .map_err(iox_at("receive on", &self.name))?
-            {
-                return Ok(Some(*s));
+            if let Some(s) = self.polled.receive_one()? {
+                return Ok(Some(s));
             }
             let now = std::time::Instant::now();
             if now >= end {
@@ -237,11 +272,11 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Input<S, T> {
             }
             self.listener
                 .timed_wait(|_| {}, end - now)
-                .map_err(iox_at("listener on", &self.name))?;
+                .map_err(iox_at("listener on", self.name()))?;
         }
     }
 
     pub fn name(&self) -> &str {
-        &self.name
+        self.polled.name()
     }
 }

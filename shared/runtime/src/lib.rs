@@ -29,7 +29,7 @@ pub mod stage;
 
 pub use config::{load_section, load_table, read_table, Isolation, StageSettings};
 pub use error::RuntimeError;
-pub use ipc::{create_node, register_presence, Input, Output};
+pub use ipc::{create_node, register_presence, Input, Output, PolledInput};
 pub use shutdown::Shutdown;
 pub use stage::{run_stage, Anticipation, RunSummary, Sample, Stage};
 

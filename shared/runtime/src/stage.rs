@@ -91,6 +91,9 @@ pub trait Stage {
 pub struct Anticipation {
     pub lead: Duration,
     pub tail: Duration,
+    /// Between two polls: zero spins (the fastest catch, but a spinning vCPU slows its host
+    /// sibling, measured in docs/pipeline.md); otherwise sleep this long, halting the CPU.
+    pub poll: Duration,
 }
 
 /// When the next sample of a periodic input is due, from the last 8 samples: the period is the
@@ -488,10 +491,15 @@ impl<S: IoxService, T: Stage> Flow<'_, S, T> {
                 input.drain(|sample| self.on_sample(sample))?;
                 return Ok(());
             }
-            if monotonic_ns() >= give_up || shutdown.requested() {
+            let now = monotonic_ns();
+            if now >= give_up || shutdown.requested() {
                 return Ok(());
             }
-            std::hint::spin_loop();
+            if a.poll.is_zero() {
+                std::hint::spin_loop();
+            } else {
+                sleep_until_ns((now + a.poll.as_nanos() as u64).min(give_up));
+            }
         }
     }
 }

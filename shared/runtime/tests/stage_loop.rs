@@ -167,6 +167,7 @@ fn an_input_sees_its_publisher_come_and_go() {
 /// Echo with anticipation: counts its warm-ups.
 struct Anticipating {
     warm_ups: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    poll: Duration,
 }
 
 impl Stage for Anticipating {
@@ -184,6 +185,7 @@ impl Stage for Anticipating {
         Some(Anticipation {
             lead: Duration::from_micros(500),
             tail: Duration::from_micros(300),
+            poll: self.poll,
         })
     }
 
@@ -197,6 +199,16 @@ impl Stage for Anticipating {
 /// up before them, and once the input stops it waits instead of polling on.
 #[test]
 fn an_anticipating_stage_takes_every_sample_and_stops_polling_when_the_input_stops() {
+    anticipation_takes_every_sample(Duration::ZERO);
+}
+
+/// The same when it sleeps between its polls instead of spinning.
+#[test]
+fn an_anticipating_stage_that_sleeps_between_polls_takes_every_sample_too() {
+    anticipation_takes_every_sample(Duration::from_micros(20));
+}
+
+fn anticipation_takes_every_sample(poll: Duration) {
     use std::sync::atomic::Ordering;
     let cfg = isolated_config();
     let shutdown = Shutdown::new();
@@ -217,7 +229,7 @@ fn an_anticipating_stage_takes_every_sample_and_stops_polling_when_the_input_sto
     );
     let worker = std::thread::spawn(move || {
         let node = create_node::<local::Service>("anticipating_stage", &cfg2).unwrap();
-        run_stage(&node, &mut Anticipating { warm_ups: w2 }, &set2, &sd2)
+        run_stage(&node, &mut Anticipating { warm_ups: w2, poll }, &set2, &sd2)
     });
     assert!(arm.wait_for_subscribers(1, Duration::from_secs(5)));
 

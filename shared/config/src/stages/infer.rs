@@ -11,6 +11,7 @@
 //! quantity = "axis_distance_m"
 //! anticipate_lead_us = 0                # opt-in anticipation (docs/pipeline.md); 0 = off
 //! anticipate_tail_us = 300
+//! anticipate_poll_us = 0                # between polls: 0 spins, otherwise sleep this long
 //! ```
 
 use std::path::PathBuf;
@@ -38,6 +39,8 @@ pub struct InferConfig {
     pub anticipate_lead_us: u64,
     /// With anticipation: poll until this long (µs) after the sample was due, then wait.
     pub anticipate_tail_us: u64,
+    /// With anticipation: sleep this long (µs) between two polls; 0 = spin.
+    pub anticipate_poll_us: u64,
 }
 
 impl Default for InferConfig {
@@ -51,6 +54,7 @@ impl Default for InferConfig {
             quantity: None,
             anticipate_lead_us: 0,
             anticipate_tail_us: 300,
+            anticipate_poll_us: 0,
         }
     }
 }
@@ -65,6 +69,7 @@ impl Table for InferConfig {
         for (key, us) in [
             ("anticipate_lead_us", self.anticipate_lead_us),
             ("anticipate_tail_us", self.anticipate_tail_us),
+            ("anticipate_poll_us", self.anticipate_poll_us),
         ] {
             if us > 10_000 {
                 return Err(Invalid::new(key, format!("{us} µs is above 10000")));
