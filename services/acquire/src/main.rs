@@ -17,9 +17,6 @@
 //! subscriber_wait_ms = 10000       # ... at most this long (then start anyway, with a warning)
 //! start_delay_ms = 0               # sleep before the first sample
 //! at_end = "exit"                  # after the last sample: "exit", "repeat" (seq continues) or "idle"
-//! realtime_priority = 0            # opt-in SCHED_FIFO priority (0 = off), as for every stage
-//! cpu = 0                          # opt-in CPU pinning (absent = off)
-//! lock_memory = false              # opt-in mlockall
 //! ```
 //! Exit codes: 0 done or stopped by SIGINT/SIGTERM, 1 error (config, file, iceoryx2).
 
@@ -30,9 +27,7 @@ use clearance_acquire::pacing::{sleep_until_or, Pacer};
 use clearance_acquire::{read_recording, RecordingWriter, Scenario};
 use clearance_config::stages::acquire::{AcquireConfig, AtEnd, Backend, Timing};
 use clearance_messages::{monotonic_ns, services, ArmState};
-use clearance_runtime::{
-    create_node, load_section, logging, realtime, Isolation, Output, Shutdown, StageSettings,
-};
+use clearance_runtime::{create_node, load_section, logging, Isolation, Output, Shutdown};
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -213,15 +208,6 @@ fn run(args: &Args) -> Result<()> {
     };
 
     let shutdown = Shutdown::on_signals()?;
-    realtime::apply(
-        "acquire",
-        &StageSettings {
-            realtime_priority: cfg.realtime_priority,
-            cpu: cfg.cpu,
-            lock_memory: cfg.lock_memory,
-            ..StageSettings::default()
-        },
-    );
     let iso = Isolation::load(&args.config)?;
     let node = create_node::<ipc::Service>("acquire", &iso.iox_config()?)?;
     let out = Output::<ipc::Service, ArmState>::open(&node, services::ARM_STATE)?;

@@ -8,7 +8,7 @@
 //! Its section of the pipeline TOML:
 //! ```toml
 //! [distance]
-//! input_deadline_ms = 100      # StageSettings (also tick_ms, health_stage, realtime_priority, cpu, lock_memory)
+//! input_deadline_ms = 100      # StageSettings (also tick_ms, health_stage)
 //! health_stage = "fk"
 //! radii = "gen3"               # capsule radii: "gen3" (mesh fit) or "paper" (75 mm)
 //! # link_radii_m = [0.062, 0.063, 0.063, 0.063, 0.063, 0.054, 0.054, 0.005]  # overrides radii, links 1..7 + tool

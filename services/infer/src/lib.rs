@@ -9,7 +9,7 @@
 //! Its section of the pipeline TOML:
 //! ```toml
 //! [infer]
-//! input_deadline_ms = 100               # StageSettings (also tick_ms, health_stage, realtime_priority, cpu, lock_memory)
+//! input_deadline_ms = 100               # StageSettings (also tick_ms, health_stage)
 //! health_stage = "acquire"
 //! model = "models/clearance-axis.onnx"  # card: models/clearance-axis.toml; relative: from the CWD, the config's folder or its parent
 //! encoding = "fkpoints48"               # expected signature; omit a key to accept the card's

@@ -133,6 +133,15 @@ pub(crate) fn explain(raw: &str, extra_keys: &[String]) -> SerdeMessage {
                 }
             }
         }
+        if what == "key" {
+            if let Some(replacement) = crate::realtime::retired(name) {
+                return SerdeMessage {
+                    key: Some(name.to_owned()),
+                    message: crate::realtime::RETIRED_MESSAGE.to_owned(),
+                    suggestion: Some(replacement.to_owned()),
+                };
+            }
+        }
         let suggestion = suggest::closest(name, &valid);
         let mut message = if what == "key" {
             "unknown key".to_owned()

@@ -11,16 +11,20 @@
 //!   the keys every stage has ([`StageSettings`]);
 //! - `[alert]`: `clearance_alert::AlertConfig` (shared/alert), checked here by [`check_alert`];
 //! - `[kortex]`: services/acquire/src/kortex.rs; `[isolation]`: shared/runtime;
-//!   `[supervisor]`: services/supervisor (the supervisor checks those three).
+//!   `[supervisor]`: services/supervisor (the supervisor checks those three);
+//! - every process's real-time settings, its `realtime` table in the supervisor's stage list:
+//!   [`Realtime`] ([`realtime`]), the one schema every process honours.
 
 pub mod document;
 pub mod error;
+pub mod realtime;
 pub mod stage;
 pub mod stages;
 pub mod suggest;
 
 pub use document::{keys_of, Document, Table, TABLES};
 pub use error::{ConfigError, Invalid};
+pub use realtime::Realtime;
 pub use stage::StageSettings;
 
 use std::path::{Path, PathBuf};
@@ -128,6 +132,38 @@ mod tests {
             .load_table::<stages::RecordConfig>()
             .unwrap_err();
         assert_eq!(e.key.as_deref(), Some("poll_ms"), "{e}");
+    }
+
+    #[test]
+    fn the_retired_real_time_keys_are_errors_naming_the_new_schema() {
+        for (table, key) in [
+            ("fk", "realtime_priority = 50"),
+            ("distance", "cpu = 1"),
+            ("infer", "lock_memory = true"),
+            ("fk", "realtime_cpu = 1"),
+        ] {
+            let text = format!("[{table}]\ninput_deadline_ms = 5\n{key}\n");
+            let d = doc(&text);
+            let e = match table {
+                "fk" => d.load_table::<stages::FkConfig>().map(|_| ()),
+                "distance" => d.load_table::<stages::DistanceConfig>().map(|_| ()),
+                _ => d.load_table::<stages::InferConfig>().map(|_| ()),
+            }
+            .unwrap_err();
+            let name = key.split(' ').next().unwrap();
+            assert_eq!(e.key.as_deref(), Some(name), "{e}");
+            assert_eq!(e.line, Some(3), "{e}");
+            assert!(e.message.contains("[[supervisor.stages]]"), "{e}");
+            assert_eq!(e.suggestion.as_deref(), realtime::retired(name), "{e}");
+        }
+        let e = doc("[acquire]\nscenario = \"x\"\nlock_memory = true\n")
+            .read_table::<stages::AcquireConfig>()
+            .unwrap_err();
+        assert_eq!(
+            e.suggestion.as_deref(),
+            Some("realtime = { mlockall = true }"),
+            "{e}"
+        );
     }
 
     #[test]

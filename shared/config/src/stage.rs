@@ -1,4 +1,6 @@
-//! The keys every stage's table has (flattened into the stage's own table struct).
+//! The keys every stage's table has (flattened into the stage's own table struct). A stage's
+//! real-time settings are not among them: they are its `realtime` table in the supervisor's
+//! stage list ([`crate::Realtime`]).
 
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -15,12 +17,6 @@ pub struct StageSettings {
     /// reason UPSTREAM_DOWN. Empty = not watched. The supervisor checks that it publishes one
     /// of this stage's inputs.
     pub health_stage: String,
-    /// Opt-in real time: SCHED_FIFO priority (1..99), 0 = normal scheduling.
-    pub realtime_priority: u32,
-    /// Opt-in: pin the stage to this CPU.
-    pub cpu: Option<usize>,
-    /// Opt-in: mlockall the stage's memory.
-    pub lock_memory: bool,
 }
 
 impl Default for StageSettings {
@@ -29,9 +25,6 @@ impl Default for StageSettings {
             input_deadline_ms: 100,
             tick_ms: 50,
             health_stage: String::new(),
-            realtime_priority: 0,
-            cpu: None,
-            lock_memory: false,
         }
     }
 }
@@ -61,12 +54,6 @@ impl StageSettings {
     }
 
     pub(crate) fn verify(&self) -> Result<(), crate::Invalid> {
-        if self.realtime_priority > 99 {
-            return Err(crate::Invalid::new(
-                "realtime_priority",
-                format!("{} is outside 0..=99", self.realtime_priority),
-            ));
-        }
         Ok(())
     }
 }

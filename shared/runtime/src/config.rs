@@ -9,10 +9,10 @@
 //! [fk]
 //! input_deadline_ms = 100         # StageSettings, flattened into every stage's section
 //! health_stage = "acquire"        # upstream stage watched in Health
-//! realtime_priority = 0           # opt-in SCHED_FIFO priority (0 = off)
-//! cpu = 1                         # opt-in CPU pinning (absent = off)
-//! lock_memory = false             # opt-in mlockall
 //! ```
+//!
+//! A stage's real-time settings are its `realtime` table in `[[supervisor.stages]]`
+//! ([`crate::realtime`]).
 
 use crate::error::RuntimeError;
 use crate::Result;

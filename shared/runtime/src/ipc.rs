@@ -23,8 +23,11 @@ pub const MAX_NODES: usize = 16;
 
 /// A node named `name` with iceoryx2's signal handling disabled (we own the signals). When the
 /// process exits, the last process of the prefix removes what iceoryx2 leaves of it
-/// ([`crate::leftovers`]).
+/// ([`crate::leftovers`]). The process's first node applies its real-time settings
+/// ([`crate::realtime::init`]: `CLEARANCE_REALTIME`, set by the supervisor), so that every
+/// stage honours them.
 pub fn create_node<S: IoxService>(name: &str, cfg: &Config) -> Result<Node<S>> {
+    crate::realtime::init(name);
     let node_name = NodeName::new(name).map_err(iox(format!("node name {name:?}")))?;
     let node = NodeBuilder::new()
         .name(&node_name)

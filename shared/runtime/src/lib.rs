@@ -11,7 +11,8 @@
 //! - [`shutdown`]: SIGINT/SIGTERM through ctrlc setting a flag (iceoryx2's own signal handling
 //!   is disabled everywhere).
 //! - [`logging`]: tracing-subscriber init and iceoryx2's log level.
-//! - [`realtime`]: opt-in SCHED_FIFO, CPU affinity, mlockall.
+//! - [`realtime`]: a process's opt-in SCHED_FIFO, CPU affinity and mlockall, applied to itself
+//!   from the `realtime` table the supervisor passes (`CLEARANCE_REALTIME`).
 //! - [`leftovers`]: the last process of an isolation prefix removes what iceoryx2 leaves of it.
 //!
 //! Fail-safe rule of a stage whose input misses its deadline: it publishes nothing (it never

@@ -219,7 +219,6 @@ where
     } else {
         Some(Input::<S, Health>::open(node, services::HEALTH)?)
     };
-    crate::realtime::apply(name, settings);
     stage.start().map_err(|message| RuntimeError::Stage {
         stage: name,
         message,

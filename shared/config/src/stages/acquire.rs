@@ -13,9 +13,6 @@
 //! subscriber_wait_ms = 10000       # ... at most this long (then start anyway, with a warning)
 //! start_delay_ms = 0               # sleep before the first sample
 //! at_end = "exit"                  # after the last sample: "exit", "repeat" (seq continues) or "idle"
-//! realtime_priority = 0            # opt-in SCHED_FIFO priority (0 = off), as for every stage
-//! cpu = 0                          # opt-in CPU pinning (absent = off)
-//! lock_memory = false              # opt-in mlockall
 //! ```
 
 use std::path::PathBuf;
@@ -65,9 +62,6 @@ pub struct AcquireConfig {
     pub subscriber_wait_ms: u64,
     pub start_delay_ms: u64,
     pub at_end: AtEnd,
-    pub realtime_priority: u32,
-    pub cpu: Option<usize>,
-    pub lock_memory: bool,
 }
 
 impl Default for AcquireConfig {
@@ -84,9 +78,6 @@ impl Default for AcquireConfig {
             subscriber_wait_ms: 10_000,
             start_delay_ms: 0,
             at_end: AtEnd::Exit,
-            realtime_priority: 0,
-            cpu: None,
-            lock_memory: false,
         }
     }
 }
@@ -110,12 +101,6 @@ impl Table for AcquireConfig {
     /// supervisor through the acquire library).
     fn verify(&self, doc: &Document) -> Result<(), Invalid> {
         self.check_rate()?;
-        if self.realtime_priority > 99 {
-            return Err(Invalid::new(
-                "realtime_priority",
-                format!("{} is outside 0..=99", self.realtime_priority),
-            ));
-        }
         let (key, file) = match self.backend {
             Backend::Mock => ("scenario", &self.scenario),
             Backend::Replay => ("replay", &self.replay),

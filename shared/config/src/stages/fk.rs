@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [fk]
-//! input_deadline_ms = 100     # StageSettings (also tick_ms, health_stage, realtime_priority, cpu, lock_memory)
+//! input_deadline_ms = 100     # StageSettings (also tick_ms, health_stage)
 //! health_stage = "acquire"
 //! tool_length_m = [0.0, 0.0]  # instrument length per arm along the flange z axis; 0 = none
 //! ```
