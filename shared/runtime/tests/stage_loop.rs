@@ -61,7 +61,6 @@ fn stage_loop_stamps_flags_and_stops() {
         input_deadline_ms: 30,
         tick_ms: 5,
         health_stage: "acquire".into(),
-        ..StageSettings::default()
     };
 
     let node = create_node::<local::Service>("test_driver", &cfg).unwrap();
