@@ -136,7 +136,8 @@ fn offline_transitions(
             let valid = s.is_valid();
             // With valid joint velocities the pipeline also computes the distance rates (and
             // its distances with the same kernel): the prediction decides too.
-            let velocities = s.dq.iter().all(|v| v.is_finite());
+            // (finite and plausible: ArmState::validate's verdict, as the stages see it).
+            let velocities = s.flags & clearance_messages::arm_state::flags::VELOCITIES_VALID != 0;
             let (d, rate) = if valid && velocities {
                 let (dq1, dq2) = (s.dq[..7].try_into().unwrap(), s.dq[7..].try_into().unwrap());
                 let r = scene.evaluate_rates(&s.q1(), dq1, &s.q2(), dq2, &s.base2.to_base_pose());

@@ -16,5 +16,8 @@ pub use batch::{
     DistanceRow, MotionRow, BATCH_LANES,
 };
 pub use gen3::{forward, forward_velocity, ArmMotion, ArmPose, JOINTS, POINTS};
-pub use limits::{check_limits, wrap_angle, LimitViolation, JOINT_LIMITS};
+pub use limits::{
+    check_limits, velocities_plausible, wrap_angle, LimitViolation, JOINT_LIMITS,
+    JOINT_SPEED_LIMITS, VELOCITY_PLAUSIBILITY_FACTOR,
+};
 pub use scene::{Scene, SceneResult, Tool};

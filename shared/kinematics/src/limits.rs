@@ -8,6 +8,23 @@ use thiserror::Error;
 pub const JOINT_LIMITS: [Option<f64>; JOINTS] =
     [None, Some(2.24), None, Some(2.57), None, Some(2.09), None];
 
+/// The hard velocity limit of each joint (rad/s): MoveIt's limits for the Gen3, 1.33 rad/s for
+/// joints 1-4 and 1.16 rad/s for joints 5-7 (docs/gen3.md, "Velocity limits").
+pub const JOINT_SPEED_LIMITS: [f64; JOINTS] = [1.33, 1.33, 1.33, 1.33, 1.16, 1.16, 1.16];
+
+/// A measured joint velocity beyond its hard limit times this factor is no motion the arm can
+/// make but a corrupted reading (a unit error, a bad frame): the velocities of the sample are
+/// then invalid and the prediction unavailable (docs/prediction.md, "Plausible velocities").
+pub const VELOCITY_PLAUSIBILITY_FACTOR: f64 = 1.5;
+
+/// Every velocity of `dq` (rad/s) finite and within [`VELOCITY_PLAUSIBILITY_FACTOR`] times its
+/// joint's [`JOINT_SPEED_LIMITS`] entry.
+pub fn velocities_plausible(dq: &[f64; JOINTS]) -> bool {
+    dq.iter()
+        .zip(JOINT_SPEED_LIMITS)
+        .all(|(v, limit)| v.is_finite() && v.abs() <= limit * VELOCITY_PLAUSIBILITY_FACTOR)
+}
+
 /// Angle wrapped into [-pi, pi): the Kortex API reports [0, 360) degrees.
 #[inline]
 pub fn wrap_angle(q: f64) -> f64 {
@@ -62,6 +79,29 @@ pub fn check_limits(q: &[f64; JOINTS]) -> Result<(), LimitViolation> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn velocities_beyond_the_plausibility_bound_are_refused() {
+        let mut dq = [0.0; JOINTS];
+        assert!(velocities_plausible(&dq));
+        for j in 0..JOINTS {
+            let bound = JOINT_SPEED_LIMITS[j] * VELOCITY_PLAUSIBILITY_FACTOR;
+            dq[j] = -bound;
+            assert!(velocities_plausible(&dq), "joint {} at the bound", j + 1);
+            dq[j] = bound * 1.0001;
+            assert!(
+                !velocities_plausible(&dq),
+                "joint {} beyond the bound",
+                j + 1
+            );
+            dq[j] = f64::NAN;
+            assert!(!velocities_plausible(&dq));
+            dq[j] = 0.0;
+        }
+        // A velocity in deg/s read as rad/s: 57 x.
+        dq[1] = 1.0f64.to_degrees();
+        assert!(!velocities_plausible(&dq));
+    }
 
     #[test]
     fn wrap_handles_kortex_degrees() {

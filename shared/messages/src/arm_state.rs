@@ -4,7 +4,7 @@ pub mod source_error;
 
 use crate::reason;
 use crate::stamps::Stamps;
-use clearance_kinematics::{check_limits, BasePose, JOINTS};
+use clearance_kinematics::{check_limits, velocities_plausible, BasePose, JOINTS};
 use iceoryx2::prelude::*;
 
 /// Where a sample came from.
@@ -104,7 +104,9 @@ impl RigidTransform {
 pub mod flags {
     /// All 14 joint angles present and finite.
     pub const JOINTS_VALID: u32 = 1 << 0;
-    /// All 14 joint velocities present and finite.
+    /// All 14 joint velocities present, finite and plausible: within
+    /// `clearance_kinematics::VELOCITY_PLAUSIBILITY_FACTOR` times the joint's speed limit
+    /// (beyond it a reading is corrupted, not a motion: docs/prediction.md).
     pub const VELOCITIES_VALID: u32 = 1 << 1;
     /// Robot 2's base pose present and a rigid transform.
     pub const BASE_VALID: u32 = 1 << 2;
@@ -197,7 +199,9 @@ impl ArmState {
         } else {
             r |= reason::JOINTS_NOT_FINITE;
         }
-        if self.dq.iter().all(|v| v.is_finite()) {
+        let dq1: &[f64; JOINTS] = self.dq[..JOINTS].try_into().expect("7 joints");
+        let dq2: &[f64; JOINTS] = self.dq[JOINTS..].try_into().expect("7 joints");
+        if velocities_plausible(dq1) && velocities_plausible(dq2) {
             f |= flags::VELOCITIES_VALID;
         } else {
             r |= reason::VELOCITIES_INVALID;

@@ -8,7 +8,8 @@ pub const JOINTS_NOT_FINITE: u32 = 1 << 0;
 pub const JOINTS_OUT_OF_LIMITS: u32 = 1 << 1;
 /// The base pose of robot 2 is missing, not finite or not a rigid transform.
 pub const BASE_INVALID: u32 = 1 << 2;
-/// Joint velocities are missing or not finite (informational: distance does not need them).
+/// Joint velocities are missing, not finite or implausible (beyond the plausibility bound of
+/// the joint speed limits; informational: the distance does not need them, the prediction does).
 pub const VELOCITIES_INVALID: u32 = 1 << 3;
 /// The stage's input missed its deadline: this sample is a fail-safe placeholder.
 pub const INPUT_STALE: u32 = 1 << 4;

@@ -71,6 +71,22 @@ fn arm_state_validation_names_what_is_wrong() {
     assert!(s.is_valid(), "velocities are informational");
     assert_eq!(s.reason, reason::VELOCITIES_INVALID);
 
+    // Finite but beyond the plausibility bound (joint 5 of robot 2: 1.16 rad/s x 1.5): a
+    // corrupted reading, invalid like a NaN one; at the bound it is still a motion.
+    s.dq[0] = 0.0;
+    let bound = clearance_kinematics::JOINT_SPEED_LIMITS[4]
+        * clearance_kinematics::VELOCITY_PLAUSIBILITY_FACTOR;
+    s.dq[11] = -bound;
+    s.validate(true);
+    assert_eq!(s.reason, 0);
+    assert_ne!(s.flags & arm_state::flags::VELOCITIES_VALID, 0);
+    s.dq[11] = -bound * 1.001;
+    s.validate(true);
+    assert!(s.is_valid());
+    assert_eq!(s.reason, reason::VELOCITIES_INVALID);
+    assert_eq!(s.flags & arm_state::flags::VELOCITIES_VALID, 0);
+    s.dq[11] = 0.0;
+
     // A source fault survives validation.
     s.reason |= reason::SOURCE_FAULT;
     s.validate(true);
