@@ -17,10 +17,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use clearance_acquire::Scenario;
-use clearance_hardware::kortex::sim::{
-    Impairments, Sampled, SimConfig, SimGen3, Still, Trajectory,
-};
+use clearance_hardware::kortex::sim::{Impairments, SimConfig, SimGen3, Still, Trajectory};
 use clearance_hardware::kortex::Credentials;
 use clearance_hardware::sim_control::{ControlServer, Handler};
 use std::io::Write;
@@ -80,21 +77,9 @@ struct Args {
 
 fn trajectory(args: &Args) -> Result<Arc<dyn Trajectory>> {
     if let Some(path) = &args.scenario {
-        let scenario =
-            Scenario::load(path).with_context(|| format!("scenario {}", path.display()))?;
-        let off = (args.arm as usize - 1) * 7;
-        let samples = scenario
-            .run(1)
-            .map(|s| {
-                let q: [f64; 7] = std::array::from_fn(|j| s.q[off + j]);
-                let dq: [f64; 7] = std::array::from_fn(|j| s.dq[off + j]);
-                (q, dq)
-            })
-            .collect();
-        return Ok(Arc::new(Sampled {
-            rate_hz: scenario.rate_hz,
-            samples,
-        }));
+        let arm = clearance_sim_gen3::scenario_arm(path, args.arm)
+            .with_context(|| format!("scenario {}", path.display()))?;
+        return Ok(Arc::new(arm));
     }
     let pose = args
         .pose

@@ -33,7 +33,8 @@ impl Trajectory for Still {
     }
 }
 
-/// Samples at a fixed rate, held at the last one after the end (e.g. a mock scenario's arm).
+/// Samples at a fixed rate (e.g. a mock scenario's arm): sample `i` from `i / rate_hz` on;
+/// after the end the arm stands still at the last pose, with velocity 0.
 pub struct Sampled {
     pub rate_hz: f64,
     pub samples: Vec<([f64; 7], [f64; 7])>,
@@ -42,12 +43,12 @@ pub struct Sampled {
 impl Trajectory for Sampled {
     fn at(&self, t: Duration) -> ([f64; 7], [f64; 7]) {
         let i = (t.as_secs_f64() * self.rate_hz) as usize;
-        match self
-            .samples
-            .get(i.min(self.samples.len().saturating_sub(1)))
-        {
-            Some(s) => *s,
-            None => ([0.0; 7], [0.0; 7]),
+        match (self.samples.get(i), self.samples.last()) {
+            (Some(s), _) => *s,
+            // Held at the end: the last pose does not move (its velocity was that of a
+            // trajectory still under way).
+            (None, Some((q, _))) => (*q, [0.0; 7]),
+            (None, None) => ([0.0; 7], [0.0; 7]),
         }
     }
 }

@@ -1,0 +1,36 @@
+//! The trajectory a clearance-sim-gen3 process plays (the library half of the binary, so that
+//! its tests check exactly what the binary sends).
+//!
+//! A scenario's arm is played sample by sample at the scenario's rate, as a Gen3 reports its
+//! 1 kHz feedback: the joint angles of sample `i` together with their exact time derivatives
+//! from the same sample (the mock scenarios publish the derivatives of their trajectories:
+//! services/acquire/src/scenario.rs), so that the velocities on the wire are the derivatives of
+//! the positions on the wire; after the end the arm stands still (velocity 0). A scenario's
+//! `noise_rad` is position measurement noise: it is on the angles, not on the velocities.
+
+use clearance_acquire::{Scenario, ScenarioError};
+use clearance_hardware::kortex::sim::Sampled;
+use std::path::Path;
+
+/// Arm `arm` (1 or 2) of the scenario in `path`, as the simulator plays it.
+pub fn scenario_arm(path: &Path, arm: u8) -> Result<Sampled, ScenarioError> {
+    let scenario = Scenario::load(path)?;
+    Ok(arm_of(&scenario, arm))
+}
+
+/// Arm `arm` (1 or 2) of `scenario`.
+pub fn arm_of(scenario: &Scenario, arm: u8) -> Sampled {
+    let off = (usize::from(arm.clamp(1, 2)) - 1) * 7;
+    let samples = scenario
+        .run(1)
+        .map(|s| {
+            let q: [f64; 7] = std::array::from_fn(|j| s.q[off + j]);
+            let dq: [f64; 7] = std::array::from_fn(|j| s.dq[off + j]);
+            (q, dq)
+        })
+        .collect();
+    Sampled {
+        rate_hz: scenario.rate_hz,
+        samples,
+    }
+}
