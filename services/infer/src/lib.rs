@@ -19,18 +19,29 @@
 //! anticipate_lead_us = 0                # opt-in: wake this long before the next sample is due,
 //!                                       # run the network once to warm it, poll for the sample
 //! anticipate_tail_us = 300              # ... and poll until this long after it was due
+//! extrapolate = true                    # also the network's own prediction at [alert] horizon_ms
 //! ```
+//!
+//! The neural prediction (docs/prediction.md, "The neural prediction"): with valid joint
+//! velocities the network is evaluated on the sample and on the extrapolated configuration
+//! `q + q_dot x horizon` ([`extrapolate`]; limited joints held at their limits) in one call of a
+//! two-row plan, and NeuralClearance carries both (`predicted_m`, `extrapolated_m` with its
+//! `horizon_ms`). The horizon is the alert's `[alert] horizon_ms` (0: no extrapolation), read
+//! from the same file, so the two stages cannot disagree on it.
 //!
 //! Anticipation (docs/pipeline.md): asleep for a millisecond between samples, the network's
 //! weights (650 kB) leave the caches of a VM's core and one estimate takes about 85 us instead of
 //! 24 us, plus the wake-up of a halted vCPU. With `anticipate_lead_us` the stage runs warm for the
 //! sample that matters, at the price of one more network evaluation per sample and the polling.
 
+use clearance_kinematics::{wrap_angle, JOINTS, JOINT_LIMITS};
+use clearance_messages::arm_state::flags as arm_flags;
 use clearance_messages::geometry::VALID;
+use clearance_messages::neural::EXTRAPOLATED_VALID;
 use clearance_messages::{
     fixed_str, reason, services, ArmState, NeuralClearance, Stage as StageId,
 };
-use clearance_neural::{Model, Signature};
+use clearance_neural::{Model, RawInput, Signature};
 use clearance_runtime::{Anticipation, Stage};
 use std::path::Path;
 
@@ -87,8 +98,37 @@ pub fn model_id(bytes: &[u8]) -> u64 {
     })
 }
 
+/// The configuration `horizon_s` ahead at the sample's joint velocities: `q + q_dot x
+/// horizon_s`, each limited joint (wrapped into [-pi, pi)) held at its limit, where the arm
+/// stops; continuous joints are not wrapped (the encodings are periodic).
+pub fn extrapolate(
+    q: &[f64; 2 * JOINTS],
+    dq: &[f64; 2 * JOINTS],
+    horizon_s: f64,
+) -> [f64; 2 * JOINTS] {
+    std::array::from_fn(|j| match JOINT_LIMITS[j % JOINTS] {
+        Some(limit) => (wrap_angle(q[j]) + dq[j] * horizon_s).clamp(-limit, limit),
+        None => q[j] + dq[j] * horizon_s,
+    })
+}
+
+/// How the two configurations of a sample are evaluated (docs/prediction.md measures both).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PairEvaluation {
+    /// One call of a two-row plan.
+    Batched,
+    /// Two calls of the single-row plan.
+    Separate,
+}
+
+/// The cheaper of the two, as measured with tract on the shipped model (docs/prediction.md).
+pub const PAIR_EVALUATION: PairEvaluation = PairEvaluation::Batched;
+
 pub struct InferStage {
     model: Model,
+    /// The horizon of the extrapolated estimate (ms); 0 = none computed.
+    horizon_ms: u32,
+    pair: PairEvaluation,
     model_id: u64,
     model_name: [u8; clearance_messages::MODEL_NAME_LEN],
     failures: u64,
@@ -110,6 +150,12 @@ impl InferStage {
             .unwrap_or_default();
         Ok(InferStage {
             model,
+            horizon_ms: if cfg.extrapolate {
+                clearance_alert::DEFAULT_HORIZON_MS as u32
+            } else {
+                0
+            },
+            pair: PAIR_EVALUATION,
             model_id: model_id(&bytes),
             model_name: fixed_str(&stem),
             failures: 0,
@@ -124,6 +170,61 @@ impl InferStage {
 
     pub fn model(&self) -> &Model {
         &self.model
+    }
+
+    /// Extrapolate to this horizon (`[alert] horizon_ms`; 0 = no extrapolated estimate). Ignored
+    /// (0) when `[infer] extrapolate = false`, which [`InferStage::load`] already applied.
+    pub fn with_horizon_ms(mut self, horizon_ms: u64) -> Self {
+        if self.horizon_ms != 0 {
+            self.horizon_ms = horizon_ms.min(u64::from(u32::MAX)) as u32;
+        }
+        self
+    }
+
+    /// Evaluate the sample and its extrapolation this way (the cost benchmark compares both).
+    pub fn with_pair_evaluation(mut self, pair: PairEvaluation) -> Self {
+        self.pair = pair;
+        self
+    }
+
+    pub fn horizon_ms(&self) -> u32 {
+        self.horizon_ms
+    }
+
+    /// Both estimates of a valid sample: the current configuration and, when `ext` is given,
+    /// the extrapolated one. A failure of the extrapolated row never costs the current
+    /// estimate: it is then computed alone.
+    fn evaluate(
+        &self,
+        s: &ArmState,
+        ext: Option<&[f64; 2 * JOINTS]>,
+    ) -> (Result<f64, clearance_neural::NeuralError>, Option<f64>) {
+        let (q1, q2, base) = (s.q1(), s.q2(), s.base2.to_base_pose());
+        let current = RawInput {
+            q1: &q1,
+            q2: &q2,
+            base: &base,
+        };
+        let Some(ext) = ext else {
+            return (self.model.predict(&q1, &q2, &base), None);
+        };
+        let e1: [f64; JOINTS] = ext[..JOINTS].try_into().expect("7 joints");
+        let e2: [f64; JOINTS] = ext[JOINTS..].try_into().expect("7 joints");
+        let ahead = RawInput {
+            q1: &e1,
+            q2: &e2,
+            base: &base,
+        };
+        match self.pair {
+            PairEvaluation::Batched => match self.model.predict_pair([current, ahead]) {
+                Ok([d, e]) => (Ok(d), Some(e)),
+                Err(_) => (self.model.predict(&q1, &q2, &base), None),
+            },
+            PairEvaluation::Separate => (
+                self.model.predict(&q1, &q2, &base),
+                self.model.predict(&e1, &e2, &base).ok(),
+            ),
+        }
     }
 
     pub fn model_id(&self) -> u64 {
@@ -148,13 +249,20 @@ impl Stage for InferStage {
             return n;
         }
         self.last_valid = Some(*s);
-        match self
-            .model
-            .predict(&s.q1(), &s.q2(), &s.base2.to_base_pose())
-        {
+        // The velocities as validated (finite and plausible), or no extrapolation.
+        let velocities_ok = s.flags & arm_flags::VELOCITIES_VALID != 0;
+        let ext = (self.horizon_ms > 0 && velocities_ok)
+            .then(|| extrapolate(&s.q, &s.dq, f64::from(self.horizon_ms) / 1000.0));
+        let (current, ahead) = self.evaluate(s, ext.as_ref());
+        match current {
             Ok(d) if d.is_finite() => {
                 n.predicted_m = d;
                 n.flags = VALID;
+                if let Some(e) = ahead.filter(|e| e.is_finite()) {
+                    n.extrapolated_m = e;
+                    n.horizon_ms = self.horizon_ms;
+                    n.flags |= EXTRAPOLATED_VALID;
+                }
             }
             Ok(_) => n.reason |= reason::MODEL_FAILED,
             Err(e) => {
@@ -176,17 +284,38 @@ impl Stage for InferStage {
     /// One evaluation on the latest input, result dropped: the weights and the code are in the
     /// caches when the next sample comes.
     fn warm_up(&mut self) {
-        if let Some(s) = &self.last_valid {
-            let d = self
-                .model
-                .predict(&s.q1(), &s.q2(), &s.base2.to_base_pose());
-            std::hint::black_box(d.ok());
+        if let Some(s) = self.last_valid {
+            let ext = (self.horizon_ms > 0).then_some(s.q);
+            let d = self.evaluate(&s, ext.as_ref());
+            std::hint::black_box(d.0.ok());
         }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    #[test]
+    fn extrapolation_is_q_plus_q_dot_times_the_horizon_held_at_the_limits() {
+        let mut q = [0.0; 2 * JOINTS];
+        let mut dq = [0.0; 2 * JOINTS];
+        q[0] = 3.1; // continuous: not wrapped, not limited
+        dq[0] = 1.0;
+        q[1] = 2.2; // limited to 2.24: held there
+        dq[1] = 1.0;
+        q[8] = -1.0; // robot 2 joint 2, moving away from its limit
+        dq[8] = 0.5;
+        q[10] = 2.0 * std::f64::consts::PI + 0.1; // robot 2 joint 4, wrapped first
+        dq[10] = -1.0;
+        let e = extrapolate(&q, &dq, 0.16);
+        assert!((e[0] - 3.26).abs() < 1e-12);
+        assert_eq!(e[1], 2.24);
+        assert!((e[8] - (-0.92)).abs() < 1e-12);
+        assert!((e[10] - (0.1 - 0.16)).abs() < 1e-9);
+        assert_eq!(extrapolate(&q, &[0.0; 14], 0.16)[3], q[3]);
+    }
+
     #[test]
     fn the_config_default_model_is_the_shipped_one() {
         assert_eq!(

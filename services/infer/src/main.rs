@@ -1,12 +1,15 @@
 //! clearance-infer: ArmState ("clearance/arm_state") -> NeuralClearance
 //! ("clearance/neural_clearance"). `clearance-infer --config pipeline.toml [--model FILE]`;
-//! reads [infer] (see the crate docs) and [isolation]. Exit codes: 0 stopped by SIGINT/SIGTERM,
+//! reads [infer] (see the crate docs), [isolation] and the prediction horizon of [alert]
+//! (`horizon_ms`). Exit codes: 0 stopped by SIGINT/SIGTERM,
 //! 1 error (including a model whose signature does not match the config).
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use clearance_infer::{InferConfig, InferStage};
-use clearance_runtime::{create_node, logging, read_table, run_stage, Isolation, Shutdown};
+use clearance_runtime::{
+    create_node, load_section, logging, read_table, run_stage, Isolation, Shutdown,
+};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 
@@ -33,13 +36,17 @@ fn run(args: &Args) -> Result<()> {
         cfg.model = m.clone();
     }
     let path = clearance_runtime::config::resolve_path(&cfg.model, &args.config);
+    // The alert's horizon, so that the network's prediction is for the horizon the alert fuses.
+    let alert: clearance_alert::AlertConfig = load_section(&args.config, "alert")?;
     let mut stage = InferStage::load(&cfg, &path)
         .map_err(anyhow::Error::msg)
-        .with_context(|| format!("[infer] model = {:?}", cfg.model))?;
+        .with_context(|| format!("[infer] model = {:?}", cfg.model))?
+        .with_horizon_ms(alert.horizon_ms);
     tracing::info!(
         model = %path.display(),
         id = format!("{:016x}", stage.model_id()),
         encoding = stage.model().signature().encoding.name(),
+        extrapolated_horizon_ms = stage.horizon_ms(),
         "model loaded"
     );
     let shutdown = Shutdown::on_signals()?;

@@ -170,6 +170,8 @@ struct NeuralOut<'a> {
     flags: u32,
     reason: u32,
     valid: bool,
+    extrapolated_m: f64,
+    horizon_ms: u32,
 }
 
 pub fn neural(n: &NeuralClearance, out: &mut Vec<u8>) {
@@ -183,6 +185,8 @@ pub fn neural(n: &NeuralClearance, out: &mut Vec<u8>) {
         flags: n.flags,
         reason: n.reason,
         valid: n.is_valid(),
+        extrapolated_m: n.extrapolated_m,
+        horizon_ms: n.horizon_ms,
     };
     write(out, &v);
 }
@@ -529,6 +533,8 @@ pub fn neural_schema() -> String {
             ("flags", int()),
             ("reason", int()),
             ("valid", boolean()),
+            ("extrapolated_m", num()),
+            ("horizon_ms", int()),
         ]),
     )
 }

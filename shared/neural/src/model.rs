@@ -17,6 +17,8 @@ pub struct Model {
     signature: Signature,
     /// Single-sample state kept between calls so that the infer stage reuses its buffers.
     single: Mutex<TypedSimpleState>,
+    /// Two-row state: the infer stage's current and extrapolated configurations in one call.
+    pair: Mutex<TypedSimpleState>,
     batch: Plan,
 }
 
@@ -61,11 +63,13 @@ impl Model {
                 .map_err(tract_err)
         };
         let single = Mutex::new(plan(1)?.spawn().map_err(tract_err)?);
+        let pair = Mutex::new(plan(2)?.spawn().map_err(tract_err)?);
         let batch = plan(BATCH_ROWS)?;
         Ok(Model {
             path,
             signature,
             single,
+            pair,
             batch,
         })
     }
@@ -91,6 +95,44 @@ impl Model {
             .encoding
             .encode(RawInput { q1, q2, base }, &mut features)?;
         self.predict_encoded(&features[..n])
+    }
+
+    /// Predicted distances (m) of two configurations in one evaluation of a two-row plan (the
+    /// infer stage's sample and its extrapolation to the prediction horizon).
+    pub fn predict_pair(&self, rows: [RawInput<'_>; 2]) -> Result<[f64; 2], NeuralError> {
+        let mut features = [0f32; 2 * MAX_FEATURES];
+        let n = self.signature.encoding.features();
+        let (a, b) = features.split_at_mut(n);
+        self.signature.encoding.encode(rows[0], a)?;
+        self.signature.encoding.encode(rows[1], &mut b[..n])?;
+        self.predict_encoded_pair(&features[..2 * n])
+    }
+
+    /// Predicted distances (m) of two rows of already encoded features (two-row plan).
+    pub fn predict_encoded_pair(&self, features: &[f32]) -> Result<[f64; 2], NeuralError> {
+        let n = self.signature.encoding.features();
+        if features.len() != 2 * n {
+            return Err(NeuralError::FeatureCount {
+                expected: 2 * n,
+                got: features.len(),
+            });
+        }
+        let input = Tensor::from_shape(&[2, n], features).map_err(|e| self.tract_err(e))?;
+        let mut state = self
+            .pair
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        let outputs = state
+            .run(tvec!(input.into()))
+            .map_err(|e| self.tract_err(e))?;
+        let out = first_output(&outputs).map_err(|e| self.tract_err(e))?;
+        if out.len() < 2 {
+            return Err(NeuralError::FeatureCount {
+                expected: 2,
+                got: out.len(),
+            });
+        }
+        Ok([self.finish(out[0])?, self.finish(out[1])?])
     }
 
     /// Predicted distance (m) of one row of already encoded features (single-sample plan).

@@ -97,6 +97,58 @@ fn tract_matches_pytorch_single_and_batch() {
     }
 }
 
+/// The two-row plan (the infer stage's sample and its extrapolation in one call) gives each row
+/// what PyTorch gives it, whichever row it is in.
+#[test]
+fn tract_pair_matches_pytorch_in_either_row() {
+    let model = Model::load(shipped()).unwrap();
+    let fx = fixture();
+    for (i, (raw, &expected)) in fx.inputs.iter().zip(&fx.pytorch_m).enumerate() {
+        let j = (i + 1) % fx.inputs.len();
+        let (base_a, q1a, q2a) = split_row(raw);
+        let (base_b, q1b, q2b) = split_row(&fx.inputs[j]);
+        let a = clearance_neural::RawInput {
+            q1: &q1a,
+            q2: &q2a,
+            base: &base_a,
+        };
+        let b = clearance_neural::RawInput {
+            q1: &q1b,
+            q2: &q2b,
+            base: &base_b,
+        };
+        let [got_a, got_b] = model.predict_pair([a, b]).unwrap();
+        assert!(
+            (got_a - expected).abs() < 1e-4,
+            "row 0: {got_a} vs {expected}"
+        );
+        assert!(
+            (got_b - fx.pytorch_m[j]).abs() < 1e-4,
+            "row 1: {got_b} vs {}",
+            fx.pytorch_m[j]
+        );
+        let [swapped_b, swapped_a] = model.predict_pair([b, a]).unwrap();
+        assert!((swapped_a - got_a).abs() < 1e-5 && (swapped_b - got_b).abs() < 1e-5);
+    }
+    let (base, mut q1, q2) = split_row(&fx.inputs[0]);
+    let good = split_row(&fx.inputs[1]);
+    q1[0] = f64::NAN;
+    let bad = clearance_neural::RawInput {
+        q1: &q1,
+        q2: &q2,
+        base: &base,
+    };
+    let ok = clearance_neural::RawInput {
+        q1: &good.1,
+        q2: &good.2,
+        base: &good.0,
+    };
+    assert!(matches!(
+        model.predict_pair([ok, bad]),
+        Err(NeuralError::InvalidInput { .. })
+    ));
+}
+
 #[test]
 fn card_thresholds_are_sane() {
     let sig = Signature::load(&Signature::card_path(&shipped())).unwrap();

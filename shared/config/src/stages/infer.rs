@@ -12,6 +12,7 @@
 //! anticipate_lead_us = 0                # opt-in anticipation (docs/pipeline.md); 0 = off
 //! anticipate_tail_us = 300
 //! anticipate_poll_us = 0                # between polls: 0 spins, otherwise sleep this long
+//! extrapolate = true                    # the network's own prediction at [alert] horizon_ms
 //! ```
 
 use std::path::PathBuf;
@@ -41,6 +42,10 @@ pub struct InferConfig {
     pub anticipate_tail_us: u64,
     /// With anticipation: sleep this long (µs) between two polls; 0 = spin.
     pub anticipate_poll_us: u64,
+    /// Also evaluate the network on the configuration extrapolated over `[alert] horizon_ms`
+    /// (`q + q_dot x horizon`): its own prediction, fused by the alert like the neural distance
+    /// (docs/prediction.md).
+    pub extrapolate: bool,
 }
 
 impl Default for InferConfig {
@@ -55,6 +60,7 @@ impl Default for InferConfig {
             anticipate_lead_us: 0,
             anticipate_tail_us: 300,
             anticipate_poll_us: 0,
+            extrapolate: true,
         }
     }
 }
