@@ -36,6 +36,7 @@ pub fn neural(n: &NeuralClearance) -> NeuralInput {
         t_acquired_ns: n.t_acquired_ns,
         distance_m: n.predicted_m,
         valid: n.is_valid(),
+        extrapolated: n.extrapolated().map(|(m, h)| (m, u64::from(h))),
     }
 }
 
@@ -324,6 +325,7 @@ mod tests {
             source: DecisionSource::Analytical,
             provisional: false,
             prediction: None,
+            neural_predicted_m: None,
         };
         let a = alert(&d, Stamps::default());
         assert!(a.time_to_threshold_s.is_nan() && a.estimates & estimates::PREDICTION == 0);

@@ -276,6 +276,7 @@ impl Peer {
                     t_acquired_ns: c.t_acquired_ns,
                     distance_m: nn,
                     valid: true,
+                    extrapolated: None,
                 }),
                 t_ns: c.t_acquired_ns,
                 rate: None,

@@ -35,6 +35,7 @@ fn main() {
                 t_acquired_ns: seq * ms,
                 distance_m: axis + 0.01,
                 valid: true,
+                extrapolated: None,
             };
             if neural_first {
                 policy.on_neural(nn, seq * ms + 100_000);

@@ -140,6 +140,7 @@ mod tests {
             axis_rate_m_s: Some(-0.5),
             predicted_axis_m: Some(0.11),
             time_to_threshold_s: None,
+            neural_predicted_m: Some(0.12),
         };
         log.write(&t).unwrap();
         log.write(&Transition {

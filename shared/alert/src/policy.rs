@@ -19,6 +19,11 @@
 //!   (`predicted_below`, same hysteresis and hold): it can only add a reason, so it raises the
 //!   state, never lowers it. A sample without valid rates has no prediction: a notice, or a
 //!   FAULT (`prediction_missing`) where `prediction_required`.
+//! - Neural prediction: the network's own estimate at the extrapolated configuration
+//!   `q + q_dot x horizon` (from the infer stage, for the same `horizon_ms`) below the warning
+//!   threshold is `predicted_below` too, with its own hysteresis latch; fused like the neural
+//!   distance (it arrives with it), so it only raises the state, never lowers it, and is never a
+//!   FAULT by itself.
 
 use crate::config::AlertConfig;
 use crate::reasons::{AlertState, Reasons};
@@ -72,6 +77,9 @@ pub struct NeuralInput {
     /// Estimated axis-to-axis minimum distance (m).
     pub distance_m: f64,
     pub valid: bool,
+    /// The network's estimate at the extrapolated configuration `q + q_dot x horizon` (m) and
+    /// that horizon (ms): its own prediction, fused only for the policy's `horizon_ms`.
+    pub extrapolated: Option<(f64, u64)>,
 }
 
 /// What Health says about the pipeline.
@@ -121,6 +129,9 @@ pub struct Decision {
     pub provisional: bool,
     /// The prediction of this sample, when it had valid rates and the prediction is on.
     pub prediction: Option<Prediction>,
+    /// The fused neural estimate at the extrapolated configuration (the network's own
+    /// prediction over `horizon_ms`), if any.
+    pub neural_predicted_m: Option<f64>,
 }
 
 /// One change of the final state: a line of the event log.
@@ -146,6 +157,8 @@ pub struct Transition {
     /// Time to the warning threshold at the current rate (s); null when not closing or
     /// without a prediction.
     pub time_to_threshold_s: Option<f64>,
+    /// The network's own prediction over the horizon (m), when the decision fused one.
+    pub neural_predicted_m: Option<f64>,
 }
 
 /// Running counts, for the status line and the final summary.
@@ -167,6 +180,10 @@ pub struct Counters {
     pub faults: u64,
     /// Samples decided without a prediction (rates missing or invalid) while it was on.
     pub prediction_unavailable: u64,
+    /// Fused neural estimates that carried the network's own prediction over the horizon.
+    pub neural_predictions: u64,
+    /// Neural predictions ignored because they were made for another horizon than `horizon_ms`.
+    pub neural_prediction_mismatched: u64,
 }
 
 /// The part of the state that a sample changes; copied to decide a sample again.
@@ -189,7 +206,8 @@ struct Core {
 enum NeuralStatus {
     /// Still awaited: no neural information for this decision.
     Pending,
-    Fused(f64),
+    /// The neural distance and, when usable, the network's own prediction over the horizon.
+    Fused(f64, Option<f64>),
     /// The pipeline runs without the neural path.
     Disabled,
 }
@@ -206,6 +224,10 @@ struct Pending {
 
 /// Neural estimates that arrived before their analytical sample.
 const EARLY_NEURAL_CAP: usize = 64;
+
+/// The hysteresis latch of the network's own prediction in `Core::below`: a bit of no reason,
+/// never shown (the reason it raises is PREDICTED_BELOW).
+const NEURAL_PREDICTED_LATCH: Reasons = Reasons(1 << 31);
 
 pub struct Policy {
     config: AlertConfig,
@@ -259,6 +281,7 @@ impl Policy {
             source: DecisionSource::Deadline,
             provisional: false,
             prediction: None,
+            neural_predicted_m: None,
         };
         Policy {
             surface_clear_m: config.surface_clear_m(),
@@ -355,7 +378,7 @@ impl Policy {
             }
             self.early_neural.pop_front();
             if n.seq == input.seq {
-                neural = NeuralStatus::Fused(n.distance_m);
+                neural = NeuralStatus::Fused(n.distance_m, self.neural_prediction(&n));
                 self.last_neural = Some((n.distance_m, n.t_acquired_ns));
             }
         }
@@ -378,8 +401,9 @@ impl Policy {
                 decision,
             });
         } else {
-            if matches!(neural, NeuralStatus::Fused(_)) {
+            if let NeuralStatus::Fused(_, ext) = neural {
                 self.counters.neural_fused += 1;
+                self.counters.neural_predictions += u64::from(ext.is_some());
             }
             self.record_final(&decision);
         }
@@ -413,11 +437,12 @@ impl Policy {
                 }
                 // Decide the sample again from the state before it, now with both estimates.
                 self.core = p.before;
+                let ext = self.neural_prediction(&input);
                 let mut fused = self.decide(
                     &p.input,
                     p.external,
                     p.prediction,
-                    NeuralStatus::Fused(input.distance_m),
+                    NeuralStatus::Fused(input.distance_m, ext),
                     t_ns,
                     DecisionSource::Neural,
                 );
@@ -428,6 +453,7 @@ impl Policy {
                     self.core.state = p.decision.state;
                 }
                 self.counters.neural_fused += 1;
+                self.counters.neural_predictions += u64::from(ext.is_some());
                 self.last_neural = Some((input.distance_m, input.t_acquired_ns));
                 self.record_final(&fused);
                 let raised = fused.state != p.decision.state;
@@ -499,6 +525,20 @@ impl Policy {
             return None;
         }
         self.external_step(Reasons::NONE, t_ns, DecisionSource::Deadline)
+    }
+
+    /// The network's own prediction carried by a neural estimate, when the prediction is on, it
+    /// was made for this policy's horizon and it is a distance (finite, not negative).
+    fn neural_prediction(&mut self, n: &NeuralInput) -> Option<f64> {
+        let (e, horizon_ms) = n.extrapolated?;
+        if self.config.horizon_ms == 0 {
+            return None;
+        }
+        if horizon_ms != self.config.horizon_ms {
+            self.counters.neural_prediction_mismatched += 1;
+            return None;
+        }
+        (e.is_finite() && e >= 0.0).then_some(e)
     }
 
     /// The prediction of a sample: none when the prediction is off, the sample's distances are
@@ -627,9 +667,21 @@ impl Policy {
         // clears a reason the provisional decision had.
         let (disagree_before, miss_before) = (core.disagree_run, core.neural_miss_run);
         let mut neural_m = None;
+        let mut neural_predicted_m = None;
         match neural {
-            NeuralStatus::Fused(n) => {
+            NeuralStatus::Fused(n, ext) => {
                 neural_m = Some(n);
+                // The network's own prediction: its own latch, the same thresholds and
+                // hysteresis as the analytical prediction, and the same reason.
+                let ahead = ext.is_some_and(|e| {
+                    e < cfg.warn_axis_m
+                        || (core.below.contains(NEURAL_PREDICTED_LATCH) && e < cfg.clear_axis_m)
+                });
+                core.below.set(NEURAL_PREDICTED_LATCH, ahead);
+                if ahead {
+                    active |= Reasons::PREDICTED_BELOW;
+                }
+                neural_predicted_m = ext;
                 let below = n < cfg.warn_axis_m
                     || (core.below.contains(Reasons::NEURAL_BELOW) && n < cfg.clear_axis_m);
                 core.below.set(Reasons::NEURAL_BELOW, below);
@@ -670,6 +722,7 @@ impl Policy {
             source,
             provisional: matches!(neural, NeuralStatus::Pending),
             prediction,
+            neural_predicted_m,
         }
     }
 
@@ -738,6 +791,7 @@ impl Policy {
             axis_rate_m_s: d.prediction.map(|p| p.axis_rate_m_s),
             predicted_axis_m: d.prediction.map(|p| p.predicted_axis_m),
             time_to_threshold_s: d.prediction.and_then(|p| finite(p.time_to_threshold_s)),
+            neural_predicted_m: d.neural_predicted_m,
         });
         self.final_state = d.state;
     }

@@ -231,6 +231,7 @@ mod tests {
             source: DecisionSource::Analytical,
             provisional: false,
             prediction: None,
+            neural_predicted_m: None,
         }
     }
 

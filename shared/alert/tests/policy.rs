@@ -40,6 +40,7 @@ fn neural(seq: u64, d: f64) -> NeuralInput {
         t_acquired_ns: seq * MS,
         distance_m: d,
         valid: true,
+        extrapolated: None,
     }
 }
 

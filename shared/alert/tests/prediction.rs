@@ -247,6 +247,7 @@ fn offline(samples: &[Sample]) -> Vec<OfflineSample> {
                     t_acquired_ns: seq * MS,
                     distance_m: d,
                     valid: true,
+                    extrapolated: None,
                 }),
                 t_ns: seq * MS + 100_000,
                 rate: if has_rate { rate(r) } else { None },

@@ -142,6 +142,7 @@ fn run(cfg: &AlertConfig, events: &[Event]) -> Vec<Step> {
                     t_acquired_ns: now - MS * back,
                     distance_m: distance,
                     valid,
+                    extrapolated: None,
                 };
                 if before.provisional && before.seq == n.seq {
                     step.provisional_before = Some(before.state);
@@ -257,7 +258,7 @@ proptest! {
                         link_r1: 2,
                         link_r2: 2,
                     },
-                    neural: nn.map(|d| NeuralInput { seq, t_acquired_ns: seq * MS, distance_m: d, valid: true }),
+                    neural: nn.map(|d| NeuralInput { seq, t_acquired_ns: seq * MS, distance_m: d, valid: true, extrapolated: None }),
                     t_ns: seq * MS + 100_000,
                     rate: None,
                 }
