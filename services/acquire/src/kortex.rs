@@ -6,7 +6,8 @@
 //! ```toml
 //! [kortex]
 //! rate_hz = 1000            # ArmState rate
-//! arm_max_age_ms = 5        # an arm reading older than this makes the sample invalid
+//! arm_max_age_ms = 10       # an arm reading older than this is not served (set it to the
+//!                           # alert's staleness_limit_ms; see "The age of a sample" below)
 //! [[kortex.arm]]            # robot 1, then robot 2 (clearance_hardware::kortex::ArmConfig)
 //! host = "192.168.1.10"
 //! [[kortex.arm]]
@@ -31,6 +32,18 @@
 //! growing intervals up to `permanent_backoff_max_ms` (5 s). A tracker whose frame number
 //! stops advancing gives no fresh pose: the held pose ages from the reply that first carried
 //! that frame and goes stale after `max_age_ms`.
+//!
+//! The age of a sample: its `t_acquired_ns` is the time of its oldest arm reading (the moment
+//! the request that reading answers was sent; a reply that arrives late carries data as old as
+//! its request), not the moment the sample was composed. The alert judges every decision's age
+//! from it against the one staleness limit (docs/alert.md), so a late arm reading is a counted
+//! notice while the decision stays within the limit, and a FAULT (`stale_input`) once it is
+//! older: never SAFE on data older than the limit, never a FAULT on data within it.
+//! `arm_max_age_ms` only says how long a reading is served at all: one older than it leaves its
+//! joints NaN (SOURCE_FAULT), and the sample keeps the reading's time, so it is stale as well.
+//! Set it to the staleness limit (the default, 10 ms): lower values turn a late reading into a
+//! FAULT before the system is blind (the false alarm issue 14 forbids), higher ones change no
+//! decision but serve older joints to the observers.
 
 use crate::scenario::BaseSpec;
 use clearance_hardware::base_pose::{BaseInvalid, BasePoseHold, Calibration};
@@ -64,7 +77,7 @@ impl Default for KortexSection {
     fn default() -> Self {
         KortexSection {
             rate_hz: 1000.0,
-            arm_max_age_ms: 5.0,
+            arm_max_age_ms: 10.0,
             arms: Vec::new(),
             tracker: TrackerConfig::default(),
         }
@@ -274,24 +287,16 @@ impl KortexSource {
         [0, 1].map(|i| self.arms[i].lock().expect("arm lock").stats)
     }
 
-    /// The sample for `seq` at `now_ns` (CLOCK_MONOTONIC) and the receive times of its sources
-    /// (arm 1, arm 2, base; 0 = none). Missing or stale data is never filled in: those fields
-    /// stay NaN / invalid and the reason says SOURCE_FAULT.
-    pub fn sample(&self, seq: u64, now_ns: u64) -> (ArmState, [u64; 3]) {
+    /// The sample for `seq` at `now_ns` (CLOCK_MONOTONIC), the receive times of its sources
+    /// (arm 1, arm 2, base; 0 = none) and its data's time, the `t_acquired_ns` to publish it
+    /// with ([`compose_arms`]). Missing or too old data is never filled in: those fields stay
+    /// NaN / invalid and the reason says SOURCE_FAULT.
+    pub fn sample(&self, seq: u64, now_ns: u64) -> (ArmState, Sourced) {
         let mut s = ArmState::empty(seq, SourceKind::Kortex);
-        let mut t = [0u64; 3];
-        let mut fault = false;
-        for (i, (slot, t_arm)) in self.arms.iter().zip(t.iter_mut()).enumerate() {
-            let reading = slot.lock().expect("arm lock").reading;
-            match reading {
-                Some(r) if now_ns.saturating_sub(r.t_receive_ns) <= self.arm_max_age_ns => {
-                    s.q[7 * i..7 * i + 7].copy_from_slice(&r.q);
-                    s.dq[7 * i..7 * i + 7].copy_from_slice(&r.dq);
-                    *t_arm = r.t_receive_ns;
-                }
-                _ => fault = true,
-            }
-        }
+        let readings = [0, 1].map(|i| self.arms[i].lock().expect("arm lock").reading);
+        let arms = compose_arms(&mut s, &readings, now_ns, self.arm_max_age_ns);
+        let mut t = [arms.t_receive_ns[0], arms.t_receive_ns[1], 0];
+        let mut fault = arms.fault;
         let base: Result<BasePose, BaseInvalid> = match &self.base {
             Base::Fixed(p) => Ok(*p),
             Base::Tracked(hold) => {
@@ -315,7 +320,13 @@ impl KortexSource {
             s.reason |= reason::SOURCE_FAULT;
         }
         s.validate(present);
-        (s, t)
+        (
+            s,
+            Sourced {
+                t_sources_ns: t,
+                t_data_ns: arms.t_data_ns,
+            },
+        )
     }
 
     /// The permanent errors of the arms and the tracker now ([`source_error`] bits).
@@ -329,6 +340,68 @@ impl KortexSource {
         let tracker = *self.tracker_error.lock().expect("tracker lock");
         bits | (tracker << (8 * Device::Tracker as u32))
     }
+}
+
+/// Where a sample's data came from and when.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sourced {
+    /// Receive times of arm 1's and arm 2's reading and of the base pose (0 = none), for the
+    /// recording's `t_arm1_ns`, `t_arm2_ns`, `t_base_ns`.
+    pub t_sources_ns: [u64; 3],
+    /// The time of the sample's data: its `t_acquired_ns` ([`compose_arms`]).
+    pub t_data_ns: u64,
+}
+
+/// The arms' part of a sample, from their newest readings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ComposedArms {
+    /// An arm without a reading, or with one older than the served age: its joints are NaN.
+    pub fault: bool,
+    /// Receive times of the readings served (0 = none served).
+    pub t_receive_ns: [u64; 2],
+    /// The sample's data time: the request time of the older of the two newest readings (served
+    /// or not: a reading too old to be served still dates the sample, so the alert sees it
+    /// stale), at most `now_ns`; `now_ns` when an arm has never answered (the sample is invalid
+    /// anyway).
+    pub t_data_ns: u64,
+}
+
+/// Fills the joints of `s` from the arms' newest readings at `now_ns`: a reading whose request
+/// is at most `max_age_ns` old is served, an older one or none leaves that arm's joints NaN.
+/// The sample is dated by its oldest reading, so that the decision's age is its oldest input's
+/// age (the alert's staleness limit judges it; docs/hardware.md).
+pub fn compose_arms(
+    s: &mut ArmState,
+    readings: &[Option<ArmReading>; 2],
+    now_ns: u64,
+    max_age_ns: u64,
+) -> ComposedArms {
+    let mut out = ComposedArms {
+        fault: false,
+        t_receive_ns: [0; 2],
+        t_data_ns: now_ns,
+    };
+    let mut oldest = Some(now_ns);
+    for (i, reading) in readings.iter().enumerate() {
+        match reading {
+            Some(r) => {
+                oldest = oldest.map(|t| t.min(r.t_request_ns));
+                if now_ns.saturating_sub(r.t_request_ns) <= max_age_ns {
+                    s.q[7 * i..7 * i + 7].copy_from_slice(&r.q);
+                    s.dq[7 * i..7 * i + 7].copy_from_slice(&r.dq);
+                    out.t_receive_ns[i] = r.t_receive_ns;
+                } else {
+                    out.fault = true;
+                }
+            }
+            None => {
+                out.fault = true;
+                oldest = None;
+            }
+        }
+    }
+    out.t_data_ns = oldest.unwrap_or(now_ns).max(1);
+    out
 }
 
 fn kind_of(p: PermanentError) -> Kind {
@@ -619,7 +692,7 @@ mod tests {
             s.q[7..].iter().all(|v| v.is_nan()),
             "no stale joints served"
         );
-        assert_eq!(t[1], 0);
+        assert_eq!(t.t_sources_ns[1], 0);
         drop(src);
     }
 
@@ -765,8 +838,80 @@ mod tests {
         assert!(!s.is_valid());
         assert!(s.flags & flags::BASE_VALID != 0 && s.flags & flags::JOINTS_VALID == 0);
         assert!(s.reason & reason::SOURCE_FAULT != 0);
-        assert_eq!(t, [0, 0, 0]);
+        assert_eq!(t.t_sources_ns, [0, 0, 0]);
         assert!(src.stats()[0].connect_failures >= 1);
+    }
+
+    fn reading(q: [f64; 7], t_request_ms: u64, t_receive_ms: u64) -> ArmReading {
+        ArmReading {
+            q,
+            dq: [0.0; 7],
+            frame_id: Some(1),
+            jitter_comm_us: [0; 7],
+            t_receive_ns: t_receive_ms * 1_000_000,
+            t_request_ns: t_request_ms * 1_000_000,
+            source: clearance_hardware::kortex::ReadingSource::Cyclic,
+        }
+    }
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_sample_is_dated_by_its_oldest_arm_reading() {
+        // At t = 100 ms: arm 1 answered a request of 99 ms, arm 2 a request of 93 ms whose
+        // reply came late (at 99 ms): 7 ms old, within the 10 ms a reading is served.
+        let mut s = ArmState::empty(1, SourceKind::Kortex);
+        let r = [Some(reading(Q1, 99, 99)), Some(reading(Q2, 93, 99))];
+        let c = compose_arms(&mut s, &r, 100 * MS, 10 * MS);
+        assert!(!c.fault);
+        assert_eq!(
+            c.t_data_ns,
+            93 * MS,
+            "the older reading's request, not its arrival"
+        );
+        assert_eq!(c.t_receive_ns, [99 * MS, 99 * MS]);
+        assert_eq!(&s.q[7..], &Q2);
+        s.validate(true);
+        assert!(
+            s.is_valid(),
+            "a reading within the limit is data, not a fault"
+        );
+    }
+
+    #[test]
+    fn a_reading_older_than_the_served_age_is_not_served_and_still_dates_the_sample() {
+        // Arm 2's newest reading was requested 12 ms ago: its joints are NaN, and the sample
+        // carries that reading's time, so the alert sees it older than the staleness limit.
+        let mut s = ArmState::empty(1, SourceKind::Kortex);
+        let r = [Some(reading(Q1, 99, 99)), Some(reading(Q2, 88, 89))];
+        let c = compose_arms(&mut s, &r, 100 * MS, 10 * MS);
+        assert!(c.fault);
+        assert_eq!(c.t_data_ns, 88 * MS);
+        assert_eq!(c.t_receive_ns, [99 * MS, 0]);
+        assert!(s.q[7..].iter().all(|v| v.is_nan()), "never stale joints");
+        assert_eq!(&s.q[..7], &Q1);
+    }
+
+    #[test]
+    fn an_arm_that_never_answered_makes_an_invalid_sample_dated_now() {
+        let mut s = ArmState::empty(1, SourceKind::Kortex);
+        let c = compose_arms(
+            &mut s,
+            &[Some(reading(Q1, 99, 99)), None],
+            100 * MS,
+            10 * MS,
+        );
+        assert!(c.fault);
+        assert_eq!(c.t_data_ns, 100 * MS);
+        assert!(s.q[7..].iter().all(|v| v.is_nan()));
+        // A reading stamped after `now` (another thread's clock read) never dates the future.
+        let c = compose_arms(
+            &mut ArmState::empty(1, SourceKind::Kortex),
+            &[Some(reading(Q1, 101, 101)), Some(reading(Q2, 100, 100))],
+            100 * MS,
+            10 * MS,
+        );
+        assert_eq!(c.t_data_ns, 100 * MS);
     }
 
     #[test]

@@ -22,7 +22,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use clearance_acquire::kortex::{KortexSection, KortexSource};
+use clearance_acquire::kortex::{KortexSection, KortexSource, Sourced};
 use clearance_acquire::pacing::{sleep_until_or, Pacer};
 use clearance_acquire::{read_recording, RecordingWriter, Scenario};
 use clearance_config::stages::acquire::{AcquireConfig, AtEnd, Backend, Timing};
@@ -61,11 +61,14 @@ impl Sink {
         self.publish_with_sources(s, None)
     }
 
-    /// Publish; `t_sources` = receive times of arm 1, arm 2 and the base for the recording
-    /// (None: the publish time for all three).
-    fn publish_with_sources(&mut self, mut s: ArmState, t_sources: Option<[u64; 3]>) -> Result<()> {
+    /// Publish; with `sourced` (the kortex backend), the sample is dated by its data's time
+    /// (the oldest arm reading's request, so that the alert judges the decision's age from its
+    /// oldest input: docs/hardware.md) and the recording gets the receive times of arm 1, arm 2
+    /// and the base; without, the publish time for all of them.
+    fn publish_with_sources(&mut self, mut s: ArmState, sourced: Option<Sourced>) -> Result<()> {
         let now = monotonic_ns();
-        s.t_acquired_ns = now;
+        s.t_acquired_ns = sourced.map_or(now, |x| x.t_data_ns.clamp(1, now));
+        let t_sources = sourced.map(|x| x.t_sources_ns);
         s.stamps = Default::default();
         s.stamps.acquire_ns = monotonic_ns();
         self.out.publish(s)?;
@@ -148,9 +151,9 @@ fn run_kortex(config: &Path, sink: &mut Sink, shutdown: &Shutdown) -> Result<()>
     let stop = || shutdown.requested();
     let mut seq = 1;
     while pacer.wait(stop) {
-        let (mut s, t_sources) = source.sample(seq, monotonic_ns());
+        let (mut s, sourced) = source.sample(seq, monotonic_ns());
         s.late_ticks = saturating_u32(pacer.late);
-        sink.publish_with_sources(s, Some(t_sources))?;
+        sink.publish_with_sources(s, Some(sourced))?;
         seq += 1;
     }
     for (i, st) in source.stats().iter().enumerate() {

@@ -608,6 +608,11 @@ pub struct ArmReading {
     pub jitter_comm_us: [u32; 7],
     /// CLOCK_MONOTONIC when the response arrived.
     pub t_receive_ns: u64,
+    /// CLOCK_MONOTONIC when the request this reading answers was sent. The arm measured the
+    /// reading no earlier than its last control cycle before the request arrived, so this is the
+    /// reading's time for judging its age: a reply that is late (a slow link, a busy arm) carries
+    /// data as old as its request, however fresh its arrival.
+    pub t_request_ns: u64,
     pub source: ReadingSource,
 }
 
@@ -763,6 +768,7 @@ impl ArmClient {
         }
         if let Some(udp) = self.udp.as_mut() {
             self.stats.requests += 1;
+            let t_request_ns = crate::monotonic_ns();
             return match udp.refresh_feedback(&mut self.stats) {
                 Ok(fb) => {
                     self.stats.feedback += 1;
@@ -773,6 +779,7 @@ impl ArmClient {
                         frame_id: Some(fb.frame_id),
                         jitter_comm_us: fb.jitter_comm_us,
                         t_receive_ns: crate::monotonic_ns(),
+                        t_request_ns,
                         source: ReadingSource::Cyclic,
                     })
                 }
@@ -802,6 +809,7 @@ impl ArmClient {
         let Some(tcp) = self.tcp.as_mut() else {
             return Err(KortexError::NotConnected(self.cfg.host.clone()));
         };
+        let t_request_ns = crate::monotonic_ns();
         match tcp.joint_angles() {
             Ok(q) => {
                 self.stats.fallback_reads += 1;
@@ -811,6 +819,7 @@ impl ArmClient {
                     frame_id: None,
                     jitter_comm_us: [0; 7],
                     t_receive_ns: crate::monotonic_ns(),
+                    t_request_ns,
                     source: ReadingSource::TcpFallback,
                 })
             }
