@@ -111,6 +111,11 @@ impl Run {
         Ok(pid)
     }
 
+    /// The supervisor of this run when the test started it itself (from [`Run::supervisor_command`]).
+    pub fn set_supervisor(&mut self, child: Child) {
+        self.supervisor = Some(child);
+    }
+
     pub fn signal_supervisor(&self, signal: libc::c_int) {
         if let Some(c) = &self.supervisor {
             // SAFETY: plain syscall on our child.

@@ -240,6 +240,23 @@ fn broken() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["(fk).publishes", "clearance-fk publishes \"clearance/arm_geometry\""],
         ),
         (
+            "a retired real-time key",
+            append("[fk]\nrealtime_priority = 50"),
+            vec![
+                "[fk] realtime_priority",
+                "retired real-time key",
+                "did you mean `realtime = { fifo_priority = N }`",
+            ],
+        ),
+        (
+            "a real-time value that cannot work",
+            b.replace(
+                "binary = \"clearance-fk\"",
+                "binary = \"clearance-fk\"\nrealtime = { cpus = [1, 1], fifo_priority = 120 }",
+            ),
+            vec!["(fk).realtime.fifo_priority", "outside 1..=99"],
+        ),
+        (
             "a kortex table the backend refuses",
             b.replace("backend = \"mock\"", "backend = \"kortex\"")
                 + "\n[kortex]\n[[kortex.arm]]\nhost = \"127.0.0.1\"\n",

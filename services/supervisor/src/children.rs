@@ -68,8 +68,12 @@ pub fn spawn(
     cmd.arg("--config").arg(config).args(&stage.args);
     cmd.envs(&stage.env);
     cmd.env("CLEARANCE_STAGE", &stage.name);
-    if stage.realtime.mlockall {
-        cmd.env("CLEARANCE_MLOCKALL", "1");
+    // The stage applies its real-time settings itself (the runtime, at its first node): SCHED_FIFO
+    // and the CPU set on every one of its threads, and mlockall, which does not survive exec.
+    if stage.realtime.is_off() {
+        cmd.env_remove(clearance_runtime::realtime::ENV);
+    } else {
+        cmd.env(clearance_runtime::realtime::ENV, stage.realtime.to_inline());
     }
     // SAFETY: only async-signal-safe calls between fork and exec.
     unsafe {
@@ -88,45 +92,15 @@ pub fn spawn(
     Ok(child.id())
 }
 
-/// Applies the opt-in real-time settings to a running stage; returns a warning per setting that the
-/// system refused (the stage then runs with normal scheduling).
+/// Applies the CPU set and SCHED_FIFO of `rt` to every thread of a running process; returns a
+/// warning per setting that the system refused. For tools that place a process they started
+/// (the latency harness); the stages apply their own settings (clearance-runtime `realtime`).
 pub fn apply_realtime(pid: u32, rt: &Realtime) -> Vec<String> {
-    let mut warnings = Vec::new();
-    let pid = pid as libc::pid_t;
-    if !rt.cpus.is_empty() {
-        // SAFETY: cpu_set_t is plain data; CPU_SET bounds are checked against CPU_SETSIZE first.
-        let rc = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            for &cpu in &rt.cpus {
-                if cpu < libc::CPU_SETSIZE as usize {
-                    libc::CPU_SET(cpu, &mut set);
-                }
-            }
-            // Every thread of the stage: it has just been started, so only its main thread exists.
-            libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set)
-        };
-        if rc != 0 {
-            warnings.push(format!(
-                "CPU affinity {:?} not applied: {}",
-                rt.cpus,
-                std::io::Error::last_os_error()
-            ));
-        }
-    }
-    if let Some(priority) = rt.fifo_priority {
-        let param = libc::sched_param {
-            sched_priority: priority,
-        };
-        // SAFETY: plain syscall on a pid we own.
-        let rc = unsafe { libc::sched_setscheduler(pid, libc::SCHED_FIFO, &param) };
-        if rc != 0 {
-            warnings.push(format!(
-                "SCHED_FIFO priority {priority} not applied (needs CAP_SYS_NICE or an rtprio limit): {}",
-                std::io::Error::last_os_error()
-            ));
-        }
-    }
-    warnings
+    let rt = Realtime {
+        mlockall: false,
+        ..rt.clone()
+    };
+    clearance_runtime::realtime::apply_to_process(pid, &rt).refused
 }
 
 /// Sends `signal` to a stage (and its process group, should it have forked).

@@ -59,7 +59,8 @@ pub struct SupervisorConfig {
     #[serde(default)]
     pub budgets: Budgets,
     /// Real-time settings of the supervisor itself (its watchers must keep up with the stages
-    /// when those run SCHED_FIFO, or it loses samples from its subscriber buffers).
+    /// when those run SCHED_FIFO, or it loses samples from its subscriber buffers), applied to
+    /// itself at start like a stage's.
     #[serde(default)]
     pub realtime: Realtime,
     /// Where to write the summary as JSON (optional; the text summary always goes to stdout).
@@ -175,21 +176,9 @@ pub enum RestartMode {
     Never,
 }
 
-/// Opt-in real-time settings; each degrades with a warning where not permitted.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Realtime {
-    /// SCHED_FIFO priority (1..=99); absent: normal scheduling.
-    #[serde(default)]
-    pub fifo_priority: Option<i32>,
-    /// CPUs the stage may run on; empty: no pinning.
-    #[serde(default)]
-    pub cpus: Vec<usize>,
-    /// Ask the stage to lock its memory (passed as CLEARANCE_MLOCKALL=1; locks do not survive exec,
-    /// so the stage itself must call mlockall).
-    #[serde(default)]
-    pub mlockall: bool,
-}
+/// A process's real-time settings: the pipeline's one real-time schema (clearance-config
+/// `realtime`), honoured by every stage through the runtime, which the supervisor passes it to.
+pub use clearance_config::Realtime;
 
 fn default_enabled() -> bool {
     true
@@ -309,14 +298,12 @@ impl SupervisorConfig {
                     "need 0 < backoff_ms <= backoff_max_ms".into(),
                 ));
             }
-            if let Some(p) = stage.realtime.fifo_priority {
-                if !(1..=99).contains(&p) {
-                    return Err(invalid(
-                        field("realtime.fifo_priority"),
-                        format!("{p} is outside 1..=99"),
-                    ));
-                }
+            if let Err(e) = stage.realtime.verify("realtime") {
+                return Err(invalid(field(&e.key), e.message));
             }
+        }
+        if let Err(e) = self.realtime.verify("realtime") {
+            return Err(invalid(e.key, e.message));
         }
         Ok(())
     }
@@ -411,6 +398,33 @@ mod tests {
             msg.contains("t.toml") && msg.contains("stages[0] (acquire).realtime.fifo_priority"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn one_real_time_schema_checked_for_every_stage_and_the_supervisor() {
+        let text = MINIMAL.replace(
+            "realtime = { cpus = [0], fifo_priority = 10 }",
+            "realtime = { cpus = [0], fifo_priority = 10, mlockall = true, required = true }",
+        );
+        let cfg = SupervisorConfig::parse(Path::new("t.toml"), &text).unwrap();
+        let rt = &cfg.stages[0].realtime;
+        assert!(rt.mlockall && rt.required && rt.fifo_priority == Some(10));
+        let text = MINIMAL.replace("cpus = [0]", "cpus = [0, 0]");
+        let msg = SupervisorConfig::parse(Path::new("t.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("stages[0] (acquire).realtime.cpus[1]"),
+            "{msg}"
+        );
+        let text = MINIMAL.replace(
+            "[supervisor]\n",
+            "[supervisor]\nrealtime = { fifo_priority = 0 }\n",
+        );
+        let msg = SupervisorConfig::parse(Path::new("t.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("[supervisor] realtime.fifo_priority"), "{msg}");
     }
 
     #[test]

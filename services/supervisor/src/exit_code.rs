@@ -8,6 +8,7 @@
 //! | 3 | a stage kept failing and its restart limit was reached | restart the whole pipeline (after a pause) |
 //! | 4 | iceoryx2 error (shared memory, node, service) | clean up, then restart |
 //! | 5 | a stage binary is missing or cannot be started | do not restart: build or install it |
+//! | 6 | real-time settings marked `required` were refused by the system (a stage exited 77, or the supervisor's own) | do not restart: grant them (deploy/realtime.conf) or relax the file |
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ExitCode {
@@ -17,6 +18,7 @@ pub enum ExitCode {
     GaveUp = 3,
     Ipc = 4,
     SpawnFailed = 5,
+    RealtimeRefused = 6,
 }
 
 impl ExitCode {

@@ -2,7 +2,8 @@
 //! (waitpid in a reaper thread), watches every topic with a deadline and every hop and the end-to-end
 //! latency against budgets (from the payload stamps), restarts with backoff, publishes Health,
 //! cleans stale iceoryx2 resources, stops in order on Ctrl-C / SIGTERM and prints a summary.
-//! docs/pipeline.md describes the config and the exit codes ([`exit_code`]).
+//! docs/pipeline.md describes the config and the exit codes ([`exit_code`]). Its decisions are a
+//! pure state machine ([`machine`]); [`supervisor`] is the IO around it.
 
 pub mod check;
 pub mod children;
@@ -12,6 +13,7 @@ pub mod exit_code;
 pub mod graph;
 pub mod iox;
 pub mod latency;
+pub mod machine;
 pub mod monitor;
 pub mod restart;
 pub mod summary;

@@ -31,6 +31,10 @@ struct Args {
 }
 
 fn main() {
+    // The supervisor's own real-time settings are `[supervisor] realtime`; a CLEARANCE_REALTIME
+    // inherited from the shell must not apply to it (each stage gets its own from the file).
+    // Before any thread exists.
+    std::env::remove_var(clearance_runtime::realtime::ENV);
     let args = Args::parse();
     if let Some(path) = &args.check {
         check_only(path, &args.enable);

@@ -11,8 +11,9 @@ use clearance_messages::{
 use iceoryx2::prelude::*;
 use serde::Serialize;
 
+use clearance_runtime::Watcher;
+
 use crate::config::{Budgets, StageConfig};
-use crate::iox::{subscribe, Subscription};
 use crate::latency::{Latency, LatencyReport};
 
 /// The fields every pipeline payload shares.
@@ -218,9 +219,8 @@ pub trait Topic {
 }
 
 struct Watched<T: Stamped> {
-    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    /// Held so that the topic's event service exists for the whole run (see `subscribe`).
-    _event: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+    /// Drained every watch period, no listener (it holds the topic's event service too).
+    watcher: Watcher<ipc::Service, T>,
     stage_index: usize,
     counters: TopicCounters,
     hop: Latency,
@@ -233,11 +233,11 @@ impl<T: Stamped> Topic for Watched<T> {
     fn drain(&mut self, now: Instant) -> Drained {
         let mut d = Drained::default();
         loop {
-            let sample = match self.subscriber.receive() {
-                Ok(Some(s)) => *s.payload(),
+            let sample = match self.watcher.receive() {
+                Ok(Some(s)) => s,
                 Ok(None) => break,
                 Err(e) => {
-                    tracing::warn!(topic = self.counters.topic, "receive: {e:?}");
+                    tracing::warn!(topic = self.counters.topic, "{e}");
                     break;
                 }
             };
@@ -338,10 +338,9 @@ fn watched<T: Stamped>(
         None => format!("{} (sampling)", stamp_stage.name()),
         Some(from) => format!("{} -> {}", from.name(), stamp_stage.name()),
     };
-    let Subscription { subscriber, event } = subscribe::<T>(node, topic)?;
+    let watcher = Watcher::<ipc::Service, T>::open(node, topic)?;
     let topic_box: Box<dyn Topic> = Box::new(Watched::<T> {
-        subscriber,
-        _event: event,
+        watcher,
         stage_index,
         counters: TopicCounters {
             topic: topic.to_owned(),

@@ -16,6 +16,8 @@ pub enum StopReason {
     MaxSeconds,
     /// A stage reached its restart limit.
     GaveUp,
+    /// A stage's required real-time settings were refused by the system.
+    RealtimeRefused,
 }
 
 #[derive(Debug, Clone, Serialize)]

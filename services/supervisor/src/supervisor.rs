@@ -1,5 +1,7 @@
-//! The supervisor's run: start the stages, react to exits, topic deadlines, budgets and signals,
-//! publish Health, restart with backoff, stop in order, summarise.
+//! The supervisor's run: the IO around the pure state machine ([`crate::machine`]). It starts the
+//! stages, and hands the machine what it sees (exits from the reaper, samples and deadlines of the
+//! topics, the nodes alive, the ticks); it does what the machine decides (restart a stage, end the
+//! run), publishes the machine's Health, stops in order and summarises.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -7,54 +9,20 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use clearance_messages::health::fault;
-use clearance_messages::{services, Health, InputStatus, StageHealth, StageStatus, MAX_STAGES};
+use clearance_messages::{services, Health};
+use clearance_runtime::{Isolation, Output};
 use iceoryx2::prelude::*;
 
 use crate::children::{self, Exit, Reaper};
-use crate::config::{resolve_binary, StageConfig, SupervisorConfig};
+use crate::config::{resolve_binary, SupervisorConfig};
 use crate::deadline::TopicDeadlines;
 use crate::exit_code::ExitCode;
-use crate::iox::{self, Announce, Isolation};
+use crate::machine::{ExitAction, Machine, Miss, TopicView, NODE_CHECK_PERIOD};
 use crate::monitor::{open_topic, Topic};
-use crate::restart::{Decision, Restarter};
 use crate::summary::{StageSummary, StopReason, Summary};
 
 /// Service the reaper and the signal handler notify to wake the main loop at once.
 const WAKE_SERVICE: &str = "clearance/supervisor_wake";
-/// A stage that has published nothing this long after a (re)start counts as silent.
-const STARTUP_GRACE: Duration = Duration::from_secs(5);
-/// After a restart, the input of the stages downstream shows "recovered" this long.
-const RECOVERED_FOR: Duration = Duration::from_secs(1);
-const NODE_CHECK_PERIOD: Duration = Duration::from_millis(2);
-
-struct StageRun {
-    cfg: StageConfig,
-    binary: PathBuf,
-    pid: Option<u32>,
-    status: StageStatus,
-    started_at: Instant,
-    restart_due: Option<Instant>,
-    restarter: Restarter,
-    restarts: u32,
-    crashes: u32,
-    last_exit: Option<String>,
-    /// Fault bits that persist until the stage publishes again after a (re)start.
-    sticky: u32,
-    /// Budget fault bits seen since the last tick.
-    budget_bits: u32,
-    output_silent: bool,
-    flowing_since_start: bool,
-    budget_violations: u64,
-    deadline_misses: u64,
-    recovered_until: Option<Instant>,
-    /// Samples on its output since the last tick, and the rate they gave.
-    period_samples: u64,
-    rate_hz: f32,
-    /// Indices of the stages whose topics this stage reads.
-    inputs: Vec<usize>,
-    topic: Option<usize>,
-}
 
 /// What woke the main loop.
 enum Wake {
@@ -91,9 +59,11 @@ pub fn run(opts: Options) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCod
             )
         })?
         .supervisor;
-    let iso =
-        Isolation::from_pipeline_file(&opts.config_path).map_err(|e| (e, ExitCode::Config))?;
-    let iox_cfg = iso.iceoryx_config().map_err(|e| (e, ExitCode::Config))?;
+    let iso = Isolation::load(&opts.config_path)
+        .map_err(|e| (anyhow::Error::from(e), ExitCode::Config))?;
+    let iox_cfg = iso
+        .iox_config()
+        .map_err(|e| (anyhow::Error::from(e), ExitCode::Config))?;
     let config_path = std::fs::canonicalize(&opts.config_path)
         .with_context(|| format!("{}", opts.config_path.display()))
         .map_err(|e| (e, ExitCode::Config))?;
@@ -103,7 +73,7 @@ pub fn run(opts: Options) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCod
             ExitCode::Internal,
         )
     })?;
-    let mut stages = Vec::new();
+    let mut binaries = Vec::new();
     for s in &cfg.stages {
         let binary = resolve_binary(&s.binary, &own_exe);
         if !binary.is_file() {
@@ -116,10 +86,20 @@ pub fn run(opts: Options) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCod
                 ExitCode::SpawnFailed,
             ));
         }
-        stages.push(binary);
+        binaries.push(binary);
     }
-    let mut sup = Supervisor::new(cfg, opts, config_path, stages, iso, iox_cfg)
-        .map_err(|e| (e, ExitCode::Ipc))?;
+    let mut sup = Supervisor {
+        machine: Machine::new(&cfg.stages, Instant::now()),
+        topic_of: vec![None; cfg.stages.len()],
+        cfg,
+        opts,
+        config_path,
+        iox_cfg,
+        binaries,
+        health_seq: 0,
+        started: Instant::now(),
+        last_node_check: None,
+    };
     sup.run()
 }
 
@@ -128,89 +108,50 @@ struct Supervisor {
     opts: Options,
     config_path: PathBuf,
     iox_cfg: iceoryx2::config::Config,
-    iso: Isolation,
-    stages: Vec<StageRun>,
+    binaries: Vec<PathBuf>,
+    /// Every decision about the stages.
+    machine: Machine,
+    /// Index into the watched topics of the topic each stage publishes.
+    topic_of: Vec<Option<usize>>,
     health_seq: u64,
-    health_dirty: bool,
     started: Instant,
-    last_tick: Instant,
     last_node_check: Option<Instant>,
 }
 
-impl Supervisor {
-    fn new(
-        cfg: SupervisorConfig,
-        opts: Options,
-        config_path: PathBuf,
-        binaries: Vec<PathBuf>,
-        iso: Isolation,
-        iox_cfg: iceoryx2::config::Config,
-    ) -> Result<Self> {
-        let publishes: Vec<Option<String>> =
-            cfg.stages.iter().map(|s| s.publishes.clone()).collect();
-        let stages = cfg
-            .stages
-            .iter()
-            .zip(binaries)
-            .map(|(s, binary)| StageRun {
-                inputs: s
-                    .inputs
-                    .iter()
-                    .filter_map(|topic| {
-                        publishes
-                            .iter()
-                            .position(|p| p.as_deref() == Some(topic.as_str()))
-                    })
-                    .collect(),
-                cfg: s.clone(),
-                binary,
-                pid: None,
-                status: StageStatus::Starting,
-                started_at: Instant::now(),
-                restart_due: None,
-                restarter: Restarter::new(s.restart.clone()),
-                restarts: 0,
-                crashes: 0,
-                last_exit: None,
-                sticky: 0,
-                budget_bits: 0,
-                output_silent: false,
-                flowing_since_start: false,
-                budget_violations: 0,
-                deadline_misses: 0,
-                recovered_until: None,
-                period_samples: 0,
-                rate_hz: 0.0,
-                topic: None,
-            })
-            .collect();
-        Ok(Self {
-            cfg,
-            opts,
-            config_path,
-            iox_cfg,
-            iso,
-            stages,
-            health_seq: 0,
-            health_dirty: true,
-            started: Instant::now(),
-            last_tick: Instant::now(),
-            last_node_check: None,
-        })
-    }
+/// Why the run ends early, from an exit.
+enum Ended {
+    GaveUp(String),
+    Refused(String),
+}
 
+impl Supervisor {
     fn run(&mut self) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCode)> {
         let ipc = |e: anyhow::Error| (e, ExitCode::Ipc);
+        let rt_err = |e: clearance_runtime::RuntimeError| (anyhow::Error::from(e), ExitCode::Ipc);
         // Before any thread exists, so that the reaper and waker threads inherit it.
-        for w in children::apply_realtime(std::process::id(), &self.cfg.realtime) {
-            tracing::warn!("supervisor: {w}; running with normal scheduling");
+        if !self.cfg.realtime.is_off() {
+            let report = clearance_runtime::realtime::apply(&self.cfg.realtime);
+            for r in &report.refused {
+                tracing::warn!("supervisor: {r}");
+            }
+            if self.cfg.realtime.required && !report.ok() {
+                return Err((
+                    anyhow!(
+                        "[supervisor] realtime: required settings refused: {}",
+                        report.refused.join("; ")
+                    ),
+                    ExitCode::RealtimeRefused,
+                ));
+            }
         }
-        let removed = iox::remove_stale_nodes(&self.iox_cfg);
+        let removed = clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&self.iox_cfg);
         if removed > 0 {
             tracing::info!("removed the stale iceoryx2 resources of {removed} dead node(s) from an earlier run");
         }
-        let node = iox::create_node("supervisor", &self.iox_cfg).map_err(ipc)?;
-        let health: Announce<Health> = iox::announce(&node, services::HEALTH).map_err(ipc)?;
+        let node = clearance_runtime::create_node::<ipc::Service>("supervisor", &self.iox_cfg)
+            .map_err(rt_err)?;
+        let health =
+            Output::<ipc::Service, Health>::open(&node, services::HEALTH).map_err(rt_err)?;
 
         // The topics are drained every watch period, not on each sample: a listener would make
         // every publish wake the supervisor, which then competes with the stages for a core.
@@ -218,17 +159,14 @@ impl Supervisor {
         for (i, s) in self.cfg.stages.iter().enumerate() {
             if let Some(topic) = &s.publishes {
                 let t = open_topic(&node, i, s, topic, &self.cfg.budgets).map_err(ipc)?;
-                self.stages[i].topic = Some(topics.len());
+                self.topic_of[i] = Some(topics.len());
                 topics.push(t);
             }
         }
 
         // The wake path: the reaper thread and the signal handler ask a waker thread to notify.
-        let wake_listener = node
-            .service_builder(&WAKE_SERVICE.try_into().map_err(|e| ipc(anyhow!("{e:?}")))?)
-            .event()
-            .open_or_create()
-            .map_err(|e| ipc(anyhow!("cannot create {WAKE_SERVICE}: {e:?}")))?
+        let wake_listener = clearance_runtime::ipc::event::<ipc::Service>(&node, WAKE_SERVICE)
+            .map_err(rt_err)?
             .listener_builder()
             .create()
             .map_err(|e| ipc(anyhow!("cannot listen on {WAKE_SERVICE}: {e:?}")))?;
@@ -270,12 +208,12 @@ impl Supervisor {
         let mut deadlines = TopicDeadlines::new(
             topics
                 .iter()
-                .map(|t| Duration::from_millis(self.stages[t.stage_index()].cfg.deadline_ms))
+                .map(|t| Duration::from_millis(self.cfg.stages[t.stage_index()].deadline_ms))
                 .collect(),
             Instant::now(),
         );
 
-        for i in 0..self.stages.len() {
+        for i in 0..self.cfg.stages.len() {
             if let Err(e) = self.start_stage(i, &reaper) {
                 self.stop_all(&exits, &mut topics);
                 return Err((e, ExitCode::SpawnFailed));
@@ -288,23 +226,11 @@ impl Supervisor {
 
         let mut stop_reason = None;
         let mut drain_until: Option<Instant> = None;
-        let mut gave_up = None;
+        let mut ended = None;
         let mut wakes = Vec::new();
         while stop_reason.is_none() {
             let now = Instant::now();
-            let mut timeout = self.cfg.tick();
-            if self
-                .stages
-                .iter()
-                .any(|s| s.pid.is_some() && s.status != StageStatus::Alive)
-            {
-                timeout = timeout.min(NODE_CHECK_PERIOD);
-            }
-            for s in &self.stages {
-                if let Some(due) = s.restart_due {
-                    timeout = timeout.min(due.saturating_duration_since(now));
-                }
-            }
+            let mut timeout = self.machine.timeout(now, self.cfg.tick());
             if let Some(d) = drain_until {
                 timeout = timeout.min(d.saturating_duration_since(now));
             }
@@ -340,42 +266,35 @@ impl Supervisor {
                 for (ti, topic) in topics.iter_mut().enumerate() {
                     let fresh = self.on_samples(topic.as_mut(), now);
                     if deadlines.missed(ti, fresh, now) {
-                        self.on_deadline(topic.as_mut(), now, drain_until.is_some());
+                        self.on_deadline(topic.as_mut(), now);
                     }
                 }
             }
             while let Ok(exit) = exits.try_recv() {
-                if let Some(r) = self.on_exit(exit, now, drain_until.is_some()) {
-                    match r {
-                        ExitOutcome::Finished => {
-                            tracing::info!(
-                                "scenario finished; draining for {} ms",
-                                self.cfg.drain_ms
-                            );
-                            drain_until
-                                .get_or_insert(now + Duration::from_millis(self.cfg.drain_ms));
-                        }
-                        ExitOutcome::GaveUp(name) => {
-                            gave_up = Some(name);
-                            stop_reason = Some(StopReason::GaveUp);
-                        }
+                match self.on_exit(exit, now) {
+                    Some(Ok(())) => {
+                        tracing::info!("scenario finished; draining for {} ms", self.cfg.drain_ms);
+                        self.machine.begin_drain();
+                        drain_until.get_or_insert(now + Duration::from_millis(self.cfg.drain_ms));
                     }
+                    Some(Err(end)) => {
+                        stop_reason = Some(match end {
+                            Ended::GaveUp(_) => StopReason::GaveUp,
+                            Ended::Refused(_) => StopReason::RealtimeRefused,
+                        });
+                        ended.get_or_insert(end);
+                    }
+                    None => {}
                 }
             }
-            for i in 0..self.stages.len() {
-                if self.stages[i].restart_due.is_some_and(|due| due <= now) && drain_until.is_none()
-                {
-                    self.stages[i].restart_due = None;
-                    if let Err(e) = self.start_stage(i, &reaper) {
-                        tracing::error!("{e:#}");
-                        self.stages[i].sticky |= fault::START_FAILED;
-                        self.stages[i].status = StageStatus::Dead;
-                        self.health_dirty = true;
-                    }
+            for i in self.machine.restarts_due(now) {
+                if let Err(e) = self.start_stage(i, &reaper) {
+                    tracing::error!("{e:#}");
+                    self.machine.start_failed(i);
                 }
             }
             if stop_requested.load(Ordering::SeqCst) {
-                stop_reason = Some(StopReason::Signal);
+                stop_reason.get_or_insert(StopReason::Signal);
             }
             if run_until.is_some_and(|t| now >= t) {
                 stop_reason.get_or_insert(StopReason::MaxSeconds);
@@ -384,21 +303,27 @@ impl Supervisor {
                 stop_reason.get_or_insert(StopReason::Finished);
             }
             if tick {
-                self.on_tick(&topics, now);
+                self.machine.tick(now);
+                let removed =
+                    clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&self.iox_cfg);
+                if removed > 0 {
+                    tracing::info!(
+                        "removed the stale iceoryx2 resources of {removed} dead node(s)"
+                    );
+                }
             }
             self.check_started(now);
             // No Health while draining: the finished source is not a fault and must not look like one.
-            if drain_until.is_none() && (tick || self.health_dirty) {
+            if !self.machine.draining() && (tick || self.machine.dirty()) {
                 self.publish_health(&health, &topics);
             }
             if tick {
-                for s in &mut self.stages {
-                    s.budget_bits = 0;
-                }
+                self.machine.end_tick();
             }
         }
         let reason = stop_reason.expect("loop ends with a reason");
         tracing::info!("stopping the pipeline ({reason:?})");
+        self.machine.stop();
         // What the alert decided while the pipeline ran (stopping it makes its input go silent,
         // which is rightly a FAULT but no fault of the run).
         let now = Instant::now();
@@ -420,61 +345,41 @@ impl Supervisor {
         drop(wake_guard);
         drop(ws);
         drop(waker);
-        let mut summary = self.summary(&topics, reason, gave_up.clone());
+        let (code, gave_up) = match ended {
+            Some(Ended::GaveUp(name)) => (ExitCode::GaveUp, Some(name)),
+            Some(Ended::Refused(name)) => (ExitCode::RealtimeRefused, Some(name)),
+            None => (ExitCode::Ok, None),
+        };
+        let mut summary = self.summary(&topics, reason, gave_up);
         summary.faults_entered_while_running = faults_while_running;
         drop(topics);
         drop(wake_listener);
         drop(health);
         drop(node);
-        iox::remove_stale_nodes(&self.iox_cfg);
-        iox::remove_prefix_leftovers(&self.iso, &self.iox_cfg);
-        let code = if gave_up.is_some() {
-            ExitCode::GaveUp
-        } else {
-            ExitCode::Ok
-        };
+        clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&self.iox_cfg);
+        // With a run-specific prefix, what iceoryx2 leaves per prefix once no node is left.
+        clearance_runtime::leftovers::remove_if_last::<ipc::Service>(&self.iox_cfg);
         Ok((summary, code))
     }
 
     fn start_stage(&mut self, i: usize, reaper: &Reaper) -> Result<()> {
-        let s = &mut self.stages[i];
+        let cfg = &self.cfg.stages[i];
+        let binary = &self.binaries[i];
         let log = self.opts.log_file.as_ref();
-        let pid =
-            children::spawn(&s.cfg, &s.binary, &self.config_path, log).with_context(|| {
-                format!("stage {}: cannot start {}", s.cfg.name, s.binary.display())
-            })?;
+        let pid = children::spawn(cfg, binary, &self.config_path, log)
+            .with_context(|| format!("stage {}: cannot start {}", cfg.name, binary.display()))?;
         reaper.child_started();
-        for w in children::apply_realtime(pid, &s.cfg.realtime) {
-            tracing::warn!(stage = s.cfg.name, "{w}; running with normal scheduling");
-        }
-        tracing::info!(stage = s.cfg.name, pid, "started");
-        s.pid = Some(pid);
-        s.started_at = Instant::now();
-        s.flowing_since_start = false;
-        s.status = if s.restarts > 0 {
-            StageStatus::Restarting
-        } else {
-            StageStatus::Starting
-        };
-        self.health_dirty = true;
+        tracing::info!(stage = cfg.name, pid, "started");
+        self.machine.started(i, pid, Instant::now());
         Ok(())
     }
 
-    /// Takes a topic's waiting samples; returns whether there were any.
+    /// Takes a topic's waiting samples into its counters and the machine; returns whether there
+    /// were any.
     fn on_samples(&mut self, topic: &mut dyn Topic, now: Instant) -> bool {
         let d = topic.drain(now);
         if d.samples == 0 {
             return false;
-        }
-        let s = &mut self.stages[topic.stage_index()];
-        s.period_samples += d.samples;
-        if d.hop_over_budget > 0 {
-            s.budget_bits |= fault::HOP_BUDGET;
-            s.budget_violations += d.hop_over_budget;
-        }
-        if d.end_to_end_over_budget > 0 {
-            s.budget_bits |= fault::END_TO_END_BUDGET;
-            s.budget_violations += d.end_to_end_over_budget;
         }
         if d.lost > 0 {
             tracing::warn!(
@@ -483,130 +388,77 @@ impl Supervisor {
                 "sequence gap"
             );
         }
-        if s.output_silent {
-            s.output_silent = false;
-            self.health_dirty = true;
-        }
-        if !s.flowing_since_start && s.pid.is_some() {
-            s.flowing_since_start = true;
-            s.status = StageStatus::Alive;
-            // Fresh data from the restarted stage: its crash is over.
-            if s.sticky != 0 {
-                tracing::info!(stage = s.cfg.name, "publishing again");
-                s.sticky = 0;
-                s.recovered_until = Some(now + RECOVERED_FOR);
-            }
-            self.health_dirty = true;
+        let i = topic.stage_index();
+        if self.machine.samples(i, &d, now).publishing_again {
+            tracing::info!(stage = self.cfg.stages[i].name, "publishing again");
         }
         true
     }
 
-    fn on_deadline(&mut self, topic: &mut dyn Topic, now: Instant, draining: bool) {
+    fn on_deadline(&mut self, topic: &mut dyn Topic, now: Instant) {
         let i = topic.stage_index();
-        // Silence caused upstream is the upstream stage's miss, not this one's.
-        let input_silent = self.stages[i].inputs.iter().any(|&u| {
-            let up = &self.stages[u];
-            up.output_silent || !up.flowing_since_start || up.pid.is_none()
-        });
-        let s = &mut self.stages[i];
-        let expected = s.pid.is_some()
-            && (s.flowing_since_start || now.duration_since(s.started_at) > STARTUP_GRACE);
-        if draining || !expected || input_silent {
-            return;
-        }
-        s.deadline_misses += 1;
-        topic.counters_mut().deadline_misses += 1;
-        if !s.output_silent {
-            tracing::warn!(
-                stage = s.cfg.name,
-                topic = topic.counters().topic,
-                deadline_ms = s.cfg.deadline_ms,
-                "topic missed its deadline"
-            );
-            s.output_silent = true;
-            self.health_dirty = true;
+        if let Miss::Counted { first } = self.machine.deadline_missed(i, now) {
+            topic.counters_mut().deadline_misses += 1;
+            if first {
+                tracing::warn!(
+                    stage = self.cfg.stages[i].name,
+                    topic = topic.counters().topic,
+                    deadline_ms = self.cfg.stages[i].deadline_ms,
+                    "topic missed its deadline"
+                );
+            }
         }
     }
 
-    fn on_exit(&mut self, exit: Exit, now: Instant, draining: bool) -> Option<ExitOutcome> {
-        let i = self.stages.iter().position(|s| s.pid == Some(exit.pid))?;
-        let s = &mut self.stages[i];
-        s.pid = None;
-        s.last_exit = Some(exit.kind.to_string());
-        self.health_dirty = true;
-        if exit.kind.clean() && s.cfg.finishes_run {
-            tracing::info!(stage = s.cfg.name, "finished");
-            s.status = StageStatus::Dead;
-            return Some(ExitOutcome::Finished);
-        }
-        if draining {
-            s.status = StageStatus::Dead;
-            return None;
-        }
-        s.crashes += u32::from(!exit.kind.clean());
-        s.restarter.on_healthy_for(now.duration_since(s.started_at));
-        match s.restarter.on_exit(exit.kind.clean(), now) {
-            Decision::RestartAfter(delay) => {
-                tracing::error!(
-                    stage = s.cfg.name,
-                    pid = exit.pid,
-                    "{}; restarting in {delay:?}",
-                    exit.kind
-                );
-                s.status = StageStatus::Restarting;
-                s.sticky |= fault::CRASHED | fault::RESTARTING;
-                s.restarts += 1;
-                s.restart_due = Some(now + delay);
+    /// An exit, decided by the machine and logged: Some(Ok) the scenario finished, Some(Err) the
+    /// run must end.
+    fn on_exit(&mut self, exit: Exit, now: Instant) -> Option<Result<(), Ended>> {
+        let d = self.machine.exited(exit.pid, exit.kind, now)?;
+        let name = self.cfg.stages[d.stage].name.clone();
+        let stage = name.as_str();
+        let kind = exit.kind;
+        match d.action {
+            ExitAction::Finished => {
+                tracing::info!(stage, "finished");
+                Some(Ok(()))
+            }
+            ExitAction::Ended => None,
+            ExitAction::Restart(delay) => {
+                tracing::error!(stage, pid = exit.pid, "{kind}; restarting in {delay:?}");
                 None
             }
-            Decision::Stay => {
-                tracing::warn!(stage = s.cfg.name, "{}; not restarted (policy)", exit.kind);
-                s.status = StageStatus::Dead;
-                s.sticky |= fault::DEAD;
+            ExitAction::Stay => {
+                tracing::warn!(stage, "{kind}; not restarted (policy)");
                 None
             }
-            Decision::GiveUp if s.cfg.observer => {
+            ExitAction::ObserverDown => {
                 // Off the safety path: a crash-looping view or recorder must not stop the
                 // pipeline; it stays Dead in Health.
                 tracing::error!(
-                    stage = s.cfg.name,
-                    "{}; restart limit reached: the observer stays down, the pipeline runs on",
-                    exit.kind
+                    stage,
+                    "{kind}; restart limit reached: the observer stays down, the pipeline runs on"
                 );
-                s.status = StageStatus::Dead;
-                s.sticky |= fault::CRASHED | fault::DEAD;
                 None
             }
-            Decision::GiveUp => {
+            ExitAction::GiveUp => {
+                tracing::error!(stage, "{kind}; restart limit reached, giving up");
+                Some(Err(Ended::GaveUp(name)))
+            }
+            ExitAction::RealtimeRefused if self.cfg.stages[d.stage].observer => {
                 tracing::error!(
-                    stage = s.cfg.name,
-                    "{}; restart limit reached, giving up",
-                    exit.kind
+                    stage,
+                    "its required real-time settings were refused (exit {kind}); the observer \
+                     stays down, the pipeline runs on"
                 );
-                s.status = StageStatus::Dead;
-                s.sticky |= fault::CRASHED | fault::DEAD;
-                Some(ExitOutcome::GaveUp(s.cfg.name.clone()))
+                None
             }
-        }
-    }
-
-    fn on_tick(&mut self, _topics: &[Box<dyn Topic>], now: Instant) {
-        let period = now.duration_since(self.last_tick).as_secs_f64();
-        if period > 0.0 {
-            for s in &mut self.stages {
-                s.rate_hz = (s.period_samples as f64 / period) as f32;
-                s.period_samples = 0;
-            }
-        }
-        self.last_tick = now;
-        let removed = iox::remove_stale_nodes(&self.iox_cfg);
-        if removed > 0 {
-            tracing::info!("removed the stale iceoryx2 resources of {removed} dead node(s)");
-        }
-        for s in &mut self.stages {
-            if s.recovered_until.is_some_and(|t| now >= t) {
-                s.recovered_until = None;
-                self.health_dirty = true;
+            ExitAction::RealtimeRefused => {
+                tracing::error!(
+                    stage,
+                    "its required real-time settings were refused ({kind}): not restarted; \
+                     grant them (deploy/realtime.conf) or set required = false"
+                );
+                Some(Err(Ended::Refused(name)))
             }
         }
     }
@@ -614,11 +466,7 @@ impl Supervisor {
     /// A started stage is Alive once its iceoryx2 node exists (checked at most every 2 ms while a
     /// stage is starting: Node::list costs about 0.1 ms).
     fn check_started(&mut self, now: Instant) {
-        let starting = self
-            .stages
-            .iter()
-            .any(|s| s.pid.is_some() && s.status != StageStatus::Alive);
-        if !starting
+        if !self.machine.starting()
             || self
                 .last_node_check
                 .is_some_and(|t| now.duration_since(t) < NODE_CHECK_PERIOD)
@@ -626,95 +474,39 @@ impl Supervisor {
             return;
         }
         self.last_node_check = Some(now);
-        let pids = iox::alive_node_pids(&self.iox_cfg);
-        for s in &mut self.stages {
-            if let Some(pid) = s.pid {
-                if s.status != StageStatus::Alive && pids.contains(&pid) {
-                    tracing::info!(stage = s.cfg.name, pid, "up");
-                    s.status = StageStatus::Alive;
-                    if s.topic.is_none() {
-                        s.sticky = 0;
-                    }
-                    self.health_dirty = true;
-                }
-            }
+        let pids = clearance_runtime::watch::alive_node_pids::<ipc::Service>(&self.iox_cfg);
+        for i in self.machine.nodes_alive(&pids) {
+            let s = &self.machine.stages[i];
+            tracing::info!(stage = s.cfg.name, pid = s.pid.unwrap_or(0), "up");
         }
     }
 
-    fn stage_faults(&self, i: usize) -> u32 {
-        let s = &self.stages[i];
-        let mut f = s.sticky | s.budget_bits;
-        if s.output_silent {
-            f |= fault::OUTPUT_SILENT;
-        }
-        if s.restart_due.is_some() {
-            f |= fault::RESTARTING;
-        }
-        if self.input_closed(i) {
-            f |= fault::INPUT_CLOSED;
-        }
-        f
-    }
-
-    fn input_closed(&self, i: usize) -> bool {
-        self.stages[i].inputs.iter().any(|&u| {
-            let up = &self.stages[u];
-            up.pid.is_none() || up.sticky != 0 || up.output_silent
-        })
-    }
-
-    fn publish_health(&mut self, health: &Announce<Health>, topics: &[Box<dyn Topic>]) {
+    fn publish_health(&mut self, health: &Output<ipc::Service, Health>, topics: &[Box<dyn Topic>]) {
         self.health_seq += 1;
-        let mut h = Health::EMPTY;
-        h.seq = self.health_seq;
-        h.t_acquired_ns = clearance_messages::monotonic_ns();
-        h.stage_count = self.stages.len().min(MAX_STAGES) as u32;
-        for i in 0..(h.stage_count as usize) {
-            let s = &self.stages[i];
-            let mut sh = StageHealth::new(&s.cfg.name);
-            sh.pid = s.pid.unwrap_or(0);
-            sh.restarts = s.restarts;
-            sh.budget_violations = s.budget_violations;
-            sh.deadline_misses = s.deadline_misses;
-            sh.last_seq = s.topic.map(|t| topics[t].counters().last_seq).unwrap_or(0);
-            sh.rate_hz = s.rate_hz;
-            sh.late_outputs = s
-                .topic
-                .and_then(|t| topics[t].counters().late_ticks)
-                .map_or(0, |l| l.min(u64::from(u32::MAX)) as u32);
-            // The source's permanent errors (login refused, unknown host, wrong firmware): a
-            // state of their own in Health, said in words by the status line.
-            sh.source_errors = s.topic.map_or(0, |t| topics[t].counters().source_errors);
-            sh.status = s.status as u8;
-            sh.input = if self.input_closed(i) {
-                InputStatus::Closed
-            } else if s
-                .inputs
-                .iter()
-                .any(|&u| self.stages[u].recovered_until.is_some())
-            {
-                InputStatus::Recovered
-            } else {
-                InputStatus::Flowing
-            } as u8;
-            sh.faults = self.stage_faults(i);
-            if sh.source_errors != 0 {
-                sh.faults |= clearance_messages::health::fault::SOURCE_REFUSED;
-            }
-            if s.cfg.publishes.as_deref() == Some(services::NEURAL_CLEARANCE) {
-                sh.flags |= clearance_messages::health::stage_flag::NEURAL;
-            }
-            if s.cfg.observer {
-                sh.flags |= clearance_messages::health::stage_flag::OBSERVER;
-            } else {
-                h.faults |= sh.faults;
-            }
-            h.stages[i] = sh;
+        let topic_of = &self.topic_of;
+        let h = self
+            .machine
+            .health(
+                self.health_seq,
+                clearance_messages::monotonic_ns(),
+                |i| match topic_of[i] {
+                    Some(t) => {
+                        let c = topics[t].counters();
+                        TopicView {
+                            last_seq: c.last_seq,
+                            late_ticks: c
+                                .late_ticks
+                                .map_or(0, |l| l.min(u64::from(u32::MAX)) as u32),
+                            source_errors: c.source_errors,
+                        }
+                    }
+                    None => TopicView::default(),
+                },
+            );
+        if let Err(e) = health.publish(h) {
+            tracing::warn!("cannot publish Health: {e}");
         }
-        if let Err(e) = health.send(h) {
-            tracing::warn!("cannot publish Health: {e:#}");
-        }
-        self.health_dirty = false;
+        self.machine.published();
     }
 
     /// SIGTERM to each stage in config order (upstream first), SIGKILL after the grace time.
@@ -725,20 +517,20 @@ impl Supervisor {
         exits: &crossbeam::channel::Receiver<Exit>,
         topics: &mut [Box<dyn Topic>],
     ) {
+        self.machine.stop();
         let grace = Duration::from_millis(self.cfg.grace_ms);
-        for i in 0..self.stages.len() {
-            self.stages[i].restart_due = None;
-            let Some(pid) = self.stages[i].pid else {
+        for i in 0..self.machine.stages.len() {
+            let Some(pid) = self.machine.stages[i].pid else {
                 continue;
             };
             children::signal(pid, libc::SIGTERM);
             let deadline = Instant::now() + grace;
             let mut killed = false;
-            while self.stages.iter().any(|s| s.pid == Some(pid)) {
+            while self.machine.stages[i].pid == Some(pid) {
                 let left = deadline.saturating_duration_since(Instant::now());
                 if left.is_zero() && !killed {
                     tracing::warn!(
-                        stage = self.stages[i].cfg.name,
+                        stage = self.cfg.stages[i].name,
                         "did not stop within {grace:?}; killing it"
                     );
                     children::signal(pid, libc::SIGKILL);
@@ -754,7 +546,9 @@ impl Supervisor {
                     left.max(Duration::from_millis(1))
                 };
                 match exits.recv_timeout(wait.min(self.cfg.watch())) {
-                    Ok(exit) => self.record_stop(exit),
+                    Ok(exit) => {
+                        self.machine.exited(exit.pid, exit.kind, Instant::now());
+                    }
                     Err(crossbeam::channel::RecvTimeoutError::Timeout)
                         if killed && Instant::now() >= deadline + Duration::from_secs(5) =>
                     {
@@ -766,15 +560,7 @@ impl Supervisor {
             }
         }
         while let Ok(exit) = exits.try_recv() {
-            self.record_stop(exit);
-        }
-    }
-
-    fn record_stop(&mut self, exit: Exit) {
-        if let Some(s) = self.stages.iter_mut().find(|s| s.pid == Some(exit.pid)) {
-            s.pid = None;
-            s.status = StageStatus::Dead;
-            s.last_exit = Some(exit.kind.to_string());
+            self.machine.exited(exit.pid, exit.kind, Instant::now());
         }
     }
 
@@ -794,6 +580,7 @@ impl Supervisor {
             stop_reason: reason,
             gave_up,
             stages: self
+                .machine
                 .stages
                 .iter()
                 .map(|s| StageSummary {
@@ -816,11 +603,6 @@ impl Supervisor {
                 .or_else(|| self.cfg.summary_json.clone()),
         }
     }
-}
-
-enum ExitOutcome {
-    Finished,
-    GaveUp(String),
 }
 
 enum WakeMsg {
@@ -847,15 +629,13 @@ impl Waker {
             .name("waker".into())
             .spawn(move || {
                 let setup = || -> Result<_> {
-                    let node = iox::create_node("supervisor-waker", &cfg)?;
-                    let notifier = node
-                        .service_builder(&WAKE_SERVICE.try_into().map_err(|e| anyhow!("{e:?}"))?)
-                        .event()
-                        .open_or_create()
-                        .map_err(|e| anyhow!("cannot open {WAKE_SERVICE}: {e:?}"))?
-                        .notifier_builder()
-                        .create()
-                        .map_err(|e| anyhow!("cannot notify on {WAKE_SERVICE}: {e:?}"))?;
+                    let node =
+                        clearance_runtime::create_node::<ipc::Service>("supervisor-waker", &cfg)?;
+                    let notifier =
+                        clearance_runtime::ipc::event::<ipc::Service>(&node, WAKE_SERVICE)?
+                            .notifier_builder()
+                            .create()
+                            .map_err(|e| anyhow!("cannot notify on {WAKE_SERVICE}: {e:?}"))?;
                     Ok((node, notifier))
                 };
                 match setup() {

@@ -14,6 +14,8 @@
 //! - [`realtime`]: a process's opt-in SCHED_FIFO, CPU affinity and mlockall, applied to itself
 //!   from the `realtime` table the supervisor passes (`CLEARANCE_REALTIME`).
 //! - [`leftovers`]: the last process of an isolation prefix removes what iceoryx2 leaves of it.
+//! - [`watch`]: a pipeline watched from outside its sample path (the supervisor): topics read
+//!   without a listener, nodes listed and the stale ones cleaned.
 //!
 //! Fail-safe rule of a stage whose input misses its deadline: it publishes nothing (it never
 //! invents a sample), logs the miss, and resumes on the next fresh sample. Downstream, the
@@ -27,11 +29,13 @@ pub mod logging;
 pub mod realtime;
 pub mod shutdown;
 pub mod stage;
+pub mod watch;
 
 pub use config::{load_section, load_table, read_table, Isolation, StageSettings};
 pub use error::RuntimeError;
 pub use ipc::{create_node, register_presence, Input, Output, PolledInput};
 pub use shutdown::Shutdown;
 pub use stage::{run_stage, Anticipation, RunSummary, Sample, Stage};
+pub use watch::Watcher;
 
 pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;
