@@ -116,6 +116,9 @@ fn assert_untimed_checks(report: &Value, output: &str) {
         !report["processes"].as_array().unwrap().is_empty(),
         "{output}"
     );
+    // Never SAFE on data older than the staleness limit, under any load (a decision the
+    // machine's own stall delayed between deciding and publishing is told apart by the probe).
+    assert_eq!(report["safe_on_stale_data"], 0, "{output}");
 }
 
 fn names(report: &Value) -> Vec<String> {
@@ -173,6 +176,7 @@ fn short_soak_kortex_sim_every_fault_once() {
     }
     for f in [
         "arm-drop-link",
+        "arm-late-replies",
         "arm-delay",
         "arm-refuse-login",
         "arm-nan",
@@ -183,6 +187,28 @@ fn short_soak_kortex_sim_every_fault_once() {
         assert!(
             n.iter().any(|x| x == f || *x == format!("skipped {f}")),
             "{f} neither injected nor skipped: {n:?}"
+        );
+    }
+    // Replies 2 ms late (within the staleness limit): every decision dated by its data, at
+    // least 2 ms old (its check, not a timing one, passed above), where the sample's own
+    // composition time would be younger: the end to end of the kortex simulator's `delay`.
+    if n.iter().any(|x| x == "arm-late-replies") {
+        let late = report["injections"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|i| i["name"] == "arm-late-replies")
+            .unwrap();
+        let dated = late["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["name"] == "decisions dated by their data")
+            .unwrap_or_else(|| panic!("no dating check: {late}"));
+        assert_eq!(
+            dated["pass"], true,
+            "{dated}
+{output}"
         );
     }
 }

@@ -4,6 +4,9 @@
 //! run (a hypervisor that descheduled the vCPU, a non-preemptible kernel section): nothing of the
 //! pipeline could have run then either. The harness uses the stalls to tell the FAULTs the machine
 //! caused from the FAULTs the pipeline caused.
+//!
+//! The fault soak compiles this same file (bench/soak/src/main.rs, `#[path]`) to classify its
+//! FAULTs alike: keep its dependencies to libc, serde, serde_json and clearance-messages.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

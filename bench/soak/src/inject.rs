@@ -34,6 +34,8 @@ pub struct Injected {
     pub log_write_failed: bool,
     /// The injection could not be done as planned (e.g. a control socket refused the line).
     pub error: Option<String>,
+    /// Simulator faults: each control command with the moment it was sent and answered.
+    pub commands: Vec<Sent>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -102,17 +104,33 @@ fn wait_restarted(
     })
 }
 
+/// One control command as sent: when it went out and when the simulator answered.
+#[derive(Debug, Clone, Serialize)]
+pub struct Sent {
+    pub command: String,
+    pub t_sent_ns: u64,
+    pub t_answered_ns: u64,
+}
+
 /// Sends each `;`-separated command of `line` to the control socket; every answer must be "ok".
-fn control(socket: &Path, line: &str) -> Result<()> {
+/// Each command's times go into `sent` (the moment it is sent is taken after the connection
+/// is open, just before the write).
+fn control(socket: &Path, line: &str, sent: &mut Vec<Sent>) -> Result<()> {
     for cmd in line.split(';').map(str::trim).filter(|c| !c.is_empty()) {
         let mut s = UnixStream::connect(socket)
             .with_context(|| format!("connect to {}", socket.display()))?;
+        let t_sent_ns = monotonic_ns();
         s.set_read_timeout(Some(Duration::from_secs(5)))?;
         s.write_all(format!("{cmd}\n").as_bytes())?;
         let mut answer = String::new();
         BufReader::new(&s)
             .read_line(&mut answer)
             .with_context(|| format!("answer of {} to {cmd:?}", socket.display()))?;
+        sent.push(Sent {
+            command: cmd.to_owned(),
+            t_sent_ns,
+            t_answered_ns: monotonic_ns(),
+        });
         if answer.trim() != "ok" {
             bail!(
                 "{} answered {:?} to {cmd:?}",
@@ -164,6 +182,7 @@ pub fn inject(
         disk_probes: 0,
         log_write_failed: false,
         error: None,
+        commands: Vec::new(),
     };
     let result = (|| -> Result<()> {
         match &fault.action {
@@ -188,9 +207,14 @@ pub fn inject(
                 out.pid_after = stage_pid(obs, stage);
             }
             Action::Control { sim, command } => {
-                out.t_inject_ns = monotonic_ns();
-                control(&run.control_socket(sim), command)?;
-                out.t_end_ns = out.t_inject_ns + fault.duration_ms * 1_000_000;
+                let r = control(&run.control_socket(sim), command, &mut out.commands);
+                // Timed from the last command (the one the pipeline can see), lasting from the
+                // first (Action::Control).
+                if let (Some(first), Some(last)) = (out.commands.first(), out.commands.last()) {
+                    out.t_inject_ns = last.t_sent_ns;
+                    out.t_end_ns = first.t_sent_ns + fault.duration_ms * 1_000_000;
+                }
+                r?;
                 sleep_until_ns(out.t_end_ns);
             }
             Action::DiskFull => {

@@ -11,6 +11,43 @@ use serde::Serialize;
 use crate::inject::Injected;
 use crate::observe::{AlertRecord, Timeline};
 use crate::plan::{Action, Expect};
+use crate::stalls::{FaultEntry, Stall};
+
+/// What the verdicts need besides the timeline: the machine's own stalls (the SCHED_FIFO 99
+/// probe of the latency harness) and the FAULT entries of the alert's event log with the stall
+/// inside each one's blind window, so that a late detection or a FAULT where none is due is
+/// told apart when the machine itself did not run (the harness's classification, reused).
+pub struct Machine<'a> {
+    pub stalls: &'a [Stall],
+    pub faults: &'a [FaultEntry],
+    pub staleness_limit_ns: u64,
+}
+
+impl Machine<'_> {
+    /// The longest machine stall (ms) between `from_ns` and `to_ns`.
+    pub fn stall_ms(&self, from_ns: u64, to_ns: u64) -> Option<f64> {
+        self.stalls
+            .iter()
+            .filter(|s| s.woke_ns >= from_ns && s.due_ns <= to_ns)
+            .map(|s| s.late_ns() as f64 / 1e6)
+            .reduce(f64::max)
+    }
+
+    /// The event log's FAULT entries between `from_ns` and `to_ns`: (all, explained by a
+    /// machine stall).
+    pub fn faults_in(&self, from_ns: u64, to_ns: u64) -> (usize, usize) {
+        let inside: Vec<&FaultEntry> = self
+            .faults
+            .iter()
+            .filter(|f| (from_ns..=to_ns).contains(&f.t_ns))
+            .collect();
+        let explained = inside
+            .iter()
+            .filter(|f| f.explained_by_machine(self.staleness_limit_ns))
+            .count();
+        (inside.len(), explained)
+    }
+}
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Check {
@@ -54,6 +91,14 @@ pub struct Verdict {
     pub time_to_safe_ms: Option<f64>,
     /// The samples the pipeline lost inside this injection's window (allowed).
     pub lost_in_window: u64,
+    /// The longest machine stall between the injection and the detection (ms; the probe).
+    pub machine_stall_ms: Option<f64>,
+    /// Over the budget, but by no more than the machine stalled meanwhile: the machine's
+    /// lateness, not the pipeline's (the budget check passes, and says so).
+    pub late_by_machine: bool,
+    /// Simulator faults: the control commands as sent (ms after the injection: negative for
+    /// commands before the one the injection is timed from) and their answer times.
+    pub commands: Vec<(String, f64, f64)>,
     pub error: Option<String>,
     pub checks: Vec<Check>,
     pub pass: bool,
@@ -66,10 +111,15 @@ pub struct Gap {
     /// Acquisition times of the samples before and after the gap.
     pub from_ns: u64,
     pub to_ns: u64,
+    /// The alert stage itself saw the gap: the decision after it carries the `samples_lost`
+    /// reason (the alert's own seq check). Without it, the alert decided every sample and the
+    /// soak's own subscriber missed some: the observer's loss, not the pipeline's.
+    pub pipeline: bool,
 }
 
 /// Forward gaps in the seqs of the sample decisions on Alert. A seq that steps back is a
 /// restarted source (a new stream), a repeated seq a neural re-decision: neither is a loss.
+/// Each gap is the pipeline's when the alert stage saw it too ([`Gap::pipeline`]).
 pub fn gaps(alerts: &[AlertRecord]) -> (Vec<Gap>, u64) {
     let mut out = Vec::new();
     let mut last: Option<(u64, u64)> = None;
@@ -80,6 +130,7 @@ pub fn gaps(alerts: &[AlertRecord]) -> (Vec<Gap>, u64) {
                 lost: a.seq - seq - 1,
                 from_ns: t,
                 to_ns: a.t_acquired_ns,
+                pipeline: a.reason & reason::SAMPLES_LOST != 0,
             }),
             Some((seq, _)) if a.seq == seq => continue,
             _ => {}
@@ -101,11 +152,16 @@ pub fn window(inj: &Injected, tl: &Timeline, pad_ns: u64) -> (u64, u64) {
     let end = safe
         .unwrap_or(inj.t_end_ns + 2_000_000_000)
         .max(inj.t_end_ns);
-    // A full disk starts before its probe: the window starts when the disk was filled.
+    // A full disk starts before its probe: the window starts when the disk was filled; a
+    // simulator fault of several commands with its first.
     let start = inj
         .disk
         .as_ref()
         .map_or(inj.t_inject_ns, |d| d.t_filled_ns.min(inj.t_inject_ns));
+    let start = inj
+        .commands
+        .first()
+        .map_or(start, |c| c.t_sent_ns.min(start));
     (start.saturating_sub(pad_ns), end + pad_ns)
 }
 
@@ -141,7 +197,13 @@ fn target(f: &crate::plan::Fault) -> &str {
     }
 }
 
-pub fn judge(inj: &Injected, tl: &Timeline, gaps: &[Gap], t_start_ns: u64) -> Verdict {
+pub fn judge(
+    inj: &Injected,
+    tl: &Timeline,
+    gaps: &[Gap],
+    t_start_ns: u64,
+    machine: &Machine,
+) -> Verdict {
     let f = &inj.fault;
     let (t0, t_end) = (inj.t_inject_ns, inj.t_end_ns);
     let (w0, w1) = window(inj, tl, 10_000_000);
@@ -170,6 +232,16 @@ pub fn judge(inj: &Injected, tl: &Timeline, gaps: &[Gap], t_start_ns: u64) -> Ve
         safe_while_fault: 0,
         time_to_safe_ms: None,
         lost_in_window,
+        machine_stall_ms: None,
+        late_by_machine: false,
+        commands: inj
+            .commands
+            .iter()
+            .map(|c| {
+                let rel = |t: u64| (t as f64 - t0 as f64) / 1e6;
+                (c.command.clone(), rel(c.t_sent_ns), rel(c.t_answered_ns))
+            })
+            .collect(),
         error: inj.error.clone(),
         checks: Vec::new(),
         pass: false,
@@ -204,11 +276,24 @@ pub fn judge(inj: &Injected, tl: &Timeline, gaps: &[Gap], t_start_ns: u64) -> Ve
                     None => "no FAULT within 2 s of the fault's end".into(),
                 },
             ));
+            v.machine_stall_ms = detected_at.and_then(|t| machine.stall_ms(t0, t));
+            let over_ms = v
+                .detection_latency_ms
+                .map_or(f64::INFINITY, |l| l - f.budget_ms);
+            v.late_by_machine = over_ms > 0.0 && v.machine_stall_ms.is_some_and(|s| s >= over_ms);
             checks.push(check(
                 "FAULT within the budget",
-                v.detection_latency_ms.is_some_and(|l| l <= f.budget_ms),
+                over_ms <= 0.0 || v.late_by_machine,
                 true,
-                format!("budget {:.1} ms: {}", f.budget_ms, f.budget_basis),
+                if v.late_by_machine {
+                    format!(
+                        "{over_ms:.2} ms over the budget of {:.1} ms, while the machine itself stalled for {:.2} ms (the probe): the machine's lateness",
+                        f.budget_ms,
+                        v.machine_stall_ms.unwrap_or(0.0)
+                    )
+                } else {
+                    format!("budget {:.1} ms: {}", f.budget_ms, f.budget_basis)
+                },
             ));
             // SAFE from the moment the FAULT was due until the fault ended is a SAFE while blind.
             let from = detected_at.unwrap_or(t0 + (f.budget_ms * 1e6) as u64);
@@ -317,14 +402,7 @@ pub fn judge(inj: &Injected, tl: &Timeline, gaps: &[Gap], t_start_ns: u64) -> Ve
                     )
                 },
             ));
-            checks.push(check(
-                "no FAULT at all",
-                faults == 0,
-                true,
-                format!(
-                    "{faults} FAULT Alerts in the window (a stall of the machine can cause one)"
-                ),
-            ));
+            checks.push(no_fault_at_all(faults, machine, t0, t_end));
             if f.expect == Expect::ObserverRestart {
                 checks.push(check(
                     "restarted",
@@ -342,44 +420,136 @@ pub fn judge(inj: &Injected, tl: &Timeline, gaps: &[Gap], t_start_ns: u64) -> Ve
                 ));
             }
         }
+        Expect::LateData { min_age_ms } => {
+            // Every decision on a sample taken once the late replies are the newest data (20 ms
+            // in) until the delay ends is at least the reply delay old: dated by the data's
+            // request, not by its arrival. Any load only makes it older.
+            let (from, to) = (t0 + 20_000_000, t_end.saturating_sub(5_000_000));
+            let decided: Vec<&AlertRecord> = tl
+                .alerts_since(from)
+                .iter()
+                .take_while(|a| a.t_ns <= to)
+                .filter(|a| a.t_acquired_ns != 0)
+                .collect();
+            let min_ns = min_age_ms * 1_000_000;
+            let younger = decided
+                .iter()
+                .filter(|a| a.t_ns.saturating_sub(a.t_acquired_ns) < min_ns)
+                .count();
+            let ages: Vec<f64> = decided
+                .iter()
+                .map(|a| ms(a.t_ns.saturating_sub(a.t_acquired_ns)))
+                .collect();
+            let notices = decided
+                .iter()
+                .filter(|a| a.reason & reason::BUDGET_MISSED != 0)
+                .count();
+            checks.push(check(
+                "decisions dated by their data",
+                !decided.is_empty() && younger == 0,
+                false,
+                format!(
+                    "{} decisions while the replies were {min_age_ms} ms late, {younger} younger than that; age {:.2}..{:.2} ms; {notices} with the missed_budget notice",
+                    decided.len(),
+                    ages.iter().copied().reduce(f64::min).unwrap_or(f64::NAN),
+                    ages.iter().copied().reduce(f64::max).unwrap_or(f64::NAN),
+                ),
+            ));
+            let faults = tl
+                .alerts_since(t0)
+                .iter()
+                .take_while(in_window)
+                .filter(|a| a.state == AlertState::Fault)
+                .count();
+            checks.push(no_fault_at_all(faults, machine, t0, t_end));
+        }
     }
     v.pass = checks.iter().all(|c| c.pass);
     v.checks = checks;
     v
 }
 
+/// "No FAULT at all" in an injection's window (to 1 s after its end), passed also when every
+/// FAULT the alert entered there is blindness during a stall of the machine itself.
+fn no_fault_at_all(fault_alerts: usize, machine: &Machine, t0: u64, t_end: u64) -> Check {
+    let (entered, explained) = machine.faults_in(t0, t_end + 1_000_000_000);
+    let by_machine = fault_alerts > 0 && entered > 0 && explained == entered;
+    check(
+        "no FAULT at all",
+        fault_alerts == 0 || by_machine,
+        true,
+        if by_machine {
+            format!(
+                "{fault_alerts} FAULT Alerts in the window, every FAULT entered ({entered}) blindness while the machine itself stalled"
+            )
+        } else {
+            format!(
+                "{fault_alerts} FAULT Alerts in the window; FAULT entered {entered}, {explained} of them in a machine stall"
+            )
+        },
+    )
+}
+
 /// A FAULT entered outside every injection's window, after the start-up and before the stop.
 #[derive(Debug, Clone, Serialize)]
 pub struct FalseFault {
     pub at_s: f64,
-    pub reasons: Vec<&'static str>,
+    pub reasons: Vec<String>,
+    /// The longest machine stall inside its blind window (ms; the probe).
+    pub machine_stall_ms: Option<f64>,
+    /// Blindness while the machine itself stalled for at least half the staleness limit: the
+    /// machine's FAULT, not the pipeline's (the latency harness's rule).
+    pub explained_by_machine: bool,
 }
 
+/// The FAULT entries of the alert's event log (with their stalls, [`crate::stalls`]) outside
+/// every window, between `from_ns` and `to_ns`.
 pub fn false_faults(
-    tl: &Timeline,
+    machine: &Machine,
     windows: &[(u64, u64)],
     from_ns: u64,
     to_ns: u64,
     t_start_ns: u64,
 ) -> Vec<FalseFault> {
-    let mut out = Vec::new();
-    let mut prev = AlertState::Fault;
-    for a in &tl.alerts {
-        let entered = a.state == AlertState::Fault && prev != AlertState::Fault;
-        prev = a.state;
-        if !entered || a.t_ns < from_ns || a.t_ns > to_ns {
+    machine
+        .faults
+        .iter()
+        .filter(|f| (from_ns..=to_ns).contains(&f.t_ns))
+        .filter(|f| !windows.iter().any(|(w0, w1)| (*w0..=*w1).contains(&f.t_ns)))
+        .map(|f| FalseFault {
+            at_s: ms(f.t_ns.saturating_sub(t_start_ns)) / 1e3,
+            reasons: f.reasons.clone(),
+            machine_stall_ms: f.machine_stall_us.map(|us| us / 1e3),
+            explained_by_machine: f.explained_by_machine(machine.staleness_limit_ns),
+        })
+        .collect()
+}
+
+/// SAFE decided on data older than the staleness limit: SAFE sample decisions whose age at
+/// publication exceeds the limit by more than `slack_ns` (the stamp is taken just after the
+/// decision), less those during which the machine itself stalled for the excess. Returns
+/// (unexplained, explained, oldest SAFE age in ms).
+pub fn safe_on_stale_data(tl: &Timeline, machine: &Machine, slack_ns: u64) -> (u64, u64, f64) {
+    let mut out = (0, 0, 0.0f64);
+    for a in tl
+        .alerts
+        .iter()
+        .filter(|a| a.state == AlertState::Safe && a.t_acquired_ns != 0)
+    {
+        let age = a.t_ns.saturating_sub(a.t_acquired_ns);
+        out.2 = out.2.max(ms(age));
+        let over = age.saturating_sub(machine.staleness_limit_ns);
+        if over <= slack_ns {
             continue;
         }
-        if windows
-            .iter()
-            .any(|(w0, w1)| a.t_ns >= *w0 && a.t_ns <= *w1)
+        if machine
+            .stall_ms(a.t_acquired_ns, a.t_ns)
+            .is_some_and(|s| s * 1e6 >= over as f64)
         {
-            continue;
+            out.1 += 1;
+        } else {
+            out.0 += 1;
         }
-        out.push(FalseFault {
-            at_s: ms(a.t_ns.saturating_sub(t_start_ns)) / 1e3,
-            reasons: reason::names(a.reason),
-        });
     }
     out
 }
@@ -417,24 +587,86 @@ mod tests {
             (g[0].lost, g[0].from_ns, g[0].to_ns),
             (2, 2_000_000, 5_000_000)
         );
+        assert!(
+            !g[0].pipeline,
+            "the alert did not see it: the observer's loss"
+        );
     }
 
     #[test]
-    fn false_faults_are_entries_outside_the_windows() {
+    fn a_gap_the_alert_saw_is_the_pipelines_one_it_did_not_the_observers() {
+        use AlertState::*;
+        let mut seen = a(6, 6, 6, Fault);
+        seen.reason = reason::SAMPLES_LOST;
+        let alerts = [
+            a(1, 1, 1, Safe),
+            a(2, 2, 2, Safe),
+            seen,              // 3..=5 lost before the alert stage
+            a(7, 7, 7, Fault), // consecutive
+            a(9, 9, 9, Fault), // 8 decided by the alert, missed by the observer
+        ];
+        let (g, _) = gaps(&alerts);
+        assert_eq!(g.len(), 2);
+        assert!(g[0].pipeline && g[0].lost == 3);
+        assert!(!g[1].pipeline && g[1].lost == 1);
+    }
+
+    fn entry(t_ms: u64, acq_ms: u64, reason: &str, stall_us: Option<f64>) -> FaultEntry {
+        FaultEntry {
+            t_ns: t_ms * 1_000_000,
+            t_acquired_ns: acq_ms * 1_000_000,
+            reasons: vec![reason.into()],
+            machine_stall_us: stall_us,
+        }
+    }
+
+    #[test]
+    fn false_faults_are_entries_outside_the_windows_told_apart_by_the_machines_stalls() {
+        let faults = [
+            entry(1, 0, "stale_input", None),            // before the start
+            entry(3, 2, "stale_input", None),            // inside the window 3..4
+            entry(50, 38, "stale_input", Some(9000.0)),  // the machine stalled 9 ms: its FAULT
+            entry(80, 68, "stale_input", Some(2000.0)),  // 2 ms cannot blind for 12 ms
+            entry(90, 90, "invalid_data", Some(9000.0)), // not blindness: the pipeline's
+        ];
+        let m = Machine {
+            stalls: &[],
+            faults: &faults,
+            staleness_limit_ns: 10_000_000,
+        };
+        let f = false_faults(&m, &[(3_000_000, 4_000_000)], 1_500_000, 100_000_000, 0);
+        assert_eq!(f.len(), 3);
+        assert!((f[0].at_s - 0.050).abs() < 1e-9);
+        let explained: Vec<bool> = f.iter().map(|f| f.explained_by_machine).collect();
+        assert_eq!(explained, [true, false, false]);
+    }
+
+    #[test]
+    fn safe_on_data_older_than_the_limit_is_found_unless_the_machine_stalled() {
         use AlertState::*;
         let tl = Timeline {
             alerts: vec![
-                a(1, 1, 1, Fault), // start-up
-                a(2, 2, 2, Safe),
-                a(3, 3, 3, Fault), // inside the window 3..4
-                a(4, 4, 4, Safe),
-                a(5, 5, 5, Fault), // outside
-                a(6, 6, 6, Fault),
+                a(10, 1, 9, Safe),   // 1 ms old
+                a(30, 2, 19, Safe),  // 11 ms: within the 1 ms slack
+                a(50, 3, 35, Safe),  // 15 ms: SAFE on stale data
+                a(90, 4, 70, Safe),  // 20 ms, while the machine stalled 12 ms
+                a(95, 5, 60, Fault), // a FAULT on old data is right
             ],
             health: Vec::new(),
+            full_drains_at: Vec::new(),
         };
-        let f = false_faults(&tl, &[(3_000_000, 4_000_000)], 1_500_000, 10_000_000, 0);
-        assert_eq!(f.len(), 1);
-        assert!((f[0].at_s - 0.005).abs() < 1e-9);
+        let stalls = [Stall {
+            cpu: 0,
+            due_ns: 72_000_000,
+            woke_ns: 84_000_000,
+        }];
+        let m = Machine {
+            stalls: &stalls,
+            faults: &[],
+            staleness_limit_ns: 10_000_000,
+        };
+        let (unexplained, explained, oldest) = safe_on_stale_data(&tl, &m, 1_000_000);
+        assert_eq!((unexplained, explained), (1, 1));
+        assert!((oldest - 20.0).abs() < 1e-9);
     }
 }

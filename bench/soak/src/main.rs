@@ -15,6 +15,12 @@ mod pipeline;
 mod plan;
 mod procs;
 mod report;
+// The latency harness's machine-stall probe and its FAULT classification, shared rather than
+// copied (as procs.rs shares its /proc reader): a FAULT of the soak is the pipeline's only when
+// the machine itself ran.
+#[allow(dead_code)]
+#[path = "../../latency/src/stalls.rs"]
+mod stalls;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -136,6 +142,11 @@ fn soak(args: &Args) -> Result<bool> {
     let schedule = plan::schedule(&faults, args.repeat);
     let settle = Duration::from_secs_f64(args.settle_timeout_s);
 
+    // The machine-stall probe (one SCHED_FIFO 99 thread per CPU, as the latency harness runs
+    // it), from before the start to the stop.
+    let cpus: Vec<usize> =
+        (0..std::thread::available_parallelism().map_or(1, |n| n.get())).collect();
+    let probe = stalls::StallProbe::start(&cpus, 2_000_000);
     let mut sup = Supervisor::start(&bin_dir, &cwd, &prepared, &run)?;
     // Declared after the supervisor, so dropped before it on an early error too (see below).
     let observer = Observer::start(&run.isolation())?;
@@ -156,15 +167,18 @@ fn soak(args: &Args) -> Result<bool> {
     let t_start = monotonic_ns();
     let clock = Instant::now();
     let load_start = procs::load_average_1min();
+    let uptime_start = procs::uptime();
     let sup_pid = sup.pid();
+    // The Health is copied out first: /proc is read without holding the observer's timeline.
     let read_procs = |observer: &Observer| {
         let t = clock.elapsed().as_secs_f64();
-        (
-            t,
-            observer.with(|tl| procs::read_all(tl.last_health(), sup_pid)),
-        )
+        let health = observer.with(|tl| tl.last_health().cloned());
+        (t, procs::read_all(health.as_ref(), sup_pid))
     };
     let mut readings = vec![read_procs(&observer)];
+    // The injections on time: this thread at SCHED_FIFO below the observer (back to ordinary
+    // scheduling for the judging at the end).
+    let main_fifo = observe::fifo(observe::OBSERVER_FIFO_PRIORITY - 10);
 
     let slot = Duration::from_secs_f64(args.minutes * 60.0 / schedule.len().max(1) as f64);
     let mut done: Vec<Injected> = Vec::new();
@@ -211,16 +225,29 @@ fn soak(args: &Args) -> Result<bool> {
     wait_for(&observer, settle, |t| steady(t, &prepared.stages));
     readings.push(read_procs(&observer));
     let load_end = procs::load_average_1min();
+    let uptime_end = procs::uptime();
     let t_stop = monotonic_ns();
     let seconds = clock.elapsed().as_secs_f64();
-    let observer_near_overflows = observer
-        .near_overflows
-        .load(std::sync::atomic::Ordering::Relaxed);
+    if main_fifo {
+        observe::ordinary();
+    }
+    let own = {
+        use std::sync::atomic::Ordering::Relaxed;
+        report::ObserverFigures {
+            fifo: observer.own.fifo.load(Relaxed),
+            full_drains: observer.own.full_drains.load(Relaxed),
+            max_poll_gap_ms: observer.own.max_poll_gap_us.load(Relaxed) as f64 / 1e3,
+            lost_outside_windows: 0,
+            lost_in_windows: 0,
+        }
+    };
     // Our node goes first: the supervisor removes the prefix's last files only once no node of
     // the run is left.
     let tl = observer.finish()?;
     let supervisor_exit_code = sup.stop(Duration::from_secs(30));
+    let (machine_stalls, stall_list) = probe.finish();
 
+    let event_log_text = std::fs::read_to_string(&prepared.event_log).unwrap_or_default();
     let (event_log_lines, event_log_readable) = read_event_log(&prepared.event_log);
     let log = sup.log();
     let event_log_write_error_reported = log.contains("No space left on device");
@@ -246,7 +273,12 @@ fn soak(args: &Args) -> Result<bool> {
             event_log_lines,
             event_log_readable,
             event_log_write_error_reported,
-            observer_near_overflows,
+            observer: own,
+            uptime_start,
+            uptime_end,
+            machine_stalls,
+            stall_list,
+            event_log_text,
         },
     );
     report::print_table(&report);
@@ -275,7 +307,13 @@ struct Figures {
     event_log_lines: u64,
     event_log_readable: bool,
     event_log_write_error_reported: bool,
-    observer_near_overflows: u64,
+    observer: report::ObserverFigures,
+    /// `uptime` at the start and at the end (the machine's load, with the time).
+    uptime_start: String,
+    uptime_end: String,
+    machine_stalls: Vec<stalls::StallFigures>,
+    stall_list: Vec<stalls::Stall>,
+    event_log_text: String,
 }
 
 fn assemble(
@@ -288,22 +326,55 @@ fn assemble(
     fig: Figures,
 ) -> Report {
     let (gaps, decided) = judge::gaps(&tl.alerts);
+    let staleness_limit_ns = (limits.staleness_limit_ms * 1e6) as u64;
+    let fault_entries = stalls::faults_in_window(
+        &fig.event_log_text,
+        fig.t_start,
+        fig.t_stop,
+        &fig.stall_list,
+    );
+    let machine = judge::Machine {
+        stalls: &fig.stall_list,
+        faults: &fault_entries,
+        staleness_limit_ns,
+    };
     let injections: Vec<judge::Verdict> = done
         .iter()
-        .map(|i| judge::judge(i, tl, &gaps, fig.t_start))
+        .map(|i| judge::judge(i, tl, &gaps, fig.t_start, &machine))
         .collect();
     let windows: Vec<(u64, u64)> = done
         .iter()
         .map(|i| judge::window(i, tl, 10_000_000))
         .collect();
     let outside = |g: &judge::Gap| !windows.iter().any(|(a, b)| g.from_ns < *b && g.to_ns > *a);
-    let lost_outside: u64 = gaps.iter().filter(|g| outside(g)).map(|g| g.lost).sum();
-    let lost_total: u64 = gaps.iter().map(|g| g.lost).sum();
+    // The pipeline's losses (the alert stage saw the gap) apart from the observer's own.
+    let sum = |pipeline: bool, out: bool| -> u64 {
+        gaps.iter()
+            .filter(|g| g.pipeline == pipeline && outside(g) == out)
+            .map(|g| g.lost)
+            .sum()
+    };
+    let lost_outside = sum(true, true);
+    let lost_inside = sum(true, false);
+    let mut observer = fig.observer;
+    observer.lost_outside_windows = sum(false, true);
+    observer.lost_in_windows = sum(false, false);
     let gaps_outside = gaps
         .iter()
         .filter(|g| outside(g))
-        .take(20)
-        .map(|g| (g.from_ns.saturating_sub(fig.t_start) as f64 / 1e9, g.lost))
+        .take(40)
+        .map(|g| report::GapFigure {
+            at_s: g.from_ns.saturating_sub(fig.t_start) as f64 / 1e9,
+            lost: g.lost,
+            pipeline: g.pipeline,
+            machine_stall_ms: machine.stall_ms(g.from_ns, g.to_ns),
+            // The observer's poll that followed found its buffer full (the sample after the gap
+            // is the first it kept).
+            observer_full_drain: tl
+                .full_drains_at
+                .iter()
+                .any(|&t| t >= g.to_ns && t <= g.to_ns + 100_000_000),
+        })
         .collect();
     // The base of the false-FAULT rate: the steady running between the windows.
     let in_windows_ns: u64 = windows
@@ -315,8 +386,16 @@ fn assemble(
         .saturating_sub(fig.t_start)
         .saturating_sub(in_windows_ns)) as f64
         / 1e9;
-    let false_faults = judge::false_faults(tl, &windows, fig.t_start, fig.t_stop, fig.t_start);
+    let false_faults =
+        judge::false_faults(&machine, &windows, fig.t_start, fig.t_stop, fig.t_start);
     let per_hour = false_faults.len() as f64 * 3600.0 / outside_s.max(1.0);
+    let pipeline_false_faults = false_faults
+        .iter()
+        .filter(|f| !f.explained_by_machine)
+        .count();
+    let pipeline_per_hour = pipeline_false_faults as f64 * 3600.0 / outside_s.max(1.0);
+    let (safe_stale, safe_stale_by_machine, oldest_safe_ms) =
+        judge::safe_on_stale_data(tl, &machine, 1_000_000);
     let processes = procs::compare(&fig.readings);
     let supervisor_lost_total = fig.summary["topics"]
         .as_array()
@@ -336,13 +415,18 @@ fn assemble(
     }
     if lost_outside > 0 {
         failed.push(format!(
-            "{lost_outside} samples lost outside the injection windows"
+            "{lost_outside} samples lost by the pipeline outside the injection windows"
         ));
     }
-    if per_hour > 10.0 {
+    if pipeline_per_hour > 10.0 {
         failed.push(format!(
-            "{} false FAULTs ({per_hour:.1} per hour, goal <= 10 loaded) (timing)",
+            "{pipeline_false_faults} false FAULTs of the pipeline's own ({pipeline_per_hour:.1} per hour, goal <= 10 loaded; {} in all with the machine's stalls) (timing)",
             false_faults.len()
+        ));
+    }
+    if safe_stale > 0 {
+        failed.push(format!(
+            "{safe_stale} SAFE decisions on data older than the staleness limit"
         ));
     }
     for p in processes.iter().filter(|p| !p.flat) {
@@ -369,20 +453,27 @@ fn assemble(
         cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
         load_average_1min_start: fig.load_start,
         load_average_1min_end: fig.load_end,
+        uptime_start: fig.uptime_start,
+        uptime_end: fig.uptime_end,
         limits: *limits,
         pass: failed.is_empty(),
         injections,
         skipped,
         samples: Samples {
             decided,
-            lost_in_windows: lost_total - lost_outside,
+            lost_in_windows: lost_inside,
             lost_outside_windows: lost_outside,
             gaps_outside,
-            observer_near_overflows: fig.observer_near_overflows,
+            observer,
             supervisor_lost_total,
         },
         false_faults,
         false_faults_per_hour: per_hour,
+        pipeline_false_faults_per_hour: pipeline_per_hour,
+        safe_on_stale_data: safe_stale,
+        safe_on_stale_data_in_machine_stalls: safe_stale_by_machine,
+        oldest_safe_decision_ms: oldest_safe_ms,
+        machine_stalls: fig.machine_stalls,
         seconds_outside_windows: outside_s,
         processes,
         supervisor_exit_code: fig.supervisor_exit_code,

@@ -57,6 +57,9 @@ impl HealthRecord {
 pub struct Timeline {
     pub alerts: Vec<AlertRecord>,
     pub health: Vec<HealthRecord>,
+    /// Alert stamps of the first sample of each poll that found a buffer full (a loss of the
+    /// observer's own may lie just before it).
+    pub full_drains_at: Vec<u64>,
 }
 
 impl Timeline {
@@ -80,25 +83,59 @@ impl Timeline {
     }
 }
 
+/// What the observer knows about its own reading: a loss of ours must never count as the
+/// pipeline's.
+#[derive(Debug, Default)]
+pub struct OwnFigures {
+    /// Polls that found a subscriber buffer full (at least `SUBSCRIBER_BUFFER` samples waiting):
+    /// older samples may have been overwritten before we read them.
+    pub full_drains: AtomicU64,
+    /// The longest time between two polls, in µs (the buffer holds 64 ms of Alerts).
+    pub max_poll_gap_us: AtomicU64,
+    /// Whether the observer thread runs SCHED_FIFO (else ordinary load can delay it).
+    pub fifo: AtomicBool,
+}
+
 /// The observer thread and what it collects.
 pub struct Observer {
     pub timeline: Arc<Mutex<Timeline>>,
     stop: Arc<AtomicBool>,
-    /// Polls in which a subscriber buffer may have overflowed (more than 48 samples at once):
-    /// our own losses, so that they are never counted as the pipeline's.
-    pub near_overflows: Arc<AtomicU64>,
+    pub own: Arc<OwnFigures>,
     thread: Option<JoinHandle<Result<()>>>,
 }
 
 const POLL: Duration = Duration::from_millis(2);
+
+/// The observer's SCHED_FIFO priority: above every ordinary process (the compilers of a busy
+/// machine), below every stage of the pipeline (30-53 in the soak configs), so that it reads in
+/// time without taking a CPU from what it measures.
+pub const OBSERVER_FIFO_PRIORITY: i32 = 20;
+
+/// SCHED_FIFO at `priority` for the calling thread; false when refused (not root).
+pub fn fifo(priority: i32) -> bool {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: plain syscall on the calling thread (tid 0) with a struct we own.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+}
+
+/// Back to ordinary scheduling for the calling thread.
+pub fn ordinary() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: as above.
+    unsafe {
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+    }
+}
 
 impl Observer {
     pub fn start(iso: &Isolation) -> Result<Self> {
         let cfg = iso.iox_config()?;
         let timeline = Arc::new(Mutex::new(Timeline::default()));
         let stop = Arc::new(AtomicBool::new(false));
-        let near_overflows = Arc::new(AtomicU64::new(0));
-        let (tl, st, no) = (timeline.clone(), stop.clone(), near_overflows.clone());
+        let own = Arc::new(OwnFigures::default());
+        let (tl, st, no) = (timeline.clone(), stop.clone(), own.clone());
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("soak-observer".into())
@@ -117,8 +154,15 @@ impl Observer {
                     .buffer_size(SUBSCRIBER_BUFFER)
                     .create()
                     .map_err(|e| anyhow!("subscribe to Health: {e:?}"))?;
+                no.fifo
+                    .store(fifo(OBSERVER_FIFO_PRIORITY), Ordering::Relaxed);
                 let _ = ready_tx.send(());
+                let mut last_poll = std::time::Instant::now();
+                let mut full_at: Vec<u64> = Vec::new();
                 while !st.load(Ordering::Relaxed) {
+                    let gap = last_poll.elapsed().as_micros() as u64;
+                    last_poll = std::time::Instant::now();
+                    no.max_poll_gap_us.fetch_max(gap, Ordering::Relaxed);
                     let mut batch_a = Vec::new();
                     while let Some(s) = alerts
                         .receive()
@@ -133,13 +177,17 @@ impl Observer {
                     {
                         batch_h.push(record_health(&s));
                     }
-                    if batch_a.len() > 48 {
-                        no.fetch_add(1, Ordering::Relaxed);
+                    if batch_a.len() >= SUBSCRIBER_BUFFER || batch_h.len() >= SUBSCRIBER_BUFFER {
+                        no.full_drains.fetch_add(1, Ordering::Relaxed);
+                        if let Some(a) = batch_a.first() {
+                            full_at.push(a.t_ns);
+                        }
                     }
-                    if !batch_a.is_empty() || !batch_h.is_empty() {
+                    if !batch_a.is_empty() || !batch_h.is_empty() || !full_at.is_empty() {
                         let mut t = tl.lock().expect("timeline lock");
                         t.alerts.extend(batch_a);
                         t.health.extend(batch_h);
+                        t.full_drains_at.append(&mut full_at);
                     }
                     std::thread::sleep(POLL);
                 }
@@ -151,7 +199,7 @@ impl Observer {
         Ok(Self {
             timeline,
             stop,
-            near_overflows,
+            own,
             thread: Some(thread),
         })
     }

@@ -12,7 +12,10 @@ pub enum Action {
     /// SIGSTOP, then SIGCONT after the fault's duration: the stage is frozen, not dead.
     Freeze { stage: String },
     /// A line on a simulator's `--control` socket; the simulator ends the fault after the
-    /// duration by itself.
+    /// duration by itself. Several `;`-separated commands are sent one after another; the
+    /// injection is timed from the last one, the one the pipeline can see (a refused login
+    /// shows only at the next login, which the `drop-link` after it forces), its duration from
+    /// the first.
     Control { sim: String, command: String },
     /// The filesystem under the event log full (a small tmpfs filled up); while it is full a
     /// frozen fk stage makes the alert log transitions it cannot write.
@@ -31,6 +34,10 @@ pub enum Expect {
     /// The neural stage frozen: no FAULT (the analytical path decides), the `neural_missing`
     /// notice while it lasts.
     NeuralNotice,
+    /// An arm answering late, but within the staleness limit: no FAULT (a late reading is a
+    /// counted notice while the decision stays within the limit), and every decision dated by
+    /// its data (at least `min_age_ms` old: the reply's delay), never by its arrival.
+    LateData { min_age_ms: u64 },
 }
 
 /// One injection of the schedule.
@@ -47,6 +54,10 @@ pub struct Fault {
     /// Why the budget is what it is (docs/soak.md gives the derivation).
     pub budget_basis: &'static str,
 }
+
+/// The reply delay of `arm-late-replies`: below the cart's 3 ms request timeout, so every
+/// reply is taken, and far below the staleness limit.
+pub const LATE_REPLY_MS: u64 = 2;
 
 /// The limits the budgets follow from, read from the pipeline file.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -155,17 +166,19 @@ pub fn faults(
         });
     }
     if caps.kortex {
-        // An arm that stops answering (or answers late, or NaN) leaves the system blind for
-        // that arm: the requirement is the blindness budget. An arm reading older than
-        // arm_max_age_ms (below the staleness limit) already makes the sample invalid.
+        // An arm that stops answering (or answers too late, or NaN) leaves the system blind
+        // for that arm: the requirement is the blindness budget, counted from the fault (its
+        // last reading came before it). The sample is dated by its oldest arm reading, so the
+        // alert's staleness limit judges the arm's data directly (docs/soak.md).
         let arm = blind;
-        let arm_basis = "1.2 x staleness_limit_ms (blind for that arm; arm_max_age_ms makes the sample invalid sooner)";
+        let arm_basis =
+            "1.2 x staleness_limit_ms (blind for that arm: its last reading predates the fault)";
         // The base pose is invalid once older than the tracker's max_age_ms; one poll period
         // later at most the stale pose is noticed, then one sample to decide.
         let tracker = limits.tracker_max_age_ms + 1000.0 / limits.tracker_poll_hz.max(1.0) + blind;
         let tracker_basis =
             "tracker max_age_ms + one poll period + 1.2 x staleness_limit_ms (the base pose, not the arms)";
-        let controls: [(&str, &str, String, u64, f64, &'static str); 7] = [
+        let controls: [(&str, &str, String, u64, f64, &'static str); 8] = [
             (
                 "arm-drop-link",
                 "sim-arm1",
@@ -181,6 +194,16 @@ pub fn faults(
                 1000,
                 arm,
                 arm_basis,
+            ),
+            // Late replies within the limit (2 ms, below the 3 ms request timeout): the data
+            // is 2-5 ms old, a notice, never a FAULT (Expect::LateData, set below).
+            (
+                "arm-late-replies",
+                "sim-arm1",
+                format!("delay {LATE_REPLY_MS} 1000"),
+                1000,
+                0.0,
+                "late data within the staleness limit: a notice, never a FAULT",
             ),
             // A refused login only shows at a new session: the link is dropped once while
             // logins are refused.
@@ -226,7 +249,13 @@ pub fn faults(
                         sim: sim.into(),
                         command,
                     },
-                    expect: Expect::Fault,
+                    expect: if name == "arm-late-replies" {
+                        Expect::LateData {
+                            min_age_ms: LATE_REPLY_MS,
+                        }
+                    } else {
+                        Expect::Fault
+                    },
                     duration_ms,
                     budget_ms,
                     budget_basis,
@@ -245,6 +274,7 @@ pub fn faults(
     } else {
         for name in [
             "arm-drop-link",
+            "arm-late-replies",
             "arm-delay",
             "arm-refuse-login",
             "arm-nan",
@@ -331,7 +361,7 @@ mod tests {
         assert!(s
             .iter()
             .any(|s| s.name == "disk-full" && s.why == "mount refused"));
-        assert_eq!(s.len(), 8);
+        assert_eq!(s.len(), 9);
         assert!(f
             .iter()
             .all(|f| f.expect != Expect::Fault || f.budget_ms == 12.0));
@@ -354,6 +384,8 @@ mod tests {
             "",
         );
         assert!(s.is_empty(), "{s:?}");
+        let late = f.iter().find(|f| f.name == "arm-late-replies").unwrap();
+        assert_eq!(late.expect, Expect::LateData { min_age_ms: 2 });
         let budget = |n: &str| f.iter().find(|f| f.name == n).unwrap().budget_ms;
         assert_eq!(budget("arm-nan"), 12.0);
         assert!((budget("tracker-freeze") - (50.0 + 1000.0 / 60.0 + 12.0)).abs() < 1e-9);

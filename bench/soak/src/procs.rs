@@ -53,6 +53,22 @@ pub fn load_average_1min() -> f64 {
     procstat::load_average_1min()
 }
 
+/// What `uptime` says now (the time, how long up, the load averages), else /proc/loadavg.
+pub fn uptime() -> String {
+    std::process::Command::new("uptime")
+        .stdin(std::process::Stdio::null())
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+        .or_else(|| {
+            std::fs::read_to_string("/proc/loadavg")
+                .ok()
+                .map(|l| format!("load average (/proc/loadavg): {}", l.trim()))
+        })
+        .unwrap_or_default()
+}
+
 /// The first and the last reading of one stage's longest-lived process.
 #[derive(Debug, Clone, Serialize)]
 pub struct Flatness {
