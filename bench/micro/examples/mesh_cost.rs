@@ -42,7 +42,10 @@ fn main() {
         }
         (thread_cpu_ns() - start) as f64 / 10_000.0
     };
+    // Each configuration timed with the shipped EPA and with parry's own (the code before the
+    // bounded EPA), alternating, so that a drift of the machine's load hits both alike.
     let mut ns = Vec::with_capacity(n);
+    let mut ns_parry = Vec::with_capacity(n);
     let mut queries = vec![0u64; 256];
     for (c, b) in configs.iter().zip(&bases) {
         let start = thread_cpu_ns();
@@ -61,20 +64,31 @@ fn main() {
             );
         }
         queries[m.exact_queries as usize] += 1;
+        let start = thread_cpu_ns();
+        let p = clearance_mesh::gjk::with_parry_epa(|| {
+            scene.clearance(black_box(&c.q1), black_box(&c.q2), black_box(b))
+        });
+        let end = thread_cpu_ns();
+        black_box(p);
+        ns_parry.push((end - start) as f64 - overhead);
     }
-    ns.sort_by(f64::total_cmp);
-    let q = |p: f64| ns[((ns.len() as f64 * p) as usize).min(ns.len() - 1)] / 1e3;
-    let mean = ns.iter().sum::<f64>() / ns.len() as f64 / 1e3;
     println!(
-        "mesh clearance, {n} uniform configurations (seed {seed}), vision bracelets, no tools, one core, thread CPU time:"
+        "mesh clearance, {n} uniform configurations (seed {seed}), vision bracelets, no tools, one core, thread CPU time (load average {:.2} at the start):",
+        load_average()
     );
-    println!(
-        "  mean {mean:.2} us, p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us",
-        q(0.5),
-        q(0.99),
-        q(0.999),
-        ns[ns.len() - 1] / 1e3
-    );
+    for (name, ns) in [("bounded EPA (shipped)", &mut ns), ("parry's EPA (before)", &mut ns_parry)] {
+        ns.sort_by(f64::total_cmp);
+        let q = |p: f64| ns[((ns.len() as f64 * p) as usize).min(ns.len() - 1)] / 1e3;
+        let mean = ns.iter().sum::<f64>() / ns.len() as f64 / 1e3;
+        println!(
+            "  {name}: mean {mean:.2} us, p50 {:.2} us, p90 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us",
+            q(0.5),
+            q(0.9),
+            q(0.99),
+            q(0.999),
+            ns[ns.len() - 1] / 1e3
+        );
+    }
     let total: u64 = queries.iter().sum();
     let mean_q: f64 = queries
         .iter()
@@ -93,4 +107,11 @@ fn main() {
         "  exact GJK/EPA queries per configuration: mean {mean_q:.2} ({})",
         shown.join(", ")
     );
+}
+
+fn load_average() -> f64 {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(f64::NAN)
 }

@@ -95,10 +95,21 @@ impl MeshScene {
                 n += 1;
             }
         }
-        let candidates = &mut candidates[..n];
-        candidates.sort_unstable_by(|x, y| x.bound.total_cmp(&y.bound));
+        // The pairs in the order of their bounds, taken one at a time (a configuration needs a
+        // few: cheaper than sorting all 81).
         let mut best = MeshClearance::NONE;
-        for c in candidates.iter() {
+        let mut len = n;
+        while len > 0 {
+            let k = (1..len).fold(0, |k, i| {
+                if candidates[i].bound < candidates[k].bound {
+                    i
+                } else {
+                    k
+                }
+            });
+            let c = candidates[k];
+            candidates.swap(k, len - 1);
+            len -= 1;
             if c.bound >= best.distance {
                 break;
             }

@@ -1,14 +1,17 @@
 //! GJK distance between two support maps with an absolute tolerance, on parry's Voronoi simplex,
-//! and parry's EPA for the penetration depth of overlapping shapes.
+//! and EPA (parry's, with an absolute tolerance: [`crate::epa`]) for the penetration depth of
+//! overlapping shapes.
 //!
 //! parry's own `gjk::closest_points` stops at a relative tolerance of about 5e-8, which on the
 //! finely tessellated round hulls costs dozens of iterations, and after 100 iterations reports
 //! "no intersection"; here the loop stops once the gap between its lower and upper bounds is
 //! below [`TOLERANCE`] and returns the lower bound, so that it never overstates a clearance.
 
+use crate::epa::{Epa, EpaSolver};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{CSOPoint, VoronoiSimplex};
+use std::cell::{Cell, RefCell};
 use parry3d_f64::shape::SupportMap;
 
 /// Absolute accuracy of a separation distance, metres.
@@ -41,7 +44,7 @@ pub fn signed_distance(
     let mut proj = simplex.project_origin_and_reduce();
     for _ in 0..MAX_ITERATIONS {
         let Some((dir, upper)) = Unit::try_new_and_get(-proj.coords, 1e-12) else {
-            return overlap(pos12, g1, g2, &simplex);
+            return overlap(pos12, g1, g2, &simplex, lower, limit);
         };
         let support = CSOPoint::from_shapes(pos12, g1, g2, &dir);
         lower = lower.max(-dir.dot(&support.point.coords));
@@ -56,14 +59,34 @@ pub fn signed_distance(
         proj = simplex.project_origin_and_reduce();
         if simplex.dimension() == 3 {
             // The origin is inside the tetrahedron: the shapes overlap.
-            return overlap(pos12, g1, g2, &simplex);
+            return overlap(pos12, g1, g2, &simplex, lower, limit);
         }
     }
     let (p1, p2) = witnesses(&simplex);
     Outcome::Closest(lower, p1, p2)
 }
 
-fn overlap(
+thread_local! {
+    /// EPA's buffers, grown once per thread and reused: no allocation per query after that.
+    static SOLVER: RefCell<EpaSolver> = RefCell::new(EpaSolver::new());
+    static PARRY_EPA: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Runs `f` with parry's own EPA for the overlapping case, as before [`crate::epa`] (its
+/// tolerance of 100 machine epsilons, its lower bound of the depth, contact reported on
+/// failure): the reference of the comparisons in tests and benchmarks.
+pub fn with_parry_epa<T>(f: impl FnOnce() -> T) -> T {
+    struct Reset(bool);
+    impl Drop for Reset {
+        fn drop(&mut self) {
+            PARRY_EPA.with(|p| p.set(self.0));
+        }
+    }
+    let _reset = Reset(PARRY_EPA.with(|p| p.replace(true)));
+    f()
+}
+
+fn parry_overlap(
     pos12: &Isometry3<f64>,
     g1: &dyn SupportMap,
     g2: &dyn SupportMap,
@@ -71,10 +94,45 @@ fn overlap(
 ) -> Outcome {
     match EPA::new().closest_points(pos12, g1, g2, simplex) {
         Some((p1, p2, normal)) => Outcome::Closest((p2 - p1).dot(&normal), p1, p2),
-        // EPA gives up only on touching, degenerate contacts: report contact.
         None => {
             let (p1, p2) = witnesses(simplex);
             Outcome::Closest(0.0, p1, p2)
+        }
+    }
+}
+
+/// The overlapping case: minus EPA's upper bound of the penetration depth, or GJK's lower
+/// bound of the signed distance, whichever is larger (both bound it from below); `Beyond`
+/// once EPA proves the pair no closer than `limit`.
+fn overlap(
+    pos12: &Isometry3<f64>,
+    g1: &dyn SupportMap,
+    g2: &dyn SupportMap,
+    simplex: &VoronoiSimplex,
+    lower: f64,
+    limit: f64,
+) -> Outcome {
+    if PARRY_EPA.with(|p| p.get()) {
+        return parry_overlap(pos12, g1, g2, simplex);
+    }
+    if lower >= limit {
+        return Outcome::Beyond;
+    }
+    let epa = SOLVER.with(|e| match e.try_borrow_mut() {
+        Ok(mut e) => e.depth(pos12, g1, g2, simplex, -limit),
+        // Re-entered on this thread (cannot happen: nothing here calls back): a fresh one.
+        Err(_) => EpaSolver::new().depth(pos12, g1, g2, simplex, -limit),
+    });
+    match epa {
+        // Both bound the signed distance from below (lower is -inf when GJK had no bound yet).
+        Epa::Depth(depth, p1, p2) => Outcome::Closest((-depth).max(lower.min(0.0)), p1, p2),
+        Epa::Beyond => Outcome::Beyond,
+        // EPA gives up only on touching, degenerate contacts: GJK's bound, at most contact
+        // (contact when GJK has no bound yet: the origin was its very first support point).
+        Epa::Failed => {
+            let (p1, p2) = witnesses(simplex);
+            let d = if lower.is_finite() { lower.min(0.0) } else { 0.0 };
+            Outcome::Closest(d, p1, p2)
         }
     }
 }

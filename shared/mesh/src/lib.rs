@@ -5,6 +5,7 @@
 
 pub mod clearance;
 pub mod data;
+pub mod epa;
 pub mod frames;
 pub mod gjk;
 pub mod hull;

@@ -346,8 +346,14 @@ fn parallel_touching_and_overlapping_arms() {
             scene.clearance(&c.q1, &c.q2, &base)
         };
         let touch = shift(m.distance);
-        // The witnesses carry GJK's tolerance into the direction: tens of micrometres.
-        assert!(touch.distance.abs() < 5e-5, "touching: {}", touch.distance);
+        // The witnesses carry GJK's tolerance into the direction: tens of micrometres. Where
+        // the shift leaves the parts just overlapping and EPA cannot resolve the contact, the
+        // clearance is GJK's lower bound (never overstated): a fraction of a millimetre.
+        assert!(
+            touch.distance < 5e-5 && touch.distance > -2.5e-4,
+            "touching: {}",
+            touch.distance
+        );
         // Overlapping by 10 mm: a penetration, negative, no deeper than the shift.
         let over = shift(m.distance + 0.01);
         assert!(
@@ -356,4 +362,36 @@ fn parallel_touching_and_overlapping_arms() {
             over.distance
         );
     }
+}
+
+#[test]
+fn bounded_epa_is_conservative_and_within_tolerance_of_parrys() {
+    use clearance_mesh::gjk::with_parry_epa;
+    let scene = MeshScene::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let (mut overlapping, mut worst) = (0, 0.0f64);
+    for _ in 0..4000 {
+        let c = uniform(&mut rng);
+        let (fa, fb) = frames(&c);
+        let ours = scene.clearance_in_frames(&fa, &fb);
+        let parry = with_parry_epa(|| scene.clearance_in_frames(&fa, &fb));
+        if parry.distance >= 0.0 && ours.distance >= 0.0 {
+            // Separated: GJK alone, the same code either way.
+            assert_eq!(ours.distance, parry.distance);
+            continue;
+        }
+        overlapping += 1;
+        // parry reports the closest face of its polytope (a lower bound of the depth); ours
+        // is the smallest support value (an upper bound): never the shallower of the two.
+        assert!(
+            ours.distance <= parry.distance + 1e-9,
+            "ours {} vs parry {}",
+            ours.distance,
+            parry.distance
+        );
+        worst = worst.max(parry.distance - ours.distance);
+    }
+    eprintln!("{overlapping} overlapping configurations, largest depth difference {:.2} um", worst * 1e6);
+    assert!(overlapping > 50, "the uniform protocol overlaps: {overlapping}");
+    assert!(worst < 2e-4, "bounded EPA within 0.2 mm of parry's: {worst}");
 }
