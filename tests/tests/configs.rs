@@ -177,6 +177,11 @@ fn broken() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["did you mean `warn_axis_m`"],
         ),
         (
+            "mesh threshold without the mesh clearance",
+            b.replace("use_neural = false", "use_neural = false\nwarn_mesh_m = 0.08"),
+            vec!["[alert] warn_mesh_m", "[distance] mesh = true"],
+        ),
+        (
             "misspelt stage key",
             b.replace("finishes_run = true", "finishes_rn = true"),
             vec!["finishes_rn", "did you mean `finishes_run`"],

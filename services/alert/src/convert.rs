@@ -22,6 +22,11 @@ pub fn analytical(c: &Clearance) -> AnalyticalInput {
     }
 }
 
+/// The mesh surface clearance of a Clearance, when it carries one (`[distance] mesh = true`).
+pub fn mesh(c: &Clearance) -> Option<f64> {
+    c.mesh().map(|m| m.distance_m)
+}
+
 /// The rates of a Clearance's distances, when it carries valid ones.
 pub fn rate(c: &Clearance) -> Option<RateInput> {
     c.rates().map(|(axis_m_s, surface_m_s)| RateInput {
@@ -129,7 +134,7 @@ fn wire_state(s: AlertState) -> WireState {
 }
 
 fn wire_reasons(d: &Decision) -> u32 {
-    const MAP: [(Reasons, u32); 13] = [
+    const MAP: [(Reasons, u32); 14] = [
         (Reasons::AXIS_BELOW, reason::AXIS_BELOW_THRESHOLD),
         (Reasons::SURFACE_BELOW, reason::SURFACE_BELOW_THRESHOLD),
         (Reasons::NEURAL_BELOW, reason::NEURAL_BELOW_THRESHOLD),
@@ -146,6 +151,7 @@ fn wire_reasons(d: &Decision) -> u32 {
             reason::PREDICTION_UNAVAILABLE,
         ),
         (Reasons::PREDICTION_MISSING, reason::PREDICTION_MISSING),
+        (Reasons::MESH_BELOW, reason::MESH_BELOW_THRESHOLD),
     ];
     let mut bits = MAP
         .iter()
@@ -218,6 +224,7 @@ mod tests {
             reason: 0,
             axis_rate_m_s: -0.4,
             surface_rate_m_s: -0.3,
+            mesh: ClosestPair::NONE,
         }
     }
 
@@ -320,6 +327,7 @@ mod tests {
             axis_m: 0.21,
             surface_m: 0.06,
             neural_m: Some(0.2),
+            mesh_m: None,
             link_r1: 1,
             link_r2: 2,
             source: DecisionSource::Analytical,

@@ -63,9 +63,10 @@ impl Fusion {
     }
 
     fn analytical(&mut self, c: &Clearance) -> Result<()> {
-        let d = self.policy.on_analytical_with_rate(
+        let d = self.policy.on_analytical_with_mesh(
             convert::analytical(c),
             convert::rate(c),
+            convert::mesh(c),
             monotonic_ns(),
         );
         self.last_stamps = c.stamps;

@@ -144,6 +144,7 @@ fn clearance(seq: u64, axis: f64) -> Clearance {
         reason: 0,
         axis_rate_m_s: f64::NAN,
         surface_rate_m_s: f64::NAN,
+        mesh: ClosestPair::NONE,
     }
 }
 
@@ -280,6 +281,7 @@ impl Peer {
                 }),
                 t_ns: c.t_acquired_ns,
                 rate: None,
+                mesh: None,
             });
             // 2 ms apart: a stage descheduled for up to 128 ms (64-sample buffers) loses nothing.
             std::thread::sleep(Duration::from_millis(2));

@@ -4,6 +4,10 @@
 //! carries point velocities, the exact rate of change of both distances (RATES_VALID; see
 //! shared/geometry's `rate` module and docs/prediction.md). Invalid in, invalid out (reasons
 //! carried); a non-finite distance is COMPUTE_FAILED; non-finite rates only leave RATES_VALID off.
+//! With `mesh = true` it also computes the mesh clearance (the convex hulls of the Gen3 link
+//! meshes placed by the sample's joint angles, shared/mesh: negative = penetration depth) into
+//! `Clearance.mesh` with MESH_VALID; a mesh clearance that cannot be computed makes the whole
+//! sample COMPUTE_FAILED, so that a configured mesh rule never silently goes missing.
 //!
 //! Its section of the pipeline TOML:
 //! ```toml
@@ -12,19 +16,23 @@
 //! health_stage = "fk"
 //! radii = "gen3"               # capsule radii: "gen3" (mesh fit) or "paper" (75 mm)
 //! # link_radii_m = [0.062, 0.063, 0.063, 0.063, 0.063, 0.054, 0.054, 0.005]  # overrides radii, links 1..7 + tool
+//! mesh = false                 # opt-in mesh clearance (costs latency: docs/geometry.md)
+//! bracelet = "vision"          # "vision" or "no_vision", the mesh of link 7
 //! ```
 
 use clearance_geometry::{
     arm_distance_points, arm_distance_rate_points, Closest, LinkRadii, MAX_LINKS,
 };
-use clearance_messages::clearance::RATES_VALID;
+use clearance_kinematics::JOINTS;
+use clearance_mesh::{ArmShapes, Bracelet, MeshClearance, MeshScene, ToolShape};
+use clearance_messages::clearance::{MESH_VALID, RATES_VALID};
 use clearance_messages::geometry::VALID;
 use clearance_messages::{reason, services, ArmGeometry, Clearance, ClosestPair, Stage as StageId};
 use clearance_runtime::Stage;
 use nalgebra::Point3;
 
 /// `[distance]`: its schema is in clearance-config (the supervisor checks it at load too).
-pub use clearance_config::stages::distance::{DistanceConfig, RadiiPreset};
+pub use clearance_config::stages::distance::{BraceletKind, DistanceConfig, RadiiPreset};
 
 const _: () = assert!(clearance_config::stages::distance::LINKS == MAX_LINKS);
 
@@ -41,6 +49,66 @@ pub fn link_radii(cfg: &DistanceConfig) -> Result<LinkRadii, String> {
 
 pub struct DistanceStage {
     radii: LinkRadii,
+    mesh: Option<MeshModel>,
+}
+
+/// The mesh model of both arms, rebuilt when the instruments the geometry carries change.
+struct MeshModel {
+    bracelet: Bracelet,
+    /// Instrument length per arm (m, 0 = none) the scene was built with.
+    tools: [f64; 2],
+    scene: MeshScene,
+}
+
+/// Two instrument lengths within this are the same instrument (m).
+const TOOL_MATCH_M: f64 = 1e-9;
+
+impl MeshModel {
+    fn new(bracelet: Bracelet, tools: [f64; 2], tool_radius: f64) -> Self {
+        let arm = |l: f64| {
+            let tool = (l > 0.0).then_some(ToolShape {
+                length: l,
+                radius: tool_radius,
+            });
+            ArmShapes::new(bracelet, tool)
+        };
+        MeshModel {
+            bracelet,
+            tools,
+            scene: MeshScene {
+                arms: [arm(tools[0]), arm(tools[1])],
+            },
+        }
+    }
+}
+
+/// The mesh bracelet a config names.
+pub fn bracelet(kind: BraceletKind) -> Bracelet {
+    match kind {
+        BraceletKind::Vision => Bracelet::Vision,
+        BraceletKind::NoVision => Bracelet::NoVision,
+    }
+}
+
+/// The instrument length of `arm` in `g` (0 = none): its tool tip's distance from the flange.
+fn tool_length(g: &ArmGeometry, arm: usize) -> f64 {
+    let chain = g.chain(arm);
+    match chain {
+        [.., p7, tip] if chain.len() == clearance_messages::MODEL_POINTS => {
+            (0..3).map(|i| (tip[i] - p7[i]).powi(2)).sum::<f64>().sqrt()
+        }
+        _ => 0.0,
+    }
+}
+
+fn mesh_pair(m: &MeshClearance) -> ClosestPair {
+    let w = |p: &Point3<f64>| [p.x, p.y, p.z];
+    ClosestPair {
+        distance_m: m.distance,
+        witness: [w(&m.witness_a), w(&m.witness_b)],
+        link: [m.body_a, m.body_b],
+        _pad: [0; 6],
+    }
 }
 
 fn pair(c: &Closest) -> ClosestPair {
@@ -55,11 +123,72 @@ fn pair(c: &Closest) -> ClosestPair {
 
 impl DistanceStage {
     pub fn new(radii: LinkRadii) -> Self {
-        DistanceStage { radii }
+        DistanceStage { radii, mesh: None }
+    }
+
+    /// The stage of `cfg` (its radii, and the mesh clearance when it asks for it) for arms
+    /// holding instruments of `tool_length_m` (fk's, 0 = none; another length in the geometry
+    /// rebuilds the mesh model once).
+    pub fn from_config(cfg: &DistanceConfig, tool_length_m: [f64; 2]) -> Result<Self, String> {
+        let stage = DistanceStage::new(link_radii(cfg)?);
+        Ok(if cfg.mesh {
+            stage.with_mesh(bracelet(cfg.bracelet), tool_length_m)
+        } else {
+            stage
+        })
+    }
+
+    /// The same stage computing the mesh clearance too, the model built now for instruments
+    /// of `tool_length_m` (the instrument's radius is the capsule radius of the tool link).
+    pub fn with_mesh(mut self, bracelet: Bracelet, tool_length_m: [f64; 2]) -> Self {
+        self.mesh = Some(MeshModel::new(
+            bracelet,
+            tool_length_m,
+            self.radii.0[clearance_geometry::MAX_LINKS - 1],
+        ));
+        self
+    }
+
+    /// Whether this stage computes the mesh clearance.
+    pub fn computes_mesh(&self) -> bool {
+        self.mesh.is_some()
+    }
+
+    /// The mesh clearance of valid geometry: None when it cannot be computed (non-finite).
+    fn mesh_clearance(&mut self, g: &ArmGeometry) -> Option<Option<ClosestPair>> {
+        let tool_radius = self.radii.0[clearance_geometry::MAX_LINKS - 1];
+        let model = self.mesh.as_mut()?;
+        let tools = [tool_length(g, 0), tool_length(g, 1)];
+        if (0..2).any(|a| (tools[a] - model.tools[a]).abs() > TOOL_MATCH_M) {
+            tracing::info!(
+                ?tools,
+                built = ?model.tools,
+                "the geometry's instruments differ from the mesh model's: rebuilt once"
+            );
+            *model = MeshModel::new(model.bracelet, tools, tool_radius);
+        }
+        let q1: [f64; JOINTS] = std::array::from_fn(|j| g.joints[j]);
+        let q2: [f64; JOINTS] = std::array::from_fn(|j| g.joints[JOINTS + j]);
+        let usable = q1.iter().chain(&q2).all(|v| v.is_finite())
+            && g.base2
+                .position
+                .iter()
+                .chain(g.base2.axes.iter().flatten())
+                .all(|v| v.is_finite());
+        if !usable {
+            return Some(None);
+        }
+        let m = model.scene.clearance(&q1, &q2, &g.base2.to_base_pose());
+        let finite = m.distance.is_finite()
+            && m.witness_a
+                .iter()
+                .chain(m.witness_b.iter())
+                .all(|v| v.is_finite());
+        Some(finite.then(|| mesh_pair(&m)))
     }
 
     /// The clearance of valid geometry (also used offline by tests).
-    pub fn clearance(&self, g: &ArmGeometry) -> Clearance {
+    pub fn clearance(&mut self, g: &ArmGeometry) -> Clearance {
         let mut c = Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason);
         if (0..2).any(|arm| g.chain(arm).len() < 2) {
             c.reason |= reason::COMPUTE_FAILED;
@@ -82,8 +211,16 @@ impl DistanceStage {
         };
         c.axis = pair(&d.axis);
         c.surface = pair(&d.surface);
-        if c.axis.distance_m.is_finite() && c.surface.distance_m.is_finite() {
+        let mesh = self.mesh_clearance(g);
+        if let Some(Some(m)) = mesh {
+            c.mesh = m;
+        }
+        let mesh_ok = !matches!(mesh, Some(None));
+        if c.axis.distance_m.is_finite() && c.surface.distance_m.is_finite() && mesh_ok {
             c.flags = VALID;
+            if mesh.is_some() {
+                c.flags |= MESH_VALID;
+            }
             if c.axis_rate_m_s.is_finite() && c.surface_rate_m_s.is_finite() {
                 c.flags |= RATES_VALID;
             } else {
@@ -116,7 +253,7 @@ impl Stage for DistanceStage {
 mod tests {
     use super::*;
     use clearance_fk::{FkConfig, FkStage};
-    use clearance_kinematics::{BasePose, Scene};
+    use clearance_kinematics::{BasePose, Scene, Tool};
     use clearance_messages::{ArmState, RigidTransform, SourceKind};
 
     fn state(q: [f64; 14], dq: [f64; 14]) -> ArmState {
@@ -160,5 +297,92 @@ mod tests {
         );
         assert_eq!(c.rates(), None);
         assert!(c.axis_rate_m_s.is_nan() && c.flags & RATES_VALID == 0);
+    }
+
+    fn q_of(seed: u64) -> [f64; 14] {
+        // Deterministic, varied joint angles within the limits (|q| < 2 rad).
+        std::array::from_fn(|j| (((seed * 31 + j as u64 * 17) % 97) as f64 / 97.0 - 0.5) * 3.6)
+    }
+
+    #[test]
+    fn mesh_is_off_by_default_and_the_library_value_when_on() {
+        let fk = FkStage::new(&FkConfig::default());
+        let mut off = DistanceStage::from_config(&DistanceConfig::default(), [0.0; 2]).unwrap();
+        assert!(!off.computes_mesh());
+        let cfg = DistanceConfig {
+            mesh: true,
+            bracelet: BraceletKind::NoVision,
+            ..DistanceConfig::default()
+        };
+        let mut on = DistanceStage::from_config(&cfg, [0.0; 2]).unwrap();
+        let library = MeshScene::from_scene(&Scene::default(), [Bracelet::NoVision; 2]);
+        let mut negative = 0;
+        for seed in 0..200 {
+            let s = state(q_of(seed), [0.0; 14]);
+            let g = fk.geometry(&s);
+            let c = off.process(&g);
+            assert!(c.is_valid() && c.mesh().is_none() && c.flags & MESH_VALID == 0);
+            let c = on.process(&g);
+            let m = c.mesh().expect("MESH_VALID on a valid sample");
+            let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+            assert_eq!(m.distance_m, want.distance, "seed {seed}");
+            assert_eq!(m.link, [want.body_a, want.body_b]);
+            assert_eq!(
+                m.witness[1],
+                [want.witness_b.x, want.witness_b.y, want.witness_b.z]
+            );
+            // The same axis and surface as without the mesh.
+            let plain = off.process(&g);
+            assert_eq!((c.axis, c.surface), (plain.axis, plain.surface));
+            negative += usize::from(m.distance_m < 0.0);
+        }
+        assert!(
+            negative > 0,
+            "some configurations overlap: negative clearance"
+        );
+        // Invalid in, invalid out, without a mesh.
+        let mut bad = state(q_of(1), [0.0; 14]);
+        bad.q[2] = f64::NAN;
+        bad.validate(true);
+        let c = on.process(&fk.geometry(&bad));
+        assert!(!c.is_valid() && c.mesh().is_none());
+    }
+
+    #[test]
+    fn mesh_follows_the_instruments_of_the_geometry() {
+        let fk = FkStage::new(&FkConfig {
+            tool_length_m: [0.3, 0.0],
+            ..FkConfig::default()
+        });
+        let cfg = DistanceConfig {
+            mesh: true,
+            ..DistanceConfig::default()
+        };
+        // Built for the instruments fk uses, and built without them (rebuilt on the first sample).
+        let mut stages = [
+            DistanceStage::from_config(&cfg, [0.3, 0.0]).unwrap(),
+            DistanceStage::from_config(&cfg, [0.0, 0.0]).unwrap(),
+        ];
+        let scene = Scene {
+            tools: [Some(Tool { length: 0.3 }), None],
+            ..Scene::default()
+        };
+        let library = MeshScene::from_scene(&scene, [Bracelet::Vision; 2]);
+        let mut tool_closest = 0;
+        for seed in 0..300 {
+            let s = state(q_of(seed), [0.0; 14]);
+            let g = fk.geometry(&s);
+            let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+            for stage in &mut stages {
+                let m = *stage.process(&g).mesh().expect("mesh");
+                assert_eq!(m.distance_m, want.distance, "seed {seed}");
+                assert_eq!(m.link, [want.body_a, want.body_b]);
+            }
+            tool_closest += usize::from(want.body_a == clearance_mesh::TOOL_BODY as u8);
+        }
+        assert!(
+            tool_closest > 0,
+            "the instrument is the closest body sometimes"
+        );
     }
 }

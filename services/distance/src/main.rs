@@ -1,10 +1,12 @@
 //! clearance-distance: ArmGeometry ("clearance/arm_geometry") -> Clearance
 //! ("clearance/clearance"). `clearance-distance --config pipeline.toml`; reads [distance] (see
-//! the crate docs) and [isolation]. Exit codes: 0 stopped by SIGINT/SIGTERM, 1 error.
+//! the crate docs), [fk]'s instruments (for the mesh model) and [isolation]. Exit codes: 0
+//! stopped by SIGINT/SIGTERM, 1 error.
 
 use anyhow::Result;
 use clap::Parser;
-use clearance_distance::{link_radii, DistanceConfig, DistanceStage};
+use clearance_config::stages::FkConfig;
+use clearance_distance::{DistanceConfig, DistanceStage};
 use clearance_runtime::{create_node, load_table, logging, run_stage, Isolation, Shutdown};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
@@ -19,11 +21,20 @@ struct Args {
 
 fn run(args: &Args) -> Result<()> {
     let cfg: DistanceConfig = load_table(&args.config)?;
-    let radii = link_radii(&cfg).map_err(anyhow::Error::msg)?;
+    // The mesh model is built before the first sample, with fk's instruments.
+    let tools = if cfg.mesh {
+        load_table::<FkConfig>(&args.config)?.tool_length_m
+    } else {
+        [0.0; 2]
+    };
+    let mut stage = DistanceStage::from_config(&cfg, tools).map_err(anyhow::Error::msg)?;
+    if stage.computes_mesh() {
+        tracing::info!(bracelet = ?cfg.bracelet, ?tools, "mesh clearance on");
+    }
     let shutdown = Shutdown::on_signals()?;
     let iso = Isolation::load(&args.config)?;
     let node = create_node::<ipc::Service>("distance", &iso.iox_config()?)?;
-    run_stage(&node, &mut DistanceStage::new(radii), &cfg.stage, &shutdown)?;
+    run_stage(&node, &mut stage, &cfg.stage, &shutdown)?;
     Ok(())
 }
 

@@ -81,7 +81,7 @@ fn distance_process_at_1khz_loses_nothing() {
         tools: [Some(Tool { length: 0.2 }); 2],
         radii: [clearance_geometry::LinkRadii::PAPER; 2],
     };
-    let offline =
+    let mut offline =
         DistanceStage::new(clearance_distance::link_radii(&DistanceConfig::default()).unwrap());
     let mut below = 0;
     for (s, c) in states.iter().zip(&received) {

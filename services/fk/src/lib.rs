@@ -38,6 +38,9 @@ impl FkStage {
     /// The geometry of a valid state (also used offline by tests).
     pub fn geometry(&self, s: &ArmState) -> ArmGeometry {
         let mut g = ArmGeometry::invalid(s.seq, s.t_acquired_ns, s.stamps, s.reason);
+        // What the points are computed from, for the distance stage's mesh clearance.
+        g.joints = s.q;
+        g.base2 = s.base2;
         let bases = [BasePose::IDENTITY, s.base2.to_base_pose()];
         let qs = [s.q1(), s.q2()];
         for arm in 0..2 {
@@ -162,6 +165,8 @@ mod tests {
         let p7 = g.points[0][7];
         let len = (0..3).map(|i| (tip[i] - p7[i]).powi(2)).sum::<f64>().sqrt();
         assert!((len - 0.3).abs() < 1e-12);
+        // The inputs of the points travel with them (the mesh clearance places bodies by them).
+        assert_eq!((g.joints, g.base2), (s.q, s.base2));
     }
 
     #[test]

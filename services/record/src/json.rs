@@ -141,6 +141,8 @@ struct ClearanceOut<'a> {
     valid: bool,
     axis_rate_m_s: f64,
     surface_rate_m_s: f64,
+    /// Meaningful only with flags & 4 (MESH_VALID): bodies 0 = base .. 8 = tool.
+    mesh: PairOut<'a>,
 }
 
 pub fn clearance(c: &Clearance, out: &mut Vec<u8>) {
@@ -155,6 +157,7 @@ pub fn clearance(c: &Clearance, out: &mut Vec<u8>) {
         valid: c.is_valid(),
         axis_rate_m_s: c.axis_rate_m_s,
         surface_rate_m_s: c.surface_rate_m_s,
+        mesh: pair(&c.mesh),
     };
     write(out, &v);
 }
@@ -192,7 +195,7 @@ pub fn neural(n: &NeuralClearance, out: &mut Vec<u8>) {
 }
 
 /// Names of the alert's reason bits (`clearance_messages::alert::reason`).
-const ALERT_REASONS: [(u32, &str); 13] = [
+const ALERT_REASONS: [(u32, &str); 14] = [
     (alert::reason::AXIS_BELOW_THRESHOLD, "axis_below"),
     (alert::reason::SURFACE_BELOW_THRESHOLD, "surface_below"),
     (alert::reason::NEURAL_BELOW_THRESHOLD, "neural_below"),
@@ -209,6 +212,7 @@ const ALERT_REASONS: [(u32, &str); 13] = [
         "prediction_unavailable",
     ),
     (alert::reason::PREDICTION_MISSING, "prediction_missing"),
+    (alert::reason::MESH_BELOW_THRESHOLD, "mesh_below"),
 ];
 
 pub fn alert_reason_names(bits: u32) -> Vec<&'static str> {
@@ -503,7 +507,7 @@ pub fn arm_geometry_schema() -> String {
 pub fn clearance_schema() -> String {
     titled(
         "clearance.Clearance",
-        "Exact minimum distance between the arms: axis to axis and capsule surfaces, closest links and witness points, m",
+        "Exact minimum distance between the arms: axis to axis, capsule surfaces and (flags & 4) the link meshes' convex hulls, closest links and witness points, m",
         object(&[
             ("seq", int()),
             ("t_acquired_ns", int()),
@@ -515,6 +519,7 @@ pub fn clearance_schema() -> String {
             ("valid", boolean()),
             ("axis_rate_m_s", num()),
             ("surface_rate_m_s", num()),
+            ("mesh", pair_schema()),
         ]),
     )
 }

@@ -68,6 +68,9 @@ pub fn check_document(doc: &Document, enable: &[String]) -> Result<Checked, Vec<
     if let Err(e) = acquire_sources(doc, acquire_overridden) {
         errors.push(e);
     }
+    if let Some(e) = mesh_rule(doc) {
+        errors.push(e);
+    }
 
     if let Some(cfg) = &supervisor {
         let nodes: Vec<graph::Node> = cfg
@@ -169,6 +172,30 @@ fn neural_input(doc: &Document, i: usize, stage: &config::StageConfig) -> Option
     ))
 }
 
+/// A mesh threshold written in `[alert]` needs the distance stage to compute the mesh
+/// clearance: otherwise the rule would silently judge nothing.
+fn mesh_rule(doc: &Document) -> Option<ConfigError> {
+    let alert = doc.get("alert")?.as_table()?;
+    let written = ["warn_mesh_m", "clear_mesh_m"]
+        .into_iter()
+        .find(|k| alert.contains_key(*k))?;
+    let warn = doc
+        .table::<clearance_alert::AlertConfig>("alert")
+        .map_or(0.0, |a| a.warn_mesh_m);
+    let mesh = doc
+        .read_table::<clearance_config::stages::DistanceConfig>()
+        .is_ok_and(|d| d.mesh);
+    (warn > 0.0 && !mesh).then(|| {
+        doc.invalid(
+            "alert",
+            Invalid::new(
+                written,
+                "the mesh rule needs the mesh clearance: set [distance] mesh = true (or warn_mesh_m = 0)",
+            ),
+        )
+    })
+}
+
 /// What `[acquire]` reads beyond its own table: the mock scenario (parsed and checked as acquire
 /// will) and, for the kortex backend, the `[kortex]` table (its schema is the acquire crate's).
 fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> {
@@ -219,6 +246,17 @@ pub fn render(errors: &[ConfigError]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_mesh_threshold_needs_the_mesh_clearance() {
+        let doc = |t: &str| Document::parse(Path::new("p.toml"), t).unwrap();
+        let e = mesh_rule(&doc("[alert]\nwarn_mesh_m = 0.08\n")).expect("an error");
+        assert!(e.to_string().contains("warn_mesh_m"), "{e}");
+        let on = "[alert]\nwarn_mesh_m = 0.08\n[distance]\nmesh = true\n";
+        assert!(mesh_rule(&doc(on)).is_none());
+        assert!(mesh_rule(&doc("[alert]\nwarn_mesh_m = 0\n")).is_none());
+        assert!(mesh_rule(&doc("[alert]\nwarn_axis_m = 0.2\n")).is_none());
+    }
 
     #[test]
     fn every_known_table_is_checked() {

@@ -52,6 +52,14 @@ pub struct AlertConfig {
     pub warn_surface_m: Option<f64>,
     /// Its clearing level (m); default warn_surface_m + (clear_axis_m - warn_axis_m).
     pub clear_surface_m: Option<f64>,
+    /// WARNING (`mesh_below`) when the mesh surface clearance (the convex hulls of the Gen3
+    /// link meshes, negative when they overlap) falls below this (m), on every sample that
+    /// carries one (`[distance] mesh = true`); 0 turns the mesh rule off. The default, 0.05 m,
+    /// is the surface clearance the paper's 0.2 m axis rule stands for (0.2 m minus two 75 mm
+    /// cylinder radii), held on the arm's real shape; docs/geometry.md has the figures.
+    pub warn_mesh_m: f64,
+    /// Its clearing level (m); default warn_mesh_m + (clear_axis_m - warn_axis_m).
+    pub clear_mesh_m: Option<f64>,
     /// Samples without any warning reason before WARNING may be left (the hold time in samples:
     /// 200 = 200 ms at 1 kHz; counted in samples so that replays at any speed decide alike).
     pub hold_samples: u32,
@@ -100,6 +108,9 @@ pub struct AlertConfig {
     pub prediction_required: bool,
 }
 
+/// The default mesh warning threshold (m): see [`AlertConfig::warn_mesh_m`].
+pub const DEFAULT_WARN_MESH_M: f64 = 0.05;
+
 /// The default stopping horizon (ms), derived in docs/prediction.md: 10 ms pipeline latency
 /// (the staleness limit: the oldest decision that is still fresh) + 20 ms teleoperation stop +
 /// 125 ms of Gen3 braking from 0.5 m/s, rounded up.
@@ -112,6 +123,8 @@ impl Default for AlertConfig {
             clear_axis_m: 0.22,
             warn_surface_m: None,
             clear_surface_m: None,
+            warn_mesh_m: DEFAULT_WARN_MESH_M,
+            clear_mesh_m: None,
             hold_samples: 200,
             fault_hold_samples: 200,
             staleness_limit_ms: 10,
@@ -169,6 +182,16 @@ impl AlertConfig {
         })
     }
 
+    /// The mesh rule's warning and clearing levels; None when it is off (`warn_mesh_m = 0`).
+    pub fn mesh_levels(&self) -> Option<(f64, f64)> {
+        (self.warn_mesh_m > 0.0).then(|| {
+            let clear = self
+                .clear_mesh_m
+                .unwrap_or(self.warn_mesh_m + (self.clear_axis_m - self.warn_axis_m));
+            (self.warn_mesh_m, clear)
+        })
+    }
+
     /// How often the live stage checks the staleness limit while the analytical input is
     /// silent: a fifth of the limit (at least 1 ms), so that blindness is detected within
     /// 1.2 x the limit of the last fresh sample's acquisition.
@@ -210,6 +233,22 @@ impl AlertConfig {
             positive("clear_surface_m", c)?;
             if c < w {
                 return Err(bad("clear_surface_m", c, "must be >= warn_surface_m"));
+            }
+        }
+        if !(self.warn_mesh_m.is_finite() && self.warn_mesh_m >= 0.0) {
+            return Err(bad(
+                "warn_mesh_m",
+                self.warn_mesh_m,
+                "must be a finite number >= 0 (0 turns the mesh rule off)",
+            ));
+        }
+        if let Some(c) = self.clear_mesh_m {
+            if self.warn_mesh_m == 0.0 {
+                return Err(bad("clear_mesh_m", c, "needs warn_mesh_m > 0"));
+            }
+            positive("clear_mesh_m", c)?;
+            if c < self.warn_mesh_m {
+                return Err(bad("clear_mesh_m", c, "must be >= warn_mesh_m"));
             }
         }
         positive("disagreement_m", self.disagreement_m)?;
@@ -268,6 +307,27 @@ mod tests {
         assert_eq!(c.warn_axis_m, 0.2);
         assert!(c.clear_axis_m > c.warn_axis_m);
         assert_eq!(c.surface_clear_m(), None);
+        assert_eq!(c.warn_mesh_m, 0.05);
+        let (warn, clear) = c.mesh_levels().unwrap();
+        assert!(warn == 0.05 && (clear - 0.07).abs() < 1e-12);
+    }
+
+    #[test]
+    fn mesh_rule_levels_and_errors() {
+        let c = AlertConfig::from_section_str("warn_mesh_m = 0\n").unwrap();
+        assert_eq!(c.mesh_levels(), None, "0 turns the mesh rule off");
+        let c = AlertConfig::from_section_str("warn_mesh_m = 0.03\nclear_mesh_m = 0.04\n").unwrap();
+        assert_eq!(c.mesh_levels(), Some((0.03, 0.04)));
+        for (text, key) in [
+            ("warn_mesh_m = -0.01\n", "warn_mesh_m"),
+            ("warn_mesh_m = nan\n", "warn_mesh_m"),
+            ("warn_mesh_m = 0.05\nclear_mesh_m = 0.04\n", "clear_mesh_m"),
+            ("warn_mesh_m = 0\nclear_mesh_m = 0.04\n", "clear_mesh_m"),
+            ("warn_mesh = 0.05\n", "warn_mesh"),
+        ] {
+            let e = AlertConfig::from_section_str(text).unwrap_err().to_string();
+            assert!(e.contains(key), "{text:?}: {e}");
+        }
     }
 
     #[test]

@@ -36,6 +36,9 @@ pub struct LoggedTransition {
     pub axis_m: Option<f64>,
     pub surface_m: Option<f64>,
     pub neural_m: Option<f64>,
+    /// Absent in logs written before the mesh rule.
+    #[serde(default)]
+    pub mesh_m: Option<f64>,
     pub source: String,
 }
 
@@ -134,6 +137,7 @@ mod tests {
             axis_m: Some(0.19),
             surface_m: None,
             neural_m: Some(0.18),
+            mesh_m: Some(0.031),
             link_r1: 4,
             link_r2: 8,
             source: DecisionSource::Analytical,
@@ -172,6 +176,7 @@ mod tests {
         assert_eq!(lines[0]["to"], "WARNING");
         assert_eq!(lines[0]["reasons"][1], "neural_below");
         assert_eq!(lines[0]["surface_m"], serde_json::Value::Null);
+        assert_eq!(lines[0]["mesh_m"], 0.031);
         assert_eq!(lines[0]["source"], "analytical");
         assert_eq!(lines[1]["seq"], 43);
         let back = read(&path).unwrap();

@@ -15,7 +15,9 @@ pub mod sound;
 pub mod status;
 pub mod tone;
 
-pub use config::{AlertConfig, ConfigError, SoundKind, StatusMode, DEFAULT_HORIZON_MS};
+pub use config::{
+    AlertConfig, ConfigError, SoundKind, StatusMode, DEFAULT_HORIZON_MS, DEFAULT_WARN_MESH_M,
+};
 pub use event_log::{EventLog, EventLogError, LoggedTransition};
 pub use offline::{final_states, replay, OfflineSample};
 pub use policy::{

@@ -17,6 +17,8 @@ pub struct OfflineSample {
     pub t_ns: u64,
     /// The rates of the analytical distances, when the sample had them.
     pub rate: Option<RateInput>,
+    /// The mesh surface clearance (m), when the sample carried one.
+    pub mesh: Option<f64>,
 }
 
 impl OfflineSample {
@@ -27,12 +29,18 @@ impl OfflineSample {
             neural: None,
             t_ns: analytical.t_acquired_ns,
             rate: None,
+            mesh: None,
         }
     }
 
     /// The same sample with the rates of its distances.
     pub fn with_rate(self, rate: Option<RateInput>) -> Self {
         OfflineSample { rate, ..self }
+    }
+
+    /// The same sample with its mesh surface clearance.
+    pub fn with_mesh(self, mesh: Option<f64>) -> Self {
+        OfflineSample { mesh, ..self }
     }
 }
 
@@ -48,7 +56,7 @@ pub fn replay(config: &AlertConfig, samples: &[OfflineSample]) -> (Vec<Decision>
         if let Some(n) = s.neural {
             policy.on_neural(n, s.t_ns);
         }
-        let mut d = policy.on_analytical_with_rate(s.analytical, s.rate, s.t_ns);
+        let mut d = policy.on_analytical_with_mesh(s.analytical, s.rate, s.mesh, s.t_ns);
         d.provisional = false;
         decisions.push(d);
     }

@@ -24,6 +24,11 @@
 //!   threshold is `predicted_below` too, with its own hysteresis latch; fused like the neural
 //!   distance (it arrives with it), so it only raises the state, never lowers it, and is never a
 //!   FAULT by itself.
+//! - Mesh rule: a sample that carries the mesh surface clearance (the Gen3 link meshes' convex
+//!   hulls; [`Policy::on_analytical_with_mesh`]) below `warn_mesh_m` is a warning reason
+//!   (`mesh_below`, hysteresis to its clearing level, same hold): one more reason, it raises the
+//!   state and never lowers it. A sample without one leaves the mesh rule silent (the distance
+//!   stage computes it exactly when `[distance] mesh = true`, and then on every valid sample).
 
 use crate::config::AlertConfig;
 use crate::reasons::{AlertState, Reasons};
@@ -122,6 +127,8 @@ pub struct Decision {
     pub surface_m: f64,
     /// The fused neural estimate, if any.
     pub neural_m: Option<f64>,
+    /// The sample's mesh surface clearance, when it carried one.
+    pub mesh_m: Option<f64>,
     pub link_r1: u8,
     pub link_r2: u8,
     pub source: DecisionSource,
@@ -147,6 +154,8 @@ pub struct Transition {
     pub axis_m: Option<f64>,
     pub surface_m: Option<f64>,
     pub neural_m: Option<f64>,
+    /// The mesh surface clearance (m), when the decided sample carried one.
+    pub mesh_m: Option<f64>,
     pub link_r1: u8,
     pub link_r2: u8,
     pub source: DecisionSource,
@@ -192,7 +201,7 @@ struct Core {
     state: AlertState,
     /// The reasons that raised the current state, accumulated while it lasts.
     cause: Reasons,
-    /// Hysteresis latches: AXIS_BELOW, SURFACE_BELOW, NEURAL_BELOW.
+    /// Hysteresis latches: AXIS_BELOW, SURFACE_BELOW, NEURAL_BELOW, MESH_BELOW, PREDICTED_BELOW.
     below: Reasons,
     /// Consecutive samples without a warning reason.
     clean_warning: u32,
@@ -219,6 +228,7 @@ struct Pending {
     input: AnalyticalInput,
     external: Reasons,
     prediction: Option<Prediction>,
+    mesh: Option<f64>,
     decision: Decision,
 }
 
@@ -232,6 +242,8 @@ const NEURAL_PREDICTED_LATCH: Reasons = Reasons(1 << 31);
 pub struct Policy {
     config: AlertConfig,
     surface_clear_m: Option<f64>,
+    /// The mesh rule's warning and clearing levels (None: off).
+    mesh_levels: Option<(f64, f64)>,
     core: Core,
     last_seq: Option<u64>,
     /// Acquisition time of the latest fresh, valid analytical sample (the start time before
@@ -276,6 +288,7 @@ impl Policy {
             axis_m: f64::NAN,
             surface_m: f64::NAN,
             neural_m: None,
+            mesh_m: None,
             link_r1: 0,
             link_r2: 0,
             source: DecisionSource::Deadline,
@@ -285,6 +298,7 @@ impl Policy {
         };
         Policy {
             surface_clear_m: config.surface_clear_m(),
+            mesh_levels: config.mesh_levels(),
             config,
             core,
             last_seq: None,
@@ -350,6 +364,18 @@ impl Policy {
         rate: Option<RateInput>,
         t_ns: u64,
     ) -> Decision {
+        self.on_analytical_with_mesh(input, rate, None, t_ns)
+    }
+
+    /// An analytical sample with the rates of its distances and its mesh surface clearance
+    /// (m; None when the sample carries none) arrived at `t_ns`: decide it.
+    pub fn on_analytical_with_mesh(
+        &mut self,
+        input: AnalyticalInput,
+        rate: Option<RateInput>,
+        mesh: Option<f64>,
+        t_ns: u64,
+    ) -> Decision {
         if let Some(p) = self.pending.take() {
             self.finalize_missing(p);
         }
@@ -388,6 +414,7 @@ impl Policy {
             &input,
             external,
             prediction,
+            mesh,
             neural,
             t_ns,
             DecisionSource::Analytical,
@@ -398,6 +425,7 @@ impl Policy {
                 input,
                 external,
                 prediction,
+                mesh,
                 decision,
             });
         } else {
@@ -442,6 +470,7 @@ impl Policy {
                     &p.input,
                     p.external,
                     p.prediction,
+                    p.mesh,
                     NeuralStatus::Fused(input.distance_m, ext),
                     t_ns,
                     DecisionSource::Neural,
@@ -622,6 +651,7 @@ impl Policy {
         a: &AnalyticalInput,
         external: Reasons,
         prediction: Option<Prediction>,
+        mesh: Option<f64>,
         neural: NeuralStatus,
         t_ns: u64,
         source: DecisionSource,
@@ -642,6 +672,17 @@ impl Policy {
             }
             active |= core.below & (Reasons::AXIS_BELOW | Reasons::SURFACE_BELOW);
         }
+        // The mesh rule judges the samples that carry a finite mesh clearance; a non-finite
+        // one never reaches here (the distance stage flags the sample COMPUTE_FAILED).
+        let mesh = mesh.filter(|m| m.is_finite());
+        let mesh_below = match (self.mesh_levels, mesh) {
+            (Some((warn, clear)), Some(m)) if analytical_ok => {
+                m < warn || (core.below.contains(Reasons::MESH_BELOW) && m < clear)
+            }
+            _ => false,
+        };
+        core.below.set(Reasons::MESH_BELOW, mesh_below);
+        active.set(Reasons::MESH_BELOW, mesh_below);
 
         // The predicted distances against the same thresholds and hysteresis: one more warning
         // reason, so the prediction can raise the state and never lower it.
@@ -717,6 +758,7 @@ impl Policy {
             axis_m: a.axis_m,
             surface_m: a.surface_m,
             neural_m,
+            mesh_m: mesh,
             link_r1: a.link_r1,
             link_r2: a.link_r2,
             source,
@@ -785,6 +827,7 @@ impl Policy {
             axis_m: finite(d.axis_m),
             surface_m: finite(d.surface_m),
             neural_m: d.neural_m,
+            mesh_m: d.mesh_m,
             link_r1: d.link_r1,
             link_r2: d.link_r2,
             source: d.source,

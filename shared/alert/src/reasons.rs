@@ -78,15 +78,18 @@ impl Reasons {
     pub const PREDICTION_UNAVAILABLE: Reasons = Reasons(1 << 11);
     /// The prediction is required (`prediction_required`) and unavailable for this sample.
     pub const PREDICTION_MISSING: Reasons = Reasons(1 << 12);
+    /// The mesh surface clearance (the Gen3 link meshes' convex hulls) is below `warn_mesh_m`
+    /// (with hysteresis), on a sample that carries one.
+    pub const MESH_BELOW: Reasons = Reasons(1 << 13);
 
     /// The reasons that raise WARNING.
-    pub const WARNING_MASK: Reasons = Reasons(0b100_0000_0111);
+    pub const WARNING_MASK: Reasons = Reasons(0b10_0100_0000_0111);
     /// The reasons that raise FAULT.
     pub const FAULT_MASK: Reasons = Reasons(0b1_0001_0111_1000);
     /// The reasons that are counted and shown but raise nothing.
     pub const NOTICE_MASK: Reasons = Reasons(0b1010_1000_0000);
 
-    const NAMES: [(Reasons, &'static str); 13] = [
+    const NAMES: [(Reasons, &'static str); 14] = [
         (Reasons::AXIS_BELOW, "axis_below"),
         (Reasons::SURFACE_BELOW, "surface_below"),
         (Reasons::NEURAL_BELOW, "neural_below"),
@@ -100,6 +103,7 @@ impl Reasons {
         (Reasons::PREDICTED_BELOW, "predicted_below"),
         (Reasons::PREDICTION_UNAVAILABLE, "prediction_unavailable"),
         (Reasons::PREDICTION_MISSING, "prediction_missing"),
+        (Reasons::MESH_BELOW, "mesh_below"),
     ];
 
     pub fn bits(self) -> u32 {
@@ -148,7 +152,7 @@ impl Reasons {
 
     /// What the set bits mean, in words for the operator, most severe first; "clear" when none.
     pub fn words(self) -> String {
-        const WORDS: [(Reasons, &str); 13] = [
+        const WORDS: [(Reasons, &str); 14] = [
             (Reasons::STALE_INPUT, "blind: no fresh data"),
             (Reasons::STAGE_DOWN, "a stage is down"),
             (Reasons::INVALID_DATA, "invalid data"),
@@ -157,6 +161,7 @@ impl Reasons {
             (Reasons::PREDICTION_MISSING, "no prediction (required)"),
             (Reasons::AXIS_BELOW, "arms too close"),
             (Reasons::SURFACE_BELOW, "surfaces too close"),
+            (Reasons::MESH_BELOW, "arm shapes too close"),
             (Reasons::NEURAL_BELOW, "network: too close"),
             (Reasons::PREDICTED_BELOW, "approaching fast"),
             (Reasons::MISSED_BUDGET, "late sample"),
@@ -230,6 +235,8 @@ mod tests {
         assert_eq!(Reasons::PREDICTION_MISSING.state(), AlertState::Fault);
         // The new bits come after the existing ones (the event log's reason_bits are stable).
         assert_eq!(Reasons::PREDICTED_BELOW.bits(), 1 << 10);
+        assert_eq!(Reasons::MESH_BELOW.bits(), 1 << 13);
+        assert_eq!(Reasons::MESH_BELOW.state(), AlertState::Warning);
     }
 
     #[test]

@@ -226,6 +226,7 @@ mod tests {
             axis_m: 0.1834,
             surface_m: 0.0334,
             neural_m: neural,
+            mesh_m: None,
             link_r1: 4,
             link_r2: 5,
             source: DecisionSource::Analytical,

@@ -388,6 +388,7 @@ fn offline_replay_matches_the_live_order() {
                     .then(|| neural(seq, a + 0.03 * ((seq % 5) as f64 - 2.0))),
                 t_ns: seq * MS + 200_000,
                 rate: None,
+                mesh: None,
             }
         })
         .collect();

@@ -251,6 +251,7 @@ fn offline(samples: &[Sample]) -> Vec<OfflineSample> {
                 }),
                 t_ns: seq * MS + 100_000,
                 rate: if has_rate { rate(r) } else { None },
+                mesh: None,
             }
         })
         .collect()

@@ -261,6 +261,7 @@ proptest! {
                     neural: nn.map(|d| NeuralInput { seq, t_acquired_ns: seq * MS, distance_m: d, valid: true, extrapolated: None }),
                     t_ns: seq * MS + 100_000,
                     rate: None,
+                    mesh: None,
                 }
             })
             .collect();

@@ -65,9 +65,12 @@ pub mod reason {
     pub const PREDICTION_UNAVAILABLE: u32 = 1 << 12;
     /// The prediction is required (`[alert] prediction_required`) and unavailable: FAULT.
     pub const PREDICTION_MISSING: u32 = 1 << 13;
+    /// The mesh surface clearance (the Gen3 link meshes' convex hulls) is below `[alert]
+    /// warn_mesh_m` (with hysteresis).
+    pub const MESH_BELOW_THRESHOLD: u32 = 1 << 14;
 
     /// Each bit with its name and what it means in words.
-    pub const ALL: [(u32, &str, &str); 14] = [
+    pub const ALL: [(u32, &str, &str); 15] = [
         (AXIS_BELOW_THRESHOLD, "axis_below", "arms too close"),
         (
             SURFACE_BELOW_THRESHOLD,
@@ -106,6 +109,7 @@ pub mod reason {
             "prediction_missing",
             "required prediction unavailable",
         ),
+        (MESH_BELOW_THRESHOLD, "mesh_below", "arm shapes too close"),
     ];
 
     /// The names of the set bits, in bit order.

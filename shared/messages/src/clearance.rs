@@ -48,10 +48,17 @@ pub struct Clearance {
     pub axis_rate_m_s: f64,
     /// d/dt of `surface.distance_m` for its closest pair (m/s); only with [`RATES_VALID`].
     pub surface_rate_m_s: f64,
+    /// Mesh surface clearance: between the convex hulls of the Gen3 link meshes (negative =
+    /// penetration depth), witnesses in robot 1's frame; `link` holds the closest *bodies*,
+    /// 0 = base .. 7 = bracelet, 8 = tool (docs/geometry.md). Only with [`MESH_VALID`] (the
+    /// distance stage's opt-in `[distance] mesh = true`).
+    pub mesh: ClosestPair,
 }
 
 /// Clearance: both rates are exact results of valid point velocities.
 pub const RATES_VALID: u32 = 1 << 1;
+/// Clearance: `mesh` is the mesh clearance of this sample's geometry.
+pub const MESH_VALID: u32 = 1 << 2;
 
 impl Clearance {
     pub fn invalid(seq: u64, t_acquired_ns: u64, stamps: Stamps, reason: u32) -> Self {
@@ -65,6 +72,7 @@ impl Clearance {
             reason,
             axis_rate_m_s: f64::NAN,
             surface_rate_m_s: f64::NAN,
+            mesh: ClosestPair::NONE,
         }
     }
 
@@ -79,5 +87,12 @@ impl Clearance {
             && self.axis_rate_m_s.is_finite()
             && self.surface_rate_m_s.is_finite();
         ok.then_some((self.axis_rate_m_s, self.surface_rate_m_s))
+    }
+
+    /// The mesh clearance of a valid sample, if it carries one (finite).
+    pub fn mesh(&self) -> Option<&ClosestPair> {
+        let ok =
+            self.is_valid() && self.flags & MESH_VALID != 0 && self.mesh.distance_m.is_finite();
+        ok.then_some(&self.mesh)
     }
 }

@@ -37,6 +37,11 @@ pub struct ArmGeometry {
     /// the joint velocities through the kinematic chain; meaningful only with
     /// [`VELOCITIES_VALID`].
     pub point_velocities: [[[f64; 3]; MODEL_POINTS]; 2],
+    /// The joint angles the points were computed from (robot 1's q1..q7, then robot 2's), rad:
+    /// the mesh clearance places each link's body frame from them (docs/geometry.md).
+    pub joints: [f64; 14],
+    /// Robot 2's base in robot 1's frame, as the points used it.
+    pub base2: RigidTransform,
 }
 
 impl ArmGeometry {
@@ -54,6 +59,8 @@ impl ArmGeometry {
             reason,
             _pad2: 0,
             point_velocities: [[[f64::NAN; 3]; MODEL_POINTS]; 2],
+            joints: [f64::NAN; 14],
+            base2: RigidTransform::IDENTITY,
         }
     }
 

@@ -11,10 +11,16 @@ fn sizes_and_alignment_are_stable() {
         size_of::<ArmState>(),
         8 + 8 + 40 + 8 + 112 + 112 + 96 + 16 + 8
     );
-    assert_eq!(size_of::<ArmGeometry>(), 8 + 8 + 40 + 432 + 192 + 16 + 432);
+    assert_eq!(
+        size_of::<ArmGeometry>(),
+        8 + 8 + 40 + 432 + 192 + 16 + 432 + 112 + 96
+    );
     assert_eq!(size_of::<ClosestPair>(), 64);
-    assert_eq!(size_of::<Clearance>(), 8 + 8 + 40 + 128 + 8 + 16);
-    assert_eq!(size_of::<NeuralClearance>(), 8 + 8 + 40 + 8 + 8 + 32 + 8 + 16);
+    assert_eq!(size_of::<Clearance>(), 8 + 8 + 40 + 128 + 8 + 16 + 64);
+    assert_eq!(
+        size_of::<NeuralClearance>(),
+        8 + 8 + 40 + 8 + 8 + 32 + 8 + 16
+    );
     assert_eq!(size_of::<Alert>(), 8 + 8 + 40 + 24 + 16 + 24);
     assert_eq!(size_of::<StageHealth>(), 80);
     assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 80 * MAX_STAGES);

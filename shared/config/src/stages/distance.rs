@@ -6,6 +6,9 @@
 //! health_stage = "fk"
 //! radii = "gen3"               # capsule radii: "gen3" (mesh fit) or "paper" (75 mm)
 //! # link_radii_m = [0.062, 0.063, 0.063, 0.063, 0.063, 0.054, 0.054, 0.005]  # overrides radii, links 1..7 + tool
+//! mesh = false                 # also the mesh clearance (convex hulls of the Gen3 link meshes): opt-in, it costs
+//!                              # the analytical path latency (docs/geometry.md, "In the pipeline")
+//! bracelet = "vision"          # the mesh of link 7: "vision" (the larger, the default) or "no_vision"
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -24,6 +27,17 @@ pub enum RadiiPreset {
     Paper,
 }
 
+/// Which bracelet both arms carry, for the mesh clearance.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum BraceletKind {
+    /// With the vision module (its camera housing reaches 82 mm from the flange axis): the
+    /// conservative default.
+    #[default]
+    Vision,
+    NoVision,
+}
+
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct DistanceConfig {
@@ -31,6 +45,10 @@ pub struct DistanceConfig {
     pub stage: StageSettings,
     pub radii: RadiiPreset,
     pub link_radii_m: Option<[f64; LINKS]>,
+    /// Also compute the mesh clearance of every sample (Clearance.mesh, MESH_VALID).
+    pub mesh: bool,
+    /// The bracelet of both arms' mesh model.
+    pub bracelet: BraceletKind,
 }
 
 impl Default for DistanceConfig {
@@ -39,6 +57,8 @@ impl Default for DistanceConfig {
             stage: StageSettings::watching("fk"),
             radii: RadiiPreset::Gen3,
             link_radii_m: None,
+            mesh: false,
+            bracelet: BraceletKind::Vision,
         }
     }
 }
