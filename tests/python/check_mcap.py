@@ -1,7 +1,7 @@
 """An independent reading of a clearance MCAP recording with the Python `mcap` package (Foxglove's
 reference reader), for tests/tests/record.rs. Prints one JSON object: the channels with their schema
-and encodings, per topic the message count, the seqs and whether log times never go backwards, the
-attachment and metadata names, and whether the file was complete.
+and encodings, per topic the message count, the seqs, the fields of its first message and whether
+log times never go backwards, the attachment and metadata names, and whether the file was complete.
 
     .venv-test/bin/python tests/python/check_mcap.py FILE [--stream]
 
@@ -34,6 +34,8 @@ def main():
                 t = out["topics"].setdefault(channel.topic, {"count": 0, "seqs": [], "log_time_monotonic": True})
                 t["count"] += 1
                 body = json.loads(message.data)
+                if t["count"] == 1 and isinstance(body, dict):
+                    t["fields"] = sorted(body)
                 if "seq" in body:
                     t["seqs"].append(body["seq"])
                 if message.log_time < last_log.get(channel.id, 0):

@@ -14,6 +14,7 @@
 //! fast_period_us = 100             # replay fast: minimum period, so subscriber buffers never overflow
 //! record = ""                      # record every published sample to this file ("" = off)
 //! wait_for_subscribers = 0         # wait for this many ArmState subscribers before the first sample
+//!                                  # (under the supervisor: at least every reader it started)
 //! subscriber_wait_ms = 10000       # ... at most this long (then start anyway, with a warning)
 //! start_delay_ms = 0               # sleep before the first sample
 //! at_end = "exit"                  # after the last sample: "exit", "repeat" (seq continues) or "idle"
@@ -218,14 +219,15 @@ fn run(args: &Args) -> Result<()> {
         Some(p) if !p.as_os_str().is_empty() => Some(RecordingWriter::create(p)?),
         _ => None,
     };
-    if cfg.wait_for_subscribers > 0
-        && !out.wait_for_subscribers(
-            cfg.wait_for_subscribers,
-            Duration::from_millis(cfg.subscriber_wait_ms),
-        )
+    // The start gate: every reader of ArmState listens before the first sample (the recorder
+    // too, when the run has one: the supervisor announces how many it started).
+    let announced = std::env::var(clearance_config::stages::acquire::READERS_ENV).ok();
+    let wanted = cfg.subscribers_to_wait_for(announced.as_deref());
+    if wanted > 0
+        && !out.wait_for_subscribers(wanted, Duration::from_millis(cfg.subscriber_wait_ms))
     {
         tracing::warn!(
-            wanted = cfg.wait_for_subscribers,
+            wanted,
             have = out.subscribers(),
             "starting without all subscribers"
         );

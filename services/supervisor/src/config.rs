@@ -326,6 +326,7 @@ impl SupervisorConfig {
             s.enabled = true;
         }
         self.stages.retain(|s| s.enabled);
+        self.announce_arm_state_readers();
         if self.stages.is_empty() {
             return Err(ConfigError::Invalid {
                 path: path.to_owned(),
@@ -334,6 +335,28 @@ impl SupervisorConfig {
             });
         }
         Ok(())
+    }
+
+    /// Tells the stage that publishes ArmState how many readers it has in this run (its start
+    /// gate: no sample before every one of them listens, the recorder included): the
+    /// supervisor's own watcher plus every enabled stage with ArmState in its `inputs`. A value
+    /// the stage's `env` sets itself is kept.
+    fn announce_arm_state_readers(&mut self) {
+        let topic = clearance_messages::services::ARM_STATE;
+        let readers = 1 + self
+            .stages
+            .iter()
+            .filter(|s| s.inputs.iter().any(|i| i == topic))
+            .count();
+        for s in self
+            .stages
+            .iter_mut()
+            .filter(|s| s.publishes.as_deref() == Some(topic))
+        {
+            s.env
+                .entry(clearance_config::stages::acquire::READERS_ENV.into())
+                .or_insert_with(|| readers.to_string());
+        }
     }
 
     pub fn watch(&self) -> Duration {
@@ -466,6 +489,31 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("viw") && err.contains("acquire"), "{err}");
+    }
+
+    #[test]
+    fn the_source_is_told_how_many_readers_of_arm_state_were_started() {
+        let text = format!(
+            "{MINIMAL}\n[[supervisor.stages]]\nname = \"fk\"\nbinary = \"f\"\ninputs = [\"clearance/arm_state\"]\n\
+             [[supervisor.stages]]\nname = \"record\"\nbinary = \"r\"\ninputs = [\"clearance/arm_state\"]\nobserver = true\nenabled = false\n"
+        );
+        let path = Path::new("t.toml");
+        let cfg = SupervisorConfig::parse(path, &text).unwrap();
+        assert_eq!(
+            cfg.stages[0].publishes.as_deref(),
+            Some("clearance/arm_state")
+        );
+        let readers = |enable: &[String]| {
+            let mut c = cfg.clone();
+            c.apply_enabled(path, enable).unwrap();
+            c.stages[0]
+                .env
+                .get(clearance_config::stages::acquire::READERS_ENV)
+                .cloned()
+        };
+        // The supervisor's watcher and fk; with the recorder enabled for this run, it too.
+        assert_eq!(readers(&[]).as_deref(), Some("2"));
+        assert_eq!(readers(&["record".into()]).as_deref(), Some("3"));
     }
 
     #[test]

@@ -82,7 +82,20 @@ impl Default for AcquireConfig {
     }
 }
 
+/// Set by the supervisor in the environment of the stage that publishes ArmState: how many
+/// readers of ArmState this run has (the supervisor's own watcher and every enabled stage with
+/// `clearance/arm_state` in its `inputs`, the recorder included), so that the source's start gate
+/// counts exactly the stages started, whatever `--enable` turned on (docs/recording.md).
+pub const READERS_ENV: &str = "CLEARANCE_ARM_STATE_READERS";
+
 impl AcquireConfig {
+    /// The ArmState subscribers to wait for before the first sample: `wait_for_subscribers`,
+    /// or the readers the supervisor announced in [`READERS_ENV`] where that is more.
+    pub fn subscribers_to_wait_for(&self, announced: Option<&str>) -> usize {
+        let announced = announced.and_then(|v| v.trim().parse::<usize>().ok());
+        self.wait_for_subscribers.max(announced.unwrap_or(0))
+    }
+
     /// `rate_hz` where set: (0, 100 kHz].
     pub fn check_rate(&self) -> Result<(), Invalid> {
         match self.rate_hz {

@@ -1,0 +1,222 @@
+//! Issue 10: a quiet run is recorded without loss. The whole pipeline (infer included, so every
+//! topic is published) plays a scripted mock scenario under the supervisor with the recorder;
+//! the file, read back with the Python `mcap` package (scripts/setup-test-python), holds every
+//! seq of every topic from the first sample on, and the recorder counted nothing dropped or lost.
+//!
+//! No `wait_for_subscribers` and no start delay in `[acquire]`: the start gate is the one the
+//! supervisor announces (every reader of ArmState it started, the recorder included), so a
+//! first sample published before the recorder listened would be missing from the file. The
+//! scenario runs at 250 Hz: a subscriber buffer of 64 samples then covers a 256 ms stall of the
+//! recorder, so that a loaded machine cannot make this test lose samples (the 1 kHz lossless
+//! figure is a measurement: docs/recording.md).
+
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use clearance_e2e::{config_dir, Run};
+use clearance_messages::services;
+use serde_json::Value;
+
+fn pipeline(run: &Run) -> String {
+    let dir = run.dir.display();
+    let scenario = config_dir().join("scenarios/fast_approach.toml");
+    let model = config_dir().join("../models/clearance-axis.onnx");
+    format!(
+        r#"
+[acquire]
+backend = "mock"
+scenario = "{scenario}"
+rate_hz = 250
+
+[fk]
+health_stage = "acquire"
+
+[distance]
+health_stage = "fk"
+radii = "gen3"
+
+[infer]
+health_stage = "acquire"
+model = "{model}"
+
+[alert]
+event_log = "{dir}/alert-events.jsonl"
+sound = "null"
+status = "off"
+staleness_limit_ms = 500
+analytical_budget_us = 500000
+neural_budget_us = 500000
+health_deadline_ms = 2000
+
+[record]
+dir = "{dir}/recordings"
+flush_ms = 200
+fsync = false
+
+[supervisor]
+tick_ms = 50
+drain_ms = 500
+budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}
+
+[[supervisor.stages]]
+name = "acquire"
+binary = "clearance-acquire"
+publishes = "clearance/arm_state"
+deadline_ms = 1000
+hop_budget_us = 2000000
+finishes_run = true
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "fk"
+binary = "clearance-fk"
+inputs = ["clearance/arm_state"]
+publishes = "clearance/arm_geometry"
+deadline_ms = 1000
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "distance"
+binary = "clearance-distance"
+inputs = ["clearance/arm_geometry"]
+publishes = "clearance/clearance"
+deadline_ms = 1000
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "infer"
+binary = "clearance-infer"
+inputs = ["clearance/arm_state"]
+publishes = "clearance/neural_clearance"
+deadline_ms = 1000
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+[[supervisor.stages]]
+name = "alert"
+binary = "clearance-alert"
+inputs = ["clearance/clearance", "clearance/neural_clearance"]
+publishes = "clearance/alert"
+deadline_ms = 1000
+hop_budget_us = 2000000
+restart = {{ mode = "never" }}
+
+# Last: started last (the gate must wait for it) and stopped last (it records everything).
+[[supervisor.stages]]
+name = "record"
+binary = "clearance-record"
+inputs = ["clearance/arm_state"]
+observer = true
+restart = {{ mode = "never" }}
+"#,
+        scenario = scenario.display(),
+        model = model.display(),
+    )
+}
+
+/// The Python reader's view of `file` (tests/python/check_mcap.py).
+fn python_read(file: &Path) -> Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let setup = Command::new(root.join("scripts/setup-test-python"))
+        .output()
+        .expect("run scripts/setup-test-python");
+    assert!(
+        setup.status.success(),
+        "scripts/setup-test-python failed:\n{}",
+        String::from_utf8_lossy(&setup.stderr)
+    );
+    let o = Command::new(root.join(".venv-test/bin/python"))
+        .arg(root.join("tests/python/check_mcap.py"))
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "check_mcap.py {}:\n{}",
+        file.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn seqs(py: &Value, topic: &str) -> Vec<u64> {
+    py["topics"][topic]["seqs"]
+        .as_array()
+        .map(|a| a.iter().filter_map(Value::as_u64).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_quiet_run_is_recorded_without_losing_a_sample() {
+    let mut run = Run::new("").unwrap();
+    std::fs::write(&run.config, pipeline(&run)).unwrap();
+    run.start_supervisor().unwrap();
+    let code = run.wait_supervisor(Duration::from_secs(120)).unwrap();
+    assert_eq!(code, 0, "{}", run.logs());
+    let summary = run.summary().unwrap();
+    let mut files: Vec<_> = std::fs::read_dir(run.dir.join("recordings"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 1, "{files:?}\n{}", run.logs());
+    let py = python_read(&files[0]);
+    assert_eq!(py["complete"], true, "{py}");
+
+    // The scenario: 6 s at 250 Hz.
+    let topics = summary["topics"].as_array().unwrap();
+    let published = |topic: &str| {
+        topics
+            .iter()
+            .find(|t| t["topic"] == topic)
+            .and_then(|t| t["last_seq"].as_u64())
+            .unwrap_or_else(|| panic!("{topic} not in the summary: {summary}"))
+    };
+    assert_eq!(published(services::ARM_STATE), 1500);
+    // Every stage's output, every seq from 1 on: nothing published before the recorder
+    // listened, nothing lost while it recorded.
+    for topic in [
+        services::ARM_STATE,
+        services::ARM_GEOMETRY,
+        services::CLEARANCE,
+        services::NEURAL_CLEARANCE,
+        services::ALERT,
+    ] {
+        let n = published(topic);
+        let recorded: BTreeSet<u64> = seqs(&py, topic).into_iter().filter(|&s| s != 0).collect();
+        let want: BTreeSet<u64> = (1..=n).collect();
+        let missing: Vec<u64> = want.difference(&recorded).copied().take(10).collect();
+        assert!(
+            missing.is_empty(),
+            "{topic}: {} of {n} seqs missing from the file (first {missing:?})\n{}",
+            want.len() - recorded.len().min(want.len()),
+            run.logs()
+        );
+        assert_eq!(py["topics"][topic]["log_time_monotonic"], true, "{topic}");
+    }
+    // Health: every publication from the recorder's first on (the supervisor publishes Health
+    // from before the recorder starts).
+    let health = seqs(&py, services::HEALTH);
+    assert!(health.len() > 50, "{}", health.len());
+    assert!(
+        health.windows(2).all(|w| w[1] == w[0] + 1),
+        "a Health publication is missing"
+    );
+    // The network's own prediction is in the file.
+    let fields = &py["topics"][services::NEURAL_CLEARANCE]["fields"];
+    assert!(
+        fields
+            .as_array()
+            .is_some_and(|f| f.iter().any(|k| k == "extrapolated_m")),
+        "{fields}"
+    );
+    // And the recorder says so itself: nothing dropped (queue full), nothing lost (overflow).
+    let out = std::fs::read_to_string(run.dir.join("stdout.txt")).unwrap();
+    assert!(out.contains("lossless:"), "{out}");
+    assert!(run.leftovers().is_empty(), "{:?}", run.leftovers());
+}
