@@ -76,7 +76,10 @@ fn main() {
         "mesh clearance, {n} uniform configurations (seed {seed}), vision bracelets, no tools, one core, thread CPU time (load average {:.2} at the start):",
         load_average()
     );
-    for (name, ns) in [("bounded EPA (shipped)", &mut ns), ("parry's EPA (before)", &mut ns_parry)] {
+    for (name, ns) in [
+        ("bounded EPA (shipped)", &mut ns),
+        ("parry's EPA (before)", &mut ns_parry),
+    ] {
         ns.sort_by(f64::total_cmp);
         let q = |p: f64| ns[((ns.len() as f64 * p) as usize).min(ns.len() - 1)] / 1e3;
         let mean = ns.iter().sum::<f64>() / ns.len() as f64 / 1e3;

@@ -334,7 +334,9 @@ impl EpaSolver {
             let (face, inside) = Face::new(&self.vertices, pts, adj);
             self.faces.push(face);
             if inside {
-                let dist = self.faces[i].normal.dot(&self.vertices[pts[0]].point.coords);
+                let dist = self.faces[i]
+                    .normal
+                    .dot(&self.vertices[pts[0]].point.coords);
                 // A face through the origin (it lay on an edge of GJK's triangle) is at distance
                 // 0, whatever the rounding says.
                 let dist = if dist > -1e-12 { dist.max(0.0) } else { dist };

@@ -11,8 +11,8 @@ use crate::epa::{Epa, EpaSolver};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{CSOPoint, VoronoiSimplex};
-use std::cell::{Cell, RefCell};
 use parry3d_f64::shape::SupportMap;
+use std::cell::{Cell, RefCell};
 
 /// Absolute accuracy of a separation distance, metres.
 pub const TOLERANCE: f64 = 1e-6;
@@ -131,7 +131,11 @@ fn overlap(
         // (contact when GJK has no bound yet: the origin was its very first support point).
         Epa::Failed => {
             let (p1, p2) = witnesses(simplex);
-            let d = if lower.is_finite() { lower.min(0.0) } else { 0.0 };
+            let d = if lower.is_finite() {
+                lower.min(0.0)
+            } else {
+                0.0
+            };
             Outcome::Closest(d, p1, p2)
         }
     }

@@ -391,7 +391,16 @@ fn bounded_epa_is_conservative_and_within_tolerance_of_parrys() {
         );
         worst = worst.max(parry.distance - ours.distance);
     }
-    eprintln!("{overlapping} overlapping configurations, largest depth difference {:.2} um", worst * 1e6);
-    assert!(overlapping > 50, "the uniform protocol overlaps: {overlapping}");
-    assert!(worst < 2e-4, "bounded EPA within 0.2 mm of parry's: {worst}");
+    eprintln!(
+        "{overlapping} overlapping configurations, largest depth difference {:.2} um",
+        worst * 1e6
+    );
+    assert!(
+        overlapping > 50,
+        "the uniform protocol overlaps: {overlapping}"
+    );
+    assert!(
+        worst < 2e-4,
+        "bounded EPA within 0.2 mm of parry's: {worst}"
+    );
 }
