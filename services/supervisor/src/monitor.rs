@@ -168,6 +168,33 @@ pub struct TopicCounters {
     pub alerts: Option<AlertCounters>,
 }
 
+impl TopicCounters {
+    /// The seq bookkeeping of one received sample; returns the samples missing before it.
+    /// Seq 0 is no sample: the start-up FAULT an alert stage publishes before its first decision
+    /// (also when it restarted mid-run). It neither counts nor moves the gap counter, so that the
+    /// samples no alert decided while the stage was down are counted as lost, not the jump from
+    /// 0 to the current seq (which made one restart of the alert look like 120000 lost
+    /// samples). A seq that steps back (a restarted acquire starts again at 1) is a new stream,
+    /// a repeated one a re-decision: neither is a loss.
+    fn account_seq(&mut self, seq: u64) -> u64 {
+        if seq == 0 {
+            return 0;
+        }
+        let first = self.seqs == 0;
+        let lost = if first {
+            self.first_seq = seq;
+            0
+        } else {
+            seq.saturating_sub(self.last_seq + 1)
+        };
+        if first || seq != self.last_seq {
+            self.seqs += 1;
+        }
+        self.last_seq = seq;
+        lost
+    }
+}
+
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct AlertCounters {
     pub safe: u64,
@@ -243,17 +270,7 @@ impl<T: Stamped> Topic for Watched<T> {
             };
             d.samples += 1;
             let c = &mut self.counters;
-            let seq = sample.seq();
-            if c.received == 0 {
-                c.first_seq = seq;
-            } else if seq > c.last_seq + 1 {
-                d.lost += seq - c.last_seq - 1;
-            }
-            // A restarted acquire starts again from 1: count from there, not as a gap.
-            if seq != 0 && (c.received == 0 || seq != c.last_seq) {
-                c.seqs += 1;
-            }
-            c.last_seq = seq;
+            d.lost += c.account_seq(sample.seq());
             c.received += 1;
             let (t_acq, stamps) = (sample.t_acquired_ns(), *sample.stamps());
             if let Some(ns) = self.hop_path.ns(t_acq, &stamps) {
@@ -408,4 +425,32 @@ pub fn open_topic(
 
 fn is_zero(v: &u32) -> bool {
     *v == 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TopicCounters;
+
+    #[test]
+    fn a_restarted_alert_stage_counts_its_down_time_not_the_jump_from_seq_0() {
+        let mut c = TopicCounters::default();
+        let mut lost = 0;
+        // Start-up FAULT (seq 0), then samples 1..=100, decided twice each now and then.
+        for seq in [0, 1, 2, 2, 3].into_iter().chain(4..=100) {
+            lost += c.account_seq(seq);
+        }
+        assert_eq!((lost, c.seqs, c.first_seq, c.last_seq), (0, 100, 1, 100));
+        // The alert stage is killed; its successor publishes its start-up FAULT (seq 0) and
+        // decides from seq 131 on: 101..=130 were decided by no one.
+        lost += c.account_seq(0);
+        lost += c.account_seq(131);
+        assert_eq!(lost, 30);
+        // A restarted source starts again at 1: a new stream, no loss.
+        lost += c.account_seq(1);
+        lost += c.account_seq(2);
+        assert_eq!((lost, c.last_seq), (30, 2));
+        // A real gap.
+        lost += c.account_seq(5);
+        assert_eq!(lost, 32);
+    }
 }
