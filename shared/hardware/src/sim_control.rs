@@ -67,6 +67,21 @@ impl Drop for ControlServer {
     }
 }
 
+/// Waits until `listener` has a connection to accept or `timeout` passed (poll(2): a client is
+/// accepted the moment it connects, not at the next turn of a sleep).
+fn wait_readable(listener: &UnixListener, timeout: Duration) {
+    use std::os::fd::AsRawFd;
+    let mut fd = libc::pollfd {
+        fd: listener.as_raw_fd(),
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one pollfd we own, for the duration of the call.
+    unsafe {
+        libc::poll(&mut fd, 1, timeout.as_millis() as libc::c_int);
+    }
+}
+
 fn accept_loop(listener: UnixListener, stop: Arc<AtomicBool>, handler: Arc<Handler>) {
     let mut conns = Vec::new();
     while !stop.load(Ordering::Relaxed) {
@@ -75,8 +90,12 @@ fn accept_loop(listener: UnixListener, stop: Arc<AtomicBool>, handler: Arc<Handl
                 let (s, h) = (stop.clone(), handler.clone());
                 conns.push(std::thread::spawn(move || serve(stream, s, h)));
             }
+            // Until the next client, at most 20 ms (the stop flag's latency). A sleep of 5 ms
+            // here made a fault land up to 5 ms after its command was sent: the soak measured
+            // 1.3-5.0 ms from sending a command to its answer, and charged it to the pipeline's
+            // detection (docs/soak.md).
             Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                std::thread::sleep(Duration::from_millis(5))
+                wait_readable(&listener, Duration::from_millis(20))
             }
             Err(e) => {
                 tracing::warn!(error = %e, "control socket accept");
