@@ -44,6 +44,8 @@ struct Args {
     runs: usize,
     /// Compare with this stage started (listed with `enabled = false` in the config, e.g. the
     /// view or the recorder; repeatable): every run is done twice, without and with, alternating.
+    /// `mesh` is no stage: it runs the config with `[distance] mesh = true` (the mesh clearance
+    /// on the analytical path, docs/geometry.md).
     #[arg(long = "with", value_name = "STAGE")]
     with: Vec<String>,
     /// Leave out the machine-stall probe (one SCHED_FIFO 99 thread per CPU waking every 2 ms that
@@ -333,14 +335,19 @@ fn run_pipeline(
     std::fs::create_dir_all(root)?;
     let _ = std::fs::remove_file(&summary_path);
     let supervisor = bin_dir.join("clearance-supervisor");
+    let config = if with.iter().any(|w| w == MESH) {
+        with_mesh(&args.config, root)?
+    } else {
+        args.config.clone()
+    };
     let mut cmd = Command::new(&supervisor);
     cmd.arg("--config")
-        .arg(&args.config)
+        .arg(&config)
         .arg("--max-seconds")
         .arg(format!("{}", args.seconds))
         .arg("--summary-json")
         .arg(&summary_path);
-    for stage in with {
+    for stage in with.iter().filter(|w| *w != MESH) {
         cmd.arg("--enable").arg(stage);
     }
     let (event_log, staleness_limit_ns) = alert_event_log(&args.config)?;
@@ -463,6 +470,30 @@ fn run_pipeline(
 
 /// The alert's event log (`[alert] event_log`, relative to the working directory) and staleness
 /// limit (`[alert] staleness_limit_ms`, default 10) of the pipeline file.
+/// `--with mesh`: the distance stage computes the mesh clearance too.
+const MESH: &str = "mesh";
+
+/// A copy of `config` in `root` with `[distance] mesh = true` (relative paths in it resolve
+/// from the working directory, the repository root, as the original's do).
+fn with_mesh(config: &Path, root: &Path) -> Result<PathBuf> {
+    let text =
+        std::fs::read_to_string(config).with_context(|| format!("read {}", config.display()))?;
+    let mut doc: toml::Table = text
+        .parse()
+        .with_context(|| format!("parse {}", config.display()))?;
+    let distance = doc
+        .entry("distance")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    let Some(distance) = distance.as_table_mut() else {
+        bail!("{}: [distance] is not a table", config.display());
+    };
+    distance.insert("mesh".into(), toml::Value::Boolean(true));
+    let path = root.join("bench-mesh.toml");
+    std::fs::write(&path, toml::to_string(&doc)?)
+        .with_context(|| format!("write {}", path.display()))?;
+    Ok(path)
+}
+
 fn alert_event_log(config: &Path) -> Result<(PathBuf, u64)> {
     let text =
         std::fs::read_to_string(config).with_context(|| format!("read {}", config.display()))?;
