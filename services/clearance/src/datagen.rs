@@ -1,9 +1,12 @@
 //! `clearance datagen`: labelled configurations for training and evaluation (clearance-dataset),
-//! with a progress bar.
+//! with a progress bar; `--geometry mesh` adds the mesh surface clearance of every row
+//! (`mesh_distance.npy`, `mesh_bodies.npy`).
 
 use anyhow::Context;
-use clearance_dataset::{generate, write_dataset, Protocol, Range};
-use clearance_kinematics::Scene;
+use crate::distance::{BraceletArg, Geometry};
+use clearance_dataset::{generate, write_dataset, Dataset, MeshLabels, Protocol, Range};
+use clearance_kinematics::{BasePose, Scene, JOINTS};
+use clearance_mesh::MeshScene;
 use clearance_neural::Encoding;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -49,6 +52,43 @@ pub struct Args {
     /// Never draw the progress bar.
     #[arg(long)]
     pub no_progress: bool,
+    /// `mesh` also labels every row with its mesh surface clearance (the convex hulls of the
+    /// Gen3 link meshes, negative when they overlap) and closest bodies.
+    #[arg(long, value_enum, default_value_t)]
+    pub geometry: Geometry,
+    /// Bracelet of both arms for `--geometry mesh`.
+    #[arg(long, value_enum, default_value_t)]
+    pub bracelet: BraceletArg,
+}
+
+/// The mesh labels of every row of `data`, on `threads` threads (rows in order).
+pub fn mesh_labels(data: &Dataset, mesh: &MeshScene, threads: usize) -> (Vec<f64>, Vec<u8>) {
+    let cols = clearance_neural::encoding::RAW_COLUMNS;
+    let rows = data.rows;
+    let mut distance = vec![0.0; rows];
+    let mut bodies = vec![0u8; rows * 2];
+    let per = rows.div_ceil(threads.max(1)).max(1);
+    std::thread::scope(|s| {
+        for ((d, b), k) in distance
+            .chunks_mut(per)
+            .zip(bodies.chunks_mut(2 * per))
+            .zip(0..)
+        {
+            let inputs = &data.inputs;
+            s.spawn(move || {
+                for (i, (d, b)) in d.iter_mut().zip(b.chunks_mut(2)).enumerate() {
+                    let r = &inputs[(k * per + i) * cols..][..cols];
+                    let base = BasePose::from_xyz_yaw(r[0], r[1], r[2], r[3]);
+                    let q1: [f64; JOINTS] = std::array::from_fn(|j| r[4 + j]);
+                    let q2: [f64; JOINTS] = std::array::from_fn(|j| r[4 + JOINTS + j]);
+                    let m = mesh.clearance(&q1, &q2, &base);
+                    *d = m.distance;
+                    b.copy_from_slice(&[m.body_a, m.body_b]);
+                }
+            });
+        }
+    });
+    (distance, bodies)
 }
 
 fn range(flag: &str, text: &str) -> anyhow::Result<Range> {
@@ -94,7 +134,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .expect("valid template"),
     );
     let started = Instant::now();
-    let data = generate(
+    let mut data = generate(
         &protocol,
         &Scene::default(),
         args.rows,
@@ -104,6 +144,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &|done| bar.set_position(done as u64),
     )?;
     bar.finish_and_clear();
+    if args.geometry == Geometry::Mesh {
+        let mesh = MeshScene::from_scene(&Scene::default(), [args.bracelet.bracelet(); 2]);
+        let (distance, bodies) = mesh_labels(&data, &mesh, threads);
+        data.mesh = Some(MeshLabels {
+            model: format!("{:?} bracelets, no instruments", args.bracelet),
+            distance,
+            bodies,
+        });
+    }
     let seconds = started.elapsed().as_secs_f64();
     let meta = write_dataset(&args.out, &data, &protocol, args.seed, seconds)?;
     eprintln!(
@@ -114,5 +163,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         100.0 * meta.axis_distance_m.share_below_0_2m,
         meta.axis_distance_m.median
     );
+    if let Some(m) = &meta.mesh_distance_m {
+        eprintln!(
+            "mesh surface clearance: median {:.3} m, min {:.3} m",
+            m.median, m.min
+        );
+    }
     Ok(())
 }

@@ -1,6 +1,9 @@
 //! `clearance eval`: metrics of the neural estimate (tract) against the exact distances of a
 //! `clearance datagen` dataset: regression errors, error by band, and the warning rule at the
 //! paper's 0.2 m and at the model's safety operating threshold; a table on stdout, JSON on request.
+//! A set labelled by the mesh too (`clearance datagen --geometry mesh`) is also scored by it: the
+//! network's and the exact axis rule's warnings against the mesh surface clearance below
+//! `--mesh-warn` (the arm's real shape; docs/geometry.md).
 
 use crate::predict::ModelArgs;
 use anyhow::Context;
@@ -30,6 +33,57 @@ pub struct Args {
     /// Worker threads (default: one per core).
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
+    /// Mesh surface clearance (m) below which a warning is due, for sets with mesh labels (the
+    /// default is `[alert] warn_mesh_m`'s).
+    #[arg(long, value_name = "M", default_value_t = MESH_WARN_M)]
+    pub mesh_warn: f64,
+}
+
+/// `[alert] warn_mesh_m`'s default (clearance_alert::DEFAULT_WARN_MESH_M; a test holds them
+/// equal).
+pub const MESH_WARN_M: f64 = 0.05;
+
+/// A warning rule scored against the mesh truth (a warning is due below the mesh threshold).
+#[derive(Serialize, Debug, PartialEq)]
+pub struct MeshScore {
+    pub rule: String,
+    pub tp: usize,
+    pub fp: usize,
+    #[serde(rename = "fn")]
+    pub fn_: usize,
+    pub tn: usize,
+    pub recall: f64,
+    pub precision: f64,
+}
+
+impl MeshScore {
+    pub fn of(rule: &str, warns: impl Iterator<Item = bool>, mesh: &[f64], below: f64) -> Self {
+        let (mut tp, mut fp, mut fn_, mut tn) = (0, 0, 0, 0);
+        for (w, m) in warns.zip(mesh) {
+            match (w, *m < below) {
+                (true, true) => tp += 1,
+                (true, false) => fp += 1,
+                (false, true) => fn_ += 1,
+                (false, false) => tn += 1,
+            }
+        }
+        let ratio = |a: usize, b: usize| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+        MeshScore {
+            rule: rule.into(),
+            tp,
+            fp,
+            fn_,
+            tn,
+            recall: ratio(tp, tp + fn_),
+            precision: ratio(tp, tp + fp),
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct ByMesh {
+    mesh_warn_m: f64,
+    rules: Vec<MeshScore>,
 }
 
 #[derive(Serialize)]
@@ -42,6 +96,8 @@ struct Output<'a> {
     recall_target: f64,
     #[serde(flatten)]
     report: &'a Report,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    by_mesh: Option<ByMesh>,
 }
 
 pub fn threads(option: Option<usize>) -> anyhow::Result<usize> {
@@ -89,6 +145,56 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "{:<28} {needed:.4} m (for recall {} at {} m on this set)",
         "threshold this set needs", args.recall, sig.paper_threshold_m
     );
+    let by_mesh = data.mesh.as_ref().map(|mesh| {
+        anyhow::ensure!(
+            args.mesh_warn.is_finite(),
+            "--mesh-warn {} is not a finite distance",
+            args.mesh_warn
+        );
+        let w = args.mesh_warn;
+        let rules = vec![
+            MeshScore::of(
+                &format!("network < {} m", sig.paper_threshold_m),
+                pred.iter().map(|p| *p < sig.paper_threshold_m),
+                mesh,
+                w,
+            ),
+            MeshScore::of(
+                &format!("network < {} m (safety threshold)", sig.safety_threshold_m),
+                pred.iter().map(|p| *p < sig.safety_threshold_m),
+                mesh,
+                w,
+            ),
+            MeshScore::of("exact axis < 0.2 m", data.axis.iter().map(|a| *a < 0.2), mesh, w),
+            MeshScore::of(
+                &format!("exact capsule surface < {w} m"),
+                data.surface.iter().map(|s| *s < w),
+                mesh,
+                w,
+            ),
+        ];
+        println!("scored by the mesh: a warning is due where the mesh surface clearance < {w} m");
+        println!(
+            "{:<40} {:>8} {:>8} {:>8} {:>9} {:>9}",
+            "rule", "tp", "fp", "fn", "recall", "precision"
+        );
+        for r in &rules {
+            println!(
+                "{:<40} {:>8} {:>8} {:>8} {:>8.2}% {:>8.2}%",
+                r.rule,
+                r.tp,
+                r.fp,
+                r.fn_,
+                100.0 * r.recall,
+                100.0 * r.precision
+            );
+        }
+        Ok(ByMesh {
+            mesh_warn_m: w,
+            rules,
+        })
+    });
+    let by_mesh = by_mesh.transpose()?;
     if let Some(path) = &args.json {
         let out = Output {
             model: &sig.id,
@@ -98,6 +204,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             threshold_for_recall: needed,
             recall_target: args.recall,
             report: &report,
+            by_mesh,
         };
         let text = serde_json::to_string_pretty(&out)?;
         std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
@@ -136,6 +243,8 @@ mod tests {
             "--encodings",
             "fkpoints48,sincos8",
             "--no-progress",
+            "--geometry",
+            "mesh",
         ]))
         .unwrap();
         let meta: serde_json::Value =
@@ -144,6 +253,17 @@ mod tests {
         assert_eq!(meta["rows"], 3000);
         assert_eq!(meta["protocol"]["near_share"], 0.2);
         assert!(data.join("features_sincos8.npy").exists());
+        assert!(meta["mesh_distance_m"]["median"].as_f64().unwrap() > 0.0, "{meta}");
+        // The mesh labels are the library's, row by row.
+        let set = clearance_dataset::Labelled::read(&data, Some(50)).unwrap();
+        let mesh = clearance_mesh::MeshScene::default();
+        for (i, m) in set.mesh.as_ref().expect("mesh labels").iter().enumerate() {
+            let r = set.row(i);
+            let base = clearance_kinematics::BasePose::from_xyz_yaw(r[0], r[1], r[2], r[3]);
+            let q1: [f64; 7] = std::array::from_fn(|j| r[4 + j]);
+            let q2: [f64; 7] = std::array::from_fn(|j| r[11 + j]);
+            assert_eq!(*m, mesh.clearance(&q1, &q2, &base).distance, "row {i}");
+        }
 
         let json = dir.path().join("eval.json");
         super::run(parse(&[
@@ -166,6 +286,15 @@ mod tests {
             .map(|k| at[k].as_u64().unwrap())
             .sum();
         assert_eq!(total, 3000);
+        let rules = eval["by_mesh"]["rules"].as_array().expect("scored by the mesh");
+        assert_eq!(rules.len(), 4);
+        for r in rules {
+            let n: u64 = ["tp", "fp", "fn", "tn"].iter().map(|k| r[k].as_u64().unwrap()).sum();
+            assert_eq!(n, 3000, "{r}");
+        }
+        // The exact axis rule at 0.2 m never misses a 5 cm mesh warning on this set (the
+        // uniform protocol's figure in docs/geometry.md: 0 of 200,000).
+        assert_eq!(rules[2]["fn"], 0, "{}", rules[2]);
 
         let imp = dir.path().join("imp.json");
         crate::importance::run(parse(&[
@@ -189,6 +318,11 @@ mod tests {
         // q7 moves no model point; the shoulder joints matter (the paper's finding).
         assert!(drop("r1_q7").abs() < 1e-9, "{imp}");
         assert!(drop("r1_q1") > 0.1 && drop("r2_q2") > 0.1, "{imp}");
+    }
+
+    #[test]
+    fn the_mesh_threshold_is_the_alerts() {
+        assert_eq!(super::MESH_WARN_M, clearance_alert::DEFAULT_WARN_MESH_M);
     }
 
     #[test]

@@ -42,6 +42,19 @@ pub struct Dataset {
     /// Samples drawn by the near-collision rule, and how many candidates were drawn for them.
     pub near_rows: usize,
     pub near_candidates: usize,
+    /// Optional mesh labels (`clearance datagen --geometry mesh`), filled by the caller.
+    pub mesh: Option<MeshLabels>,
+}
+
+/// The mesh surface clearance of every row (the convex hulls of the Gen3 link meshes, negative
+/// when they overlap) and its closest bodies (0 = base .. 7 = bracelet, 8 = tool).
+#[derive(Clone, Debug, Default)]
+pub struct MeshLabels {
+    /// The model, in words (bracelet, instruments), for the metadata.
+    pub model: String,
+    pub distance: Vec<f64>,
+    /// `rows * 2`.
+    pub bodies: Vec<u8>,
 }
 
 struct Chunk {

@@ -9,7 +9,7 @@ pub mod protocol;
 pub mod read;
 pub mod write;
 
-pub use generate::{generate, Dataset, GenerateError};
+pub use generate::{generate, Dataset, GenerateError, MeshLabels};
 pub use protocol::{Protocol, Range};
 pub use read::Labelled;
 pub use write::{write_dataset, Metadata, WriteError};

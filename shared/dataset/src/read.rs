@@ -4,17 +4,21 @@ use crate::npy::read_f64;
 use clearance_neural::encoding::RAW_COLUMNS;
 use std::path::Path;
 
-/// Raw inputs (`rows * RAW_COLUMNS`, CSV order) and both distance labels.
+/// Raw inputs (`rows * RAW_COLUMNS`, CSV order), both distance labels and, when the set has
+/// them (`clearance datagen --geometry mesh`), the mesh labels.
 #[derive(Clone, Debug)]
 pub struct Labelled {
     pub rows: usize,
     pub inputs: Vec<f64>,
     pub axis: Vec<f64>,
     pub surface: Vec<f64>,
+    /// `mesh_distance.npy`: the mesh surface clearance (m), when the set has it.
+    pub mesh: Option<Vec<f64>>,
 }
 
 impl Labelled {
-    /// Reads `inputs.npy`, `axis_distance.npy` and `surface_distance.npy`, the first `limit` rows.
+    /// Reads `inputs.npy`, `axis_distance.npy`, `surface_distance.npy` and, when it is there,
+    /// `mesh_distance.npy`, the first `limit` rows.
     pub fn read(dir: &Path, limit: Option<usize>) -> Result<Labelled, String> {
         let (shape, mut inputs) = read_f64(&dir.join("inputs.npy"))?;
         if shape.len() != 2 || shape[1] != RAW_COLUMNS {
@@ -43,6 +47,11 @@ impl Labelled {
             inputs,
             axis: label("axis_distance.npy")?,
             surface: label("surface_distance.npy")?,
+            mesh: if dir.join("mesh_distance.npy").exists() {
+                Some(label("mesh_distance.npy")?)
+            } else {
+                None
+            },
         })
     }
 

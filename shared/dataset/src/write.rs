@@ -63,6 +63,11 @@ pub struct Metadata {
     pub input_columns: Vec<String>,
     pub axis_distance_m: LabelStats,
     pub surface_distance_m: LabelStats,
+    /// With mesh labels only (`below_0_2m` counts below 0.2 m of surface clearance).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mesh_distance_m: Option<LabelStats>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mesh_model: Option<String>,
     pub files: Vec<FileEntry>,
     pub generator: String,
     pub seconds: f64,
@@ -144,6 +149,25 @@ pub fn write_dataset(
         "closest link of robot 1 and robot 2 on the axis model, 1-based".into(),
         &|o| npy::write(o, &[n, 2], &data.links),
     )?;
+    if let Some(m) = &data.mesh {
+        put(
+            "mesh_distance.npy".into(),
+            "float64",
+            vec![n],
+            format!(
+                "mesh surface clearance (m), convex hulls of the Gen3 link meshes ({}), negative = penetration depth",
+                m.model
+            ),
+            &|o| npy::write(o, &[n], &m.distance),
+        )?;
+        put(
+            "mesh_bodies.npy".into(),
+            "uint8",
+            vec![n, 2],
+            "closest bodies of robot 1 and robot 2 on the mesh model, 0 = base .. 7 = bracelet, 8 = tool".into(),
+            &|o| npy::write(o, &[n, 2], &m.bodies),
+        )?;
+    }
     for (encoding, features) in &data.features {
         let f = encoding.features();
         put(
@@ -164,6 +188,8 @@ pub fn write_dataset(
         input_columns: input_columns(),
         axis_distance_m: LabelStats::of(&data.axis),
         surface_distance_m: LabelStats::of(&data.surface),
+        mesh_distance_m: data.mesh.as_ref().map(|m| LabelStats::of(&m.distance)),
+        mesh_model: data.mesh.as_ref().map(|m| m.model.clone()),
         files,
         generator: format!("clearance-dataset {}", env!("CARGO_PKG_VERSION")),
         seconds,
