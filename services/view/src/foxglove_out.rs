@@ -3,9 +3,9 @@
 //! and the distances, alert, health and latency as JSON messages Foxglove plots.
 //!
 //! Frames: `robot1_base` (robot 1's base, the frame every point of the pipeline is in; its
-//! parent `world` is the same frame), `robot1_flange` and `robot2_flange` (from ArmGeometry),
-//! `robot2_base` (position of robot 2's base origin; its orientation is not in the topics the
-//! view reads, so it is published with robot 1's orientation).
+//! parent `world` is the same frame), `robot2_base` (robot 2's base pose in robot 1's frame, as
+//! the acquire stage measured it: ArmGeometry's `base2`), `robot1_flange` and `robot2_flange`
+//! (from ArmGeometry).
 //!
 //! Logging is non-blocking: the SDK queues per client and drops the oldest messages of a slow
 //! client; with no client connected a log call only checks that there is no sink.
@@ -388,7 +388,12 @@ pub fn transforms(g: &ArmGeometry) -> FrameTransforms {
     FrameTransforms {
         transforms: vec![
             tf("world", "robot1_base", Vector3::default(), IDENTITY),
-            tf("robot1_base", "robot2_base", v3(&g.points[1][0]), IDENTITY),
+            tf(
+                "robot1_base",
+                "robot2_base",
+                v3(&g.base2.position),
+                quaternion(&g.base2),
+            ),
             tf(
                 "robot1_base",
                 "robot1_flange",
@@ -438,6 +443,30 @@ mod tests {
                 assert!((r[i] - d[i]).abs() < 1e-9, "{d:?} -> {r:?}");
             }
         }
+    }
+
+    #[test]
+    fn robot2_base_is_published_with_its_measured_pose() {
+        // Robot 2 facing robot 1: 1.2 m along x, turned 180 degrees about z.
+        let mut g = ArmGeometry::invalid(1, 1, Default::default(), 0);
+        g.base2 = RigidTransform {
+            position: [1.2, 0.0, 0.0],
+            axes: [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]],
+        };
+        let tfs = transforms(&g);
+        let base2 = tfs
+            .transforms
+            .iter()
+            .find(|t| t.child_frame_id == "robot2_base")
+            .expect("robot2_base in /tf");
+        assert_eq!(base2.parent_frame_id, "robot1_base");
+        let t = base2.translation.as_ref().unwrap();
+        assert_eq!((t.x, t.y, t.z), (1.2, 0.0, 0.0));
+        let r = rotate(base2.rotation.as_ref().unwrap(), [1.0, 0.0, 0.0]);
+        assert!(
+            (r[0] + 1.0).abs() < 1e-9,
+            "robot 2's x axis points back: {r:?}"
+        );
     }
 
     #[test]
