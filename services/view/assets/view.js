@@ -65,8 +65,11 @@ function render() {
   setText("axis", metres(f.axis_m));
   setText("surface", metres(f.surface_m));
   setText("neural", metres(f.neural_m));
+  // The mesh clearance only where the distance stage computes it ([distance] mesh = true).
+  $("mesh-box").hidden = f.mesh_m === null || f.mesh_m === undefined;
+  setText("mesh", metres(f.mesh_m));
   $("axis").dataset.value = f.axis_m === null ? "" : String(f.axis_m);
-  for (const id of ["axis", "surface", "neural"]) $(id).classList.toggle("old", !f.live);
+  for (const id of ["axis", "surface", "neural", "mesh"]) $(id).classList.toggle("old", !f.live);
   const p = f.axis_pair;
   setText("pair", p ? "robot 1 link " + p.links[0] + " ↔ robot 2 link " + p.links[1] : "--");
   setText("threshold", f.warn_m.toFixed(2) + " m axis to axis");
@@ -105,7 +108,7 @@ setInterval(() => {
       : "lost the pipeline display: the view process is not reachable";
     const last = frame && frame.live ? " (last state " + frame.state + ")" : "";
     showState("NO DATA", frame === null ? "connecting to the view process" : why + last, "LOST", true);
-    for (const id of ["axis", "surface", "neural"]) $(id).classList.add("old");
+    for (const id of ["axis", "surface", "neural", "mesh"]) $(id).classList.add("old");
   }
 }, 50);
 
@@ -257,9 +260,12 @@ function drawScene(f) {
   });
   const closest = f.axis_pair ? f.axis_pair.links : null;
   const colours = ["#4d8ff2", "#f29a33"];
+  const meshes = f.meshes || [];
+  if (meshes.length) drawMeshes(g, f, meshes, P, colours, r);
   const links = [];
   f.arms.forEach((chain, arm) => {
-    for (let i = 0; i + 1 < chain.length; i++) {
+    // With the meshes drawn, only the instrument (link 8) is still a capsule.
+    for (let i = meshes.length ? 7 : 0; i + 1 < chain.length; i++) {
       const a = P(chain[i]), b = P(chain[i + 1]);
       const hot = closest && closest[arm] === i + 1;
       links.push({ a, b, depth: (a[2] + b[2]) / 2, rad: f.radii[i] || 0.03, colour: hot ? "#ff3030" : colours[arm] });
@@ -276,8 +282,9 @@ function drawScene(f) {
     g.strokeStyle = shade(l.colour, 1.25); g.lineWidth = w * 0.35;
     g.beginPath(); g.moveTo(l.a[0] - w * 0.18, l.a[1] - w * 0.18); g.lineTo(l.b[0] - w * 0.18, l.b[1] - w * 0.18); g.stroke();
   }
-  // the closest pair: witness points and the line between them, always on top
-  const p = f.axis_pair;
+  // the closest pair: witness points and the line between them, always on top (the meshes'
+  // surface-to-surface pair where the distance stage computes it)
+  const p = f.mesh_pair || f.axis_pair;
   if (p) {
     const a = P(p.witness[0]), b = P(p.witness[1]);
     g.strokeStyle = "#ffffff"; g.lineWidth = 3 * r; g.setLineDash([6 * r, 4 * r]);
@@ -288,6 +295,47 @@ function drawScene(f) {
     }
     g.fillStyle = "#fff"; g.font = "bold " + (20 * r) + "px sans-serif";
     g.fillText(p.distance_m.toFixed(3) + " m", (a[0] + b[0]) / 2 + 12 * r, (a[1] + b[1]) / 2 - 10 * r);
+  }
+}
+
+// The convex hull of 2D points (monotone chain), counter-clockwise.
+function hull2(pts) {
+  const p = pts.slice().sort((a, b) => a[0] - b[0] || a[1] - b[1]);
+  if (p.length < 3) return p;
+  const cross = (o, a, b) => (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+  const lower = [], upper = [];
+  for (const q of p) {
+    while (lower.length >= 2 && cross(lower[lower.length - 2], lower[lower.length - 1], q) <= 0) lower.pop();
+    lower.push(q);
+  }
+  for (let i = p.length - 1; i >= 0; i--) {
+    const q = p[i];
+    while (upper.length >= 2 && cross(upper[upper.length - 2], upper[upper.length - 1], q) <= 0) upper.pop();
+    upper.push(q);
+  }
+  return lower.slice(0, -1).concat(upper.slice(0, -1));
+}
+
+// Each convex part of the link meshes: the projection of a convex body is the convex hull of
+// its projected vertices; far parts first. The closest bodies (mesh pair, else the axis pair's
+// links) in red.
+function drawMeshes(g, f, meshes, P, colours, r) {
+  const hot = f.mesh_pair ? f.mesh_pair.links : (f.axis_pair ? f.axis_pair.links : null);
+  const parts = meshes.map((m) => {
+    const q = m.points.map(P);
+    const depth = q.reduce((s, v) => s + v[2], 0) / Math.max(1, q.length);
+    const red = hot && hot[m.arm] === m.body;
+    return { outline: hull2(q), depth, colour: red ? "#ff3030" : colours[m.arm] };
+  });
+  parts.sort((a, b) => a.depth - b.depth);
+  for (const part of parts) {
+    if (part.outline.length < 3) continue;
+    g.beginPath();
+    g.moveTo(part.outline[0][0], part.outline[0][1]);
+    for (const v of part.outline.slice(1)) g.lineTo(v[0], v[1]);
+    g.closePath();
+    g.fillStyle = shade(part.colour, 0.85); g.fill();
+    g.strokeStyle = "#0b0d10"; g.lineWidth = 1.5 * r; g.stroke();
   }
 }
 

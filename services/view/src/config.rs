@@ -43,6 +43,8 @@ pub struct Settings {
     pub foxglove_addr: Option<SocketAddr>,
     pub radii: LinkRadii,
     pub warn_axis_m: f64,
+    /// The distance stage's mesh bracelet (`[distance] bracelet`): the arms are drawn with it.
+    pub bracelet: clearance_mesh::Bracelet,
 }
 
 impl Settings {
@@ -59,6 +61,7 @@ impl Settings {
             foxglove_addr,
             radii,
             warn_axis_m,
+            bracelet: clearance_distance::bracelet(distance.bracelet),
         })
     }
 }

@@ -37,7 +37,8 @@ fn run(args: &Args) -> Result<()> {
         settings.warn_axis_m,
         settings.view.stale_ms,
         monotonic_ns(),
-    );
+    )
+    .with_meshes(settings.bracelet);
 
     // The servers' threads; the iceoryx2 ports stay on this thread (they are !Send).
     let runtime = tokio::runtime::Builder::new_multi_thread()

@@ -79,8 +79,15 @@ pub struct Frame {
     /// The closest link pairs and witness points (from Clearance).
     pub axis_pair: Option<Pair>,
     pub surface_pair: Option<Pair>,
+    /// The mesh surface clearance and its closest bodies (0 = base .. 7 = bracelet, 8 = tool),
+    /// when the distance stage computes it (`[distance] mesh = true`).
+    pub mesh_m: Option<f64>,
+    pub mesh_pair: Option<Pair>,
     /// Per arm the chain's points (robot 1's frame); empty when no valid geometry.
     pub arms: Vec<Vec<[f64; 3]>>,
+    /// The arms' link meshes as outlines (the page draws their projections' convex hulls
+    /// instead of capsules); empty without valid geometry or without the mesh model.
+    pub meshes: Vec<MeshOutline>,
     /// Capsule radius of each link 1..8 (8 = tool).
     pub radii: [f64; 8],
     pub health: Vec<StageRow>,
@@ -98,6 +105,16 @@ pub struct Pair {
 }
 
 impl Pair {
+    /// A mesh pair: its `links` are bodies, 0 = base.
+    fn of_mesh(p: &ClosestPair) -> Option<Pair> {
+        let finite = p.distance_m.is_finite() && p.witness.iter().flatten().all(|v| v.is_finite());
+        finite.then_some(Pair {
+            distance_m: p.distance_m,
+            links: p.link,
+            witness: p.witness,
+        })
+    }
+
     fn of(p: &ClosestPair) -> Option<Pair> {
         let finite = p.distance_m.is_finite() && p.witness.iter().flatten().all(|v| v.is_finite());
         (finite && p.link[0] > 0 && p.link[1] > 0).then_some(Pair {
@@ -105,6 +122,102 @@ impl Pair {
             links: p.link,
             witness: p.witness,
         })
+    }
+}
+
+/// One convex part of a link mesh in robot 1's frame: a sample of its hull's vertices (the
+/// support points in [`OUTLINE_DIRECTIONS`] directions), millimetre-rounded.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct MeshOutline {
+    pub arm: u8,
+    /// 0 = base .. 7 = bracelet.
+    pub body: u8,
+    pub points: Vec<[f64; 3]>,
+}
+
+/// Directions whose support points outline a part (a Fibonacci sphere).
+pub const OUTLINE_DIRECTIONS: usize = 24;
+
+/// Per arm, per convex part: its body and its outline vertices in the body frame.
+#[derive(Clone, Debug)]
+struct MeshModel {
+    parts: [Vec<(usize, Vec<nalgebra::Point3<f64>>)>; 2],
+}
+
+impl MeshModel {
+    fn new(bracelet: clearance_mesh::Bracelet) -> Self {
+        use clearance_mesh::model::PartShape;
+        let dirs: Vec<nalgebra::Vector3<f64>> = (0..OUTLINE_DIRECTIONS)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f64 + 0.5) / OUTLINE_DIRECTIONS as f64;
+                let phi = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
+                let r = (1.0 - z * z).sqrt();
+                nalgebra::Vector3::new(r * phi.cos(), r * phi.sin(), z)
+            })
+            .collect();
+        let arm = || {
+            let shapes = clearance_mesh::ArmShapes::new(bracelet, None);
+            let mut parts = Vec::new();
+            for b in &shapes.bodies {
+                for p in &b.parts {
+                    let PartShape::Hull(h) = p.shape else {
+                        continue;
+                    };
+                    let mut pts: Vec<nalgebra::Point3<f64>> = dirs
+                        .iter()
+                        .filter_map(|d| {
+                            h.points()
+                                .iter()
+                                .max_by(|x, y| x.coords.dot(d).total_cmp(&y.coords.dot(d)))
+                                .copied()
+                        })
+                        .collect();
+                    pts.dedup();
+                    parts.push((b.frame(), pts));
+                }
+            }
+            parts
+        };
+        MeshModel {
+            parts: [arm(), arm()],
+        }
+    }
+
+    /// The outlines at the geometry's joint angles and base, None when they are not finite.
+    fn outlines(&self, g: &ArmGeometry) -> Option<Vec<MeshOutline>> {
+        let finite = g.joints.iter().all(|v| v.is_finite())
+            && g.base2
+                .position
+                .iter()
+                .chain(g.base2.axes.iter().flatten())
+                .all(|v| v.is_finite());
+        if !finite {
+            return None;
+        }
+        let q = |arm: usize| -> [f64; 7] { std::array::from_fn(|j| g.joints[7 * arm + j]) };
+        let bases = [
+            nalgebra::Isometry3::identity(),
+            g.base2.to_base_pose().to_isometry(),
+        ];
+        let mm = |v: f64| (v * 1000.0).round() / 1000.0;
+        let mut out = Vec::new();
+        for arm in 0..2 {
+            let frames = clearance_mesh::dh_frames(&q(arm), &bases[arm]);
+            for (body, pts) in &self.parts[arm] {
+                out.push(MeshOutline {
+                    arm: arm as u8,
+                    body: *body as u8,
+                    points: pts
+                        .iter()
+                        .map(|p| {
+                            let w = frames[*body] * p;
+                            [mm(w.x), mm(w.y), mm(w.z)]
+                        })
+                        .collect(),
+                });
+            }
+        }
+        Some(out)
     }
 }
 
@@ -133,6 +246,7 @@ pub struct Model {
     geometry: Option<ArmGeometry>,
     health: Option<(Health, u64)>,
     latency: [Window; 7],
+    meshes: Option<MeshModel>,
 }
 
 fn finite(v: f64) -> Option<f64> {
@@ -153,7 +267,14 @@ impl Model {
             geometry: None,
             health: None,
             latency: [Window::default(); 7],
+            meshes: None,
         }
+    }
+
+    /// Draw the arms as their link meshes (the bracelet the distance stage uses).
+    pub fn with_meshes(mut self, bracelet: clearance_mesh::Bracelet) -> Self {
+        self.meshes = Some(MeshModel::new(bracelet));
+        self
     }
 
     pub fn on_alert(&mut self, a: &Alert, now_ns: u64) {
@@ -267,10 +388,22 @@ impl Model {
             warn_m: self.warn_m,
             axis_pair: clearance.and_then(|c| Pair::of(&c.axis)),
             surface_pair: clearance.and_then(|c| Pair::of(&c.surface)),
+            mesh_m: clearance
+                .as_ref()
+                .and_then(|c| c.mesh())
+                .map(|m| m.distance_m),
+            mesh_pair: clearance
+                .as_ref()
+                .and_then(|c| c.mesh())
+                .and_then(Pair::of_mesh),
             arms: self
                 .geometry()
                 .map(|g| (0..2).map(|arm| g.chain(arm).to_vec()).collect())
                 .unwrap_or_default(),
+            meshes: match (&self.meshes, self.geometry()) {
+                (Some(m), Some(g)) => m.outlines(g).unwrap_or_default(),
+                _ => Vec::new(),
+            },
             radii,
             health,
             health_live,
@@ -392,5 +525,59 @@ mod tests {
         // Serialises (NaN-free) for the page.
         let json = serde_json::to_string(&f).unwrap();
         assert!(json.contains("\"state\":\"WARNING\""), "{json}");
+        assert!(f.meshes.is_empty(), "no mesh model, no meshes");
+    }
+
+    #[test]
+    fn mesh_outlines_follow_the_joint_angles_and_base() {
+        use clearance_messages::{ArmState, RigidTransform, SourceKind};
+        let mut m = model().with_meshes(clearance_mesh::Bracelet::Vision);
+        let mut s = ArmState::empty(1, SourceKind::Mock);
+        s.q = std::array::from_fn(|j| 0.3 - 0.07 * j as f64);
+        s.base2 = RigidTransform::from_base_pose(&clearance_kinematics::BasePose::from_xyz_yaw(
+            1.0, 0.1, 0.0, 2.9,
+        ));
+        // The geometry fk publishes: points from the kinematics, joints and base copied.
+        let mut g = ArmGeometry::invalid(1, 1, Stamps::default(), 0);
+        g.flags = VALID;
+        g.point_count = [8, 8];
+        g.joints = s.q;
+        g.base2 = s.base2;
+        let bases = [
+            clearance_kinematics::BasePose::IDENTITY,
+            s.base2.to_base_pose(),
+        ];
+        let qs = [s.q1(), s.q2()];
+        for arm in 0..2 {
+            let pose = clearance_kinematics::forward(&qs[arm], &bases[arm]);
+            for (dst, p) in g.points[arm].iter_mut().zip(&pose.points) {
+                *dst = [p.x, p.y, p.z];
+            }
+        }
+        m.on_geometry(&g);
+        let f = m.frame(MS);
+        // Vision bracelets: 13 convex parts per arm.
+        assert_eq!(f.meshes.len(), 26);
+        for o in &f.meshes {
+            assert!(o.points.len() >= 8, "{o:?}");
+            // Every outline vertex lies near its body's origin (within the longest link).
+            let origin = g.points[o.arm as usize][o.body as usize];
+            for p in &o.points {
+                let d = (0..3)
+                    .map(|i| (p[i] - origin[i]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                assert!(
+                    d < 0.6,
+                    "arm {} body {}: {d} m from its origin",
+                    o.arm,
+                    o.body
+                );
+            }
+        }
+        // Non-finite joints: no outlines, the rest of the frame as before.
+        g.joints[3] = f64::NAN;
+        m.on_geometry(&g);
+        assert!(m.frame(2 * MS).meshes.is_empty());
     }
 }

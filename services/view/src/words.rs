@@ -8,7 +8,7 @@ use crate::model::StageRow;
 
 /// The reasons of an Alert (`Alert::reason` bits) in words, most important first.
 pub fn alert_reasons(bits: u32, warn_m: f64) -> Vec<String> {
-    let table: [(u32, String); 10] = [
+    let table: [(u32, String); 11] = [
         (reason::STAGE_DOWN, "a pipeline stage is down".into()),
         (reason::STALE_INPUT, "no fresh data from the arms".into()),
         (reason::INVALID_DATA, "invalid data from the arms".into()),
@@ -29,6 +29,10 @@ pub fn alert_reasons(bits: u32, warn_m: f64) -> Vec<String> {
         (
             reason::SURFACE_BELOW_THRESHOLD,
             "capsule surfaces too close".into(),
+        ),
+        (
+            reason::MESH_BELOW_THRESHOLD,
+            "arm shapes (meshes) too close".into(),
         ),
         (reason::HELD, "held until the distance stays clear".into()),
     ];
