@@ -225,11 +225,18 @@ enum NeuralStatus {
 #[derive(Clone, Copy, Debug)]
 struct Pending {
     before: Core,
+    sample: Analytical,
+    decision: Decision,
+}
+
+/// What one analytical sample brings to a decision: the estimate, the reasons from outside the
+/// policy, the prediction and the mesh clearance.
+#[derive(Clone, Copy, Debug)]
+struct Analytical {
     input: AnalyticalInput,
     external: Reasons,
     prediction: Option<Prediction>,
     mesh: Option<f64>,
-    decision: Decision,
 }
 
 /// Neural estimates that arrived before their analytical sample.
@@ -410,22 +417,17 @@ impl Policy {
         }
 
         let before = self.core;
-        let decision = self.decide(
-            &input,
+        let sample = Analytical {
+            input,
             external,
             prediction,
             mesh,
-            neural,
-            t_ns,
-            DecisionSource::Analytical,
-        );
+        };
+        let decision = self.decide(&sample, neural, t_ns, DecisionSource::Analytical);
         if matches!(neural, NeuralStatus::Pending) {
             self.pending = Some(Pending {
                 before,
-                input,
-                external,
-                prediction,
-                mesh,
+                sample,
                 decision,
             });
         } else {
@@ -454,7 +456,7 @@ impl Policy {
         let late = age_ns > self.config.neural_budget_us * 1_000;
 
         if let Some(p) = self.pending {
-            if p.input.seq == input.seq {
+            if p.sample.input.seq == input.seq {
                 self.pending = None;
                 if !usable {
                     if late {
@@ -467,10 +469,7 @@ impl Policy {
                 self.core = p.before;
                 let ext = self.neural_prediction(&input);
                 let mut fused = self.decide(
-                    &p.input,
-                    p.external,
-                    p.prediction,
-                    p.mesh,
+                    &p.sample,
                     NeuralStatus::Fused(input.distance_m, ext),
                     t_ns,
                     DecisionSource::Neural,
@@ -532,7 +531,7 @@ impl Policy {
     pub fn on_tick(&mut self, t_ns: u64) -> Option<Decision> {
         if let Some(p) = self.pending {
             let budget_ns = self.config.neural_budget_us * 1_000;
-            if t_ns.saturating_sub(p.input.t_acquired_ns) > budget_ns {
+            if t_ns.saturating_sub(p.sample.input.t_acquired_ns) > budget_ns {
                 self.pending = None;
                 self.finalize_missing(p);
             }
@@ -648,14 +647,17 @@ impl Policy {
     /// estimates, then the state with its hold times.
     fn decide(
         &mut self,
-        a: &AnalyticalInput,
-        external: Reasons,
-        prediction: Option<Prediction>,
-        mesh: Option<f64>,
+        sample: &Analytical,
         neural: NeuralStatus,
         t_ns: u64,
         source: DecisionSource,
     ) -> Decision {
+        let Analytical {
+            input: ref a,
+            external,
+            prediction,
+            mesh,
+        } = *sample;
         let cfg = &self.config;
         let core = &mut self.core;
         let mut active = external;
