@@ -2,8 +2,8 @@
 //! with a progress bar; `--geometry mesh` adds the mesh surface clearance of every row
 //! (`mesh_distance.npy`, `mesh_bodies.npy`).
 
-use anyhow::Context;
 use crate::distance::{BraceletArg, Geometry};
+use anyhow::Context;
 use clearance_dataset::{generate, write_dataset, Dataset, MeshLabels, Protocol, Range};
 use clearance_kinematics::{BasePose, Scene, JOINTS};
 use clearance_mesh::MeshScene;

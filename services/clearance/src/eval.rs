@@ -67,7 +67,13 @@ impl MeshScore {
                 (false, false) => tn += 1,
             }
         }
-        let ratio = |a: usize, b: usize| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+        let ratio = |a: usize, b: usize| {
+            if b == 0 {
+                f64::NAN
+            } else {
+                a as f64 / b as f64
+            }
+        };
         MeshScore {
             rule: rule.into(),
             tp,
@@ -165,7 +171,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 mesh,
                 w,
             ),
-            MeshScore::of("exact axis < 0.2 m", data.axis.iter().map(|a| *a < 0.2), mesh, w),
+            MeshScore::of(
+                "exact axis < 0.2 m",
+                data.axis.iter().map(|a| *a < 0.2),
+                mesh,
+                w,
+            ),
             MeshScore::of(
                 &format!("exact capsule surface < {w} m"),
                 data.surface.iter().map(|s| *s < w),
@@ -253,7 +264,10 @@ mod tests {
         assert_eq!(meta["rows"], 3000);
         assert_eq!(meta["protocol"]["near_share"], 0.2);
         assert!(data.join("features_sincos8.npy").exists());
-        assert!(meta["mesh_distance_m"]["median"].as_f64().unwrap() > 0.0, "{meta}");
+        assert!(
+            meta["mesh_distance_m"]["median"].as_f64().unwrap() > 0.0,
+            "{meta}"
+        );
         // The mesh labels are the library's, row by row.
         let set = clearance_dataset::Labelled::read(&data, Some(50)).unwrap();
         let mesh = clearance_mesh::MeshScene::default();
@@ -286,10 +300,15 @@ mod tests {
             .map(|k| at[k].as_u64().unwrap())
             .sum();
         assert_eq!(total, 3000);
-        let rules = eval["by_mesh"]["rules"].as_array().expect("scored by the mesh");
+        let rules = eval["by_mesh"]["rules"]
+            .as_array()
+            .expect("scored by the mesh");
         assert_eq!(rules.len(), 4);
         for r in rules {
-            let n: u64 = ["tp", "fp", "fn", "tn"].iter().map(|k| r[k].as_u64().unwrap()).sum();
+            let n: u64 = ["tp", "fp", "fn", "tn"]
+                .iter()
+                .map(|k| r[k].as_u64().unwrap())
+                .sum();
             assert_eq!(n, 3000, "{r}");
         }
         // The exact axis rule at 0.2 m never misses a 5 cm mesh warning on this set (the
