@@ -201,8 +201,8 @@ impl MeshModel {
         ];
         let mm = |v: f64| (v * 1000.0).round() / 1000.0;
         let mut out = Vec::new();
-        for arm in 0..2 {
-            let frames = clearance_mesh::dh_frames(&q(arm), &bases[arm]);
+        for (arm, base) in bases.iter().enumerate() {
+            let frames = clearance_mesh::dh_frames(&q(arm), base);
             for (body, pts) in &self.parts[arm] {
                 out.push(MeshOutline {
                     arm: arm as u8,
