@@ -299,6 +299,11 @@ mod tests {
         assert!(c.axis_rate_m_s.is_nan() && c.flags & RATES_VALID == 0);
     }
 
+    /// Equal to a picometre: the same computation up to the rounding of its last bit.
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() <= 1e-12
+    }
+
     fn q_of(seed: u64) -> [f64; 14] {
         // Deterministic, varied joint angles within the limits (|q| < 2 rad).
         std::array::from_fn(|j| (((seed * 31 + j as u64 * 17) % 97) as f64 / 97.0 - 0.5) * 3.6)
@@ -316,7 +321,6 @@ mod tests {
         };
         let mut on = DistanceStage::from_config(&cfg, [0.0; 2]).unwrap();
         let library = MeshScene::from_scene(&Scene::default(), [Bracelet::NoVision; 2]);
-        let mut negative = 0;
         for seed in 0..200 {
             let s = state(q_of(seed), [0.0; 14]);
             let g = fk.geometry(&s);
@@ -325,20 +329,32 @@ mod tests {
             let c = on.process(&g);
             let m = c.mesh().expect("MESH_VALID on a valid sample");
             let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
-            assert_eq!(m.distance_m, want.distance, "seed {seed}");
+            // The same computation; the stage's warm search may round the last bit differently.
+            assert!(
+                close(m.distance_m, want.distance),
+                "seed {seed}: {m:?} vs {want:?}"
+            );
             assert_eq!(m.link, [want.body_a, want.body_b]);
-            assert_eq!(
-                m.witness[1],
-                [want.witness_b.x, want.witness_b.y, want.witness_b.z]
+            let wb = [want.witness_b.x, want.witness_b.y, want.witness_b.z];
+            assert!(
+                (0..3).all(|i| close(m.witness[1][i], wb[i])),
+                "seed {seed}: {:?} vs {wb:?}",
+                m.witness[1]
             );
             // The same axis and surface as without the mesh.
             let plain = off.process(&g);
             assert_eq!((c.axis, c.surface), (plain.axis, plain.surface));
-            negative += usize::from(m.distance_m < 0.0);
         }
+        // Robot 2's base 0.1 m from robot 1's: the arms overlap, the clearance is a (negative)
+        // penetration depth.
+        let mut s = state(q_of(3), [0.0; 14]);
+        s.base2 = RigidTransform::from_base_pose(&BasePose::from_xyz_yaw(0.1, 0.0, 0.0, 3.1));
+        s.validate(true);
+        let m = *on.process(&fk.geometry(&s)).mesh().expect("mesh");
+        let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
         assert!(
-            negative > 0,
-            "some configurations overlap: negative clearance"
+            m.distance_m < 0.0 && close(m.distance_m, want.distance),
+            "{m:?} vs {want:?}"
         );
         // Invalid in, invalid out, without a mesh.
         let mut bad = state(q_of(1), [0.0; 14]);
@@ -375,7 +391,10 @@ mod tests {
             let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
             for stage in &mut stages {
                 let m = *stage.process(&g).mesh().expect("mesh");
-                assert_eq!(m.distance_m, want.distance, "seed {seed}");
+                assert!(
+                    close(m.distance_m, want.distance),
+                    "seed {seed}: {m:?} vs {want:?}"
+                );
                 assert_eq!(m.link, [want.body_a, want.body_b]);
             }
             tool_closest += usize::from(want.body_a == clearance_mesh::TOOL_BODY as u8);
