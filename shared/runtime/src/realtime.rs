@@ -40,25 +40,11 @@ impl Report {
 
 /// Applies `rt` to every thread of the calling process (and mlockall to the process).
 pub fn apply(rt: &Realtime) -> Report {
-    let mut report = Report::default();
-    let tids = threads(None);
-    if !rt.cpus.is_empty() {
-        match set_affinity(&tids, &rt.cpus) {
-            Ok(()) => report.affinity = true,
-            Err(e) => report
-                .refused
-                .push(format!("CPU affinity {:?} not applied: {e}", rt.cpus)),
-        }
-    }
-    if let Some(priority) = rt.fifo_priority {
-        match set_fifo(&tids, priority) {
-            Ok(()) => report.fifo = true,
-            Err(e) => report.refused.push(format!(
-                "SCHED_FIFO priority {priority} not applied (needs CAP_SYS_NICE or an rtprio \
-                 limit, e.g. LimitRTPRIO in deploy/realtime.conf): {e}"
-            )),
-        }
-    }
+    let mut report = place(
+        &threads(None),
+        rt,
+        " (needs CAP_SYS_NICE or an rtprio limit, e.g. LimitRTPRIO in deploy/realtime.conf)",
+    );
     if rt.mlockall {
         // SAFETY: plain syscall.
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
@@ -80,10 +66,24 @@ pub fn apply(rt: &Realtime) -> Report {
 /// cannot be: it is the process's own). For tools that place a process they started (the
 /// latency harness's raw hop); the pipeline's stages apply their settings themselves.
 pub fn apply_to_process(pid: u32, rt: &Realtime) -> Report {
+    let mut report = place(
+        &threads(Some(pid)),
+        rt,
+        " (needs CAP_SYS_NICE or an rtprio limit)",
+    );
+    if rt.mlockall {
+        report
+            .refused
+            .push("mlockall cannot be applied to another process".into());
+    }
+    report
+}
+
+/// The CPU set and SCHED_FIFO of `rt` on `tids`; `fifo_hint` says what a refused priority needs.
+fn place(tids: &[libc::pid_t], rt: &Realtime, fifo_hint: &str) -> Report {
     let mut report = Report::default();
-    let tids = threads(Some(pid));
     if !rt.cpus.is_empty() {
-        match set_affinity(&tids, &rt.cpus) {
+        match set_affinity(tids, &rt.cpus) {
             Ok(()) => report.affinity = true,
             Err(e) => report
                 .refused
@@ -91,18 +91,12 @@ pub fn apply_to_process(pid: u32, rt: &Realtime) -> Report {
         }
     }
     if let Some(priority) = rt.fifo_priority {
-        match set_fifo(&tids, priority) {
+        match set_fifo(tids, priority) {
             Ok(()) => report.fifo = true,
             Err(e) => report.refused.push(format!(
-                "SCHED_FIFO priority {priority} not applied (needs CAP_SYS_NICE or an rtprio \
-                 limit): {e}"
+                "SCHED_FIFO priority {priority} not applied{fifo_hint}: {e}"
             )),
         }
-    }
-    if rt.mlockall {
-        report
-            .refused
-            .push("mlockall cannot be applied to another process".into());
     }
     report
 }
