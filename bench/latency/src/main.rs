@@ -45,8 +45,10 @@ struct Args {
     /// Compare with this stage started (listed with `enabled = false` in the config, e.g. the
     /// view or the recorder; repeatable): every run is done twice, without and with, alternating.
     /// `mesh` is no stage: it runs the config with `[distance] mesh = true` (the mesh clearance
-    /// on the analytical path, docs/geometry.md).
-    #[arg(long = "with", value_name = "STAGE")]
+    /// on the analytical path, docs/geometry.md). `TABLE.KEY=VALUE` is a setting instead of a
+    /// stage: the runs "with" use a copy of the config with it (VALUE in TOML, e.g.
+    /// `--with infer.anticipate_lead_us=200`).
+    #[arg(long = "with", value_name = "STAGE|TABLE.KEY=VALUE")]
     with: Vec<String>,
     /// Leave out the machine-stall probe (one SCHED_FIFO 99 thread per CPU waking every 2 ms that
     /// tells the FAULTs the machine caused from the pipeline's own).
@@ -126,6 +128,8 @@ struct Medians {
     end_to_end_p99_us: f64,
     end_to_end_p999_us: f64,
     neural_p99_us: f64,
+    /// The median over runs of each run's neural p99 / end-to-end p99 (issue target: <= 2).
+    neural_p99_over_end_to_end_p99: f64,
     end_to_end_p99_over_raw_hop_p99: f64,
     cost_per_hop_over_raw_hop: f64,
     false_faults_per_hour: f64,
@@ -313,6 +317,7 @@ fn medians_of(runs: &[&RunFigures], with: Vec<String>) -> Medians {
         end_to_end_p99_us: of(&|r| e2e(r, |l| l.p99_us)),
         end_to_end_p999_us: of(&|r| e2e(r, |l| l.p999_us)),
         neural_p99_us: of(&|r| r.neural.as_ref().map_or(f64::NAN, |l| l.p99_us)),
+        neural_p99_over_end_to_end_p99: of(&|r| r.neural_p99_over_end_to_end_p99),
         end_to_end_p99_over_raw_hop_p99: of(&|r| r.end_to_end_p99_over_raw_hop_p99),
         cost_per_hop_over_raw_hop: of(&|r| r.cost_per_hop_over_raw_hop),
         false_faults_per_hour: of(&|r| r.false_faults_per_hour),
@@ -335,10 +340,11 @@ fn run_pipeline(
     std::fs::create_dir_all(root)?;
     let _ = std::fs::remove_file(&summary_path);
     let supervisor = bin_dir.join("clearance-supervisor");
-    let config = if with.iter().any(|w| w == MESH) {
-        with_mesh(&args.config, root)?
-    } else {
+    let settings: Vec<Setting> = with.iter().filter_map(|w| Setting::parse(w)).collect();
+    let config = if settings.is_empty() {
         args.config.clone()
+    } else {
+        with_settings(&args.config, root, &settings)?
     };
     let mut cmd = Command::new(&supervisor);
     cmd.arg("--config")
@@ -347,7 +353,7 @@ fn run_pipeline(
         .arg(format!("{}", args.seconds))
         .arg("--summary-json")
         .arg(&summary_path);
-    for stage in with.iter().filter(|w| *w != MESH) {
+    for stage in with.iter().filter(|w| Setting::parse(w).is_none()) {
         cmd.arg("--enable").arg(stage);
     }
     let (event_log, staleness_limit_ns) = alert_event_log(&args.config)?;
@@ -470,25 +476,59 @@ fn run_pipeline(
 
 /// The alert's event log (`[alert] event_log`, relative to the working directory) and staleness
 /// limit (`[alert] staleness_limit_ms`, default 10) of the pipeline file.
-/// `--with mesh`: the distance stage computes the mesh clearance too.
-const MESH: &str = "mesh";
+/// A `--with` that changes the config instead of starting a stage: `TABLE.KEY=VALUE`, or `mesh`
+/// (the distance stage computes the mesh clearance too: `distance.mesh=true`).
+struct Setting {
+    table: String,
+    key: String,
+    value: String,
+}
 
-/// A copy of `config` in `root` with `[distance] mesh = true` (relative paths in it resolve
-/// from the working directory, the repository root, as the original's do).
-fn with_mesh(config: &Path, root: &Path) -> Result<PathBuf> {
+impl Setting {
+    fn parse(with: &str) -> Option<Setting> {
+        let with = if with == "mesh" {
+            "distance.mesh=true"
+        } else {
+            with
+        };
+        let (path, value) = with.split_once('=')?;
+        let (table, key) = path.split_once('.')?;
+        Some(Setting {
+            table: table.trim().to_owned(),
+            key: key.trim().to_owned(),
+            value: value.trim().to_owned(),
+        })
+    }
+}
+
+/// A copy of `config` in `root` with the settings written into their tables (relative paths in
+/// it resolve from the working directory, the repository root, as the original's do).
+fn with_settings(config: &Path, root: &Path, settings: &[Setting]) -> Result<PathBuf> {
     let text =
         std::fs::read_to_string(config).with_context(|| format!("read {}", config.display()))?;
     let mut doc: toml::Table = text
         .parse()
         .with_context(|| format!("parse {}", config.display()))?;
-    let distance = doc
-        .entry("distance")
-        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-    let Some(distance) = distance.as_table_mut() else {
-        bail!("{}: [distance] is not a table", config.display());
-    };
-    distance.insert("mesh".into(), toml::Value::Boolean(true));
-    let path = root.join("bench-mesh.toml");
+    for s in settings {
+        let value: toml::Value = format!("v = {}", s.value)
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .with_context(|| {
+                format!(
+                    "--with {}.{}={}: the value is not TOML",
+                    s.table, s.key, s.value
+                )
+            })?;
+        let table = doc
+            .entry(s.table.clone())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let Some(table) = table.as_table_mut() else {
+            bail!("{}: [{}] is not a table", config.display(), s.table);
+        };
+        table.insert(s.key.clone(), value);
+    }
+    let path = root.join("bench-with.toml");
     std::fs::write(&path, toml::to_string(&doc)?)
         .with_context(|| format!("write {}", path.display()))?;
     Ok(path)
@@ -641,7 +681,7 @@ fn print_table(f: &Figures) {
     );
     for m in &f.medians {
         println!(
-            "median of {} run(s){}: e2e p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs, e2e p99 = {:.2} x raw hop p99, cost per hop {:.2} x raw hop, neural p99 {:.1} µs, false FAULTs {:.1} per hour ({:.1} the pipeline's), lost {}",
+            "median of {} run(s){}: e2e p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs, e2e p99 = {:.2} x raw hop p99, cost per hop {:.2} x raw hop, neural p99 {:.1} µs ({:.2} x e2e p99), false FAULTs {:.1} per hour ({:.1} the pipeline's), lost {}",
             m.runs,
             if m.with.is_empty() { String::new() } else { format!(" with {}", m.with.join(", ")) },
             m.end_to_end_p50_us,
@@ -650,6 +690,7 @@ fn print_table(f: &Figures) {
             m.end_to_end_p99_over_raw_hop_p99,
             m.cost_per_hop_over_raw_hop,
             m.neural_p99_us,
+            m.neural_p99_over_end_to_end_p99,
             m.false_faults_per_hour,
             m.pipeline_false_faults_per_hour,
             m.samples_lost
@@ -665,4 +706,54 @@ fn print_table(f: &Figures) {
         f.targets.no_sample_lost,
         f.targets.cost_per_hop_le_1_25x_raw_hop
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_setting_is_table_key_value_and_mesh_is_one() {
+        let s = Setting::parse("infer.anticipate_lead_us = 200").unwrap();
+        assert_eq!(
+            (s.table.as_str(), s.key.as_str(), s.value.as_str()),
+            ("infer", "anticipate_lead_us", "200")
+        );
+        let m = Setting::parse("mesh").unwrap();
+        assert_eq!(
+            (m.table.as_str(), m.key.as_str(), m.value.as_str()),
+            ("distance", "mesh", "true")
+        );
+        // A stage's name is no setting: it is started with --enable.
+        assert!(Setting::parse("record").is_none());
+        assert!(Setting::parse("view").is_none());
+    }
+
+    #[test]
+    fn settings_are_written_into_a_copy_of_the_config() {
+        let root =
+            std::env::temp_dir().join(format!("clearance-bench-with-{}", std::process::id()));
+        std::fs::create_dir_all(&root).unwrap();
+        let config = root.join("in.toml");
+        std::fs::write(
+            &config,
+            "[infer]\nmodel = \"m.onnx\"\n[alert]\nwarn_axis_m = 0.2\n",
+        )
+        .unwrap();
+        let settings = [
+            Setting::parse("infer.anticipate_lead_us=200").unwrap(),
+            Setting::parse("mesh").unwrap(),
+        ];
+        let out = with_settings(&config, &root, &settings).unwrap();
+        let doc: toml::Table = std::fs::read_to_string(&out).unwrap().parse().unwrap();
+        assert_eq!(doc["infer"]["anticipate_lead_us"].as_integer(), Some(200));
+        assert_eq!(doc["infer"]["model"].as_str(), Some("m.onnx"));
+        assert_eq!(doc["distance"]["mesh"].as_bool(), Some(true));
+        assert_eq!(doc["alert"]["warn_axis_m"].as_float(), Some(0.2));
+        // A value that is not TOML is an error naming the setting.
+        let bad = [Setting::parse("infer.model=not toml").unwrap()];
+        let err = with_settings(&config, &root, &bad).unwrap_err().to_string();
+        assert!(err.contains("infer.model=not toml"), "{err}");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
 }
