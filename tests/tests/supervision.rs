@@ -247,3 +247,130 @@ fn a_missing_stage_binary_exits_5() {
         run.logs()
     );
 }
+
+/// A death reaches Health at once even while the supervisor removes the resources of dead
+/// iceoryx2 nodes. The removal is file-system work of unknown length (a killed stage's node took
+/// tens of milliseconds on a loaded machine); in the run loop, as it was, a death learned meanwhile
+/// waited for the whole removal (the soak's alert kill reported after 28 ms, docs/soak.md). Many
+/// dead nodes make a removal long enough to kill a stage in the middle of it; the stage's restart
+/// line, which the supervisor logs after the Health that reports the death, must come before the
+/// removal's line. No timing is asserted: only that order.
+#[test]
+fn a_death_is_reported_while_dead_nodes_are_removed() {
+    use std::os::unix::process::ExitStatusExt;
+    const DEAD_NODES: &str = env!("CARGO_BIN_EXE_clearance-e2e-dead-nodes");
+    const REMOVED: &str = "removed the stale iceoryx2 resources of ";
+    // No restart within the test: a restarted stage's new node removes dead nodes itself.
+    let config = pipeline(r#""--rate-hz", "1000""#, "").replace(
+        "backoff_ms = 50, backoff_max_ms = 400",
+        "backoff_ms = 60000, backoff_max_ms = 60000",
+    );
+    let mut run = Run::new(&config).unwrap();
+    run.start_supervisor().unwrap();
+    let health = HealthWatch::open(&run).unwrap();
+    let (h, _) = health
+        .wait_for(Duration::from_secs(10), |h| {
+            h.stage("acquire")
+                .is_some_and(|s| s.is_healthy() && s.pid != 0)
+        })
+        .unwrap_or_else(|e| panic!("acquire alive: {e}\n{}", run.logs()));
+    let pid = h.stage("acquire").unwrap().pid;
+
+    let removals = |logs: &str| -> Vec<(usize, f64)> {
+        logs.lines()
+            .filter_map(|l| {
+                let rest = &l[l.find(REMOVED)? + REMOVED.len()..];
+                let (count, rest) = rest.split_once(" dead node(s) in ")?;
+                let ms = rest.strip_suffix(" ms")?;
+                Some((count.parse().ok()?, ms.parse().ok()?))
+            })
+            .collect()
+    };
+    // The first removal after the `before`th of at least `min` nodes (a pass that began while the
+    // helper died may have seen only some of its nodes dead): its index, count and time.
+    let wait_removal = |before: usize, min: usize| -> (usize, usize, f64) {
+        let end = std::time::Instant::now() + Duration::from_secs(60);
+        loop {
+            let found = removals(&run.logs())
+                .into_iter()
+                .enumerate()
+                .skip(before)
+                .find(|(_, (count, _))| *count >= min);
+            if let Some((i, (count, ms))) = found {
+                return (i, count, ms);
+            }
+            assert!(
+                std::time::Instant::now() < end,
+                "no removal of the dead nodes logged\n{}",
+                run.logs()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    };
+    let leave_dead_nodes = |nodes: usize| {
+        let out = std::process::Command::new(DEAD_NODES)
+            .args(["--nodes", &nodes.to_string(), "--services", "8"])
+            .env("CLEARANCE_IOX_PREFIX", &run.prefix)
+            .env("CLEARANCE_IOX_ROOT", &run.root)
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.signal(),
+            Some(libc::SIGKILL),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+
+    // How many dead nodes this machine takes at least half a second to remove.
+    let mut nodes = 25;
+    loop {
+        let before = removals(&run.logs()).len();
+        leave_dead_nodes(nodes);
+        let (_, count, ms) = wait_removal(before, nodes / 2);
+        eprintln!("{count} dead nodes removed in {ms:.1} ms");
+        if ms >= 500.0 || nodes >= 1600 {
+            break;
+        }
+        nodes *= 2;
+    }
+    nodes *= 2;
+
+    // The next removal begins within a tick (50 ms) and lasts a second or more: kill the stage
+    // 100 ms into it.
+    let before = removals(&run.logs()).len();
+    leave_dead_nodes(nodes);
+    std::thread::sleep(Duration::from_millis(100));
+    // SAFETY: plain syscall on a child of our supervisor.
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    health
+        .wait_for(Duration::from_secs(60), |h| {
+            h.stage("acquire")
+                .is_some_and(|s| s.faults & fault::CRASHED != 0)
+        })
+        .unwrap_or_else(|e| panic!("a CRASHED fault in Health: {e}\n{}", run.logs()));
+    let (nth, count, ms) = wait_removal(before, nodes / 2);
+    eprintln!("killed during the removal of {count} dead nodes in {ms:.1} ms");
+    let logs = run.logs();
+    let line = |needle: &str, nth: usize| {
+        logs.lines()
+            .enumerate()
+            .filter(|(_, l)| l.contains(needle))
+            .nth(nth)
+            .map(|(i, _)| i)
+    };
+    let killed = line("killed by signal 9", 0).expect("the kill logged");
+    let removed = line(REMOVED, nth).expect("the removal logged");
+    assert!(
+        killed < removed,
+        "the death was told only after the removal of {count} dead nodes ({ms:.1} ms)\n{logs}"
+    );
+
+    run.signal_supervisor(libc::SIGINT);
+    assert_eq!(
+        run.wait_supervisor(Duration::from_secs(30)).unwrap(),
+        0,
+        "{}",
+        run.logs()
+    );
+}

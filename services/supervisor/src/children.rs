@@ -49,6 +49,8 @@ impl std::fmt::Display for ExitKind {
 pub struct Exit {
     pub pid: u32,
     pub kind: ExitKind,
+    /// When the reaper's waitpid returned it (the kernel had torn the process down).
+    pub reaped: std::time::Instant,
 }
 
 /// Starts `binary --config <config> <args..>` in its own process group (so that a terminal Ctrl-C
@@ -166,6 +168,7 @@ fn reap(exits: Sender<Exit>, spawned: Receiver<()>, stop: Arc<AtomicBool>, wake:
                 let _ = exits.send(Exit {
                     pid: pid as u32,
                     kind,
+                    reaped: std::time::Instant::now(),
                 });
                 wake();
             }

@@ -12,6 +12,7 @@ pub mod deadline;
 pub mod exit_code;
 pub mod graph;
 pub mod iox;
+pub mod janitor;
 pub mod latency;
 pub mod machine;
 pub mod monitor;

@@ -17,7 +17,8 @@ use crate::children::{self, Exit, Reaper};
 use crate::config::{resolve_binary, SupervisorConfig};
 use crate::deadline::TopicDeadlines;
 use crate::exit_code::ExitCode;
-use crate::machine::{ExitAction, Machine, Miss, TopicView, NODE_CHECK_PERIOD};
+use crate::janitor::Janitor;
+use crate::machine::{ExitAction, ExitDecision, Machine, Miss, TopicView, NODE_CHECK_PERIOD};
 use crate::monitor::{open_topic, Topic};
 use crate::summary::{StageSummary, StopReason, Summary};
 
@@ -191,6 +192,20 @@ impl Supervisor {
         let (reaper, exits) = Reaper::start(move || {
             let _ = reaper_tx.send(WakeMsg::Wake);
         });
+        // Dead nodes' resources are removed off the loop (a removal must not delay a death's
+        // Health, crate::janitor).
+        let janitor = {
+            let cfg = self.iox_cfg.clone();
+            Janitor::start(self.cfg.tick(), move || {
+                clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&cfg)
+            })
+            .map_err(|e| {
+                (
+                    anyhow!("cannot start the janitor thread: {e}"),
+                    ExitCode::Internal,
+                )
+            })?
+        };
 
         let ws = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -262,6 +277,22 @@ impl Supervisor {
                     Wake::Watch => watch = true,
                 }
             }
+            // A death first: the machine decides and Health says it before anything else of this
+            // pass (a topic drain, a log line, a restart: each may wait on the file system).
+            let mut exited = Vec::new();
+            while let Ok(exit) = exits.try_recv() {
+                if let Some(d) = self.machine.exited(exit.pid, exit.kind, now) {
+                    if matches!(d.action, ExitAction::Finished) {
+                        self.machine.begin_drain();
+                    }
+                    exited.push((exit, d));
+                }
+            }
+            let mut told = None;
+            if !exited.is_empty() && !self.machine.draining() && self.machine.dirty() {
+                self.publish_health(&health, &topics);
+                told = Some(Instant::now());
+            }
             if watch || tick {
                 for (ti, topic) in topics.iter_mut().enumerate() {
                     let fresh = self.on_samples(topic.as_mut(), now);
@@ -270,11 +301,11 @@ impl Supervisor {
                     }
                 }
             }
-            while let Ok(exit) = exits.try_recv() {
-                match self.on_exit(exit, now) {
+            for (exit, d) in exited {
+                let health_after = told.map(|t| t.saturating_duration_since(exit.reaped));
+                match self.on_exit(exit, d, health_after) {
                     Some(Ok(())) => {
                         tracing::info!("scenario finished; draining for {} ms", self.cfg.drain_ms);
-                        self.machine.begin_drain();
                         drain_until.get_or_insert(now + Duration::from_millis(self.cfg.drain_ms));
                     }
                     Some(Err(end)) => {
@@ -304,13 +335,6 @@ impl Supervisor {
             }
             if tick {
                 self.machine.tick(now);
-                let removed =
-                    clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&self.iox_cfg);
-                if removed > 0 {
-                    tracing::info!(
-                        "removed the stale iceoryx2 resources of {removed} dead node(s)"
-                    );
-                }
             }
             self.check_started(now);
             // No Health while draining: the finished source is not a fault and must not look like one.
@@ -340,6 +364,7 @@ impl Supervisor {
             let _ = self.on_samples(t.as_mut(), now);
         }
         drop(reaper);
+        drop(janitor);
         drop(watch_guard);
         drop(tick_guard);
         drop(wake_guard);
@@ -410,10 +435,14 @@ impl Supervisor {
         }
     }
 
-    /// An exit, decided by the machine and logged: Some(Ok) the scenario finished, Some(Err) the
-    /// run must end.
-    fn on_exit(&mut self, exit: Exit, now: Instant) -> Option<Result<(), Ended>> {
-        let d = self.machine.exited(exit.pid, exit.kind, now)?;
+    /// An exit the machine decided (`d`), logged (`health_after`: from the reap to the Health that
+    /// told it): Some(Ok) the scenario finished, Some(Err) the run must end.
+    fn on_exit(
+        &mut self,
+        exit: Exit,
+        d: ExitDecision,
+        health_after: Option<Duration>,
+    ) -> Option<Result<(), Ended>> {
         let name = self.cfg.stages[d.stage].name.clone();
         let stage = name.as_str();
         let kind = exit.kind;
@@ -424,7 +453,13 @@ impl Supervisor {
             }
             ExitAction::Ended => None,
             ExitAction::Restart(delay) => {
-                tracing::error!(stage, pid = exit.pid, "{kind}; restarting in {delay:?}");
+                let health_us = health_after.map_or(0, |d| d.as_micros() as u64);
+                tracing::error!(
+                    stage,
+                    pid = exit.pid,
+                    health_us,
+                    "{kind}; restarting in {delay:?}"
+                );
                 None
             }
             ExitAction::Stay => {
