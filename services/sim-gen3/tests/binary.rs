@@ -1,73 +1,12 @@
 //! The clearance-sim-gen3 binary as a process: ephemeral ports printed, a scenario's arm played,
 //! injected loss counted by the client, wrong credentials refused, clean exit on SIGTERM.
 
+mod common;
+
 use clearance_acquire::Scenario;
-use clearance_hardware::kortex::{ArmClient, ArmConfig, Credentials, KortexError};
-use std::io::{BufRead, BufReader};
-use std::net::SocketAddr;
+use clearance_hardware::kortex::{ArmClient, KortexError};
+use common::Sim;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
-
-struct Sim {
-    child: Child,
-    tcp: SocketAddr,
-    udp: SocketAddr,
-}
-
-impl Sim {
-    fn start(args: &[&str]) -> Sim {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_clearance-sim-gen3"))
-            .args(args)
-            .env_remove("KORTEX_USERNAME")
-            .env_remove("KORTEX_PASSWORD")
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        // "tcp=127.0.0.1:PORT udp=127.0.0.1:PORT"
-        let mut parts = line.split_whitespace();
-        let tcp = parts
-            .next()
-            .unwrap()
-            .strip_prefix("tcp=")
-            .unwrap()
-            .parse()
-            .unwrap();
-        let udp = parts
-            .next()
-            .unwrap()
-            .strip_prefix("udp=")
-            .unwrap()
-            .parse()
-            .unwrap();
-        Sim { child, tcp, udp }
-    }
-
-    fn client(&self, password: &str) -> ArmClient {
-        let mut cfg = ArmConfig::new("127.0.0.1", self.tcp.port(), self.udp.port());
-        // Far beyond scheduling delays on a loaded CI machine: only injected drops time out.
-        cfg.request_timeout_us = 200_000;
-        cfg.reconnect_backoff_ms = 20;
-        cfg.credentials = Some(Credentials {
-            username: "admin".into(),
-            password: password.into(),
-        });
-        ArmClient::new(cfg)
-    }
-
-    fn terminate(mut self) -> i32 {
-        let pid = self.child.id().to_string();
-        assert!(Command::new("kill")
-            .args(["-TERM", &pid])
-            .status()
-            .unwrap()
-            .success());
-        self.child.wait().unwrap().code().unwrap_or(-1)
-    }
-}
 
 #[test]
 fn plays_a_scenario_arm_with_exact_injected_loss_and_exits_on_sigterm() {

@@ -3,13 +3,12 @@
 //! finite differences of its own positions, after the end of the scenario (standing still), and
 //! over the wire (Kortex feedback, degrees as f32) through the client the kortex backend uses.
 
+mod common;
+
 use clearance_hardware::kortex::sim::Trajectory;
-use clearance_hardware::kortex::{ArmClient, ArmConfig, Credentials};
 use clearance_kinematics::wrap_angle;
-use std::io::{BufRead, BufReader};
-use std::net::SocketAddr;
+use common::Sim;
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn scenario(name: &str) -> PathBuf {
@@ -88,42 +87,13 @@ fn the_velocities_are_the_derivatives_of_the_positions() {
     }
 }
 
-struct Sim(std::process::Child);
-
-impl Drop for Sim {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// Over the wire: every feedback's velocities are those of the trajectory sample whose angles it
 /// carries (units, sign and pairing through the Kortex encoding and the client's decoding).
 #[test]
 fn the_feedback_carries_the_velocities_of_its_positions() {
     let path = scenario("fast_approach.toml");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_clearance-sim-gen3"))
-        .args(["--scenario", path.to_str().unwrap(), "--arm", "1"])
-        .env_remove("KORTEX_USERNAME")
-        .env_remove("KORTEX_PASSWORD")
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let sim = Sim(child);
-    let mut parts = line.split_whitespace();
-    let tcp: SocketAddr = parts.next().unwrap()[4..].parse().unwrap();
-    let udp: SocketAddr = parts.next().unwrap()[4..].parse().unwrap();
-    let mut cfg = ArmConfig::new("127.0.0.1", tcp.port(), udp.port());
-    cfg.request_timeout_us = 200_000;
-    cfg.credentials = Some(Credentials {
-        username: "admin".into(),
-        password: "admin".into(),
-    });
-    let mut client = ArmClient::new(cfg);
+    let sim = Sim::start(&["--scenario", path.to_str().unwrap(), "--arm", "1"]);
+    let mut client = sim.client("admin");
 
     let traj = clearance_sim_gen3::scenario_arm(&path, 1).unwrap();
     let dist = |a: &[f64; 7], b: &[f64; 7]| {
