@@ -4,6 +4,7 @@
 //! stall of the whole machine could cause): a loaded machine may fail those, never the others.
 
 use clearance_messages::alert::reason;
+use clearance_messages::arm_state::source_error;
 use clearance_messages::health::fault as hfault;
 use clearance_messages::{AlertState, StageStatus};
 use serde::Serialize;
@@ -189,6 +190,19 @@ const SAFETY_DOWN: u32 = hfault::CRASHED
     | hfault::INPUT_CLOSED
     | hfault::START_FAILED;
 
+/// The arm whose login a fault refuses.
+fn refused_login(f: &crate::plan::Fault) -> Option<source_error::Device> {
+    match &f.action {
+        Action::Control { sim, command } if command.starts_with("refuse-login") => {
+            Some(match sim.as_str() {
+                "sim-arm1" => source_error::Device::Arm1,
+                _ => source_error::Device::Arm2,
+            })
+        }
+        _ => None,
+    }
+}
+
 /// The stage a kill or a freeze acts on ("" for the others).
 fn target(f: &crate::plan::Fault) -> &str {
     match &f.action {
@@ -329,6 +343,29 @@ pub fn judge(
                     )
                 }),
             ));
+            if let Some(device) = refused_login(f) {
+                // A permanent error is a state of its own, said in Health (and by it on the
+                // status line), not only a FAULT (docs/hardware.md).
+                let bit = source_error::bit(device, source_error::Kind::AuthRefused);
+                let shown = tl
+                    .health_since(t0)
+                    .iter()
+                    .take_while(|h| h.t_ns <= t_end + 1_000_000_000)
+                    .find(|h| h.stages.iter().any(|s| s.source_errors & bit != 0));
+                checks.push(check(
+                    "the refused login in Health",
+                    shown.is_some(),
+                    false,
+                    match shown {
+                        Some(h) => format!(
+                            "{} said {:.0} ms after the injection",
+                            source_error::describe(bit).unwrap_or_default(),
+                            ms(h.t_ns.saturating_sub(t0))
+                        ),
+                        None => "never said while the login was refused".into(),
+                    },
+                ));
+            }
             if let Some(d) = &inj.disk {
                 let early = tl
                     .alerts_since(d.t_filled_ns)

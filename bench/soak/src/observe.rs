@@ -34,6 +34,8 @@ pub struct StageSnapshot {
     pub status: Option<StageStatus>,
     pub faults: u32,
     pub restarts: u32,
+    /// The source stage's permanent errors (`clearance_messages::arm_state::source_error` bits).
+    pub source_errors: u32,
     /// Off the safety path (view, recorder).
     pub observer: bool,
 }
@@ -251,6 +253,7 @@ fn record_health(h: &Health) -> HealthRecord {
                 status: s.status(),
                 faults: s.faults,
                 restarts: s.restarts,
+                source_errors: s.source_errors,
                 observer: s.is_observer(),
             })
             .collect(),
