@@ -43,20 +43,61 @@ fn main() {
         (thread_cpu_ns() - start) as f64 / 10_000.0
     };
     // Each configuration timed with the shipped EPA and with parry's own (the code before the
-    // bounded EPA), alternating, so that a drift of the machine's load hits both alike.
+    // bounded EPA), in turn, the one that goes first alternating: the second call of a
+    // configuration finds its hull data in the cache, and a drift of the machine's load hits
+    // both alike.
     let mut ns = Vec::with_capacity(n);
     let mut ns_parry = Vec::with_capacity(n);
+    // The shipped EPA's cost by outcome: hulls apart (GJK only) or overlapping (EPA too).
+    let (mut apart, mut overlapping) = (Vec::new(), Vec::new());
+    // Its work by outcome, summed: configurations, GJK queries and iterations, EPA queries and
+    // iterations.
+    let mut work = [[0u64; 5]; 2];
     let mut queries = vec![0u64; 256];
-    for (c, b) in configs.iter().zip(&bases) {
+    let time = |parry: bool, c: &clearance_kinematics::ConfigRow, b: &BasePose| {
+        clearance_mesh::gjk::take_counts();
         let start = thread_cpu_ns();
-        let m = scene.clearance(black_box(&c.q1), black_box(&c.q2), black_box(b));
+        let m = if parry {
+            clearance_mesh::gjk::with_parry_epa(|| {
+                scene.clearance(black_box(&c.q1), black_box(&c.q2), black_box(b))
+            })
+        } else {
+            scene.clearance(black_box(&c.q1), black_box(&c.q2), black_box(b))
+        };
         let end = thread_cpu_ns();
-        black_box(m);
-        ns.push((end - start) as f64 - overhead);
-        if std::env::var_os("MESH_COST_DEBUG").is_some() && (end - start) > 40_000 {
+        let counts = clearance_mesh::gjk::take_counts();
+        (black_box(m), (end - start) as f64 - overhead, counts)
+    };
+    for (i, (c, b)) in configs.iter().zip(&bases).enumerate() {
+        let first_parry = i % 2 == 1;
+        let (m0, t0, k0) = time(first_parry, c, b);
+        let (m1, t1, k1) = time(!first_parry, c, b);
+        let ((m, t, k), (_, tp, _)) = if first_parry {
+            ((m1, t1, k1), (m0, t0, k0))
+        } else {
+            ((m0, t0, k0), (m1, t1, k1))
+        };
+        ns.push(t);
+        ns_parry.push(tp);
+        let w = &mut work[usize::from(m.distance < 0.0)];
+        for (s, v) in w.iter_mut().zip([
+            1,
+            k.gjk_queries,
+            k.gjk_iterations,
+            k.epa_queries,
+            k.epa_iterations,
+        ]) {
+            *s += v;
+        }
+        if m.distance < 0.0 {
+            overlapping.push(t);
+        } else {
+            apart.push(t);
+        }
+        if std::env::var_os("MESH_COST_DEBUG").is_some() && t > 40_000.0 {
             eprintln!(
                 "{:.1} us d {:.4} q {} bodies {}-{}",
-                (end - start) as f64 / 1e3,
+                t / 1e3,
                 m.distance,
                 m.exact_queries,
                 m.body_a,
@@ -64,22 +105,39 @@ fn main() {
             );
         }
         queries[m.exact_queries as usize] += 1;
-        let start = thread_cpu_ns();
-        let p = clearance_mesh::gjk::with_parry_epa(|| {
-            scene.clearance(black_box(&c.q1), black_box(&c.q2), black_box(b))
-        });
-        let end = thread_cpu_ns();
-        black_box(p);
-        ns_parry.push((end - start) as f64 - overhead);
+    }
+    if let Some(k) = std::env::var("MESH_COST_PROFILE_OVERLAP")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
+        // For a profiler: the overlapping configurations only, k times over.
+        let over: Vec<(&clearance_kinematics::ConfigRow, &BasePose)> = configs
+            .iter()
+            .zip(&bases)
+            .filter(|(c, b)| scene.clearance(&c.q1, &c.q2, b).distance < 0.0)
+            .collect();
+        for _ in 0..k {
+            for (c, b) in &over {
+                black_box(scene.clearance(black_box(&c.q1), black_box(&c.q2), black_box(b)));
+            }
+        }
+        return;
     }
     println!(
         "mesh clearance, {n} uniform configurations (seed {seed}), vision bracelets, no tools, one core, thread CPU time (load average {:.2} at the start):",
         load_average()
     );
+    let share = 100.0 * overlapping.len() as f64 / n as f64;
+    let overlapping_name = format!("  of them overlapping ({share:.1} %)");
     for (name, ns) in [
         ("bounded EPA (shipped)", &mut ns),
+        ("  of them apart", &mut apart),
+        (overlapping_name.as_str(), &mut overlapping),
         ("parry's EPA (before)", &mut ns_parry),
     ] {
+        if ns.is_empty() {
+            continue;
+        }
         ns.sort_by(f64::total_cmp);
         let q = |p: f64| ns[((ns.len() as f64 * p) as usize).min(ns.len() - 1)] / 1e3;
         let mean = ns.iter().sum::<f64>() / ns.len() as f64 / 1e3;
@@ -90,6 +148,16 @@ fn main() {
             q(0.99),
             q(0.999),
             ns[ns.len() - 1] / 1e3
+        );
+    }
+    for (name, w) in ["apart", "overlapping"].iter().zip(&work) {
+        let per = |k: usize| w[k] as f64 / w[0].max(1) as f64;
+        println!(
+            "  {name}: per configuration {:.2} GJK queries ({:.1} iterations each), {:.2} EPA queries ({:.1} iterations each)",
+            per(1),
+            w[2] as f64 / w[1].max(1) as f64,
+            per(3),
+            w[4] as f64 / w[3].max(1) as f64
         );
     }
     let total: u64 = queries.iter().sum();

@@ -190,6 +190,7 @@ impl EpaSolver {
         limit_depth: f64,
     ) -> Epa {
         self.reset();
+        crate::gjk::count(|c| c.epa_queries += 1);
         for i in 0..simplex.dimension() + 1 {
             self.vertices.push(*simplex.point(i));
         }
@@ -238,6 +239,7 @@ impl EpaSolver {
         let mut old_dist = 0.0;
         let mut iterations = 0;
         while let Some(face_id) = self.heap.pop() {
+            crate::gjk::count(|c| c.epa_iterations += 1);
             let face = self.faces[face_id.id].clone();
             if face.deleted {
                 continue;

@@ -42,7 +42,9 @@ pub fn signed_distance(
     // origin lies at most -lower inside the supporting half-space.
     let mut lower = f64::NEG_INFINITY;
     let mut proj = simplex.project_origin_and_reduce();
+    count(|c| c.gjk_queries += 1);
     for _ in 0..MAX_ITERATIONS {
+        count(|c| c.gjk_iterations += 1);
         let Some((dir, upper)) = Unit::try_new_and_get(-proj.coords, 1e-12) else {
             return overlap(pos12, g1, g2, &simplex, lower, limit);
         };
@@ -70,6 +72,39 @@ thread_local! {
     /// EPA's buffers, grown once per thread and reused: no allocation per query after that.
     static SOLVER: RefCell<EpaSolver> = RefCell::new(EpaSolver::new());
     static PARRY_EPA: Cell<bool> = const { Cell::new(false) };
+    static COUNTS: Cell<Counts> = const { Cell::new(Counts::ZERO) };
+}
+
+/// What the queries of this thread did since the last [`take_counts`]: the profile of the
+/// cost (benchmarks; a counter increment per iteration, nothing else).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Counts {
+    pub gjk_queries: u64,
+    pub gjk_iterations: u64,
+    pub epa_queries: u64,
+    pub epa_iterations: u64,
+}
+
+impl Counts {
+    const ZERO: Counts = Counts {
+        gjk_queries: 0,
+        gjk_iterations: 0,
+        epa_queries: 0,
+        epa_iterations: 0,
+    };
+}
+
+/// The counts of this thread since the last call, reset.
+pub fn take_counts() -> Counts {
+    COUNTS.with(|c| c.replace(Counts::ZERO))
+}
+
+pub(crate) fn count(f: impl FnOnce(&mut Counts)) {
+    COUNTS.with(|c| {
+        let mut v = c.get();
+        f(&mut v);
+        c.set(v);
+    });
 }
 
 /// Runs `f` with parry's own EPA for the overlapping case, as before [`crate::epa`] (its

@@ -5,6 +5,7 @@
 
 pub mod clearance;
 pub mod data;
+pub mod display;
 pub mod epa;
 pub mod frames;
 pub mod gjk;
@@ -14,5 +15,6 @@ pub mod stl;
 pub mod triangle;
 
 pub use clearance::{part_distance, MeshClearance};
+pub use display::{ArmDisplay, DisplayPart};
 pub use frames::{dh_frames, urdf_frames, urdf_to_dh, BodyFrames, BODIES};
 pub use model::{gen3_hulls, ArmShapes, Bracelet, MeshScene, ToolShape, TOOL_BODY};
