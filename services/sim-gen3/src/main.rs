@@ -19,7 +19,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use clearance_hardware::kortex::sim::{Impairments, SimConfig, SimGen3, Still, Trajectory};
 use clearance_hardware::kortex::Credentials;
-use clearance_hardware::sim_control::{ControlServer, Handler};
+use clearance_hardware::sim_control::ControlServer;
 use std::io::Write;
 use std::net::IpAddr;
 use std::path::PathBuf;
@@ -119,17 +119,9 @@ fn main() -> Result<()> {
         },
     };
     let sim = SimGen3::start(cfg, trajectory(&args)?).context("bind the simulator's sockets")?;
-    let _control = match &args.control {
-        Some(path) => {
-            let faults = sim.faults();
-            let handler: Arc<Handler> = Arc::new(move |line: &str| faults.command(line));
-            Some(
-                ControlServer::start(path, handler)
-                    .with_context(|| format!("--control {}", path.display()))?,
-            )
-        }
-        None => None,
-    };
+    let faults = sim.faults();
+    let _control =
+        ControlServer::for_option(args.control.as_deref(), move |line| faults.command(line))?;
     let stop = sim.stop_flag();
     let s = stop.clone();
     ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).context("signal handler")?;

@@ -18,11 +18,10 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use clearance_hardware::ndi::sim::{SimBehaviour, SimNdi, SimTool, DEFAULT_FREEZE_TAG};
 use clearance_hardware::ndi::MarkerPose;
-use clearance_hardware::sim_control::{ControlServer, Handler};
+use clearance_hardware::sim_control::ControlServer;
 use std::io::Write;
 use std::net::IpAddr;
 use std::sync::atomic::Ordering;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[derive(Parser, Debug)]
@@ -126,17 +125,9 @@ fn main() -> Result<()> {
         &args.freeze_tag,
     )
     .context("bind the simulator's socket")?;
-    let _control = match &args.control {
-        Some(path) => {
-            let faults = sim.faults();
-            let handler: Arc<Handler> = Arc::new(move |line: &str| faults.command(line));
-            Some(
-                ControlServer::start(path, handler)
-                    .with_context(|| format!("--control {}", path.display()))?,
-            )
-        }
-        None => None,
-    };
+    let faults = sim.faults();
+    let _control =
+        ControlServer::for_option(args.control.as_deref(), move |line| faults.command(line))?;
     let stop = sim.stop_flag();
     let s = stop.clone();
     ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).context("signal handler")?;

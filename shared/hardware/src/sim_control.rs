@@ -55,6 +55,20 @@ impl ControlServer {
     pub fn path(&self) -> &Path {
         &self.path
     }
+
+    /// A simulator's `--control PATH` option: the socket serving `command` on `path`, None
+    /// without the option; an error names the option and the path.
+    pub fn for_option(
+        path: Option<&Path>,
+        command: impl Fn(&str) -> Result<(), String> + Send + Sync + 'static,
+    ) -> std::io::Result<Option<Self>> {
+        let Some(path) = path else {
+            return Ok(None);
+        };
+        Self::start(path, Arc::new(command)).map(Some).map_err(|e| {
+            std::io::Error::new(e.kind(), format!("--control {}: {e}", path.display()))
+        })
+    }
 }
 
 impl Drop for ControlServer {
