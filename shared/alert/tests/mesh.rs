@@ -7,29 +7,8 @@ use clearance_alert::{
 };
 use AlertState::{Fault, Safe, Warning};
 
-const MS: u64 = 1_000_000;
-
-fn config() -> AlertConfig {
-    AlertConfig {
-        hold_samples: 3,
-        fault_hold_samples: 2,
-        use_neural: false,
-        horizon_ms: 0,
-        ..AlertConfig::default()
-    }
-}
-
-fn sample(seq: u64, axis: f64) -> AnalyticalInput {
-    AnalyticalInput {
-        seq,
-        t_acquired_ns: seq * MS,
-        axis_m: axis,
-        surface_m: axis - 0.15,
-        valid: true,
-        link_r1: 7,
-        link_r2: 7,
-    }
-}
+mod common;
+use common::{config, sample, MS};
 
 /// Samples seq = first.. with the axis far (0.5 m) and the given mesh clearances.
 fn states(p: &mut Policy, first: u64, meshes: &[Option<f64>]) -> Vec<AlertState> {

@@ -5,25 +5,13 @@
 //! is the same whichever estimate arrived first.
 
 use clearance_alert::{
-    replay, AlertConfig, AlertState, AnalyticalInput, NeuralInput, OfflineSample, Policy,
-    RateInput, Reasons,
+    replay, AlertConfig, AlertState, NeuralInput, OfflineSample, Policy, RateInput, Reasons,
 };
 use proptest::prelude::*;
 use std::collections::BTreeMap;
 
-const MS: u64 = 1_000_000;
-
-fn input(seq: u64, axis: f64) -> AnalyticalInput {
-    AnalyticalInput {
-        seq,
-        t_acquired_ns: seq * MS,
-        axis_m: axis,
-        surface_m: axis - 0.15,
-        valid: true,
-        link_r1: 7,
-        link_r2: 7,
-    }
-}
+mod common;
+use common::{sample as input, MS};
 
 fn neural(seq: u64, d: f64, ext: Option<f64>, horizon_ms: u64) -> NeuralInput {
     NeuralInput {
@@ -257,27 +245,13 @@ proptest! {
         let cfg = AlertConfig { fault_hold_samples: 3, ..config(hold, 160) };
         let stream = offline(&s, true);
         let (offline_decisions, offline_log) = replay(&cfg, &stream);
-        let mut live = Policy::new(cfg.clone(), stream[0].t_ns);
-        let mut last = BTreeMap::new();
-        for (o, &(_, _, _, _, neural_first)) in stream.iter().zip(&s) {
-            if neural_first {
-                if let Some(n) = o.neural { live.on_neural(n, o.t_ns); }
-            }
-            let d = live.on_analytical_with_rate(o.analytical, o.rate, o.t_ns);
-            last.insert(d.seq, d.state);
-            if !neural_first {
-                if let Some(n) = o.neural {
-                    if let Some(d) = live.on_neural(n, o.t_ns + 500_000) { last.insert(d.seq, d.state); }
-                }
-            }
-        }
-        live.on_tick(stream.last().unwrap().t_ns + cfg.neural_budget_us * 1000 + 1);
+        let (last, transitions) = common::live(&cfg, &stream, s.iter().map(|x| x.4));
         let offline_states: BTreeMap<u64, AlertState> =
             offline_decisions.iter().map(|d| (d.seq, d.state)).collect();
         prop_assert_eq!(last, offline_states);
         let key = |t: &clearance_alert::Transition| (t.seq, t.from, t.to, t.reason_bits, t.neural_predicted_m.map(f64::to_bits));
         prop_assert_eq!(
-            live.take_transitions().iter().map(key).collect::<Vec<_>>(),
+            transitions.iter().map(key).collect::<Vec<_>>(),
             offline_log.iter().map(key).collect::<Vec<_>>()
         );
     }

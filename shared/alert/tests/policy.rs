@@ -6,33 +6,8 @@ use clearance_alert::{
 };
 use AlertState::{Fault, Safe, Warning};
 
-const MS: u64 = 1_000_000;
-
-/// Small holds so that the rules show in a few samples; no prediction (tests/prediction.rs
-/// covers it), so that samples without rates carry no prediction notice.
-fn config() -> AlertConfig {
-    AlertConfig {
-        hold_samples: 3,
-        fault_hold_samples: 2,
-        neural_miss_limit: 3,
-        disagreement_samples: 3,
-        use_neural: false,
-        horizon_ms: 0,
-        ..AlertConfig::default()
-    }
-}
-
-fn sample(seq: u64, axis: f64) -> AnalyticalInput {
-    AnalyticalInput {
-        seq,
-        t_acquired_ns: seq * MS,
-        axis_m: axis,
-        surface_m: axis - 0.15,
-        valid: true,
-        link_r1: 3,
-        link_r2: 4,
-    }
-}
+mod common;
+use common::{config, sample, MS};
 
 fn neural(seq: u64, d: f64) -> NeuralInput {
     NeuralInput {
