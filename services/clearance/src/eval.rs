@@ -8,7 +8,7 @@
 use crate::predict::ModelArgs;
 use anyhow::Context;
 use clearance_dataset::Labelled;
-use clearance_neural::metrics::{threshold_for_recall, Report};
+use clearance_neural::metrics::{threshold_for_recall, Report, Warning};
 use clearance_neural::Model;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -43,45 +43,21 @@ pub struct Args {
 /// equal).
 pub const MESH_WARN_M: f64 = 0.05;
 
-/// A warning rule scored against the mesh truth (a warning is due below the mesh threshold).
+/// A warning rule ("warn where this value is below its threshold") scored against the mesh
+/// truth (a warning is due where the mesh clearance is below the mesh threshold): the confusion
+/// counts and rates of [`Warning::of`] with the mesh as the truth.
 #[derive(Serialize, Debug, PartialEq)]
 pub struct MeshScore {
     pub rule: String,
-    pub tp: usize,
-    pub fp: usize,
-    #[serde(rename = "fn")]
-    pub fn_: usize,
-    pub tn: usize,
-    pub recall: f64,
-    pub precision: f64,
+    #[serde(flatten)]
+    pub warning: Warning,
 }
 
 impl MeshScore {
-    pub fn of(rule: &str, warns: impl Iterator<Item = bool>, mesh: &[f64], below: f64) -> Self {
-        let (mut tp, mut fp, mut fn_, mut tn) = (0, 0, 0, 0);
-        for (w, m) in warns.zip(mesh) {
-            match (w, *m < below) {
-                (true, true) => tp += 1,
-                (true, false) => fp += 1,
-                (false, true) => fn_ += 1,
-                (false, false) => tn += 1,
-            }
-        }
-        let ratio = |a: usize, b: usize| {
-            if b == 0 {
-                f64::NAN
-            } else {
-                a as f64 / b as f64
-            }
-        };
+    pub fn of(rule: &str, value: &[f64], warn_below: f64, mesh: &[f64], mesh_below: f64) -> Self {
         MeshScore {
             rule: rule.into(),
-            tp,
-            fp,
-            fn_,
-            tn,
-            recall: ratio(tp, tp + fn_),
-            precision: ratio(tp, tp + fp),
+            warning: Warning::of(value, mesh, mesh_below, warn_below),
         }
     }
 }
@@ -161,25 +137,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let rules = vec![
             MeshScore::of(
                 &format!("network < {} m", sig.paper_threshold_m),
-                pred.iter().map(|p| *p < sig.paper_threshold_m),
+                &pred,
+                sig.paper_threshold_m,
                 mesh,
                 w,
             ),
             MeshScore::of(
                 &format!("network < {} m (safety threshold)", sig.safety_threshold_m),
-                pred.iter().map(|p| *p < sig.safety_threshold_m),
+                &pred,
+                sig.safety_threshold_m,
                 mesh,
                 w,
             ),
-            MeshScore::of(
-                "exact axis < 0.2 m",
-                data.axis.iter().map(|a| *a < 0.2),
-                mesh,
-                w,
-            ),
+            MeshScore::of("exact axis < 0.2 m", &data.axis, 0.2, mesh, w),
             MeshScore::of(
                 &format!("exact capsule surface < {w} m"),
-                data.surface.iter().map(|s| *s < w),
+                &data.surface,
+                w,
                 mesh,
                 w,
             ),
@@ -190,14 +164,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "rule", "tp", "fp", "fn", "recall", "precision"
         );
         for r in &rules {
+            let s = &r.warning;
             println!(
                 "{:<40} {:>8} {:>8} {:>8} {:>8.2}% {:>8.2}%",
                 r.rule,
-                r.tp,
-                r.fp,
-                r.fn_,
-                100.0 * r.recall,
-                100.0 * r.precision
+                s.tp,
+                s.fp,
+                s.fn_,
+                100.0 * s.recall,
+                100.0 * s.precision
             );
         }
         Ok(ByMesh {
@@ -305,7 +280,7 @@ mod tests {
             .expect("scored by the mesh");
         assert_eq!(rules.len(), 4);
         for r in rules {
-            let n: u64 = ["tp", "fp", "fn", "tn"]
+            let n: u64 = ["tp", "fp", "fn_", "tn"]
                 .iter()
                 .map(|k| r[k].as_u64().unwrap())
                 .sum();
@@ -313,7 +288,7 @@ mod tests {
         }
         // The exact axis rule at 0.2 m never misses a 5 cm mesh warning on this set (the
         // uniform protocol's figure in docs/geometry.md: 0 of 200,000).
-        assert_eq!(rules[2]["fn"], 0, "{}", rules[2]);
+        assert_eq!(rules[2]["fn_"], 0, "{}", rules[2]);
 
         let imp = dir.path().join("imp.json");
         crate::importance::run(parse(&[
