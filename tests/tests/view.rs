@@ -413,8 +413,10 @@ fn the_foxglove_endpoint_advertises_its_channels_and_the_messages_decode() {
                 assert_eq!(s.entities.len(), 2);
                 for e in &s.entities {
                     assert_eq!(e.frame_id, "robot1_base");
-                    // 7 links, 2 spheres each; a link of zero length has no cylinder.
-                    assert!(e.spheres.len() >= 14 && e.cylinders.len() >= 6, "{e:?}");
+                    // The link meshes (vision bracelets, the default: 13 convex parts an arm),
+                    // no instrument.
+                    assert_eq!(e.triangles.len(), 13, "{}", e.id);
+                    assert!(e.triangles.iter().all(|t| t.indices.len() >= 12), "{e:?}");
                 }
             }
             1 => {

@@ -23,7 +23,7 @@
 use clearance_geometry::{
     arm_distance_points, arm_distance_rate_points, Closest, LinkRadii, MAX_LINKS,
 };
-use clearance_kinematics::JOINTS;
+use clearance_kinematics::{BasePose, JOINTS};
 use clearance_mesh::{ArmShapes, Bracelet, MeshClearance, MeshScene, ToolShape};
 use clearance_messages::clearance::{MESH_VALID, RATES_VALID};
 use clearance_messages::geometry::VALID;
@@ -101,6 +101,20 @@ fn tool_length(g: &ArmGeometry, arm: usize) -> f64 {
     }
 }
 
+/// What places the meshes of a geometry: the joint angles of both arms and robot 2's base pose
+/// (ArmGeometry.joints and .base2); None when any of them is not finite.
+pub fn mesh_configuration(g: &ArmGeometry) -> Option<([[f64; JOINTS]; 2], BasePose)> {
+    let q: [[f64; JOINTS]; 2] =
+        std::array::from_fn(|a| std::array::from_fn(|j| g.joints[JOINTS * a + j]));
+    let finite = q.iter().flatten().all(|v| v.is_finite())
+        && g.base2
+            .position
+            .iter()
+            .chain(g.base2.axes.iter().flatten())
+            .all(|v| v.is_finite());
+    finite.then(|| (q, g.base2.to_base_pose()))
+}
+
 fn mesh_pair(m: &MeshClearance) -> ClosestPair {
     let w = |p: &Point3<f64>| [p.x, p.y, p.z];
     ClosestPair {
@@ -167,18 +181,10 @@ impl DistanceStage {
             );
             *model = MeshModel::new(model.bracelet, tools, tool_radius);
         }
-        let q1: [f64; JOINTS] = std::array::from_fn(|j| g.joints[j]);
-        let q2: [f64; JOINTS] = std::array::from_fn(|j| g.joints[JOINTS + j]);
-        let usable = q1.iter().chain(&q2).all(|v| v.is_finite())
-            && g.base2
-                .position
-                .iter()
-                .chain(g.base2.axes.iter().flatten())
-                .all(|v| v.is_finite());
-        if !usable {
+        let Some(([q1, q2], base2)) = mesh_configuration(g) else {
             return Some(None);
-        }
-        let m = model.scene.clearance(&q1, &q2, &g.base2.to_base_pose());
+        };
+        let m = model.scene.clearance(&q1, &q2, &base2);
         let finite = m.distance.is_finite()
             && m.witness_a
                 .iter()

@@ -120,7 +120,10 @@ fn run(args: &Args) -> Result<()> {
         fsync: cfg.fsync,
         max_bytes: cfg.max_file_mb * 1024 * 1024,
         max_age: Duration::from_secs(cfg.max_file_s),
-        scene: (cfg.scene_hz > 0.0).then(|| SceneBuilder::new(radii, cfg.scene_hz)),
+        scene: (cfg.scene_hz > 0.0).then(|| {
+            SceneBuilder::new(radii, cfg.scene_hz)
+                .with_meshes(clearance_distance::bracelet(distance.bracelet))
+        }),
     };
 
     let shutdown = Shutdown::on_signals()?;

@@ -1,20 +1,54 @@
 //! The derived 3D scene: a `foxglove.SceneUpdate` (the well-known Foxglove schema, JSON
-//! encoding) with the capsules of both arms from ArmGeometry and the closest pair from
-//! Clearance, so that Foxglove's 3D panel shows the arms next to the plots.
+//! encoding) with both arms from ArmGeometry and the closest pairs from Clearance, so that
+//! Foxglove's 3D panel shows the arms next to the plots.
 //!
-//! Foxglove has no capsule primitive: a capsule is a cylinder along the link plus a sphere of the
-//! same radius at each joint. Frame: robot 1's base (`robot1_base`).
+//! With the link meshes (the default of the recorder: [`SceneBuilder::with_meshes`]) each arm is
+//! its convex parts as triangle lists (clearance_mesh::display, the shapes the mesh clearance
+//! uses, simplified to [`SCENE_DIRECTIONS`] support points a part), each placed by its body's DH
+//! pose: the vertices are in the body frame, the same in every message, so the lz4 chunks
+//! compress them away. An instrument, and every link of a geometry without finite joint angles,
+//! is a capsule: Foxglove has no capsule primitive, so a cylinder along the link plus a sphere
+//! of the same radius at each joint. Frame: robot 1's base (`robot1_base`).
 
 use clearance_geometry::LinkRadii;
+use clearance_mesh::{ArmDisplay, Bracelet};
 use clearance_messages::{ArmGeometry, Clearance};
+use nalgebra::Isometry3;
 use serde_json::{json, Value};
 
 pub const SCHEMA_NAME: &str = "foxglove.SceneUpdate";
 pub const FRAME: &str = "robot1_base";
 
+/// Support directions of the drawn shape of each convex part (as the view's Foxglove scene).
+pub const SCENE_DIRECTIONS: usize = 32;
+
+/// The link meshes of one arm, their vertices and indices as JSON once.
+pub struct SceneMeshes {
+    display: ArmDisplay,
+    /// Per part: its "points" and "indices" values.
+    parts: Vec<(Value, Value)>,
+}
+
+impl SceneMeshes {
+    pub fn new(bracelet: Bracelet) -> Self {
+        let display = ArmDisplay::new(bracelet, SCENE_DIRECTIONS);
+        let parts = display
+            .parts
+            .iter()
+            .map(|p| {
+                let points: Vec<Value> = p.vertices_mm().map(|v| point(&v)).collect();
+                let indices: Vec<u32> = p.indices().collect();
+                (Value::from(points), json!(indices))
+            })
+            .collect();
+        SceneMeshes { display, parts }
+    }
+}
+
 /// Decimates the scene to `rate_hz` and builds it from the latest geometry of the same seq.
 pub struct SceneBuilder {
     radii: LinkRadii,
+    meshes: Option<SceneMeshes>,
     period_ns: u64,
     last_emit_ns: Option<u64>,
     geometry: Option<ArmGeometry>,
@@ -29,10 +63,17 @@ impl SceneBuilder {
         };
         SceneBuilder {
             radii,
+            meshes: None,
             period_ns,
             last_emit_ns: None,
             geometry: None,
         }
+    }
+
+    /// Draw the arms as their link meshes with `bracelet` (the distance stage's).
+    pub fn with_meshes(mut self, bracelet: Bracelet) -> Self {
+        self.meshes = Some(SceneMeshes::new(bracelet));
+        self
     }
 
     pub fn on_geometry(&mut self, g: &ArmGeometry) {
@@ -54,7 +95,8 @@ impl SceneBuilder {
         }
         self.last_emit_ns = Some(t);
         out.clear();
-        serde_json::to_writer(&mut *out, &scene(&g, c, &self.radii)).expect("JSON value");
+        let scene = scene(&g, c, &self.radii, self.meshes.as_ref());
+        serde_json::to_writer(&mut *out, &scene).expect("JSON value");
         Some(t)
     }
 }
@@ -89,50 +131,101 @@ fn z_to(d: [f64; 3]) -> [f64; 4] {
     [x / n, y / n, z / n, w / n]
 }
 
-fn arm_entity(g: &ArmGeometry, arm: usize, radii: &LinkRadii, t_ns: u64) -> Value {
+/// A capsule (a cylinder along `a`-`b`, a sphere at each end) into the primitive lists.
+fn push_capsule(
+    a: &[f64; 3],
+    b: &[f64; 3],
+    r: f64,
+    c: &Value,
+    cylinders: &mut Vec<Value>,
+    spheres: &mut Vec<Value>,
+) {
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    let mid = [
+        (a[0] + b[0]) / 2.0,
+        (a[1] + b[1]) / 2.0,
+        (a[2] + b[2]) / 2.0,
+    ];
+    let size = json!({"x": 2.0 * r, "y": 2.0 * r, "z": 2.0 * r});
+    spheres.push(json!({"pose": pose(a, IDENTITY), "size": size, "color": c}));
+    spheres.push(json!({"pose": pose(b, IDENTITY), "size": size, "color": c}));
+    if len > 1e-9 {
+        let dir = [d[0] / len, d[1] / len, d[2] / len];
+        cylinders.push(json!({
+            "pose": pose(&mid, z_to(dir)),
+            "size": {"x": 2.0 * r, "y": 2.0 * r, "z": len},
+            "bottom_scale": 1.0, "top_scale": 1.0, "color": c,
+        }));
+    }
+}
+
+fn isometry_pose(p: &Isometry3<f64>) -> Value {
+    let t = p.translation.vector;
+    let q = p.rotation;
+    pose(&[t.x, t.y, t.z], [q.i, q.j, q.k, q.w])
+}
+
+/// One arm: its link meshes placed at `placed` (joint angles and base), an instrument (link 8)
+/// as a capsule; without them every link as a capsule.
+fn arm_entity(
+    g: &ArmGeometry,
+    arm: usize,
+    radii: &LinkRadii,
+    placed: Option<(&SceneMeshes, &[f64; 7], Isometry3<f64>)>,
+    t_ns: u64,
+) -> Value {
     let c = if arm == 0 {
         color(0.20, 0.45, 0.90, 0.6)
     } else {
         color(0.20, 0.75, 0.35, 0.6)
     };
-    let pts = g.chain(arm);
-    let mut cylinders = Vec::new();
-    let mut spheres = Vec::new();
-    for (i, w) in pts.windows(2).enumerate() {
-        let r = radii.0.get(i).copied().unwrap_or(0.0);
-        let (a, b) = (w[0], w[1]);
-        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        let mid = [
-            (a[0] + b[0]) / 2.0,
-            (a[1] + b[1]) / 2.0,
-            (a[2] + b[2]) / 2.0,
-        ];
-        let size = json!({"x": 2.0 * r, "y": 2.0 * r, "z": 2.0 * r});
-        spheres.push(json!({"pose": pose(&a, IDENTITY), "size": size, "color": c}));
-        spheres.push(json!({"pose": pose(&b, IDENTITY), "size": size, "color": c}));
-        if len > 1e-9 {
-            let dir = [d[0] / len, d[1] / len, d[2] / len];
-            cylinders.push(json!({
-                "pose": pose(&mid, z_to(dir)),
-                "size": {"x": 2.0 * r, "y": 2.0 * r, "z": len},
-                "bottom_scale": 1.0, "top_scale": 1.0, "color": c,
+    let mut triangles = Vec::new();
+    if let Some((meshes, q, base)) = placed {
+        for ((_, body_pose), (points, indices)) in meshes.display.posed(q, &base).zip(&meshes.parts)
+        {
+            triangles.push(json!({
+                "pose": isometry_pose(&body_pose), "points": points, "color": c,
+                "colors": [], "indices": indices,
             }));
         }
+    }
+    let mut cylinders = Vec::new();
+    let mut spheres = Vec::new();
+    for (i, w) in g.chain(arm).windows(2).enumerate() {
+        // Link i + 1 runs from point i to point i + 1; link 8 is the instrument.
+        if placed.is_some() && i + 1 < 8 {
+            continue;
+        }
+        let r = radii.0.get(i).copied().unwrap_or(0.0);
+        push_capsule(&w[0], &w[1], r, &c, &mut cylinders, &mut spheres);
     }
     json!({
         "timestamp": time(t_ns), "frame_id": FRAME, "id": format!("arm{}", arm + 1),
         "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
         "metadata": [{"key": "seq", "value": g.seq.to_string()}],
         "arrows": [], "cubes": [], "spheres": spheres, "cylinders": cylinders,
-        "lines": [], "triangles": [], "texts": [], "models": [],
+        "lines": [], "triangles": triangles, "texts": [], "models": [],
     })
 }
 
+/// A line between two witness points, the colour `c`.
+fn witness_line(w: &[[f64; 3]; 2], c: &Value) -> Value {
+    json!({
+        "type": 0, "pose": pose(&[0.0; 3], IDENTITY), "thickness": 4.0,
+        "scale_invariant": true, "points": [point(&w[0]), point(&w[1])],
+        "color": c, "colors": [], "indices": [],
+    })
+}
+
+/// The axis closest pair (red) with its distances as text, and the mesh closest pair (magenta)
+/// when the distance stage computes it.
 fn closest_entity(c: &Clearance, t_ns: u64) -> Value {
     let p = &c.axis;
-    let ok = c.is_valid() && p.witness.iter().flatten().all(|v| v.is_finite());
-    let (lines, texts) = if ok {
+    let finite = |w: &[[f64; 3]; 2]| w.iter().flatten().all(|v| v.is_finite());
+    let ok = c.is_valid() && finite(&p.witness);
+    let (mut lines, mut texts) = (Vec::new(), Vec::new());
+    if ok {
         let [a, b] = &p.witness;
         let mid = [
             (a[0] + b[0]) / 2.0,
@@ -140,22 +233,24 @@ fn closest_entity(c: &Clearance, t_ns: u64) -> Value {
             (a[2] + b[2]) / 2.0,
         ];
         let red = color(0.95, 0.15, 0.10, 1.0);
-        (
-            vec![json!({
-                "type": 0, "pose": pose(&[0.0; 3], IDENTITY), "thickness": 4.0,
-                "scale_invariant": true, "points": [point(a), point(b)],
-                "color": red, "colors": [], "indices": [],
-            })],
-            vec![json!({
-                "pose": pose(&mid, IDENTITY), "billboard": true, "font_size": 14.0,
-                "scale_invariant": true, "color": red,
-                "text": format!("axis {:.3} m (links {} / {}), surface {:.3} m",
-                    p.distance_m, p.link[0], p.link[1], c.surface.distance_m),
-            })],
-        )
-    } else {
-        (Vec::new(), Vec::new())
-    };
+        lines.push(witness_line(&p.witness, &red));
+        let mesh = c.mesh().filter(|m| finite(&m.witness));
+        let mut text = format!(
+            "axis {:.3} m (links {} / {}), surface {:.3} m",
+            p.distance_m, p.link[0], p.link[1], c.surface.distance_m
+        );
+        if let Some(m) = mesh {
+            lines.push(witness_line(&m.witness, &color(0.90, 0.10, 0.90, 1.0)));
+            text += &format!(
+                ", mesh {:.3} m (bodies {} / {})",
+                m.distance_m, m.link[0], m.link[1]
+            );
+        }
+        texts.push(json!({
+            "pose": pose(&mid, IDENTITY), "billboard": true, "font_size": 14.0,
+            "scale_invariant": true, "color": red, "text": text,
+        }));
+    }
     json!({
         "timestamp": time(t_ns), "frame_id": FRAME, "id": "closest_pair",
         "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
@@ -165,13 +260,30 @@ fn closest_entity(c: &Clearance, t_ns: u64) -> Value {
     })
 }
 
-/// The SceneUpdate for one sample.
-pub fn scene(g: &ArmGeometry, c: &Clearance, radii: &LinkRadii) -> Value {
+/// The SceneUpdate for one sample: the arms as their link meshes when `meshes` is given and the
+/// geometry's joint angles and base are finite, else as capsules.
+pub fn scene(
+    g: &ArmGeometry,
+    c: &Clearance,
+    radii: &LinkRadii,
+    meshes: Option<&SceneMeshes>,
+) -> Value {
     let t = c.stamps.distance_ns;
     let entities = if g.is_valid() {
+        let configuration = meshes.zip(clearance_distance::mesh_configuration(g));
+        let placed = |arm: usize| {
+            configuration.as_ref().map(|(m, (q, base2))| {
+                let base = if arm == 0 {
+                    Isometry3::identity()
+                } else {
+                    base2.to_isometry()
+                };
+                (*m, &q[arm], base)
+            })
+        };
         vec![
-            arm_entity(g, 0, radii, t),
-            arm_entity(g, 1, radii, t),
+            arm_entity(g, 0, radii, placed(0), t),
+            arm_entity(g, 1, radii, placed(1), t),
             closest_entity(c, t),
         ]
     } else {
@@ -206,6 +318,7 @@ pub fn schema() -> String {
             "cylinders": prim(json!({"size": vec3, "bottom_scale": num, "top_scale": num})),
             "lines": prim(json!({"type": {"type": "integer"}, "thickness": num, "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": vec3}})),
             "texts": prim(json!({"billboard": {"type": "boolean"}, "font_size": num, "scale_invariant": {"type": "boolean"}, "text": {"type": "string"}})),
+            "triangles": prim(json!({"points": {"type": "array", "items": vec3}, "indices": {"type": "array", "items": {"type": "integer"}}})),
         }
     });
     json!({

@@ -1,6 +1,7 @@
 //! The Foxglove live endpoint (the official `foxglove` SDK's WebSocket server): both arms as
-//! capsules in a `SceneUpdate`, the closest pair as a line, the frames as `FrameTransforms`,
-//! and the distances, alert, health and latency as JSON messages Foxglove plots.
+//! their link meshes (triangle lists, an instrument as a capsule) in a `SceneUpdate`, the closest
+//! pairs as lines, the frames as `FrameTransforms`, and the distances, alert, health and latency
+//! as JSON messages Foxglove plots.
 //!
 //! Frames: `robot1_base` (robot 1's base, the frame every point of the pipeline is in; its
 //! parent `world` is the same frame), `robot2_base` (robot 2's base pose in robot 1's frame, as
@@ -14,12 +15,14 @@ use std::sync::Arc;
 
 use foxglove::schemas::{
     line_primitive, Color, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive,
-    Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Vector3,
+    Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TriangleListPrimitive,
+    Vector3,
 };
 use foxglove::{Channel, ChannelBuilder, Context, RawChannel, Schema};
 use serde_json::json;
 
 use crate::model::Frame;
+use clearance_mesh::{ArmDisplay, Bracelet, DisplayPart};
 use clearance_messages::{ArmGeometry, RigidTransform};
 
 pub const TOPIC_ARMS: &str = "/clearance/arms";
@@ -50,8 +53,18 @@ const CLOSEST: Color = Color {
     b: 0.1,
     a: 1.0,
 };
+const MESH_CLOSEST: Color = Color {
+    r: 0.9,
+    g: 0.1,
+    b: 0.9,
+    a: 1.0,
+};
 
 pub struct FoxgloveOut {
+    /// The link meshes drawn in the arms' scene.
+    meshes: ArmDisplay,
+    /// When the arms' scene was last logged (the frame's t_ms).
+    arms_logged_ms: std::cell::Cell<Option<f64>>,
     arms: Channel<SceneUpdate>,
     closest: Channel<SceneUpdate>,
     tf: Channel<FrameTransforms>,
@@ -83,9 +96,12 @@ fn number_or_null() -> serde_json::Value {
 }
 
 impl FoxgloveOut {
-    pub fn new(ctx: &Arc<Context>) -> anyhow::Result<Self> {
+    /// The channels in `ctx`; the arms drawn with `bracelet` (the distance stage's).
+    pub fn new(ctx: &Arc<Context>, bracelet: Bracelet) -> anyhow::Result<Self> {
         let n = number_or_null;
         Ok(FoxgloveOut {
+            meshes: ArmDisplay::new(bracelet, SCENE_DIRECTIONS),
+            arms_logged_ms: std::cell::Cell::new(None),
             arms: ChannelBuilder::new(TOPIC_ARMS).context(ctx).build(),
             closest: ChannelBuilder::new(TOPIC_CLOSEST).context(ctx).build(),
             tf: ChannelBuilder::new(TOPIC_TF).context(ctx).build(),
@@ -126,8 +142,14 @@ impl FoxgloveOut {
     /// Log one display frame (and the geometry it shows) to every connected client.
     pub fn log(&self, frame: &Frame, geometry: Option<&ArmGeometry>, radii: &[f64]) {
         if let Some(g) = geometry {
-            if self.arms.has_sinks() {
-                self.arms.log(&arms_scene(g, frame, radii));
+            let due = self
+                .arms_logged_ms
+                .get()
+                .is_none_or(|t| frame.t_ms - t >= ARMS_PERIOD_MS - 1.0 || frame.t_ms < t);
+            if due && self.arms.has_sinks() {
+                self.arms
+                    .log(&arms_scene(g, frame, radii, Some(&self.meshes)));
+                self.arms_logged_ms.set(Some(frame.t_ms));
             }
             if self.tf.has_sinks() {
                 self.tf.log(&transforms(g));
@@ -288,57 +310,122 @@ fn sphere(at: &[f64; 3], radius: f64, color: Color) -> SpherePrimitive {
     }
 }
 
-/// Each link of both arms as a capsule: a cylinder and a sphere at each end; the closest
-/// links (axis) in red.
-pub fn arms_scene(g: &ArmGeometry, frame: &Frame, radii: &[f64]) -> SceneUpdate {
-    let closest = frame.axis_pair.as_ref().map(|p| p.links);
+/// Support directions of the drawn shape of each convex part in the Foxglove scene (about 30
+/// vertices and 55 triangles a part: docs/view.md has the message size).
+pub const SCENE_DIRECTIONS: usize = 32;
+/// The arms' scene is logged at most this often (ms): 30 Hz, as the recorder's scene.
+pub const ARMS_PERIOD_MS: f64 = 1000.0 / 30.0;
+
+/// A capsule (a cylinder along `a`-`b` and a sphere at each end) into `entity`.
+fn push_capsule(entity: &mut SceneEntity, a: &[f64; 3], b: &[f64; 3], r: f64, color: Color) {
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    if len > 1e-9 {
+        let mid = [
+            (a[0] + b[0]) / 2.0,
+            (a[1] + b[1]) / 2.0,
+            (a[2] + b[2]) / 2.0,
+        ];
+        entity.cylinders.push(CylinderPrimitive {
+            pose: Some(Pose {
+                position: Some(v3(&mid)),
+                orientation: Some(z_onto([d[0] / len, d[1] / len, d[2] / len])),
+            }),
+            size: Some(Vector3 {
+                x: 2.0 * r,
+                y: 2.0 * r,
+                z: len,
+            }),
+            bottom_scale: 1.0,
+            top_scale: 1.0,
+            color: Some(color),
+        });
+    }
+    entity.spheres.push(sphere(a, r, color));
+    entity.spheres.push(sphere(b, r, color));
+}
+
+/// A convex part as a triangle list: its vertices in its body frame (millimetre-rounded, the
+/// same in every message), placed by the body's pose.
+fn triangles(
+    part: &DisplayPart,
+    pose: &nalgebra::Isometry3<f64>,
+    color: Color,
+) -> TriangleListPrimitive {
+    let t = pose.translation.vector;
+    let q = pose.rotation;
+    TriangleListPrimitive {
+        pose: Some(Pose {
+            position: Some(Vector3 {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+            }),
+            orientation: Some(Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            }),
+        }),
+        points: part.vertices_mm().map(|v| p3(&v)).collect(),
+        color: Some(color),
+        colors: Vec::new(),
+        indices: part.indices().collect(),
+    }
+}
+
+/// Both arms: with `meshes` (and finite joint angles and base) every convex part of the link
+/// meshes as a triangle list, an instrument as a capsule; else every link as a capsule. The
+/// closest bodies (the mesh pair when the distance stage computes it, else the axis pair's
+/// links) in red.
+pub fn arms_scene(
+    g: &ArmGeometry,
+    frame: &Frame,
+    radii: &[f64],
+    meshes: Option<&ArmDisplay>,
+) -> SceneUpdate {
+    let closest = frame
+        .mesh_pair
+        .as_ref()
+        .or(frame.axis_pair.as_ref())
+        .map(|p| p.links);
+    let colour = |arm: usize, link: usize| {
+        if closest.is_some_and(|l| l[arm] as usize == link) {
+            CLOSEST
+        } else {
+            ARM_COLOURS[arm]
+        }
+    };
+    let placed = meshes.zip(clearance_distance::mesh_configuration(g));
     let entities = (0..2)
         .map(|arm| {
-            let chain = g.chain(arm);
-            let mut cylinders = Vec::new();
-            let mut spheres = Vec::new();
-            for (i, seg) in chain.windows(2).enumerate() {
-                let link = i + 1;
-                let r = radii.get(i).copied().unwrap_or(0.05).max(0.002);
-                let color = if closest.is_some_and(|l| l[arm] as usize == link) {
-                    CLOSEST
-                } else {
-                    ARM_COLOURS[arm]
-                };
-                let (a, b) = (seg[0], seg[1]);
-                let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-                let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                if len > 1e-9 {
-                    let mid = [
-                        (a[0] + b[0]) / 2.0,
-                        (a[1] + b[1]) / 2.0,
-                        (a[2] + b[2]) / 2.0,
-                    ];
-                    cylinders.push(CylinderPrimitive {
-                        pose: Some(Pose {
-                            position: Some(v3(&mid)),
-                            orientation: Some(z_onto([d[0] / len, d[1] / len, d[2] / len])),
-                        }),
-                        size: Some(Vector3 {
-                            x: 2.0 * r,
-                            y: 2.0 * r,
-                            z: len,
-                        }),
-                        bottom_scale: 1.0,
-                        top_scale: 1.0,
-                        color: Some(color),
-                    });
-                }
-                spheres.push(sphere(&a, r, color));
-                spheres.push(sphere(&b, r, color));
-            }
-            SceneEntity {
+            let mut entity = SceneEntity {
                 frame_id: "robot1_base".into(),
                 id: format!("arm{}", arm + 1),
-                cylinders,
-                spheres,
                 ..SceneEntity::default()
+            };
+            if let Some((display, (q, base2))) = &placed {
+                let base = if arm == 0 {
+                    nalgebra::Isometry3::identity()
+                } else {
+                    base2.to_isometry()
+                };
+                for (part, pose) in display.posed(&q[arm], &base) {
+                    let c = colour(arm, part.body as usize);
+                    entity.triangles.push(triangles(part, &pose, c));
+                }
             }
+            for (i, seg) in g.chain(arm).windows(2).enumerate() {
+                // Link i + 1 runs from point i to point i + 1; link 8 is the instrument.
+                let link = i + 1;
+                if placed.is_some() && link < 8 {
+                    continue;
+                }
+                let r = radii.get(i).copied().unwrap_or(0.05).max(0.002);
+                push_capsule(&mut entity, &seg[0], &seg[1], r, colour(arm, link));
+            }
+            entity
         })
         .collect();
     SceneUpdate {
@@ -347,14 +434,19 @@ pub fn arms_scene(g: &ArmGeometry, frame: &Frame, radii: &[f64]) -> SceneUpdate 
     }
 }
 
-/// The axis closest pair as a line between its witness points, with a sphere on each.
+/// The closest pairs as lines between their witness points, with a sphere on each: the axis
+/// pair in red, the mesh pair (when the distance stage computes it) in magenta.
 pub fn closest_scene(frame: &Frame) -> SceneUpdate {
     let mut entity = SceneEntity {
         frame_id: "robot1_base".into(),
         id: "closest_pair".into(),
         ..SceneEntity::default()
     };
-    if let Some(p) = &frame.axis_pair {
+    for (pair, color) in [
+        (&frame.axis_pair, CLOSEST),
+        (&frame.mesh_pair, MESH_CLOSEST),
+    ] {
+        let Some(p) = pair else { continue };
         entity.lines.push(LinePrimitive {
             r#type: line_primitive::Type::LineList as i32,
             pose: Some(Pose {
@@ -364,11 +456,11 @@ pub fn closest_scene(frame: &Frame) -> SceneUpdate {
             thickness: 4.0,
             scale_invariant: true,
             points: p.witness.iter().map(p3).collect(),
-            color: Some(CLOSEST),
+            color: Some(color),
             ..LinePrimitive::default()
         });
         for w in &p.witness {
-            entity.spheres.push(sphere(w, 0.015, CLOSEST));
+            entity.spheres.push(sphere(w, 0.015, color));
         }
     }
     SceneUpdate {
@@ -427,6 +519,121 @@ mod tests {
         let t = cross(u, v);
         let t2 = cross(u, t);
         [0, 1, 2].map(|i| v[i] + 2.0 * q.w * t[i] + 2.0 * t2[i])
+    }
+
+    /// The geometry fk publishes for joint angles `q` (both arms) and robot 2's base, with
+    /// instruments of `tool` metres when given (a ninth point along the flange z axis).
+    fn geometry(
+        q: [f64; 14],
+        base2: clearance_kinematics::BasePose,
+        tool: Option<f64>,
+    ) -> ArmGeometry {
+        use clearance_messages::geometry::VALID;
+        let mut g = ArmGeometry::invalid(1, 1, Default::default(), 0);
+        g.flags = VALID;
+        g.joints = q;
+        g.base2 = RigidTransform::from_base_pose(&base2);
+        let bases = [clearance_kinematics::BasePose::IDENTITY, base2];
+        for arm in 0..2 {
+            let qa: [f64; 7] = std::array::from_fn(|j| q[7 * arm + j]);
+            let pose = clearance_kinematics::forward(&qa, &bases[arm]);
+            for (dst, p) in g.points[arm].iter_mut().zip(&pose.points) {
+                *dst = [p.x, p.y, p.z];
+            }
+            g.point_count[arm] = 8;
+            if let Some(l) = tool {
+                let tip = pose.flange * nalgebra::Point3::new(0.0, 0.0, l);
+                g.points[arm][8] = [tip.x, tip.y, tip.z];
+                g.point_count[arm] = 9;
+            }
+        }
+        g
+    }
+
+    fn frame_of(g: &ArmGeometry) -> Frame {
+        let mut m = crate::model::Model::new(clearance_geometry::LinkRadii::GEN3, 0.2, 300, 0);
+        m.on_geometry(g);
+        m.frame(1_000_000)
+    }
+
+    #[test]
+    fn the_arms_are_drawn_as_their_meshes_and_decode_back() {
+        use prost::Message as _;
+        let q: [f64; 14] = std::array::from_fn(|j| 0.4 - 0.09 * j as f64);
+        let base2 = clearance_kinematics::BasePose::from_xyz_yaw(1.0, 0.1, 0.0, 2.9);
+        let g = geometry(q, base2, None);
+        let frame = frame_of(&g);
+        let meshes = ArmDisplay::new(Bracelet::Vision, SCENE_DIRECTIONS);
+        let scene = arms_scene(
+            &g,
+            &frame,
+            &clearance_geometry::LinkRadii::GEN3.0,
+            Some(&meshes),
+        );
+        let mut bytes = Vec::new();
+        foxglove::Encode::encode(&scene, &mut bytes).unwrap();
+        let back = SceneUpdate::decode(bytes.as_slice()).unwrap();
+        assert_eq!(back, scene);
+        // The size of one message (docs/view.md): at the view's 50 Hz about 1 MB/s.
+        println!("arms scene with meshes: {} bytes", bytes.len());
+        assert!(bytes.len() < 64 * 1024, "{} bytes", bytes.len());
+        assert_eq!(back.entities.len(), 2);
+        let bases = [nalgebra::Isometry3::identity(), base2.to_isometry()];
+        for (arm, e) in back.entities.iter().enumerate() {
+            assert_eq!(e.frame_id, "robot1_base");
+            // Vision bracelets: 13 convex parts an arm, no capsule without an instrument.
+            assert_eq!(e.triangles.len(), 13, "{}", e.id);
+            assert!(e.cylinders.is_empty() && e.spheres.is_empty());
+            let qa: [f64; 7] = std::array::from_fn(|j| q[7 * arm + j]);
+            for (t, (part, pose)) in e.triangles.iter().zip(meshes.posed(&qa, &bases[arm])) {
+                assert_eq!(t.points.len(), part.vertices.len());
+                assert_eq!(t.indices.len(), 3 * part.triangles.len());
+                assert!(t.indices.iter().all(|&i| (i as usize) < t.points.len()));
+                // The vertices in the world are the part's at the DH pose, to the millimetre.
+                let p = t.pose.as_ref().unwrap();
+                let (tr, ro) = (p.position.unwrap(), p.orientation.unwrap());
+                let placed = nalgebra::Isometry3::from_parts(
+                    nalgebra::Translation3::new(tr.x, tr.y, tr.z),
+                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                        ro.w, ro.x, ro.y, ro.z,
+                    )),
+                );
+                for (v, want) in t.points.iter().zip(&part.vertices) {
+                    let got = placed * nalgebra::Point3::new(v.x, v.y, v.z);
+                    assert!(
+                        (got - pose * want).norm() < 1e-3,
+                        "arm {arm} body {}",
+                        part.body
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_instrument_stays_a_capsule_and_bad_joints_fall_back_to_capsules() {
+        let q: [f64; 14] = std::array::from_fn(|j| 0.2 + 0.05 * j as f64);
+        let base2 = clearance_kinematics::BasePose::from_xyz_yaw(1.1, 0.0, 0.0, 3.1);
+        let meshes = ArmDisplay::new(Bracelet::NoVision, SCENE_DIRECTIONS);
+        let radii = clearance_geometry::LinkRadii::GEN3.0;
+        let g = geometry(q, base2, Some(0.12));
+        let scene = arms_scene(&g, &frame_of(&g), &radii, Some(&meshes));
+        for e in &scene.entities {
+            assert_eq!(e.triangles.len(), 12, "no-vision bracelets: 12 parts");
+            assert_eq!(
+                (e.cylinders.len(), e.spheres.len()),
+                (1, 2),
+                "the instrument"
+            );
+        }
+        let mut bad = g;
+        bad.joints[3] = f64::NAN;
+        let scene = arms_scene(&bad, &frame_of(&bad), &radii, Some(&meshes));
+        for e in &scene.entities {
+            assert!(e.triangles.is_empty());
+            // Every link a capsule (link 6 has no length: its spheres only).
+            assert_eq!((e.cylinders.len(), e.spheres.len()), (7, 16));
+        }
     }
 
     #[test]

@@ -64,7 +64,7 @@ fn run(args: &Args) -> Result<()> {
         None => None,
         Some(addr) => {
             let ctx = foxglove_ctx.clone();
-            let out = FoxgloveOut::new(&ctx)?;
+            let out = FoxgloveOut::new(&ctx, settings.bracelet)?;
             let handle = runtime.handle().clone();
             let slot = foxglove_server.clone();
             runtime.spawn(async move {

@@ -135,82 +135,38 @@ pub struct MeshOutline {
     pub points: Vec<[f64; 3]>,
 }
 
-/// Directions whose support points outline a part (a Fibonacci sphere).
+/// Directions whose support points outline a part.
 pub const OUTLINE_DIRECTIONS: usize = 24;
 
-/// Per arm, per convex part: its body and its outline vertices in the body frame.
+/// Per convex part its outline vertices in the body frame (both arms carry the same bracelet).
 #[derive(Clone, Debug)]
 struct MeshModel {
-    parts: [Vec<(usize, Vec<nalgebra::Point3<f64>>)>; 2],
+    arm: clearance_mesh::ArmDisplay,
 }
 
 impl MeshModel {
     fn new(bracelet: clearance_mesh::Bracelet) -> Self {
-        use clearance_mesh::model::PartShape;
-        let dirs: Vec<nalgebra::Vector3<f64>> = (0..OUTLINE_DIRECTIONS)
-            .map(|i| {
-                let z = 1.0 - 2.0 * (i as f64 + 0.5) / OUTLINE_DIRECTIONS as f64;
-                let phi = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
-                let r = (1.0 - z * z).sqrt();
-                nalgebra::Vector3::new(r * phi.cos(), r * phi.sin(), z)
-            })
-            .collect();
-        let arm = || {
-            let shapes = clearance_mesh::ArmShapes::new(bracelet, None);
-            let mut parts = Vec::new();
-            for b in &shapes.bodies {
-                for p in &b.parts {
-                    let PartShape::Hull(h) = p.shape else {
-                        continue;
-                    };
-                    let mut pts: Vec<nalgebra::Point3<f64>> = dirs
-                        .iter()
-                        .filter_map(|d| {
-                            h.points()
-                                .iter()
-                                .max_by(|x, y| x.coords.dot(d).total_cmp(&y.coords.dot(d)))
-                                .copied()
-                        })
-                        .collect();
-                    pts.dedup();
-                    parts.push((b.frame(), pts));
-                }
-            }
-            parts
-        };
         MeshModel {
-            parts: [arm(), arm()],
+            arm: clearance_mesh::ArmDisplay::new(bracelet, OUTLINE_DIRECTIONS),
         }
     }
 
     /// The outlines at the geometry's joint angles and base, None when they are not finite.
     fn outlines(&self, g: &ArmGeometry) -> Option<Vec<MeshOutline>> {
-        let finite = g.joints.iter().all(|v| v.is_finite())
-            && g.base2
-                .position
-                .iter()
-                .chain(g.base2.axes.iter().flatten())
-                .all(|v| v.is_finite());
-        if !finite {
-            return None;
-        }
-        let q = |arm: usize| -> [f64; 7] { std::array::from_fn(|j| g.joints[7 * arm + j]) };
-        let bases = [
-            nalgebra::Isometry3::identity(),
-            g.base2.to_base_pose().to_isometry(),
-        ];
+        let (q, base2) = clearance_distance::mesh_configuration(g)?;
+        let bases = [nalgebra::Isometry3::identity(), base2.to_isometry()];
         let mm = |v: f64| (v * 1000.0).round() / 1000.0;
         let mut out = Vec::new();
         for (arm, base) in bases.iter().enumerate() {
-            let frames = clearance_mesh::dh_frames(&q(arm), base);
-            for (body, pts) in &self.parts[arm] {
+            for (part, pose) in self.arm.posed(&q[arm], base) {
                 out.push(MeshOutline {
                     arm: arm as u8,
-                    body: *body as u8,
-                    points: pts
+                    body: part.body,
+                    points: part
+                        .vertices
                         .iter()
                         .map(|p| {
-                            let w = frames[*body] * p;
+                            let w = pose * p;
                             [mm(w.x), mm(w.y), mm(w.z)]
                         })
                         .collect(),

@@ -165,7 +165,7 @@ mod tests {
     #[test]
     fn display_sizes() {
         // The figures of docs/view.md: per part vertices, triangles and shortfall.
-        for n in [24, 48] {
+        for n in [24, 32, 48] {
             let arm = ArmDisplay::new(Bracelet::Vision, n);
             let v: usize = arm.parts.iter().map(|p| p.vertices.len()).sum();
             let t: usize = arm.parts.iter().map(|p| p.triangles.len()).sum();
