@@ -2,11 +2,11 @@
 //! the uniform protocol (gen3.md) and of every mock scenario (config/scenarios) through the three
 //! geometry levels. Prints the tables of docs/geometry.md and writes one CSV per source for
 //! scripts/geometry-plots.py.
-//!   cargo run --release -p clearance --example geometry_rules -- OUT_DIR [UNIFORM_ROWS]
+//!   cargo run --release -p clearance --example geometry_rules -- OUT_DIR [UNIFORM_ROWS [vision|no-vision]]
 
 use clearance_acquire::Scenario;
 use clearance_kinematics::{BasePose, Scene, JOINT_LIMITS};
-use clearance_mesh::MeshScene;
+use clearance_mesh::{Bracelet, MeshScene};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -79,13 +79,61 @@ fn report(name: &str, rows: &[Row], out: &Path) -> std::io::Result<()> {
     println!(
         "\nmesh contact (hulls touch or overlap): {contact}; of them the axis rule is silent on {contact_missed}"
     );
-    let mut fired: Vec<&Row> = rows.iter().filter(|r| axis(r)).collect();
-    if fired.is_empty() {
-        return Ok(());
+    leaves(rows, "axis", |r| r.axis, AXIS_WARN);
+    leaves(rows, "capsule", |r| r.capsule, SURFACE_WARN);
+    thresholds(rows);
+    let fired: Vec<&Row> = rows.iter().filter(|r| axis(r)).collect();
+    pair_table(
+        "mesh surface clearance where the axis rule fires (mm), by closest body pair",
+        fired,
+        10,
+    );
+    Ok(())
+}
+
+/// The configurations at a rule's threshold: within this of it (m).
+const AT_THRESHOLD: f64 = 0.005;
+
+/// What a rule leaves (the paper's axis rule, or the capsule rule): the smallest mesh clearance
+/// where it is silent (`value >= threshold`), and the mesh clearance at its threshold (`value`
+/// within 5 mm of it: the clearance at which the rule lets the arms come before it warns), by
+/// closest body pair.
+fn leaves(rows: &[Row], rule: &str, value: fn(&Row) -> f64, threshold: f64) {
+    let silent = rows.iter().filter(|r| value(r) >= threshold);
+    let Some(floor) = silent.min_by(|a, b| a.mesh.total_cmp(&b.mesh)) else {
+        return;
+    };
+    println!(
+        "\nsmallest mesh clearance where the {rule} rule is silent ({rule} >= {threshold} m): {:.1} mm ({rule} {:.3} m, bodies {}-{})",
+        floor.mesh * 1e3,
+        value(floor),
+        floor.pair.0,
+        floor.pair.1
+    );
+    let at: Vec<&Row> = rows
+        .iter()
+        .filter(|r| (value(r) - threshold).abs() < AT_THRESHOLD)
+        .collect();
+    pair_table(
+        &format!(
+            "mesh surface clearance the {rule} rule leaves: configurations with {rule} in [{:.3}, {:.3}) m (mm), by closest body pair",
+            threshold - AT_THRESHOLD,
+            threshold + AT_THRESHOLD
+        ),
+        at,
+        14,
+    );
+}
+
+/// The distribution of the mesh clearance of `rows` (millimetres): all of them, then the `top`
+/// most frequent closest body pairs.
+fn pair_table(title: &str, mut rows: Vec<&Row>, top: usize) {
+    if rows.is_empty() {
+        return;
     }
-    fired.sort_by(|a, b| a.mesh.total_cmp(&b.mesh));
+    rows.sort_by(|a, b| a.mesh.total_cmp(&b.mesh));
     let q = |v: &[&Row], p: f64| v[((v.len() as f64 * p) as usize).min(v.len() - 1)].mesh * 1e3;
-    println!("\nmesh surface clearance where the axis rule fires (mm), by closest body pair:\n");
+    println!("\n{title}:\n");
     println!("| bodies | cases | min | p5 | median | p95 | max |");
     println!("|---|---|---|---|---|---|---|");
     let line = |label: &str, v: &[&Row]| {
@@ -99,20 +147,45 @@ fn report(name: &str, rows: &[Row], out: &Path) -> std::io::Result<()> {
             q(v, 1.0)
         );
     };
-    line("all", &fired);
-    let mut pairs: Vec<(u8, u8)> = fired.iter().map(|r| r.pair).collect();
+    line("all", &rows);
+    let mut pairs: Vec<(u8, u8)> = rows.iter().map(|r| r.pair).collect();
     pairs.sort();
     pairs.dedup();
     let mut by_pair: Vec<(usize, (u8, u8))> = pairs
         .iter()
-        .map(|p| (fired.iter().filter(|r| r.pair == *p).count(), *p))
+        .map(|p| (rows.iter().filter(|r| r.pair == *p).count(), *p))
         .collect();
     by_pair.sort_by(|a, b| b.cmp(a));
-    for (_, p) in by_pair.iter().take(10) {
-        let v: Vec<&Row> = fired.iter().copied().filter(|r| r.pair == *p).collect();
+    for (_, p) in by_pair.iter().take(top) {
+        let v: Vec<&Row> = rows.iter().copied().filter(|r| r.pair == *p).collect();
         line(&format!("{}-{}", p.0, p.1), &v);
     }
-    Ok(())
+}
+
+/// The mesh rule at several thresholds, alone and added to the paper's axis rule.
+fn thresholds(rows: &[Row]) {
+    let n = rows.len() as f64;
+    let axis_warns = rows.iter().filter(|r| r.axis < AXIS_WARN).count();
+    println!("\nmesh threshold (warn_mesh_m) against the paper's axis rule ({axis_warns} axis warnings):\n");
+    println!("| warn_mesh_m | mesh rule warns | warns where the axis rule is silent | axis warnings the mesh rule would not give |");
+    println!("|---|---|---|---|");
+    for t in [0.0, 0.02, 0.03, 0.05, 0.08, 0.10, 0.12] {
+        let warns = rows.iter().filter(|r| r.mesh < t).count();
+        let added = rows
+            .iter()
+            .filter(|r| r.mesh < t && r.axis >= AXIS_WARN)
+            .count();
+        let spared = rows
+            .iter()
+            .filter(|r| r.mesh >= t && r.axis < AXIS_WARN)
+            .count();
+        println!(
+            "| {t:.2} m | {warns} ({:.2} %) | {added} ({:.3} %) | {spared} ({:.2} %) |",
+            100.0 * warns as f64 / n,
+            100.0 * added as f64 / n,
+            100.0 * spared as f64 / n
+        );
+    }
 }
 
 /// Whether the capsule model (gen3 radii around the DH segments rigid in each body) encloses the
@@ -157,10 +230,15 @@ fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let out = PathBuf::from(args.next().unwrap_or_else(|| "geometry-rules".into()));
     let n: usize = args.next().map_or(Ok(200_000), |a| a.parse())?;
+    let bracelet = match args.next().as_deref() {
+        None | Some("vision") => Bracelet::Vision,
+        Some("no-vision") => Bracelet::NoVision,
+        Some(other) => anyhow::bail!("bracelet {other:?}: vision or no-vision"),
+    };
     std::fs::create_dir_all(&out)?;
     let scene = Scene::default();
-    let mesh = MeshScene::default();
-    println!("rules: axis < {AXIS_WARN} m; capsule (gen3 radii) and mesh (convex hulls, vision bracelets) surface < {SURFACE_WARN} m");
+    let mesh = MeshScene::from_scene(&scene, [bracelet; 2]);
+    println!("rules: axis < {AXIS_WARN} m; capsule (gen3 radii) and mesh (convex hulls, {bracelet:?} bracelets) surface < {SURFACE_WARN} m");
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let rows: Vec<Row> = (0..n)
         .map(|_| {
