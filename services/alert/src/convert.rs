@@ -113,6 +113,31 @@ pub fn source_errors(h: &Health) -> Option<String> {
     (!parts.is_empty()).then(|| parts.join("; "))
 }
 
+/// A recorder that cannot write or did not record samples, in words, for the status line:
+/// "record: NOT RECORDING (No space left on device), 1234 samples not recorded"; None when
+/// every recorder records. Off the safety path: shown, never a FAULT.
+pub fn recorder_trouble(h: &Health) -> Option<String> {
+    let parts: Vec<String> = h
+        .stages()
+        .iter()
+        .filter(|s| s.faults & (fault::NOT_RECORDING | fault::DROPPING) != 0 || s.dropped > 0)
+        .map(|s| {
+            let mut words = format!("{}:", s.name());
+            if s.faults & fault::NOT_RECORDING != 0 {
+                words.push_str(" NOT RECORDING");
+                if s.write_error != 0 {
+                    let e = std::io::Error::from_raw_os_error(s.write_error as i32);
+                    words.push_str(&format!(" ({e})"));
+                }
+                words.push(',');
+            }
+            words.push_str(&format!(" {} samples not recorded", s.dropped));
+            words
+        })
+        .collect();
+    (!parts.is_empty()).then(|| parts.join("; "))
+}
+
 /// The names of the stages whose bits are set, for logs.
 pub fn stage_names(h: &Health, bits: u32) -> String {
     let names: Vec<&str> = h
@@ -374,6 +399,37 @@ mod tests {
         assert_eq!(
             (a.axis_rate_m_s, a.predicted_axis_m, a.time_to_threshold_s),
             (-0.9, 0.16, 0.1)
+        );
+    }
+
+    #[test]
+    fn a_recorder_that_cannot_write_is_said_in_words_and_never_a_stage_down() {
+        let mut h = Health::EMPTY;
+        h.stage_count = 2;
+        h.stages[0] = StageHealth::new("fk");
+        h.stages[0].status = StageStatus::Alive as u8;
+        h.stages[1] = StageHealth::new("record");
+        h.stages[1].status = StageStatus::Alive as u8;
+        h.stages[1].flags = clearance_messages::health::stage_flag::OBSERVER;
+        assert_eq!(recorder_trouble(&h), None);
+        h.stages[1].faults = fault::NOT_RECORDING | fault::DROPPING;
+        h.stages[1].write_error = 28;
+        h.stages[1].dropped = 1234;
+        let words = recorder_trouble(&h).unwrap();
+        assert!(
+            words.starts_with("record: NOT RECORDING (No space left on device"),
+            "{words}"
+        );
+        assert!(words.ends_with(", 1234 samples not recorded"), "{words}");
+        let input = HealthReader::new("alert").read(&h);
+        assert_eq!(input.stages_down, 0);
+        assert!(!input.budget_violated);
+        // Writing again: what it did not record stays said.
+        h.stages[1].faults = 0;
+        h.stages[1].write_error = 0;
+        assert_eq!(
+            recorder_trouble(&h).unwrap(),
+            "record: 1234 samples not recorded"
         );
     }
 

@@ -91,10 +91,17 @@ impl Fusion {
             .then(|| format!("down: {}", convert::stage_names(h, input.stages_down)));
         // A permanent source error (login refused, unknown host, wrong firmware) is said first:
         // it is what the operator must fix.
-        let detail = match (convert::source_errors(h), down) {
-            (Some(refused), Some(down)) => Some(format!("{refused}; {down}")),
-            (refused, down) => refused.or(down),
-        };
+        // Then a stage down; then a recorder that cannot write (off the safety path: said,
+        // never a FAULT).
+        let parts: Vec<String> = [
+            convert::source_errors(h),
+            down,
+            convert::recorder_trouble(h),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        let detail = (!parts.is_empty()).then(|| parts.join("; "));
         self.status.set_detail(detail);
         tracing::debug!(seq = h.seq, ?input, "Health");
         if let Some(d) = self.policy.on_health(input, monotonic_ns()) {

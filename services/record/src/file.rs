@@ -14,7 +14,10 @@ use mcap::write::NoSeek;
 use mcap::{Attachment, Compression, WriteOptions, Writer};
 use std::collections::BTreeMap;
 use std::fs::File;
+use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FileError {
@@ -28,6 +31,130 @@ pub enum FileError {
         path: PathBuf,
         source: mcap::McapError,
     },
+}
+
+impl FileError {
+    /// The OS error (errno) behind it, if it is one (28: no space left on the device).
+    pub fn os_error(&self) -> Option<i32> {
+        match self {
+            FileError::Io { source, .. } => source.raw_os_error(),
+            FileError::Mcap {
+                source: mcap::McapError::Io(e),
+                ..
+            } => e.raw_os_error(),
+            FileError::Mcap { .. } => None,
+        }
+    }
+}
+
+/// What the kernel accepted of a file so far, counted as the bytes pass: the bytes, and the
+/// Chunk records that reached it whole (a reader reads their messages, also after a crash).
+#[derive(Debug, Default)]
+pub struct Accepted {
+    bytes: AtomicU64,
+    chunks: AtomicU64,
+}
+
+impl Accepted {
+    pub fn bytes(&self) -> u64 {
+        self.bytes.load(Ordering::Relaxed)
+    }
+
+    pub fn chunks(&self) -> u64 {
+        self.chunks.load(Ordering::Relaxed)
+    }
+}
+
+/// The file under the MCAP writer: passes every write through and follows the record stream
+/// (8 magic bytes, then records of opcode u8, length u64 LE, content) to count what was
+/// accepted, so that a sample counts as written only once its chunk is in the file whole.
+struct Tracked {
+    file: File,
+    accepted: Arc<Accepted>,
+    /// Magic bytes still to pass.
+    magic_left: usize,
+    /// The record header being read (opcode + length).
+    header: [u8; 9],
+    header_len: usize,
+    opcode: u8,
+    content_left: u64,
+    /// After the footer (the end magic follows): nothing more to follow.
+    done: bool,
+}
+
+const OP_FOOTER: u8 = 0x02;
+const OP_CHUNK: u8 = 0x06;
+
+impl Tracked {
+    fn new(file: File) -> Self {
+        Tracked {
+            file,
+            accepted: Arc::default(),
+            magic_left: mcap::MAGIC.len(),
+            header: [0; 9],
+            header_len: 0,
+            opcode: 0,
+            content_left: 0,
+            done: false,
+        }
+    }
+
+    fn follow(&mut self, mut bytes: &[u8]) {
+        self.accepted
+            .bytes
+            .fetch_add(bytes.len() as u64, Ordering::Relaxed);
+        while !bytes.is_empty() && !self.done {
+            if self.magic_left > 0 {
+                let n = self.magic_left.min(bytes.len());
+                self.magic_left -= n;
+                bytes = &bytes[n..];
+            } else if self.content_left > 0 {
+                let n = self.content_left.min(bytes.len() as u64);
+                self.content_left -= n;
+                bytes = &bytes[n as usize..];
+                if self.content_left == 0 {
+                    self.record_done();
+                }
+            } else {
+                let n = (9 - self.header_len).min(bytes.len());
+                self.header[self.header_len..self.header_len + n].copy_from_slice(&bytes[..n]);
+                self.header_len += n;
+                bytes = &bytes[n..];
+                if self.header_len == 9 {
+                    self.header_len = 0;
+                    self.opcode = self.header[0];
+                    let mut len = [0u8; 8];
+                    len.copy_from_slice(&self.header[1..]);
+                    self.content_left = u64::from_le_bytes(len);
+                    if self.content_left == 0 {
+                        self.record_done();
+                    }
+                }
+            }
+        }
+    }
+
+    fn record_done(&mut self) {
+        match self.opcode {
+            OP_CHUNK => {
+                self.accepted.chunks.fetch_add(1, Ordering::Relaxed);
+            }
+            OP_FOOTER => self.done = true,
+            _ => {}
+        }
+    }
+}
+
+impl Write for Tracked {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.follow(&buf[..n]);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
 }
 
 /// What every file of a run carries besides the messages.
@@ -47,9 +174,10 @@ pub struct FileOptions {
 
 pub struct McapFile {
     path: PathBuf,
-    writer: Writer<NoSeek<File>>,
-    /// A second handle on the file for fsync and its size.
+    writer: Writer<NoSeek<Tracked>>,
+    /// A second handle on the file for fsync.
     handle: File,
+    accepted: Arc<Accepted>,
     channels: Vec<u16>,
     scene_channel: Option<u16>,
     pub messages: u64,
@@ -57,9 +185,31 @@ pub struct McapFile {
 
 impl McapFile {
     /// Create `path` (never overwriting: an existing file is an error) with one channel per
-    /// topic, in order.
+    /// topic, in order. A file this call created but could not write its start into (the disk
+    /// is full) is removed again.
     pub fn create(
         path: &Path,
+        topics: &[TopicInfo],
+        opts: &FileOptions,
+    ) -> Result<Self, FileError> {
+        let file = File::options()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(|source| FileError::Io {
+                path: path.to_owned(),
+                source,
+            })?;
+        let created = Self::start(path, file, topics, opts);
+        if created.is_err() {
+            let _ = std::fs::remove_file(path);
+        }
+        created
+    }
+
+    fn start(
+        path: &Path,
+        file: File,
         topics: &[TopicInfo],
         opts: &FileOptions,
     ) -> Result<Self, FileError> {
@@ -71,19 +221,16 @@ impl McapFile {
             path: path.to_owned(),
             source,
         };
-        let file = File::options()
-            .write(true)
-            .create_new(true)
-            .open(path)
-            .map_err(io)?;
         let handle = file.try_clone().map_err(io)?;
+        let tracked = Tracked::new(file);
+        let accepted = tracked.accepted.clone();
         let options = WriteOptions::new()
             .compression(opts.compress.then_some(Compression::Lz4))
             .chunk_size(Some(opts.chunk_bytes.max(4096)))
             .disable_seeking(true)
             .profile("")
             .library(format!("clearance-record {}", env!("CARGO_PKG_VERSION")));
-        let mut writer = options.create(NoSeek::new(file)).map_err(mc)?;
+        let mut writer = options.create(NoSeek::new(tracked)).map_err(mc)?;
         let mut channels = Vec::with_capacity(topics.len());
         for t in topics {
             let schema = writer
@@ -137,6 +284,7 @@ impl McapFile {
             path: path.to_owned(),
             writer,
             handle,
+            accepted,
             channels,
             scene_channel,
             messages: 0,
@@ -205,9 +353,20 @@ impl McapFile {
         Ok(())
     }
 
-    /// Bytes on disk so far (the open chunk is not counted).
+    /// Bytes the kernel accepted so far (the open chunk is not counted).
     pub fn size(&self) -> u64 {
-        self.handle.metadata().map(|m| m.len()).unwrap_or(0)
+        self.accepted.bytes()
+    }
+
+    /// Chunk records the kernel accepted whole so far. A call that made it grow put every
+    /// message written before that call's own into the file.
+    pub fn chunks(&self) -> u64 {
+        self.accepted.chunks()
+    }
+
+    /// What the kernel accepted of this file, also once it is finished or dropped.
+    pub fn accepted(&self) -> Arc<Accepted> {
+        self.accepted.clone()
     }
 
     /// Write the summary and footer: a complete, indexed file.

@@ -261,7 +261,7 @@ pub fn alert(a: &Alert, out: &mut Vec<u8>) {
     write(out, &v);
 }
 
-const FAULTS: [(u32, &str); 9] = [
+const FAULTS: [(u32, &str); 11] = [
     (fault::CRASHED, "crashed"),
     (fault::RESTARTING, "restarting"),
     (fault::DEAD, "dead"),
@@ -271,6 +271,8 @@ const FAULTS: [(u32, &str); 9] = [
     (fault::INPUT_CLOSED, "input_closed"),
     (fault::START_FAILED, "start_failed"),
     (fault::SOURCE_REFUSED, "source_refused"),
+    (fault::NOT_RECORDING, "not_recording"),
+    (fault::DROPPING, "dropping"),
 ];
 
 fn fault_names(bits: u32) -> Vec<&'static str> {
@@ -295,6 +297,9 @@ struct StageOut<'a> {
     fault_names: Vec<&'static str>,
     /// Permanent errors of its hardware source (bits of `source_error`), 0 when none.
     source_errors: u32,
+    /// A recorder: the samples it did not record so far, and the OS error of its failed write.
+    dropped: u64,
+    write_error: u32,
 }
 
 fn stage(s: &StageHealth) -> StageOut<'_> {
@@ -321,6 +326,8 @@ fn stage(s: &StageHealth) -> StageOut<'_> {
         faults: s.faults,
         fault_names: fault_names(s.faults),
         source_errors: s.source_errors,
+        dropped: s.dropped,
+        write_error: s.write_error,
     }
 }
 
@@ -580,6 +587,8 @@ pub fn health_schema() -> String {
         ("faults", int()),
         ("fault_names", list(string())),
         ("source_errors", int()),
+        ("dropped", int()),
+        ("write_error", int()),
     ]);
     titled(
         "clearance.Health",

@@ -2,28 +2,39 @@
 //!
 //! `clearance-record --config pipeline.toml [--dir DIR]`; its table is `[record]`
 //! (`clearance_record::config`). Started by the supervisor as an observer stage: it publishes
-//! nothing, and it never slows a stage (iceoryx2 subscribers with safe overflow never block a
-//! publisher; the receive loop only copies samples into a bounded queue; the disk is the writer
-//! thread's).
+//! only its own status (`clearance/record_status`, every 100 ms: what it received, wrote, dropped
+//! and lost, and whether it can write; the supervisor shows it in Health), and it never slows a
+//! stage (iceoryx2 subscribers with safe overflow never block a publisher; the receive loop only
+//! copies samples into a bounded queue; the disk is the writer thread's).
 //!
-//! On SIGINT/SIGTERM it reads what is left, finishes the file (summary and footer) and prints its
-//! summary: per topic received, written, dropped (queue full: the disk did not keep up) and lost
-//! (overwritten before it read them). Exit codes: 0 stopped, 1 error (config, iceoryx2, disk).
+//! A disk that is full or fails does not stop it: it counts every sample it cannot write and
+//! tries a new file every second (`clearance_record::writer`).
+//!
+//! On SIGINT/SIGTERM it reads what is left, finishes the file (summary and footer), publishes its
+//! last status and prints its summary: per topic received, written, dropped (queue full: the disk
+//! did not keep up; or a write failed) and lost (overwritten before it read them). Exit codes: 0
+//! stopped, 1 error (config, iceoryx2).
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
+use clearance_messages::record::record_flag;
+use clearance_messages::{monotonic_ns, services, RecordStatus};
 use clearance_record::config::{CompressionKind, InferModel, RecordConfig};
 use clearance_record::file::FileOptions;
 use clearance_record::receive::{Drain, DrainError};
 use clearance_record::scene::SceneBuilder;
 use clearance_record::topics;
-use clearance_record::writer::{self, WriterReport, WriterSettings};
+use clearance_record::writer::{self, Progress, WriterReport, WriterSettings};
 use clearance_runtime::config::resolve_path;
-use clearance_runtime::{create_node, load_section, logging, Isolation, Shutdown};
+use clearance_runtime::{create_node, load_section, logging, Isolation, Output, Shutdown};
 use iceoryx2::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
+
+/// How often the recorder publishes its status.
+const STATUS_PERIOD: Duration = Duration::from_millis(100);
 
 #[derive(Parser, Debug)]
 #[command(version, about = "clearance recorder: every topic into MCAP files")]
@@ -40,6 +51,10 @@ struct Args {
 fn main() {
     let args = Args::parse();
     logging::init("record");
+    // A file size limit (RLIMIT_FSIZE) must fail the write (EFBIG, counted like a full disk),
+    // not kill the recorder with SIGXFSZ.
+    // SAFETY: setting a signal's disposition to ignore, before any thread exists.
+    unsafe { libc::signal(libc::SIGXFSZ, libc::SIG_IGN) };
     if let Err(e) = run(&args) {
         tracing::error!("{e:#}");
         eprintln!("clearance-record: error: {e:#}");
@@ -135,13 +150,21 @@ fn run(args: &Args) -> Result<()> {
     let info = topics::topics();
     let (tx, rx) = crossbeam::channel::bounded(cfg.queue_samples);
     let writer_topics = info.clone();
+    let progress = std::sync::Arc::new(Progress::default());
+    let writer_progress = progress.clone();
     let writer = std::thread::Builder::new()
         .name("record-writer".into())
         .spawn(move || {
             lower_this_threads_priority();
-            writer::run(rx, writer_topics, settings)
+            writer::run_with(rx, writer_topics, settings, writer_progress)
         })
         .context("start the writer thread")?;
+    let status_out = Output::<ipc::Service, RecordStatus>::open(&node, services::RECORD_STATUS)?;
+    let mut status = StatusPublisher {
+        out: status_out,
+        seq: 0,
+        failed_to_publish: false,
+    };
     // Subscribe only once the writer is up: the first file exists before the first sample.
     let mut subs = topics::subscribe_all(&node)?;
     tracing::info!(
@@ -155,6 +178,7 @@ fn run(args: &Args) -> Result<()> {
     let started = Instant::now();
     let period = Duration::from_millis(cfg.poll_ms);
     let mut next = Instant::now() + period;
+    let mut next_status = Instant::now();
     let mut failure: Option<DrainError> = None;
     'outer: loop {
         for s in subs.iter_mut() {
@@ -162,6 +186,10 @@ fn run(args: &Args) -> Result<()> {
                 failure = Some(e);
                 break 'outer;
             }
+        }
+        if Instant::now() >= next_status {
+            status.publish(&subs, &progress);
+            next_status = Instant::now() + STATUS_PERIOD;
         }
         if shutdown.requested() {
             // One last pass above has taken what was published before the signal.
@@ -180,14 +208,51 @@ fn run(args: &Args) -> Result<()> {
     let report = writer
         .join()
         .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
+    // The last word: everything written or counted.
+    status.publish(&subs, &progress);
     let elapsed = started.elapsed();
-    print_summary(&subs, &info, report.as_ref().ok(), elapsed);
-    let report = report.context("writing the recording")?;
-    let _ = report;
+    print_summary(&subs, &info, &report, elapsed);
     if let Some(e) = failure {
         return Err(e.into());
     }
     Ok(())
+}
+
+/// The recorder's status topic (`RecordStatus`), read by the supervisor.
+struct StatusPublisher {
+    out: Output<ipc::Service, RecordStatus>,
+    seq: u64,
+    failed_to_publish: bool,
+}
+
+impl StatusPublisher {
+    fn publish(&mut self, subs: &[Box<dyn Drain>], progress: &Progress) {
+        self.seq += 1;
+        let mut s = RecordStatus::EMPTY;
+        s.seq = self.seq;
+        s.pid = std::process::id();
+        for (i, sub) in subs.iter().enumerate() {
+            let st = sub.stats();
+            s.received[i] = st.received;
+            s.lost[i] = st.lost;
+            s.written[i] = progress.written[i].load(Ordering::Relaxed);
+            // Queue full (counted here) and write failures (counted by the writer).
+            s.dropped[i] = st.dropped + progress.dropped[i].load(Ordering::Relaxed);
+        }
+        if progress.failed.load(Ordering::Relaxed) {
+            s.flags |= record_flag::WRITE_FAILED;
+            s.write_error = progress.write_error.load(Ordering::Relaxed);
+        }
+        s.files = progress.files.load(Ordering::Relaxed);
+        s.bytes = progress.bytes.load(Ordering::Relaxed);
+        s.t_ns = monotonic_ns();
+        if let Err(e) = self.out.publish(s) {
+            if !self.failed_to_publish {
+                tracing::warn!(error = %e, "cannot publish the recorder's status");
+                self.failed_to_publish = true;
+            }
+        }
+    }
 }
 
 /// Nice +10 for the calling thread only (Linux: a thread id is a process id to setpriority): the
@@ -218,7 +283,7 @@ fn cpu_seconds() -> f64 {
 fn print_summary(
     subs: &[Box<dyn Drain>],
     info: &[topics::TopicInfo],
-    report: Option<&WriterReport>,
+    report: &WriterReport,
     elapsed: Duration,
 ) {
     let secs = elapsed.as_secs_f64().max(1e-9);
@@ -239,16 +304,18 @@ fn print_summary(
     let (mut dropped, mut lost) = (0, 0);
     for (i, s) in subs.iter().enumerate() {
         let st = s.stats();
-        dropped += st.dropped;
+        let written = report.written.get(i).copied().unwrap_or(0);
+        let topic_dropped = st.dropped + report.dropped.get(i).copied().unwrap_or(0);
+        dropped += topic_dropped;
         lost += st.lost;
-        let written = report.map_or(0, |r| r.written.get(i).copied().unwrap_or(0));
         let _ = writeln!(
             text,
             "{:<28} {:>10} {:>10} {:>9} {:>7} {:>8}",
-            info[i].service, st.received, written, st.dropped, st.lost, st.restarts
+            info[i].service, st.received, written, topic_dropped, st.lost, st.restarts
         );
     }
-    if let Some(r) = report {
+    {
+        let r = report;
         let _ = writeln!(
             text,
             "{:<28} {:>10} {:>10}",
@@ -267,10 +334,15 @@ fn print_summary(
         for f in &r.files {
             let _ = writeln!(
                 text,
-                "  {} ({} messages, {} bytes)",
+                "  {} ({} messages, {} bytes{})",
                 f.path.display(),
                 f.messages,
-                f.bytes
+                f.bytes,
+                if f.complete {
+                    ""
+                } else {
+                    ", left by a failed write: readable up to its last chunk"
+                }
             );
         }
     }
@@ -278,7 +350,7 @@ fn print_summary(
         tracing::warn!(dropped, lost, "the recording is NOT lossless");
         let _ = writeln!(
             text,
-            "NOT LOSSLESS: {dropped} samples dropped (disk too slow), {lost} lost (read too late)"
+            "NOT LOSSLESS: {dropped} samples dropped (disk too slow or failing), {lost} lost (read too late)"
         );
     } else {
         let _ = writeln!(
@@ -286,6 +358,7 @@ fn print_summary(
             "lossless: every received sample was written, no seq missing"
         );
     }
-    print!("{text}");
+    // Not print!: a stdout that cannot be written (a full disk) must not panic the recorder.
+    let _ = std::io::Write::write_all(&mut std::io::stdout(), text.as_bytes());
     tracing::info!(dropped, lost, cpu_s = cpu, "recorder stopped");
 }

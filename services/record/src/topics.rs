@@ -240,3 +240,14 @@ topics!(
 
 /// The derived 3D scene channel (not a pipeline topic).
 pub const SCENE_TOPIC: &str = "clearance/scene";
+
+#[cfg(test)]
+mod tests {
+    /// Every topic of the registry is recorded, in its order: `RecordStatus`'s per-topic
+    /// counters are indexed by `Topic::ALL`, the recorder's by this list.
+    #[test]
+    fn the_recorded_topics_are_the_registry_in_its_order() {
+        let ours: Vec<&str> = super::topics().iter().map(|t| t.service).collect();
+        assert_eq!(ours, clearance_messages::Topic::names().to_vec());
+    }
+}

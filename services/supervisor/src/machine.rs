@@ -26,7 +26,9 @@
 use std::time::{Duration, Instant};
 
 use clearance_messages::health::{fault, stage_flag};
-use clearance_messages::{services, Health, InputStatus, StageHealth, StageStatus, MAX_STAGES};
+use clearance_messages::{
+    services, Health, InputStatus, RecordStatus, StageHealth, StageStatus, MAX_STAGES,
+};
 
 use crate::children::ExitKind;
 use crate::config::StageConfig;
@@ -71,6 +73,33 @@ pub struct StageState {
     pub inputs: Vec<usize>,
     /// Whether it publishes a watched topic.
     pub publishes: bool,
+    /// The process it ran last (a status may come after its exit was seen).
+    pub last_pid: Option<u32>,
+    /// A recorder: its account from its status topic (None until it published one).
+    pub record: Option<RecordAccount>,
+}
+
+/// A recorder's account (`RecordStatus`), kept over its restarts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RecordAccount {
+    /// The process of the newest status.
+    pub pid: u32,
+    /// Samples not recorded by the earlier processes of the stage.
+    pub before: u64,
+    /// Samples not recorded by the current process (dropped + lost).
+    pub current: u64,
+    /// It cannot write now, and the OS error why.
+    pub write_failed: bool,
+    pub write_error: u32,
+    /// `current` grew since the last tick.
+    pub dropping: bool,
+}
+
+impl RecordAccount {
+    /// Samples the stage did not record so far, every process of it together.
+    pub fn not_recorded(&self) -> u64 {
+        self.before + self.current
+    }
 }
 
 /// What the machine decided about an exit.
@@ -153,6 +182,8 @@ impl Machine {
                     })
                     .collect(),
                 publishes: s.publishes.is_some(),
+                last_pid: None,
+                record: None,
                 cfg: s.clone(),
                 pid: None,
                 status: StageStatus::Starting,
@@ -186,6 +217,7 @@ impl Machine {
     pub fn started(&mut self, i: usize, pid: u32, now: Instant) {
         let s = &mut self.stages[i];
         s.pid = Some(pid);
+        s.last_pid = Some(pid);
         s.started_at = now;
         s.restart_due = None;
         s.flowing_since_start = false;
@@ -308,6 +340,46 @@ impl Machine {
         Miss::Counted { first }
     }
 
+    /// A recorder's status: the stage whose process published it (its running one, or the one
+    /// that just exited) takes its counts. Returns the stage, None when it is no stage's.
+    pub fn record_status(&mut self, status: &RecordStatus) -> Option<usize> {
+        let i = self
+            .stages
+            .iter()
+            .position(|s| s.pid == Some(status.pid))
+            .or_else(|| {
+                self.stages
+                    .iter()
+                    .position(|s| s.last_pid == Some(status.pid))
+            })?;
+        let s = &mut self.stages[i];
+        let running = s.pid == Some(status.pid);
+        let r = s.record.get_or_insert_with(RecordAccount::default);
+        if r.pid != status.pid {
+            // A new process of the stage: the old one's count is final.
+            r.before += r.current;
+            r.current = 0;
+            r.pid = status.pid;
+        }
+        let not_recorded = status.not_recorded();
+        let before = *r;
+        if not_recorded > r.current {
+            r.dropping = true;
+        }
+        r.current = r.current.max(not_recorded);
+        r.write_failed = running && status.write_failed();
+        r.write_error = if r.write_failed {
+            status.write_error
+        } else {
+            0
+        };
+        let changed = r.write_failed != before.write_failed || r.dropping != before.dropping;
+        if changed {
+            self.dirty = true;
+        }
+        Some(i)
+    }
+
     /// Process `pid` exited (`kind`) at `now`; None when it is no stage's (any more).
     pub fn exited(&mut self, pid: u32, kind: ExitKind, now: Instant) -> Option<ExitDecision> {
         let i = self.stages.iter().position(|s| s.pid == Some(pid))?;
@@ -316,6 +388,11 @@ impl Machine {
         let s = &mut self.stages[i];
         s.pid = None;
         s.last_exit = Some(kind.to_string());
+        // A recorder that is gone writes nothing: its crash says so, not a stale write error.
+        if let Some(r) = &mut s.record {
+            r.write_failed = false;
+            r.write_error = 0;
+        }
         let decided = |action| {
             Some(ExitDecision {
                 stage: i,
@@ -414,6 +491,9 @@ impl Machine {
     pub fn end_tick(&mut self) {
         for s in &mut self.stages {
             s.budget_bits = 0;
+            if let Some(r) = &mut s.record {
+                r.dropping = false;
+            }
         }
     }
 
@@ -454,6 +534,14 @@ impl Machine {
         }
         if self.input_closed(i) {
             f |= fault::INPUT_CLOSED;
+        }
+        if let Some(r) = &s.record {
+            if r.write_failed {
+                f |= fault::NOT_RECORDING;
+            }
+            if r.dropping {
+                f |= fault::DROPPING;
+            }
         }
         f
     }
@@ -504,6 +592,10 @@ impl Machine {
             // The source's permanent errors (login refused, unknown host, wrong firmware): a
             // state of their own in Health, said in words by the status line.
             sh.source_errors = t.source_errors;
+            if let Some(r) = &s.record {
+                sh.dropped = r.not_recorded();
+                sh.write_error = r.write_error;
+            }
             sh.status = s.status as u8;
             sh.input = self.input_status(i) as u8;
             sh.faults = self.faults(i);
@@ -872,6 +964,67 @@ mod tests {
         assert!(m.dirty());
         m.published();
         assert!(!m.dirty());
+    }
+
+    /// A recorder's status (stage 3, the observer, pid 103).
+    fn record_status(pid: u32, dropped: u64, lost: u64, failed: bool) -> RecordStatus {
+        let mut st = RecordStatus::EMPTY;
+        st.pid = pid;
+        st.dropped[0] = dropped;
+        st.lost[4] = lost;
+        if failed {
+            st.flags = clearance_messages::record::record_flag::WRITE_FAILED;
+            st.write_error = 28;
+        }
+        st
+    }
+
+    #[test]
+    fn a_recorders_drops_show_in_health_and_never_reach_the_pipelines_faults() {
+        let t = Instant::now();
+        let mut m = running(t);
+        let health = |m: &Machine| m.health(1, 1, |_| TopicView::default());
+        assert_eq!(m.record_status(&record_status(103, 0, 0, false)), Some(3));
+        let h = health(&m);
+        assert_eq!((h.stages[3].dropped, h.stages[3].faults), (0, 0));
+        m.published();
+
+        // The disk fills up: dropped and not writing, said at once (Health is due).
+        assert_eq!(m.record_status(&record_status(103, 40, 2, true)), Some(3));
+        assert!(m.dirty());
+        let h = health(&m);
+        assert_eq!(h.stages[3].dropped, 42);
+        assert_eq!(h.stages[3].write_error, 28);
+        assert_eq!(h.stages[3].faults, fault::NOT_RECORDING | fault::DROPPING);
+        assert_eq!(
+            h.faults, 0,
+            "an observer's trouble never reaches the pipeline's faults"
+        );
+        // DROPPING lasts until the end of the tick; NOT_RECORDING while it cannot write.
+        m.end_tick();
+        m.record_status(&record_status(103, 40, 2, true));
+        assert_eq!(health(&m).stages[3].faults, fault::NOT_RECORDING);
+        // Writing again: the count stays, the faults go.
+        m.record_status(&record_status(103, 45, 2, false));
+        m.end_tick();
+        let h = health(&m);
+        assert_eq!((h.stages[3].dropped, h.stages[3].faults), (47, 0));
+        assert_eq!(h.stages[3].write_error, 0);
+
+        // Killed while failing: no stale write error; its last status after the exit still
+        // counts; the restarted process's counts add to the old one's.
+        m.record_status(&record_status(103, 50, 2, true));
+        let d = m.exited(103, killed(), t + 10 * MS).unwrap();
+        assert_eq!(d.stage, 3);
+        assert_eq!(m.record_status(&record_status(103, 60, 2, true)), Some(3));
+        let h = health(&m);
+        assert_eq!(h.stages[3].dropped, 62);
+        assert_eq!(h.stages[3].faults & fault::NOT_RECORDING, 0);
+        m.started(3, 203, t + 100 * MS);
+        m.record_status(&record_status(203, 3, 0, false));
+        assert_eq!(health(&m).stages[3].dropped, 65);
+        // A status of no stage's process is ignored.
+        assert_eq!(m.record_status(&record_status(999, 1, 0, true)), None);
     }
 
     mod properties {

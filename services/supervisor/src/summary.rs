@@ -28,6 +28,10 @@ pub struct StageSummary {
     pub deadline_misses: u64,
     pub budget_violations: u64,
     pub last_exit: Option<String>,
+    /// A recorder: the samples it did not record (dropped: queue full or a write failed; lost:
+    /// overwritten before it read them), from its status topic; absent for other stages.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub not_recorded: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -134,6 +138,21 @@ impl Summary {
             "budget violations: {} (counted warnings: a FAULT only when the decision grew older than the staleness limit)",
             self.budget_violations()
         );
+        for s in &self.stages {
+            match s.not_recorded {
+                Some(0) => {
+                    let _ = writeln!(w, "{}: nothing dropped or lost", s.name);
+                }
+                Some(n) => {
+                    let _ = writeln!(
+                        w,
+                        "{}: {n} samples NOT recorded (dropped or lost; its own summary says which)",
+                        s.name
+                    );
+                }
+                None => {}
+            }
+        }
         if let Some(g) = &self.gave_up {
             let _ = writeln!(w, "gave up on stage {g}: restart limit reached");
         }

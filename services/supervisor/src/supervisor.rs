@@ -9,8 +9,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use clearance_messages::{services, Health};
-use clearance_runtime::{Isolation, Output};
+use clearance_messages::{services, Health, RecordStatus};
+use clearance_runtime::{Isolation, Output, Watcher};
 use iceoryx2::prelude::*;
 
 use crate::children::{self, Exit, Reaper};
@@ -100,6 +100,7 @@ pub fn run(opts: Options) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCod
         health_seq: 0,
         started: Instant::now(),
         last_node_check: None,
+        record_status: None,
     };
     sup.run()
 }
@@ -117,6 +118,8 @@ struct Supervisor {
     health_seq: u64,
     started: Instant,
     last_node_check: Option<Instant>,
+    /// The recorders' status topic (`RecordStatus`), drained with the topics.
+    record_status: Option<Watcher<ipc::Service, RecordStatus>>,
 }
 
 /// Why the run ends early, from an exit.
@@ -153,6 +156,11 @@ impl Supervisor {
             .map_err(rt_err)?;
         let health =
             Output::<ipc::Service, Health>::open(&node, services::HEALTH).map_err(rt_err)?;
+        // Whatever the stages are called: a status is the stage's whose process published it.
+        self.record_status = Some(
+            Watcher::<ipc::Service, RecordStatus>::open(&node, services::RECORD_STATUS)
+                .map_err(rt_err)?,
+        );
 
         // The topics are drained every watch period, not on each sample: a listener would make
         // every publish wake the supervisor, which then competes with the stages for a core.
@@ -300,6 +308,7 @@ impl Supervisor {
                         self.on_deadline(topic.as_mut(), now);
                     }
                 }
+                self.on_record_status();
             }
             for (exit, d) in exited {
                 let health_after = told.map(|t| t.saturating_duration_since(exit.reaped));
@@ -354,6 +363,7 @@ impl Supervisor {
         for t in topics.iter_mut() {
             let _ = self.on_samples(t.as_mut(), now);
         }
+        self.on_record_status();
         let faults_while_running = topics
             .iter()
             .find_map(|t| t.counters().alerts.as_ref().map(|a| a.faults_entered));
@@ -363,6 +373,7 @@ impl Supervisor {
         for t in topics.iter_mut() {
             let _ = self.on_samples(t.as_mut(), now);
         }
+        self.on_record_status();
         drop(reaper);
         drop(janitor);
         drop(watch_guard);
@@ -378,6 +389,7 @@ impl Supervisor {
         let mut summary = self.summary(&topics, reason, gave_up);
         summary.faults_entered_while_running = faults_while_running;
         drop(topics);
+        self.record_status = None;
         drop(wake_listener);
         drop(health);
         drop(node);
@@ -418,6 +430,43 @@ impl Supervisor {
             tracing::info!(stage = self.cfg.stages[i].name, "publishing again");
         }
         true
+    }
+
+    /// The recorders' statuses into the machine (their drops and write failures in Health).
+    fn on_record_status(&mut self) {
+        let Some(w) = &self.record_status else {
+            return;
+        };
+        loop {
+            let status = match w.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!(topic = services::RECORD_STATUS, "{e}");
+                    break;
+                }
+            };
+            let before = self.machine.stages.iter().find_map(|s| {
+                s.record
+                    .filter(|r| r.pid == status.pid)
+                    .map(|r| r.write_failed)
+            });
+            let Some(i) = self.machine.record_status(&status) else {
+                continue;
+            };
+            let s = &self.machine.stages[i];
+            let now_failed = s.record.is_some_and(|r| r.write_failed);
+            if now_failed && before != Some(true) {
+                tracing::warn!(
+                    stage = s.cfg.name,
+                    error = %std::io::Error::from_raw_os_error(status.write_error as i32),
+                    not_recorded = status.not_recorded(),
+                    "the recorder cannot write: samples are dropped and counted"
+                );
+            } else if !now_failed && before == Some(true) {
+                tracing::info!(stage = s.cfg.name, "the recorder writes again");
+            }
+        }
     }
 
     fn on_deadline(&mut self, topic: &mut dyn Topic, now: Instant) {
@@ -575,6 +624,7 @@ impl Supervisor {
                 for t in topics.iter_mut() {
                     let _ = self.on_samples(t.as_mut(), now);
                 }
+                self.on_record_status();
                 let wait = if killed {
                     Duration::from_secs(5)
                 } else {
@@ -625,6 +675,7 @@ impl Supervisor {
                     deadline_misses: s.deadline_misses,
                     budget_violations: s.budget_violations,
                     last_exit: s.last_exit.clone(),
+                    not_recorded: s.record.map(|r| r.not_recorded()),
                 })
                 .collect(),
             topics: topics.iter().map(|t| t.counters().clone()).collect(),

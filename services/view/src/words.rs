@@ -45,7 +45,7 @@ pub fn alert_reasons(bits: u32, warn_m: f64) -> Vec<String> {
 
 /// The fault bits of a stage in words.
 pub fn stage_faults(bits: u32) -> Vec<&'static str> {
-    const TABLE: [(u32, &str); 9] = [
+    const TABLE: [(u32, &str); 11] = [
         (fault::CRASHED, "crashed"),
         (fault::RESTARTING, "restarting"),
         (fault::DEAD, "dead"),
@@ -58,6 +58,8 @@ pub fn stage_faults(bits: u32) -> Vec<&'static str> {
             fault::SOURCE_REFUSED,
             "source refuses it (check credentials, host, firmware)",
         ),
+        (fault::NOT_RECORDING, "cannot write (disk full or failing)"),
+        (fault::DROPPING, "samples not recorded"),
     ];
     TABLE
         .iter()

@@ -72,6 +72,14 @@ pub mod fault {
     /// Its hardware source refuses it permanently (login refused, unknown host, wrong
     /// firmware; which, in `StageHealth::source_errors`): retrying will not cure it.
     pub const SOURCE_REFUSED: u32 = 1 << 8;
+    /// A recorder that cannot write (disk full, I/O error, a directory it cannot create: the
+    /// error in `StageHealth::write_error`): it drops and counts every sample
+    /// (`StageHealth::dropped`) and tries a new file every second. A recorder is an observer:
+    /// shown, never an alert FAULT.
+    pub const NOT_RECORDING: u32 = 1 << 9;
+    /// Samples were not recorded since the last Health (queue full: the disk did not keep up; a
+    /// write failed; overwritten before the recorder read them): `StageHealth::dropped` grew.
+    pub const DROPPING: u32 = 1 << 10;
 }
 
 /// Kinds of stage (`StageHealth::flags`).
@@ -114,7 +122,13 @@ pub struct StageHealth {
     /// The source stage only: [`crate::arm_state::source_error`] bits of its newest sample (permanent
     /// errors of the hardware: login refused, unknown host, wrong firmware); 0 = none.
     pub source_errors: u32,
-    pub _pad_end: [u8; 4],
+    /// A recorder only: the OS error (errno) of its failed write while [`fault::NOT_RECORDING`]
+    /// is set (28 = no space left on the device); 0 = none, or not an OS error.
+    pub write_error: u32,
+    /// A recorder only: samples of the pipeline it did not record so far (every process of the
+    /// stage together): dropped because its queue was full or a write failed, or overwritten in
+    /// its subscriber buffers before it read them (the recorder's status, `RecordStatus`).
+    pub dropped: u64,
 }
 
 impl StageHealth {
@@ -133,7 +147,8 @@ impl StageHealth {
         rate_hz: 0.0,
         late_outputs: 0,
         source_errors: 0,
-        _pad_end: [0; 4],
+        write_error: 0,
+        dropped: 0,
     };
 
     pub fn new(name: &str) -> Self {

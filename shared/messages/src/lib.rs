@@ -14,6 +14,7 @@ pub mod geometry;
 pub mod health;
 pub mod neural;
 pub mod reason;
+pub mod record;
 pub mod services;
 pub mod stamps;
 pub mod topics;
@@ -25,6 +26,7 @@ pub use clock::monotonic_ns;
 pub use geometry::{ArmGeometry, MODEL_POINTS};
 pub use health::{Health, InputStatus, StageHealth, StageStatus, MAX_STAGES, STAGE_NAME_LEN};
 pub use neural::{NeuralClearance, MODEL_NAME_LEN};
+pub use record::{RecordStatus, RECORD_TOPICS};
 pub use stamps::{Stage, Stamps};
 pub use topics::{Payload, Topic};
 

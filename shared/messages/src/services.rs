@@ -11,6 +11,10 @@ pub const NEURAL_CLEARANCE: &str = Topic::NeuralClearance.name();
 pub const ALERT: &str = Topic::Alert.name();
 pub const HEALTH: &str = Topic::Health.name();
 
+/// The recorder's status, read by the supervisor ([`crate::RecordStatus`]); not a pipeline
+/// topic (not in [`ALL`], no stage reads it, the recorder does not record it: Health carries it).
+pub const RECORD_STATUS: &str = "clearance/record_status";
+
 pub const ALL: [&str; 6] = [
     ARM_STATE,
     ARM_GEOMETRY,

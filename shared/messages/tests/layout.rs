@@ -22,8 +22,12 @@ fn sizes_and_alignment_are_stable() {
         8 + 8 + 40 + 8 + 8 + 32 + 8 + 16
     );
     assert_eq!(size_of::<Alert>(), 8 + 8 + 40 + 24 + 16 + 24);
-    assert_eq!(size_of::<StageHealth>(), 80);
-    assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 80 * MAX_STAGES);
+    assert_eq!(size_of::<StageHealth>(), 88);
+    assert_eq!(size_of::<Health>(), 8 + 8 + 40 + 8 + 88 * MAX_STAGES);
+    assert_eq!(
+        size_of::<RecordStatus>(),
+        8 + 8 + 4 + 4 + 4 + 4 + 8 + 4 * 8 * RECORD_TOPICS
+    );
     for a in [
         align_of::<ArmState>(),
         align_of::<ArmGeometry>(),
@@ -31,6 +35,7 @@ fn sizes_and_alignment_are_stable() {
         align_of::<NeuralClearance>(),
         align_of::<Alert>(),
         align_of::<Health>(),
+        align_of::<RecordStatus>(),
     ] {
         assert_eq!(a, 8);
     }
