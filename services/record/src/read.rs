@@ -61,10 +61,12 @@ impl Ending {
 /// damaged length field makes the reader try to allocate it (an abort, not an error).
 pub const RECORD_LIMIT: usize = 256 << 20;
 
-/// The reader's options everywhere: chunk CRCs checked, record sizes bounded.
+/// The reader's options everywhere: chunk CRCs checked before any message of the chunk is
+/// handed out (a chunk cut short by a crash or a full disk gives none of its messages: only
+/// whole, checked chunks are read), record sizes bounded.
 pub fn reader_options() -> LinearReaderOptions {
     LinearReaderOptions::default()
-        .with_validate_chunk_crcs(true)
+        .with_prevalidate_chunk_crcs(true)
         .with_record_length_limit(RECORD_LIMIT)
 }
 

@@ -76,6 +76,22 @@ fn round_trip_counts_and_replay_samples() {
     assert!(McapFile::create(&path, &topics(), &options()).is_err());
 }
 
+/// Where each Chunk record ends (MCAP: 8 magic bytes, then records of opcode u8, length u64
+/// LE, content; a Chunk is opcode 0x06).
+fn chunk_ends(bytes: &[u8]) -> Vec<usize> {
+    let mut ends = Vec::new();
+    let mut pos = 8;
+    while pos + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        let end = pos + 9 + len;
+        if bytes[pos] == 0x06 && end <= bytes.len() {
+            ends.push(end);
+        }
+        pos = end;
+    }
+    ends
+}
+
 #[test]
 fn a_file_left_by_a_crash_reads_up_to_its_last_chunk() {
     let dir = tempfile::tempdir().unwrap();
@@ -85,17 +101,32 @@ fn a_file_left_by_a_crash_reads_up_to_its_last_chunk() {
     assert_eq!(ending, Ending::Truncated);
     assert_eq!(samples.len(), 3000, "everything flushed is readable");
 
-    // Cut anywhere: never a panic, always a prefix of the samples, always "truncated".
+    // Cut anywhere: never a panic, always a prefix of the samples, always "truncated", and
+    // exactly the samples of the chunks before the cut (none of the chunk it cuts).
     let bytes = std::fs::read(&path).unwrap();
     let cut = dir.path().join("cut.mcap");
+    let ends = chunk_ends(&bytes);
+    assert!(ends.len() > 10, "{} chunks", ends.len());
+    let read_to = |len: usize| {
+        std::fs::write(&cut, &bytes[..len]).unwrap();
+        read_arm_states(&cut)
+    };
     let mut last = 0;
     for len in (0..bytes.len()).step_by(bytes.len() / 37 + 1) {
-        std::fs::write(&cut, &bytes[..len]).unwrap();
-        match read_arm_states(&cut) {
+        match read_to(len) {
             Ok((s, e)) => {
                 assert_eq!(e, Ending::Truncated, "cut at {len}");
                 assert!(s.len() >= last, "cut at {len}");
                 last = s.len();
+                let whole = ends.iter().copied().filter(|&e| e <= len).max();
+                if let Some(end) = whole.filter(|&e| e < len) {
+                    let (before, _) = read_to(end).unwrap();
+                    assert_eq!(
+                        s.len(),
+                        before.len(),
+                        "cut at {len}: a message of a cut chunk"
+                    );
+                }
                 for (i, r) in s.iter().enumerate() {
                     assert_eq!(r.state.seq, i as u64 + 1);
                 }
@@ -115,8 +146,21 @@ fn damaged_and_foreign_files_are_named_errors() {
     let path = dir.path().join("good.mcap");
     write(&path, 3000, true);
     let mut bytes = std::fs::read(&path).unwrap();
-    let mid = bytes.len() / 2;
-    for b in &mut bytes[mid..mid + 64] {
+    // 64 bytes in the middle of the chunk nearest the file's middle (its compressed records:
+    // damage between two chunks, in a message index, is not read by a linear reader at all).
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a complete file");
+    let chunk = summary
+        .chunk_indexes
+        .iter()
+        .min_by_key(|c| {
+            (c.chunk_start_offset + c.chunk_length / 2).abs_diff(bytes.len() as u64 / 2)
+        })
+        .expect("chunks");
+    let mid = (chunk.chunk_start_offset + chunk.chunk_length / 2) as usize;
+    assert!(chunk.chunk_length > 1000, "{chunk:?}");
+    for b in &mut bytes[mid - 32..mid + 32] {
         *b ^= 0x5a;
     }
     let bad = dir.path().join("damaged.mcap");
