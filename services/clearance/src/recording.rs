@@ -1,18 +1,20 @@
 //! `clearance recording`: the offline tools over MCAP recordings (docs/recording.md).
 //!
-//! - `summary FILE [--json]`: topics, message counts, seq ranges and gaps, time range, alert
-//!   transitions, and whether the file is complete or was cut short by a crash.
+//! - `summary FILE... [--json] [--published SUMMARY_JSON]`: topics, message counts, seq ranges
+//!   and gaps, time range, alert transitions, and whether the file is complete or was cut short
+//!   by a crash; several files (a rotated session, in order) as one; with the supervisor's
+//!   summary of the run, the lossless check (exit 1 when a published seq is missing).
 //! - `export FILE --topic T -o out.csv`: one topic as CSV for scripting.
 //! - `recover FILE -o OUT`: a complete, indexed copy of what a cut-short file holds.
 //!
 //! A file cut short is read up to its last complete chunk, with a warning; a damaged file (bad
 //! chunk CRC, unparsable record) or a file that is not MCAP is an error naming it.
 
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args as ClapArgs, Subcommand};
 use clearance_record::export::export;
 use clearance_record::recover::recover;
-use clearance_record::summary::summarize;
+use clearance_record::summary::{check_published, published_text, summarize_files};
 use clearance_record::Ending;
 use std::path::PathBuf;
 
@@ -24,12 +26,18 @@ pub struct Args {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Topics, counts, seq gaps, time range and alert transitions of a recording.
+    /// Topics, counts, seq gaps, time range and alert transitions of a recording (several
+    /// files: the parts of one session, in order; a gap between two counts).
     Summary {
-        file: PathBuf,
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
         /// The summary as JSON on stdout.
         #[arg(long)]
         json: bool,
+        /// The supervisor's summary of the same run (`clearance-supervisor --summary-json`):
+        /// every seq it saw published and the recording lacks is counted (exit 1 if any).
+        #[arg(long, value_name = "SUMMARY_JSON")]
+        published: Option<PathBuf>,
     },
     /// Write one topic as CSV: log_time_ns, then the message's fields flattened.
     Export {
@@ -56,21 +64,40 @@ fn warn_truncated(file: &std::path::Path, ending: Ending) {
 
 pub fn run(args: Args) -> Result<()> {
     match args.command {
-        Command::Summary { file, json } => {
-            let s = summarize(&file)?;
+        Command::Summary {
+            files,
+            json,
+            published,
+        } => {
+            let s = summarize_files(&files)?;
+            let checks = match &published {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p)
+                        .with_context(|| format!("read {}", p.display()))?;
+                    let sup: serde_json::Value = serde_json::from_str(&text)
+                        .with_context(|| format!("{}: not JSON", p.display()))?;
+                    Some(check_published(&s, &sup).map_err(|e| anyhow!("{}: {e}", p.display()))?)
+                }
+                None => None,
+            };
             if json {
-                println!("{}", serde_json::to_string_pretty(&s)?);
+                let mut v = serde_json::to_value(&s)?;
+                if let Some(c) = &checks {
+                    v["published"] = serde_json::to_value(c)?;
+                }
+                println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
                 print!("{}", s.to_text());
+                if let Some(c) = &checks {
+                    print!("{}", published_text(c));
+                }
             }
-            warn_truncated(
-                &file,
-                if s.complete {
-                    Ending::Complete
-                } else {
-                    Ending::Truncated
-                },
-            );
+            for f in &s.truncated_files {
+                warn_truncated(std::path::Path::new(f), Ending::Truncated);
+            }
+            if checks.is_some_and(|c| c.iter().any(|c| c.missing() > 0)) {
+                std::process::exit(1);
+            }
         }
         Command::Export {
             file,

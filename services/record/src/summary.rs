@@ -1,5 +1,8 @@
 //! `clearance recording summary`: per topic the message count, seq range and gaps, log-time range
-//! and order, and the alert transitions; whether the file is complete.
+//! and order, and the alert transitions; whether the file is complete. Several files (the parts
+//! of a rotated session, in order) are one session: a gap at a file boundary is a gap. With the
+//! supervisor's summary of the run ([`check_published`]), the seqs the pipeline published before
+//! the first or after the last recorded one count as missing too: the lossless check.
 
 use crate::read::{for_each_message, seq_of, Ending, ReadError};
 use clearance_messages::services;
@@ -39,20 +42,57 @@ pub struct Transition {
 
 #[derive(Clone, Debug, Serialize)]
 pub struct RecordingSummary {
+    /// The file, or the files joined with " + ".
     pub file: String,
+    /// Every file is complete (finished with its summary and footer).
     pub complete: bool,
+    /// The files cut short (a crash, a failed write): read up to their last complete chunk.
+    pub truncated_files: Vec<String>,
     pub messages: u64,
     pub topics: Vec<TopicSummary>,
     pub alert_transitions: Vec<Transition>,
 }
 
 pub fn summarize(path: &Path) -> Result<RecordingSummary, ReadError> {
+    summarize_files(&[path])
+}
+
+/// The summary of a session recorded in `paths`, in order.
+pub fn summarize_files<P: AsRef<Path>>(paths: &[P]) -> Result<RecordingSummary, ReadError> {
     let mut topics: Vec<TopicSummary> = Vec::new();
     let mut transitions = Vec::new();
     let mut state: Option<String> = None;
     let mut total = 0u64;
-    let ending = for_each_message(path, |m| {
-        total += 1;
+    let mut truncated = Vec::new();
+    for path in paths {
+        let path = path.as_ref();
+        let ending = summarize_one(path, &mut topics, &mut transitions, &mut state, &mut total)?;
+        if ending == Ending::Truncated {
+            truncated.push(path.display().to_string());
+        }
+    }
+    Ok(RecordingSummary {
+        file: paths
+            .iter()
+            .map(|p| p.as_ref().display().to_string())
+            .collect::<Vec<_>>()
+            .join(" + "),
+        complete: truncated.is_empty(),
+        truncated_files: truncated,
+        messages: total,
+        topics,
+        alert_transitions: transitions,
+    })
+}
+
+fn summarize_one(
+    path: &Path,
+    topics: &mut Vec<TopicSummary>,
+    transitions: &mut Vec<Transition>,
+    state: &mut Option<String>,
+    total: &mut u64,
+) -> Result<Ending, ReadError> {
+    for_each_message(path, |m| {
         let i = match topics.iter().position(|t| t.topic == m.topic) {
             Some(i) => i,
             None => {
@@ -72,6 +112,7 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary, ReadError> {
         }
         t.last_log_ns = m.log_time;
         t.messages += 1;
+        *total += 1;
         if let Some(seq) = seq_of(m.data) {
             match t.last_seq {
                 None if seq == 0 => t.seq_repeats += 1,
@@ -107,17 +148,10 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary, ReadError> {
                         })
                         .unwrap_or_default(),
                 });
-                state = Some(to);
+                *state = Some(to);
             }
         }
         Ok(())
-    })?;
-    Ok(RecordingSummary {
-        file: path.display().to_string(),
-        complete: ending == Ending::Complete,
-        messages: total,
-        topics,
-        alert_transitions: transitions,
     })
 }
 
@@ -125,15 +159,15 @@ impl RecordingSummary {
     pub fn to_text(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "recording {}", self.file);
-        let _ = writeln!(
-            s,
-            "  {}",
-            if self.complete {
-                Ending::Complete.describe()
-            } else {
-                Ending::Truncated.describe()
+        if self.complete {
+            let _ = writeln!(s, "  {}", Ending::Complete.describe());
+        } else if self.truncated_files.len() == 1 && !self.file.contains(" + ") {
+            let _ = writeln!(s, "  {}", Ending::Truncated.describe());
+        } else {
+            for f in &self.truncated_files {
+                let _ = writeln!(s, "  {f}: {}", Ending::Truncated.describe());
             }
-        );
+        }
         let t0 = self
             .topics
             .iter()
@@ -197,4 +231,111 @@ impl RecordingSummary {
         }
         s
     }
+}
+
+/// One topic of the lossless check: what the pipeline published (the supervisor's count of the
+/// run) against what the recording holds.
+#[derive(Clone, Debug, Serialize)]
+pub struct PublishedCheck {
+    pub topic: String,
+    /// The seqs the supervisor saw published: first..=last, and how many distinct.
+    pub published_first: u64,
+    pub published_last: u64,
+    pub published_seqs: u64,
+    /// Seqs the supervisor's own subscriber missed (a gap there too means the pipeline did not
+    /// publish them, or the supervisor fell behind).
+    pub published_lost: u64,
+    /// In the recording: messages, and seqs missing inside it, before its first or after its
+    /// last recorded seq (against the published range).
+    pub messages: u64,
+    pub missing_inside: u64,
+    pub missing_before: u64,
+    pub missing_after: u64,
+}
+
+impl PublishedCheck {
+    pub fn missing(&self) -> u64 {
+        self.missing_inside + self.missing_before + self.missing_after
+    }
+}
+
+/// The recording against the supervisor's summary of the same run (`--summary-json`: its
+/// `topics`, each with `topic`, `first_seq`, `last_seq`, `seqs`): per published topic, every seq
+/// missing from the recording. The supervisor's own Health is not among them (the recorder
+/// starts after its first publications): its gaps are in the summary's topics.
+pub fn check_published(
+    rec: &RecordingSummary,
+    supervisor_summary: &serde_json::Value,
+) -> Result<Vec<PublishedCheck>, String> {
+    let topics = supervisor_summary["topics"]
+        .as_array()
+        .ok_or("the supervisor's summary has no topics (is it its --summary-json?)")?;
+    let mut out = Vec::new();
+    for t in topics {
+        let name = t["topic"].as_str().ok_or("a topic without a name")?;
+        let n = |k: &str| t[k].as_u64().ok_or(format!("{name}: no {k}"));
+        let (first, last, seqs) = (n("first_seq")?, n("last_seq")?, n("seqs")?);
+        if seqs == 0 {
+            continue;
+        }
+        let ours = rec.topics.iter().find(|r| r.topic == name);
+        let (messages, inside, before, after) = match ours {
+            Some(r) if r.first_seq.is_some() => (
+                r.messages,
+                r.missing_seqs,
+                r.first_seq.unwrap_or(0).saturating_sub(first),
+                last.saturating_sub(r.last_seq.unwrap_or(0)),
+            ),
+            _ => (0, 0, last - first + 1, 0),
+        };
+        out.push(PublishedCheck {
+            topic: name.to_owned(),
+            published_first: first,
+            published_last: last,
+            published_seqs: seqs,
+            published_lost: t["lost"].as_u64().unwrap_or(0),
+            messages,
+            missing_inside: inside,
+            missing_before: before,
+            missing_after: after,
+        });
+    }
+    Ok(out)
+}
+
+/// The lossless check in words: a row per topic, then the verdict.
+pub fn published_text(checks: &[PublishedCheck]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "  against the run's supervisor summary (seqs published; missing from the recording inside its\n  range, before its first and after its last seq):\n  {:<28} {:>19} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8}",
+        "topic", "published", "seqs", "sup.lost", "messages", "inside", "before", "after"
+    );
+    for c in checks {
+        let _ = writeln!(
+            s,
+            "  {:<28} {:>19} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8}",
+            c.topic,
+            format!("{}..{}", c.published_first, c.published_last),
+            c.published_seqs,
+            c.published_lost,
+            c.messages,
+            c.missing_inside,
+            c.missing_before,
+            c.missing_after
+        );
+    }
+    let missing: u64 = checks.iter().map(PublishedCheck::missing).sum();
+    if missing == 0 {
+        let _ = writeln!(
+            s,
+            "  lossless: every seq of every published topic is in the recording"
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "  NOT LOSSLESS: {missing} published seqs are missing from the recording"
+        );
+    }
+    s
 }
