@@ -17,6 +17,9 @@ use clearance_supervisor::iox::{self, Isolation};
 use iceoryx2::prelude::*;
 
 pub mod browser;
+pub mod pipeline_toml;
+
+pub use pipeline_toml::Pipeline;
 
 static RUN_COUNTER: AtomicU32 = AtomicU32::new(0);
 
@@ -297,4 +300,50 @@ pub fn state_at(transitions: &[LoggedTransition], seq: u64) -> &str {
         .take_while(|t| t.seq <= seq)
         .last()
         .map_or("FAULT", |t| t.to.as_str())
+}
+
+/// The files of the run's `recordings/` folder (the recorder's), sorted by name: by start time
+/// and part.
+pub fn recordings(run: &Run) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(run.dir.join("recordings"))
+        .map(|d| d.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    files.sort();
+    files
+}
+
+/// The independent reader's view of an MCAP file: the Python `mcap` package
+/// (tests/python/check_mcap.py, in .venv-test, set up by scripts/setup-test-python), as JSON.
+/// `stream`: read without the summary section (a file cut short has none).
+pub fn python_mcap(file: &Path, stream: bool) -> serde_json::Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let setup = Command::new(root.join("scripts/setup-test-python"))
+        .output()
+        .expect("run scripts/setup-test-python");
+    assert!(
+        setup.status.success(),
+        "scripts/setup-test-python failed:\n{}",
+        String::from_utf8_lossy(&setup.stderr)
+    );
+    let mut cmd = Command::new(root.join(".venv-test/bin/python"));
+    cmd.arg(root.join("tests/python/check_mcap.py")).arg(file);
+    if stream {
+        cmd.arg("--stream");
+    }
+    let o = cmd.output().expect("run check_mcap.py");
+    assert!(
+        o.status.success(),
+        "check_mcap.py {}:\n{}",
+        file.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("check_mcap.py prints JSON")
+}
+
+/// The seqs of `topic` in a [`python_mcap`] answer, in file order.
+pub fn python_seqs(py: &serde_json::Value, topic: &str) -> Vec<u64> {
+    py["topics"][topic]["seqs"]
+        .as_array()
+        .map(|a| a.iter().filter_map(serde_json::Value::as_u64).collect())
+        .unwrap_or_default()
 }

@@ -7,7 +7,9 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use clearance_alert::{offline, AlertConfig, AnalyticalInput, OfflineSample, RateInput};
-use clearance_e2e::{config_dir, read_event_log, state_at, HealthWatch, LoggedTransition, Run};
+use clearance_e2e::{
+    config_dir, read_event_log, state_at, HealthWatch, LoggedTransition, Pipeline, Run,
+};
 use clearance_kinematics::Scene;
 use clearance_messages::health::fault;
 use clearance_messages::{services, Alert, AlertState};
@@ -16,72 +18,7 @@ use clearance_supervisor::iox;
 /// A pipeline file for `run`: the mock (or replay) acquire with `acquire` keys, fk, distance and
 /// alert (no neural estimate), event log and recording in the run's folder.
 fn pipeline(run: &Run, acquire: &str, restart: &str) -> String {
-    let dir = run.dir.display();
-    format!(
-        r#"
-[acquire]
-{acquire}
-wait_for_subscribers = 2
-start_delay_ms = 1000
-
-[fk]
-health_stage = "acquire"
-
-[distance]
-health_stage = "fk"
-radii = "gen3"
-
-[alert]
-use_neural = false
-event_log = "{dir}/alert-events.jsonl"
-sound = "null"
-status = "off"
-staleness_limit_ms = 500
-analytical_budget_us = 500000
-health_deadline_ms = 2000
-
-[supervisor]
-tick_ms = 50
-drain_ms = 500
-budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}
-
-[[supervisor.stages]]
-name = "acquire"
-binary = "clearance-acquire"
-publishes = "clearance/arm_state"
-deadline_ms = 500
-hop_budget_us = 2000000
-finishes_run = true
-restart = {{ {restart} }}
-
-[[supervisor.stages]]
-name = "fk"
-binary = "clearance-fk"
-inputs = ["clearance/arm_state"]
-publishes = "clearance/arm_geometry"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ {restart} }}
-
-[[supervisor.stages]]
-name = "distance"
-binary = "clearance-distance"
-inputs = ["clearance/arm_geometry"]
-publishes = "clearance/clearance"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ {restart} }}
-
-[[supervisor.stages]]
-name = "alert"
-binary = "clearance-alert"
-inputs = ["clearance/clearance"]
-publishes = "clearance/alert"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ {restart} }}
-"#
-    )
+    Pipeline::new(run, acquire).restart(restart).render()
 }
 
 const NO_RESTART: &str = r#"mode = "never""#;

@@ -4,11 +4,13 @@
 //! readable file and the restart starts a new one; a damaged file is a clear error.
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use clearance_e2e::{binary, config_dir, read_event_log, HealthWatch, LoggedTransition, Run};
+use clearance_e2e::{
+    binary, config_dir, python_mcap as python_read, python_seqs as seqs, read_event_log,
+    recordings, HealthWatch, LoggedTransition, Pipeline, Run,
+};
 use clearance_messages::services;
 use clearance_record::summary::summarize;
 use serde_json::Value;
@@ -16,86 +18,7 @@ use serde_json::Value;
 /// The pipeline of the run (mock or replay acquire, fk, distance, alert without the neural
 /// estimate) plus the recorder writing into the run's folder. `record_restart`: its restart policy.
 fn pipeline(run: &Run, acquire: &str, record_restart: &str) -> String {
-    let dir = run.dir.display();
-    format!(
-        r#"
-[acquire]
-{acquire}
-# fk, the supervisor and the recorder
-wait_for_subscribers = 3
-start_delay_ms = 1000
-
-[fk]
-health_stage = "acquire"
-
-[distance]
-health_stage = "fk"
-radii = "gen3"
-
-[alert]
-use_neural = false
-event_log = "{dir}/alert-events.jsonl"
-sound = "null"
-status = "off"
-staleness_limit_ms = 500
-analytical_budget_us = 500000
-health_deadline_ms = 2000
-
-[record]
-dir = "{dir}/recordings"
-flush_ms = 200
-fsync = false
-
-[supervisor]
-tick_ms = 50
-drain_ms = 500
-budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}
-
-[[supervisor.stages]]
-name = "acquire"
-binary = "clearance-acquire"
-publishes = "clearance/arm_state"
-deadline_ms = 500
-hop_budget_us = 2000000
-finishes_run = true
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "fk"
-binary = "clearance-fk"
-inputs = ["clearance/arm_state"]
-publishes = "clearance/arm_geometry"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "distance"
-binary = "clearance-distance"
-inputs = ["clearance/arm_geometry"]
-publishes = "clearance/clearance"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "alert"
-binary = "clearance-alert"
-inputs = ["clearance/clearance"]
-publishes = "clearance/alert"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-# Last: stopped last, so it records everything the others published.
-[[supervisor.stages]]
-name = "record"
-binary = "clearance-record"
-inputs = ["clearance/arm_state"]
-observer = true
-restart = {{ {record_restart} }}
-"#
-    )
+    Pipeline::new(run, acquire).record(record_restart).render()
 }
 
 fn scenario(name: &str) -> String {
@@ -104,14 +27,6 @@ fn scenario(name: &str) -> String {
         .join(name)
         .display()
         .to_string()
-}
-
-fn recordings(run: &Run) -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(run.dir.join("recordings"))
-        .map(|d| d.flatten().map(|e| e.path()).collect())
-        .unwrap_or_default();
-    files.sort();
-    files
 }
 
 fn run_to_end(run: &mut Run) -> Vec<LoggedTransition> {
@@ -127,39 +42,6 @@ fn on_samples(log: &[LoggedTransition]) -> Vec<(u64, String, String)> {
         .filter(|t| t.source == "analytical" || t.source == "neural")
         .map(|t| (t.seq, t.from.clone(), t.to.clone()))
         .collect()
-}
-
-/// The Python reader's view of `file` (JSON, see tests/python/check_mcap.py).
-fn python_read(file: &Path, stream: bool) -> Value {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let setup = Command::new(root.join("scripts/setup-test-python"))
-        .output()
-        .expect("run scripts/setup-test-python");
-    assert!(
-        setup.status.success(),
-        "scripts/setup-test-python failed:\n{}",
-        String::from_utf8_lossy(&setup.stderr)
-    );
-    let mut cmd = Command::new(root.join(".venv-test/bin/python"));
-    cmd.arg(root.join("tests/python/check_mcap.py")).arg(file);
-    if stream {
-        cmd.arg("--stream");
-    }
-    let o = cmd.output().unwrap();
-    assert!(
-        o.status.success(),
-        "check_mcap.py {}:\n{}",
-        file.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout).unwrap()
-}
-
-fn seqs(py: &Value, topic: &str) -> Vec<u64> {
-    py["topics"][topic]["seqs"]
-        .as_array()
-        .map(|a| a.iter().filter_map(Value::as_u64).collect())
-        .unwrap_or_default()
 }
 
 #[test]

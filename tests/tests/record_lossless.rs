@@ -11,143 +11,23 @@
 //! figure is a measurement: docs/recording.md).
 
 use std::collections::BTreeSet;
-use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 
-use clearance_e2e::{config_dir, Run};
+use clearance_e2e::{config_dir, python_mcap, python_seqs as seqs, recordings, Pipeline, Run};
 use clearance_messages::services;
-use serde_json::Value;
 
 fn pipeline(run: &Run) -> String {
-    let dir = run.dir.display();
     let scenario = config_dir().join("scenarios/fast_approach.toml");
-    let model = config_dir().join("../models/clearance-axis.onnx");
-    format!(
-        r#"
-[acquire]
-backend = "mock"
-scenario = "{scenario}"
-rate_hz = 250
-
-[fk]
-health_stage = "acquire"
-
-[distance]
-health_stage = "fk"
-radii = "gen3"
-
-[infer]
-health_stage = "acquire"
-model = "{model}"
-
-[alert]
-event_log = "{dir}/alert-events.jsonl"
-sound = "null"
-status = "off"
-staleness_limit_ms = 500
-analytical_budget_us = 500000
-neural_budget_us = 500000
-health_deadline_ms = 2000
-
-[record]
-dir = "{dir}/recordings"
-flush_ms = 200
-fsync = false
-
-[supervisor]
-tick_ms = 50
-drain_ms = 500
-budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}
-
-[[supervisor.stages]]
-name = "acquire"
-binary = "clearance-acquire"
-publishes = "clearance/arm_state"
-deadline_ms = 1000
-hop_budget_us = 2000000
-finishes_run = true
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "fk"
-binary = "clearance-fk"
-inputs = ["clearance/arm_state"]
-publishes = "clearance/arm_geometry"
-deadline_ms = 1000
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "distance"
-binary = "clearance-distance"
-inputs = ["clearance/arm_geometry"]
-publishes = "clearance/clearance"
-deadline_ms = 1000
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "infer"
-binary = "clearance-infer"
-inputs = ["clearance/arm_state"]
-publishes = "clearance/neural_clearance"
-deadline_ms = 1000
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "alert"
-binary = "clearance-alert"
-inputs = ["clearance/clearance", "clearance/neural_clearance"]
-publishes = "clearance/alert"
-deadline_ms = 1000
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-# Last: started last (the gate must wait for it) and stopped last (it records everything).
-[[supervisor.stages]]
-name = "record"
-binary = "clearance-record"
-inputs = ["clearance/arm_state"]
-observer = true
-restart = {{ mode = "never" }}
-"#,
-        scenario = scenario.display(),
-        model = model.display(),
-    )
-}
-
-/// The Python reader's view of `file` (tests/python/check_mcap.py).
-fn python_read(file: &Path) -> Value {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let setup = Command::new(root.join("scripts/setup-test-python"))
-        .output()
-        .expect("run scripts/setup-test-python");
-    assert!(
-        setup.status.success(),
-        "scripts/setup-test-python failed:\n{}",
-        String::from_utf8_lossy(&setup.stderr)
+    let acquire = format!(
+        "backend = \"mock\"\nscenario = \"{}\"\nrate_hz = 250",
+        scenario.display()
     );
-    let o = Command::new(root.join(".venv-test/bin/python"))
-        .arg(root.join("tests/python/check_mcap.py"))
-        .arg(file)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "check_mcap.py {}:\n{}",
-        file.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout).unwrap()
-}
-
-fn seqs(py: &Value, topic: &str) -> Vec<u64> {
-    py["topics"][topic]["seqs"]
-        .as_array()
-        .map(|a| a.iter().filter_map(Value::as_u64).collect())
-        .unwrap_or_default()
+    Pipeline::new(run, &acquire)
+        .without_start_gate()
+        .deadline_ms(1000)
+        .infer()
+        .record(r#"mode = "never""#)
+        .render()
 }
 
 #[test]
@@ -158,14 +38,9 @@ fn a_quiet_run_is_recorded_without_losing_a_sample() {
     let code = run.wait_supervisor(Duration::from_secs(120)).unwrap();
     assert_eq!(code, 0, "{}", run.logs());
     let summary = run.summary().unwrap();
-    let mut files: Vec<_> = std::fs::read_dir(run.dir.join("recordings"))
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .collect();
-    files.sort();
+    let files = recordings(&run);
     assert_eq!(files.len(), 1, "{files:?}\n{}", run.logs());
-    let py = python_read(&files[0]);
+    let py = python_mcap(&files[0], false);
     assert_eq!(py["complete"], true, "{py}");
 
     // The scenario: 6 s at 250 Hz.

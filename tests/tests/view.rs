@@ -12,7 +12,7 @@ use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::time::{Duration, Instant};
 
 use clearance_e2e::browser::{http_get, screenshot_dir, Browser};
-use clearance_e2e::{config_dir, read_event_log, HealthWatch, LoggedTransition, Run};
+use clearance_e2e::{config_dir, read_event_log, HealthWatch, LoggedTransition, Pipeline, Run};
 use clearance_messages::{services, Alert, AlertState, Clearance, Health};
 use clearance_supervisor::iox;
 use serde_json::Value;
@@ -44,92 +44,17 @@ impl Ports {
 /// are deterministic), plus the view when `view` is set. `drain_ms`: how long the pipeline
 /// runs on after the source stopped.
 fn pipeline(run: &Run, ports: &Ports, view: bool, drain_ms: u64) -> String {
-    let dir = run.dir.display();
     let scenario = config_dir().join("scenarios/approach.toml");
-    let scenario = scenario.display();
-    let (page, foxglove) = (ports.page, ports.foxglove);
-    let view_stage = if view {
-        r#"
-[[supervisor.stages]]
-name = "view"
-binary = "clearance-view"
-observer = true
-restart = { mode = "on-failure", backoff_ms = 100, backoff_max_ms = 1000, max_restarts = 20 }
-"#
+    let acquire = format!(
+        "backend = \"mock\"\nscenario = \"{}\"\nat_end = \"exit\"",
+        scenario.display()
+    );
+    let p = Pipeline::new(run, &acquire).drain_ms(drain_ms);
+    if view {
+        p.view(ports.page, ports.foxglove).render()
     } else {
-        ""
-    };
-    format!(
-        r#"
-[acquire]
-backend = "mock"
-scenario = "{scenario}"
-wait_for_subscribers = 2
-start_delay_ms = 1000
-at_end = "exit"
-
-[fk]
-health_stage = "acquire"
-
-[distance]
-health_stage = "fk"
-radii = "gen3"
-
-[alert]
-use_neural = false
-event_log = "{dir}/alert-events.jsonl"
-sound = "null"
-status = "off"
-staleness_limit_ms = 500
-analytical_budget_us = 500000
-health_deadline_ms = 2000
-
-[view]
-bind = "{page}"
-foxglove_bind = "{foxglove}"
-
-[supervisor]
-tick_ms = 50
-drain_ms = {drain_ms}
-budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}
-
-[[supervisor.stages]]
-name = "acquire"
-binary = "clearance-acquire"
-publishes = "clearance/arm_state"
-deadline_ms = 500
-hop_budget_us = 2000000
-finishes_run = true
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "fk"
-binary = "clearance-fk"
-inputs = ["clearance/arm_state"]
-publishes = "clearance/arm_geometry"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "distance"
-binary = "clearance-distance"
-inputs = ["clearance/arm_geometry"]
-publishes = "clearance/clearance"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-
-[[supervisor.stages]]
-name = "alert"
-binary = "clearance-alert"
-inputs = ["clearance/clearance"]
-publishes = "clearance/alert"
-deadline_ms = 500
-hop_budget_us = 2000000
-restart = {{ mode = "never" }}
-{view_stage}"#
-    )
+        p.render()
+    }
 }
 
 /// Polls the view's /frame.json until it answers; the frame.
