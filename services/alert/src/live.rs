@@ -27,6 +27,8 @@ use std::time::Duration;
 pub struct Summary {
     pub alerts_published: u64,
     pub transitions: u64,
+    /// Clearance samples found on a missed deadline: their notification never woke the stage.
+    pub taken_on_deadline: u64,
     pub policy: Counters,
 }
 
@@ -252,21 +254,38 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
                     keep(taken.map(|_| ()).map_err(Into::into));
                 }
             };
-            if id.has_event_from(&clearance_guard) {
-                clearance_in.drain(|c| {
+            let event = id.has_event_from(&clearance_guard);
+            let missed = id.has_missed_deadline(&clearance_guard);
+            let tick = id.has_event_from(&tick_guard);
+            // Clearance is drained on its deadline and on the tick too: iceoryx2 can lose a
+            // listener's wake-up for good (shared/runtime/tests/lost_wakeup.rs), and a drain
+            // takes what waits and re-arms the listener.
+            if event || missed || tick {
+                let taken = clearance_in.drain(|c| {
                     take_neural(&mut f, &mut keep);
                     keep(f.analytical(c));
                 })?;
-            } else {
+                if missed && taken > 0 {
+                    if f.summary.taken_on_deadline == 0 {
+                        tracing::warn!(
+                            samples = taken,
+                            "Clearance samples waited without a wake-up (a lost notification): taken on the deadline"
+                        );
+                    }
+                    f.summary.taken_on_deadline += taken as u64;
+                }
+            }
+            if !event {
                 take_neural(&mut f, &mut keep);
-                if id.has_missed_deadline(&clearance_guard) {
+                if missed {
                     keep(f.tick(clearance_in.publishers() > 0));
                 }
             }
-            if id.has_event_from(&health_guard) {
+            // Health likewise on the tick (a lost wake-up there would look like silent Health).
+            if id.has_event_from(&health_guard) || tick {
                 health_in.drain(|h| keep(f.health(h)))?;
             }
-            if id.has_event_from(&tick_guard) {
+            if tick {
                 keep(f.tick(clearance_in.publishers() > 0));
             }
             keep(f.after());

@@ -278,13 +278,15 @@ impl Supervisor {
             let mut watch = false;
             for w in wakes.drain(..) {
                 match w {
-                    Wake::Notified => {
-                        let _ = wake_listener.try_wait(|_| {});
-                    }
+                    Wake::Notified => {}
                     Wake::Tick => tick = true,
                     Wake::Watch => watch = true,
                 }
             }
+            // Every pass, not only when it woke us: iceoryx2 can lose a listener's wake-up for
+            // good until it is drained (shared/runtime/tests/lost_wakeup.rs); the exits are
+            // read below in every pass all the same.
+            let _ = wake_listener.try_wait(|_| {});
             // A death first: the machine decides and Health says it before anything else of this
             // pass (a topic drain, a log line, a restart: each may wait on the file system).
             let mut exited = Vec::new();

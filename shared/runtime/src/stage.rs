@@ -8,6 +8,8 @@
 //! - input deadline missed: publish nothing, log once per silence (a warning only while the
 //!   pipeline runs: at info before the first sample and once the source stopped), count it;
 //!   resume on the next fresh sample (downstream deadlines turn the silence into FAULT);
+//! - a silent input is drained every [`REARM`] although nothing woke the stage: iceoryx2 can lose
+//!   a listener's wake-up for good (tests/lost_wakeup.rs), and a drain re-arms it;
 //! - a gap in `seq` (samples lost upstream): the output carries reason SEQ_GAP (invalid);
 //!   a smaller `seq` than before is a restarted source and starts a new stream;
 //! - the watched upstream stage dead or restarting in Health: outputs carry UPSTREAM_DOWN.
@@ -160,7 +162,17 @@ pub struct RunSummary {
     /// while polling.
     pub anticipated: u64,
     pub anticipation_hits: u64,
+    /// Input samples found by the re-arm check ([`REARM`]) rather than woken for: their
+    /// notification was lost.
+    pub taken_on_rearm: u64,
 }
+
+/// How often a silent input is drained although no notification woke the stage. iceoryx2 can
+/// lose a listener's wake-up for good (tests/lost_wakeup.rs): the samples go on arriving and
+/// nothing wakes the WaitSet until the listener is drained. With this check a lost wake-up
+/// costs at most this long, a counted budget overrun, not a blind pipeline; at 1 kHz it never
+/// fires while samples flow. The input's own deadline (`input_deadline_ms`) is kept apart.
+pub const REARM: Duration = Duration::from_millis(2);
 
 /// Tracks `seq` continuity of the input.
 #[derive(Debug, Default)]
@@ -229,7 +241,7 @@ where
         .create::<S>()
         .map_err(iox("create waitset"))?;
     let input_guard = ws
-        .attach_deadline(input.listener(), settings.input_deadline())
+        .attach_deadline(input.listener(), settings.input_deadline().min(REARM))
         .map_err(iox(format!("attach deadline on {}", T::INPUT)))?;
     let health_guard = match &health {
         Some(h) => Some(
@@ -263,7 +275,9 @@ where
         // Kept only for an anticipating stage: the others need no per-sample bookkeeping.
         forecast: anticipation.map(|_| Forecast::default()),
         anticipated: None,
+        quiet_since_ns: monotonic_ns(),
     };
+    let deadline_ns = settings.input_deadline().as_nanos() as u64;
     let mut wait_error = None;
     loop {
         // With anticipation, the wait ends `lead` before the next sample is due at the latest.
@@ -280,7 +294,13 @@ where
                 if event || missed {
                     drained = input.drain(|sample| flow.on_sample(sample))?;
                 }
-                if missed && drained == 0 {
+                if drained > 0 && missed {
+                    flow.on_rearm(drained);
+                }
+                let now = monotonic_ns();
+                if missed && drained == 0 && now.saturating_sub(flow.quiet_since_ns) >= deadline_ns
+                {
+                    flow.quiet_since_ns = now;
                     let publishers = input
                         .publishers()
                         .min(source.dynamic_config().number_of_publishers());
@@ -385,6 +405,8 @@ struct Flow<'a, S: IoxService, T: Stage> {
     forecast: Option<Forecast>,
     /// The due time of the latest anticipation.
     anticipated: Option<u64>,
+    /// The last input sample, or the last missed deadline counted since.
+    quiet_since_ns: u64,
 }
 
 impl<S: IoxService, T: Stage> Flow<'_, S, T> {
@@ -423,13 +445,27 @@ impl<S: IoxService, T: Stage> Flow<'_, S, T> {
         }
         let mut out = self.stage.process(sample);
         *out.reason_mut() |= extra;
-        out.stamps_mut().set(T::STAGE, monotonic_ns());
+        let now = monotonic_ns();
+        out.stamps_mut().set(T::STAGE, now);
+        self.quiet_since_ns = now;
         match self.output.publish(out) {
             Ok(()) => self.summary.published += 1,
             Err(e) => {
                 self.failure.get_or_insert(e);
             }
         }
+    }
+
+    /// Samples that waited without a wake-up, taken by the re-arm check: count, log the first.
+    fn on_rearm(&mut self, samples: usize) {
+        if self.summary.taken_on_rearm == 0 {
+            tracing::warn!(
+                stage = self.name,
+                samples,
+                "input samples waited without a wake-up (a lost notification): taken by the re-arm check"
+            );
+        }
+        self.summary.taken_on_rearm += samples as u64;
     }
 
     /// The input's deadline passed with nothing received: count it, log once per silence.

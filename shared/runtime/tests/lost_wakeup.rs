@@ -1,0 +1,232 @@
+//! iceoryx2 0.10 can lose a listener's wake-up for good, and `Input::drain` re-arms it.
+//!
+//! An event's listener has a notification state in shared memory beside its Unix datagram
+//! socket: a notifier sends a datagram only when the state was not NOTIFIED yet, and the listener
+//! resets the state to IDLE *before* it empties its socket. A notification sent in between leaves
+//! the state NOTIFIED with its datagram already taken: from then on every notify() returns Ok
+//! without sending, the socket never becomes readable, and a WaitSet never wakes for that
+//! listener again, until somebody calls try_wait on it. Seen once in a 10-minute 1 kHz run on the
+//! 2-vCPU VM (the alert stage blind for 285 s while distance published every sample): so every
+//! stage drains its main input also on its deadline and tick wake-ups (docs/pipeline.md).
+//!
+//! The race is reproduced here by taking the datagram out of the listener's socket by hand.
+
+use clearance_messages::{
+    monotonic_ns, services, ArmState, Clearance, SourceKind, Stage as StageId,
+};
+use clearance_runtime::{
+    config::unique_suffix, create_node, run_stage, Input, Isolation, Output, Shutdown, Stage,
+    StageSettings,
+};
+use iceoryx2::prelude::*;
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::Mutex;
+use std::time::Duration;
+
+/// The tests take datagrams out of this process's sockets: one at a time.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn isolated_config() -> iceoryx2::config::Config {
+    Isolation {
+        prefix: Some(format!("lw{}_", unique_suffix())),
+        root: None,
+    }
+    .iox_config()
+    .unwrap()
+}
+
+/// Takes one datagram out of the listener's socket without touching its state: what the
+/// listener's own emptying does when a notification races it.
+fn steal_the_datagram(input: &Input<ipc::Service, ArmState>) -> bool {
+    // SAFETY: the descriptor stays the listener's; it is only read from.
+    steal_from(unsafe { input.listener().file_descriptor().native_handle() })
+}
+
+fn steal_from(fd: i32) -> bool {
+    let mut buf = [0u8; 16];
+    // SAFETY: recv writes at most buf.len() bytes into buf.
+    let n = unsafe { libc::recv(fd, buf.as_mut_ptr().cast(), buf.len(), libc::MSG_DONTWAIT) };
+    n > 0
+}
+
+/// Whether the WaitSet wakes for the listener within `timeout`.
+fn wakes(
+    ws: &WaitSet<ipc::Service>,
+    guard: &WaitSetGuard<ipc::Service>,
+    timeout: Duration,
+) -> bool {
+    let mut woke = false;
+    ws.wait_and_process_once_with_timeout(
+        |id| {
+            woke |= id.has_event_from(guard);
+            CallbackProgression::Continue
+        },
+        timeout,
+    )
+    .unwrap();
+    woke
+}
+
+#[test]
+fn a_lost_wake_up_is_permanent_until_the_input_is_drained() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = isolated_config();
+    let node = create_node::<ipc::Service>("lost_wakeup", &cfg).unwrap();
+    let input = Input::<ipc::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
+    let output = Output::<ipc::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
+    let ws = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let guard = ws.attach_notification(input.listener()).unwrap();
+    let sample = |seq| ArmState::empty(seq, SourceKind::Mock);
+    let wait = Duration::from_millis(100);
+
+    // The normal case: a sample wakes the WaitSet, a drain takes it.
+    output.publish(sample(1)).unwrap();
+    assert!(wakes(&ws, &guard, wait));
+    assert_eq!(input.drain(|_| {}).unwrap(), 1);
+
+    // The race: the state says NOTIFIED, the datagram is gone.
+    output.publish(sample(2)).unwrap();
+    assert!(
+        steal_the_datagram(&input),
+        "the notification sent a datagram"
+    );
+    assert!(!wakes(&ws, &guard, wait));
+    // Every later sample is published and notified (Ok), and still nothing wakes the WaitSet:
+    // a stage that reads its input only when woken is blind from here on.
+    for seq in 3..=5 {
+        output.publish(sample(seq)).unwrap();
+    }
+    assert!(
+        !wakes(&ws, &guard, wait),
+        "iceoryx2 no longer loses the wake-up: update the docs"
+    );
+
+    // A drain on any other wake-up (a deadline, a tick) takes every waiting sample and re-arms
+    // the listener: the next sample wakes the WaitSet again.
+    let mut seqs = Vec::new();
+    assert_eq!(input.drain(|s| seqs.push(s.seq)).unwrap(), 4);
+    assert_eq!(seqs, [2, 3, 4, 5]);
+    output.publish(sample(6)).unwrap();
+    assert!(wakes(&ws, &guard, wait));
+    assert_eq!(input.drain(|_| {}).unwrap(), 1);
+}
+
+/// A stage that holds `process` for the seqs the test names, until told to go on.
+struct Held {
+    hold: Vec<u64>,
+    held: Sender<u64>,
+    go: Receiver<()>,
+}
+
+impl Stage for Held {
+    type In = ArmState;
+    type Out = Clearance;
+    const STAGE: StageId = StageId::Distance;
+    const INPUT: &'static str = services::ARM_STATE;
+    const OUTPUT: &'static str = services::CLEARANCE;
+
+    fn process(&mut self, s: &ArmState) -> Clearance {
+        if self.hold.contains(&s.seq) {
+            self.held.send(s.seq).unwrap();
+            self.go.recv().unwrap();
+        }
+        Clearance::invalid(s.seq, s.t_acquired_ns, s.stamps, s.reason)
+    }
+}
+
+/// Every socket of this process but `keep` gives up one waiting datagram; how many did.
+fn steal_from_every_socket_but(keep: i32) -> usize {
+    let mut stolen = 0;
+    for entry in std::fs::read_dir("/proc/self/fd").unwrap().flatten() {
+        let Ok(fd) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let is_socket = std::fs::read_link(entry.path())
+            .map(|l| l.to_string_lossy().starts_with("socket:"))
+            .unwrap_or(false);
+        if fd != keep && is_socket && steal_from(fd) {
+            stolen += 1;
+        }
+    }
+    stolen
+}
+
+#[test]
+fn a_stage_whose_wake_up_was_lost_takes_its_input_within_the_rearm_check() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = isolated_config();
+    let shutdown = Shutdown::new();
+    // An input deadline far beyond the wait below: only the re-arm check can take the sample.
+    let settings = StageSettings {
+        input_deadline_ms: 10_000,
+        tick_ms: 10_000,
+        health_stage: String::new(),
+    };
+    let node = create_node::<ipc::Service>("rearm_driver", &cfg).unwrap();
+    let out = Input::<ipc::Service, Clearance>::open(&node, services::CLEARANCE).unwrap();
+    let arm = Output::<ipc::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
+    // SAFETY: only compared.
+    let ours = unsafe { out.listener().file_descriptor().native_handle() };
+    let (held_tx, held) = channel();
+    let (go, go_rx) = channel();
+    let (cfg2, sd2) = (cfg.clone(), shutdown.clone());
+    let worker = std::thread::spawn(move || {
+        let node = create_node::<ipc::Service>("rearm_stage", &cfg2).unwrap();
+        let mut stage = Held {
+            hold: vec![1, 2],
+            held: held_tx,
+            go: go_rx,
+        };
+        run_stage(&node, &mut stage, &settings, &sd2)
+    });
+    assert!(arm.wait_for_subscribers(1, Duration::from_secs(10)));
+    let sample = |seq| {
+        let mut s = ArmState::empty(seq, SourceKind::Mock);
+        s.t_acquired_ns = monotonic_ns();
+        s
+    };
+    let wait = Duration::from_secs(5);
+
+    // The stage takes 1 and is held in it; 2 is published meanwhile (no datagram: the
+    // listener's state still says NOTIFIED from 1). Let go: the stage's drain re-arms the
+    // listener and takes 2, and is held in 2, after the re-arm.
+    arm.publish(sample(1)).unwrap();
+    assert_eq!(held.recv_timeout(wait).unwrap(), 1);
+    arm.publish(sample(2)).unwrap();
+    go.send(()).unwrap();
+    assert_eq!(held.recv_timeout(wait).unwrap(), 2);
+    // 3 now sends a datagram (the state was IDLE): taken from the stage's socket before the
+    // stage sees it, the race's outcome. The stage takes 3 itself when let go (it drains its
+    // samples), so the state stays NOTIFIED with nothing to wake it.
+    arm.publish(sample(3)).unwrap();
+    assert_eq!(
+        steal_from_every_socket_but(ours),
+        1,
+        "the stage's listener had the datagram"
+    );
+    go.send(()).unwrap();
+    for seq in 1..=3 {
+        assert_eq!(out.recv_timeout(wait).unwrap().map(|c| c.seq), Some(seq));
+    }
+    // 4 wakes nothing (tested above). The re-arm check drains the silent input within 2 ms
+    // (taking 4, or re-arming the listener before 4 is published, so that 4 wakes the stage):
+    // 4 comes long before the 10 s input deadline, which was all that drained it before.
+    arm.publish(sample(4)).unwrap();
+    let t0 = std::time::Instant::now();
+    let got = out
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .map(|c| c.seq);
+    let took = t0.elapsed();
+    assert_eq!(got, Some(4), "the stage did not take 4 within 5 s");
+    assert!(
+        took < Duration::from_secs(2),
+        "4 came after {took:?}: only the input deadline took it"
+    );
+    shutdown.request();
+    let summary = worker.join().unwrap().unwrap();
+    assert_eq!(summary.deadline_misses, 0, "{summary:?}");
+}
