@@ -21,6 +21,9 @@ pub struct TopicSummary {
     pub missing_seqs: u64,
     /// Places where seqs are missing.
     pub gaps: u64,
+    /// The missing seqs, as inclusive ranges (for the lossless check).
+    #[serde(skip)]
+    pub gap_ranges: Vec<[u64; 2]>,
     /// Times the seq went backwards (its publisher restarted).
     pub seq_restarts: u64,
     /// Messages with seq 0 or the previous seq again (the alert's decisions on silence).
@@ -120,6 +123,7 @@ fn summarize_one(
                 Some(last) if seq > last + 1 => {
                     t.missing_seqs += seq - last - 1;
                     t.gaps += 1;
+                    t.gap_ranges.push([last + 1, seq - 1]);
                 }
                 Some(last) if seq == last || seq == 0 => t.seq_repeats += 1,
                 Some(last) if seq < last => t.seq_restarts += 1,
@@ -246,9 +250,13 @@ pub struct PublishedCheck {
     /// publish them, or the supervisor fell behind).
     pub published_lost: u64,
     /// In the recording: messages, and seqs missing inside it, before its first or after its
-    /// last recorded seq (against the published range).
+    /// last recorded seq (against the published range). `missing_inside` leaves out the seqs
+    /// the supervisor's subscriber did not see either (`unpublished`): as a rule never published,
+    /// e.g. infer's estimate for an ArmState it lost in a stall (its next output says SEQ_GAP).
+    /// When the supervisor's gap list was cut (`gaps_truncated`) nothing is left out.
     pub messages: u64,
     pub missing_inside: u64,
+    pub unpublished: u64,
     pub missing_before: u64,
     pub missing_after: u64,
 }
@@ -279,14 +287,18 @@ pub fn check_published(
             continue;
         }
         let ours = rec.topics.iter().find(|r| r.topic == name);
-        let (messages, inside, before, after) = match ours {
-            Some(r) if r.first_seq.is_some() => (
-                r.messages,
-                r.missing_seqs,
-                r.first_seq.unwrap_or(0).saturating_sub(first),
-                last.saturating_sub(r.last_seq.unwrap_or(0)),
-            ),
-            _ => (0, 0, last - first + 1, 0),
+        let (messages, inside, unpublished, before, after) = match ours {
+            Some(r) if r.first_seq.is_some() => {
+                let unseen = supervisor_gaps(t, name)?.map_or(0, |g| overlap(&r.gap_ranges, g));
+                (
+                    r.messages,
+                    r.missing_seqs - unseen,
+                    unseen,
+                    r.first_seq.unwrap_or(0).saturating_sub(first),
+                    last.saturating_sub(r.last_seq.unwrap_or(0)),
+                )
+            }
+            _ => (0, 0, 0, last - first + 1, 0),
         };
         out.push(PublishedCheck {
             topic: name.to_owned(),
@@ -296,6 +308,7 @@ pub fn check_published(
             published_lost: t["lost"].as_u64().unwrap_or(0),
             messages,
             missing_inside: inside,
+            unpublished,
             missing_before: before,
             missing_after: after,
         });
@@ -303,18 +316,57 @@ pub fn check_published(
     Ok(out)
 }
 
+/// A topic's gap ranges in the supervisor's summary, sorted by their first seq; None when the
+/// list was cut (then no seq may be taken for unpublished).
+fn supervisor_gaps(t: &serde_json::Value, name: &str) -> Result<Option<Vec<[u64; 2]>>, String> {
+    if t["gaps_truncated"].as_bool() == Some(true) {
+        return Ok(None);
+    }
+    let mut gaps = Vec::new();
+    for g in t["gaps"].as_array().map(Vec::as_slice).unwrap_or_default() {
+        match (g[0].as_u64(), g[1].as_u64()) {
+            (Some(a), Some(b)) if a <= b => gaps.push([a, b]),
+            _ => {
+                return Err(format!(
+                    "{name}: a gap that is no [first, last] seq range: {g}"
+                ))
+            }
+        }
+    }
+    gaps.sort_unstable();
+    Ok(Some(gaps))
+}
+
+/// How many seqs of the ranges `ours` lie in the sorted ranges `theirs` (each of ours counted
+/// at most once per seq when theirs overlap, as after a restarted stream).
+fn overlap(ours: &[[u64; 2]], theirs: Vec<[u64; 2]>) -> u64 {
+    let mut n = 0;
+    for &[a, b] in ours {
+        let start = theirs.partition_point(|g| g[1] < a);
+        let mut covered_to = a; // the first seq of [a, b] not yet counted
+        for &[c, d] in theirs[start..].iter().take_while(|g| g[0] <= b) {
+            let (lo, hi) = (c.max(covered_to), d.min(b));
+            if lo <= hi {
+                n += hi - lo + 1;
+                covered_to = hi + 1;
+            }
+        }
+    }
+    n
+}
+
 /// The lossless check in words: a row per topic, then the verdict.
 pub fn published_text(checks: &[PublishedCheck]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "  against the run's supervisor summary (seqs published; missing from the recording inside its\n  range, before its first and after its last seq):\n  {:<28} {:>19} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8}",
-        "topic", "published", "seqs", "sup.lost", "messages", "inside", "before", "after"
+        "  against the run's supervisor summary (seqs published; missing from the recording inside its\n  range, before its first and after its last seq; unpubl.: missing here and at the supervisor,\n  never published):\n  {:<28} {:>19} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8} {:>8}",
+        "topic", "published", "seqs", "sup.lost", "messages", "inside", "before", "after", "unpubl."
     );
     for c in checks {
         let _ = writeln!(
             s,
-            "  {:<28} {:>19} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8}",
+            "  {:<28} {:>19} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8} {:>8}",
             c.topic,
             format!("{}..{}", c.published_first, c.published_last),
             c.published_seqs,
@@ -322,10 +374,18 @@ pub fn published_text(checks: &[PublishedCheck]) -> String {
             c.messages,
             c.missing_inside,
             c.missing_before,
-            c.missing_after
+            c.missing_after,
+            c.unpublished
         );
     }
     let missing: u64 = checks.iter().map(PublishedCheck::missing).sum();
+    let unpublished: u64 = checks.iter().map(|c| c.unpublished).sum();
+    if unpublished > 0 {
+        let _ = writeln!(
+            s,
+            "  {unpublished} seqs are missing here and at the supervisor alike (never published: a stage's\n  output for an input it lost; counted in the stage's seq gaps), not counted as missing"
+        );
+    }
     if missing == 0 {
         let _ = writeln!(
             s,
@@ -338,4 +398,112 @@ pub fn published_text(checks: &[PublishedCheck]) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn recorded(topic: &str, first: u64, last: u64, gaps: &[[u64; 2]]) -> RecordingSummary {
+        let missing: u64 = gaps.iter().map(|g| g[1] - g[0] + 1).sum();
+        RecordingSummary {
+            file: "run.mcap".into(),
+            complete: true,
+            truncated_files: Vec::new(),
+            messages: last - first + 1 - missing,
+            topics: vec![TopicSummary {
+                topic: topic.into(),
+                messages: last - first + 1 - missing,
+                first_seq: Some(first),
+                last_seq: Some(last),
+                missing_seqs: missing,
+                gaps: gaps.len() as u64,
+                gap_ranges: gaps.to_vec(),
+                ..TopicSummary::default()
+            }],
+            alert_transitions: Vec::new(),
+        }
+    }
+
+    fn supervisor(
+        topic: &str,
+        first: u64,
+        last: u64,
+        gaps: serde_json::Value,
+    ) -> serde_json::Value {
+        let mut t = serde_json::json!({
+            "topic": topic, "first_seq": first, "last_seq": last, "seqs": last - first + 1, "lost": 0,
+        });
+        if !gaps.is_null() {
+            t["gaps"] = gaps;
+        }
+        serde_json::json!({ "topics": [t] })
+    }
+
+    #[test]
+    fn seqs_no_subscriber_saw_are_unpublished_not_missing() {
+        // infer lost ArmState 101..=105 and 300 in stalls: its estimates for them never existed,
+        // and the supervisor saw the same gaps. The recorder alone missed 200..=201.
+        let rec = recorded("n", 1, 1000, &[[101, 105], [200, 201], [300, 300]]);
+        let sup = supervisor("n", 1, 1000, serde_json::json!([[101, 105], [300, 300]]));
+        let c = &check_published(&rec, &sup).unwrap()[0];
+        assert_eq!((c.missing_inside, c.unpublished, c.missing()), (2, 6, 2));
+        let text = published_text(std::slice::from_ref(c));
+        assert!(text.contains("NOT LOSSLESS: 2 published seqs"), "{text}");
+        assert!(
+            text.contains("6 seqs are missing here and at the supervisor"),
+            "{text}"
+        );
+
+        let sup = supervisor(
+            "n",
+            1,
+            1000,
+            serde_json::json!([[101, 105], [200, 201], [300, 300]]),
+        );
+        let c = &check_published(&rec, &sup).unwrap()[0];
+        assert_eq!((c.missing(), c.unpublished), (0, 8));
+        assert!(published_text(std::slice::from_ref(c)).contains("lossless: every seq"));
+    }
+
+    #[test]
+    fn a_partial_overlap_counts_only_the_shared_seqs() {
+        // The supervisor missed 95..=102 and 104..=110, the recorder 100..=107: 100-102 and
+        // 104-107 no one saw, 103 only the recorder missed.
+        let rec = recorded("n", 1, 500, &[[100, 107]]);
+        let sup = supervisor("n", 1, 500, serde_json::json!([[104, 110], [95, 102]]));
+        let c = &check_published(&rec, &sup).unwrap()[0];
+        assert_eq!((c.missing_inside, c.unpublished), (1, 7));
+        // Overlapping ranges of theirs (two streams) count a seq once.
+        assert_eq!(overlap(&[[10, 20]], vec![[5, 15], [12, 30]]), 11);
+        assert_eq!(overlap(&[[10, 20], [40, 41]], vec![[21, 39]]), 0);
+    }
+
+    #[test]
+    fn without_the_supervisors_whole_gap_list_every_missing_seq_counts() {
+        let rec = recorded("n", 1, 1000, &[[101, 105]]);
+        let mut sup = supervisor("n", 1, 1000, serde_json::json!([[101, 105]]));
+        sup["topics"][0]["gaps_truncated"] = true.into();
+        let c = &check_published(&rec, &sup).unwrap()[0];
+        assert_eq!((c.missing_inside, c.unpublished), (5, 0));
+        // An older summary without gaps: the same.
+        let sup = supervisor("n", 1, 1000, serde_json::Value::Null);
+        let c = &check_published(&rec, &sup).unwrap()[0];
+        assert_eq!((c.missing_inside, c.unpublished), (5, 0));
+        // The ends are still judged against the published range.
+        let sup = supervisor("n", 1, 1003, serde_json::json!([[101, 105]]));
+        let c = &check_published(&rec, &sup).unwrap()[0];
+        assert_eq!((c.missing_inside, c.missing_after, c.missing()), (0, 3, 3));
+    }
+
+    #[test]
+    fn a_malformed_gap_is_an_error_naming_the_topic() {
+        let rec = recorded("n", 1, 10, &[]);
+        let sup = supervisor("n", 1, 10, serde_json::json!([[7, 3]]));
+        let e = check_published(&rec, &sup).unwrap_err();
+        assert!(
+            e.contains("n: a gap that is no [first, last] seq range: [7,3]"),
+            "{e}"
+        );
+    }
 }

@@ -134,6 +134,10 @@ pub struct Drained {
     pub lost: u64,
 }
 
+/// How many gap ranges a topic's counters keep (a run that loses more has a worse problem than
+/// its exact list; the count `lost` stays exact).
+pub const MAX_GAP_RANGES: usize = 4096;
+
 /// Counters of one topic, for Health and the summary.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct TopicCounters {
@@ -145,6 +149,14 @@ pub struct TopicCounters {
     pub seqs: u64,
     /// Samples missing by seq (gaps seen by the supervisor's subscriber).
     pub lost: u64,
+    /// The missing seqs themselves, as inclusive ranges, the first [`MAX_GAP_RANGES`] of them:
+    /// what the recorder's lossless check subtracts (a seq no subscriber saw was, as a rule,
+    /// never published, e.g. a stage's output for an input it lost).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub gaps: Vec<[u64; 2]>,
+    /// More gaps than [`MAX_GAP_RANGES`]: `gaps` holds only the first ones.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub gaps_truncated: bool,
     pub first_seq: u64,
     pub last_seq: u64,
     pub deadline_misses: u64,
@@ -187,6 +199,13 @@ impl TopicCounters {
         } else {
             seq.saturating_sub(self.last_seq + 1)
         };
+        if lost > 0 {
+            if self.gaps.len() < MAX_GAP_RANGES {
+                self.gaps.push([self.last_seq + 1, seq - 1]);
+            } else {
+                self.gaps_truncated = true;
+            }
+        }
         if first || seq != self.last_seq {
             self.seqs += 1;
         }
@@ -452,5 +471,25 @@ mod tests {
         // A real gap.
         lost += c.account_seq(5);
         assert_eq!(lost, 32);
+        // Every gap as a range of the missing seqs, for the recorder's lossless check.
+        assert_eq!(c.gaps, vec![[101, 130], [3, 4]]);
+        assert!(!c.gaps_truncated);
+    }
+
+    #[test]
+    fn the_gap_list_is_bounded_and_says_when_it_is_cut() {
+        let mut c = TopicCounters::default();
+        let mut lost = 0;
+        for k in 0..(super::MAX_GAP_RANGES as u64 + 10) {
+            lost += c.account_seq(1 + 2 * k);
+        }
+        assert_eq!(c.gaps.len(), super::MAX_GAP_RANGES);
+        assert_eq!(c.gaps[0], [2, 2]);
+        assert!(c.gaps_truncated);
+        assert_eq!(
+            lost,
+            super::MAX_GAP_RANGES as u64 + 9,
+            "the count stays exact"
+        );
     }
 }
