@@ -27,7 +27,8 @@ use std::time::Duration;
 pub struct Summary {
     pub alerts_published: u64,
     pub transitions: u64,
-    /// Clearance samples found on a missed deadline: their notification never woke the stage.
+    /// Clearance samples found on a missed deadline, not by a wake-up: a lost notification, or
+    /// one no sooner than the check (a stalled vCPU wakes to both).
     pub taken_on_deadline: u64,
     pub policy: Counters,
 }
@@ -269,7 +270,7 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
                     if f.summary.taken_on_deadline == 0 {
                         tracing::warn!(
                             samples = taken,
-                            "Clearance samples waited without a wake-up (a lost notification): taken on the deadline"
+                            "Clearance samples found on the staleness check, not by a wake-up (a lost or late notification)"
                         );
                     }
                     f.summary.taken_on_deadline += taken as u64;

@@ -163,7 +163,7 @@ pub struct RunSummary {
     pub anticipated: u64,
     pub anticipation_hits: u64,
     /// Input samples found by the re-arm check ([`REARM`]) rather than woken for: their
-    /// notification was lost.
+    /// notification was lost, or came no sooner than the check (a stalled vCPU wakes to both).
     pub taken_on_rearm: u64,
 }
 
@@ -462,7 +462,7 @@ impl<S: IoxService, T: Stage> Flow<'_, S, T> {
             tracing::warn!(
                 stage = self.name,
                 samples,
-                "input samples waited without a wake-up (a lost notification): taken by the re-arm check"
+                "input samples found by the re-arm check, not by a wake-up (a lost or late notification)"
             );
         }
         self.summary.taken_on_rearm += samples as u64;
