@@ -103,7 +103,7 @@ pub fn ipc_subscribe(iso: &Isolation, timeout_s: f64) -> Result<()> {
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| anyhow!("WaitSet: {e:?}"))?;
-    let guard = ws
+    let _guard = ws
         .attach_notification(&w.listener)
         .map_err(|e| anyhow!("attach: {e:?}"))?;
     let mut lat = Latency::new("ipc floor (raw hop)", u64::MAX);
@@ -112,28 +112,27 @@ pub fn ipc_subscribe(iso: &Isolation, timeout_s: f64) -> Result<()> {
     let mut done = false;
     let end = Instant::now() + Duration::from_secs_f64(timeout_s);
     while !done && Instant::now() < end {
+        // A wake-up of the listener or the timeout: the drain below takes what came either way.
         ws.wait_and_process_once_with_timeout(
-            |id| {
-                if id.has_event_from(&guard) {
-                    let _ = w.listener.try_wait(|_| {});
-                    while let Ok(Some(s)) = w.subscriber.receive() {
-                        let now = monotonic_ns();
-                        if s.seq == END_SEQ {
-                            done = true;
-                            break;
-                        }
-                        if last_seq != 0 && s.seq > last_seq + 1 {
-                            lost += s.seq - last_seq - 1;
-                        }
-                        last_seq = s.seq;
-                        lat.record(now.saturating_sub(s.t_acquired_ns));
-                    }
-                }
-                CallbackProgression::Continue
-            },
+            |_| CallbackProgression::Continue,
             Duration::from_millis(100),
         )
         .map_err(|e| anyhow!("wait: {e:?}"))?;
+        // Drained after a timeout too: iceoryx2 can lose a listener's wake-up for good until it
+        // is drained (docs/pipeline.md, "A lost wake-up"); such samples count, late, as they are.
+        let _ = w.listener.try_wait(|_| {});
+        while let Ok(Some(s)) = w.subscriber.receive() {
+            let now = monotonic_ns();
+            if s.seq == END_SEQ {
+                done = true;
+                break;
+            }
+            if last_seq != 0 && s.seq > last_seq + 1 {
+                lost += s.seq - last_seq - 1;
+            }
+            last_seq = s.seq;
+            lat.record(now.saturating_sub(s.t_acquired_ns));
+        }
     }
     let mut r = lat.report();
     r.budget_us = 0.0;
