@@ -289,7 +289,7 @@ pub fn check_published(
         let ours = rec.topics.iter().find(|r| r.topic == name);
         let (messages, inside, unpublished, before, after) = match ours {
             Some(r) if r.first_seq.is_some() => {
-                let unseen = supervisor_gaps(t, name)?.map_or(0, |g| overlap(&r.gap_ranges, g));
+                let unseen = supervisor_gaps(t, name)?.map_or(0, |g| overlap(&r.gap_ranges, &g));
                 (
                     r.messages,
                     r.missing_seqs - unseen,
@@ -339,7 +339,7 @@ fn supervisor_gaps(t: &serde_json::Value, name: &str) -> Result<Option<Vec<[u64;
 
 /// How many seqs of the ranges `ours` lie in the sorted ranges `theirs` (each of ours counted
 /// at most once per seq when theirs overlap, as after a restarted stream).
-fn overlap(ours: &[[u64; 2]], theirs: Vec<[u64; 2]>) -> u64 {
+fn overlap(ours: &[[u64; 2]], theirs: &[[u64; 2]]) -> u64 {
     let mut n = 0;
     for &[a, b] in ours {
         let start = theirs.partition_point(|g| g[1] < a);
@@ -475,8 +475,8 @@ mod tests {
         let c = &check_published(&rec, &sup).unwrap()[0];
         assert_eq!((c.missing_inside, c.unpublished), (1, 7));
         // Overlapping ranges of theirs (two streams) count a seq once.
-        assert_eq!(overlap(&[[10, 20]], vec![[5, 15], [12, 30]]), 11);
-        assert_eq!(overlap(&[[10, 20], [40, 41]], vec![[21, 39]]), 0);
+        assert_eq!(overlap(&[[10, 20]], &[[5, 15], [12, 30]]), 11);
+        assert_eq!(overlap(&[[10, 20], [40, 41]], &[[21, 39]]), 0);
     }
 
     #[test]

@@ -25,14 +25,6 @@ use crate::summary::{StageSummary, StopReason, Summary};
 /// Service the reaper and the signal handler notify to wake the main loop at once.
 const WAKE_SERVICE: &str = "clearance/supervisor_wake";
 
-/// What woke the main loop.
-enum Wake {
-    /// The watch period: drain the topics, check their deadlines.
-    Watch,
-    Tick,
-    Notified,
-}
-
 pub struct Options {
     pub config_path: PathBuf,
     /// Stages listed with `enabled = false` to start in this run.
@@ -250,23 +242,20 @@ impl Supervisor {
         let mut stop_reason = None;
         let mut drain_until: Option<Instant> = None;
         let mut ended = None;
-        let mut wakes = Vec::new();
         while stop_reason.is_none() {
             let now = Instant::now();
             let mut timeout = self.machine.timeout(now, self.cfg.tick());
             if let Some(d) = drain_until {
                 timeout = timeout.min(d.saturating_duration_since(now));
             }
-            wakes.clear();
+            // A notification (the reaper, a signal) only ends the wait: its listener is drained
+            // below and the exits are read in every pass. The watch period drains the topics and
+            // checks their deadlines.
+            let (mut tick, mut watch) = (false, false);
             ws.wait_and_process_once_with_timeout(
                 |id| {
-                    if id.has_event_from(&wake_guard) {
-                        wakes.push(Wake::Notified);
-                    } else if id.has_event_from(&tick_guard) {
-                        wakes.push(Wake::Tick);
-                    } else if id.has_event_from(&watch_guard) {
-                        wakes.push(Wake::Watch);
-                    }
+                    tick |= id.has_event_from(&tick_guard);
+                    watch |= id.has_event_from(&watch_guard);
                     CallbackProgression::Continue
                 },
                 timeout,
@@ -274,15 +263,6 @@ impl Supervisor {
             .map_err(|e| ipc(anyhow!("WaitSet wait: {e:?}")))?;
 
             let now = Instant::now();
-            let mut tick = false;
-            let mut watch = false;
-            for w in wakes.drain(..) {
-                match w {
-                    Wake::Notified => {}
-                    Wake::Tick => tick = true,
-                    Wake::Watch => watch = true,
-                }
-            }
             // Every pass, not only when it woke us: iceoryx2 can lose a listener's wake-up for
             // good until it is drained (shared/runtime/tests/lost_wakeup.rs); the exits are
             // read below in every pass all the same.

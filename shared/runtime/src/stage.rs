@@ -297,14 +297,16 @@ where
                 if drained > 0 && missed {
                     flow.on_rearm(drained);
                 }
-                let now = monotonic_ns();
-                if missed && drained == 0 && now.saturating_sub(flow.quiet_since_ns) >= deadline_ns
-                {
-                    flow.quiet_since_ns = now;
-                    let publishers = input
-                        .publishers()
-                        .min(source.dynamic_config().number_of_publishers());
-                    flow.on_missed_deadline(settings.input_deadline_ms, publishers);
+                // The clock only on a silent check, never per sample.
+                if missed && drained == 0 {
+                    let now = monotonic_ns();
+                    if now.saturating_sub(flow.quiet_since_ns) >= deadline_ns {
+                        flow.quiet_since_ns = now;
+                        let publishers = input
+                            .publishers()
+                            .min(source.dynamic_config().number_of_publishers());
+                        flow.on_missed_deadline(settings.input_deadline_ms, publishers);
+                    }
                 }
                 if let (Some(h), Some(g)) = (&health, &health_guard) {
                     if id.has_event_from(g) {

@@ -11,13 +11,12 @@
 //!
 //! The race is reproduced here by taking the datagram out of the listener's socket by hand.
 
+mod common;
 use clearance_messages::{
     monotonic_ns, services, ArmState, Clearance, SourceKind, Stage as StageId,
 };
-use clearance_runtime::{
-    config::unique_suffix, create_node, run_stage, Input, Isolation, Output, Shutdown, Stage,
-    StageSettings,
-};
+use clearance_runtime::{create_node, run_stage, Input, Output, Shutdown, Stage, StageSettings};
+use common::isolated_config;
 use iceoryx2::prelude::*;
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::Mutex;
@@ -25,15 +24,6 @@ use std::time::Duration;
 
 /// The tests take datagrams out of this process's sockets: one at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-fn isolated_config() -> iceoryx2::config::Config {
-    Isolation {
-        prefix: Some(format!("lw{}_", unique_suffix())),
-        root: None,
-    }
-    .iox_config()
-    .unwrap()
-}
 
 /// Takes one datagram out of the listener's socket without touching its state: what the
 /// listener's own emptying does when a notification races it.
@@ -70,7 +60,7 @@ fn wakes(
 #[test]
 fn a_lost_wake_up_is_permanent_until_the_input_is_drained() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let cfg = isolated_config();
+    let cfg = isolated_config("lw");
     let node = create_node::<ipc::Service>("lost_wakeup", &cfg).unwrap();
     let input = Input::<ipc::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
     let output = Output::<ipc::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
@@ -157,7 +147,7 @@ fn steal_from_every_socket_but(keep: i32) -> usize {
 #[test]
 fn a_stage_whose_wake_up_was_lost_takes_its_input_within_the_rearm_check() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let cfg = isolated_config();
+    let cfg = isolated_config("lw");
     let shutdown = Shutdown::new();
     // An input deadline far beyond the wait below: only the re-arm check can take the sample.
     let settings = StageSettings {

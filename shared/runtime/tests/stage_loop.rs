@@ -1,14 +1,15 @@
 //! The stage loop in one process over local::Service: stamps, seq gaps, Health, deadlines,
 //! shutdown.
 
+mod common;
 use clearance_messages::{
     geometry::VALID, health::fault, monotonic_ns, reason, services, ArmState, Clearance, Health,
     SourceKind, Stage as StageId, StageHealth, StageStatus,
 };
 use clearance_runtime::{
-    config::unique_suffix, create_node, run_stage, Anticipation, Input, Isolation, Output,
-    Shutdown, Stage, StageSettings,
+    create_node, run_stage, Anticipation, Input, Output, Shutdown, Stage, StageSettings,
 };
+use common::isolated_config;
 use iceoryx2::prelude::*;
 use std::time::Duration;
 
@@ -43,19 +44,9 @@ fn state(seq: u64, q0: f64) -> ArmState {
     s
 }
 
-/// An iceoryx2 config under a prefix of this test's own.
-fn isolated_config() -> iceoryx2::config::Config {
-    Isolation {
-        prefix: Some(format!("rt{}_", unique_suffix())),
-        root: None,
-    }
-    .iox_config()
-    .unwrap()
-}
-
 #[test]
 fn stage_loop_stamps_flags_and_stops() {
-    let cfg = isolated_config();
+    let cfg = isolated_config("rt");
     let shutdown = Shutdown::new();
     let settings = StageSettings {
         input_deadline_ms: 30,
@@ -153,7 +144,7 @@ fn stage_loop_stamps_flags_and_stops() {
 /// the first at info, the second as a missed deadline).
 #[test]
 fn an_input_sees_its_publisher_come_and_go() {
-    let cfg = isolated_config();
+    let cfg = isolated_config("rt");
     let node = create_node::<local::Service>("pub_count", &cfg).unwrap();
     let input = Input::<local::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
     assert_eq!(input.publishers(), 0);
@@ -209,7 +200,7 @@ fn an_anticipating_stage_that_sleeps_between_polls_takes_every_sample_too() {
 
 fn anticipation_takes_every_sample(poll: Duration) {
     use std::sync::atomic::Ordering;
-    let cfg = isolated_config();
+    let cfg = isolated_config("rt");
     let shutdown = Shutdown::new();
     let settings = StageSettings {
         input_deadline_ms: 1000,
