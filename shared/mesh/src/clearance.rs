@@ -9,7 +9,7 @@ use crate::gjk::{signed_distance, Outcome};
 use crate::model::{BodyShape, MeshScene, Part, PartShape};
 use clearance_geometry::closest_points;
 use clearance_kinematics::{BasePose, JOINTS};
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::shape::SupportMap;
 
 /// Most bodies per arm: eight and an instrument.
@@ -117,20 +117,20 @@ impl MeshScene {
             let (fa, fb) = (&fa[a.frame()], &fb[b.frame()]);
             for pa in &a.parts {
                 for pb in &b.parts {
-                    if a.parts.len() > 1 || b.parts.len() > 1 {
-                        let axis = closest_points(
-                            &(fa * pa.bound.a),
-                            &(fa * pa.bound.b),
-                            &(fb * pb.bound.a),
-                            &(fb * pb.bound.b),
-                        )
-                        .distance;
-                        if axis - pa.bound.radius - pb.bound.radius >= best.distance {
-                            continue;
-                        }
+                    let axis = closest_points(
+                        &(fa * pa.bound.a),
+                        &(fa * pa.bound.b),
+                        &(fb * pb.bound.a),
+                        &(fb * pb.bound.b),
+                    );
+                    if axis.distance - pa.bound.radius - pb.bound.radius >= best.distance {
+                        continue;
                     }
                     best.exact_queries += 1;
-                    if let Some((d, wa, wb)) = part_distance(pa, fa, pb, fb, best.distance) {
+                    let hint = axis.on_b - axis.on_a;
+                    if let Some((d, wa, wb)) =
+                        part_distance_from(pa, fa, pb, fb, best.distance, &hint)
+                    {
                         if d < best.distance {
                             best.distance = d;
                             best.body_a = a.body;
@@ -184,10 +184,31 @@ pub fn part_distance(
     fb: &Isometry3<f64>,
     limit: f64,
 ) -> Option<(f64, Point3<f64>, Point3<f64>)> {
+    let axis = closest_points(
+        &(fa * a.bound.a),
+        &(fa * a.bound.b),
+        &(fb * b.bound.a),
+        &(fb * b.bound.b),
+    );
+    part_distance_from(a, fa, b, fb, limit, &(axis.on_b - axis.on_a))
+}
+
+/// [`part_distance`] with GJK's first search direction, world frame, from `a` towards `b`:
+/// the direction between the closest points of the parts' capsule axes, close to the
+/// separating one, so that the first support point already bounds the pair.
+fn part_distance_from(
+    a: &Part,
+    fa: &Isometry3<f64>,
+    b: &Part,
+    fb: &Isometry3<f64>,
+    limit: f64,
+    towards_b: &Vector3<f64>,
+) -> Option<(f64, Point3<f64>, Point3<f64>)> {
     let pos12 = fa.inv_mul(fb);
+    let init = fa.rotation.inverse_transform_vector(towards_b);
     with_support(&a.shape, |ga| {
         with_support(&b.shape, |gb| {
-            match signed_distance(&pos12, ga, gb, limit) {
+            match signed_distance(&pos12, ga, gb, limit, &init) {
                 Outcome::Closest(d, p1, p2) => Some((d, fa * p1, fa * p2)),
                 Outcome::Beyond => None,
             }

@@ -18,8 +18,7 @@
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use parry3d_f64::query::gjk::{self, CSOPoint, VoronoiSimplex};
-use parry3d_f64::query::PointQueryWithLocation;
-use parry3d_f64::shape::{SupportMap, Triangle, TrianglePointLocation};
+use parry3d_f64::shape::SupportMap;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -77,50 +76,45 @@ struct Face {
 }
 
 impl Face {
-    fn new_with_proj(
-        vertices: &[CSOPoint],
-        bcoords: [f64; 3],
-        pts: [usize; 3],
-        adj: [usize; 3],
-    ) -> Self {
+    /// The face through `pts` (counter-clockwise seen from outside) and whether the origin
+    /// projects onto it (then it may be the closest face and goes on the heap).
+    ///
+    /// parry projects the origin with its general point-triangle query; here the barycentric
+    /// coordinates of the projection are the triple products n . (b x c), n . (c x a) and
+    /// n . (a x b) (projecting along n leaves them unchanged): a few multiplications a new
+    /// face, in the loop's hottest path.
+    fn new(vertices: &[CSOPoint], pts: [usize; 3], adj: [usize; 3]) -> (Self, bool) {
+        let [a, b, c] = pts.map(|i| vertices[i].point.coords);
         // A degenerate face gets a zero normal: it is never seen as a closest face and is
         // skipped by the silhouette (as in parry).
-        let normal = parry3d_f64::utils::ccw_face_normal([
-            &vertices[pts[0]].point,
-            &vertices[pts[1]].point,
-            &vertices[pts[2]].point,
-        ])
-        .unwrap_or_else(|| Unit::new_unchecked(Vector3::zeros()));
-        Face {
+        let Some(normal) = Unit::try_new((b - a).cross(&(c - a)), f64::EPSILON) else {
+            let face = Face {
+                pts,
+                adj,
+                normal: Unit::new_unchecked(Vector3::zeros()),
+                bcoords: [0.0; 3],
+                deleted: false,
+            };
+            return (face, false);
+        };
+        let w = [b.cross(&c), c.cross(&a), a.cross(&b)].map(|v| normal.dot(&v));
+        let sum = w[0] + w[1] + w[2];
+        // On an edge counts as inside (rounding must not drop the closest face).
+        let slack = -1e-12 * sum.abs();
+        let inside = sum > 0.0 && w.iter().all(|&wi| wi >= slack);
+        let bcoords = if inside {
+            w.map(|wi| wi.max(0.0) / sum)
+        } else {
+            [0.0; 3]
+        };
+        let face = Face {
             pts,
-            bcoords,
             adj,
             normal,
+            bcoords,
             deleted: false,
-        }
-    }
-
-    fn new(vertices: &[CSOPoint], pts: [usize; 3], adj: [usize; 3]) -> (Self, bool) {
-        let tri = Triangle::new(
-            vertices[pts[0]].point,
-            vertices[pts[1]].point,
-            vertices[pts[2]].point,
-        );
-        let (proj, loc) = tri.project_local_point_and_get_location(&Point3::origin(), true);
-        match loc {
-            TrianglePointLocation::OnVertex(_) | TrianglePointLocation::OnEdge(_, _) => {
-                let eps_tol = f64::EPSILON * 100.0;
-                let bcoords = loc.barycentric_coordinates().unwrap_or([0.0; 3]);
-                (
-                    Self::new_with_proj(vertices, bcoords, pts, adj),
-                    proj.is_inside_eps(&Point3::origin(), eps_tol),
-                )
-            }
-            TrianglePointLocation::OnFace(_, bcoords) => {
-                (Self::new_with_proj(vertices, bcoords, pts, adj), true)
-            }
-            _ => (Self::new_with_proj(vertices, [0.0; 3], pts, adj), false),
-        }
+        };
+        (face, inside)
     }
 
     fn closest_points(&self, vertices: &[CSOPoint]) -> (Point3<f64>, Point3<f64>) {
@@ -147,9 +141,11 @@ impl Face {
         let p1 = &vertices[self.pts[(opp_pt_id + 1) % 3]].point;
         let p2 = &vertices[self.pts[(opp_pt_id + 2) % 3]].point;
         let pt = &vertices[point].point;
-        // True for a zero dot product: degenerate faces (zero normal) are skipped.
+        // True for a zero dot product: degenerate faces (zero normal) are skipped; so is a
+        // face whose new triangle would be degenerate (parry's `is_affinely_dependent`).
+        const EPS: f64 = f64::EPSILON * 100.0;
         (*pt - *p0).dot(&self.normal) >= -gjk::eps_tol()
-            || Triangle::new(*p1, *p2, *pt).is_affinely_dependent()
+            || (p2 - p1).cross(&(pt - p1)).norm_squared() <= EPS * EPS
     }
 }
 
@@ -255,6 +251,7 @@ impl EpaSolver {
                 max_dist = candidate_max_dist;
             }
             if max_dist <= limit_depth {
+                crate::gjk::count(|c| c.epa_beyond += 1);
                 return Epa::Beyond;
             }
             let curr_dist = -face_id.neg_dist;
@@ -264,67 +261,78 @@ impl EpaSolver {
                 return self.result(best_face_id, max_dist);
             }
             old_dist = curr_dist;
-            self.faces[face_id.id].deleted = true;
-
-            let adj_opp_pt_id1 = self.faces[face.adj[0]].next_ccw_pt_id(face.pts[0]);
-            let adj_opp_pt_id2 = self.faces[face.adj[1]].next_ccw_pt_id(face.pts[1]);
-            let adj_opp_pt_id3 = self.faces[face.adj[2]].next_ccw_pt_id(face.pts[2]);
-            self.compute_silhouette(support_point_id, face.adj[0], adj_opp_pt_id1);
-            self.compute_silhouette(support_point_id, face.adj[1], adj_opp_pt_id2);
-            self.compute_silhouette(support_point_id, face.adj[2], adj_opp_pt_id3);
-
-            let first_new_face_id = self.faces.len();
-            if self.silhouette.is_empty() {
+            if !self.expand(face_id.id, support_point_id, curr_dist) {
                 return self.result(best_face_id, max_dist);
             }
-            for i in 0..self.silhouette.len() {
-                let edge = &self.silhouette[i];
-                let (edge_face, opp) = (edge.face_id, edge.opp_pt_id);
-                if self.faces[edge_face].deleted {
-                    continue;
-                }
-                let new_face_id = self.faces.len();
-                let pt_id1 = self.faces[edge_face].pts[(opp + 2) % 3];
-                let pt_id2 = self.faces[edge_face].pts[(opp + 1) % 3];
-                let pts = [pt_id1, pt_id2, support_point_id];
-                let adj = [edge_face, new_face_id + 1, new_face_id.wrapping_sub(1)];
-                let (new_face, inside) = Face::new(&self.vertices, pts, adj);
-                self.faces[edge_face].adj[(opp + 1) % 3] = new_face_id;
-                self.faces.push(new_face);
-                if inside {
-                    let pt = self.vertices[self.faces[new_face_id].pts[0]].point.coords;
-                    let dist = self.faces[new_face_id].normal.dot(&pt);
-                    // Rounding below the face just expanded (a face through the origin) is no
-                    // trouble: it is at that distance.
-                    let dist = if dist >= curr_dist - 1e-12 {
-                        dist.max(curr_dist)
-                    } else {
-                        dist
-                    };
-                    if dist < curr_dist {
-                        // Numerical trouble: what was found so far stands.
-                        return self.result(best_face_id, max_dist);
-                    }
-                    match FaceId::new(new_face_id, -dist) {
-                        Some(id) => self.heap.push(id),
-                        None => return self.result(best_face_id, max_dist),
-                    }
-                }
-            }
-            if first_new_face_id == self.faces.len() {
-                return self.result(best_face_id, max_dist);
-            }
-            self.faces[first_new_face_id].adj[2] = self.faces.len() - 1;
-            if let Some(last) = self.faces.last_mut() {
-                last.adj[1] = first_new_face_id;
-            }
-            self.silhouette.clear();
             iterations += 1;
             if iterations > MAX_ITERATIONS {
                 break;
             }
         }
         self.result(best_face_id, max_dist)
+    }
+
+    /// Replaces the faces that `support_point_id` sees, starting from `face_id` (which it must
+    /// see), by the fan of new faces from the silhouette to it; false on numerical trouble (the
+    /// polytope is then left as it is and the search stops).
+    fn expand(&mut self, face_id: usize, support_point_id: usize, curr_dist: f64) -> bool {
+        self.faces[face_id].deleted = true;
+        let face = self.faces[face_id].clone();
+
+        let adj_opp_pt_id1 = self.faces[face.adj[0]].next_ccw_pt_id(face.pts[0]);
+        let adj_opp_pt_id2 = self.faces[face.adj[1]].next_ccw_pt_id(face.pts[1]);
+        let adj_opp_pt_id3 = self.faces[face.adj[2]].next_ccw_pt_id(face.pts[2]);
+        self.compute_silhouette(support_point_id, face.adj[0], adj_opp_pt_id1);
+        self.compute_silhouette(support_point_id, face.adj[1], adj_opp_pt_id2);
+        self.compute_silhouette(support_point_id, face.adj[2], adj_opp_pt_id3);
+
+        let first_new_face_id = self.faces.len();
+        if self.silhouette.is_empty() {
+            return false;
+        }
+        for i in 0..self.silhouette.len() {
+            let edge = &self.silhouette[i];
+            let (edge_face, opp) = (edge.face_id, edge.opp_pt_id);
+            if self.faces[edge_face].deleted {
+                continue;
+            }
+            let new_face_id = self.faces.len();
+            let pt_id1 = self.faces[edge_face].pts[(opp + 2) % 3];
+            let pt_id2 = self.faces[edge_face].pts[(opp + 1) % 3];
+            let pts = [pt_id1, pt_id2, support_point_id];
+            let adj = [edge_face, new_face_id + 1, new_face_id.wrapping_sub(1)];
+            let (new_face, inside) = Face::new(&self.vertices, pts, adj);
+            self.faces[edge_face].adj[(opp + 1) % 3] = new_face_id;
+            self.faces.push(new_face);
+            if inside {
+                let pt = self.vertices[self.faces[new_face_id].pts[0]].point.coords;
+                let dist = self.faces[new_face_id].normal.dot(&pt);
+                // Rounding below the face just expanded (a face through the origin) is no
+                // trouble: it is at that distance.
+                let dist = if dist >= curr_dist - 1e-12 {
+                    dist.max(curr_dist)
+                } else {
+                    dist
+                };
+                if dist < curr_dist {
+                    // Numerical trouble: what was found so far stands.
+                    return false;
+                }
+                match FaceId::new(new_face_id, -dist) {
+                    Some(id) => self.heap.push(id),
+                    None => return false,
+                }
+            }
+        }
+        if first_new_face_id == self.faces.len() {
+            return false;
+        }
+        self.faces[first_new_face_id].adj[2] = self.faces.len() - 1;
+        if let Some(last) = self.faces.last_mut() {
+            last.adj[1] = first_new_face_id;
+        }
+        self.silhouette.clear();
+        true
     }
 
     /// The initial faces (vertices, and the face across each edge `pts[i]`-`pts[i + 1]`); those

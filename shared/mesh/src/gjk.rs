@@ -28,21 +28,29 @@ pub enum Outcome {
 }
 
 /// Signed distance of `g2` placed at `pos12` in `g1`'s frame, or `Beyond` when provably
-/// more than `limit` apart.
+/// more than `limit` apart; the search starts along `towards_g2` (`g1`'s frame; the direction
+/// between the shapes' origins when it is zero).
 pub fn signed_distance(
     pos12: &Isometry3<f64>,
     g1: &dyn SupportMap,
     g2: &dyn SupportMap,
     limit: f64,
+    towards_g2: &Vector3<f64>,
 ) -> Outcome {
     let mut simplex = VoronoiSimplex::new();
-    let init = Unit::try_new(pos12.translation.vector, 1e-12).unwrap_or(Vector3::x_axis());
-    simplex.reset(CSOPoint::from_shapes(pos12, g1, g2, &init));
+    let init = Unit::try_new(*towards_g2, 1e-12)
+        .or_else(|| Unit::try_new(pos12.translation.vector, 1e-12))
+        .unwrap_or(Vector3::x_axis());
+    let first = CSOPoint::from_shapes(pos12, g1, g2, &init);
+    simplex.reset(first);
+    count(|c| c.gjk_queries += 1);
     // Every support point bounds the signed distance from below, penetration included: the
     // origin lies at most -lower inside the supporting half-space.
-    let mut lower = f64::NEG_INFINITY;
+    let mut lower = -init.dot(&first.point.coords);
+    if lower > limit {
+        return Outcome::Beyond;
+    }
     let mut proj = simplex.project_origin_and_reduce();
-    count(|c| c.gjk_queries += 1);
     for _ in 0..MAX_ITERATIONS {
         count(|c| c.gjk_iterations += 1);
         let Some((dir, upper)) = Unit::try_new_and_get(-proj.coords, 1e-12) else {
@@ -83,6 +91,8 @@ pub struct Counts {
     pub gjk_iterations: u64,
     pub epa_queries: u64,
     pub epa_iterations: u64,
+    /// EPA queries that stopped early: the pair proven no deeper than the best so far.
+    pub epa_beyond: u64,
 }
 
 impl Counts {
@@ -91,6 +101,7 @@ impl Counts {
         gjk_iterations: 0,
         epa_queries: 0,
         epa_iterations: 0,
+        epa_beyond: 0,
     };
 }
 
