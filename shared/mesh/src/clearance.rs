@@ -7,10 +7,12 @@
 use crate::frames::{dh_frames, BodyFrames};
 use crate::gjk::{signed_distance, Outcome};
 use crate::model::{BodyShape, MeshScene, Part, PartShape};
-use clearance_geometry::closest_points;
+use clearance_geometry::segment::{closest_params_prepared, PreparedSegment};
+use clearance_geometry::{closest_points, Lanes, Real};
 use clearance_kinematics::{BasePose, JOINTS};
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::shape::SupportMap;
+use std::array::from_fn;
 
 /// Most bodies per arm: eight and an instrument.
 const MAX_BODIES: usize = 9;
@@ -82,13 +84,26 @@ impl MeshScene {
             out
         };
         let (ea, eb) = (ends(ba, fa), ends(bb, fb));
+        // The second arm's bound axes side by side in SIMD lanes (the segment routine of the
+        // capsule distance), padded by repeating the last body: one pass per body of the first.
+        let last = bb.len() - 1;
+        let lanes = |f: &dyn Fn(usize) -> f64| Lanes::<MAX_BODIES>(from_fn(|l| f(l.min(last))));
+        let end_lanes = |end: usize| {
+            let p = |j: usize| if end == 0 { eb[j].0 } else { eb[j].1 };
+            [0, 1, 2].map(|c| lanes(&|j| p(j)[c]))
+        };
+        let sb = PreparedSegment::new(end_lanes(0), end_lanes(1));
+        let rb = lanes(&|j| bb[j].bound.radius);
         let mut candidates = [Candidate::default(); MAX_BODIES * MAX_BODIES];
         let mut n = 0;
         for (i, a) in ba.iter().enumerate() {
-            for (j, b) in bb.iter().enumerate() {
-                let axis = closest_points(&ea[i].0, &ea[i].1, &eb[j].0, &eb[j].1).distance;
+            let splat = |p: &Point3<f64>| [p.x, p.y, p.z].map(Lanes::splat);
+            let sa = PreparedSegment::new(splat(&ea[i].0), splat(&ea[i].1));
+            let bound =
+                closest_params_prepared(&sa, &sb).2.sqrt() - rb - Lanes::splat(a.bound.radius);
+            for j in 0..bb.len() {
                 candidates[n] = Candidate {
-                    bound: axis - a.bound.radius - b.bound.radius,
+                    bound: bound.0[j],
                     a: i as u8,
                     b: j as u8,
                 };

@@ -66,12 +66,17 @@ impl Ord for FaceId {
     }
 }
 
+/// The barycentric weights (unnormalised) of the origin's projection onto the plane through
+/// `a`, `b`, `c` with unit normal `n`.
+fn weights(n: &Vector3<f64>, [a, b, c]: [Vector3<f64>; 3]) -> [f64; 3] {
+    [b.cross(&c), c.cross(&a), a.cross(&b)].map(|v| n.dot(&v))
+}
+
 #[derive(Clone, Debug)]
 struct Face {
     pts: [usize; 3],
     adj: [usize; 3],
     normal: Unit<Vector3<f64>>,
-    bcoords: [f64; 3],
     deleted: bool,
 }
 
@@ -92,34 +97,34 @@ impl Face {
                 pts,
                 adj,
                 normal: Unit::new_unchecked(Vector3::zeros()),
-                bcoords: [0.0; 3],
                 deleted: false,
             };
             return (face, false);
         };
-        let w = [b.cross(&c), c.cross(&a), a.cross(&b)].map(|v| normal.dot(&v));
+        let w = weights(&normal, [a, b, c]);
         let sum = w[0] + w[1] + w[2];
         // On an edge counts as inside (rounding must not drop the closest face).
         let slack = -1e-12 * sum.abs();
         let inside = sum > 0.0 && w.iter().all(|&wi| wi >= slack);
-        let bcoords = if inside {
-            w.map(|wi| wi.max(0.0) / sum)
-        } else {
-            [0.0; 3]
-        };
         let face = Face {
             pts,
             adj,
             normal,
-            bcoords,
             deleted: false,
         };
         (face, inside)
     }
 
+    /// The witness points: the projection of the origin onto this face, on each shape.
     fn closest_points(&self, vertices: &[CSOPoint]) -> (Point3<f64>, Point3<f64>) {
         let [a, b, c] = self.pts.map(|i| &vertices[i]);
-        let [ka, kb, kc] = self.bcoords;
+        let w = weights(&self.normal, [a, b, c].map(|v| v.point.coords));
+        let sum = w[0] + w[1] + w[2];
+        let [ka, kb, kc] = if sum > 0.0 {
+            w.map(|wi| wi.max(0.0) / sum)
+        } else {
+            [0.0; 3]
+        };
         (
             a.orig1 * ka + b.orig1.coords * kb + c.orig1.coords * kc,
             a.orig2 * ka + b.orig2.coords * kb + c.orig2.coords * kc,
