@@ -310,6 +310,13 @@ mod tests {
         (a - b).abs() <= 1e-12
     }
 
+    /// Equal to the query's accuracy (GJK's 1 um, EPA's relative tolerance on a depth): for
+    /// shapes that differ in the last bits, whose searches take other paths.
+    fn close_to_accuracy(a: f64, b: f64) -> bool {
+        let depth = (-b).max(0.0) * clearance_mesh::epa::RELATIVE_TOLERANCE * 1.1;
+        (a - b).abs() <= 2.0 * clearance_mesh::gjk::TOLERANCE + depth
+    }
+
     fn q_of(seed: u64) -> [f64; 14] {
         // Deterministic, varied joint angles within the limits (|q| < 2 rad).
         std::array::from_fn(|j| (((seed * 31 + j as u64 * 17) % 97) as f64 / 97.0 - 0.5) * 3.6)
@@ -397,8 +404,10 @@ mod tests {
             let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
             for stage in &mut stages {
                 let m = *stage.process(&g).mesh().expect("mesh");
+                // The second stage's model is rebuilt for the instrument length measured from
+                // the geometry's points, off in the last bits.
                 assert!(
-                    close(m.distance_m, want.distance),
+                    close_to_accuracy(m.distance_m, want.distance),
                     "seed {seed}: {m:?} vs {want:?}"
                 );
                 assert_eq!(m.link, [want.body_a, want.body_b]);

@@ -1,12 +1,13 @@
 //! The penetration depth of two overlapping convex shapes by the Expanding Polytope Algorithm,
-//! with an absolute tolerance, a conservative result and an early exit.
+//! with a tolerance of its own, a conservative result and an early exit.
 //!
 //! Derived from parry3d-f64 0.25.3, `src/query/epa/epa3.rs` (Copyright 2020 Sébastien Crozet,
 //! Apache License 2.0, the licence of this workspace too). Changed here:
 //! - parry stops when the polytope's lower bound and the support's upper bound of the depth are
 //!   within 100 machine epsilons; on the finely tessellated round hulls of the Gen3 links that
-//!   takes its full 100 iterations (tens of microseconds). This one stops at [`TOLERANCE`]
-//!   (absolute, metres), which takes a few to a few dozen iterations;
+//!   takes its full 100 iterations (tens of microseconds). This one stops when they are within
+//!   [`TOLERANCE`] (absolute, metres) or [`RELATIVE_TOLERANCE`] of the depth, whichever is
+//!   larger, which takes a few to a few dozen iterations;
 //! - it reports the *upper* bound of the depth (the smallest support value found), so the signed
 //!   distance it gives, minus that depth, never overstates a clearance;
 //! - it stops as soon as that upper bound shows the pair cannot be closer than a given limit
@@ -22,15 +23,21 @@ use parry3d_f64::shape::SupportMap;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-/// Absolute accuracy of a penetration depth, metres.
+/// Absolute accuracy of a penetration depth, metres: the accuracy of shallow contacts.
 pub const TOLERANCE: f64 = 1e-5;
+/// Relative accuracy of a deeper penetration: the depth reported is at most about this share of
+/// it too deep (never too shallow). Overlapping hulls are arms in collision; their depth to 3 %
+/// (1 mm at the uniform protocol's median depth of 34 mm) is as fine as the hulls' own fit to
+/// the meshes, and narrowing deep penetrations to 10 um set the p99 cost of that protocol
+/// (docs/geometry.md, Cost).
+pub const RELATIVE_TOLERANCE: f64 = 0.03;
 const MAX_ITERATIONS: usize = 100;
 
 /// What one query found, points in the first shape's frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Epa {
-    /// The depth (an upper bound, within [`TOLERANCE`] of the true one when it converged) and
-    /// the witness points of the face that gave it.
+    /// The depth (an upper bound, within [`TOLERANCE`] or [`RELATIVE_TOLERANCE`] of the true
+    /// one when it converged) and the witness points of the face that gave it.
     Depth(f64, Point3<f64>, Point3<f64>),
     /// The depth is at most the limit: the pair is no closer than it.
     Beyond,
@@ -260,7 +267,7 @@ impl EpaSolver {
                 return Epa::Beyond;
             }
             let curr_dist = -face_id.neg_dist;
-            if max_dist - curr_dist < TOLERANCE
+            if max_dist - curr_dist < TOLERANCE.max(RELATIVE_TOLERANCE * max_dist)
                 || ((curr_dist - old_dist).abs() < f64::EPSILON && candidate_max_dist < max_dist)
             {
                 return self.result(best_face_id, max_dist);

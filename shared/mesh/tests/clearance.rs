@@ -354,10 +354,12 @@ fn parallel_touching_and_overlapping_arms() {
             "touching: {}",
             touch.distance
         );
-        // Overlapping by 10 mm: a penetration, negative, no deeper than the shift.
+        // Overlapping by 10 mm: a penetration, negative, no deeper than the shift (to EPA's
+        // relative tolerance: a depth is reported up to 3 % too deep, never too shallow).
         let over = shift(m.distance + 0.01);
+        let deepest = (0.01 + 5e-5) / (1.0 - clearance_mesh::epa::RELATIVE_TOLERANCE);
         assert!(
-            over.distance < -1e-6 && over.distance >= -0.01 - 5e-5,
+            over.distance < -1e-6 && over.distance >= -deepest,
             "overlapping by 10 mm: {}",
             over.distance
         );
@@ -366,6 +368,7 @@ fn parallel_touching_and_overlapping_arms() {
 
 #[test]
 fn bounded_epa_is_conservative_and_within_tolerance_of_parrys() {
+    use clearance_mesh::epa::RELATIVE_TOLERANCE;
     use clearance_mesh::gjk::with_parry_epa;
     let scene = MeshScene::default();
     let mut rng = ChaCha8Rng::seed_from_u64(29);
@@ -389,10 +392,12 @@ fn bounded_epa_is_conservative_and_within_tolerance_of_parrys() {
             ours.distance,
             parry.distance
         );
-        worst = worst.max(parry.distance - ours.distance);
+        // Deeper by at most the relative tolerance (3 %), beyond parry's own shortfall.
+        let allowed = RELATIVE_TOLERANCE / (1.0 - RELATIVE_TOLERANCE) * -ours.distance;
+        worst = worst.max(parry.distance - ours.distance - allowed);
     }
     eprintln!(
-        "{overlapping} overlapping configurations, largest depth difference {:.2} um",
+        "{overlapping} overlapping configurations, largest depth difference beyond 3 % {:.2} um",
         worst * 1e6
     );
     assert!(
@@ -401,6 +406,6 @@ fn bounded_epa_is_conservative_and_within_tolerance_of_parrys() {
     );
     assert!(
         worst < 2e-4,
-        "bounded EPA within 0.2 mm of parry's: {worst}"
+        "bounded EPA within 3 % and 0.2 mm of parry's: {worst}"
     );
 }
