@@ -54,6 +54,17 @@ fn main() {
     // iterations.
     let mut work = [[0u64; 5]; 2];
     let mut queries = vec![0u64; 256];
+    // MESH_COST_COLD=1: the caches flushed before every call, as in the pipeline, where the
+    // other stages run between two samples (a buffer larger than the last-level cache share
+    // read through, untimed).
+    let cold = std::env::var_os("MESH_COST_COLD").is_some();
+    let mut flush = vec![0u64; if cold { 4 << 20 } else { 0 }];
+    let mut evict = || {
+        for (i, v) in flush.iter_mut().enumerate().step_by(8) {
+            *v = v.wrapping_add(i as u64);
+        }
+        black_box(&flush);
+    };
     let time = |parry: bool, c: &clearance_kinematics::ConfigRow, b: &BasePose| {
         clearance_mesh::gjk::take_counts();
         let start = thread_cpu_ns();
@@ -70,7 +81,13 @@ fn main() {
     };
     for (i, (c, b)) in configs.iter().zip(&bases).enumerate() {
         let first_parry = i % 2 == 1;
+        if cold {
+            evict();
+        }
         let (m0, t0, k0) = time(first_parry, c, b);
+        if cold {
+            evict();
+        }
         let (m1, t1, k1) = time(!first_parry, c, b);
         let ((m, t, k), (_, tp, _)) = if first_parry {
             ((m1, t1, k1), (m0, t0, k0))
@@ -124,7 +141,8 @@ fn main() {
         return;
     }
     println!(
-        "mesh clearance, {n} uniform configurations (seed {seed}), vision bracelets, no tools, one core, thread CPU time (load average {:.2} at the start):",
+        "mesh clearance, {n} uniform configurations (seed {seed}), vision bracelets, no tools, one core, thread CPU time, caches {} (load average {:.2} at the start):",
+        if cold { "flushed before each call" } else { "warm" },
         load_average()
     );
     let share = 100.0 * overlapping.len() as f64 / n as f64;
