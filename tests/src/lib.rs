@@ -36,6 +36,19 @@ fn profile_dirs() -> Vec<PathBuf> {
     vec![target.join("release"), target.join("debug")]
 }
 
+/// Polls `ok` every 20 ms until it holds or `timeout` passes; whether it held (checked once
+/// more at the end).
+pub fn wait_until(timeout: Duration, mut ok: impl FnMut() -> bool) -> bool {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    ok()
+}
+
 /// A pipeline binary built before the tests.
 pub fn binary(name: &str) -> Result<PathBuf> {
     let mut dirs = Vec::new();

@@ -10,9 +10,9 @@
 //! dropped from the bounding set (inherited by every stage).
 
 use std::os::unix::process::CommandExt;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use clearance_e2e::{HealthWatch, Run};
+use clearance_e2e::{wait_until, HealthWatch, Run};
 use clearance_messages::StageStatus;
 
 const PUBLISHER: &str = env!("CARGO_BIN_EXE_clearance-e2e-mock-publisher");
@@ -124,17 +124,6 @@ fn fk_pid(run: &Run) -> u32 {
         })
         .unwrap_or_else(|e| panic!("{e}\n{}", run.logs()));
     h.stage("fk").unwrap().pid
-}
-
-fn wait_until(timeout: Duration, mut ok: impl FnMut() -> bool) -> bool {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if ok() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    ok()
 }
 
 fn stop(mut run: Run) {

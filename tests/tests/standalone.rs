@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use clearance_e2e::wait_until;
+
 /// Every /dev/shm entry of `prefix` and every file below `root`.
 fn leftovers(prefix: &str, root: &Path) -> Vec<PathBuf> {
     let mut found: Vec<PathBuf> = std::fs::read_dir("/dev/shm")
@@ -28,17 +30,6 @@ fn leftovers(prefix: &str, root: &Path) -> Vec<PathBuf> {
     }
     walk(root, &mut found);
     found
-}
-
-fn wait_for(timeout: Duration, mut ok: impl FnMut() -> bool) -> bool {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if ok() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    ok()
 }
 
 fn run_alone_then_sigint(binary: &str, table: &str) {
@@ -66,7 +57,7 @@ fn run_alone_then_sigint(binary: &str, table: &str) {
     let log = || std::fs::read_to_string(dir.join("stderr.txt")).unwrap_or_default();
     // Up once its node's files exist (the global management segment among them).
     assert!(
-        wait_for(Duration::from_secs(20), || !leftovers(&prefix, &root)
+        wait_until(Duration::from_secs(20), || !leftovers(&prefix, &root)
             .is_empty()),
         "{binary} never created its node\n{}",
         log()

@@ -196,16 +196,24 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> PolledInput<S, T> 
 
     /// The next sample already received, if any.
     fn receive_one(&self) -> Result<Option<T>> {
-        Ok(self
-            .subscriber
-            .receive()
-            .map_err(iox_at("receive on", &self.name))?
-            .map(|s| *s))
+        receive_copy(&self.subscriber, &self.name)
     }
 
     pub fn name(&self) -> &str {
         &self.name
     }
+}
+
+/// The next sample `subscriber` (of service `name`) has received, copied out, if any (no
+/// system call).
+pub(crate) fn receive_copy<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static>(
+    subscriber: &Subscriber<S, T, ()>,
+    name: &str,
+) -> Result<Option<T>> {
+    Ok(subscriber
+        .receive()
+        .map_err(iox_at("receive on", name))?
+        .map(|s| *s))
 }
 
 /// A subscriber paired with a listener on the service of the same name.

@@ -10,7 +10,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::Service as IoxService;
 
-use crate::error::{iox, iox_at};
+use crate::error::iox;
 use crate::Result;
 
 /// A subscriber without a listener: its owner drains it on its own period and is never woken by
@@ -42,11 +42,7 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> Watcher<S, T> {
 
     /// The next sample received, if any (no system call).
     pub fn receive(&self) -> Result<Option<T>> {
-        Ok(self
-            .subscriber
-            .receive()
-            .map_err(iox_at("receive on", &self.name))?
-            .map(|s| *s))
+        crate::ipc::receive_copy(&self.subscriber, &self.name)
     }
 
     pub fn name(&self) -> &str {
