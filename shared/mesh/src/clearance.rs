@@ -8,7 +8,7 @@ use crate::frames::{dh_frames, BodyFrames};
 use crate::gjk::{signed_distance, Outcome};
 use crate::model::{BodyShape, MeshScene, Part, PartShape};
 use clearance_geometry::segment::{closest_params_prepared, PreparedSegment};
-use clearance_geometry::{closest_points, Lanes, Real};
+use clearance_geometry::{closest_points, Lanes, Real, SegmentClosest};
 use clearance_kinematics::{BasePose, JOINTS};
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::shape::SupportMap;
@@ -76,10 +76,10 @@ impl MeshScene {
     pub fn clearance_in_frames(&self, fa: &BodyFrames, fb: &BodyFrames) -> MeshClearance {
         let (ba, bb) = (&self.arms[0].bodies, &self.arms[1].bodies);
         let ends = |bodies: &[BodyShape], frames: &BodyFrames| {
-            let mut out = [(Point3::origin(), Point3::origin()); MAX_BODIES];
+            let mut out = [[Point3::origin(); 2]; MAX_BODIES];
             for (o, b) in out.iter_mut().zip(bodies) {
                 let f = &frames[b.frame()];
-                *o = (f * b.bound.a, f * b.bound.b);
+                *o = [f * b.bound.a, f * b.bound.b];
             }
             out
         };
@@ -87,18 +87,16 @@ impl MeshScene {
         // The second arm's bound axes side by side in SIMD lanes (the segment routine of the
         // capsule distance), padded by repeating the last body: one pass per body of the first.
         let last = bb.len() - 1;
-        let lanes = |f: &dyn Fn(usize) -> f64| Lanes::<MAX_BODIES>(from_fn(|l| f(l.min(last))));
-        let end_lanes = |end: usize| {
-            let p = |j: usize| if end == 0 { eb[j].0 } else { eb[j].1 };
-            [0, 1, 2].map(|c| lanes(&|j| p(j)[c]))
+        let lane_point = |end: usize| {
+            [0, 1, 2].map(|c| Lanes::<MAX_BODIES>(from_fn(|l| eb[l.min(last)][end][c])))
         };
-        let sb = PreparedSegment::new(end_lanes(0), end_lanes(1));
-        let rb = lanes(&|j| bb[j].bound.radius);
+        let sb = PreparedSegment::new(lane_point(0), lane_point(1));
+        let rb = Lanes::<MAX_BODIES>(from_fn(|l| bb[l.min(last)].bound.radius));
+        let splat = |p: &Point3<f64>| [p.x, p.y, p.z].map(Lanes::splat);
         let mut candidates = [Candidate::default(); MAX_BODIES * MAX_BODIES];
         let mut n = 0;
         for (i, a) in ba.iter().enumerate() {
-            let splat = |p: &Point3<f64>| [p.x, p.y, p.z].map(Lanes::splat);
-            let sa = PreparedSegment::new(splat(&ea[i].0), splat(&ea[i].1));
+            let sa = PreparedSegment::new(splat(&ea[i][0]), splat(&ea[i][1]));
             let bound =
                 closest_params_prepared(&sa, &sb).2.sqrt() - rb - Lanes::splat(a.bound.radius);
             for j in 0..bb.len() {
@@ -132,12 +130,7 @@ impl MeshScene {
             let (fa, fb) = (&fa[a.frame()], &fb[b.frame()]);
             for pa in &a.parts {
                 for pb in &b.parts {
-                    let axis = closest_points(
-                        &(fa * pa.bound.a),
-                        &(fa * pa.bound.b),
-                        &(fb * pb.bound.a),
-                        &(fb * pb.bound.b),
-                    );
+                    let axis = bound_axes(pa, fa, pb, fb);
                     if axis.distance - pa.bound.radius - pb.bound.radius >= best.distance {
                         continue;
                     }
@@ -199,13 +192,18 @@ pub fn part_distance(
     fb: &Isometry3<f64>,
     limit: f64,
 ) -> Option<(f64, Point3<f64>, Point3<f64>)> {
-    let axis = closest_points(
+    let axis = bound_axes(a, fa, b, fb);
+    part_distance_from(a, fa, b, fb, limit, &(axis.on_b - axis.on_a))
+}
+
+/// The closest points of the axes of two parts' bound capsules, world frame.
+fn bound_axes(a: &Part, fa: &Isometry3<f64>, b: &Part, fb: &Isometry3<f64>) -> SegmentClosest {
+    closest_points(
         &(fa * a.bound.a),
         &(fa * a.bound.b),
         &(fb * b.bound.a),
         &(fb * b.bound.b),
-    );
-    part_distance_from(a, fa, b, fb, limit, &(axis.on_b - axis.on_a))
+    )
 }
 
 /// [`part_distance`] with GJK's first search direction, world frame, from `a` towards `b`:

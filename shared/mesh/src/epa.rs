@@ -263,7 +263,6 @@ impl EpaSolver {
                 max_dist = candidate_max_dist;
             }
             if max_dist <= limit_depth {
-                crate::gjk::count(|c| c.epa_beyond += 1);
                 return Epa::Beyond;
             }
             let curr_dist = -face_id.neg_dist;

@@ -91,8 +91,6 @@ pub struct Counts {
     pub gjk_iterations: u64,
     pub epa_queries: u64,
     pub epa_iterations: u64,
-    /// EPA queries that stopped early: the pair proven no deeper than the best so far.
-    pub epa_beyond: u64,
 }
 
 impl Counts {
@@ -101,7 +99,6 @@ impl Counts {
         gjk_iterations: 0,
         epa_queries: 0,
         epa_iterations: 0,
-        epa_beyond: 0,
     };
 }
 
