@@ -154,7 +154,9 @@ impl Fusion {
         for t in self.policy.take_transitions() {
             self.summary.transitions += 1;
             tracing::info!(seq = t.seq, from = %t.from, to = %t.to, reasons = ?t.reasons, "alert transition");
-            self.sink.play(t.to);
+            self.sink.play(clearance_alert::AlarmSignal::of(
+                self.policy.last_decision().priority(),
+            ));
             if let Some(log) = &mut self.event_log {
                 if let Err(e) = log.write(&t) {
                     if !self.log_failed {

@@ -31,8 +31,8 @@ struct Args {
     /// Override `status`: auto, plain or off.
     #[arg(long, value_parser = parse_status)]
     status: Option<StatusMode>,
-    /// Play the WARNING tone, then the FAULT tone, once each through the configured sink and
-    /// exit (non-zero when no tone could be sounded).
+    /// Play one burst of the medium priority signal (WARNING), then of the high (FAULT,
+    /// contact), through the configured sink and exit (non-zero when none could be sounded).
     #[arg(long)]
     sound_test: bool,
 }

@@ -454,8 +454,8 @@ fn live_stage_matches_the_offline_policy_and_fails_safe() {
     wavs.sort();
     let raised = logged.iter().filter(|l| l.2 != P::Safe).count();
     assert_eq!(wavs.len(), raised, "{wavs:?}");
-    assert!(wavs.iter().any(|w| w.ends_with("WARNING.wav")));
-    assert!(wavs.iter().any(|w| w.ends_with("FAULT.wav")));
+    assert!(wavs.iter().any(|w| w.ends_with("MEDIUM.wav")));
+    assert!(wavs.iter().any(|w| w.ends_with("HIGH.wav")));
 
     // The status line went to stdout as plain lines.
     let out = std::fs::read_to_string(run.path("stdout.txt")).unwrap();

@@ -1,13 +1,13 @@
-//! `clearance-alert --sound-test`: both tones through the configured sink, then exit.
+//! `clearance-alert --sound-test`: both priorities' signals through the configured sink, then exit.
 
 use clearance_alert::tone;
-use clearance_alert::AlertState;
+use clearance_alert::{AlarmPriority, AlarmSignal};
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_clearance-alert");
 
 #[test]
-fn sound_test_writes_the_warning_then_the_fault_tone_with_the_wav_sink() {
+fn sound_test_writes_the_medium_then_the_high_priority_signal_with_the_wav_sink() {
     let dir = tempfile::tempdir().unwrap();
     let sounds = dir.path().join("sounds");
     let out = Command::new(BIN)
@@ -21,17 +21,23 @@ fn sound_test_writes_the_warning_then_the_fault_tone_with_the_wav_sink() {
         "{stdout}{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(stdout.contains("WARNING: wrote"), "{stdout}");
-    assert!(stdout.contains("FAULT: wrote"), "{stdout}");
-    let warning = std::fs::read(sounds.join("0001-WARNING.wav")).unwrap();
-    let fault = std::fs::read(sounds.join("0002-FAULT.wav")).unwrap();
+    assert!(
+        stdout.contains("medium priority (WARNING): wrote"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("high priority (FAULT, contact): wrote"),
+        "{stdout}"
+    );
+    let medium = std::fs::read(sounds.join("0001-MEDIUM.wav")).unwrap();
+    let high = std::fs::read(sounds.join("0002-HIGH.wav")).unwrap();
     assert_eq!(
-        tone::parse_wav(&warning).unwrap().1,
-        tone::pattern(AlertState::Warning)
+        tone::parse_wav(&medium).unwrap().1,
+        tone::cycle(AlarmSignal::of(AlarmPriority::Medium))
     );
     assert_eq!(
-        tone::parse_wav(&fault).unwrap().1,
-        tone::pattern(AlertState::Fault)
+        tone::parse_wav(&high).unwrap().1,
+        tone::cycle(AlarmSignal::of(AlarmPriority::High))
     );
 }
 

@@ -10,6 +10,7 @@ pub mod config;
 pub mod event_log;
 pub mod offline;
 pub mod policy;
+pub mod priority;
 pub mod reasons;
 pub mod sound;
 pub mod status;
@@ -24,4 +25,6 @@ pub use policy::{
     AnalyticalInput, Counters, Decision, DecisionSource, HealthInput, NeuralInput, Policy,
     Prediction, RateInput, Transition,
 };
+pub use priority::AlarmPriority;
 pub use reasons::{AlertState, Reasons};
+pub use tone::AlarmSignal;

@@ -1,20 +1,22 @@
-//! The audible warning. [`SoundSink::play`] is told every change of the alert state and must
-//! return at once: the alert loop never waits for audio.
+//! The audible warning. [`SoundSink::play`] is told every change of the alarm signal (the
+//! decision's priority, [`crate::priority`], and whether an unanswered WARNING escalated) and
+//! must return at once: the alert loop never waits for audio.
 //!
 //! - [`NullSink`] is silent.
-//! - [`WavFileSink`] writes one cycle of each tone played to a numbered WAV file (tests,
-//!   machines without a sound device); a transition writes one small file (~20 KB).
-//! - [`DeviceSink`] runs a background thread that pipes the tone, in a loop while the state lasts, to a
+//! - [`WavFileSink`] writes one cycle of each signal played (its burst and the interburst
+//!   silence, [`crate::tone`]) to a numbered WAV file (tests, machines without a sound device).
+//! - [`DeviceSink`] runs a background thread that pipes the signal, in a loop while it lasts, to a
 //!   player process (`aplay`, `paplay` or `pw-play`); [`open`] falls back to null with a warning
 //!   where none is installed (Debian: `apt-get install alsa-utils` for aplay). A player that
 //!   fails (no sound device) is reported once, with its own error, and tried again only at the
-//!   next change of state: the alert loop runs on either way.
+//!   next change of signal: the alert loop runs on either way.
 //!
-//! [`sound_test`] plays both tones once, in the foreground (`clearance-alert --sound-test`).
+//! [`sound_test`] plays one burst of each priority, medium then high, in the foreground
+//! (`clearance-alert --sound-test`).
 
 use crate::config::SoundKind;
-use crate::reasons::AlertState;
-use crate::tone;
+use crate::priority::AlarmPriority;
+use crate::tone::{self, AlarmSignal};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -22,8 +24,8 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::time::Duration;
 
 pub trait SoundSink: Send {
-    /// The alert state is now `state`: sound its tone (or stop, for SAFE). Never blocks.
-    fn play(&mut self, state: AlertState);
+    /// The alarm signal is now `signal`: sound it (or stop, when silent). Never blocks.
+    fn play(&mut self, signal: AlarmSignal);
     /// What this sink is, for the log.
     fn describe(&self) -> String;
 }
@@ -73,10 +75,21 @@ pub enum SoundTestError {
     },
 }
 
-/// Plays one cycle of the WARNING tone, then one of the FAULT tone, through the sink `kind`
-/// names, waiting for each to finish; returns one line per tone saying where it went.
+/// The signals `--sound-test` plays, with what each means.
+const TEST_SIGNALS: [(AlarmSignal, &str); 2] = [
+    (
+        AlarmSignal::of(AlarmPriority::Medium),
+        "medium priority (WARNING)",
+    ),
+    (
+        AlarmSignal::of(AlarmPriority::High),
+        "high priority (FAULT, contact)",
+    ),
+];
+
+/// Plays one burst of the medium priority signal, then one of the high, through the sink
+/// `kind` names, waiting for each to finish; returns one line per signal saying where it went.
 pub fn sound_test(kind: SoundKind, wav_dir: &Path) -> Result<Vec<String>, SoundTestError> {
-    let states = [AlertState::Warning, AlertState::Fault];
     match kind {
         SoundKind::Null => Err(SoundTestError::NullSink),
         SoundKind::Wav => {
@@ -86,17 +99,17 @@ pub fn sound_test(kind: SoundKind, wav_dir: &Path) -> Result<Vec<String>, SoundT
             };
             let mut sink = WavFileSink::create(wav_dir).map_err(wav_error)?;
             let mut lines = Vec::new();
-            for state in states {
-                let path = sink.write(state).map_err(wav_error)?;
-                lines.push(format!("{}: wrote {}", state.name(), path.display()));
+            for (signal, meaning) in TEST_SIGNALS {
+                let path = sink.write(signal).map_err(wav_error)?;
+                lines.push(format!("{meaning}: wrote {}", path.display()));
             }
             Ok(lines)
         }
         SoundKind::Device => {
             let player = DeviceSink::find_player().ok_or(SoundTestError::NoPlayer)?;
             let mut lines = Vec::new();
-            for state in states {
-                let mut playing = start(&player, state)
+            for (signal, meaning) in TEST_SIGNALS {
+                let mut playing = start(&player, &tone::burst(signal))
                     .map_err(|e| SoundTestError::PlayerFailed(spawn_failure(&player, &e)))?;
                 let status = playing.child.wait().map_err(|e| {
                     SoundTestError::PlayerFailed(format!("{}: {e}", player.program.display()))
@@ -107,8 +120,7 @@ pub fn sound_test(kind: SoundKind, wav_dir: &Path) -> Result<Vec<String>, SoundT
                     ));
                 }
                 lines.push(format!(
-                    "{}: played via {}",
-                    state.name(),
+                    "{meaning}: played via {}",
                     player.program.display()
                 ));
             }
@@ -120,13 +132,13 @@ pub fn sound_test(kind: SoundKind, wav_dir: &Path) -> Result<Vec<String>, SoundT
 pub struct NullSink;
 
 impl SoundSink for NullSink {
-    fn play(&mut self, _state: AlertState) {}
+    fn play(&mut self, _signal: AlarmSignal) {}
     fn describe(&self) -> String {
         "null (silent)".into()
     }
 }
 
-/// Writes `NNNN-STATE.wav` (one cycle of the tone) for every WARNING or FAULT played.
+/// Writes `NNNN-SIGNAL.wav` (one cycle: burst and interburst silence) for every signal played.
 pub struct WavFileSink {
     dir: PathBuf,
     played: u32,
@@ -156,24 +168,24 @@ impl WavFileSink {
 }
 
 impl WavFileSink {
-    /// Writes the next numbered file with one cycle of `state`'s tone; returns its path.
-    fn write(&mut self, state: AlertState) -> std::io::Result<PathBuf> {
+    /// Writes the next numbered file with one cycle of `signal`; returns its path.
+    fn write(&mut self, signal: AlarmSignal) -> std::io::Result<PathBuf> {
         self.played += 1;
         let path = self
             .dir
-            .join(format!("{:04}-{}.wav", self.played, state.name()));
-        let bytes = tone::wav_bytes(&tone::pattern(state), tone::SAMPLE_RATE);
+            .join(format!("{:04}-{}.wav", self.played, signal.name()));
+        let bytes = tone::wav_bytes(&tone::cycle(signal), tone::SAMPLE_RATE);
         std::fs::write(&path, bytes)?;
         Ok(path)
     }
 }
 
 impl SoundSink for WavFileSink {
-    fn play(&mut self, state: AlertState) {
-        if state == AlertState::Safe {
+    fn play(&mut self, signal: AlarmSignal) {
+        if signal.is_silent() {
             return;
         }
-        if let Err(e) = self.write(state) {
+        if let Err(e) = self.write(signal) {
             tracing::warn!("sound: cannot write to {}: {e}", self.dir.display());
         }
     }
@@ -189,10 +201,10 @@ pub struct Player {
     pub args: Vec<String>,
 }
 
-/// Plays the tones on the sound device from a background thread.
+/// Plays the signals on the sound device from a background thread.
 pub struct DeviceSink {
     player: Player,
-    tx: Option<Sender<AlertState>>,
+    tx: Option<Sender<AlarmSignal>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -234,10 +246,10 @@ impl DeviceSink {
 }
 
 impl SoundSink for DeviceSink {
-    fn play(&mut self, state: AlertState) {
+    fn play(&mut self, signal: AlarmSignal) {
         if let Some(tx) = &self.tx {
             // The thread only ends when the sink is dropped; a send error cannot be acted on.
-            let _ = tx.send(state);
+            let _ = tx.send(signal);
         }
     }
     fn describe(&self) -> String {
@@ -254,9 +266,10 @@ impl Drop for DeviceSink {
     }
 }
 
-/// Keep the current state's tone playing, one cycle per player run, until the state changes.
-fn sound_loop(player: &Player, rx: Receiver<AlertState>) {
-    let mut state = AlertState::Safe;
+/// Keep the current signal playing, one cycle (burst and interburst silence) per player run,
+/// until it changes; a new signal (a higher priority among them) sounds at once.
+fn sound_loop(player: &Player, rx: Receiver<AlarmSignal>) {
+    let mut state = AlarmSignal::SILENT;
     let mut playing: Option<Playing> = None;
     let mut failures = FailureReport::default();
     loop {
@@ -266,7 +279,7 @@ fn sound_loop(player: &Player, rx: Receiver<AlertState>) {
                 Err(RecvTimeoutError::Timeout) => None,
                 Err(RecvTimeoutError::Disconnected) => break,
             }
-        } else if state == AlertState::Safe {
+        } else if state.is_silent() {
             match rx.recv() {
                 Ok(s) => Some(s),
                 Err(_) => break,
@@ -296,10 +309,10 @@ fn sound_loop(player: &Player, rx: Receiver<AlertState>) {
             }
         };
         let failed = failed.or_else(|| {
-            if playing.is_some() || state == AlertState::Safe {
+            if playing.is_some() || state.is_silent() {
                 return None;
             }
-            match start(player, state) {
+            match start(player, &tone::cycle(state)) {
                 Ok(p) => {
                     playing = Some(p);
                     None
@@ -309,7 +322,7 @@ fn sound_loop(player: &Player, rx: Receiver<AlertState>) {
         });
         if let Some(why) = failed {
             failures.report(&why);
-            // Do not respawn a failing player at loop speed: wait for the next state change.
+            // Do not respawn a failing player at loop speed: wait for the next signal.
             match rx.recv() {
                 Ok(s) => state = s,
                 Err(_) => break,
@@ -320,7 +333,7 @@ fn sound_loop(player: &Player, rx: Receiver<AlertState>) {
 }
 
 /// One warning for the first failure of the player, the later ones at debug: a machine without
-/// a sound device would otherwise log at every change of state.
+/// a sound device would otherwise log at every change of signal.
 #[derive(Default)]
 struct FailureReport {
     warned: bool,
@@ -363,7 +376,10 @@ fn spawn_failure(player: &Player, e: &std::io::Error) -> String {
     format!("cannot run {}: {e}", player.program.display())
 }
 
-fn start(player: &Player, state: AlertState) -> std::io::Result<Playing> {
+/// Runs the player on `pcm` (one cycle, or one burst for the sound test). The WAV is written
+/// from a thread of its own: a cycle with its interburst silence is larger than a pipe buffer,
+/// and the player takes it in real time.
+fn start(player: &Player, pcm: &[i16]) -> std::io::Result<Playing> {
     let mut child = Command::new(&player.program)
         .args(&player.args)
         .stdin(Stdio::piped())
@@ -385,20 +401,23 @@ fn start(player: &Player, state: AlertState) -> std::io::Result<Playing> {
         let _ = child.wait();
         return Err(e);
     }
-    let wav = tone::wav_bytes(&tone::pattern(state), tone::SAMPLE_RATE);
+    let wav = tone::wav_bytes(pcm, tone::SAMPLE_RATE);
     let mut stdin = child.stdin.take().expect("stdin is piped");
-    // One cycle is ~20 KB: within a pipe buffer's reach, written from this thread only. A player
-    // that exits at once (no device) closes the pipe: its exit status says why, not this write.
-    let written = stdin.write_all(&wav);
-    drop(stdin);
+    // A player that exits (no device, or stopped for a new signal) closes the pipe: the write
+    // ends with a broken pipe, and the player's exit status says why.
+    let writer = std::thread::Builder::new()
+        .name("alert-sound-out".into())
+        .spawn(move || {
+            let _ = stdin.write_all(&wav);
+        });
     let playing = Playing { child, stderr: rx };
-    match written {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+    match writer {
+        Err(e) => {
             let mut playing = Some(playing);
             stop(&mut playing);
             Err(e)
         }
-        _ => Ok(playing),
+        Ok(_) => Ok(playing),
     }
 }
 
@@ -414,29 +433,32 @@ mod tests {
     use super::*;
     use std::time::Instant;
 
+    const MEDIUM: AlarmSignal = AlarmSignal::of(AlarmPriority::Medium);
+    const HIGH: AlarmSignal = AlarmSignal::of(AlarmPriority::High);
+
     #[test]
-    fn wav_sink_writes_distinct_tones() {
+    fn wav_sink_writes_distinct_signals() {
         let dir = tempfile::tempdir().unwrap();
         let mut sink = WavFileSink::create(&dir.path().join("sounds")).unwrap();
-        sink.play(AlertState::Warning);
-        sink.play(AlertState::Safe);
-        sink.play(AlertState::Fault);
+        sink.play(MEDIUM);
+        sink.play(AlarmSignal::SILENT);
+        sink.play(HIGH);
         let files = sink.files();
         let names: Vec<String> = files
             .iter()
             .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
             .collect();
-        assert_eq!(names, ["0001-WARNING.wav", "0002-FAULT.wav"]);
+        assert_eq!(names, ["0001-MEDIUM.wav", "0002-HIGH.wav"]);
         let warning = tone::parse_wav(&std::fs::read(&files[0]).unwrap()).unwrap();
         let fault = tone::parse_wav(&std::fs::read(&files[1]).unwrap()).unwrap();
-        assert_eq!(warning.1, tone::pattern(AlertState::Warning));
-        assert_eq!(fault.1, tone::pattern(AlertState::Fault));
+        assert_eq!(warning.1, tone::cycle(MEDIUM));
+        assert_eq!(fault.1, tone::cycle(HIGH));
         assert_ne!(warning.1, fault.1);
     }
 
     /// A real player process (sh appending its standard input to a file) stands in for aplay.
     #[test]
-    fn device_sink_pipes_the_tone_to_the_player_without_blocking() {
+    fn device_sink_pipes_the_signal_to_the_player_without_blocking() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("played.raw");
         let player = Player {
@@ -445,21 +467,21 @@ mod tests {
         };
         let mut sink = DeviceSink::spawn(player);
         let t = Instant::now();
-        sink.play(AlertState::Fault);
+        sink.play(HIGH);
         // A blocking play() would wait for the looping tone forever; 2 s only guards against
         // that without depending on how busy the machine is.
         assert!(
             t.elapsed() < Duration::from_secs(2),
             "play() must not block"
         );
-        let one_cycle = tone::wav_bytes(&tone::pattern(AlertState::Fault), tone::SAMPLE_RATE);
-        // The tone loops while the state lasts: wait for at least two cycles.
+        let one_cycle = tone::wav_bytes(&tone::cycle(HIGH), tone::SAMPLE_RATE);
+        // The signal loops while it lasts: wait for at least two cycles.
         let deadline = Instant::now() + Duration::from_secs(10);
         while std::fs::metadata(&out).map_or(0, |m| m.len()) < 2 * one_cycle.len() as u64 {
             assert!(Instant::now() < deadline, "the player never got two cycles");
             std::thread::sleep(Duration::from_millis(10));
         }
-        sink.play(AlertState::Safe);
+        sink.play(AlarmSignal::SILENT);
         drop(sink); // joins the thread: the loop stopped
         let bytes = std::fs::read(&out).unwrap();
         let n = one_cycle.len();
@@ -473,9 +495,9 @@ mod tests {
             program: "/nonexistent/aplay".into(),
             args: vec![],
         });
-        sink.play(AlertState::Warning);
-        sink.play(AlertState::Fault);
-        sink.play(AlertState::Safe);
+        sink.play(MEDIUM);
+        sink.play(HIGH);
+        sink.play(AlarmSignal::SILENT);
         drop(sink);
         assert_eq!(
             open(SoundKind::Null, Path::new("/")).describe(),
@@ -486,7 +508,7 @@ mod tests {
     /// A player that cannot open a device (like aplay on a machine without sound) is run once
     /// per state change, not respawned in a loop, and its own error is what the report says.
     #[test]
-    fn a_failing_player_is_retried_only_at_the_next_state_change() {
+    fn a_failing_player_is_retried_only_at_the_next_signal() {
         let dir = tempfile::tempdir().unwrap();
         let runs = dir.path().join("runs");
         let player = Player {
@@ -517,17 +539,17 @@ mod tests {
             }
         };
         let mut sink = DeviceSink::spawn(player.clone());
-        sink.play(AlertState::Warning);
+        sink.play(MEDIUM);
         wait_for(1);
         // A respawning loop would have run it dozens of times in this while.
         std::thread::sleep(Duration::from_millis(300));
         assert_eq!(count(), 1, "a failed player is not respawned at once");
-        sink.play(AlertState::Fault);
+        sink.play(HIGH);
         wait_for(2);
         drop(sink);
         assert_eq!(count(), 2);
 
-        let playing = start(&player, AlertState::Warning).unwrap();
+        let playing = start(&player, &tone::cycle(MEDIUM)).unwrap();
         let mut playing = playing;
         let status = playing.child.wait().unwrap();
         let why = playing.failure(&player, status);
@@ -539,25 +561,25 @@ mod tests {
     }
 
     #[test]
-    fn sound_test_writes_both_tones_with_the_wav_sink() {
+    fn sound_test_writes_both_signals_with_the_wav_sink() {
         let dir = tempfile::tempdir().unwrap();
         let lines = sound_test(SoundKind::Wav, dir.path()).unwrap();
         assert_eq!(lines.len(), 2);
-        assert!(lines[0].starts_with("WARNING: wrote "), "{lines:?}");
-        assert!(lines[1].starts_with("FAULT: wrote "), "{lines:?}");
+        assert!(
+            lines[0].starts_with("medium priority (WARNING): wrote "),
+            "{lines:?}"
+        );
+        assert!(
+            lines[1].starts_with("high priority (FAULT, contact): wrote "),
+            "{lines:?}"
+        );
         let sink = WavFileSink::create(dir.path()).unwrap();
         let tones: Vec<Vec<i16>> = sink
             .files()
             .iter()
             .map(|f| tone::parse_wav(&std::fs::read(f).unwrap()).unwrap().1)
             .collect();
-        assert_eq!(
-            tones,
-            [
-                tone::pattern(AlertState::Warning),
-                tone::pattern(AlertState::Fault)
-            ]
-        );
+        assert_eq!(tones, [tone::cycle(MEDIUM), tone::cycle(HIGH)]);
         assert!(matches!(
             sound_test(SoundKind::Null, dir.path()),
             Err(SoundTestError::NullSink)

@@ -1,33 +1,120 @@
-//! The warning tones as PCM, and a minimal WAV (RIFF, 16-bit mono PCM) encoder and decoder.
+//! The alarm signals as PCM, after IEC 60601-1-8, and a minimal WAV (RIFF, 16-bit mono PCM)
+//! encoder and decoder.
 //!
-//! WARNING: a repeated 880 Hz beep (150 ms on, 150 ms off). FAULT: a continuous two-tone,
-//! 660 Hz and 990 Hz alternating every 250 ms with no gap. SAFE: silence. The two are told apart
-//! by ear (beeping vs. a continuous siren) and by their spectra.
+//! Each priority sounds a *burst* of pulses, repeated after an interburst silence while the
+//! condition lasts: high priority 10 pulses (3 + 2, a pause, 3 + 2), medium 3 pulses. Every pulse
+//! is a harmonic tone (a fundamental and four harmonics, all within 8 dB of it) with linear rise
+//! and fall ramps, so that it is heard and located in a noisy room as the standard asks, and the
+//! two priorities differ in rhythm, pitch and repetition. docs/alert.md gives the figures and the
+//! standard's ranges; `tests/alarm_signal.rs` measures them from the PCM.
 
-use crate::reasons::AlertState;
+use crate::priority::AlarmPriority;
 
-/// Sample rate of the generated tones (Hz).
+/// Sample rate of the generated signals (Hz).
 pub const SAMPLE_RATE: u32 = 16_000;
 /// Peak amplitude (of i16::MAX): loud enough for a cart in an operating room, no clipping.
 const AMPLITUDE: f64 = 0.6;
-/// Fade in/out of each tone burst (ms), against clicks.
-const FADE_MS: f64 = 5.0;
+/// Relative amplitudes of the fundamental and its harmonics 2..5 (0, -1.9, -4.4, -6.0, -8.0 dB):
+/// the standard asks for at least four harmonics in 300-4000 Hz within 15 dB of the fundamental.
+const HARMONICS: [f64; 5] = [1.0, 0.8, 0.6, 0.5, 0.4];
 
-/// One cycle of the pattern of `state` (empty for SAFE); played in a loop while the state lasts.
-pub fn pattern(state: AlertState) -> Vec<i16> {
+/// One priority's burst: its pulse and the silences between consecutive pulses.
+struct Burst {
+    fundamental_hz: f64,
+    /// The pulse at full amplitude (ms).
+    plateau_ms: f64,
+    /// Each linear ramp, up and down (ms): the 10-90 % rise time is 0.8 of it.
+    ramp_ms: f64,
+    /// Silence between pulse k and k + 1 (ms), one entry fewer than pulses.
+    gaps_ms: &'static [f64],
+}
+
+/// High: pulses of 120 ms + 2 x 25 ms ramps (effective duration 125-145 ms, 75-200 allowed),
+/// 60 ms apart (pulse spacing 65-105 ms by any of the 10 / 50 / 90 % conventions, 50-125
+/// allowed); the 3rd-4th and 7th-8th spacings are 2 x spacing + pulse duration (the gap a
+/// missing pulse leaves: 60 + 120 + 2 x 25 + 60 = 290 ms); the 5th-6th 500 ms (0.35-1.3 s).
+const HIGH: Burst = Burst {
+    fundamental_hz: 660.0,
+    plateau_ms: 120.0,
+    ramp_ms: 25.0,
+    gaps_ms: &[60.0, 60.0, 290.0, 60.0, 500.0, 60.0, 290.0, 60.0, 60.0],
+};
+
+/// Medium: pulses of 160 ms + 2 x 30 ms ramps (effective duration 166-190 ms, 125-250 allowed),
+/// 150 ms apart (spacing 156-204 ms, 125-250 allowed).
+const MEDIUM: Burst = Burst {
+    fundamental_hz: 440.0,
+    plateau_ms: 160.0,
+    ramp_ms: 30.0,
+    gaps_ms: &[150.0, 150.0],
+};
+
+/// What the sound sink sounds: a priority's burst, repeated; `escalated` repeats a medium
+/// priority burst at the shorter interval of an unanswered WARNING.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AlarmSignal {
+    pub priority: AlarmPriority,
+    pub escalated: bool,
+}
+
+impl AlarmSignal {
+    pub const SILENT: AlarmSignal = AlarmSignal::of(AlarmPriority::None);
+
+    pub const fn of(priority: AlarmPriority) -> AlarmSignal {
+        AlarmSignal {
+            priority,
+            escalated: false,
+        }
+    }
+
+    pub fn is_silent(self) -> bool {
+        self.priority == AlarmPriority::None
+    }
+
+    /// A short name for files and logs: `HIGH`, `MEDIUM`, `MEDIUM-ESCALATED`, `SILENT`.
+    pub fn name(self) -> &'static str {
+        match (self.priority, self.escalated) {
+            (AlarmPriority::None, _) => "SILENT",
+            (AlarmPriority::Medium, false) => "MEDIUM",
+            (AlarmPriority::Medium, true) => "MEDIUM-ESCALATED",
+            (AlarmPriority::High, _) => "HIGH",
+        }
+    }
+
+    /// The silence after a burst before the next one (the standard's interburst interval:
+    /// high 2.5-15 s, medium 2.5-30 s).
+    pub fn interburst_ms(self) -> f64 {
+        match (self.priority, self.escalated) {
+            (AlarmPriority::None, _) => 0.0,
+            (AlarmPriority::High, _) => 3_000.0,
+            (AlarmPriority::Medium, false) => 6_000.0,
+            (AlarmPriority::Medium, true) => 3_000.0,
+        }
+    }
+}
+
+/// One burst of `signal`'s priority, without the silence after it (empty when silent).
+pub fn burst(signal: AlarmSignal) -> Vec<i16> {
+    let spec = match signal.priority {
+        AlarmPriority::None => return Vec::new(),
+        AlarmPriority::Medium => &MEDIUM,
+        AlarmPriority::High => &HIGH,
+    };
     let mut pcm = Vec::new();
-    match state {
-        AlertState::Safe => {}
-        AlertState::Warning => {
-            for _ in 0..2 {
-                burst(&mut pcm, 880.0, 150.0);
-                silence(&mut pcm, 150.0);
-            }
-        }
-        AlertState::Fault => {
-            burst(&mut pcm, 660.0, 250.0);
-            burst(&mut pcm, 990.0, 250.0);
-        }
+    pulse(&mut pcm, spec);
+    for &gap in spec.gaps_ms {
+        silence(&mut pcm, gap);
+        pulse(&mut pcm, spec);
+    }
+    pcm
+}
+
+/// One cycle of `signal`: its burst and the interburst silence; played in a loop while the
+/// signal lasts (empty when silent).
+pub fn cycle(signal: AlarmSignal) -> Vec<i16> {
+    let mut pcm = burst(signal);
+    if !pcm.is_empty() {
+        silence(&mut pcm, signal.interburst_ms());
     }
     pcm
 }
@@ -36,13 +123,27 @@ fn samples_for(ms: f64) -> usize {
     (SAMPLE_RATE as f64 * ms / 1000.0).round() as usize
 }
 
-fn burst(pcm: &mut Vec<i16>, hz: f64, ms: f64) {
-    let n = samples_for(ms);
-    let fade = samples_for(FADE_MS).max(1);
+/// The harmonic tone at time `t` (s), unscaled.
+fn harmonic_wave(fundamental_hz: f64, t: f64) -> f64 {
+    HARMONICS
+        .iter()
+        .enumerate()
+        .map(|(k, a)| a * (2.0 * std::f64::consts::PI * fundamental_hz * (k + 1) as f64 * t).sin())
+        .sum()
+}
+
+fn pulse(pcm: &mut Vec<i16>, spec: &Burst) {
+    let ramp = samples_for(spec.ramp_ms).max(1);
+    let n = samples_for(spec.plateau_ms) + 2 * ramp;
+    // Scale by the wave's own peak over one period (its harmonics never peak together).
+    let period = 1.0 / spec.fundamental_hz;
+    let peak = (0..2000)
+        .map(|i| harmonic_wave(spec.fundamental_hz, period * i as f64 / 2000.0).abs())
+        .fold(0.0f64, f64::max);
     for i in 0..n {
         let t = i as f64 / SAMPLE_RATE as f64;
-        let envelope = (i.min(n - 1 - i) as f64 / fade as f64).min(1.0);
-        let v = (2.0 * std::f64::consts::PI * hz * t).sin() * AMPLITUDE * envelope;
+        let envelope = (i.min(n - 1 - i) as f64 / ramp as f64).min(1.0);
+        let v = harmonic_wave(spec.fundamental_hz, t) / peak * AMPLITUDE * envelope;
         pcm.push((v * i16::MAX as f64) as i16);
     }
 }
@@ -102,53 +203,47 @@ pub fn parse_wav(bytes: &[u8]) -> Result<(u32, Vec<i16>), WavError> {
 mod tests {
     use super::*;
 
-    /// Frequency of a stretch of PCM from its zero crossings.
-    fn frequency(pcm: &[i16]) -> f64 {
-        let crossings = pcm.windows(2).filter(|w| (w[0] < 0) != (w[1] < 0)).count();
-        crossings as f64 / 2.0 / (pcm.len() as f64 / SAMPLE_RATE as f64)
-    }
-
-    fn ms(v: f64) -> usize {
-        samples_for(v)
-    }
-
+    /// The generator's own shape; the standard's figures are measured from the PCM in
+    /// tests/alarm_signal.rs.
     #[test]
-    fn warning_is_a_repeated_880_hz_beep() {
-        let p = pattern(AlertState::Warning);
-        assert_eq!(p.len(), ms(600.0));
-        let f = frequency(&p[ms(10.0)..ms(140.0)]);
-        assert!((f - 880.0).abs() < 15.0, "{f}");
-        assert!(
-            p[ms(151.0)..ms(299.0)].iter().all(|&s| s == 0),
-            "gap is silent"
-        );
-        let f2 = frequency(&p[ms(310.0)..ms(440.0)]);
-        assert!((f2 - 880.0).abs() < 15.0, "{f2}");
-    }
-
-    #[test]
-    fn fault_is_a_continuous_two_tone() {
-        let p = pattern(AlertState::Fault);
-        assert_eq!(p.len(), ms(500.0));
-        let low = frequency(&p[ms(10.0)..ms(240.0)]);
-        let high = frequency(&p[ms(260.0)..ms(490.0)]);
-        assert!((low - 660.0).abs() < 15.0, "{low}");
-        assert!((high - 990.0).abs() < 15.0, "{high}");
-        // No silent stretch longer than the fades: continuous.
-        let longest_quiet = p
-            .split(|s| s.unsigned_abs() > 1000)
-            .map(|run| run.len())
-            .max()
-            .unwrap();
-        assert!(longest_quiet < ms(12.0), "{longest_quiet}");
-        assert!(pattern(AlertState::Safe).is_empty());
-        let peak = p.iter().map(|s| s.unsigned_abs()).max().unwrap();
+    fn bursts_have_their_pulse_counts_and_cycles_their_silence() {
+        let pulses = |pcm: &[i16]| {
+            let loud: Vec<bool> = pcm.iter().map(|s| s.unsigned_abs() > 500).collect();
+            // Runs of loud samples, with zero crossings inside a pulse bridged (< 2 ms quiet).
+            let mut count = 0;
+            let mut quiet = usize::MAX;
+            for l in loud {
+                if l {
+                    if quiet > samples_for(2.0) {
+                        count += 1;
+                    }
+                    quiet = 0;
+                } else {
+                    quiet = quiet.saturating_add(1);
+                }
+            }
+            count
+        };
+        let high = AlarmSignal::of(AlarmPriority::High);
+        let medium = AlarmSignal::of(AlarmPriority::Medium);
+        assert_eq!(pulses(&burst(high)), 10);
+        assert_eq!(pulses(&burst(medium)), 3);
+        assert!(burst(AlarmSignal::SILENT).is_empty() && cycle(AlarmSignal::SILENT).is_empty());
+        let tail = cycle(medium).len() - burst(medium).len();
+        assert_eq!(tail, samples_for(6_000.0));
+        let escalated = AlarmSignal {
+            escalated: true,
+            ..medium
+        };
+        assert!(cycle(escalated).len() < cycle(medium).len());
+        assert_eq!(burst(escalated), burst(medium));
+        let peak = burst(high).iter().map(|s| s.unsigned_abs()).max().unwrap();
         assert!(peak > 15_000 && peak < i16::MAX as u16, "{peak}");
     }
 
     #[test]
     fn wav_round_trip_and_bad_files() {
-        let p = pattern(AlertState::Fault);
+        let p = burst(AlarmSignal::of(AlarmPriority::High));
         let bytes = wav_bytes(&p, SAMPLE_RATE);
         assert_eq!(bytes.len(), 44 + 2 * p.len());
         assert_eq!(parse_wav(&bytes).unwrap(), (SAMPLE_RATE, p));
