@@ -6,6 +6,7 @@
 //! the `[alert]` [`AlertConfig`], the JSONL [`EventLog`] of transitions, the audible warning
 //! ([`sound`]) and the terminal [`status`] line. docs/alert.md documents the policy.
 
+pub mod annunciator;
 pub mod config;
 pub mod event_log;
 pub mod offline;
@@ -16,6 +17,7 @@ pub mod sound;
 pub mod status;
 pub mod tone;
 
+pub use annunciator::{Annunciator, AnnunciatorConfig, AnnunciatorEvent};
 pub use config::{
     AlertConfig, ConfigError, SoundKind, StatusMode, DEFAULT_HORIZON_MS, DEFAULT_WARN_MESH_M,
 };

@@ -65,7 +65,8 @@ impl Pulse {
     }
 }
 
-const P10: usize = 0;
+/// Indices into `Pulse::rise` / `Pulse::fall` (index 0 is the 10 % point, used by the rise and
+/// fall times).
 const P50: usize = 1;
 const P90: usize = 2;
 
