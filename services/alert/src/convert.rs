@@ -213,7 +213,8 @@ pub fn alert(d: &Decision, stamps: Stamps) -> Alert {
         surface_m: d.surface_m,
         neural_m: d.neural_m.unwrap_or(f64::NAN),
         state: wire_state(d.state) as u8,
-        _pad: [0; 3],
+        priority: d.priority().code(),
+        _pad: [0; 2],
         reason: wire_reasons(d),
         estimates: est,
         _pad2: 0,
@@ -225,6 +226,17 @@ pub fn alert(d: &Decision, stamps: Stamps) -> Alert {
 
 #[cfg(test)]
 mod tests {
+
+    /// clearance-alert's priorities and the wire codes are one table.
+    #[test]
+    fn priority_codes_agree_with_the_wire() {
+        use clearance_alert::AlarmPriority;
+        use clearance_messages::alert::priority;
+        assert_eq!(AlarmPriority::None.code(), priority::NONE);
+        assert_eq!(AlarmPriority::Medium.code(), priority::MEDIUM);
+        assert_eq!(AlarmPriority::High.code(), priority::HIGH);
+    }
+
     use super::*;
     use clearance_alert::DecisionSource;
     use clearance_messages::geometry::VALID;
@@ -399,6 +411,18 @@ mod tests {
         assert_eq!(
             (a.axis_rate_m_s, a.predicted_axis_m, a.time_to_threshold_s),
             (-0.9, 0.16, 0.1)
+        );
+        // The priority travels with the state: medium for WARNING, high for FAULT and contact.
+        use clearance_messages::alert::priority;
+        assert_eq!(alert(&d, Stamps::default()).priority(), priority::MEDIUM);
+        assert_eq!(alert(&stale, Stamps::default()).priority(), priority::HIGH);
+        let contact = Decision {
+            surface_m: -0.002,
+            ..d
+        };
+        assert_eq!(
+            alert(&contact, Stamps::default()).priority(),
+            priority::HIGH
         );
     }
 

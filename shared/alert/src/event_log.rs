@@ -1,6 +1,9 @@
-//! The JSONL event log: one line per transition of the final alert state (docs/alert.md gives
-//! the fields). Each line is flushed at once: transitions are rare and must survive a crash.
+//! The JSONL event log: one line per transition of the final alert state, and one per event of
+//! the annunciator (an audio pause, its end, an escalation: lines with an `event` field), as
+//! docs/alert.md gives them. Each line is flushed at once: both are rare and must survive a
+//! crash.
 
+use crate::annunciator::AnnunciatorEvent;
 use crate::policy::Transition;
 use crate::reasons::AlertState;
 use serde::Deserialize;
@@ -42,7 +45,8 @@ pub struct LoggedTransition {
     pub source: String,
 }
 
-/// Read an event log written by [`EventLog`]; an error names the line.
+/// Read the transitions of an event log written by [`EventLog`] (the annunciator's event lines
+/// are skipped); an error names the line.
 pub fn read(path: &Path) -> Result<Vec<LoggedTransition>, EventLogError> {
     let text = std::fs::read_to_string(path).map_err(|source| EventLogError::Io {
         path: path.to_owned(),
@@ -51,12 +55,17 @@ pub fn read(path: &Path) -> Result<Vec<LoggedTransition>, EventLogError> {
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            serde_json::from_str(l).map_err(|e| EventLogError::Parse {
+        .filter_map(|(i, l)| {
+            let parse_error = |e: serde_json::Error| EventLogError::Parse {
                 path: path.to_owned(),
                 line: i + 1,
                 message: e.to_string(),
-            })
+            };
+            match serde_json::from_str::<serde_json::Value>(l) {
+                Err(e) => Some(Err(parse_error(e))),
+                Ok(v) if v.get("event").is_some() => None,
+                Ok(v) => Some(serde_json::from_value(v).map_err(parse_error)),
+            }
         })
         .collect()
 }
@@ -106,6 +115,20 @@ impl EventLog {
             source,
         };
         let line = serde_json::to_string(t).expect("a Transition always serializes");
+        self.write_line(&line)
+    }
+
+    /// Append one event of the annunciator (audio pause, its end, escalation).
+    pub fn write_event(&mut self, event: &AnnunciatorEvent) -> Result<(), EventLogError> {
+        let line = serde_json::to_string(event).expect("an event always serializes");
+        self.write_line(&line)
+    }
+
+    fn write_line(&mut self, line: &str) -> Result<(), EventLogError> {
+        let io = |source| EventLogError::Io {
+            path: self.path.clone(),
+            source,
+        };
         self.out.write_all(line.as_bytes()).map_err(io)?;
         self.out.write_all(b"\n").map_err(io)?;
         self.out.flush().map_err(io)?;
@@ -132,6 +155,7 @@ mod tests {
             t_acquired_ns: 900,
             from: AlertState::Safe,
             to: AlertState::Warning,
+            priority: crate::AlarmPriority::Medium,
             reasons: reasons.names(),
             reason_bits: reasons.bits(),
             axis_m: Some(0.19),
@@ -162,8 +186,26 @@ mod tests {
                 ..t.clone()
             })
             .unwrap();
+        again
+            .write_event(&AnnunciatorEvent::AudioPaused {
+                t_ns: 2_000,
+                until_ns: 120_000_002_000,
+                priority: crate::AlarmPriority::Medium,
+            })
+            .unwrap();
         let reopened = std::fs::read_to_string(&path).unwrap();
-        assert_eq!(reopened.lines().count(), 3, "{reopened}");
+        assert_eq!(reopened.lines().count(), 4, "{reopened}");
+        let event: serde_json::Value =
+            serde_json::from_str(reopened.lines().last().unwrap()).unwrap();
+        assert_eq!(event["event"], "audio_paused");
+        assert_eq!(event["priority"], "medium");
+        assert_eq!(event["until_ns"], 120_000_002_000u64);
+        assert_eq!(
+            read(&path).unwrap().len(),
+            3,
+            "event lines are not transitions"
+        );
+        let reopened: String = reopened.lines().take(3).map(|l| format!("{l}\n")).collect();
         assert!(reopened.lines().last().unwrap().contains("\"seq\":44"));
         let text: String = reopened.lines().take(2).map(|l| format!("{l}\n")).collect();
         let lines: Vec<serde_json::Value> = text
@@ -174,6 +216,7 @@ mod tests {
         assert_eq!(lines[0]["seq"], 42);
         assert_eq!(lines[0]["from"], "SAFE");
         assert_eq!(lines[0]["to"], "WARNING");
+        assert_eq!(lines[0]["priority"], "medium");
         assert_eq!(lines[0]["reasons"][1], "neural_below");
         assert_eq!(lines[0]["surface_m"], serde_json::Value::Null);
         assert_eq!(lines[0]["mesh_m"], 0.031);

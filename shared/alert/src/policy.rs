@@ -149,6 +149,8 @@ pub struct Transition {
     pub t_acquired_ns: u64,
     pub from: AlertState,
     pub to: AlertState,
+    /// The alarm priority of the new state (IEC 60601-1-8; [`crate::priority`]).
+    pub priority: crate::priority::AlarmPriority,
     pub reasons: Vec<&'static str>,
     pub reason_bits: u32,
     pub axis_m: Option<f64>,
@@ -824,6 +826,7 @@ impl Policy {
             t_acquired_ns: d.t_acquired_ns,
             from: self.final_state,
             to: d.state,
+            priority: d.priority(),
             reasons: d.reasons.names(),
             reason_bits: d.reasons.bits(),
             axis_m: finite(d.axis_m),

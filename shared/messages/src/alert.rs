@@ -128,6 +128,17 @@ pub mod reason {
     }
 }
 
+/// The alarm priority of the decision (`Alert::priority`), after IEC 60601-1-8: the codes of
+/// clearance-alert's `AlarmPriority` (its one table says which condition has which).
+pub mod priority {
+    /// SAFE: no alarm condition.
+    pub const NONE: u8 = 0;
+    /// WARNING: closer than the threshold, or predicted to be.
+    pub const MEDIUM: u8 = 2;
+    /// FAULT, or contact (a surface clearance at or below 0).
+    pub const HIGH: u8 = 3;
+}
+
 /// Which estimates the decision used (`Alert::estimates`).
 pub mod estimates {
     pub const AXIS: u32 = 1 << 0;
@@ -152,7 +163,9 @@ pub struct Alert {
     pub neural_m: f64,
     /// [`AlertState`] as u8.
     pub state: u8,
-    pub _pad: [u8; 3],
+    /// [`priority`] code.
+    pub priority: u8,
+    pub _pad: [u8; 2],
     /// [`reason`] bits.
     pub reason: u32,
     /// [`estimates`] bits.
@@ -172,5 +185,13 @@ impl Alert {
     /// The state; an unknown byte is FAULT (fail-safe).
     pub fn state(&self) -> AlertState {
         AlertState::from_u8(self.state).unwrap_or(AlertState::Fault)
+    }
+
+    /// The priority code; an unknown byte is [`priority::HIGH`] (fail-safe).
+    pub fn priority(&self) -> u8 {
+        match self.priority {
+            priority::NONE | priority::MEDIUM => self.priority,
+            _ => priority::HIGH,
+        }
     }
 }

@@ -130,7 +130,8 @@ fn alert_and_health_enums_fail_safe() {
         surface_m: 0.2,
         neural_m: 0.3,
         state: 0,
-        _pad: [0; 3],
+        priority: 7,
+        _pad: [0; 2],
         reason: 0,
         estimates: 0,
         _pad2: 0,
@@ -139,6 +140,13 @@ fn alert_and_health_enums_fail_safe() {
         time_to_threshold_s: f64::NAN,
     };
     assert_eq!(a.state(), AlertState::Fault);
+    assert_eq!(
+        a.priority(),
+        clearance_messages::alert::priority::HIGH,
+        "unknown priority reads as high"
+    );
+    a.priority = clearance_messages::alert::priority::MEDIUM;
+    assert_eq!(a.priority(), clearance_messages::alert::priority::MEDIUM);
     a.state = AlertState::Safe as u8;
     assert_eq!(a.state(), AlertState::Safe);
     a.state = 9;
