@@ -110,10 +110,6 @@ impl EventLog {
     }
 
     pub fn write(&mut self, t: &Transition) -> Result<(), EventLogError> {
-        let io = |source| EventLogError::Io {
-            path: self.path.clone(),
-            source,
-        };
         let line = serde_json::to_string(t).expect("a Transition always serializes");
         self.write_line(&line)
     }
