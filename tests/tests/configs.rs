@@ -64,7 +64,7 @@ fn every_shipped_config_passes_check() {
         }
         let text = std::fs::read_to_string(&path).unwrap();
         if !text.lines().any(|l| l.trim() == "[supervisor]") {
-            clearance_acquire::Scenario::load(&path).unwrap_or_else(|e| {
+            clearance_scenario::Scenario::load(&path).unwrap_or_else(|e| {
                 panic!("{}: neither a pipeline nor a scenario: {e}", path.display())
             });
             continue;

@@ -10,7 +10,7 @@ use clearance_alert::{offline, AlertConfig, AnalyticalInput, OfflineSample, Rate
 use clearance_e2e::{
     config_dir, read_event_log, state_at, HealthWatch, LoggedTransition, Pipeline, Run,
 };
-use clearance_kinematics::Scene;
+use clearance_kinematics::{BasePose, Scene};
 use clearance_messages::health::fault;
 use clearance_messages::{services, Alert, AlertState};
 use clearance_supervisor::iox;
@@ -63,7 +63,7 @@ fn offline_transitions(
     recording: &Path,
     alert: &AlertConfig,
 ) -> (Vec<(u64, String, String)>, Vec<f64>) {
-    let samples = clearance_acquire::read_recording(recording).unwrap();
+    let samples = clearance_recording::read_recording(recording).unwrap();
     let scene = Scene::default();
     let mut axis = Vec::new();
     let offline: Vec<OfflineSample> = samples
@@ -77,14 +77,14 @@ fn offline_transitions(
             let velocities = s.flags & clearance_messages::arm_state::flags::VELOCITIES_VALID != 0;
             let (d, rate) = if valid && velocities {
                 let (dq1, dq2) = (s.dq[..7].try_into().unwrap(), s.dq[7..].try_into().unwrap());
-                let r = scene.evaluate_rates(&s.q1(), dq1, &s.q2(), dq2, &s.base2.to_base_pose());
+                let r = scene.evaluate_rates(&s.q1(), dq1, &s.q2(), dq2, &BasePose::from(s.base2));
                 let rate = RateInput {
                     axis_m_s: r.axis_rate,
                     surface_m_s: r.surface_rate,
                 };
                 (Some(r.distance), Some(rate))
             } else if valid {
-                let d = scene.evaluate(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+                let d = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.base2));
                 (Some(d.distance), None)
             } else {
                 (None, None)

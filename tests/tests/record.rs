@@ -12,7 +12,7 @@ use clearance_e2e::{
     recordings, HealthWatch, LoggedTransition, Pipeline, Run,
 };
 use clearance_messages::services;
-use clearance_record::summary::summarize;
+use clearance_recording::summary::summarize;
 use serde_json::Value;
 
 /// The pipeline of the run (mock or replay acquire, fk, distance, alert without the neural

@@ -15,7 +15,7 @@ use clearance_e2e::{
 };
 use clearance_messages::health::fault;
 use clearance_messages::services;
-use clearance_record::summary::summarize;
+use clearance_recording::summary::summarize;
 
 const LIMIT_KIB: u64 = 2048;
 
@@ -134,8 +134,8 @@ fn a_recorder_on_a_full_disk_counts_every_sample_it_drops_in_health_and_the_chai
     for f in &files {
         assert!(std::fs::metadata(f).unwrap().len() <= LIMIT_KIB * 1024);
         let mut seqs_of = BTreeMap::<String, Vec<u64>>::new();
-        clearance_record::for_each_message(f, |m| {
-            if let Some(seq) = clearance_record::read::seq_of(m.data) {
+        clearance_recording::for_each_message(f, |m| {
+            if let Some(seq) = clearance_recording::read::seq_of(m.data) {
                 seqs_of.entry(m.topic.to_owned()).or_default().push(seq);
             }
             Ok(())

@@ -40,10 +40,10 @@ pub fn compute_floor(samples: u64) -> LatencyReport {
         let mut s = ArmState::empty(seq, SourceKind::Mock);
         s.q = approach_q(seq);
         s.dq = [0.0; 14];
-        s.base2 = clearance_messages::RigidTransform::from_base_pose(&base2);
+        s.base2 = clearance_messages::RigidTransform::from(base2);
         s.t_acquired_ns = t0;
         s.validate(true);
-        let r = scene.evaluate(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+        let r = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.base2));
         let d = policy.on_analytical(
             AnalyticalInput {
                 seq,

@@ -1,12 +1,13 @@
 //! Per-sample cost of each stage's computation (no IPC): fk, distance, infer.
-//! `cargo bench -p clearance-infer --bench stages`
+//! `cargo bench -p clearance-bench-micro --bench stages` (here, not in a stage's crate, because it
+//! runs three stages: no stage depends on another)
 
-use clearance_acquire::Scenario;
 use clearance_distance::{DistanceConfig, DistanceStage};
 use clearance_fk::{FkConfig, FkStage};
 use clearance_infer::{InferConfig, InferStage};
 use clearance_messages::ArmState;
 use clearance_runtime::Stage;
+use clearance_scenario::Scenario;
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 

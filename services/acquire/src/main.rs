@@ -23,12 +23,13 @@
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use clearance_acquire::kortex::{KortexSection, KortexSource, Sourced};
-use clearance_acquire::pacing::{sleep_until_or, Pacer};
-use clearance_acquire::{read_recording, RecordingWriter, Scenario};
 use clearance_config::stages::acquire::{AcquireConfig, AtEnd, Backend, Timing};
+use clearance_hardware::kortex::source::{KortexSection, KortexSource, Sourced};
 use clearance_messages::{monotonic_ns, services, ArmState};
+use clearance_recording::{read_recording, RecordingWriter};
+use clearance_runtime::pacing::{sleep_until_or, Pacer};
 use clearance_runtime::{create_node, load_section, logging, Isolation, Output, Shutdown};
+use clearance_scenario::Scenario;
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Duration;

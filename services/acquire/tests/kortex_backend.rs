@@ -2,10 +2,10 @@
 //! a simulated NDI tracker on loopback: it records valid samples with both arms' joints and the
 //! tracked base, marks the samples without a base pose invalid, and exits cleanly on SIGTERM.
 
-use clearance_acquire::read_recording;
 use clearance_hardware::kortex::sim::{SimConfig, SimGen3, Still};
 use clearance_hardware::ndi::sim::{SimBehaviour, SimNdi, SimTool};
 use clearance_hardware::ndi::MarkerPose;
+use clearance_recording::read_recording;
 use std::process::Command;
 use std::sync::Arc;
 use std::time::Duration;
@@ -214,7 +214,7 @@ fn a_refused_login_is_reported_backs_off_and_never_shows_the_password() {
 
 #[test]
 fn the_kortex_configuration_debug_never_shows_a_password() {
-    let section: clearance_acquire::kortex::KortexSection = toml::from_str(
+    let section: clearance_hardware::kortex::source::KortexSection = toml::from_str(
         "[[arm]]\nhost = \"10.0.0.1\"\ncredentials = { username = \"u\", password = \"pw-9931\" }\n",
     )
     .unwrap();

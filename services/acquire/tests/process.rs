@@ -3,9 +3,10 @@
 //! is recorded with --record, and replaying the recording publishes the same samples with the
 //! original timing.
 
-use clearance_acquire::{read_recording, Scenario};
 use clearance_messages::{services, ArmState, SourceKind};
+use clearance_recording::read_recording;
 use clearance_runtime::{config::unique_suffix, create_node, Input, Isolation};
+use clearance_scenario::Scenario;
 use iceoryx2::prelude::*;
 use std::path::Path;
 use std::process::{Child, Command};

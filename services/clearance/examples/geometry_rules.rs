@@ -4,9 +4,9 @@
 //! scripts/geometry-plots.py.
 //!   cargo run --release -p clearance --example geometry_rules -- OUT_DIR [UNIFORM_ROWS [vision|no-vision]]
 
-use clearance_acquire::Scenario;
 use clearance_kinematics::{BasePose, Scene, JOINT_LIMITS};
 use clearance_mesh::{Bracelet, MeshScene};
+use clearance_scenario::Scenario;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -280,7 +280,7 @@ fn main() -> anyhow::Result<()> {
             all.push(evaluate(
                 &q1,
                 &q2,
-                &state.base2.to_base_pose(),
+                &BasePose::from(state.base2),
                 &scene,
                 &mesh,
             ));

@@ -15,11 +15,11 @@
 //! random_walk_long}.toml. Writes OUT_DIR/report.md and OUT_DIR/<PLOT_SCENARIO>.csv
 //! (default fast_approach).
 
-use clearance_acquire::Scenario;
 use clearance_alert::{
     replay, AlertConfig, AlertState, AnalyticalInput, Decision, OfflineSample, RateInput, Reasons,
 };
-use clearance_kinematics::Scene;
+use clearance_kinematics::{BasePose, Scene};
+use clearance_scenario::Scenario;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -67,7 +67,7 @@ fn series(s: &Scenario) -> Vec<Sample> {
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
                 a.dq[7..].try_into().unwrap(),
-                &a.base2.to_base_pose(),
+                &BasePose::from(a.base2),
             );
             Sample {
                 seq: a.seq,

@@ -1,12 +1,12 @@
 //! `clearance import-track`: an NDI Track CSV export plus a joint log of both arms into a
 //! recording (docs/recording.md) that the replay backend plays through the pipeline like a live
 //! session. The conversion itself, with the live rules for missing, out-of-volume and stale base
-//! poses, is the acquire crate's `track_import`; this module only finds its inputs.
+//! poses, is [`crate::track_import`]; this module only finds its inputs.
 
+use crate::track_import::import;
 use anyhow::{anyhow, Context, Result};
 use clap::Args as ClapArgs;
-use clearance_acquire::kortex::TrackerConfig;
-use clearance_acquire::track_import::import;
+use clearance_hardware::kortex::source::TrackerConfig;
 use std::path::PathBuf;
 
 #[derive(ClapArgs, Debug)]

@@ -13,6 +13,7 @@ mod limits;
 mod predict;
 mod recording;
 mod scene_args;
+mod track_import;
 
 use clap::{Parser, Subcommand};
 use std::io::IsTerminal;

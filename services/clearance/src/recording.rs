@@ -12,10 +12,10 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args as ClapArgs, Subcommand};
-use clearance_record::export::export;
-use clearance_record::recover::recover;
-use clearance_record::summary::{check_published, published_text, summarize_files};
-use clearance_record::Ending;
+use clearance_recording::export::export;
+use clearance_recording::recover::recover;
+use clearance_recording::summary::{check_published, published_text, summarize_files};
+use clearance_recording::Ending;
 use std::path::PathBuf;
 
 #[derive(ClapArgs, Debug)]

@@ -10,11 +10,11 @@
 //! own time (a repeated frame number is not new data); an invalid sample is written with empty
 //! base fields (docs/recording.md).
 
-use crate::recording::{RecordingError, RecordingWriter};
 use clearance_hardware::base_pose::{BasePoseHold, Calibration, PoseError};
 use clearance_hardware::ndi::csv::{read_track_csv, NdiCsvError, TrackRow};
 use clearance_hardware::ndi::ToolPose;
 use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
+use clearance_recording::replay::{RecordingError, RecordingWriter};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -140,7 +140,7 @@ pub fn import(
         s.dq = j.dq;
         let base = hold.at(t);
         if let Ok(p) = &base {
-            s.base2 = RigidTransform::from_base_pose(p);
+            s.base2 = RigidTransform::from(*p);
         } else {
             s.reason |= reason::SOURCE_FAULT;
             invalid += 1;
@@ -266,7 +266,7 @@ fn parse_joint_log(path: &Path, text: &str) -> Result<Vec<JointRow>, ImportError
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recording::read_recording;
+    use clearance_recording::replay::read_recording;
 
     const TRACK: &str = "Tools,Port 0x01: b1,Frame,Time [sec],Face,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error,Markers,Port 0x02: b2,Frame,Time [sec],Face,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error,Markers\n\
 2,Port 0x01: b1,1,100.000,0,OK,1,0,0,0,0,0,-1500,0.1,0,Port 0x02: b2,1,100.000,0,OK,1,0,0,0,900,0,-1500,0.1,0\n\
@@ -361,7 +361,8 @@ mod tests {
             &self,
             track: &str,
             joints: &str,
-        ) -> Result<(String, Vec<crate::recording::RecordedSample>), ImportError> {
+        ) -> Result<(String, Vec<clearance_recording::replay::RecordedSample>), ImportError>
+        {
             let (t, j, o) = (
                 self.dir.join("track.csv"),
                 self.dir.join("joints.csv"),

@@ -1,7 +1,7 @@
 //! `clearance import-track` end to end: real files in, a recording out that the acquire crate's
 //! reader accepts, and clear errors for a config without calibrations.
 
-use clearance_acquire::recording::read_recording;
+use clearance_recording::replay::read_recording;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

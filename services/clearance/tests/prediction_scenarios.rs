@@ -2,9 +2,9 @@
 //! are the derivatives of their distances, and on the fast approach the predictive warning
 //! fires clearly before the plain one, with no false alarm.
 
-use clearance_acquire::Scenario;
 use clearance_alert::{replay, AlertConfig, AlertState, AnalyticalInput, OfflineSample, RateInput};
-use clearance_kinematics::Scene;
+use clearance_kinematics::{BasePose, Scene};
+use clearance_scenario::Scenario;
 use std::path::PathBuf;
 
 fn load(name: &str) -> Scenario {
@@ -25,7 +25,7 @@ fn series(s: &Scenario) -> Vec<(f64, f64, (u8, u8))> {
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
                 a.dq[7..].try_into().unwrap(),
-                &a.base2.to_base_pose(),
+                &BasePose::from(a.base2),
             );
             let d = r.distance.axis;
             (d.distance, r.axis_rate, (d.link_a, d.link_b))
@@ -77,7 +77,7 @@ fn first_warning(s: &Scenario, horizon_ms: u64) -> (u64, Vec<(u64, AlertState)>)
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
                 a.dq[7..].try_into().unwrap(),
-                &a.base2.to_base_pose(),
+                &BasePose::from(a.base2),
             );
             OfflineSample::analytical(AnalyticalInput {
                 seq: a.seq,

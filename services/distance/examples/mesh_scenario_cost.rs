@@ -3,8 +3,9 @@
 //! other stages evict it between samples). Wall time per call; run it on an idle machine.
 //!   cargo run --release -p clearance-distance --example mesh_scenario_cost [-- SCENARIO.toml ...]
 
-use clearance_acquire::Scenario;
+use clearance_kinematics::BasePose;
 use clearance_mesh::MeshScene;
+use clearance_scenario::Scenario;
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -33,7 +34,7 @@ fn main() -> anyhow::Result<()> {
         let states: Vec<_> = scenario.run(1).collect();
         let configs: Vec<_> = states
             .iter()
-            .map(|s| (s.q1(), s.q2(), s.base2.to_base_pose()))
+            .map(|s| (s.q1(), s.q2(), BasePose::from(s.base2)))
             .collect();
         // Warm-up: the embedded hulls are decoded on first use.
         black_box(scene.clearance(&configs[0].0, &configs[0].1, &configs[0].2));

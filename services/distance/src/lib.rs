@@ -20,10 +20,7 @@
 //! bracelet = "vision"          # "vision" or "no_vision", the mesh of link 7
 //! ```
 
-use clearance_geometry::{
-    arm_distance_points, arm_distance_rate_points, Closest, LinkRadii, MAX_LINKS,
-};
-use clearance_kinematics::{BasePose, JOINTS};
+use clearance_geometry::{arm_distance_points, arm_distance_rate_points, Closest, LinkRadii};
 use clearance_mesh::{ArmShapes, Bracelet, MeshClearance, MeshScene, ToolShape};
 use clearance_messages::clearance::{MESH_VALID, RATES_VALID};
 use clearance_messages::geometry::VALID;
@@ -33,19 +30,9 @@ use nalgebra::Point3;
 
 /// `[distance]`: its schema is in clearance-config (the supervisor checks it at load too).
 pub use clearance_config::stages::distance::{BraceletKind, DistanceConfig, RadiiPreset};
-
-const _: () = assert!(clearance_config::stages::distance::LINKS == MAX_LINKS);
-
-/// The capsule radii `cfg` selects: its `link_radii_m` override, else its preset.
-pub fn link_radii(cfg: &DistanceConfig) -> Result<LinkRadii, String> {
-    Ok(match cfg.radii_override()? {
-        Some(r) => LinkRadii(r),
-        None => match cfg.radii {
-            RadiiPreset::Gen3 => LinkRadii::GEN3,
-            RadiiPreset::Paper => LinkRadii::PAPER,
-        },
-    })
-}
+/// What `[distance]` selects and what places the meshes of a geometry: shared/mesh's, because
+/// the recorder and the viewer draw the same bodies.
+pub use clearance_mesh::pipeline::{bracelet, link_radii, mesh_configuration};
 
 pub struct DistanceStage {
     radii: LinkRadii,
@@ -82,14 +69,6 @@ impl MeshModel {
     }
 }
 
-/// The mesh bracelet a config names.
-pub fn bracelet(kind: BraceletKind) -> Bracelet {
-    match kind {
-        BraceletKind::Vision => Bracelet::Vision,
-        BraceletKind::NoVision => Bracelet::NoVision,
-    }
-}
-
 /// The instrument length of `arm` in `g` (0 = none): its tool tip's distance from the flange.
 fn tool_length(g: &ArmGeometry, arm: usize) -> f64 {
     let chain = g.chain(arm);
@@ -99,20 +78,6 @@ fn tool_length(g: &ArmGeometry, arm: usize) -> f64 {
         }
         _ => 0.0,
     }
-}
-
-/// What places the meshes of a geometry: the joint angles of both arms and robot 2's base pose
-/// (ArmGeometry.joints and .base2); None when any of them is not finite.
-pub fn mesh_configuration(g: &ArmGeometry) -> Option<([[f64; JOINTS]; 2], BasePose)> {
-    let q: [[f64; JOINTS]; 2] =
-        std::array::from_fn(|a| std::array::from_fn(|j| g.joints[JOINTS * a + j]));
-    let finite = q.iter().flatten().all(|v| v.is_finite())
-        && g.base2
-            .position
-            .iter()
-            .chain(g.base2.axes.iter().flatten())
-            .all(|v| v.is_finite());
-    finite.then(|| (q, g.base2.to_base_pose()))
 }
 
 fn mesh_pair(m: &MeshClearance) -> ClosestPair {
@@ -258,15 +223,14 @@ impl Stage for DistanceStage {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clearance_fk::{FkConfig, FkStage};
-    use clearance_kinematics::{BasePose, Scene, Tool};
+    use clearance_kinematics::{BasePose, GeometryFk, Scene, Tool};
     use clearance_messages::{ArmState, RigidTransform, SourceKind};
 
     fn state(q: [f64; 14], dq: [f64; 14]) -> ArmState {
         let mut s = ArmState::empty(5, SourceKind::Mock);
         s.q = q;
         s.dq = dq;
-        s.base2 = RigidTransform::from_base_pose(&BasePose::from_xyz_yaw(1.2, 0.0, 0.0, 3.1));
+        s.base2 = RigidTransform::from(BasePose::from_xyz_yaw(1.2, 0.0, 0.0, 3.1));
         s.t_acquired_ns = 1;
         s.validate(true);
         s
@@ -274,7 +238,7 @@ mod tests {
 
     #[test]
     fn rates_are_the_scene_rates_and_absent_without_velocities() {
-        let fk = FkStage::new(&FkConfig::default());
+        let fk = GeometryFk::new([0.0; 2]);
         let mut stage = DistanceStage::new(LinkRadii::GEN3);
         let q: [f64; 14] = std::array::from_fn(|j| if j % 7 == 1 { 0.6 } else { 0.05 * j as f64 });
         let dq: [f64; 14] = std::array::from_fn(|j| if j % 7 == 1 { 0.4 } else { 0.02 * j as f64 });
@@ -286,7 +250,7 @@ mod tests {
             s.dq[..7].try_into().unwrap(),
             &s.q2(),
             s.dq[7..].try_into().unwrap(),
-            &s.base2.to_base_pose(),
+            &BasePose::from(s.base2),
         );
         let (axis_rate, surface_rate) = c.rates().expect("rates");
         assert!((axis_rate - expected.axis_rate).abs() < 1e-12);
@@ -324,7 +288,7 @@ mod tests {
 
     #[test]
     fn mesh_is_off_by_default_and_the_library_value_when_on() {
-        let fk = FkStage::new(&FkConfig::default());
+        let fk = GeometryFk::new([0.0; 2]);
         let mut off = DistanceStage::from_config(&DistanceConfig::default(), [0.0; 2]).unwrap();
         assert!(!off.computes_mesh());
         let cfg = DistanceConfig {
@@ -341,7 +305,7 @@ mod tests {
             assert!(c.is_valid() && c.mesh().is_none() && c.flags & MESH_VALID == 0);
             let c = on.process(&g);
             let m = c.mesh().expect("MESH_VALID on a valid sample");
-            let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+            let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.base2));
             // The same computation; the stage's warm search may round the last bit differently.
             assert!(
                 close(m.distance_m, want.distance),
@@ -361,10 +325,10 @@ mod tests {
         // Robot 2's base 0.1 m from robot 1's: the arms overlap, the clearance is a (negative)
         // penetration depth.
         let mut s = state(q_of(3), [0.0; 14]);
-        s.base2 = RigidTransform::from_base_pose(&BasePose::from_xyz_yaw(0.1, 0.0, 0.0, 3.1));
+        s.base2 = RigidTransform::from(BasePose::from_xyz_yaw(0.1, 0.0, 0.0, 3.1));
         s.validate(true);
         let m = *on.process(&fk.geometry(&s)).mesh().expect("mesh");
-        let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+        let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.base2));
         assert!(
             m.distance_m < 0.0 && close(m.distance_m, want.distance),
             "{m:?} vs {want:?}"
@@ -379,10 +343,7 @@ mod tests {
 
     #[test]
     fn mesh_follows_the_instruments_of_the_geometry() {
-        let fk = FkStage::new(&FkConfig {
-            tool_length_m: [0.3, 0.0],
-            ..FkConfig::default()
-        });
+        let fk = GeometryFk::new([0.3, 0.0]);
         let cfg = DistanceConfig {
             mesh: true,
             ..DistanceConfig::default()
@@ -401,7 +362,7 @@ mod tests {
         for seed in 0..300 {
             let s = state(q_of(seed), [0.0; 14]);
             let g = fk.geometry(&s);
-            let want = library.clearance(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+            let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.base2));
             for stage in &mut stages {
                 let m = *stage.process(&g).mesh().expect("mesh");
                 // The second stage's model is rebuilt for the instrument length measured from

@@ -1,11 +1,11 @@
 //! The per-sample work of fk and distance allocates nothing (a counting global allocator), the
 //! mesh clearance included once its EPA buffers have grown (one warm-up pass).
 
-use clearance_acquire::Scenario;
 use clearance_distance::{DistanceConfig, DistanceStage};
-use clearance_fk::{FkConfig, FkStage};
+use clearance_kinematics::GeometryFk;
 use clearance_messages::ArmState;
 use clearance_runtime::Stage;
+use clearance_scenario::Scenario;
 use std::alloc::{GlobalAlloc, Layout, System};
 
 struct Counting;
@@ -33,16 +33,13 @@ fn fk_and_distance_do_not_allocate_per_sample() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../config/scenarios/random_walk.toml");
     let states: Vec<ArmState> = Scenario::load(&path).unwrap().run(1).take(2000).collect();
-    let mut fk = FkStage::new(&FkConfig {
-        tool_length_m: [0.3, 0.3],
-        ..FkConfig::default()
-    });
+    let fk = GeometryFk::new([0.3, 0.3]);
     let mut distance =
         DistanceStage::new(clearance_distance::link_radii(&DistanceConfig::default()).unwrap());
     let mut sum = 0.0;
     let before = THREAD_ALLOCATIONS.with(|c| c.get());
     for s in &states {
-        let g = fk.process(s);
+        let g = fk.checked(s);
         let c = distance.process(&g);
         sum += c.axis.distance_m;
     }
@@ -56,7 +53,7 @@ fn the_mesh_clearance_does_not_allocate_per_sample_once_warm() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../config/scenarios/approach.toml");
     let states: Vec<ArmState> = Scenario::load(&path).unwrap().run(1).collect();
-    let fk = FkStage::new(&FkConfig::default());
+    let fk = GeometryFk::new([0.0; 2]);
     let cfg = DistanceConfig {
         mesh: true,
         ..DistanceConfig::default()

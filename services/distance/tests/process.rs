@@ -2,13 +2,12 @@
 //! scenario's geometry in, every Clearance back (none lost), equal to the kinematics library's
 //! scene evaluation by seq.
 
-use clearance_acquire::pacing::Pacer;
-use clearance_acquire::Scenario;
 use clearance_distance::{DistanceConfig, DistanceStage};
-use clearance_fk::{FkConfig, FkStage};
-use clearance_kinematics::{Scene, Tool};
+use clearance_kinematics::{BasePose, GeometryFk, Scene, Tool};
 use clearance_messages::{monotonic_ns, services, ArmGeometry, ArmState, Clearance};
-use clearance_runtime::{config::unique_suffix, create_node, Input, Isolation, Output, Stage};
+use clearance_runtime::pacing::Pacer;
+use clearance_runtime::{config::unique_suffix, create_node, Input, Isolation, Output};
+use clearance_scenario::Scenario;
 use iceoryx2::prelude::*;
 use std::process::Command;
 use std::time::Duration;
@@ -53,17 +52,13 @@ fn distance_process_at_1khz_loses_nothing() {
             .join("../../config/scenarios/approach.toml"),
     )
     .unwrap();
-    let fk_cfg = FkConfig {
-        tool_length_m: [0.2, 0.2],
-        ..FkConfig::default()
-    };
-    let mut fk = FkStage::new(&fk_cfg);
+    let fk = GeometryFk::new([0.2, 0.2]);
     let states: Vec<ArmState> = scenario.run(1).skip(2000).take(2000).collect();
     let mut received: Vec<Clearance> = Vec::with_capacity(states.len());
     let mut pacer = Pacer::new(1_000_000);
     for s in &states {
         pacer.wait(|| false);
-        let mut g = fk.process(s);
+        let mut g = fk.checked(s);
         g.t_acquired_ns = monotonic_ns();
         g.stamps.fk_ns = g.t_acquired_ns;
         geo.publish(g).unwrap();
@@ -89,7 +84,7 @@ fn distance_process_at_1khz_loses_nothing() {
         assert!(c.is_valid());
         assert!(c.stamps.distance_ns >= c.stamps.fk_ns && c.stamps.fk_ns > 0);
         let want = scene
-            .evaluate(&s.q1(), &s.q2(), &s.base2.to_base_pose())
+            .evaluate(&s.q1(), &s.q2(), &BasePose::from(s.base2))
             .distance;
         assert!(
             (c.axis.distance_m - want.axis.distance).abs() < 1e-12,
@@ -99,7 +94,7 @@ fn distance_process_at_1khz_loses_nothing() {
         assert!((c.surface.distance_m - want.surface.distance).abs() < 1e-12);
         assert_eq!(c.axis.link, [want.axis.link_a, want.axis.link_b]);
         // Radii only change the surface distance.
-        let gen3 = offline.clearance(&fk.process(s));
+        let gen3 = offline.clearance(&fk.checked(s));
         assert_eq!(gen3.axis.distance_m, c.axis.distance_m);
         below += usize::from(c.axis.distance_m < 0.2);
     }

@@ -4,6 +4,8 @@
 //! velocities are valid, the points' velocities NaN otherwise: the geometry stays valid, only
 //! the prediction downstream is unavailable). Invalid in, invalid out (the ArmState's reasons
 //! carried); a non-finite result is COMPUTE_FAILED.
+//! The computation is clearance-kinematics' [`GeometryFk`] (tests and benches compute the same
+//! geometry offline without this crate).
 //!
 //! Its section of the pipeline TOML:
 //! ```toml
@@ -13,90 +15,27 @@
 //! tool_length_m = [0.0, 0.0]  # instrument length per arm along the flange z axis; 0 = none
 //! ```
 
-use clearance_kinematics::{forward, forward_velocity, BasePose, POINTS};
-use clearance_messages::arm_state::flags as state_flags;
-use clearance_messages::geometry::{VALID, VELOCITIES_VALID};
-use clearance_messages::{
-    reason, services, ArmGeometry, ArmState, RigidTransform, Stage as StageId, MODEL_POINTS,
-};
+use clearance_kinematics::GeometryFk;
+use clearance_messages::{services, ArmGeometry, ArmState, Stage as StageId};
 use clearance_runtime::Stage;
 
 /// `[fk]`: its schema is in clearance-config (the supervisor checks it at load too).
 pub use clearance_config::stages::FkConfig;
 
 pub struct FkStage {
-    tool_length_m: [f64; 2],
+    fk: GeometryFk,
 }
 
 impl FkStage {
     pub fn new(cfg: &FkConfig) -> Self {
         FkStage {
-            tool_length_m: cfg.tool_length_m,
+            fk: GeometryFk::new(cfg.tool_length_m),
         }
     }
 
     /// The geometry of a valid state (also used offline by tests).
     pub fn geometry(&self, s: &ArmState) -> ArmGeometry {
-        let mut g = ArmGeometry::invalid(s.seq, s.t_acquired_ns, s.stamps, s.reason);
-        // What the points are computed from, for the distance stage's mesh clearance.
-        g.joints = s.q;
-        g.base2 = s.base2;
-        let bases = [BasePose::IDENTITY, s.base2.to_base_pose()];
-        let qs = [s.q1(), s.q2()];
-        for arm in 0..2 {
-            let pose = forward(&qs[arm], &bases[arm]);
-            for (dst, p) in g.points[arm].iter_mut().zip(&pose.points) {
-                *dst = [p.x, p.y, p.z];
-            }
-            g.flange[arm] = RigidTransform::from_base_pose(&BasePose::from_isometry(&pose.flange));
-            let length = self.tool_length_m[arm];
-            if length > 0.0 {
-                let z = g.flange[arm].axes[2];
-                let p7 = g.points[arm][POINTS - 1];
-                g.points[arm][POINTS] = std::array::from_fn(|i| p7[i] + z[i] * length);
-                g.point_count[arm] = MODEL_POINTS as u8;
-            } else {
-                g.point_count[arm] = POINTS as u8;
-            }
-        }
-        let finite = (0..2).all(|arm| g.chain(arm).iter().flatten().all(|v| v.is_finite()));
-        if finite {
-            g.flags = VALID;
-            if s.flags & state_flags::VELOCITIES_VALID != 0 {
-                self.add_velocities(s, &bases, &mut g);
-            }
-        } else {
-            g.reason |= reason::COMPUTE_FAILED;
-        }
-        g
-    }
-
-    /// The velocity of every chain point (the tool tip included) from the joint velocities.
-    fn add_velocities(&self, s: &ArmState, bases: &[BasePose; 2], g: &mut ArmGeometry) {
-        let q = [s.q1(), s.q2()];
-        let dq: [[f64; 7]; 2] = [
-            s.dq[..7].try_into().expect("7 joints"),
-            s.dq[7..].try_into().expect("7 joints"),
-        ];
-        for arm in 0..2 {
-            let m = forward_velocity(&q[arm], &dq[arm], &bases[arm]);
-            g.point_velocities[arm][..POINTS].copy_from_slice(&m.velocities);
-            let length = self.tool_length_m[arm];
-            if length > 0.0 {
-                g.point_velocities[arm][POINTS] = m.tool_tip(length).1;
-            }
-        }
-        let finite = (0..2).all(|arm| {
-            g.chain_velocities(arm)
-                .iter()
-                .flatten()
-                .all(|v| v.is_finite())
-        });
-        if finite {
-            g.flags |= VELOCITIES_VALID;
-        } else {
-            g.point_velocities = [[[f64::NAN; 3]; MODEL_POINTS]; 2];
-        }
+        self.fk.geometry(s)
     }
 }
 
@@ -109,26 +48,21 @@ impl Stage for FkStage {
 
     fn process(&mut self, s: &ArmState) -> ArmGeometry {
         // Do not trust the publisher's flags: recheck the data.
-        let s = &s.revalidated();
-        if s.is_valid() {
-            self.geometry(s)
-        } else {
-            ArmGeometry::invalid(s.seq, s.t_acquired_ns, s.stamps, s.reason)
-        }
+        self.fk.checked(s)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clearance_kinematics::{Scene, Tool};
-    use clearance_messages::SourceKind;
+    use clearance_kinematics::{BasePose, Scene, Tool};
+    use clearance_messages::{reason, RigidTransform, SourceKind};
 
     fn state(q: [f64; 14]) -> ArmState {
         let mut s = ArmState::empty(7, SourceKind::Mock);
         s.q = q;
         s.dq = [0.0; 14];
-        s.base2 = RigidTransform::from_base_pose(&BasePose::from_xyz_yaw(1.2, 0.1, 0.0, 3.0));
+        s.base2 = RigidTransform::from(BasePose::from_xyz_yaw(1.2, 0.1, 0.0, 3.0));
         s.t_acquired_ns = 11;
         s.stamps.acquire_ns = 12;
         s.validate(true);
@@ -152,7 +86,7 @@ mod tests {
             tools: [Some(Tool { length: 0.3 }), None],
             ..Scene::default()
         };
-        let r = scene.evaluate(&s.q1(), &s.q2(), &s.base2.to_base_pose());
+        let r = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.base2));
         for arm in 0..2 {
             for (p, e) in g.points[arm].iter().zip(&r.arms[arm].points) {
                 assert!((p[0] - e.x).abs() < 1e-12 && (p[2] - e.z).abs() < 1e-12);

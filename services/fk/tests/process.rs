@@ -2,10 +2,10 @@
 //! faults comes back by seq, with stamps, exact geometry and the fault reasons; SIGTERM stops it
 //! cleanly and leaves no resource of the run behind.
 
-use clearance_acquire::Scenario;
 use clearance_fk::{FkConfig, FkStage};
 use clearance_messages::{reason, services, ArmGeometry, ArmState};
 use clearance_runtime::{config::unique_suffix, create_node, Input, Isolation, Output};
+use clearance_scenario::Scenario;
 use iceoryx2::prelude::*;
 use std::process::Command;
 use std::time::Duration;

@@ -9,10 +9,10 @@
 //!   (cold caches), wall time of each call, p50 / p99 over N calls per variant (default 2,000),
 //!   the variants interleaved in rounds of 100.
 
-use clearance_acquire::Scenario;
 use clearance_infer::{InferConfig, InferStage, PairEvaluation};
 use clearance_messages::ArmState;
 use clearance_runtime::Stage;
+use clearance_scenario::Scenario;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 

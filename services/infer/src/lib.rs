@@ -34,7 +34,7 @@
 //! 24 us, plus the wake-up of a halted vCPU. With `anticipate_lead_us` the stage runs warm for the
 //! sample that matters, at the price of one more network evaluation per sample and the polling.
 
-use clearance_kinematics::{wrap_angle, JOINTS, JOINT_LIMITS};
+use clearance_kinematics::{wrap_angle, BasePose, JOINTS, JOINT_LIMITS};
 use clearance_messages::arm_state::flags as arm_flags;
 use clearance_messages::geometry::VALID;
 use clearance_messages::neural::EXTRAPOLATED_VALID;
@@ -199,7 +199,7 @@ impl InferStage {
         s: &ArmState,
         ext: Option<&[f64; 2 * JOINTS]>,
     ) -> (Result<f64, clearance_neural::NeuralError>, Option<f64>) {
-        let (q1, q2, base) = (s.q1(), s.q2(), s.base2.to_base_pose());
+        let (q1, q2, base) = (s.q1(), s.q2(), BasePose::from(s.base2));
         let current = RawInput {
             q1: &q1,
             q2: &q2,

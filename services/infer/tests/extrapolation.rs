@@ -1,10 +1,11 @@
 //! The neural prediction of the infer stage: the network on `q + q_dot x horizon` beside the
 //! network on `q`, both from one two-row evaluation, only with valid velocities.
 
-use clearance_acquire::Scenario;
 use clearance_infer::{extrapolate, InferConfig, InferStage, PairEvaluation};
+use clearance_kinematics::BasePose;
 use clearance_messages::{reason, ArmState};
 use clearance_runtime::Stage;
+use clearance_scenario::Scenario;
 use std::path::PathBuf;
 
 fn stage(cfg: &InferConfig) -> InferStage {
@@ -34,9 +35,9 @@ fn the_extrapolated_estimate_is_the_network_on_the_extrapolated_configuration() 
         let q = extrapolate(&s.q, &s.dq, 0.16);
         let q1: [f64; 7] = q[..7].try_into().unwrap();
         let q2: [f64; 7] = q[7..].try_into().unwrap();
-        let single = model.predict(&q1, &q2, &s.base2.to_base_pose()).unwrap();
+        let single = model.predict(&q1, &q2, &BasePose::from(s.base2)).unwrap();
         let now = model
-            .predict(&s.q1(), &s.q2(), &s.base2.to_base_pose())
+            .predict(&s.q1(), &s.q2(), &BasePose::from(s.base2))
             .unwrap();
         // One batched call of two rows gives what two single calls give (float rounding aside).
         assert!((e - single).abs() < 1e-5, "seq {}: {e} vs {single}", s.seq);

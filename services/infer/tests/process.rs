@@ -2,10 +2,10 @@
 //! sample comes back by seq with the same prediction as the library, invalid in -> invalid out,
 //! and a model whose signature differs from the config stops it with a clear error.
 
-use clearance_acquire::Scenario;
 use clearance_infer::{InferConfig, InferStage};
 use clearance_messages::{monotonic_ns, reason, services, ArmState, NeuralClearance};
 use clearance_runtime::{config::unique_suffix, create_node, Input, Isolation, Output, Stage};
+use clearance_scenario::Scenario;
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 use std::process::Command;

@@ -103,8 +103,9 @@ fn run(args: &Args) -> Result<()> {
     if let Err(e) = cfg.validate() {
         bail!("{}: {e}", args.config.display());
     }
-    let distance: clearance_distance::DistanceConfig = load_section(&args.config, "distance")?;
-    let radii = clearance_distance::link_radii(&distance)
+    let distance: clearance_config::stages::DistanceConfig =
+        load_section(&args.config, "distance")?;
+    let radii = clearance_mesh::pipeline::link_radii(&distance)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.config.display()))?;
 
     let mut metadata = BTreeMap::new();
@@ -137,7 +138,7 @@ fn run(args: &Args) -> Result<()> {
         max_age: Duration::from_secs(cfg.max_file_s),
         scene: (cfg.scene_hz > 0.0).then(|| {
             SceneBuilder::new(radii, cfg.scene_hz)
-                .with_meshes(clearance_distance::bracelet(distance.bracelet))
+                .with_meshes(clearance_mesh::pipeline::bracelet(distance.bracelet))
         }),
     };
 

@@ -4,12 +4,12 @@
 //! A scenario's arm is played sample by sample at the scenario's rate, as a Gen3 reports its
 //! 1 kHz feedback: the joint angles of sample `i` together with their exact time derivatives
 //! from the same sample (the mock scenarios publish the derivatives of their trajectories:
-//! services/acquire/src/scenario.rs), so that the velocities on the wire are the derivatives of
+//! shared/scenario), so that the velocities on the wire are the derivatives of
 //! the positions on the wire; after the end the arm stands still (velocity 0). A scenario's
 //! `noise_rad` is position measurement noise: it is on the angles, not on the velocities.
 
-use clearance_acquire::{Scenario, ScenarioError};
 use clearance_hardware::kortex::sim::Sampled;
+use clearance_scenario::{Scenario, ScenarioError};
 use std::path::Path;
 
 /// Arm `arm` (1 or 2) of the scenario in `path`, as the simulator plays it.

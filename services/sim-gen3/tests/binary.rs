@@ -3,8 +3,8 @@
 
 mod common;
 
-use clearance_acquire::Scenario;
 use clearance_hardware::kortex::{ArmClient, KortexError};
+use clearance_scenario::Scenario;
 use common::Sim;
 use std::path::Path;
 

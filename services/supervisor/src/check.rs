@@ -204,7 +204,7 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
         return Ok(()); // reported by the table's own check
     };
     if doc.has("kortex") || cfg.backend == Backend::Kortex {
-        let kortex: clearance_acquire::kortex::KortexSection = doc.table("kortex")?;
+        let kortex: clearance_hardware::kortex::source::KortexSection = doc.table("kortex")?;
         if cfg.backend == Backend::Kortex {
             kortex
                 .check()
@@ -214,7 +214,7 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
     if let (Backend::Mock, Some(scenario), false) = (cfg.backend, &cfg.scenario, overridden) {
         let path = doc.resolve(scenario);
         if path.is_file() {
-            clearance_acquire::Scenario::load(&path)
+            clearance_scenario::Scenario::load(&path)
                 .map_err(|e| doc.invalid("acquire", Invalid::new("scenario", e.to_string())))?;
         }
     }
@@ -222,8 +222,8 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
 }
 
 /// A `[kortex]` setup error as the key it names.
-fn kortex_error(e: clearance_acquire::kortex::KortexSetupError) -> Invalid {
-    use clearance_acquire::kortex::KortexSetupError as K;
+fn kortex_error(e: clearance_hardware::kortex::source::KortexSetupError) -> Invalid {
+    use clearance_hardware::kortex::source::KortexSetupError as K;
     let key = match &e {
         K::ArmCount(_) => "arm",
         K::Rate(_) => "rate_hz",

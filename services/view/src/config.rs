@@ -51,9 +51,9 @@ impl Settings {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let view: ViewConfig = clearance_runtime::load_section(path, "view")?;
         let (page_addr, foxglove_addr) = view.check()?;
-        let distance: clearance_distance::DistanceConfig =
+        let distance: clearance_config::stages::DistanceConfig =
             clearance_runtime::load_section(path, "distance")?;
-        let radii = clearance_distance::link_radii(&distance).map_err(ConfigError::Radii)?;
+        let radii = clearance_mesh::pipeline::link_radii(&distance).map_err(ConfigError::Radii)?;
         let warn_axis_m = warn_threshold(path)?;
         Ok(Settings {
             view,
@@ -61,7 +61,7 @@ impl Settings {
             foxglove_addr,
             radii,
             warn_axis_m,
-            bracelet: clearance_distance::bracelet(distance.bracelet),
+            bracelet: clearance_mesh::pipeline::bracelet(distance.bracelet),
         })
     }
 }

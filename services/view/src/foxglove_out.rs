@@ -397,7 +397,7 @@ pub fn arms_scene(
             ARM_COLOURS[arm]
         }
     };
-    let placed = meshes.zip(clearance_distance::mesh_configuration(g));
+    let placed = meshes.zip(clearance_mesh::pipeline::mesh_configuration(g));
     let entities = (0..2)
         .map(|arm| {
             let mut entity = SceneEntity {
@@ -532,7 +532,7 @@ mod tests {
         let mut g = ArmGeometry::invalid(1, 1, Default::default(), 0);
         g.flags = VALID;
         g.joints = q;
-        g.base2 = RigidTransform::from_base_pose(&base2);
+        g.base2 = RigidTransform::from(base2);
         let bases = [clearance_kinematics::BasePose::IDENTITY, base2];
         for arm in 0..2 {
             let qa: [f64; 7] = std::array::from_fn(|j| q[7 * arm + j]);

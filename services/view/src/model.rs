@@ -153,7 +153,7 @@ impl MeshModel {
 
     /// The outlines at the geometry's joint angles and base, None when they are not finite.
     fn outlines(&self, g: &ArmGeometry) -> Option<Vec<MeshOutline>> {
-        let (q, base2) = clearance_distance::mesh_configuration(g)?;
+        let (q, base2) = clearance_mesh::pipeline::mesh_configuration(g)?;
         let bases = [nalgebra::Isometry3::identity(), base2.to_isometry()];
         let mm = |v: f64| (v * 1000.0).round() / 1000.0;
         let mut out = Vec::new();
@@ -491,7 +491,7 @@ mod tests {
         let mut m = model().with_meshes(clearance_mesh::Bracelet::Vision);
         let mut s = ArmState::empty(1, SourceKind::Mock);
         s.q = std::array::from_fn(|j| 0.3 - 0.07 * j as f64);
-        s.base2 = RigidTransform::from_base_pose(&clearance_kinematics::BasePose::from_xyz_yaw(
+        s.base2 = RigidTransform::from(clearance_kinematics::BasePose::from_xyz_yaw(
             1.0, 0.1, 0.0, 2.9,
         ));
         // The geometry fk publishes: points from the kinematics, joints and base copied.
@@ -502,7 +502,7 @@ mod tests {
         g.base2 = s.base2;
         let bases = [
             clearance_kinematics::BasePose::IDENTITY,
-            s.base2.to_base_pose(),
+            clearance_kinematics::BasePose::from(s.base2),
         ];
         let qs = [s.q1(), s.q2()];
         for arm in 0..2 {

@@ -7,7 +7,8 @@
 //! ([`sound`]) and the terminal [`status`] line. docs/alert.md documents the policy.
 
 pub mod annunciator;
-pub mod config;
+/// `[alert]`'s schema is clearance-config's (the supervisor checks it at load too).
+pub use clearance_config::stages::alert as config;
 pub mod event_log;
 pub mod offline;
 pub mod policy;

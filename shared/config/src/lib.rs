@@ -9,8 +9,9 @@
 //! Where each table's keys live (adding a key is one field in its struct):
 //! - `[fk]`, `[distance]`, `[infer]`, `[acquire]`, `[record]`, `[view]`: [`stages`] here, plus
 //!   the keys every stage has ([`StageSettings`]);
-//! - `[alert]`: `clearance_alert::AlertConfig` (shared/alert), checked here by [`check_alert`];
-//! - `[kortex]`: services/acquire/src/kortex.rs; `[isolation]`: shared/runtime;
+//! - `[alert]`: [`stages::alert`] (re-exported by clearance-alert), checked here by
+//!   [`check_alert`];
+//! - `[kortex]`: shared/hardware/src/kortex/source.rs; `[isolation]`: shared/runtime;
 //!   `[supervisor]`: services/supervisor (the supervisor checks those three);
 //! - every process's real-time settings, its `realtime` table in the supervisor's stage list:
 //!   [`Realtime`] ([`realtime`]), the one schema every process honours.
@@ -43,11 +44,11 @@ pub fn resolve_path(path: &Path, config: &Path) -> PathBuf {
         .unwrap_or_else(|| path.to_owned())
 }
 
-/// `[alert]` read strictly and validated by the alert policy's own rules.
-pub fn check_alert(doc: &Document) -> Result<clearance_alert::AlertConfig, ConfigError> {
-    let cfg: clearance_alert::AlertConfig = doc.table("alert")?;
+/// `[alert]` read strictly and validated by its own rules (the alert policy's).
+pub fn check_alert(doc: &Document) -> Result<stages::AlertConfig, ConfigError> {
+    let cfg: stages::AlertConfig = doc.table("alert")?;
     cfg.validated().map_err(|e| match e {
-        clearance_alert::ConfigError::Invalid { field, value, why } => {
+        stages::alert::ConfigError::Invalid { field, value, why } => {
             doc.invalid("alert", Invalid::new(field, format!("{value}: {why}")))
         }
         other => doc.invalid("alert", Invalid::new("", other.to_string())),

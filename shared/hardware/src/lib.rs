@@ -1,6 +1,7 @@
 //! Hardware protocols for the `kortex` acquire backend, without vendor SDKs:
 //! - [`kortex`]: the Kortex API wire format and a TCP + UDP client for Kinova Gen3 arms, plus a
-//!   simulated arm ([`kortex::sim`]) speaking the same protocol on real sockets;
+//!   simulated arm ([`kortex::sim`]) speaking the same protocol on real sockets, and the acquire
+//!   stage's Kortex source with its `[kortex]` table ([`kortex::source`]);
 //! - [`ndi`]: NDI Track CSV import and a Combined API (TCP) client for the optical tracker,
 //!   plus a simulated position sensor ([`ndi::sim`]);
 //! - [`base_pose`]: robot 2's base in robot 1's frame from the tracked markers, held for the

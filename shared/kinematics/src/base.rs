@@ -1,5 +1,6 @@
 //! Pose of an arm's base in robot 1's base frame.
 
+use clearance_messages::RigidTransform;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 
 /// A rigid transform kept as a position and the columns of a rotation matrix, the form the
@@ -57,5 +58,24 @@ impl BasePose {
 impl Default for BasePose {
     fn default() -> Self {
         Self::IDENTITY
+    }
+}
+
+/// The pipeline's wire form of a pose has the same layout.
+impl From<RigidTransform> for BasePose {
+    fn from(t: RigidTransform) -> Self {
+        BasePose {
+            position: t.position,
+            axes: t.axes,
+        }
+    }
+}
+
+impl From<BasePose> for RigidTransform {
+    fn from(p: BasePose) -> Self {
+        RigidTransform {
+            position: p.position,
+            axes: p.axes,
+        }
     }
 }

@@ -7,7 +7,7 @@
 pub mod base;
 pub mod batch;
 pub mod gen3;
-pub mod limits;
+pub mod geometry;
 pub mod scene;
 
 pub use base::BasePose;
@@ -15,7 +15,10 @@ pub use batch::{
     axis_distance_batch, distance_batch, distance_rate_batch, AxisRow, ConfigRow, DistanceRateRow,
     DistanceRow, MotionRow, BATCH_LANES,
 };
+/// The joint limits are clearance-messages' (they define a valid ArmState).
+pub use clearance_messages::limits;
 pub use gen3::{forward, forward_velocity, ArmMotion, ArmPose, JOINTS, POINTS};
+pub use geometry::GeometryFk;
 pub use limits::{
     check_limits, velocities_plausible, wrap_angle, LimitViolation, JOINT_LIMITS,
     JOINT_SPEED_LIMITS, VELOCITY_PLAUSIBILITY_FACTOR,

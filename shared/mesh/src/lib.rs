@@ -11,6 +11,7 @@ pub mod frames;
 pub mod gjk;
 pub mod hull;
 pub mod model;
+pub mod pipeline;
 pub mod stl;
 pub mod triangle;
 

@@ -2,9 +2,10 @@
 
 pub mod source_error;
 
+use crate::limits::{check_limits, velocities_plausible};
 use crate::reason;
 use crate::stamps::Stamps;
-use clearance_kinematics::{check_limits, velocities_plausible, BasePose, JOINTS};
+use crate::JOINTS;
 use iceoryx2::prelude::*;
 
 /// Where a sample came from.
@@ -48,7 +49,8 @@ impl SourceKind {
 }
 
 /// A rigid transform: a position and the columns of a rotation matrix (the frame's x, y and z
-/// axes expressed in the parent frame), the layout of `clearance_kinematics::BasePose`.
+/// axes expressed in the parent frame), the layout of `clearance_kinematics::BasePose` (the two convert
+/// with `From`, in clearance-kinematics).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("clearance::RigidTransform")]
@@ -59,23 +61,9 @@ pub struct RigidTransform {
 
 impl RigidTransform {
     pub const IDENTITY: RigidTransform = RigidTransform {
-        position: BasePose::IDENTITY.position,
-        axes: BasePose::IDENTITY.axes,
+        position: [0.0; 3],
+        axes: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
     };
-
-    pub fn from_base_pose(p: &BasePose) -> Self {
-        RigidTransform {
-            position: p.position,
-            axes: p.axes,
-        }
-    }
-
-    pub fn to_base_pose(&self) -> BasePose {
-        BasePose {
-            position: self.position,
-            axes: self.axes,
-        }
-    }
 
     /// Finite, orthonormal columns (within 1e-6) and a right-handed frame.
     pub fn is_rigid(&self) -> bool {
@@ -105,7 +93,7 @@ pub mod flags {
     /// All 14 joint angles present and finite.
     pub const JOINTS_VALID: u32 = 1 << 0;
     /// All 14 joint velocities present, finite and plausible: within
-    /// `clearance_kinematics::VELOCITY_PLAUSIBILITY_FACTOR` times the joint's speed limit
+    /// `limits::VELOCITY_PLAUSIBILITY_FACTOR` times the joint's speed limit
     /// (beyond it a reading is corrupted, not a motion: docs/prediction.md).
     pub const VELOCITIES_VALID: u32 = 1 << 1;
     /// Robot 2's base pose present and a rigid transform.

@@ -12,6 +12,7 @@ pub mod clearance;
 pub mod clock;
 pub mod geometry;
 pub mod health;
+pub mod limits;
 pub mod neural;
 pub mod reason;
 pub mod record;

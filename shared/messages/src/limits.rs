@@ -1,6 +1,8 @@
 //! Joint limits of the Gen3 (URDF values, docs/gen3.md). Joints 1, 3, 5 and 7 are continuous.
+//! Here because they define a valid [`ArmState`](crate::ArmState) (`IN_LIMITS`,
+//! `VELOCITIES_VALID`); clearance-kinematics re-exports them.
 
-use crate::gen3::JOINTS;
+use crate::JOINTS;
 use std::f64::consts::PI;
 use thiserror::Error;
 

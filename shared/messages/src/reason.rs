@@ -4,7 +4,7 @@
 
 /// At least one joint angle is NaN or infinite (or missing from the source).
 pub const JOINTS_NOT_FINITE: u32 = 1 << 0;
-/// At least one joint is outside its limit (kinematics::check_limits).
+/// At least one joint is outside its limit (limits::check_limits).
 pub const JOINTS_OUT_OF_LIMITS: u32 = 1 << 1;
 /// The base pose of robot 2 is missing, not finite or not a rigid transform.
 pub const BASE_INVALID: u32 = 1 << 2;

@@ -85,8 +85,8 @@ fn arm_state_validation_names_what_is_wrong() {
     // Finite but beyond the plausibility bound (joint 5 of robot 2: 1.16 rad/s x 1.5): a
     // corrupted reading, invalid like a NaN one; at the bound it is still a motion.
     s.dq[0] = 0.0;
-    let bound = clearance_kinematics::JOINT_SPEED_LIMITS[4]
-        * clearance_kinematics::VELOCITY_PLAUSIBILITY_FACTOR;
+    let bound = clearance_messages::limits::JOINT_SPEED_LIMITS[4]
+        * clearance_messages::limits::VELOCITY_PLAUSIBILITY_FACTOR;
     s.dq[11] = -bound;
     s.validate(true);
     assert_eq!(s.reason, 0);

@@ -1,8 +1,8 @@
-//! The recording format (docs/recording.md): one CSV row per acquired sample with its receive
+//! The replay recording format (docs/recording.md): one CSV row per acquired sample with its receive
 //! time, both arms' joint feedback, robot 2's base pose and the per-source receive times.
 //! acquire writes it (`--record FILE`), the replay backend reads it, and the hardware backends
 //! record real sessions into it. A file named `*.mcap` is written as an MCAP recording of the
-//! ArmState channel instead (`clearance_record`), and any MCAP file (recognised by its magic
+//! ArmState channel instead ([`crate::file`]), and any MCAP file (recognised by its magic
 //! bytes, e.g. a whole session written by clearance-record) is read from its ArmState channel.
 
 use clearance_messages::arm_state::flags;
@@ -79,7 +79,7 @@ pub struct RecordingWriter {
 
 enum Format {
     Csv(std::io::BufWriter<std::fs::File>),
-    Mcap(Box<clearance_record::file::ArmStateWriter>),
+    Mcap(Box<crate::file::ArmStateWriter>),
 }
 
 /// Whether `path` names an MCAP file (by its extension).
@@ -96,7 +96,7 @@ impl RecordingWriter {
         };
         let format = if is_mcap_name(path) {
             Format::Mcap(Box::new(
-                clearance_record::file::ArmStateWriter::create(path)
+                crate::file::ArmStateWriter::create(path)
                     .map_err(|e| RecordingError::Mcap(e.to_string()))?,
             ))
         } else {
@@ -180,10 +180,10 @@ impl RecordingWriter {
 /// and `t_source_ns` = its recorded receive time. An MCAP file gives its ArmState channel (a file
 /// cut short by a crash: up to its last complete chunk, with a warning).
 pub fn read_recording(path: &Path) -> Result<Vec<RecordedSample>, RecordingError> {
-    if clearance_record::file::is_mcap(path) {
-        let (samples, ending) = clearance_record::read_arm_states(path)
-            .map_err(|e| RecordingError::Mcap(e.to_string()))?;
-        if ending == clearance_record::Ending::Truncated {
+    if crate::file::is_mcap(path) {
+        let (samples, ending) =
+            crate::read::read_arm_states(path).map_err(|e| RecordingError::Mcap(e.to_string()))?;
+        if ending == crate::read::Ending::Truncated {
             tracing::warn!(file = %path.display(), samples = samples.len(), "{}", ending.describe());
         }
         return Ok(samples
@@ -324,8 +324,7 @@ mod tests {
         let mut s = ArmState::empty(seq, SourceKind::Mock);
         s.q = std::array::from_fn(|j| 0.1 * j as f64 + 1.0 / 3.0);
         s.dq = std::array::from_fn(|j| -0.01 * j as f64);
-        s.base2 =
-            RigidTransform::from_base_pose(&BasePose::from_xyz_rpy(1.2, 0.1, 0.0, 0.1, 0.2, 3.0));
+        s.base2 = RigidTransform::from(BasePose::from_xyz_rpy(1.2, 0.1, 0.0, 0.1, 0.2, 3.0));
         s.t_acquired_ns = 1_000_000 * seq;
         s.validate(true);
         s

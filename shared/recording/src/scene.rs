@@ -270,7 +270,7 @@ pub fn scene(
 ) -> Value {
     let t = c.stamps.distance_ns;
     let entities = if g.is_valid() {
-        let configuration = meshes.zip(clearance_distance::mesh_configuration(g));
+        let configuration = meshes.zip(clearance_mesh::pipeline::mesh_configuration(g));
         let placed = |arm: usize| {
             configuration.as_ref().map(|(m, (q, base2))| {
                 let base = if arm == 0 {

@@ -143,6 +143,12 @@ impl Recorded for Health {
     }
 }
 
+/// What is done per recorded topic's payload type (the recorder opens a subscriber on each).
+pub trait TopicVisitor {
+    type Error;
+    fn visit<T: Recorded>(&mut self, index: usize) -> Result<(), Self::Error>;
+}
+
 /// One topic's identity, in channel order.
 #[derive(Clone, Debug)]
 pub struct TopicInfo {
@@ -196,26 +202,22 @@ macro_rules! topics {
             },)*]
         }
 
-        /// A subscriber on every topic, each tagged with its index in [`topics`]. Created last
-        /// topic first, so that once the ArmState subscriber is visible (acquire's
-        /// `wait_for_subscribers`), every downstream topic is already subscribed.
-        pub fn subscribe_all<S: iceoryx2::service::Service + 'static>(
-            node: &Node<S>,
-        ) -> clearance_runtime::Result<Vec<Box<dyn crate::receive::Drain>>> {
+        /// Every recorded topic's payload type with its index in [`topics`], last topic first
+        /// (the recorder subscribes in this order: once the ArmState subscriber is visible,
+        /// every downstream topic is already subscribed).
+        pub fn visit_last_first<V: TopicVisitor>(visitor: &mut V) -> Result<(), V::Error> {
             let names = [$(stringify!($ty)),*];
-            let mut out: Vec<Box<dyn crate::receive::Drain>> = Vec::new();
             for index in (0..names.len()).rev() {
                 let mut i = 0usize;
                 $(
                     if i == index {
-                        out.push(Box::new(crate::receive::TopicSub::<S, $ty>::open(node, index)?));
+                        visitor.visit::<$ty>(index)?;
                     }
                     i += 1;
                 )*
                 let _ = i;
             }
-            out.reverse();
-            Ok(out)
+            Ok(())
         }
     };
 }

@@ -1,10 +1,10 @@
 //! The file format without processes: write, read back, cut short, damage.
 
 use clearance_messages::{ArmState, SourceKind};
-use clearance_record::file::{FileOptions, McapFile};
-use clearance_record::read::{for_each_message, read_arm_states, Ending, ReadError};
-use clearance_record::summary::summarize;
-use clearance_record::topics::{topics, Recorded};
+use clearance_recording::file::{FileOptions, McapFile};
+use clearance_recording::read::{for_each_message, read_arm_states, Ending, ReadError};
+use clearance_recording::summary::summarize;
+use clearance_recording::topics::{topics, Recorded};
 use std::path::Path;
 
 fn sample(seq: u64) -> ArmState {

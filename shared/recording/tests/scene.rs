@@ -8,9 +8,9 @@ use clearance_kinematics::BasePose;
 use clearance_mesh::{dh_frames, ArmDisplay, Bracelet};
 use clearance_messages::geometry::VALID;
 use clearance_messages::{ArmGeometry, Clearance, RigidTransform, Stamps};
-use clearance_record::file::{FileOptions, McapFile};
-use clearance_record::scene::{SceneBuilder, SCENE_DIRECTIONS};
-use clearance_record::topics::topics;
+use clearance_recording::file::{FileOptions, McapFile};
+use clearance_recording::scene::{SceneBuilder, SCENE_DIRECTIONS};
+use clearance_recording::topics::topics;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::Value;
 use std::path::Path;
@@ -31,7 +31,7 @@ fn geometry(seq: u64) -> ArmGeometry {
     let mut g = ArmGeometry::invalid(seq, seq * MS, Stamps::default(), 0);
     g.flags = VALID;
     g.joints = joints(seq);
-    g.base2 = RigidTransform::from_base_pose(&base2());
+    g.base2 = RigidTransform::from(base2());
     let bases = [Isometry3::identity(), base2().to_isometry()];
     for (arm, base) in bases.iter().enumerate() {
         let q: [f64; 7] = std::array::from_fn(|j| g.joints[7 * arm + j]);

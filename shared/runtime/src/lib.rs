@@ -11,6 +11,7 @@
 //! - [`shutdown`]: SIGINT/SIGTERM through ctrlc setting a flag (iceoryx2's own signal handling
 //!   is disabled everywhere).
 //! - [`logging`]: tracing-subscriber init and iceoryx2's log level.
+//! - [`pacing`]: absolute-deadline pacing on CLOCK_MONOTONIC (a source's fixed-rate schedule).
 //! - [`realtime`]: a process's opt-in SCHED_FIFO, CPU affinity and mlockall, applied to itself
 //!   from the `realtime` table the supervisor passes (`CLEARANCE_REALTIME`).
 //! - [`leftovers`]: the last process of an isolation prefix removes what iceoryx2 leaves of it.
@@ -26,6 +27,7 @@ pub mod error;
 pub mod ipc;
 pub mod leftovers;
 pub mod logging;
+pub mod pacing;
 pub mod realtime;
 pub mod shutdown;
 pub mod stage;

@@ -8,6 +8,10 @@
 //! piecewise linear between samples and publishes the velocity of the step that led to the
 //! sample). [`ScenarioRun`] yields the samples; it is a pure function of
 //! the file, so tests compute the expected samples (and alerts) offline from the same code.
+//! The acquire stage plays them, clearance-sim-gen3 plays one arm of them over the Kortex
+//! protocol, and the supervisor checks a pipeline's scenario at load.
+
+pub mod paper;
 
 use crate::paper::PAPER_CONFIGURATIONS;
 use clearance_kinematics::{wrap_angle, BasePose, JOINT_LIMITS};
@@ -323,7 +327,7 @@ impl ScenarioRun {
         let n = s.samples(duration(&segments[0]));
         ScenarioRun {
             rate_hz: s.rate_hz,
-            base2: RigidTransform::from_base_pose(&s.base2.pose()),
+            base2: RigidTransform::from(s.base2.pose()),
             noise_rad: s.noise_rad,
             faults: s.faults.clone(),
             first_seq,

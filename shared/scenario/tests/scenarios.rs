@@ -1,8 +1,8 @@
 //! The shipped scenario files load and do what their comments promise.
 
-use clearance_acquire::Scenario;
-use clearance_kinematics::Scene;
+use clearance_kinematics::{BasePose, Scene};
 use clearance_messages::{reason, ArmState};
+use clearance_scenario::Scenario;
 use std::path::PathBuf;
 
 fn load(name: &str) -> Scenario {
@@ -19,7 +19,7 @@ fn distances(s: &Scenario, step: usize) -> Vec<(u64, f64)> {
         .step_by(step)
         .filter(ArmState::is_valid)
         .map(|a| {
-            let d = scene.axis_distance(&a.q1(), &a.q2(), &a.base2.to_base_pose());
+            let d = scene.axis_distance(&a.q1(), &a.q2(), &BasePose::from(a.base2));
             (a.seq, d.distance)
         })
         .collect()

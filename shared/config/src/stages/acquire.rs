@@ -1,4 +1,4 @@
-//! `[acquire]`: the acquisition stage (its `[kortex]` table is in services/acquire/src/kortex.rs).
+//! `[acquire]`: the acquisition stage (its `[kortex]` table is in shared/hardware/src/kortex/source.rs).
 //!
 //! ```toml
 //! [acquire]

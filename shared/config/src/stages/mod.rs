@@ -2,6 +2,7 @@
 //! through [`crate::Document::load_table`]; the supervisor checks them all at load).
 
 pub mod acquire;
+pub mod alert;
 pub mod distance;
 pub mod fk;
 pub mod infer;
@@ -9,6 +10,7 @@ pub mod record;
 pub mod view;
 
 pub use acquire::AcquireConfig;
+pub use alert::AlertConfig;
 pub use distance::DistanceConfig;
 pub use fk::FkConfig;
 pub use infer::InferConfig;

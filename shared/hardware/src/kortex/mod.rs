@@ -2,6 +2,7 @@
 
 pub mod client;
 pub mod sim;
+pub mod source;
 pub mod wire;
 
 pub use client::{

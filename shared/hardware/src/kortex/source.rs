@@ -1,4 +1,4 @@
-//! The `kortex` backend: both arms' Kortex feedback (clearance-hardware's ArmClient, one polling
+//! The acquire stage's `kortex` backend: both arms' Kortex feedback ([`super::client`], one polling
 //! thread per arm) and robot 2's base pose from the NDI tracker (Combined API thread, or a fixed
 //! measured pose), combined into ArmState at the configured rate.
 //!
@@ -8,7 +8,7 @@
 //! rate_hz = 1000            # ArmState rate
 //! arm_max_age_ms = 10       # an arm reading older than this is not served (set it to the
 //!                           # alert's staleness_limit_ms; see "The age of a sample" below)
-//! [[kortex.arm]]            # robot 1, then robot 2 (clearance_hardware::kortex::ArmConfig)
+//! [[kortex.arm]]            # robot 1, then robot 2 (crate::kortex::ArmConfig)
 //! host = "192.168.1.10"
 //! [[kortex.arm]]
 //! host = "192.168.1.11"
@@ -45,15 +45,13 @@
 //! FAULT before the system is blind (the false alarm issue 14 forbids), higher ones change no
 //! decision but serve older joints to the observers.
 
-use crate::scenario::BaseSpec;
-use clearance_hardware::base_pose::{BaseInvalid, BasePoseHold, Calibration};
-use clearance_hardware::kortex::{
-    ArmClient, ArmConfig, ArmReading, ArmStats, KortexError, PermanentError,
-};
-use clearance_hardware::ndi::capi::{CapiClient, CapiError};
+use crate::base_pose::{BaseInvalid, BasePoseHold, Calibration};
+use crate::kortex::{ArmClient, ArmConfig, ArmReading, ArmStats, KortexError, PermanentError};
+use crate::ndi::capi::{CapiClient, CapiError};
 use clearance_kinematics::BasePose;
 use clearance_messages::arm_state::source_error::{self, Device, Kind};
 use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
+use clearance_scenario::BaseSpec;
 use serde::Deserialize;
 use std::net::ToSocketAddrs;
 use std::path::PathBuf;
@@ -306,7 +304,7 @@ impl KortexSource {
         };
         let present = match base {
             Ok(p) => {
-                s.base2 = RigidTransform::from_base_pose(&p);
+                s.base2 = RigidTransform::from(p);
                 true
             }
             Err(_) => {
@@ -425,7 +423,7 @@ fn arm_loop(cfg: ArmConfig, period: Duration, slot: Arc<Mutex<ArmSlot>>, stop: A
     let host = cfg.host.clone();
     let mut client = ArmClient::new(cfg);
     let period_ns = period.as_nanos() as u64;
-    let mut due = clearance_hardware::monotonic_ns();
+    let mut due = crate::monotonic_ns();
     let mut errors = 0u64;
     while !stop.load(Ordering::Relaxed) {
         let result = client.poll();
@@ -446,7 +444,7 @@ fn arm_loop(cfg: ArmConfig, period: Duration, slot: Arc<Mutex<ArmSlot>>, stop: A
             }
         }
         due += period_ns;
-        let now = clearance_hardware::monotonic_ns();
+        let now = crate::monotonic_ns();
         if due > now {
             std::thread::sleep(Duration::from_nanos(due - now));
         } else if now - due > 10 * period_ns {
@@ -531,11 +529,11 @@ fn tracker_loop(
         failed_attempts = 0;
         set_error(0);
         tracing::info!(host = %cfg.host, "tracker tracking");
-        let mut last_new_ns = clearance_hardware::monotonic_ns();
+        let mut last_new_ns = crate::monotonic_ns();
         while !stop.load(Ordering::Relaxed) {
             match client.bx() {
                 Ok(bx) if bx.tools.len() >= 2 => {
-                    let t = clearance_hardware::monotonic_ns();
+                    let t = crate::monotonic_ns();
                     let frames = (bx.tools[0].frame, bx.tools[1].frame);
                     if last_frames != Some(frames) {
                         last_frames = Some(frames);
@@ -591,9 +589,9 @@ fn sleep_unless_stopped(d: Duration, stop: &AtomicBool) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clearance_hardware::kortex::sim::{Impairments, SimConfig, SimGen3, Still};
-    use clearance_hardware::ndi::sim::{SimBehaviour, SimNdi, SimTool};
-    use clearance_hardware::ndi::MarkerPose;
+    use crate::kortex::sim::{Impairments, SimConfig, SimGen3, Still};
+    use crate::ndi::sim::{SimBehaviour, SimNdi, SimTool};
+    use crate::ndi::MarkerPose;
     use clearance_messages::arm_state::flags;
 
     const Q1: [f64; 7] = [0.0, 0.3, 0.0, -2.0, 0.0, 0.9, 1.5];
@@ -620,7 +618,7 @@ mod tests {
 
     fn wait_valid(src: &KortexSource) -> ArmState {
         for _ in 0..500 {
-            let (s, _) = src.sample(1, clearance_hardware::monotonic_ns());
+            let (s, _) = src.sample(1, crate::monotonic_ns());
             if s.is_valid() {
                 return s;
             }
@@ -678,7 +676,7 @@ mod tests {
         // Robot 2's marker disappears: the base is invalid, never the last good pose.
         ndi.update(|b| b.tools[1].missing = true);
         std::thread::sleep(Duration::from_millis(100));
-        let (s, _) = src.sample(2, clearance_hardware::monotonic_ns());
+        let (s, _) = src.sample(2, crate::monotonic_ns());
         assert!(!s.is_valid());
         assert!(s.reason & reason::BASE_INVALID != 0 && s.reason & reason::SOURCE_FAULT != 0);
         // Back, then robot 2's arm stops: its joints are missing.
@@ -686,7 +684,7 @@ mod tests {
         wait_valid(&src);
         a2.stop();
         std::thread::sleep(Duration::from_millis(150));
-        let (s, t) = src.sample(3, clearance_hardware::monotonic_ns());
+        let (s, t) = src.sample(3, crate::monotonic_ns());
         assert!(!s.is_valid());
         assert!(
             s.q[7..].iter().all(|v| v.is_nan()),
@@ -706,7 +704,7 @@ mod tests {
     fn wait_for(src: &KortexSource, secs: u64, what: &str, ok: impl Fn(&ArmState) -> bool) {
         let deadline = std::time::Instant::now() + Duration::from_secs(secs);
         loop {
-            let (s, _) = src.sample(1, clearance_hardware::monotonic_ns());
+            let (s, _) = src.sample(1, crate::monotonic_ns());
             if ok(&s) {
                 return;
             }
@@ -762,7 +760,7 @@ mod tests {
     #[test]
     fn permanent_errors_are_reported_and_retried_slowly() {
         let right = SimConfig {
-            credentials: clearance_hardware::kortex::Credentials {
+            credentials: crate::kortex::Credentials {
                 username: "admin".into(),
                 password: "the-right-one".into(),
             },
@@ -771,7 +769,7 @@ mod tests {
         let a1 = SimGen3::start(right, Arc::new(Still(Q1))).unwrap();
         let a2 = SimGen3::start(SimConfig::loopback(), Arc::new(Still(Q2))).unwrap();
         let mut wrong = arm(&a1);
-        wrong.credentials = Some(clearance_hardware::kortex::Credentials {
+        wrong.credentials = Some(crate::kortex::Credentials {
             username: "admin".into(),
             password: "admin".into(),
         });
@@ -834,7 +832,7 @@ mod tests {
         };
         let src = KortexSource::start(&cfg).unwrap();
         std::thread::sleep(Duration::from_millis(30));
-        let (s, t) = src.sample(1, clearance_hardware::monotonic_ns());
+        let (s, t) = src.sample(1, crate::monotonic_ns());
         assert!(!s.is_valid());
         assert!(s.flags & flags::BASE_VALID != 0 && s.flags & flags::JOINTS_VALID == 0);
         assert!(s.reason & reason::SOURCE_FAULT != 0);
@@ -850,7 +848,7 @@ mod tests {
             jitter_comm_us: [0; 7],
             t_receive_ns: t_receive_ms * 1_000_000,
             t_request_ns: t_request_ms * 1_000_000,
-            source: clearance_hardware::kortex::ReadingSource::Cyclic,
+            source: crate::kortex::ReadingSource::Cyclic,
         }
     }
 
