@@ -619,69 +619,9 @@ impl Machine {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{RestartMode, RestartPolicy};
+    use crate::fixtures::{flowing, killed, pipeline, running};
 
     const MS: Duration = Duration::from_millis(1);
-
-    fn stage(name: &str, inputs: &[&str], publishes: Option<&str>) -> StageConfig {
-        let mut text = format!("[supervisor]\n[[supervisor.stages]]\nname = \"{name}\"\n");
-        text.push_str("binary = \"b\"\n");
-        if let Some(p) = publishes {
-            text.push_str(&format!("publishes = \"{p}\"\n"));
-        }
-        let inputs: Vec<String> = inputs.iter().map(|t| format!("\"{t}\"")).collect();
-        text.push_str(&format!("inputs = [{}]\n", inputs.join(", ")));
-        crate::config::SupervisorConfig::parse(std::path::Path::new("t.toml"), &text)
-            .unwrap()
-            .stages
-            .remove(0)
-    }
-
-    /// acquire -> fk -> alert, and an observer reading acquire's topic.
-    fn pipeline() -> Vec<StageConfig> {
-        let mut acquire = stage("acquire", &[], Some(services::ARM_STATE));
-        acquire.finishes_run = true;
-        let fk = stage("fk", &[services::ARM_STATE], Some(services::ARM_GEOMETRY));
-        let alert = stage("alert", &[services::ARM_GEOMETRY], Some(services::ALERT));
-        let mut view = stage("view", &[services::ARM_STATE], None);
-        view.observer = true;
-        let mut v = vec![acquire, fk, alert, view];
-        for s in &mut v {
-            s.restart = RestartPolicy {
-                mode: RestartMode::OnFailure,
-                max_restarts: 3,
-                window_s: 10,
-                backoff_ms: 50,
-                backoff_max_ms: 200,
-            };
-        }
-        v
-    }
-
-    fn flowing(n: u64) -> Drained {
-        Drained {
-            samples: n,
-            ..Drained::default()
-        }
-    }
-
-    /// Every stage started (pid 100 + i), up and publishing at `t`.
-    fn running(t: Instant) -> Machine {
-        let mut m = Machine::new(&pipeline(), t);
-        for i in 0..m.stages.len() {
-            m.started(i, 100 + i as u32, t);
-        }
-        let pids: Vec<u32> = (0..4).map(|i| 100 + i).collect();
-        assert_eq!(m.nodes_alive(&pids), vec![0, 1, 2, 3]);
-        for i in 0..3 {
-            m.samples(i, &flowing(5), t);
-        }
-        m
-    }
-
-    fn killed() -> ExitKind {
-        ExitKind::Signal(libc::SIGKILL)
-    }
 
     #[test]
     fn a_started_stage_is_alive_once_its_node_exists() {

@@ -1,7 +1,8 @@
-//! The supervisor's run: the IO around the pure state machine ([`crate::machine`]). It starts the
-//! stages, and hands the machine what it sees (exits from the reaper, samples and deadlines of the
-//! topics, the nodes alive, the ticks); it does what the machine decides (restart a stage, end the
-//! run), publishes the machine's Health, stops in order and summarises.
+//! The supervisor's run: set-up, the event loop, the stop and the clean-up, all IO. What to do
+//! about each event is decided by the loop's handlers ([`crate::handlers`], over the pure
+//! machine [`crate::machine`]) and the stop's order by [`crate::stopping`]; here the stages are
+//! started and signalled, the topics drained, the nodes listed, Health published and the
+//! decisions logged.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -11,19 +12,23 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context, Result};
 use clearance_messages::{services, Health, RecordStatus};
 use clearance_runtime::{Isolation, Output, Watcher};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetGuard};
 
 use crate::children::{self, Exit, Reaper};
-use crate::config::{resolve_binary, SupervisorConfig};
-use crate::deadline::TopicDeadlines;
+use crate::config::{resolve_binary, StageConfig, SupervisorConfig};
 use crate::exit_code::ExitCode;
+use crate::handlers::{Outcome, RunState, Writing};
 use crate::janitor::Janitor;
-use crate::machine::{ExitAction, ExitDecision, Machine, Miss, TopicView, NODE_CHECK_PERIOD};
+use crate::machine::{ExitAction, ExitDecision, Machine, Miss, TopicView};
 use crate::monitor::{open_topic, Topic};
-use crate::summary::{StageSummary, StopReason, Summary};
+use crate::stopping::{StopStep, Stopper};
+use crate::summary::{StageSummary, Summary};
+use crate::waker::{WakeMsg, Waker, WAKE_SERVICE};
 
-/// Service the reaper and the signal handler notify to wake the main loop at once.
-const WAKE_SERVICE: &str = "clearance/supervisor_wake";
+/// An error of the run with the exit code it ends the process with.
+type Failure = (anyhow::Error, ExitCode);
 
 pub struct Options {
     pub config_path: PathBuf,
@@ -37,142 +42,191 @@ pub struct Options {
 }
 
 /// Runs the pipeline; returns the summary and the process exit code.
-pub fn run(opts: Options) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCode)> {
-    // Every table, key and the stage graph, before anything starts: a config error is exit 2
-    // here, never a stage that fails at its start and is restarted until the limit (exit 3).
-    let cfg = crate::check::check_file(&opts.config_path, &opts.enable)
-        .map_err(|errors| {
-            (
-                anyhow!(
-                    "{} config error(s):\n{}",
-                    errors.len(),
-                    crate::check::render(&errors).trim_end()
-                ),
-                ExitCode::Config,
-            )
-        })?
-        .supervisor;
-    let iso = Isolation::load(&opts.config_path)
-        .map_err(|e| (anyhow::Error::from(e), ExitCode::Config))?;
-    let iox_cfg = iso
-        .iox_config()
-        .map_err(|e| (anyhow::Error::from(e), ExitCode::Config))?;
-    let config_path = std::fs::canonicalize(&opts.config_path)
-        .with_context(|| format!("{}", opts.config_path.display()))
-        .map_err(|e| (e, ExitCode::Config))?;
-    let own_exe = std::env::current_exe().map_err(|e| {
-        (
-            anyhow!("cannot find my own executable: {e}"),
-            ExitCode::Internal,
-        )
-    })?;
-    let mut binaries = Vec::new();
-    for s in &cfg.stages {
-        let binary = resolve_binary(&s.binary, &own_exe);
-        if !binary.is_file() {
-            return Err((
-                anyhow!(
-                    "stage {}: binary {} not found (build it: cargo build --release -p <its package>)",
-                    s.name,
-                    binary.display()
-                ),
-                ExitCode::SpawnFailed,
-            ));
-        }
-        binaries.push(binary);
+pub fn run(opts: Options) -> Result<(Summary, ExitCode), Failure> {
+    let setup = Setup::load(&opts)?;
+    // Before any thread exists, so that the reaper and waker threads inherit it.
+    apply_own_realtime(&setup.cfg)?;
+    let removed = clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&setup.iox_cfg);
+    if removed > 0 {
+        tracing::info!(
+            "removed the stale iceoryx2 resources of {removed} dead node(s) from an earlier run"
+        );
     }
-    let mut sup = Supervisor {
-        machine: Machine::new(&cfg.stages, Instant::now()),
-        topic_of: vec![None; cfg.stages.len()],
-        cfg,
+    let ports = Ports::open(&setup.cfg, &setup.iox_cfg)?;
+    let deadlines = ports
+        .topics
+        .iter()
+        .map(|t| Duration::from_millis(setup.cfg.stages[t.stage_index()].deadline_ms))
+        .collect();
+    let now = Instant::now();
+    let state = RunState::new(
+        Machine::new(&setup.cfg.stages, now),
+        ports.topics.iter().map(|t| t.stage_index()).collect(),
+        deadlines,
+        Duration::from_millis(setup.cfg.drain_ms),
+        now,
+    );
+    Supervisor {
+        setup,
         opts,
-        config_path,
-        iox_cfg,
-        binaries,
+        state,
+        ports,
         health_seq: 0,
-        started: Instant::now(),
-        last_node_check: None,
-        record_status: None,
-    };
-    sup.run()
+        started: now,
+    }
+    .run()
 }
 
-struct Supervisor {
+/// What the run needs from the config file, checked before anything starts.
+struct Setup {
     cfg: SupervisorConfig,
-    opts: Options,
     config_path: PathBuf,
     iox_cfg: iceoryx2::config::Config,
+    /// Each stage's binary, found.
     binaries: Vec<PathBuf>,
-    /// Every decision about the stages.
-    machine: Machine,
-    /// Index into the watched topics of the topic each stage publishes.
-    topic_of: Vec<Option<usize>>,
-    health_seq: u64,
-    started: Instant,
-    last_node_check: Option<Instant>,
-    /// The recorders' status topic (`RecordStatus`), drained with the topics.
-    record_status: Option<Watcher<ipc::Service, RecordStatus>>,
 }
 
-/// Why the run ends early, from an exit.
-enum Ended {
-    GaveUp(String),
-    Refused(String),
-}
-
-impl Supervisor {
-    fn run(&mut self) -> Result<(Summary, ExitCode), (anyhow::Error, ExitCode)> {
-        let ipc = |e: anyhow::Error| (e, ExitCode::Ipc);
-        let rt_err = |e: clearance_runtime::RuntimeError| (anyhow::Error::from(e), ExitCode::Ipc);
-        // Before any thread exists, so that the reaper and waker threads inherit it.
-        if !self.cfg.realtime.is_off() {
-            let report = clearance_runtime::realtime::apply(&self.cfg.realtime);
-            for r in &report.refused {
-                tracing::warn!("supervisor: {r}");
-            }
-            if self.cfg.realtime.required && !report.ok() {
+impl Setup {
+    fn load(opts: &Options) -> Result<Self, Failure> {
+        // Every table, key and the stage graph, before anything starts: a config error is exit
+        // 2 here, never a stage that fails at its start and is restarted until the limit (3).
+        let cfg = crate::check::check_file(&opts.config_path, &opts.enable)
+            .map_err(|errors| {
+                (
+                    anyhow!(
+                        "{} config error(s):\n{}",
+                        errors.len(),
+                        crate::check::render(&errors).trim_end()
+                    ),
+                    ExitCode::Config,
+                )
+            })?
+            .supervisor;
+        let iso = Isolation::load(&opts.config_path)
+            .map_err(|e| (anyhow::Error::from(e), ExitCode::Config))?;
+        let iox_cfg = iso
+            .iox_config()
+            .map_err(|e| (anyhow::Error::from(e), ExitCode::Config))?;
+        let config_path = std::fs::canonicalize(&opts.config_path)
+            .with_context(|| format!("{}", opts.config_path.display()))
+            .map_err(|e| (e, ExitCode::Config))?;
+        let own_exe = std::env::current_exe().map_err(|e| {
+            (
+                anyhow!("cannot find my own executable: {e}"),
+                ExitCode::Internal,
+            )
+        })?;
+        let mut binaries = Vec::new();
+        for s in &cfg.stages {
+            let binary = resolve_binary(&s.binary, &own_exe);
+            if !binary.is_file() {
                 return Err((
                     anyhow!(
-                        "[supervisor] realtime: required settings refused: {}",
-                        report.refused.join("; ")
+                        "stage {}: binary {} not found (build it: cargo build --release -p <its package>)",
+                        s.name,
+                        binary.display()
                     ),
-                    ExitCode::RealtimeRefused,
+                    ExitCode::SpawnFailed,
                 ));
             }
+            binaries.push(binary);
         }
-        let removed = clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&self.iox_cfg);
-        if removed > 0 {
-            tracing::info!("removed the stale iceoryx2 resources of {removed} dead node(s) from an earlier run");
-        }
-        let node = clearance_runtime::create_node::<ipc::Service>("supervisor", &self.iox_cfg)
-            .map_err(rt_err)?;
-        let health =
-            Output::<ipc::Service, Health>::open(&node, services::HEALTH).map_err(rt_err)?;
-        // Whatever the stages are called: a status is the stage's whose process published it.
-        self.record_status = Some(
-            Watcher::<ipc::Service, RecordStatus>::open(&node, services::RECORD_STATUS)
-                .map_err(rt_err)?,
-        );
+        Ok(Setup {
+            cfg,
+            config_path,
+            iox_cfg,
+            binaries,
+        })
+    }
+}
 
-        // The topics are drained every watch period, not on each sample: a listener would make
-        // every publish wake the supervisor, which then competes with the stages for a core.
+/// The supervisor's own `[supervisor] realtime`; a refusal is fatal only where required.
+fn apply_own_realtime(cfg: &SupervisorConfig) -> Result<(), Failure> {
+    if cfg.realtime.is_off() {
+        return Ok(());
+    }
+    let report = clearance_runtime::realtime::apply(&cfg.realtime);
+    for r in &report.refused {
+        tracing::warn!("supervisor: {r}");
+    }
+    if cfg.realtime.required && !report.ok() {
+        return Err((
+            anyhow!(
+                "[supervisor] realtime: required settings refused: {}",
+                report.refused.join("; ")
+            ),
+            ExitCode::RealtimeRefused,
+        ));
+    }
+    Ok(())
+}
+
+fn ipc_error(e: anyhow::Error) -> Failure {
+    (e, ExitCode::Ipc)
+}
+
+fn runtime_error(e: clearance_runtime::RuntimeError) -> Failure {
+    (anyhow::Error::from(e), ExitCode::Ipc)
+}
+
+/// The supervisor's iceoryx2 ports: its node, Health, the recorders' status and the topics.
+struct Ports {
+    node: Node<ipc::Service>,
+    health: Output<ipc::Service, Health>,
+    /// The recorders' status topic (`RecordStatus`), drained with the topics. Whatever the
+    /// stages are called: a status is the stage's whose process published it.
+    record_status: Watcher<ipc::Service, RecordStatus>,
+    /// The watched topics, drained every watch period, not on each sample: a listener would make
+    /// every publish wake the supervisor, which then competes with the stages for a core.
+    topics: Vec<Box<dyn Topic>>,
+    /// Index into `topics` of the topic each stage publishes.
+    topic_of: Vec<Option<usize>>,
+}
+
+impl Ports {
+    fn open(cfg: &SupervisorConfig, iox_cfg: &iceoryx2::config::Config) -> Result<Self, Failure> {
+        let node = clearance_runtime::create_node::<ipc::Service>("supervisor", iox_cfg)
+            .map_err(runtime_error)?;
+        let health =
+            Output::<ipc::Service, Health>::open(&node, services::HEALTH).map_err(runtime_error)?;
+        let record_status =
+            Watcher::<ipc::Service, RecordStatus>::open(&node, services::RECORD_STATUS)
+                .map_err(runtime_error)?;
         let mut topics: Vec<Box<dyn Topic>> = Vec::new();
-        for (i, s) in self.cfg.stages.iter().enumerate() {
+        let mut topic_of = vec![None; cfg.stages.len()];
+        for (i, s) in cfg.stages.iter().enumerate() {
             if let Some(topic) = &s.publishes {
-                let t = open_topic(&node, i, s, topic, &self.cfg.budgets).map_err(ipc)?;
-                self.topic_of[i] = Some(topics.len());
+                let t = open_topic(&node, i, s, topic, &cfg.budgets).map_err(ipc_error)?;
+                topic_of[i] = Some(topics.len());
                 topics.push(t);
             }
         }
+        Ok(Ports {
+            node,
+            health,
+            record_status,
+            topics,
+            topic_of,
+        })
+    }
+}
 
-        // The wake path: the reaper thread and the signal handler ask a waker thread to notify.
-        let wake_listener = clearance_runtime::ipc::event::<ipc::Service>(&node, WAKE_SERVICE)
-            .map_err(rt_err)?
-            .listener_builder()
-            .create()
-            .map_err(|e| ipc(anyhow!("cannot listen on {WAKE_SERVICE}: {e:?}")))?;
+/// The threads below the loop and what they hand it: the reaper's exits, the signal.
+struct Threads {
+    /// Wakes the loop for the reaper and the signal handler (ports are not Send).
+    waker: Waker,
+    reaper: Reaper,
+    exits: crossbeam::channel::Receiver<Exit>,
+    /// Removes dead nodes' resources off the loop (a removal must not delay a death's Health).
+    janitor: Janitor,
+    /// Set by the Ctrl-C / SIGTERM handler.
+    stop_requested: Arc<AtomicBool>,
+}
+
+impl Threads {
+    fn start(iox_cfg: &iceoryx2::config::Config, tick: Duration) -> Result<Self, Failure> {
         let (wake_tx, wake_rx) = crossbeam::channel::unbounded::<WakeMsg>();
-        let waker = Waker::spawn(self.iox_cfg.clone(), wake_tx.clone(), wake_rx).map_err(ipc)?;
+        let waker = Waker::spawn(iox_cfg.clone(), wake_tx.clone(), wake_rx).map_err(ipc_error)?;
         let stop_requested = Arc::new(AtomicBool::new(false));
         {
             let stop = stop_requested.clone();
@@ -188,15 +242,12 @@ impl Supervisor {
                 )
             })?;
         }
-        let reaper_tx = wake_tx.clone();
         let (reaper, exits) = Reaper::start(move || {
-            let _ = reaper_tx.send(WakeMsg::Wake);
+            let _ = wake_tx.send(WakeMsg::Wake);
         });
-        // Dead nodes' resources are removed off the loop (a removal must not delay a death's
-        // Health, crate::janitor).
         let janitor = {
-            let cfg = self.iox_cfg.clone();
-            Janitor::start(self.cfg.tick(), move || {
+            let cfg = iox_cfg.clone();
+            Janitor::start(tick, move || {
                 clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&cfg)
             })
             .map_err(|e| {
@@ -206,221 +257,295 @@ impl Supervisor {
                 )
             })?
         };
+        Ok(Threads {
+            waker,
+            reaper,
+            exits,
+            janitor,
+            stop_requested,
+        })
+    }
+}
 
-        let ws = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| ipc(anyhow!("cannot create the WaitSet: {e:?}")))?;
-        let wake_guard = ws
-            .attach_notification(&wake_listener)
-            .map_err(|e| ipc(anyhow!("WaitSet: {e:?}")))?;
-        let tick_guard = ws
-            .attach_interval(self.cfg.tick())
-            .map_err(|e| ipc(anyhow!("WaitSet: {e:?}")))?;
-        let watch_guard = ws
-            .attach_interval(self.cfg.watch())
-            .map_err(|e| ipc(anyhow!("WaitSet: {e:?}")))?;
-        let mut deadlines = TopicDeadlines::new(
-            topics
-                .iter()
-                .map(|t| Duration::from_millis(self.cfg.stages[t.stage_index()].deadline_ms))
-                .collect(),
-            Instant::now(),
-        );
+/// What one wait woke for: the Health tick, the watch period (or neither: a notification).
+#[derive(Debug, Clone, Copy)]
+struct Woke {
+    tick: bool,
+    watch: bool,
+}
 
-        for i in 0..self.cfg.stages.len() {
-            if let Err(e) = self.start_stage(i, &reaper) {
-                self.stop_all(&exits, &mut topics);
-                return Err((e, ExitCode::SpawnFailed));
-            }
-        }
-        self.started = Instant::now();
-        let max_seconds = self.opts.max_seconds.unwrap_or(self.cfg.max_seconds);
-        let run_until =
-            (max_seconds > 0.0).then(|| self.started + Duration::from_secs_f64(max_seconds));
+/// The loop's WaitSet attachments: the wake-up, the Health tick and the watch period.
+struct Waits<'w, 'a> {
+    ws: &'w WaitSet<ipc::Service>,
+    // Dropped in this order: the watch period, the tick, the wake-up.
+    watch: WaitSetGuard<'w, 'static, ipc::Service>,
+    tick: WaitSetGuard<'w, 'static, ipc::Service>,
+    _wake: WaitSetGuard<'w, 'a, ipc::Service>,
+}
 
-        let mut stop_reason = None;
-        let mut drain_until: Option<Instant> = None;
-        let mut ended = None;
-        while stop_reason.is_none() {
-            let now = Instant::now();
-            let mut timeout = self.machine.timeout(now, self.cfg.tick());
-            if let Some(d) = drain_until {
-                timeout = timeout.min(d.saturating_duration_since(now));
-            }
-            // A notification (the reaper, a signal) only ends the wait: its listener is drained
-            // below and the exits are read in every pass. The watch period drains the topics and
-            // checks their deadlines.
-            let (mut tick, mut watch) = (false, false);
-            ws.wait_and_process_once_with_timeout(
+impl<'w, 'a> Waits<'w, 'a> {
+    fn attach(
+        ws: &'w WaitSet<ipc::Service>,
+        wake: &'a Listener<ipc::Service>,
+        cfg: &SupervisorConfig,
+    ) -> Result<Self, Failure> {
+        let err = |e: WaitSetAttachmentError| ipc_error(anyhow!("WaitSet: {e:?}"));
+        let _wake = ws.attach_notification(wake).map_err(err)?;
+        let tick = ws.attach_interval(cfg.tick()).map_err(err)?;
+        let watch = ws.attach_interval(cfg.watch()).map_err(err)?;
+        Ok(Waits {
+            ws,
+            watch,
+            tick,
+            _wake,
+        })
+    }
+
+    /// Waits at most `timeout`. A notification (the reaper, a signal) only ends the wait: its
+    /// listener is drained and the exits are read in every pass.
+    fn wait(&self, timeout: Duration) -> Result<Woke, Failure> {
+        let mut woke = Woke {
+            tick: false,
+            watch: false,
+        };
+        self.ws
+            .wait_and_process_once_with_timeout(
                 |id| {
-                    tick |= id.has_event_from(&tick_guard);
-                    watch |= id.has_event_from(&watch_guard);
+                    woke.tick |= id.has_event_from(&self.tick);
+                    woke.watch |= id.has_event_from(&self.watch);
                     CallbackProgression::Continue
                 },
                 timeout,
             )
-            .map_err(|e| ipc(anyhow!("WaitSet wait: {e:?}")))?;
+            .map_err(|e| ipc_error(anyhow!("WaitSet wait: {e:?}")))?;
+        Ok(woke)
+    }
+}
 
-            let now = Instant::now();
-            // Every pass, not only when it woke us: iceoryx2 can lose a listener's wake-up for
-            // good until it is drained (shared/runtime/tests/lost_wakeup.rs); the exits are
-            // read below in every pass all the same.
-            let _ = wake_listener.try_wait(|_| {});
-            // A death first: the machine decides and Health says it before anything else of this
-            // pass (a topic drain, a log line, a restart: each may wait on the file system).
-            let mut exited = Vec::new();
-            while let Ok(exit) = exits.try_recv() {
-                if let Some(d) = self.machine.exited(exit.pid, exit.kind, now) {
-                    if matches!(d.action, ExitAction::Finished) {
-                        self.machine.begin_drain();
-                    }
-                    exited.push((exit, d));
-                }
-            }
-            let mut told = None;
-            if !exited.is_empty() && !self.machine.draining() && self.machine.dirty() {
-                self.publish_health(&health, &topics);
-                told = Some(Instant::now());
-            }
-            if watch || tick {
-                for (ti, topic) in topics.iter_mut().enumerate() {
-                    let fresh = self.on_samples(topic.as_mut(), now);
-                    if deadlines.missed(ti, fresh, now) {
-                        self.on_deadline(topic.as_mut(), now);
-                    }
-                }
-                self.on_record_status();
-            }
-            for (exit, d) in exited {
-                let health_after = told.map(|t| t.saturating_duration_since(exit.reaped));
-                match self.on_exit(exit, d, health_after) {
-                    Some(Ok(())) => {
-                        tracing::info!("scenario finished; draining for {} ms", self.cfg.drain_ms);
-                        drain_until.get_or_insert(now + Duration::from_millis(self.cfg.drain_ms));
-                    }
-                    Some(Err(end)) => {
-                        stop_reason = Some(match end {
-                            Ended::GaveUp(_) => StopReason::GaveUp,
-                            Ended::Refused(_) => StopReason::RealtimeRefused,
-                        });
-                        ended.get_or_insert(end);
-                    }
-                    None => {}
-                }
-            }
-            for i in self.machine.restarts_due(now) {
-                if let Err(e) = self.start_stage(i, &reaper) {
-                    tracing::error!("{e:#}");
-                    self.machine.start_failed(i);
-                }
-            }
-            if stop_requested.load(Ordering::SeqCst) {
-                stop_reason.get_or_insert(StopReason::Signal);
-            }
-            if run_until.is_some_and(|t| now >= t) {
-                stop_reason.get_or_insert(StopReason::MaxSeconds);
-            }
-            if drain_until.is_some_and(|t| now >= t) {
-                stop_reason.get_or_insert(StopReason::Finished);
-            }
-            if tick {
-                self.machine.tick(now);
-            }
-            self.check_started(now);
-            // No Health while draining: the finished source is not a fault and must not look like one.
-            if !self.machine.draining() && (tick || self.machine.dirty()) {
-                self.publish_health(&health, &topics);
-            }
-            if tick {
-                self.machine.end_tick();
+struct Supervisor {
+    setup: Setup,
+    opts: Options,
+    /// The machine and the run's state, moved by the loop's handlers.
+    state: RunState,
+    ports: Ports,
+    health_seq: u64,
+    started: Instant,
+}
+
+impl Supervisor {
+    fn run(mut self) -> Result<(Summary, ExitCode), Failure> {
+        let cfg = &self.setup.cfg;
+        let wake_listener =
+            clearance_runtime::ipc::event::<ipc::Service>(&self.ports.node, WAKE_SERVICE)
+                .map_err(runtime_error)?
+                .listener_builder()
+                .create()
+                .map_err(|e| ipc_error(anyhow!("cannot listen on {WAKE_SERVICE}: {e:?}")))?;
+        let threads = Threads::start(&self.setup.iox_cfg, cfg.tick())?;
+        let ws = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| ipc_error(anyhow!("cannot create the WaitSet: {e:?}")))?;
+        let waits = Waits::attach(&ws, &wake_listener, cfg)?;
+
+        for i in 0..self.setup.cfg.stages.len() {
+            if let Err(e) = self.start_stage(i, &threads.reaper) {
+                self.stop_all(&threads.exits);
+                return Err((e, ExitCode::SpawnFailed));
             }
         }
-        let reason = stop_reason.expect("loop ends with a reason");
-        tracing::info!("stopping the pipeline ({reason:?})");
-        self.machine.stop();
-        // What the alert decided while the pipeline ran (stopping it makes its input go silent,
-        // which is rightly a FAULT but no fault of the run).
-        let now = Instant::now();
-        for t in topics.iter_mut() {
-            let _ = self.on_samples(t.as_mut(), now);
-        }
-        self.on_record_status();
-        let faults_while_running = topics
-            .iter()
-            .find_map(|t| t.counters().alerts.as_ref().map(|a| a.faults_entered));
-        self.stop_all(&exits, &mut topics);
-        // Take the last samples in flight into the counts.
-        let now = Instant::now();
-        for t in topics.iter_mut() {
-            let _ = self.on_samples(t.as_mut(), now);
-        }
-        self.on_record_status();
+        self.started = Instant::now();
+        let max_seconds = self.opts.max_seconds.unwrap_or(self.setup.cfg.max_seconds);
+        self.state.begin(self.started, max_seconds);
+
+        let outcome = loop {
+            if let Some(outcome) = self.pass(&waits, &wake_listener, &threads)? {
+                break outcome;
+            }
+        };
+        let faults_while_running = self.stop(&threads, &outcome);
+
+        let Threads {
+            waker,
+            reaper,
+            exits,
+            janitor,
+            ..
+        } = threads;
         drop(reaper);
         drop(janitor);
-        drop(watch_guard);
-        drop(tick_guard);
-        drop(wake_guard);
+        drop(waits);
         drop(ws);
         drop(waker);
-        let (code, gave_up) = match ended {
-            Some(Ended::GaveUp(name)) => (ExitCode::GaveUp, Some(name)),
-            Some(Ended::Refused(name)) => (ExitCode::RealtimeRefused, Some(name)),
-            None => (ExitCode::Ok, None),
-        };
-        let mut summary = self.summary(&topics, reason, gave_up);
+        let mut summary = self.summary(&outcome);
         summary.faults_entered_while_running = faults_while_running;
+        let Ports {
+            node,
+            health,
+            record_status,
+            topics,
+            ..
+        } = self.ports;
         drop(topics);
-        self.record_status = None;
+        drop(record_status);
         drop(wake_listener);
         drop(health);
         drop(node);
-        clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&self.iox_cfg);
+        drop(exits);
+        clearance_runtime::watch::remove_stale_nodes::<ipc::Service>(&self.setup.iox_cfg);
         // With a run-specific prefix, what iceoryx2 leaves per prefix once no node is left.
-        clearance_runtime::leftovers::remove_if_last::<ipc::Service>(&self.iox_cfg);
-        Ok((summary, code))
+        clearance_runtime::leftovers::remove_if_last::<ipc::Service>(&self.setup.iox_cfg);
+        Ok((summary, outcome.code))
+    }
+
+    /// One pass of the event loop: a wait, then each event to its handler. Some(outcome) once
+    /// the run ends.
+    fn pass(
+        &mut self,
+        waits: &Waits,
+        wake_listener: &Listener<ipc::Service>,
+        threads: &Threads,
+    ) -> Result<Option<Outcome>, Failure> {
+        let timeout = self.state.timeout(Instant::now(), self.setup.cfg.tick());
+        let woke = waits.wait(timeout)?;
+        let now = Instant::now();
+        // Every pass, not only when it woke us: iceoryx2 can lose a listener's wake-up for good
+        // until it is drained (shared/runtime/tests/lost_wakeup.rs); the exits are read in every
+        // pass all the same.
+        let _ = wake_listener.try_wait(|_| {});
+        // A death first: the machine decides and Health says it before anything else of this
+        // pass (a topic drain, a log line, a restart: each may wait on the file system).
+        let exits = self.state.on_exits(threads.exits.try_iter(), now);
+        let told = exits.health_now.then(|| {
+            self.publish_health();
+            Instant::now()
+        });
+        // The watch period drains the topics and checks their deadlines.
+        if woke.watch || woke.tick {
+            self.watch_topics(now);
+        }
+        for (exit, d) in &exits.decided {
+            let health_after = told.map(|t| t.saturating_duration_since(exit.reaped));
+            self.log_exit(exit, d, health_after);
+        }
+        self.start_due(now, &threads.reaper);
+        if threads.stop_requested.load(Ordering::SeqCst) {
+            self.state.on_signal();
+        }
+        self.state.on_clock(now);
+        if woke.tick {
+            self.state.on_tick(now);
+        }
+        self.check_started(now);
+        if self.state.health_due(woke.tick) {
+            self.publish_health();
+        }
+        if woke.tick {
+            self.state.end_tick();
+        }
+        Ok(self.state.outcome())
+    }
+
+    /// Stops the pipeline; returns the alert's entries into FAULT while it ran.
+    fn stop(&mut self, threads: &Threads, outcome: &Outcome) -> Option<u64> {
+        tracing::info!("stopping the pipeline ({:?})", outcome.reason);
+        self.state.machine.stop();
+        // What the alert decided while the pipeline ran (stopping it makes its input go silent,
+        // which is rightly a FAULT but no fault of the run).
+        self.drain_topics(Instant::now());
+        let faults_while_running = self
+            .ports
+            .topics
+            .iter()
+            .find_map(|t| t.counters().alerts.as_ref().map(|a| a.faults_entered));
+        self.stop_all(&threads.exits);
+        // Take the last samples in flight into the counts.
+        self.drain_topics(Instant::now());
+        faults_while_running
     }
 
     fn start_stage(&mut self, i: usize, reaper: &Reaper) -> Result<()> {
-        let cfg = &self.cfg.stages[i];
-        let binary = &self.binaries[i];
+        let cfg = &self.setup.cfg.stages[i];
+        let binary = &self.setup.binaries[i];
         let log = self.opts.log_file.as_ref();
-        let pid = children::spawn(cfg, binary, &self.config_path, log)
+        let pid = children::spawn(cfg, binary, &self.setup.config_path, log)
             .with_context(|| format!("stage {}: cannot start {}", cfg.name, binary.display()))?;
         reaper.child_started();
         tracing::info!(stage = cfg.name, pid, "started");
-        self.machine.started(i, pid, Instant::now());
+        self.state.machine.started(i, pid, Instant::now());
         Ok(())
     }
 
-    /// Takes a topic's waiting samples into its counters and the machine; returns whether there
-    /// were any.
-    fn on_samples(&mut self, topic: &mut dyn Topic, now: Instant) -> bool {
-        let d = topic.drain(now);
-        if d.samples == 0 {
-            return false;
+    /// The restarts due at `now`; a stage that cannot be started stays down.
+    fn start_due(&mut self, now: Instant, reaper: &Reaper) {
+        for i in self.state.machine.restarts_due(now) {
+            if let Err(e) = self.start_stage(i, reaper) {
+                tracing::error!("{e:#}");
+                self.state.machine.start_failed(i);
+            }
         }
-        if d.lost > 0 {
+    }
+
+    /// The watch period at `now`: each topic's samples, then its deadline; the recorders' status.
+    fn watch_topics(&mut self, now: Instant) {
+        for ti in 0..self.ports.topics.len() {
+            let fresh = self.take_samples(ti, now);
+            if let Miss::Counted { first } = self.state.on_deadline(ti, fresh, now) {
+                let topic = &mut self.ports.topics[ti];
+                topic.counters_mut().deadline_misses += 1;
+                if first {
+                    let stage = &self.setup.cfg.stages[topic.stage_index()];
+                    tracing::warn!(
+                        stage = stage.name,
+                        topic = topic.counters().topic,
+                        deadline_ms = stage.deadline_ms,
+                        "topic missed its deadline"
+                    );
+                }
+            }
+        }
+        self.take_record_status();
+    }
+
+    /// Every topic's waiting samples and the recorders' status, without deadlines (the stop).
+    fn drain_topics(&mut self, now: Instant) {
+        for ti in 0..self.ports.topics.len() {
+            self.take_samples(ti, now);
+        }
+        self.take_record_status();
+    }
+
+    /// Takes topic `ti`'s waiting samples into its counters and the machine; returns whether
+    /// there were any.
+    fn take_samples(&mut self, ti: usize, now: Instant) -> bool {
+        let topic = &mut self.ports.topics[ti];
+        let d = topic.drain(now);
+        if d.samples > 0 && d.lost > 0 {
             tracing::warn!(
                 topic = topic.counters().topic,
                 lost = d.lost,
                 "sequence gap"
             );
         }
-        let i = topic.stage_index();
-        if self.machine.samples(i, &d, now).publishing_again {
-            tracing::info!(stage = self.cfg.stages[i].name, "publishing again");
+        let stage = topic.stage_index();
+        match self.state.on_samples(ti, &d, now) {
+            None => false,
+            Some(ev) => {
+                if ev.publishing_again {
+                    tracing::info!(
+                        stage = self.setup.cfg.stages[stage].name,
+                        "publishing again"
+                    );
+                }
+                true
+            }
         }
-        true
     }
 
     /// The recorders' statuses into the machine (their drops and write failures in Health).
-    fn on_record_status(&mut self) {
-        let Some(w) = &self.record_status else {
-            return;
-        };
+    fn take_record_status(&mut self) {
         loop {
-            let status = match w.receive() {
+            let status = match self.ports.record_status.receive() {
                 Ok(Some(s)) => s,
                 Ok(None) => break,
                 Err(e) => {
@@ -428,61 +553,49 @@ impl Supervisor {
                     break;
                 }
             };
-            let before = self.machine.stages.iter().find_map(|s| {
-                s.record
-                    .filter(|r| r.pid == status.pid)
-                    .map(|r| r.write_failed)
-            });
-            let Some(i) = self.machine.record_status(&status) else {
+            let Some((i, Some(change))) = self.state.on_record_status(&status) else {
                 continue;
             };
-            let s = &self.machine.stages[i];
-            let now_failed = s.record.is_some_and(|r| r.write_failed);
-            if now_failed && before != Some(true) {
-                tracing::warn!(
-                    stage = s.cfg.name,
+            let stage = self.setup.cfg.stages[i].name.as_str();
+            match change {
+                Writing::Failed => tracing::warn!(
+                    stage,
                     error = %std::io::Error::from_raw_os_error(status.write_error as i32),
                     not_recorded = status.not_recorded(),
                     "the recorder cannot write: samples are dropped and counted"
-                );
-            } else if !now_failed && before == Some(true) {
-                tracing::info!(stage = s.cfg.name, "the recorder writes again");
+                ),
+                Writing::Again => tracing::info!(stage, "the recorder writes again"),
             }
         }
     }
 
-    fn on_deadline(&mut self, topic: &mut dyn Topic, now: Instant) {
-        let i = topic.stage_index();
-        if let Miss::Counted { first } = self.machine.deadline_missed(i, now) {
-            topic.counters_mut().deadline_misses += 1;
-            if first {
-                tracing::warn!(
-                    stage = self.cfg.stages[i].name,
-                    topic = topic.counters().topic,
-                    deadline_ms = self.cfg.stages[i].deadline_ms,
-                    "topic missed its deadline"
-                );
-            }
+    /// A started stage is Alive once its iceoryx2 node exists.
+    fn check_started(&mut self, now: Instant) {
+        if !self.state.node_check_due(now) {
+            return;
+        }
+        let pids = clearance_runtime::watch::alive_node_pids::<ipc::Service>(&self.setup.iox_cfg);
+        for i in self.state.machine.nodes_alive(&pids) {
+            let s = &self.state.machine.stages[i];
+            tracing::info!(stage = s.cfg.name, pid = s.pid.unwrap_or(0), "up");
         }
     }
 
-    /// An exit the machine decided (`d`), logged (`health_after`: from the reap to the Health that
-    /// told it): Some(Ok) the scenario finished, Some(Err) the run must end.
-    fn on_exit(
-        &mut self,
-        exit: Exit,
-        d: ExitDecision,
-        health_after: Option<Duration>,
-    ) -> Option<Result<(), Ended>> {
-        let name = self.cfg.stages[d.stage].name.clone();
-        let stage = name.as_str();
+    /// The log lines of an exit the machine decided (`health_after`: from the reap to the
+    /// Health that told it).
+    fn log_exit(&self, exit: &Exit, d: &ExitDecision, health_after: Option<Duration>) {
+        let cfg: &StageConfig = &self.setup.cfg.stages[d.stage];
+        let stage = cfg.name.as_str();
         let kind = exit.kind;
         match d.action {
             ExitAction::Finished => {
                 tracing::info!(stage, "finished");
-                Some(Ok(()))
+                tracing::info!(
+                    "scenario finished; draining for {} ms",
+                    self.setup.cfg.drain_ms
+                );
             }
-            ExitAction::Ended => None,
+            ExitAction::Ended => {}
             ExitAction::Restart(delay) => {
                 let health_us = health_after.map_or(0, |d| d.as_micros() as u64);
                 tracing::error!(
@@ -491,152 +604,102 @@ impl Supervisor {
                     health_us,
                     "{kind}; restarting in {delay:?}"
                 );
-                None
             }
-            ExitAction::Stay => {
-                tracing::warn!(stage, "{kind}; not restarted (policy)");
-                None
-            }
-            ExitAction::ObserverDown => {
-                // Off the safety path: a crash-looping view or recorder must not stop the
-                // pipeline; it stays Dead in Health.
-                tracing::error!(
-                    stage,
-                    "{kind}; restart limit reached: the observer stays down, the pipeline runs on"
-                );
-                None
-            }
+            ExitAction::Stay => tracing::warn!(stage, "{kind}; not restarted (policy)"),
+            // Off the safety path: a crash-looping view or recorder must not stop the pipeline;
+            // it stays Dead in Health.
+            ExitAction::ObserverDown => tracing::error!(
+                stage,
+                "{kind}; restart limit reached: the observer stays down, the pipeline runs on"
+            ),
             ExitAction::GiveUp => {
-                tracing::error!(stage, "{kind}; restart limit reached, giving up");
-                Some(Err(Ended::GaveUp(name)))
+                tracing::error!(stage, "{kind}; restart limit reached, giving up")
             }
-            ExitAction::RealtimeRefused if self.cfg.stages[d.stage].observer => {
-                tracing::error!(
-                    stage,
-                    "its required real-time settings were refused (exit {kind}); the observer \
-                     stays down, the pipeline runs on"
-                );
-                None
-            }
-            ExitAction::RealtimeRefused => {
-                tracing::error!(
-                    stage,
-                    "its required real-time settings were refused ({kind}): not restarted; \
-                     grant them (deploy/realtime.conf) or set required = false"
-                );
-                Some(Err(Ended::Refused(name)))
-            }
+            ExitAction::RealtimeRefused if cfg.observer => tracing::error!(
+                stage,
+                "its required real-time settings were refused (exit {kind}); the observer \
+                 stays down, the pipeline runs on"
+            ),
+            ExitAction::RealtimeRefused => tracing::error!(
+                stage,
+                "its required real-time settings were refused ({kind}): not restarted; \
+                 grant them (deploy/realtime.conf) or set required = false"
+            ),
         }
     }
 
-    /// A started stage is Alive once its iceoryx2 node exists (checked at most every 2 ms while a
-    /// stage is starting: Node::list costs about 0.1 ms).
-    fn check_started(&mut self, now: Instant) {
-        if !self.machine.starting()
-            || self
-                .last_node_check
-                .is_some_and(|t| now.duration_since(t) < NODE_CHECK_PERIOD)
-        {
-            return;
-        }
-        self.last_node_check = Some(now);
-        let pids = clearance_runtime::watch::alive_node_pids::<ipc::Service>(&self.iox_cfg);
-        for i in self.machine.nodes_alive(&pids) {
-            let s = &self.machine.stages[i];
-            tracing::info!(stage = s.cfg.name, pid = s.pid.unwrap_or(0), "up");
-        }
-    }
-
-    fn publish_health(&mut self, health: &Output<ipc::Service, Health>, topics: &[Box<dyn Topic>]) {
+    fn publish_health(&mut self) {
         self.health_seq += 1;
-        let topic_of = &self.topic_of;
-        let h = self
-            .machine
-            .health(
-                self.health_seq,
-                clearance_messages::monotonic_ns(),
-                |i| match topic_of[i] {
-                    Some(t) => {
-                        let c = topics[t].counters();
-                        TopicView {
-                            last_seq: c.last_seq,
-                            late_ticks: c
-                                .late_ticks
-                                .map_or(0, |l| l.min(u64::from(u32::MAX)) as u32),
-                            source_errors: c.source_errors,
+        let Ports {
+            topics, topic_of, ..
+        } = &self.ports;
+        let h =
+            self.state
+                .machine
+                .health(
+                    self.health_seq,
+                    clearance_messages::monotonic_ns(),
+                    |i| match topic_of[i] {
+                        Some(t) => {
+                            let c = topics[t].counters();
+                            TopicView {
+                                last_seq: c.last_seq,
+                                late_ticks: c
+                                    .late_ticks
+                                    .map_or(0, |l| l.min(u64::from(u32::MAX)) as u32),
+                                source_errors: c.source_errors,
+                            }
                         }
-                    }
-                    None => TopicView::default(),
-                },
-            );
-        if let Err(e) = health.publish(h) {
+                        None => TopicView::default(),
+                    },
+                );
+        if let Err(e) = self.ports.health.publish(h) {
             tracing::warn!("cannot publish Health: {e}");
         }
-        self.machine.published();
+        self.state.machine.published();
     }
 
-    /// SIGTERM to each stage in config order (upstream first), SIGKILL after the grace time.
-    /// The topics are drained meanwhile, so that the stages still running while the others stop
-    /// cannot overflow the watchers' buffers (which would count as lost samples).
-    fn stop_all(
-        &mut self,
-        exits: &crossbeam::channel::Receiver<Exit>,
-        topics: &mut [Box<dyn Topic>],
-    ) {
-        self.machine.stop();
-        let grace = Duration::from_millis(self.cfg.grace_ms);
-        for i in 0..self.machine.stages.len() {
-            let Some(pid) = self.machine.stages[i].pid else {
-                continue;
-            };
-            children::signal(pid, libc::SIGTERM);
-            let deadline = Instant::now() + grace;
-            let mut killed = false;
-            while self.machine.stages[i].pid == Some(pid) {
-                let left = deadline.saturating_duration_since(Instant::now());
-                if left.is_zero() && !killed {
+    /// Every running stage stopped in the order of [`Stopper`], the topics drained meanwhile.
+    fn stop_all(&mut self, exits: &crossbeam::channel::Receiver<Exit>) {
+        self.state.machine.stop();
+        let grace = Duration::from_millis(self.setup.cfg.grace_ms);
+        let mut stopper = Stopper::new(grace, self.setup.cfg.watch());
+        loop {
+            match stopper.next(&self.state.machine, Instant::now()) {
+                StopStep::Term { pid, .. } => children::signal(pid, libc::SIGTERM),
+                StopStep::Kill { stage, pid } => {
                     tracing::warn!(
-                        stage = self.cfg.stages[i].name,
+                        stage = self.setup.cfg.stages[stage].name,
                         "did not stop within {grace:?}; killing it"
                     );
                     children::signal(pid, libc::SIGKILL);
-                    killed = true;
                 }
-                let now = Instant::now();
-                for t in topics.iter_mut() {
-                    let _ = self.on_samples(t.as_mut(), now);
-                }
-                self.on_record_status();
-                let wait = if killed {
-                    Duration::from_secs(5)
-                } else {
-                    left.max(Duration::from_millis(1))
-                };
-                match exits.recv_timeout(wait.min(self.cfg.watch())) {
-                    Ok(exit) => {
-                        self.machine.exited(exit.pid, exit.kind, Instant::now());
+                StopStep::Wait(wait) => {
+                    self.drain_topics(Instant::now());
+                    match exits.recv_timeout(wait) {
+                        Ok(exit) => {
+                            self.state
+                                .machine
+                                .exited(exit.pid, exit.kind, Instant::now());
+                        }
+                        Err(crossbeam::channel::RecvTimeoutError::Timeout) => {}
+                        Err(crossbeam::channel::RecvTimeoutError::Disconnected) => {
+                            stopper.stop_waiting()
+                        }
                     }
-                    Err(crossbeam::channel::RecvTimeoutError::Timeout)
-                        if killed && Instant::now() >= deadline + Duration::from_secs(5) =>
-                    {
-                        break
-                    }
-                    Err(crossbeam::channel::RecvTimeoutError::Timeout) => {}
-                    Err(crossbeam::channel::RecvTimeoutError::Disconnected) => break,
                 }
+                StopStep::Done => break,
             }
         }
         while let Ok(exit) = exits.try_recv() {
-            self.machine.exited(exit.pid, exit.kind, Instant::now());
+            self.state
+                .machine
+                .exited(exit.pid, exit.kind, Instant::now());
         }
     }
 
-    fn summary(
-        &self,
-        topics: &[Box<dyn Topic>],
-        reason: StopReason,
-        gave_up: Option<String>,
-    ) -> Summary {
+    fn summary(&self, outcome: &Outcome) -> Summary {
+        let topics = &self.ports.topics;
         let mut latencies = Vec::new();
         for t in topics {
             latencies.extend(t.latencies());
@@ -644,9 +707,10 @@ impl Supervisor {
         Summary {
             config: self.opts.config_path.display().to_string(),
             seconds: self.started.elapsed().as_secs_f64(),
-            stop_reason: reason,
-            gave_up,
+            stop_reason: outcome.reason,
+            gave_up: outcome.gave_up.clone(),
             stages: self
+                .state
                 .machine
                 .stages
                 .iter()
@@ -668,74 +732,7 @@ impl Supervisor {
                 .opts
                 .summary_json
                 .clone()
-                .or_else(|| self.cfg.summary_json.clone()),
-        }
-    }
-}
-
-enum WakeMsg {
-    Wake,
-    Stop,
-}
-
-/// A thread with its own node whose notifier wakes the main WaitSet when asked (ports are not
-/// Send, so the reaper and the signal handler cannot notify themselves). Dropping it removes its
-/// node, so that no resource of the run is left behind.
-struct Waker {
-    tx: crossbeam::channel::Sender<WakeMsg>,
-    handle: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Waker {
-    fn spawn(
-        cfg: iceoryx2::config::Config,
-        tx: crossbeam::channel::Sender<WakeMsg>,
-        rx: crossbeam::channel::Receiver<WakeMsg>,
-    ) -> Result<Self> {
-        let (ready_tx, ready_rx) = crossbeam::channel::bounded::<Result<(), String>>(1);
-        let handle = std::thread::Builder::new()
-            .name("waker".into())
-            .spawn(move || {
-                let setup = || -> Result<_> {
-                    let node =
-                        clearance_runtime::create_node::<ipc::Service>("supervisor-waker", &cfg)?;
-                    let notifier =
-                        clearance_runtime::ipc::event::<ipc::Service>(&node, WAKE_SERVICE)?
-                            .notifier_builder()
-                            .create()
-                            .map_err(|e| anyhow!("cannot notify on {WAKE_SERVICE}: {e:?}"))?;
-                    Ok((node, notifier))
-                };
-                match setup() {
-                    Ok((_node, notifier)) => {
-                        let _ = ready_tx.send(Ok(()));
-                        while let Ok(WakeMsg::Wake) = rx.recv() {
-                            if let Err(e) = notifier.notify() {
-                                tracing::warn!("wake notify: {e:?}");
-                            }
-                        }
-                    }
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(format!("{e:#}")));
-                    }
-                }
-            })?;
-        ready_rx
-            .recv()
-            .map_err(|_| anyhow!("waker thread died"))?
-            .map_err(|e| anyhow!(e))?;
-        Ok(Self {
-            tx,
-            handle: Some(handle),
-        })
-    }
-}
-
-impl Drop for Waker {
-    fn drop(&mut self) {
-        let _ = self.tx.send(WakeMsg::Stop);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
+                .or_else(|| self.setup.cfg.summary_json.clone()),
         }
     }
 }
