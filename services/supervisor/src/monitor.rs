@@ -6,7 +6,8 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use clearance_messages::Topic as Registered;
 use clearance_messages::{
-    services, Alert, AlertState, ArmGeometry, ArmState, Clearance, NeuralClearance, Stage, Stamps,
+    services, Alert, AlertState, ArmGeometry, ArmState, Clearance, NeuralClearance, Payload, Stage,
+    Stamps,
 };
 use iceoryx2::prelude::*;
 use serde::Serialize;
@@ -15,86 +16,6 @@ use clearance_runtime::Watcher;
 
 use crate::config::{Budgets, StageConfig};
 use crate::latency::{Latency, LatencyReport};
-
-/// The fields every pipeline payload shares.
-pub trait Stamped: std::fmt::Debug + ZeroCopySend + Copy + 'static {
-    const IS_ALERT: bool = false;
-    fn seq(&self) -> u64;
-    fn t_acquired_ns(&self) -> u64;
-    fn stamps(&self) -> &Stamps;
-    /// The alert state, for Alert samples only.
-    fn alert_state(&self) -> Option<AlertState> {
-        None
-    }
-    /// The alert reason bits, for Alert samples only.
-    fn alert_reason(&self) -> u32 {
-        0
-    }
-    /// The source's late ticks so far, for ArmState samples only.
-    fn late_ticks(&self) -> Option<u32> {
-        None
-    }
-    /// The source's permanent errors (`arm_state::source_error` bits), for ArmState only.
-    fn source_errors(&self) -> Option<u32> {
-        None
-    }
-}
-
-macro_rules! stamped {
-    ($t:ty) => {
-        impl Stamped for $t {
-            fn seq(&self) -> u64 {
-                self.seq
-            }
-            fn t_acquired_ns(&self) -> u64 {
-                self.t_acquired_ns
-            }
-            fn stamps(&self) -> &Stamps {
-                &self.stamps
-            }
-        }
-    };
-}
-stamped!(ArmGeometry);
-
-impl Stamped for ArmState {
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn t_acquired_ns(&self) -> u64 {
-        self.t_acquired_ns
-    }
-    fn stamps(&self) -> &Stamps {
-        &self.stamps
-    }
-    fn late_ticks(&self) -> Option<u32> {
-        Some(self.late_ticks)
-    }
-    fn source_errors(&self) -> Option<u32> {
-        Some(self.source_errors)
-    }
-}
-stamped!(Clearance);
-stamped!(NeuralClearance);
-
-impl Stamped for Alert {
-    const IS_ALERT: bool = true;
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn t_acquired_ns(&self) -> u64 {
-        self.t_acquired_ns
-    }
-    fn stamps(&self) -> &Stamps {
-        &self.stamps
-    }
-    fn alert_state(&self) -> Option<AlertState> {
-        Some(self.state())
-    }
-    fn alert_reason(&self) -> u32 {
-        self.reason
-    }
-}
 
 /// A measured path: from one stamp (None = t_acquired) to another.
 #[derive(Debug, Clone, Copy)]
@@ -264,7 +185,7 @@ pub trait Topic {
     fn stage_index(&self) -> usize;
 }
 
-struct Watched<T: Stamped> {
+struct Watched<T: Payload> {
     /// Drained every watch period, no listener (it holds the topic's event service too).
     watcher: Watcher<ipc::Service, T>,
     stage_index: usize,
@@ -275,7 +196,7 @@ struct Watched<T: Stamped> {
     last_sample: Option<Instant>,
 }
 
-impl<T: Stamped> Topic for Watched<T> {
+impl<T: Payload> Topic for Watched<T> {
     fn drain(&mut self, now: Instant) -> Drained {
         let mut d = Drained::default();
         loop {
@@ -305,7 +226,7 @@ impl<T: Stamped> Topic for Watched<T> {
                 }
             }
             if let (Some(state), Some(a)) = (sample.alert_state(), c.alerts.as_mut()) {
-                a.record(state, sample.alert_reason());
+                a.record(state, sample.reason());
             }
             if let Some(late) = sample.late_ticks() {
                 c.late_ticks = Some(u64::from(late));
@@ -357,7 +278,7 @@ impl<T: Stamped> Topic for Watched<T> {
     }
 }
 
-fn watched<T: Stamped>(
+fn watched<T: Payload>(
     node: &Node<ipc::Service>,
     topic: &str,
     stage_index: usize,
@@ -381,7 +302,7 @@ fn watched<T: Stamped>(
         counters: TopicCounters {
             topic: topic.to_owned(),
             stage: stage.name.clone(),
-            alerts: T::IS_ALERT.then(AlertCounters::default),
+            alerts: (T::TOPIC == Registered::Alert).then(AlertCounters::default),
             ..TopicCounters::default()
         },
         hop: Latency::new(hop_name, stage.hop_budget_us * 1000),

@@ -3,7 +3,11 @@
 //! of names typed in several places. A topic a later stage adds is one variant here, its name,
 //! its payload, and its `Payload` impl.
 
-use crate::{Alert, ArmGeometry, ArmState, Clearance, Health, NeuralClearance};
+use crate::{
+    Alert, AlertState, ArmGeometry, ArmState, Clearance, Health, NeuralClearance, Stage, Stamps,
+};
+use iceoryx2::prelude::ZeroCopySend;
+use std::fmt::Debug;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
@@ -65,28 +69,122 @@ impl std::fmt::Display for Topic {
     }
 }
 
-/// A payload type and the one topic it travels on.
-pub trait Payload {
+/// What every part of the pipeline needs to know about a payload: the one topic it travels on,
+/// its sequence number, acquisition time and stamps, and its reason bits. The runtime's roles
+/// (seq gaps, stamps, validity), the supervisor's watchers and the recorder use this trait alone.
+pub trait Payload: Debug + ZeroCopySend + Copy + 'static {
     const TOPIC: Topic;
+    /// The stage whose publish stamp dates it; None for Health (the supervisor's, dated by its
+    /// `t_acquired_ns`).
+    const PUBLISHER: Option<Stage>;
+    fn seq(&self) -> u64;
+    fn t_acquired_ns(&self) -> u64;
+    fn stamps(&self) -> &Stamps;
+    fn stamps_mut(&mut self) -> &mut Stamps;
+    /// Its reason bits: why it is not valid (the alert's: why its state); 0 for Health.
+    fn reason(&self) -> u32;
+    /// The reason bits to add to; None for Health, which has none.
+    fn reason_mut(&mut self) -> Option<&mut u32>;
+    /// The publish time of the stage that published it (Health: its `t_acquired_ns`).
+    fn publish_ns(&self) -> u64 {
+        match Self::PUBLISHER {
+            Some(stage) => self.stamps().get(stage),
+            None => self.t_acquired_ns(),
+        }
+    }
+    /// The source's late ticks so far (ArmState only).
+    fn late_ticks(&self) -> Option<u32> {
+        None
+    }
+    /// The source's permanent errors, `arm_state::source_error` bits (ArmState only).
+    fn source_errors(&self) -> Option<u32> {
+        None
+    }
+    /// The alert state (Alert only).
+    fn alert_state(&self) -> Option<AlertState> {
+        None
+    }
+}
+
+/// The accessors of a payload with the common fields `seq`, `t_acquired_ns`, `stamps`, `reason`.
+macro_rules! common_fields {
+    () => {
+        fn seq(&self) -> u64 {
+            self.seq
+        }
+        fn t_acquired_ns(&self) -> u64 {
+            self.t_acquired_ns
+        }
+        fn stamps(&self) -> &Stamps {
+            &self.stamps
+        }
+        fn stamps_mut(&mut self) -> &mut Stamps {
+            &mut self.stamps
+        }
+        fn reason(&self) -> u32 {
+            self.reason
+        }
+        fn reason_mut(&mut self) -> Option<&mut u32> {
+            Some(&mut self.reason)
+        }
+    };
 }
 
 impl Payload for ArmState {
     const TOPIC: Topic = Topic::ArmState;
+    const PUBLISHER: Option<Stage> = Some(Stage::Acquire);
+    common_fields!();
+    fn late_ticks(&self) -> Option<u32> {
+        Some(self.late_ticks)
+    }
+    fn source_errors(&self) -> Option<u32> {
+        Some(self.source_errors)
+    }
 }
 impl Payload for ArmGeometry {
     const TOPIC: Topic = Topic::ArmGeometry;
+    const PUBLISHER: Option<Stage> = Some(Stage::Fk);
+    common_fields!();
 }
 impl Payload for Clearance {
     const TOPIC: Topic = Topic::Clearance;
+    const PUBLISHER: Option<Stage> = Some(Stage::Distance);
+    common_fields!();
 }
 impl Payload for NeuralClearance {
     const TOPIC: Topic = Topic::NeuralClearance;
+    const PUBLISHER: Option<Stage> = Some(Stage::Infer);
+    common_fields!();
 }
 impl Payload for Alert {
     const TOPIC: Topic = Topic::Alert;
+    const PUBLISHER: Option<Stage> = Some(Stage::Alert);
+    common_fields!();
+    fn alert_state(&self) -> Option<AlertState> {
+        Some(self.state())
+    }
 }
 impl Payload for Health {
     const TOPIC: Topic = Topic::Health;
+    const PUBLISHER: Option<Stage> = None;
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+    fn t_acquired_ns(&self) -> u64 {
+        self.t_acquired_ns
+    }
+    fn stamps(&self) -> &Stamps {
+        &self.stamps
+    }
+    fn stamps_mut(&mut self) -> &mut Stamps {
+        &mut self.stamps
+    }
+    fn reason(&self) -> u32 {
+        0
+    }
+    fn reason_mut(&mut self) -> Option<&mut u32> {
+        None
+    }
 }
 
 /// The topics a pipeline stage binary reads and publishes: the supervisor checks each
@@ -156,5 +254,18 @@ mod tests {
         assert_eq!(names.len(), Topic::ALL.len());
         assert_eq!(Topic::from_name("clearance/alrt"), None);
         assert_eq!(<ArmState as Payload>::TOPIC.payload(), "ArmState");
+    }
+
+    #[test]
+    fn a_payload_is_dated_by_its_publishers_stamp() {
+        let mut c = Clearance::invalid(7, 100, Stamps::default(), 0);
+        c.stamps.distance_ns = 300;
+        assert_eq!((c.seq(), c.t_acquired_ns(), c.publish_ns()), (7, 100, 300));
+        *c.reason_mut().unwrap() |= 4;
+        assert_ne!(c.reason() & 4, 0);
+        let mut h = Health::EMPTY;
+        h.t_acquired_ns = 50;
+        assert_eq!(h.publish_ns(), 50);
+        assert!(h.reason_mut().is_none());
     }
 }

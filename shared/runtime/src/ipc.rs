@@ -194,6 +194,23 @@ impl<S: IoxService, T: Debug + ZeroCopySend + Copy + 'static> PolledInput<S, T> 
         Ok(n)
     }
 
+    /// [`Self::receive_pending`] with a fallible `f`: stops at its first error.
+    pub fn try_receive_pending<E: From<crate::RuntimeError>>(
+        &self,
+        mut f: impl FnMut(&T) -> std::result::Result<(), E>,
+    ) -> std::result::Result<usize, E> {
+        let mut n = 0;
+        while let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(iox_at("receive on", &self.name))?
+        {
+            f(&sample)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+
     /// The next sample already received, if any.
     fn receive_one(&self) -> Result<Option<T>> {
         receive_copy(&self.subscriber, &self.name)

@@ -8,6 +8,10 @@
 //! - [`stage`]: the stage abstraction ([`Stage`]: one input sample in, one output sample out,
 //!   plus start and stop) and its WaitSet loop: a deadline on the input, an interval tick for
 //!   shutdown and Health, no busy-polling.
+//! - [`source`]: the source role (a paced or event-driven producer: acquire's backends) and its
+//!   loop: the wait for each due time, stamps, publishing, shutdown.
+//! - [`sink`]: the sink role (several inputs, no pipeline output: alert, record, view) and its
+//!   WaitSet loop: deadlines, the lost-wake-up re-arm, seq counts, a tick, shutdown.
 //! - [`shutdown`]: SIGINT/SIGTERM through ctrlc setting a flag (iceoryx2's own signal handling
 //!   is disabled everywhere).
 //! - [`logging`]: tracing-subscriber init and iceoryx2's log level.
@@ -30,6 +34,8 @@ pub mod logging;
 pub mod pacing;
 pub mod realtime;
 pub mod shutdown;
+pub mod sink;
+pub mod source;
 pub mod stage;
 pub mod watch;
 
@@ -37,7 +43,9 @@ pub use config::{load_section, load_table, read_table, Isolation, StageSettings}
 pub use error::RuntimeError;
 pub use ipc::{create_node, register_presence, Input, Output, PolledInput};
 pub use shutdown::Shutdown;
-pub use stage::{run_stage, Anticipation, RunSummary, Sample, Stage};
+pub use sink::{run_sink, InputStats, Inputs, SinkInput, SinkSummary, Wake};
+pub use source::{run_source, sleep_until_or, Source, SourceSummary};
+pub use stage::{run_stage, Anticipation, RunSummary, Stage};
 pub use watch::Watcher;
 
 pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;

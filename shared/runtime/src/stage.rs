@@ -26,40 +26,16 @@ use crate::ipc::{Input, Output};
 use crate::shutdown::Shutdown;
 use crate::Result;
 use clearance_messages::health::fault;
-use clearance_messages::{
-    monotonic_ns, reason, services, Alert, ArmGeometry, ArmState, Clearance, Health,
-    NeuralClearance, StageStatus, Stamps,
-};
+use clearance_messages::{monotonic_ns, reason, services, ArmState, Health, Payload, StageStatus};
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service as IoxService;
 use iceoryx2::waitset::WaitSetRunResult;
-use std::fmt::Debug;
 use std::time::Duration;
-
-/// What the runtime needs to know about a payload.
-pub trait Sample: Debug + ZeroCopySend + Copy + 'static {
-    fn seq(&self) -> u64;
-    fn t_acquired_ns(&self) -> u64;
-    fn stamps_mut(&mut self) -> &mut Stamps;
-    fn reason_mut(&mut self) -> &mut u32;
-}
-
-macro_rules! impl_sample {
-    ($($t:ty),*) => {$(
-        impl Sample for $t {
-            fn seq(&self) -> u64 { self.seq }
-            fn t_acquired_ns(&self) -> u64 { self.t_acquired_ns }
-            fn stamps_mut(&mut self) -> &mut Stamps { &mut self.stamps }
-            fn reason_mut(&mut self) -> &mut u32 { &mut self.reason }
-        }
-    )*};
-}
-impl_sample!(ArmState, ArmGeometry, Clearance, NeuralClearance, Alert);
 
 /// One processing step of the pipeline: one input sample in, one output sample out.
 pub trait Stage {
-    type In: Sample;
-    type Out: Sample;
+    type In: Payload;
+    type Out: Payload;
     /// Which stamp this stage sets on its output.
     const STAGE: clearance_messages::Stage;
     const INPUT: &'static str;
@@ -377,7 +353,7 @@ where
 }
 
 /// Sleep until CLOCK_MONOTONIC reaches `t_ns` (at once if it has).
-fn sleep_until_ns(t_ns: u64) {
+pub(crate) fn sleep_until_ns(t_ns: u64) {
     let ts = libc::timespec {
         tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
@@ -446,7 +422,9 @@ impl<S: IoxService, T: Stage> Flow<'_, S, T> {
             tracing::info!(stage = name, seq = sample.seq(), "input recovered");
         }
         let mut out = self.stage.process(sample);
-        *out.reason_mut() |= extra;
+        if let Some(reason) = out.reason_mut() {
+            *reason |= extra;
+        }
         let now = monotonic_ns();
         out.stamps_mut().set(T::STAGE, now);
         self.quiet_since_ns = now;

@@ -15,7 +15,10 @@ mod common;
 use clearance_messages::{
     monotonic_ns, services, ArmState, Clearance, SourceKind, Stage as StageId,
 };
-use clearance_runtime::{create_node, run_stage, Input, Output, Shutdown, Stage, StageSettings};
+use clearance_runtime::{
+    create_node, run_sink, run_stage, Input, Inputs, Output, Shutdown, SinkInput, Stage,
+    StageSettings,
+};
 use common::isolated_config;
 use iceoryx2::prelude::*;
 use std::sync::mpsc::{channel, Receiver, Sender};
@@ -219,4 +222,86 @@ fn a_stage_whose_wake_up_was_lost_takes_its_input_within_the_rearm_check() {
     shutdown.request();
     let summary = worker.join().unwrap().unwrap();
     assert_eq!(summary.deadline_misses, 0, "{summary:?}");
+}
+
+#[test]
+fn a_sink_whose_wake_up_was_lost_takes_its_input_within_the_rearm_check() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = isolated_config("lw");
+    let shutdown = Shutdown::new();
+    let node = create_node::<ipc::Service>("rearm_driver", &cfg).unwrap();
+    let arm = Output::<ipc::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
+    let (held_tx, held) = channel();
+    let (go, go_rx) = channel::<()>();
+    let (got_tx, got) = channel();
+    let (cfg2, sd2) = (cfg.clone(), shutdown.clone());
+    let worker = std::thread::spawn(move || {
+        let node = create_node::<ipc::Service>("rearm_sink", &cfg2).unwrap();
+        // A deadline far beyond the wait below, and a tick as long: only the re-arm check can
+        // take the sample.
+        let input =
+            SinkInput::<ipc::Service, ArmState>::with_deadline(&node, Duration::from_secs(10))
+                .unwrap();
+        let inputs = Inputs::new().with(&input);
+        run_sink("rearm", inputs, Duration::from_secs(10), &sd2, |_| {
+            let mut hold = false;
+            if input.due() {
+                input.drain(|s| {
+                    hold |= s.seq == 1;
+                    got_tx.send(s.seq).unwrap();
+                })?;
+            }
+            // Held after the drain of 1: its listener is re-armed (IDLE), and the sink waits
+            // on nothing while held.
+            if hold {
+                held_tx.send(()).unwrap();
+                go_rx.recv().unwrap();
+            }
+            Ok::<(), clearance_runtime::RuntimeError>(())
+        })
+        .map(|_| input.stats())
+    });
+    assert!(arm.wait_for_subscribers(1, Duration::from_secs(10)));
+    let sample = |seq| {
+        let mut s = ArmState::empty(seq, SourceKind::Mock);
+        s.t_acquired_ns = monotonic_ns();
+        s
+    };
+    let wait = Duration::from_secs(5);
+
+    arm.publish(sample(1)).unwrap();
+    assert_eq!(got.recv_timeout(wait).unwrap(), 1);
+    held.recv_timeout(wait).unwrap();
+    // 2 sends a datagram (the state was IDLE), taken from the sink's socket before it sees it:
+    // the race's outcome. The state says NOTIFIED, the socket is empty, 2 waits unseen.
+    arm.publish(sample(2)).unwrap();
+    assert_eq!(
+        steal_from_every_socket_but(-1),
+        1,
+        "the sink's listener had the datagram"
+    );
+    let t0 = std::time::Instant::now();
+    go.send(()).unwrap();
+    // Nothing wakes the sink for 2; the re-arm check drains the silent input within 2 ms, long
+    // before the 10 s deadline and tick, which were all that drained it without the check.
+    assert_eq!(
+        got.recv_timeout(wait).unwrap(),
+        2,
+        "the sink did not take 2"
+    );
+    let took = t0.elapsed();
+    assert!(
+        took < Duration::from_secs(2),
+        "2 came after {took:?}: only the deadline took it"
+    );
+    // The listener is re-armed: 3 wakes the sink.
+    arm.publish(sample(3)).unwrap();
+    assert_eq!(got.recv_timeout(wait).unwrap(), 3);
+    shutdown.request();
+    let stats = worker.join().unwrap().unwrap();
+    assert_eq!(
+        (stats.received, stats.taken_on_rearm, stats.deadline_misses),
+        (3, 1, 0),
+        "{stats:?}"
+    );
 }
