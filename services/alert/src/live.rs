@@ -17,7 +17,7 @@ use clearance_alert::{AlertConfig, Counters, Decision, DecisionSource, EventLog,
 use clearance_messages::{
     monotonic_ns, services, Alert, Clearance, Health, NeuralClearance, Stage, Stamps,
 };
-use clearance_runtime::{Input, Output, PolledInput, Shutdown};
+use clearance_runtime::{run_sink, Inputs, Output, Shutdown, SinkInput};
 use iceoryx2::prelude::*;
 use std::io::{IsTerminal, Stdout};
 use std::time::Duration;
@@ -27,8 +27,9 @@ use std::time::Duration;
 pub struct Summary {
     pub alerts_published: u64,
     pub transitions: u64,
-    /// Clearance samples found on a missed deadline, not by a wake-up: a lost notification, or
-    /// one no sooner than the check (a stalled vCPU wakes to both).
+    /// Clearance samples found on the re-arm check (its silent staleness check), not by a
+    /// wake-up: a lost notification, or one no sooner than the check (a stalled vCPU wakes to
+    /// both).
     pub taken_on_deadline: u64,
     pub policy: Counters,
 }
@@ -176,18 +177,18 @@ impl Fusion {
     }
 }
 
-/// Run until `shutdown` is requested.
+/// Run until `shutdown` is requested: the alert is a sink of the runtime
+/// ([`clearance_runtime::run_sink`]) driving the policy.
 pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) -> Result<Summary> {
-    let clearance_in = Input::<ipc::Service, Clearance>::open(node, services::CLEARANCE)?;
+    // While Clearance is silent the staleness limit is checked every fifth of it.
+    let clearance_in =
+        SinkInput::<ipc::Service, Clearance>::with_deadline(node, config.staleness_check())?;
     let neural_in = if config.use_neural {
-        Some(PolledInput::<ipc::Service, NeuralClearance>::open(
-            node,
-            services::NEURAL_CLEARANCE,
-        )?)
+        Some(SinkInput::<ipc::Service, NeuralClearance>::polled(node)?)
     } else {
         None
     };
-    let health_in = Input::<ipc::Service, Health>::open(node, services::HEALTH)?;
+    let health_in = SinkInput::<ipc::Service, Health>::woken(node)?;
     let stdout = std::io::stdout();
     let is_tty = stdout.is_terminal();
     let mut f = Fusion {
@@ -216,108 +217,52 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
         "alert stage running"
     );
 
-    let iox = |what: &str| {
-        let what = what.to_owned();
-        move |e: iceoryx2::waitset::WaitSetAttachmentError| anyhow::anyhow!("{what}: {e:?}")
-    };
-    let ws = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow::anyhow!("create waitset: {e:?}"))?;
-    // While Clearance is silent the staleness limit is checked every fifth of it.
-    let clearance_guard = ws
-        .attach_deadline(clearance_in.listener(), config.staleness_check())
-        .map_err(iox("attach the Clearance deadline"))?;
-    let health_guard = ws
-        .attach_notification(health_in.listener())
-        .map_err(iox("attach Health"))?;
-    let tick_guard = ws
-        .attach_interval(Duration::from_millis(config.tick_ms))
-        .map_err(iox("attach the interval"))?;
-
     // Consumers learn the start-up state (FAULT until data flows) at once.
     let start = *f.policy.last_decision();
     f.publish(&start, Stamps::default())?;
 
-    let failure: std::cell::RefCell<Option<anyhow::Error>> = Default::default();
-    let mut on_event = |id: WaitSetAttachmentId<ipc::Service>| {
-        let step = (|| -> Result<()> {
-            let mut inner: Result<()> = Ok(());
-            let mut keep = |r: Result<()>| {
-                if let Err(e) = r {
-                    if inner.is_ok() {
-                        inner = Err(e);
-                    }
-                }
-            };
-            // Neural estimates published before a sample are taken first, without a system call.
-            let take_neural = |f: &mut Fusion, keep: &mut dyn FnMut(Result<()>)| {
-                if let Some(n) = &neural_in {
-                    let taken = n.receive_pending(|s| keep(f.neural(s)));
-                    keep(taken.map(|_| ()).map_err(Into::into));
-                }
-            };
-            let event = id.has_event_from(&clearance_guard);
-            let missed = id.has_missed_deadline(&clearance_guard);
-            let tick = id.has_event_from(&tick_guard);
-            // Clearance is drained on its deadline and on the tick too: iceoryx2 can lose a
-            // listener's wake-up for good (shared/runtime/tests/lost_wakeup.rs), and a drain
-            // takes what waits and re-arms the listener.
-            if event || missed || tick {
-                let taken = clearance_in.drain(|c| {
-                    take_neural(&mut f, &mut keep);
-                    keep(f.analytical(c));
-                })?;
-                if missed && taken > 0 {
-                    if f.summary.taken_on_deadline == 0 {
-                        tracing::warn!(
-                            samples = taken,
-                            "Clearance samples found on the staleness check, not by a wake-up (a lost or late notification)"
-                        );
-                    }
-                    f.summary.taken_on_deadline += taken as u64;
-                }
-            }
-            if !event {
-                take_neural(&mut f, &mut keep);
-                if missed {
-                    keep(f.tick(clearance_in.publishers() > 0));
-                }
-            }
-            // Health likewise on the tick (a lost wake-up there would look like silent Health).
-            if id.has_event_from(&health_guard) || tick {
-                health_in.drain(|h| keep(f.health(h)))?;
-            }
-            if tick {
-                keep(f.tick(clearance_in.publishers() > 0));
-            }
-            keep(f.after());
-            inner
-        })();
-        if let Err(e) = step {
-            failure.borrow_mut().get_or_insert(e);
+    // Neural estimates published before a sample are taken first, without a system call.
+    let take_neural = |f: &mut Fusion| -> Result<()> {
+        if let Some(n) = &neural_in {
+            n.try_receive_pending(|s| f.neural(s))?;
         }
-        if failure.borrow().is_some() || shutdown.requested() {
-            CallbackProgression::Stop
-        } else {
-            CallbackProgression::Continue
-        }
+        Ok(())
     };
-
-    while failure.borrow().is_none() && !shutdown.requested() {
-        if let Err(e) = ws.wait_and_process(&mut on_event) {
-            failure
-                .borrow_mut()
-                .get_or_insert(anyhow::anyhow!("waitset: {e:?}"));
+    let inputs = Inputs::new().with(&clearance_in).with(&health_in);
+    let tick = Duration::from_millis(config.tick_ms);
+    let result = run_sink("alert", inputs, tick, shutdown, |wake| -> Result<()> {
+        let event = clearance_in.woken_by_event();
+        let missed = clearance_in.missed();
+        // Clearance is drained on its re-arm check and on the tick too (the runtime's `due`):
+        // iceoryx2 can lose a listener's wake-up for good (shared/runtime/tests/lost_wakeup.rs),
+        // and a drain takes what waits and re-arms the listener.
+        if clearance_in.due() {
+            clearance_in.try_drain(|c| {
+                take_neural(&mut f)?;
+                f.analytical(c)
+            })?;
         }
-    }
+        if !event {
+            take_neural(&mut f)?;
+            if missed {
+                f.tick(clearance_in.publishers() > 0)?;
+            }
+        }
+        // Health likewise on the tick (a lost wake-up there would look like silent Health).
+        if health_in.due() {
+            health_in.try_drain(|h| f.health(h))?;
+        }
+        if wake.tick {
+            f.tick(clearance_in.publishers() > 0)?;
+        }
+        f.after()
+    });
     let _ = f.status.finish();
     f.summary.policy = *f.policy.counters();
+    f.summary.taken_on_deadline = clearance_in.stats().taken_on_rearm;
     tracing::info!(summary = ?f.summary, "alert stage stopped");
-    match failure.into_inner() {
-        Some(e) => Err(e).context("alert stage"),
-        None => Ok(f.summary),
-    }
+    result.context("alert stage")?;
+    Ok(f.summary)
 }
 
 /// The width of the terminal on stdout, if it is one.
