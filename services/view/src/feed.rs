@@ -1,5 +1,6 @@
-//! The view's read side of the pipeline: one subscriber per topic and no listener
-//! ([`clearance_runtime::PolledInput`]), polled once per display period.
+//! The view's read side of the pipeline: one polled input per topic, no listener
+//! ([`clearance_runtime::SinkInput::polled`]), read once per display period (the view is a sink
+//! of the runtime whose tick is the frame period).
 //!
 //! Why no listener: a publisher notifies every listener of its event service after each send
 //! (a system call per listener, on the stage's own time). Subscribers without listeners cost a
@@ -8,15 +9,13 @@
 //! queue holds 64 samples (64 ms at 1 kHz); the view only needs the latest, so what overflows
 //! is what it would have dropped anyway.
 
-use clearance_messages::{
-    monotonic_ns, services, Alert, ArmGeometry, Clearance, Health, NeuralClearance,
-};
-use clearance_runtime::PolledInput;
+use clearance_messages::{monotonic_ns, Alert, ArmGeometry, Clearance, Health, NeuralClearance};
+use clearance_runtime::{Inputs, SinkInput};
 use iceoryx2::prelude::*;
 
 use crate::model::Model;
 
-type Sub<T> = PolledInput<ipc::Service, T>;
+type Sub<T> = SinkInput<ipc::Service, T>;
 
 pub struct Feed {
     alert: Sub<Alert>,
@@ -29,12 +28,22 @@ pub struct Feed {
 impl Feed {
     pub fn open(node: &Node<ipc::Service>) -> anyhow::Result<Self> {
         Ok(Feed {
-            alert: Sub::open(node, services::ALERT)?,
-            clearance: Sub::open(node, services::CLEARANCE)?,
-            neural: Sub::open(node, services::NEURAL_CLEARANCE)?,
-            geometry: Sub::open(node, services::ARM_GEOMETRY)?,
-            health: Sub::open(node, services::HEALTH)?,
+            alert: Sub::polled(node)?.latest_only(),
+            clearance: Sub::polled(node)?.latest_only(),
+            neural: Sub::polled(node)?.latest_only(),
+            geometry: Sub::polled(node)?.latest_only(),
+            health: Sub::polled(node)?.latest_only(),
         })
+    }
+
+    /// Its inputs, for the sink's loop (counted and logged there).
+    pub fn inputs(&self) -> Inputs<'_, ipc::Service> {
+        Inputs::new()
+            .with(&self.alert)
+            .with(&self.clearance)
+            .with(&self.neural)
+            .with(&self.geometry)
+            .with(&self.health)
     }
 
     /// Take everything pending into `model`; the number of samples taken.

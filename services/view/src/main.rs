@@ -4,12 +4,12 @@
 
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context as _, Result};
 use clap::Parser;
 use clearance_messages::monotonic_ns;
-use clearance_runtime::{create_node, logging, Isolation, Shutdown};
+use clearance_runtime::{create_node, logging, run_sink, Isolation, Shutdown};
 use clearance_view::config::Settings;
 use clearance_view::feed::Feed;
 use clearance_view::foxglove_out::FoxgloveOut;
@@ -97,24 +97,23 @@ fn run(args: &Args) -> Result<()> {
         }
     };
 
+    // A sink of the runtime: a frame every period (its tick), every input polled.
     let period = Duration::from_secs_f64(1.0 / settings.view.frame_hz);
-    let mut next = Instant::now();
-    while !shutdown.requested() {
-        feed.poll(&mut model)?;
-        let frame = model.frame(monotonic_ns());
-        frames.send_replace(Utf8Bytes::from(serde_json::to_string(&frame)?));
-        if let Some(out) = &foxglove {
-            out.log(&frame, model.geometry(), &model.radii().0);
-        }
-        next += period;
-        let now = Instant::now();
-        if next > now {
-            std::thread::sleep(next - now);
-        } else {
-            // Descheduled for longer than a period: go on from now instead of a burst.
-            next = now;
-        }
-    }
+    run_sink(
+        "view",
+        feed.inputs(),
+        period,
+        &shutdown,
+        |_| -> Result<()> {
+            feed.poll(&mut model)?;
+            let frame = model.frame(monotonic_ns());
+            frames.send_replace(Utf8Bytes::from(serde_json::to_string(&frame)?));
+            if let Some(out) = &foxglove {
+                out.log(&frame, model.geometry(), &model.radii().0);
+            }
+            Ok(())
+        },
+    )?;
     if let Some(server) = foxglove_server
         .lock()
         .unwrap_or_else(|e| e.into_inner())
