@@ -26,7 +26,9 @@ use clearance_record::scene::SceneBuilder;
 use clearance_record::topics;
 use clearance_record::writer::{self, Progress, WriterReport, WriterSettings};
 use clearance_runtime::config::resolve_path;
-use clearance_runtime::{create_node, load_section, logging, Isolation, Output, Shutdown};
+use clearance_runtime::{
+    create_node, load_section, logging, run_sink, Inputs, Isolation, Output, Shutdown,
+};
 use iceoryx2::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -177,33 +179,30 @@ fn run(args: &Args) -> Result<()> {
     );
 
     let started = Instant::now();
+    // A sink of the runtime with polled inputs only: every topic is read on its tick.
     let period = Duration::from_millis(cfg.poll_ms);
-    let mut next = Instant::now() + period;
     let mut next_status = Instant::now();
-    let mut failure: Option<DrainError> = None;
-    'outer: loop {
-        for s in subs.iter_mut() {
-            if let Err(e) = s.drain(&tx) {
-                failure = Some(e);
-                break 'outer;
+    let drain_all = |subs: &mut [Box<dyn Drain>]| -> Result<(), DrainError> {
+        subs.iter_mut().try_for_each(|s| s.drain(&tx))
+    };
+    let mut result = run_sink(
+        "record",
+        Inputs::<ipc::Service>::new(),
+        period,
+        &shutdown,
+        |_| -> Result<(), DrainError> {
+            drain_all(&mut subs)?;
+            if Instant::now() >= next_status {
+                status.publish(&subs, &progress);
+                next_status = Instant::now() + STATUS_PERIOD;
             }
-        }
-        if Instant::now() >= next_status {
-            status.publish(&subs, &progress);
-            next_status = Instant::now() + STATUS_PERIOD;
-        }
-        if shutdown.requested() {
-            // One last pass above has taken what was published before the signal.
-            break;
-        }
-        let now = Instant::now();
-        if next > now {
-            std::thread::sleep(next - now);
-            next += period;
-        } else {
-            // Late (descheduled): no burst of catch-up passes, one pass now.
-            next = now + period;
-        }
+            Ok(())
+        },
+    )
+    .map(|_| ());
+    if result.is_ok() {
+        // One last pass: what was published before the signal.
+        result = drain_all(&mut subs);
     }
     drop(tx);
     let report = writer
@@ -213,9 +212,7 @@ fn run(args: &Args) -> Result<()> {
     status.publish(&subs, &progress);
     let elapsed = started.elapsed();
     print_summary(&subs, &info, &report, elapsed);
-    if let Some(e) = failure {
-        return Err(e.into());
-    }
+    result?;
     Ok(())
 }
 

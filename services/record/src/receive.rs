@@ -1,11 +1,12 @@
-//! The receive side: one subscriber per topic, drained on a short period into the bounded queue
+//! The receive side: one polled input per topic, drained on the sink's tick into the bounded queue
 //! of the writer thread. Nothing here blocks or touches the disk: a full queue drops the sample
 //! and counts it, so that a slow disk never stalls the receive loop (and the 64-sample subscriber
 //! buffers never overflow because of it).
 
 use crate::topics::{Captured, Recorded};
+use clearance_messages::Payload;
+use clearance_runtime::SinkInput;
 use crossbeam::channel::{Sender, TrySendError};
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service as IoxService;
 
@@ -27,8 +28,9 @@ pub struct TopicStats {
 
 #[derive(Debug, thiserror::Error)]
 pub enum DrainError {
-    #[error("receive on {topic}: {detail}")]
-    Receive { topic: &'static str, detail: String },
+    /// A receive failed (the runtime's error names the topic).
+    #[error(transparent)]
+    Receive(#[from] clearance_runtime::RuntimeError),
     #[error("the writer thread has stopped")]
     WriterGone,
 }
@@ -41,26 +43,21 @@ pub trait Drain {
     fn stats(&self) -> TopicStats;
 }
 
-pub struct TopicSub<S: IoxService, T: Recorded> {
+/// A topic read by the recorder: a polled input of the runtime's sink role (no listener: the
+/// loop reads every topic on its tick instead of waking for every sample, and no publisher pays
+/// a notification for the recorder). The runtime counts its seqs; the queue's drops are ours.
+pub struct TopicSub<S: IoxService, T: Recorded + Payload> {
     index: usize,
-    subscriber: Subscriber<S, T, ()>,
-    stats: TopicStats,
+    input: SinkInput<S, T>,
+    dropped: u64,
 }
 
-impl<S: IoxService, T: Recorded> TopicSub<S, T> {
+impl<S: IoxService, T: Recorded + Payload> TopicSub<S, T> {
     pub fn open(node: &Node<S>, index: usize) -> clearance_runtime::Result<Self> {
-        // No listener: the loop polls on a period instead of waking for every sample.
-        let subscriber = clearance_runtime::ipc::pubsub::<S, T>(node, T::SERVICE)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| clearance_runtime::RuntimeError::Iox {
-                what: format!("create subscriber on {:?}", T::SERVICE),
-                detail: format!("{e:?}"),
-            })?;
         Ok(TopicSub {
             index,
-            subscriber,
-            stats: TopicStats::default(),
+            input: SinkInput::polled(node)?,
+            dropped: 0,
         })
     }
 
@@ -69,62 +66,27 @@ impl<S: IoxService, T: Recorded> TopicSub<S, T> {
     }
 }
 
-impl<S: IoxService, T: Recorded> Drain for TopicSub<S, T> {
+impl<S: IoxService, T: Recorded + Payload> Drain for TopicSub<S, T> {
     fn drain(&mut self, queue: &Sender<Captured>) -> Result<(), DrainError> {
-        loop {
-            let sample = match self.subscriber.receive() {
-                Ok(Some(s)) => *s,
-                Ok(None) => return Ok(()),
-                Err(e) => {
-                    return Err(DrainError::Receive {
-                        topic: T::SERVICE,
-                        detail: format!("{e:?}"),
-                    })
-                }
-            };
-            let st = &mut self.stats;
-            st.received += 1;
-            let seq = sample.seq();
-            if seq == 0 || seq == st.last_seq {
-                // A decision without a new sample (alert on silence): not a loss, not a restart.
-                st.repeats += 1;
-            } else if st.last_seq != 0 && seq > st.last_seq + 1 {
-                let lost = seq - st.last_seq - 1;
-                if st.lost == 0 {
-                    tracing::warn!(
-                        topic = T::SERVICE,
-                        seq,
-                        lost,
-                        "samples lost before the recorder read them (subscriber buffer overflowed)"
-                    );
-                }
-                st.lost += lost;
-            } else if st.last_seq != 0 && seq < st.last_seq {
-                st.restarts += 1;
-                tracing::info!(
-                    topic = T::SERVICE,
-                    seq,
-                    "the publisher restarted its sequence"
-                );
-            }
-            if seq != 0 {
-                st.last_seq = seq;
-            }
-            match queue.try_send(sample.captured()) {
+        let dropped = &mut self.dropped;
+        self.input.try_receive_pending(|sample: &T| {
+            match queue.try_send((*sample).captured()) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) => {
-                    if st.dropped == 0 {
+                    if *dropped == 0 {
                         tracing::warn!(
                             topic = T::SERVICE,
-                            seq,
+                            seq = Payload::seq(sample),
                             "the writer cannot keep up: dropping samples (counted)"
                         );
                     }
-                    st.dropped += 1;
+                    *dropped += 1;
                 }
                 Err(TrySendError::Disconnected(_)) => return Err(DrainError::WriterGone),
             }
-        }
+            Ok(())
+        })?;
+        Ok(())
     }
 
     fn service(&self) -> &'static str {
@@ -132,6 +94,14 @@ impl<S: IoxService, T: Recorded> Drain for TopicSub<S, T> {
     }
 
     fn stats(&self) -> TopicStats {
-        self.stats
+        let st = self.input.stats();
+        TopicStats {
+            received: st.received,
+            dropped: self.dropped,
+            lost: st.lost,
+            restarts: st.restarts,
+            repeats: st.repeats,
+            last_seq: st.last_seq,
+        }
     }
 }
