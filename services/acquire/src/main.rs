@@ -24,12 +24,15 @@
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use clearance_config::stages::acquire::{AcquireConfig, AtEnd, Backend, Timing};
-use clearance_hardware::kortex::source::{KortexSection, KortexSource, Sourced};
+use clearance_hardware::kortex::source::{KortexSection, KortexSource};
 use clearance_messages::{monotonic_ns, services, ArmState};
-use clearance_recording::{read_recording, RecordingWriter};
-use clearance_runtime::pacing::{sleep_until_or, Pacer};
-use clearance_runtime::{create_node, load_section, logging, Isolation, Output, Shutdown};
-use clearance_scenario::Scenario;
+use clearance_recording::{read_recording, RecordedSample, RecordingWriter};
+use clearance_runtime::pacing::Pacer;
+use clearance_runtime::{
+    create_node, load_section, logging, run_source, sleep_until_or, Isolation, Output, Shutdown,
+    Source, SourceSummary,
+};
+use clearance_scenario::{Scenario, ScenarioRun};
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -51,117 +54,206 @@ struct Args {
     replay: Option<PathBuf>,
 }
 
-/// Publishes samples and records them.
-struct Sink {
-    out: Output<ipc::Service, ArmState>,
+/// Records what a source publishes (to `record`, when set).
+struct Recorder {
     record: Option<RecordingWriter>,
-    published: u64,
 }
 
-impl Sink {
-    fn publish(&mut self, s: ArmState) -> Result<()> {
-        self.publish_with_sources(s, None)
-    }
-
-    /// Publish; with `sourced` (the kortex backend), the sample is dated by its data's time
-    /// (the oldest arm reading's request, so that the alert judges the decision's age from its
-    /// oldest input: docs/hardware.md) and the recording gets the receive times of arm 1, arm 2
-    /// and the base; without, the publish time for all of them.
-    fn publish_with_sources(&mut self, mut s: ArmState, sourced: Option<Sourced>) -> Result<()> {
-        let now = monotonic_ns();
-        s.t_acquired_ns = sourced.map_or(now, |x| x.t_data_ns.clamp(1, now));
-        let t_sources = sourced.map(|x| x.t_sources_ns);
-        s.stamps = Default::default();
-        s.stamps.acquire_ns = monotonic_ns();
-        self.out.publish(s)?;
-        self.published += 1;
+impl Recorder {
+    /// `t_sources`: the receive times of arm 1, arm 2 and the base (the kortex backend);
+    /// without, the sample's acquisition time for all of them.
+    fn write(&mut self, s: &ArmState, t_sources: Option<[u64; 3]>) -> Result<()> {
         if let Some(r) = &mut self.record {
-            r.write(&s, t_sources.unwrap_or([s.t_acquired_ns; 3]))?;
+            r.write(s, t_sources.unwrap_or([s.t_acquired_ns; 3]))?;
         }
         Ok(())
     }
 }
 
-fn run_mock(
-    scenario: &Scenario,
-    cfg: &AcquireConfig,
-    sink: &mut Sink,
-    shutdown: &Shutdown,
-) -> Result<()> {
-    let period_ns = (1e9 / scenario.rate_hz).round() as u64;
-    let mut pacer = Pacer::new(period_ns);
-    let stop = || shutdown.requested();
-    let mut first_seq = 1;
-    loop {
-        for mut s in scenario.run(first_seq) {
-            if let Some(pause) = scenario.pause_before(s.seq - first_seq + 1) {
-                tracing::info!(seq = s.seq, ?pause, "scripted pause");
-                pacer.delay(pause.as_nanos() as u64);
-            }
-            if !pacer.wait(stop) {
-                return Ok(());
-            }
-            s.late_ticks = saturating_u32(pacer.late);
-            sink.publish(s)?;
+/// The mock backend: the scenario's samples on its rate's schedule, scripted pauses included.
+struct MockSource<'a> {
+    scenario: &'a Scenario,
+    at_end: AtEnd,
+    pacer: Pacer,
+    run: ScenarioRun,
+    first_seq: u64,
+    next: Option<ArmState>,
+    recorder: Recorder,
+}
+
+impl<'a> MockSource<'a> {
+    fn new(scenario: &'a Scenario, cfg: &AcquireConfig, recorder: Recorder) -> Self {
+        let period_ns = (1e9 / scenario.rate_hz).round() as u64;
+        MockSource {
+            scenario,
+            at_end: cfg.at_end,
+            pacer: Pacer::new(period_ns),
+            run: scenario.run(1),
+            first_seq: 1,
+            next: None,
+            recorder,
         }
-        if pacer.late > 0 {
+    }
+
+    /// The next sample of the scenario, from the start again after its end with `repeat`.
+    fn take_next(&mut self) -> Option<ArmState> {
+        if let Some(s) = self.run.next() {
+            return Some(s);
+        }
+        if self.pacer.late > 0 {
             tracing::info!(
-                late = pacer.late,
-                shifted_ticks = pacer.shifted_ticks,
+                late = self.pacer.late,
+                shifted_ticks = self.pacer.shifted_ticks,
                 "ticks published more than one period late (the schedule shifted after each)"
             );
         }
-        match cfg.at_end {
-            AtEnd::Repeat => first_seq += scenario.len(),
-            _ => return Ok(()),
+        match self.at_end {
+            AtEnd::Repeat => {
+                self.first_seq += self.scenario.len();
+                self.run = self.scenario.run(self.first_seq);
+                self.run.next()
+            }
+            _ => None,
         }
     }
 }
 
-fn run_replay(
-    path: &Path,
-    cfg: &AcquireConfig,
-    sink: &mut Sink,
-    shutdown: &Shutdown,
-) -> Result<()> {
+impl Source for MockSource<'_> {
+    type Out = ArmState;
+    type Error = anyhow::Error;
+
+    fn next_due(&mut self, now_ns: u64) -> Option<u64> {
+        let s = self.take_next()?;
+        if let Some(pause) = self.scenario.pause_before(s.seq - self.first_seq + 1) {
+            tracing::info!(seq = s.seq, ?pause, "scripted pause");
+            self.pacer.delay(pause.as_nanos() as u64);
+        }
+        self.next = Some(s);
+        Some(self.pacer.next_due(now_ns))
+    }
+
+    fn sample(&mut self, now_ns: u64) -> Result<ArmState> {
+        let mut s = self
+            .next
+            .take()
+            .context("a mock sample made before it was due")?;
+        s.late_ticks = saturating_u32(self.pacer.late);
+        s.t_acquired_ns = now_ns;
+        Ok(s)
+    }
+
+    fn published(&mut self, s: &ArmState) -> Result<()> {
+        self.recorder.write(s, None)
+    }
+}
+
+/// The replay backend: a recording's samples at their recorded receive times, or fast.
+struct ReplaySource {
+    samples: Vec<RecordedSample>,
+    timing: Timing,
+    fast_ns: u64,
+    t0: u64,
+    i: usize,
+    recorder: Recorder,
+}
+
+impl Source for ReplaySource {
+    type Out = ArmState;
+    type Error = anyhow::Error;
+
+    fn next_due(&mut self, _now_ns: u64) -> Option<u64> {
+        let r = self.samples.get(self.i)?;
+        let first = self.samples[0].t_receive_ns;
+        Some(match self.timing {
+            Timing::Original => self.t0 + r.t_receive_ns.saturating_sub(first),
+            Timing::Fast => self.t0 + self.i as u64 * self.fast_ns,
+        })
+    }
+
+    fn sample(&mut self, now_ns: u64) -> Result<ArmState> {
+        let mut s = self.samples[self.i].state;
+        self.i += 1;
+        s.t_acquired_ns = now_ns;
+        Ok(s)
+    }
+
+    fn published(&mut self, s: &ArmState) -> Result<()> {
+        self.recorder.write(s, None)
+    }
+}
+
+fn replay_source(path: &Path, cfg: &AcquireConfig, recorder: Recorder) -> Result<ReplaySource> {
     let samples = read_recording(path)?;
     tracing::info!(file = %path.display(), samples = samples.len(), timing = ?cfg.replay_timing, "replaying");
-    let Some(first) = samples.first() else {
+    if samples.is_empty() {
         bail!("recording {} has no samples", path.display());
-    };
-    let stop = || shutdown.requested();
-    let t0 = monotonic_ns();
-    let fast_ns = cfg.fast_period_us.max(1) * 1000;
-    for (i, r) in samples.iter().enumerate() {
-        let due = match cfg.replay_timing {
-            Timing::Original => t0 + r.t_receive_ns.saturating_sub(first.t_receive_ns),
-            Timing::Fast => t0 + i as u64 * fast_ns,
-        };
-        if !sleep_until_or(due, stop) {
-            return Ok(());
-        }
-        sink.publish(r.state)?;
     }
-    Ok(())
+    Ok(ReplaySource {
+        samples,
+        timing: cfg.replay_timing,
+        fast_ns: cfg.fast_period_us.max(1) * 1000,
+        t0: monotonic_ns(),
+        i: 0,
+        recorder,
+    })
 }
 
-fn run_kortex(config: &Path, sink: &mut Sink, shutdown: &Shutdown) -> Result<()> {
+/// The kortex backend: the arms' latest readings on the configured rate's schedule.
+struct KortexBackend {
+    source: KortexSource,
+    pacer: Pacer,
+    seq: u64,
+    /// The receive times of the sample being published, for the recording.
+    t_sources: [u64; 3],
+    recorder: Recorder,
+}
+
+impl Source for KortexBackend {
+    type Out = ArmState;
+    type Error = anyhow::Error;
+
+    fn next_due(&mut self, now_ns: u64) -> Option<u64> {
+        Some(self.pacer.next_due(now_ns))
+    }
+
+    /// Dated by its data's time (the oldest arm reading's request, so that the alert judges the
+    /// decision's age from its oldest input: docs/hardware.md).
+    fn sample(&mut self, now_ns: u64) -> Result<ArmState> {
+        let (mut s, sourced) = self.source.sample(self.seq, now_ns);
+        self.seq += 1;
+        s.late_ticks = saturating_u32(self.pacer.late);
+        let now = monotonic_ns();
+        s.t_acquired_ns = sourced.t_data_ns.clamp(1, now);
+        self.t_sources = sourced.t_sources_ns;
+        Ok(s)
+    }
+
+    fn published(&mut self, s: &ArmState) -> Result<()> {
+        self.recorder.write(s, Some(self.t_sources))
+    }
+}
+
+fn run_kortex(
+    config: &Path,
+    out: &Output<ipc::Service, ArmState>,
+    recorder: Recorder,
+    shutdown: &Shutdown,
+) -> Result<(SourceSummary, Recorder)> {
     let section: KortexSection = load_section(config, "kortex")?;
     let source = KortexSource::start(&section)?;
     tracing::info!(rate_hz = section.rate_hz, tracker = ?section.tracker.mode, "kortex backend");
-    let mut pacer = Pacer::new(source.period.as_nanos() as u64);
-    let stop = || shutdown.requested();
-    let mut seq = 1;
-    while pacer.wait(stop) {
-        let (mut s, sourced) = source.sample(seq, monotonic_ns());
-        s.late_ticks = saturating_u32(pacer.late);
-        sink.publish_with_sources(s, Some(sourced))?;
-        seq += 1;
-    }
-    for (i, st) in source.stats().iter().enumerate() {
+    let mut backend = KortexBackend {
+        pacer: Pacer::new(source.period.as_nanos() as u64),
+        source,
+        seq: 1,
+        t_sources: [0; 3],
+        recorder,
+    };
+    let summary = run_source(out, &mut backend, shutdown)?;
+    for (i, st) in backend.source.stats().iter().enumerate() {
         tracing::info!(arm = i + 1, ?st, "kortex arm statistics");
     }
-    Ok(())
+    Ok((summary, backend.recorder))
 }
 
 fn saturating_u32(v: u64) -> u32 {
@@ -237,34 +329,28 @@ fn run(args: &Args) -> Result<()> {
         let due = monotonic_ns() + cfg.start_delay_ms * 1_000_000;
         sleep_until_or(due, || shutdown.requested());
     }
-    let mut sink = Sink {
-        out,
-        record,
-        published: 0,
-    };
-    match (&scenario, cfg.backend) {
+    let recorder = Recorder { record };
+    let (summary, recorder) = match (&scenario, cfg.backend) {
         (Some(s), _) => {
             tracing::info!(scenario = %s.name, rate_hz = s.rate_hz, samples = s.len(), "mock backend");
-            run_mock(s, &cfg, &mut sink, &shutdown)?
+            let mut source = MockSource::new(s, &cfg, recorder);
+            (run_source(&out, &mut source, &shutdown)?, source.recorder)
         }
-        (None, Backend::Kortex) => run_kortex(&args.config, &mut sink, &shutdown)?,
+        (None, Backend::Kortex) => run_kortex(&args.config, &out, recorder, &shutdown)?,
         (None, _) => {
             let path = cfg
                 .replay
                 .as_ref()
                 .context("[acquire] backend = \"replay\" needs replay = \"<file>\" or --replay")?;
-            run_replay(
-                &clearance_runtime::config::resolve_path(path, &args.config),
-                &cfg,
-                &mut sink,
-                &shutdown,
-            )?
+            let path = clearance_runtime::config::resolve_path(path, &args.config);
+            let mut source = replay_source(&path, &cfg, recorder)?;
+            (run_source(&out, &mut source, &shutdown)?, source.recorder)
         }
-    }
-    if let Some(r) = sink.record.take() {
+    };
+    if let Some(r) = recorder.record {
         r.finish()?;
     }
-    tracing::info!(published = sink.published, "acquire done");
+    tracing::info!(published = summary.published, "acquire done");
     if cfg.at_end == AtEnd::Idle {
         while !shutdown.requested() {
             std::thread::sleep(Duration::from_millis(50));

@@ -1,6 +1,7 @@
 //! Absolute-deadline pacing on CLOCK_MONOTONIC (clock_nanosleep TIMER_ABSTIME): no drift, no
 //! busy loop.
 
+use crate::source::sleep_until_or;
 use clearance_messages::monotonic_ns;
 
 /// Sleep until CLOCK_MONOTONIC reaches `t_ns` (returns at once if it already has).
@@ -82,22 +83,6 @@ impl Pacer {
     /// Shift the schedule by `ns` (a scripted pause).
     pub fn delay(&mut self, ns: u64) {
         self.start_ns += ns;
-    }
-}
-
-/// Sleep until `t_ns`, in steps of at most 50 ms so that a shutdown request is seen; returns
-/// false if shutdown was requested.
-pub fn sleep_until_or(t_ns: u64, stop: impl Fn() -> bool) -> bool {
-    const STEP: u64 = 50_000_000;
-    loop {
-        if stop() {
-            return false;
-        }
-        let now = monotonic_ns();
-        if now >= t_ns {
-            return true;
-        }
-        sleep_until_ns(t_ns.min(now + STEP));
     }
 }
 
