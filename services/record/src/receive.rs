@@ -46,13 +46,13 @@ pub trait Drain {
 /// A topic read by the recorder: a polled input of the runtime's sink role (no listener: the
 /// loop reads every topic on its tick instead of waking for every sample, and no publisher pays
 /// a notification for the recorder). The runtime counts its seqs; the queue's drops are ours.
-pub struct TopicSub<S: IoxService, T: Recorded + Payload> {
+pub struct TopicSub<S: IoxService, T: Recorded> {
     index: usize,
     input: SinkInput<S, T>,
     dropped: u64,
 }
 
-impl<S: IoxService, T: Recorded + Payload> TopicSub<S, T> {
+impl<S: IoxService, T: Recorded> TopicSub<S, T> {
     pub fn open(node: &Node<S>, index: usize) -> clearance_runtime::Result<Self> {
         Ok(TopicSub {
             index,
@@ -66,7 +66,7 @@ impl<S: IoxService, T: Recorded + Payload> TopicSub<S, T> {
     }
 }
 
-impl<S: IoxService, T: Recorded + Payload> Drain for TopicSub<S, T> {
+impl<S: IoxService, T: Recorded> Drain for TopicSub<S, T> {
     fn drain(&mut self, queue: &Sender<Captured>) -> Result<(), DrainError> {
         let dropped = &mut self.dropped;
         self.input.try_receive_pending(|sample: &T| {

@@ -3,21 +3,20 @@
 
 use crate::json;
 use clearance_messages::{
-    services, Alert, ArmGeometry, ArmState, Clearance, Health, NeuralClearance,
+    services, Alert, ArmGeometry, ArmState, Clearance, Health, NeuralClearance, Payload,
 };
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
 
 /// A payload the recorder writes to its own MCAP channel.
-pub trait Recorded: Debug + ZeroCopySend + Copy + 'static {
+/// What recording needs of a payload beyond [`Payload`] (its seq and publish stamp, the MCAP
+/// log time, are the payload trait's).
+pub trait Recorded: Payload + Debug + ZeroCopySend + Copy + 'static {
     /// The iceoryx2 service, also the MCAP channel's topic.
     const SERVICE: &'static str;
     /// The MCAP schema name.
     const SCHEMA_NAME: &'static str;
     fn schema() -> String;
-    fn seq(&self) -> u64;
-    /// The publish stamp of the stage that published it: the MCAP log (and publish) time.
-    fn publish_ns(&self) -> u64;
     fn to_json(&self, out: &mut Vec<u8>);
     fn captured(self) -> Captured;
 }
@@ -27,12 +26,6 @@ impl Recorded for ArmState {
     const SCHEMA_NAME: &'static str = "clearance.ArmState";
     fn schema() -> String {
         json::arm_state_schema()
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn publish_ns(&self) -> u64 {
-        self.stamps.acquire_ns
     }
     fn to_json(&self, out: &mut Vec<u8>) {
         json::arm_state(self, out)
@@ -48,12 +41,6 @@ impl Recorded for ArmGeometry {
     fn schema() -> String {
         json::arm_geometry_schema()
     }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn publish_ns(&self) -> u64 {
-        self.stamps.fk_ns
-    }
     fn to_json(&self, out: &mut Vec<u8>) {
         json::arm_geometry(self, out)
     }
@@ -67,12 +54,6 @@ impl Recorded for Clearance {
     const SCHEMA_NAME: &'static str = "clearance.Clearance";
     fn schema() -> String {
         json::clearance_schema()
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn publish_ns(&self) -> u64 {
-        self.stamps.distance_ns
     }
     fn to_json(&self, out: &mut Vec<u8>) {
         json::clearance(self, out)
@@ -88,12 +69,6 @@ impl Recorded for NeuralClearance {
     fn schema() -> String {
         json::neural_schema()
     }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn publish_ns(&self) -> u64 {
-        self.stamps.infer_ns
-    }
     fn to_json(&self, out: &mut Vec<u8>) {
         json::neural(self, out)
     }
@@ -108,12 +83,6 @@ impl Recorded for Alert {
     fn schema() -> String {
         json::alert_schema()
     }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn publish_ns(&self) -> u64 {
-        self.stamps.alert_ns
-    }
     fn to_json(&self, out: &mut Vec<u8>) {
         json::alert(self, out)
     }
@@ -127,12 +96,6 @@ impl Recorded for Health {
     const SCHEMA_NAME: &'static str = "clearance.Health";
     fn schema() -> String {
         json::health_schema()
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn publish_ns(&self) -> u64 {
-        self.t_acquired_ns
     }
     fn to_json(&self, out: &mut Vec<u8>) {
         json::health(self, out)

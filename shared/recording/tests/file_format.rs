@@ -1,5 +1,6 @@
 //! The file format without processes: write, read back, cut short, damage.
 
+use clearance_messages::Payload;
 use clearance_messages::{ArmState, SourceKind};
 use clearance_recording::file::{FileOptions, McapFile};
 use clearance_recording::read::{for_each_message, read_arm_states, Ending, ReadError};
