@@ -371,6 +371,7 @@ mod tests {
             provisional: false,
             prediction: None,
             neural_predicted_m: None,
+            hold_left: 120,
         };
         let a = alert(&d, Stamps::default());
         assert!(a.time_to_threshold_s.is_nan() && a.estimates & estimates::PREDICTION == 0);

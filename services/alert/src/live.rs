@@ -42,6 +42,7 @@ struct Fusion {
     /// Stamps of the latest analytical sample, for a neural re-decision of the same seq.
     last_stamps: Stamps,
     sink: Box<dyn clearance_alert::sound::SoundSink>,
+    silence: clearance_alert::sound::Silence,
     event_log: Option<EventLog>,
     log_failed: bool,
     status: StatusLine<Stdout>,
@@ -60,6 +61,9 @@ impl Fusion {
                 a
             }
         };
+        if self.silence.is_silent() {
+            alert.reason |= clearance_messages::alert::reason::NO_SOUND;
+        }
         alert.stamps.set(Stage::Alert, monotonic_ns());
         self.out.publish(alert)?;
         self.summary.alerts_published += 1;
@@ -191,19 +195,22 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
     let health_in = SinkInput::<ipc::Service, Health>::woken(node)?;
     let stdout = std::io::stdout();
     let is_tty = stdout.is_terminal();
+    let sink = clearance_alert::sound::open(config.sound, &config.sound_dir);
     let mut f = Fusion {
         policy: Policy::new(config.clone(), monotonic_ns()),
         out: Output::<ipc::Service, Alert>::open(node, services::ALERT)?,
         health_reader: convert::HealthReader::new(Stage::Alert.name()),
         last_stamps: Stamps::default(),
-        sink: clearance_alert::sound::open(config.sound, &config.sound_dir),
+        silence: sink.silence(),
         event_log: match &config.event_log {
             Some(path) => Some(EventLog::create(path)?),
             None => None,
         },
         log_failed: false,
         status: StatusLine::new(stdout, config.status, is_tty, config.status_interval_ms)
-            .with_width(is_tty.then(terminal_columns).flatten()),
+            .with_width(is_tty.then(terminal_columns).flatten())
+            .with_sound(sink.silence()),
+        sink,
         summary: Summary::default(),
     };
     tracing::info!(

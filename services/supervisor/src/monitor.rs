@@ -141,18 +141,31 @@ pub struct AlertCounters {
     pub warning: u64,
     pub fault: u64,
     pub warnings_entered: u64,
+    /// Entries into FAULT, the start-up one (the first Alert, before data flows) included.
     pub faults_entered: u64,
-    /// Entries into FAULT by the reasons that raised them (a reason name each).
+    /// The first Alert was the start-up FAULT: [`AlertCounters::faults_after_start`] leaves it
+    /// out, as the alert stage's own count (its status line's `F`) does.
+    pub start_up_fault: bool,
+    /// Entries into FAULT after the start-up one by the reasons that raised them (a reason
+    /// name each).
     pub fault_reasons: std::collections::BTreeMap<String, u64>,
     #[serde(skip)]
     last: Option<u8>,
 }
 
 impl AlertCounters {
+    /// Entries into FAULT after the start-up FAULT: the alert stage's own count.
+    pub fn faults_after_start(&self) -> u64 {
+        self.faults_entered - u64::from(self.start_up_fault)
+    }
+
     fn record(&mut self, state: AlertState, reason: u32) {
-        if state == AlertState::Fault && self.last != Some(state as u8) {
+        if self.last.is_none() && state == AlertState::Fault {
+            self.start_up_fault = true;
+        } else if state == AlertState::Fault && self.last != Some(state as u8) {
             for name in clearance_messages::alert::reason::names(reason) {
-                if name != "held" {
+                // Notices of the alert stage itself, no reason for a FAULT.
+                if name != "held" && name != "no_sound" {
                     *self.fault_reasons.entry(name.to_owned()).or_default() += 1;
                 }
             }
@@ -369,7 +382,37 @@ fn is_zero(v: &u32) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::TopicCounters;
+    use super::{AlertCounters, TopicCounters};
+    use clearance_messages::alert::reason;
+    use clearance_messages::AlertState::{Fault, Safe, Warning};
+
+    /// The summary's FAULT count is the alert stage's own (its status line's F): the start-up
+    /// FAULT is no entry, a FAULT at the end of the run is one; notices are no FAULT reason.
+    #[test]
+    fn faults_are_counted_after_the_start_up_fault_as_the_alert_counts_them() {
+        let mut a = AlertCounters::default();
+        let stale = reason::STALE_INPUT | reason::NO_SOUND;
+        for (state, why) in [
+            (Fault, stale),
+            (Fault, stale),
+            (Safe, 0),
+            (Warning, reason::AXIS_BELOW_THRESHOLD),
+            (Fault, reason::STAGE_DOWN | reason::HELD),
+            (Safe, 0),
+            (Fault, stale),
+        ] {
+            a.record(state, why);
+        }
+        assert_eq!((a.faults_entered, a.faults_after_start()), (3, 2));
+        assert!(a.start_up_fault);
+        assert_eq!(a.warnings_entered, 1);
+        let reasons: Vec<(&str, u64)> = a
+            .fault_reasons
+            .iter()
+            .map(|(n, c)| (n.as_str(), *c))
+            .collect();
+        assert_eq!(reasons, [("stage_down", 1), ("stale_input", 1)]);
+    }
 
     #[test]
     fn a_restarted_alert_stage_counts_its_down_time_not_the_jump_from_seq_0() {

@@ -80,10 +80,16 @@ impl Summary {
             }
         }
         if let Some(a) = self.topics.iter().find_map(|t| t.alerts.as_ref()) {
+            // The same count as the alert's status line (W, F): the start-up FAULT, before
+            // data flows, is no entry; the FAULT when the source stops at the end is one.
             let _ = writeln!(
                 w,
-                "alert samples: {} SAFE, {} WARNING, {} FAULT; entered WARNING {} times, FAULT {} times",
-                a.safe, a.warning, a.fault, a.warnings_entered, a.faults_entered
+                "alert samples: {} SAFE, {} WARNING, {} FAULT; entered WARNING {} times, FAULT {} times after the start-up FAULT (the status line's W and F)",
+                a.safe,
+                a.warning,
+                a.fault,
+                a.warnings_entered,
+                a.faults_after_start()
             );
             for (name, n) in &a.fault_reasons {
                 let _ = writeln!(

@@ -62,6 +62,8 @@ function render() {
   const reason = f.reasons.length ? f.reasons.join(" · ") : "arms clear";
   const link = f.live ? "live" : "pipeline silent";
   showState(f.state, reason, link, !f.live);
+  // The alert stage cannot sound its alarm: said until it can.
+  $("no-sound").hidden = !f.no_sound;
   setText("axis", metres(f.axis_m));
   setText("surface", metres(f.surface_m));
   setText("neural", metres(f.neural_m));

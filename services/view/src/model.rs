@@ -70,6 +70,9 @@ pub struct Frame {
     pub last_state: Option<&'static str>,
     /// The reasons in words.
     pub reasons: Vec<String>,
+    /// The latest Alert says the alert stage cannot sound its audible warning (the page then
+    /// says so: the operator must know that only the screens warn).
+    pub no_sound: bool,
     pub seq: u64,
     /// Distances, metres (null: not available).
     pub axis_m: Option<f64>,
@@ -335,6 +338,8 @@ impl Model {
             state,
             last_state: latest.map(|a| a.state().name()),
             reasons,
+            no_sound: latest
+                .is_some_and(|a| a.reason & clearance_messages::alert::reason::NO_SOUND != 0),
             seq: shown.map_or(0, |a| a.seq),
             axis_m: clearance
                 .and_then(|c| finite(c.axis.distance_m))
@@ -432,6 +437,21 @@ mod tests {
             ("NO DATA", false, Some("SAFE"))
         );
         assert!(f.reasons[0].contains("last state SAFE"), "{:?}", f.reasons);
+    }
+
+    /// A cart that cannot sound its alarm is said on the page (a notice: no reason of the
+    /// state, and no state raised), until an Alert says it sounds again.
+    #[test]
+    fn a_silent_alert_stage_is_said_apart_from_the_reasons() {
+        use clearance_messages::alert::reason::NO_SOUND;
+        let mut m = model();
+        assert!(!m.frame(MS).no_sound);
+        m.on_alert(&alert(1, AlertState::Safe, NO_SOUND), 2 * MS);
+        let f = m.frame(3 * MS);
+        assert!(f.no_sound && f.reasons.is_empty());
+        assert_eq!(f.state, "SAFE");
+        m.on_alert(&alert(2, AlertState::Safe, 0), 4 * MS);
+        assert!(!m.frame(5 * MS).no_sound);
     }
 
     #[test]

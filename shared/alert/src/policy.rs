@@ -139,6 +139,9 @@ pub struct Decision {
     /// The fused neural estimate at the extrapolated configuration (the network's own
     /// prediction over `horizon_ms`), if any.
     pub neural_predicted_m: Option<f64>,
+    /// While the state is held (`state > active.state()`: what raised it no longer holds), the
+    /// fresh samples without such a reason still needed before it may drop; 0 otherwise.
+    pub hold_left: u32,
 }
 
 /// One change of the final state: a line of the event log.
@@ -304,6 +307,7 @@ impl Policy {
             provisional: false,
             prediction: None,
             neural_predicted_m: None,
+            hold_left: 0,
         };
         Policy {
             surface_clear_m: config.surface_clear_m(),
@@ -752,6 +756,7 @@ impl Policy {
         }
 
         let state = step(core, cfg, active, true);
+        let hold_left = hold_left(core, cfg, active);
         Decision {
             seq: a.seq,
             t_acquired_ns: a.t_acquired_ns,
@@ -769,6 +774,7 @@ impl Policy {
             provisional: matches!(neural, NeuralStatus::Pending),
             prediction,
             neural_predicted_m,
+            hold_left,
         }
     }
 
@@ -788,6 +794,7 @@ impl Policy {
         let decision = Decision {
             t_ns,
             state,
+            hold_left: hold_left(&self.core, &self.config, active),
             reasons: active | self.core.cause,
             active,
             source,
@@ -842,6 +849,18 @@ impl Policy {
             neural_predicted_m: d.neural_predicted_m,
         });
         self.final_state = d.state;
+    }
+}
+
+/// The fresh samples a held state still needs before it may drop (0 when it is not held).
+fn hold_left(core: &Core, cfg: &AlertConfig, active: Reasons) -> u32 {
+    if core.state <= active.state() {
+        return 0;
+    }
+    match core.state {
+        AlertState::Fault => cfg.fault_hold_samples.saturating_sub(core.clean_fault),
+        AlertState::Warning => cfg.hold_samples.saturating_sub(core.clean_warning),
+        AlertState::Safe => 0,
     }
 }
 

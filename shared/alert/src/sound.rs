@@ -13,6 +13,10 @@
 //!
 //! [`sound_test`] plays one burst of each priority, medium then high, in the foreground
 //! (`clearance-alert --sound-test`).
+//!
+//! Every sink says whether it can sound through its [`Silence`]: the device sink tries its
+//! player once at start-up with a few milliseconds of silence, so that a machine without a sound
+//! device is known before the first alarm; the alert stage says it on the screen and in Alert.
 
 use crate::config::SoundKind;
 use crate::priority::AlarmPriority;
@@ -20,14 +24,64 @@ use crate::tone::{self, AlarmSignal};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
-use std::time::Duration;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Whether the audible warning can sound, and why not: learnt by the sink (at start-up, or when
+/// its player fails), read by whoever must tell the operator. Reading it is one atomic load.
+#[derive(Clone, Debug, Default)]
+pub struct Silence(Arc<SilenceState>);
+
+#[derive(Debug, Default)]
+struct SilenceState {
+    silent: AtomicBool,
+    why: Mutex<Option<String>>,
+}
+
+impl Silence {
+    /// A sink that knows from the start that it cannot sound.
+    pub fn because(why: impl Into<String>) -> Silence {
+        let s = Silence::default();
+        s.set(why.into());
+        s
+    }
+
+    /// No audible warning now.
+    pub fn is_silent(&self) -> bool {
+        self.0.silent.load(Ordering::Relaxed)
+    }
+
+    /// Why there is no audible warning (None while the sink can sound).
+    pub fn why(&self) -> Option<String> {
+        if !self.is_silent() {
+            return None;
+        }
+        self.0.why.lock().map_or(None, |w| w.clone())
+    }
+
+    fn set(&self, why: String) {
+        if let Ok(mut w) = self.0.why.lock() {
+            *w = Some(why);
+        }
+        self.0.silent.store(true, Ordering::Relaxed);
+    }
+
+    fn clear(&self) {
+        self.0.silent.store(false, Ordering::Relaxed);
+    }
+}
 
 pub trait SoundSink: Send {
     /// The alarm signal is now `signal`: sound it (or stop, when silent). Never blocks.
     fn play(&mut self, signal: AlarmSignal);
     /// What this sink is, for the log.
     fn describe(&self) -> String;
+    /// Whether it can sound (the null sink, chosen by the config, is not a silence to report).
+    fn silence(&self) -> Silence {
+        Silence::default()
+    }
 }
 
 /// The sink named by the config; the device falls back to null (with a warning) where no player
@@ -42,14 +96,17 @@ pub fn open(kind: SoundKind, wav_dir: &Path) -> Box<dyn SoundSink> {
                     "sound: cannot use {}: {e}; no audible warning",
                     wav_dir.display()
                 );
-                Box::new(NullSink)
+                Box::new(Unavailable(Silence::because(format!(
+                    "cannot write the WAV files to {}: {e}",
+                    wav_dir.display()
+                ))))
             }
         },
         SoundKind::Device => match DeviceSink::find_player() {
-            Some(player) => Box::new(DeviceSink::spawn(player)),
+            Some(player) => Box::new(DeviceSink::spawn_probed(player)),
             None => {
                 tracing::warn!("sound: NO AUDIBLE WARNING: {NO_PLAYER}");
-                Box::new(NullSink)
+                Box::new(Unavailable(Silence::because(NO_PLAYER)))
             }
         },
     }
@@ -131,6 +188,22 @@ pub fn sound_test(kind: SoundKind, wav_dir: &Path) -> Result<Vec<String>, SoundT
 
 pub struct NullSink;
 
+/// The sink asked for cannot sound: silent, and says why.
+pub struct Unavailable(Silence);
+
+impl SoundSink for Unavailable {
+    fn play(&mut self, _signal: AlarmSignal) {}
+    fn describe(&self) -> String {
+        format!(
+            "none, NO AUDIBLE WARNING: {}",
+            self.0.why().unwrap_or_default()
+        )
+    }
+    fn silence(&self) -> Silence {
+        self.0.clone()
+    }
+}
+
 impl SoundSink for NullSink {
     fn play(&mut self, _signal: AlarmSignal) {}
     fn describe(&self) -> String {
@@ -206,6 +279,7 @@ pub struct DeviceSink {
     player: Player,
     tx: Option<Sender<AlarmSignal>>,
     thread: Option<std::thread::JoinHandle<()>>,
+    silence: Silence,
 }
 
 impl DeviceSink {
@@ -230,17 +304,40 @@ impl DeviceSink {
         None
     }
 
+    /// The sink, first playing nothing: its player is run at the first signal to sound.
     pub fn spawn(player: Player) -> Self {
+        Self::launch(player, false)
+    }
+
+    /// The sink, trying its player at once with a few milliseconds of silence (from its own
+    /// thread), so that [`SoundSink::silence`] knows a machine without a sound device from the
+    /// start rather than at the first alarm.
+    pub fn spawn_probed(player: Player) -> Self {
+        Self::launch(player, true)
+    }
+
+    fn launch(player: Player, probe: bool) -> Self {
         let (tx, rx) = mpsc::channel();
         let thread_player = player.clone();
+        let silence = Silence::default();
+        let thread_silence = silence.clone();
         let thread = std::thread::Builder::new()
             .name("alert-sound".into())
-            .spawn(move || sound_loop(&thread_player, rx))
+            .spawn(move || {
+                let mut failures = FailureReport::new(thread_silence);
+                if probe {
+                    if let Err(why) = try_player(&thread_player) {
+                        failures.report(&why);
+                    }
+                }
+                sound_loop(&thread_player, rx, failures)
+            })
             .expect("spawning the sound thread");
         DeviceSink {
             player,
             tx: Some(tx),
             thread: Some(thread),
+            silence,
         }
     }
 }
@@ -255,6 +352,29 @@ impl SoundSink for DeviceSink {
     fn describe(&self) -> String {
         format!("sound device via {}", self.player.program.display())
     }
+    fn silence(&self) -> Silence {
+        self.silence.clone()
+    }
+}
+
+/// The player, given 20 ms of silence: Err(why) when it cannot sound (no device). A player
+/// still running after 2 s is taken to work (it is stopped).
+fn try_player(player: &Player) -> Result<(), String> {
+    let silence = [0; tone::SAMPLE_RATE as usize / 50];
+    let mut playing = start(player, &silence).map_err(|e| spawn_failure(player, &e))?;
+    let end = Instant::now() + Duration::from_secs(2);
+    loop {
+        match playing.child.try_wait() {
+            Ok(Some(status)) if status.success() => return Ok(()),
+            Ok(Some(status)) => return Err(playing.failure(player, status)),
+            Ok(None) if Instant::now() < end => std::thread::sleep(Duration::from_millis(10)),
+            Ok(None) => {
+                stop(&mut Some(playing));
+                return Ok(());
+            }
+            Err(e) => return Err(format!("{}: {e}", player.program.display())),
+        }
+    }
 }
 
 impl Drop for DeviceSink {
@@ -268,10 +388,9 @@ impl Drop for DeviceSink {
 
 /// Keep the current signal playing, one cycle (burst and interburst silence) per player run,
 /// until it changes; a new signal (a higher priority among them) sounds at once.
-fn sound_loop(player: &Player, rx: Receiver<AlarmSignal>) {
+fn sound_loop(player: &Player, rx: Receiver<AlarmSignal>, mut failures: FailureReport) {
     let mut state = AlarmSignal::SILENT;
     let mut playing: Option<Playing> = None;
-    let mut failures = FailureReport::default();
     loop {
         let next = if playing.is_some() {
             match rx.recv_timeout(Duration::from_millis(20)) {
@@ -301,6 +420,9 @@ fn sound_loop(player: &Player, rx: Receiver<AlarmSignal>) {
             None | Some(Ok(None)) => None,
             Some(Ok(Some(status))) => {
                 let finished = playing.take().expect("checked above");
+                if status.success() {
+                    failures.sounded();
+                }
                 (!status.success()).then(|| finished.failure(player, status))
             }
             Some(Err(e)) => {
@@ -333,20 +455,34 @@ fn sound_loop(player: &Player, rx: Receiver<AlarmSignal>) {
 }
 
 /// One warning for the first failure of the player, the later ones at debug: a machine without
-/// a sound device would otherwise log at every change of signal.
-#[derive(Default)]
+/// a sound device would otherwise log at every change of signal. Each failure makes the sink
+/// silent ([`Silence`]) until the player sounds again.
 struct FailureReport {
     warned: bool,
+    silence: Silence,
 }
 
 impl FailureReport {
+    fn new(silence: Silence) -> Self {
+        FailureReport {
+            warned: false,
+            silence,
+        }
+    }
+
     fn report(&mut self, why: &str) {
+        self.silence.set(why.to_owned());
         if self.warned {
             tracing::debug!("sound: the player failed again: {why}");
         } else {
             tracing::warn!("sound: NO AUDIBLE WARNING: {why}");
             self.warned = true;
         }
+    }
+
+    /// The player played a signal's cycle to its end.
+    fn sounded(&mut self) {
+        self.silence.clear();
     }
 }
 
@@ -558,6 +694,65 @@ mod tests {
             "{why}"
         );
         assert!(why.contains("exit status: 1"), "{why}");
+    }
+
+    /// Waits (bounded, for a loaded machine) until `silence` reads `silent`.
+    fn wait_silence(silence: &Silence, silent: bool) {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while silence.is_silent() != silent {
+            assert!(Instant::now() < deadline, "silence stayed {}", !silent);
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// A machine without a sound device is known at start-up, with the player's own words, and
+    /// a player that sounds again lifts the silence.
+    #[test]
+    fn the_start_up_probe_finds_a_player_that_cannot_sound() {
+        let dir = tempfile::tempdir().unwrap();
+        let broken = dir.path().join("broken");
+        let player = Player {
+            program: "/bin/sh".into(),
+            args: vec![
+                "-c".into(),
+                format!(
+                    "cat > /dev/null; if [ -e '{}' ]; then \
+                     echo 'aplay: main:831: audio open error: No such file or directory' >&2; \
+                     exit 1; fi",
+                    broken.display()
+                ),
+            ],
+        };
+        std::fs::write(&broken, "").unwrap();
+        let mut sink = DeviceSink::spawn_probed(player.clone());
+        let silence = sink.silence();
+        wait_silence(&silence, true);
+        assert!(
+            silence
+                .why()
+                .unwrap()
+                .ends_with("audio open error: No such file or directory"),
+            "{:?}",
+            silence.why()
+        );
+        // The device is back: the next cycle to sound to its end lifts the silence.
+        std::fs::remove_file(&broken).unwrap();
+        sink.play(MEDIUM);
+        wait_silence(&silence, false);
+        assert_eq!(silence.why(), None);
+        drop(sink);
+
+        let working = DeviceSink::spawn_probed(Player {
+            program: "/bin/sh".into(),
+            args: vec!["-c".into(), "cat > /dev/null".into()],
+        });
+        let silence = working.silence();
+        drop(working); // joins the thread: the probe has run
+        assert!(!silence.is_silent());
+        let none = Unavailable(Silence::because(NO_PLAYER));
+        assert!(none.silence().is_silent());
+        assert!(none.describe().contains("NO AUDIBLE WARNING: no aplay"));
+        assert!(!open(SoundKind::Null, Path::new("/")).silence().is_silent());
     }
 
     #[test]

@@ -4,6 +4,7 @@
 
 use crate::config::StatusMode;
 use crate::policy::{Counters, Decision, Prediction};
+use crate::sound::Silence;
 use std::io::Write;
 
 /// The line for one interval.
@@ -65,31 +66,155 @@ fn prediction(p: Option<Prediction>) -> String {
     }
 }
 
-/// One line, no newline: the state and what it means in words first, then the figures:
-/// `WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | rate -0.52 m/s pred 0.100 m ttt 0.00 s | 1000 Hz lat 42/120 µs | W 3 F 1 late 0 | nn miss 0 late 0`
-pub fn format_status(s: &StatusSnapshot) -> String {
+/// The state's reasons in words. A held state says what holds it (the hold time, in ms at the
+/// interval's sample rate) instead of the reasons that raised it and no longer hold.
+fn reasons_in_words(d: &Decision, rate_hz: f64) -> String {
+    if d.state <= d.active.state() || d.hold_left == 0 {
+        return d.reasons.words();
+    }
+    let hold = if rate_hz >= 1.0 {
+        let ms = f64::from(d.hold_left) * 1e3 / rate_hz;
+        format!("holding: clear for {ms:.0} ms more")
+    } else {
+        format!("holding: clear for {} samples more", d.hold_left)
+    };
+    if d.active.is_empty() {
+        hold
+    } else {
+        // What is still active (a notice, or a warning under a held FAULT) is said after it.
+        format!("{hold}; {}", d.active.words())
+    }
+}
+
+/// The line's groups, separated by " | "; the distances share one unit (" m").
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Group {
+    State,
+    Distances,
+    Prediction,
+    Rate,
+    Counts,
+    Neural,
+}
+
+/// One field of the line: what it says and how much it matters (0 = most). Fields are dropped
+/// whole, least important first, until the line fits the terminal.
+struct Field {
+    group: Group,
+    priority: u8,
+    text: String,
+}
+
+/// The fields in the order of the line. Priorities: the state and its reason, then the axis
+/// distance, the surface, the neural estimate, the prediction, then the rest.
+fn fields(s: &StatusSnapshot) -> Vec<Field> {
     let d = &s.decision;
-    let mut words = d.reasons.words();
+    let mut words = reasons_in_words(d, s.rate_hz);
     if let Some(detail) = &s.detail {
         words = format!("{words} ({detail})");
     }
-    format!(
-        "{:<7}  {} | axis {} surf {} nn {} m | {} | {:4.0} Hz lat {}/{} µs | W {} F {} late {} | nn miss {} late {}",
-        d.state.name(),
-        words,
-        metres(Some(d.axis_m)),
-        metres(Some(d.surface_m)),
-        neural(s.neural),
-        prediction(d.prediction),
-        s.rate_hz,
-        micros(s.latency_us),
-        micros(s.max_latency_us),
-        s.counters.warnings,
-        s.counters.faults,
-        s.counters.budget_misses,
-        s.counters.neural_missing,
-        s.counters.neural_late,
-    )
+    let c = &s.counters;
+    let field = |group, priority, text| Field {
+        group,
+        priority,
+        text,
+    };
+    vec![
+        field(Group::State, 0, format!("{:<7}  {words}", d.state.name())),
+        field(
+            Group::Distances,
+            1,
+            format!("axis {}", metres(Some(d.axis_m))),
+        ),
+        field(
+            Group::Distances,
+            2,
+            format!("surf {}", metres(Some(d.surface_m))),
+        ),
+        field(Group::Distances, 3, format!("nn {}", neural(s.neural))),
+        field(Group::Prediction, 4, prediction(d.prediction)),
+        field(
+            Group::Rate,
+            5,
+            format!(
+                "{:4.0} Hz lat {}/{} µs",
+                s.rate_hz,
+                micros(s.latency_us),
+                micros(s.max_latency_us)
+            ),
+        ),
+        field(
+            Group::Counts,
+            6,
+            format!("W {} F {} late {}", c.warnings, c.faults, c.budget_misses),
+        ),
+        field(
+            Group::Neural,
+            7,
+            format!("nn miss {} late {}", c.neural_missing, c.neural_late),
+        ),
+    ]
+}
+
+fn render(fields: &[&Field]) -> String {
+    let mut out = String::new();
+    let mut previous: Option<Group> = None;
+    for f in fields {
+        match previous {
+            None => {}
+            Some(g) if g == f.group => out.push(' '),
+            Some(g) => {
+                if g == Group::Distances {
+                    out.push_str(" m");
+                }
+                out.push_str(" | ");
+            }
+        }
+        out.push_str(&f.text);
+        previous = Some(f.group);
+    }
+    if previous == Some(Group::Distances) {
+        out.push_str(" m");
+    }
+    out
+}
+
+/// One line, no newline: the state and what it means in words first, then the figures:
+/// `WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | rate -0.52 m/s pred 0.100 m ttt 0.00 s | 1000 Hz lat 42/120 µs | W 3 F 1 late 0 | nn miss 0 late 0`
+pub fn format_status(s: &StatusSnapshot) -> String {
+    render(&fields(s).iter().collect::<Vec<_>>())
+}
+
+/// The line within `columns` (at most `columns - 1` characters, so that the terminal never
+/// wraps it). Fields are taken by priority, each whole where it still fits, so that no number is
+/// ever cut and a field never gives way to a less important one; only the reasons' words, when
+/// they alone are too long, are cut (ending in "…").
+pub fn fit_status(s: &StatusSnapshot, columns: usize) -> String {
+    let max = columns.saturating_sub(1);
+    let all = fields(s);
+    let mut by_priority: Vec<usize> = (0..all.len()).collect();
+    by_priority.sort_by_key(|&i| all[i].priority);
+    let mut keep = vec![false; all.len()];
+    let kept = |keep: &[bool]| -> Vec<&Field> {
+        all.iter()
+            .zip(keep)
+            .filter(|(_, &k)| k)
+            .map(|(f, _)| f)
+            .collect()
+    };
+    for (n, &i) in by_priority.iter().enumerate() {
+        keep[i] = true;
+        // The state and its words always stay (cut below if they alone are too long).
+        if n > 0 && render(&kept(&keep)).chars().count() > max {
+            keep[i] = false;
+        }
+    }
+    let mut line = render(&kept(&keep));
+    if line.chars().count() > max {
+        line = line.chars().take(max.saturating_sub(1)).collect();
+        line.push('…');
+    }
+    line
 }
 
 /// Draws the status line at most once per interval.
@@ -104,9 +229,29 @@ pub struct StatusLine<W: Write> {
     max_latency_ns: Option<u64>,
     last_len: usize,
     /// Terminal columns: a redrawn line longer than the terminal would wrap and never be
-    /// redrawn in place, so it is cut to fit.
+    /// redrawn in place, so it is fitted to them ([`fit_status`]).
     width: Option<usize>,
     detail: Option<String>,
+    /// The latest state given to `tick` that no line shows yet: drawn by `finish`, so that the
+    /// last line on the screen counts what the run's summary counts.
+    undrawn: Option<Latest>,
+    /// The sound sink's silence: said once, on a line of its own, when it falls silent.
+    sound: Option<Silence>,
+    sound_said: bool,
+}
+
+/// What `tick` was last given.
+#[derive(Clone, Copy)]
+struct Latest {
+    now_ns: u64,
+    decision: Decision,
+    neural: Option<(f64, u64)>,
+    counters: Counters,
+}
+
+/// The notice of a silent sound sink, for the operator's screen.
+pub fn no_sound_notice(why: &str) -> String {
+    format!("NO AUDIBLE WARNING: {why}. The alarms are shown here and on the operator page only.")
 }
 
 impl<W: Write> StatusLine<W> {
@@ -124,7 +269,16 @@ impl<W: Write> StatusLine<W> {
             last_len: 0,
             width: None,
             detail: None,
+            undrawn: None,
+            sound: None,
+            sound_said: false,
         }
+    }
+
+    /// Say on the screen (once, on a line of its own) when this sink has no audible warning.
+    pub fn with_sound(mut self, silence: Silence) -> Self {
+        self.sound = Some(silence);
+        self
     }
 
     /// The terminal's width in columns (redrawn lines are cut to it).
@@ -156,29 +310,69 @@ impl<W: Write> StatusLine<W> {
         neural: Option<(f64, u64)>,
         counters: &Counters,
     ) -> std::io::Result<Option<String>> {
+        if !self.enabled {
+            return Ok(None);
+        }
+        self.say_silence()?;
         let Some(last) = self.last_draw_ns else {
             self.last_draw_ns = Some(now_ns);
             return Ok(None);
         };
-        let elapsed = now_ns.saturating_sub(last);
-        if !self.enabled || elapsed < self.interval_ns {
+        let latest = Latest {
+            now_ns,
+            decision: *decision,
+            neural,
+            counters: *counters,
+        };
+        if now_ns.saturating_sub(last) < self.interval_ns {
+            self.undrawn = Some(latest);
             return Ok(None);
         }
+        self.draw(&latest).map(Some)
+    }
+
+    /// The sink's silence, once, on a line of its own above the status line.
+    fn say_silence(&mut self) -> std::io::Result<()> {
+        if self.sound_said {
+            return Ok(());
+        }
+        let Some(why) = self.sound.as_ref().and_then(Silence::why) else {
+            return Ok(());
+        };
+        self.sound_said = true;
+        let notice = no_sound_notice(&why);
+        if self.redraw {
+            let pad = self.last_len.saturating_sub(notice.chars().count());
+            writeln!(self.out, "\r{notice}{:pad$}", "")?;
+            // The status line starts afresh on the next line.
+            self.last_len = 0;
+        } else {
+            writeln!(self.out, "{notice}")?;
+        }
+        self.out.flush()
+    }
+
+    fn draw(&mut self, l: &Latest) -> std::io::Result<String> {
+        let elapsed = l
+            .now_ns
+            .saturating_sub(self.last_draw_ns.unwrap_or(0))
+            .max(1);
         let us = |ns: u64| ns as f64 / 1_000.0;
-        let mut line = format_status(&StatusSnapshot {
-            decision: *decision,
-            neural: neural.map(|(d, t)| (d, now_ns.saturating_sub(t) as f64 / 1e6)),
+        let snapshot = StatusSnapshot {
+            decision: l.decision,
+            neural: l
+                .neural
+                .map(|(d, t)| (d, l.now_ns.saturating_sub(t) as f64 / 1e6)),
             detail: self.detail.clone(),
             rate_hz: self.samples as f64 * 1e9 / elapsed as f64,
             latency_us: self.latest_latency_ns.map(us),
             max_latency_us: self.max_latency_ns.map(us),
-            counters: *counters,
-        });
-        if let (true, Some(w)) = (self.redraw, self.width) {
-            if line.chars().count() >= w {
-                line = line.chars().take(w - 1).collect();
-            }
-        }
+            counters: l.counters,
+        };
+        let line = match (self.redraw, self.width) {
+            (true, Some(w)) => fit_status(&snapshot, w),
+            _ => format_status(&snapshot),
+        };
         if self.redraw {
             // Pad over a longer previous line.
             let pad = self.last_len.saturating_sub(line.chars().count());
@@ -188,15 +382,20 @@ impl<W: Write> StatusLine<W> {
         }
         self.out.flush()?;
         self.last_len = line.chars().count();
-        self.last_draw_ns = Some(now_ns);
+        self.last_draw_ns = Some(l.now_ns);
+        self.undrawn = None;
         self.samples = 0;
         self.latest_latency_ns = None;
         self.max_latency_ns = None;
-        Ok(Some(line))
+        Ok(line)
     }
 
-    /// End the redrawn line so that later output starts on a fresh line.
+    /// Draw the latest state if no line shows it yet, and end the redrawn line so that later
+    /// output starts on a fresh line.
     pub fn finish(&mut self) -> std::io::Result<()> {
+        if let Some(latest) = self.undrawn.take() {
+            self.draw(&latest)?;
+        }
         if self.redraw && self.last_len > 0 {
             writeln!(self.out)?;
             self.out.flush()?;
@@ -233,7 +432,173 @@ mod tests {
             provisional: false,
             prediction: None,
             neural_predicted_m: None,
+            hold_left: 0,
         }
+    }
+
+    /// The line of the issue that asked for the fitting: a WARNING with both estimates, a
+    /// prediction and large counts (214 characters whole).
+    fn busy() -> StatusSnapshot {
+        let mut d = decision(AlertState::Warning, Some(0.165));
+        d.reasons = Reasons::AXIS_BELOW | Reasons::NEURAL_BELOW | Reasons::PREDICTED_BELOW;
+        d.active = d.reasons;
+        d.axis_m = 0.165;
+        d.surface_m = 0.057;
+        d.prediction = Some(Prediction {
+            axis_rate_m_s: -0.52,
+            predicted_axis_m: 0.082,
+            predicted_surface_m: 0.0,
+            time_to_threshold_s: 0.0,
+        });
+        StatusSnapshot {
+            decision: d,
+            neural: Some((0.165, 1.0)),
+            rate_hz: 840.0,
+            latency_us: Some(60.0),
+            max_latency_us: Some(2385.0),
+            counters: Counters {
+                warnings: 1,
+                faults: 2,
+                budget_misses: 26,
+                neural_missing: 184,
+                neural_late: 184,
+                ..Counters::default()
+            },
+            detail: None,
+        }
+    }
+
+    #[test]
+    fn the_line_fits_80_120_and_200_columns_by_priority() {
+        let s = busy();
+        let full = format_status(&s);
+        assert_eq!(full.chars().count(), 214, "{full}");
+        let fits: Vec<String> = [80, 120, 200].map(|w| fit_status(&s, w)).into();
+        for (line, w) in fits.iter().zip([80, 120, 200]) {
+            assert!(line.chars().count() < w, "{w}: {line}");
+            assert!(
+                line.starts_with(
+                    "WARNING  arms too close, network: too close, approaching fast | axis 0.165"
+                ),
+                "{w}: {line}"
+            );
+            // Nothing cut: every " | " group is a whole group of the full line, or its
+            // distances with some left out.
+            for group in line.split(" | ") {
+                let distances = group.strip_suffix(" m").filter(|g| g.starts_with("axis"));
+                assert!(
+                    full.contains(distances.unwrap_or(group)),
+                    "{group:?} cut at {w}"
+                );
+            }
+        }
+        // 80: the state, its reasons and the axis distance; the surface would not fit whole.
+        assert_eq!(
+            fits[0],
+            "WARNING  arms too close, network: too close, approaching fast | axis 0.165 m"
+        );
+        // 120: the surface and the neural estimate too; the prediction would not fit, nor
+        // would any of the rest.
+        assert_eq!(
+            fits[1],
+            "WARNING  arms too close, network: too close, approaching fast | axis 0.165 surf 0.057 nn 0.165 (1 ms ago) m"
+        );
+        // 200: all but the neural counts.
+        assert_eq!(
+            fits[2],
+            "WARNING  arms too close, network: too close, approaching fast | axis 0.165 surf 0.057 nn 0.165 (1 ms ago) m | rate -0.52 m/s pred 0.082 m ttt 0.00 s |  840 Hz lat 60/2385 µs | W 1 F 2 late 26"
+        );
+        // Wide enough, the line is the whole line.
+        assert_eq!(fit_status(&s, 215), full);
+        // Reasons too long for the terminal alone: only the words are cut, visibly.
+        let mut long = busy();
+        long.detail = Some("down: infer; record: NOT RECORDING (No space left on device)".into());
+        let cut = fit_status(&long, 40);
+        assert_eq!(cut.chars().count(), 39, "{cut}");
+        assert!(
+            cut.starts_with("WARNING  arms too close") && cut.ends_with('…'),
+            "{cut}"
+        );
+    }
+
+    #[test]
+    fn a_held_state_says_its_hold_instead_of_the_reasons_that_no_longer_hold() {
+        // Late in a WARNING: retreating at 0.263 m, the distance clear; the hold keeps it.
+        let mut s = busy();
+        s.rate_hz = 1000.0;
+        s.decision.reasons = Reasons::AXIS_BELOW | Reasons::PREDICTED_BELOW;
+        s.decision.active = Reasons::NONE;
+        s.decision.hold_left = 120;
+        s.decision.axis_m = 0.263;
+        let line = format_status(&s);
+        assert!(
+            line.starts_with("WARNING  holding: clear for 120 ms more | axis 0.263"),
+            "{line}"
+        );
+        assert!(
+            !line.contains("too close") && !line.contains("approaching"),
+            "{line}"
+        );
+        // With a notice still active, it is said after the hold; the rate sets the ms.
+        s.decision.active = Reasons::MISSED_BUDGET;
+        s.rate_hz = 500.0;
+        assert!(
+            format_status(&s).starts_with("WARNING  holding: clear for 240 ms more; late sample |"),
+            "{}",
+            format_status(&s)
+        );
+        s.rate_hz = 0.0;
+        assert!(format_status(&s).starts_with("WARNING  holding: clear for 120 samples more;"));
+    }
+
+    #[test]
+    fn the_last_state_is_drawn_at_the_end_and_a_silent_sink_is_said_once() {
+        let d = decision(AlertState::Safe, None);
+        let mut fault = decision(AlertState::Fault, None);
+        fault.reasons = Reasons::STALE_INPUT;
+        fault.active = Reasons::STALE_INPUT;
+        let faults = Counters {
+            faults: 1,
+            ..Counters::default()
+        };
+        let silence = Silence::because("aplay failed (exit status: 1): audio open error");
+        let mut tty = StatusLine::new(Vec::new(), StatusMode::Auto, true, 100)
+            .with_width(Some(200))
+            .with_sound(silence);
+        tty.tick(0, &d, None, &Counters::default()).unwrap();
+        tty.tick(100_000_000, &d, None, &Counters::default())
+            .unwrap()
+            .unwrap();
+        // The source falls silent between two lines: the FAULT is drawn by finish().
+        assert_eq!(tty.tick(150_000_000, &fault, None, &faults).unwrap(), None);
+        tty.finish().unwrap();
+        let text = String::from_utf8(tty.into_inner()).unwrap();
+        assert_eq!(
+            text.matches("NO AUDIBLE WARNING: aplay failed (exit status: 1): audio open error.")
+                .count(),
+            1,
+            "{text:?}"
+        );
+        let notice_line = text.lines().next().unwrap();
+        assert!(notice_line.starts_with("\rNO AUDIBLE WARNING"), "{text:?}");
+        let last = text.trim_end().rsplit('\r').next().unwrap();
+        assert!(
+            last.starts_with("FAULT    blind: no fresh data"),
+            "{text:?}"
+        );
+        assert!(last.contains("W 0 F 1"), "{last}");
+        assert!(text.ends_with('\n'));
+
+        // Plain lines: the notice is a line of its own too.
+        let mut plain = StatusLine::new(Vec::new(), StatusMode::Plain, false, 100)
+            .with_sound(Silence::because("no aplay"));
+        plain.tick(0, &d, None, &Counters::default()).unwrap();
+        plain.tick(10, &d, None, &Counters::default()).unwrap();
+        let text = String::from_utf8(plain.into_inner()).unwrap();
+        assert_eq!(
+            text.lines().collect::<Vec<_>>(),
+            [no_sound_notice("no aplay")]
+        );
     }
 
     #[test]
@@ -369,7 +734,10 @@ mod tests {
             .tick(100_000_000, &d, None, &Counters::default())
             .unwrap()
             .unwrap();
-        assert_eq!(line.chars().count(), 39, "cut to the terminal: {line}");
+        assert!(
+            line.chars().count() <= 39 && line.starts_with("SAFE     arms too close |"),
+            "fitted to the terminal: {line}"
+        );
 
         let mut off = StatusLine::new(Vec::new(), StatusMode::Off, true, 100);
         off.tick(0, &d, None, &Counters::default()).unwrap();

@@ -76,6 +76,32 @@ fn warning_below_threshold_with_hysteresis_and_hold() {
 }
 
 #[test]
+fn a_held_state_says_how_many_clean_samples_it_still_needs() {
+    let mut p = safe_policy(config());
+    // hold_samples = 3: WARNING at 0.19; 0.21 is within the hysteresis (the reason still
+    // holds: not held); above 0.22 the reasons are gone and the hold counts down.
+    let mut left = Vec::new();
+    for (i, axis) in [0.19, 0.21, 0.23, 0.23, 0.23].into_iter().enumerate() {
+        let seq = 3 + i as u64;
+        let d = p.on_analytical(sample(seq, axis), seq * MS + 100_000);
+        left.push((d.state, d.hold_left, d.state > d.active.state()));
+    }
+    assert_eq!(
+        left,
+        [
+            (Warning, 0, false),
+            (Warning, 0, false),
+            (Warning, 2, true),
+            (Warning, 1, true),
+            (Safe, 0, false)
+        ]
+    );
+    // The start-up FAULT is not held: its reason (no data yet) still holds.
+    let start = Policy::new(config(), 0);
+    assert_eq!(start.last_decision().hold_left, 0);
+}
+
+#[test]
 fn a_dip_during_the_hold_restarts_it() {
     let mut p = safe_policy(config());
     let got = states(&mut p, 3, &[0.1, 0.3, 0.3, 0.19, 0.3, 0.3, 0.3]);

@@ -68,9 +68,12 @@ pub mod reason {
     /// The mesh surface clearance (the Gen3 link meshes' convex hulls) is below `[alert]
     /// warn_mesh_m` (with hysteresis).
     pub const MESH_BELOW_THRESHOLD: u32 = 1 << 14;
+    /// Notice: the alert stage cannot sound its audible warning (no player, or no sound
+    /// device); set on every Alert while so. Raises no state: the operator must be told.
+    pub const NO_SOUND: u32 = 1 << 15;
 
     /// Each bit with its name and what it means in words.
-    pub const ALL: [(u32, &str, &str); 15] = [
+    pub const ALL: [(u32, &str, &str); 16] = [
         (AXIS_BELOW_THRESHOLD, "axis_below", "arms too close"),
         (
             SURFACE_BELOW_THRESHOLD,
@@ -110,6 +113,7 @@ pub mod reason {
             "required prediction unavailable",
         ),
         (MESH_BELOW_THRESHOLD, "mesh_below", "arm shapes too close"),
+        (NO_SOUND, "no_sound", "no audible warning (notice)"),
     ];
 
     /// The names of the set bits, in bit order.
