@@ -159,43 +159,17 @@ drain_ms = {}
 budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}"#,
             self.drain_ms
         );
-        let alert_inputs = if self.infer {
-            r#"["clearance/clearance", "clearance/neural_clearance"]"#
-        } else {
-            r#"["clearance/clearance"]"#
-        };
-        let mut chain = vec![
-            ("acquire", None, "clearance/arm_state"),
-            (
-                "fk",
-                Some(r#"["clearance/arm_state"]"#),
-                "clearance/arm_geometry",
-            ),
-            (
-                "distance",
-                Some(r#"["clearance/arm_geometry"]"#),
-                "clearance/clearance",
-            ),
-        ];
+        // The stages name no topic: their ports are their binaries' (the supervisor derives the
+        // graph, the alert's neural input from `use_neural`).
+        let mut chain = vec!["acquire", "fk", "distance"];
         if self.infer {
-            chain.push((
-                "infer",
-                Some(r#"["clearance/arm_state"]"#),
-                "clearance/neural_clearance",
-            ));
+            chain.push("infer");
         }
-        chain.push(("alert", Some(alert_inputs), "clearance/alert"));
-        for (name, inputs, publishes) in chain {
+        chain.push("alert");
+        for name in chain {
             let _ = writeln!(
                 t,
-                "\n[[supervisor.stages]]\nname = \"{name}\"\nbinary = \"clearance-{name}\""
-            );
-            if let Some(i) = inputs {
-                let _ = writeln!(t, "inputs = {i}");
-            }
-            let _ = writeln!(
-                t,
-                "publishes = \"{publishes}\"\ndeadline_ms = {}\nhop_budget_us = 2000000",
+                "\n[[supervisor.stages]]\nname = \"{name}\"\nbinary = \"clearance-{name}\"\ndeadline_ms = {}\nhop_budget_us = 2000000",
                 self.deadline_ms
             );
             if name == "acquire" {
@@ -215,6 +189,7 @@ restart = { mode = "on-failure", backoff_ms = 100, backoff_max_ms = 1000, max_re
             );
         }
         if let Some(r) = &self.record {
+            // A wrapper has the recorder's ports (it reads ArmState: acquire waits for it).
             let _ = writeln!(
                 t,
                 r#"
@@ -222,7 +197,7 @@ restart = { mode = "on-failure", backoff_ms = 100, backoff_max_ms = 1000, max_re
 [[supervisor.stages]]
 name = "record"
 binary = "{}"
-inputs = ["clearance/arm_state"]
+ports = "record"
 observer = true
 restart = {{ {} }}"#,
                 r.binary, r.restart

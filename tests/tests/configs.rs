@@ -93,7 +93,7 @@ fn every_shipped_config_passes_check() {
 }
 
 /// A small valid pipeline (no infer: the alert runs without the neural path) to break one way
-/// at a time.
+/// at a time. It names no topic: `--check` derives the graph from the stages' binaries.
 fn base() -> String {
     let scenario = clearance_e2e::config_dir().join("scenarios/approach.toml");
     format!(
@@ -111,26 +111,19 @@ use_neural = false
 [[supervisor.stages]]
 name = "acquire"
 binary = "clearance-acquire"
-publishes = "clearance/arm_state"
 finishes_run = true
 
 [[supervisor.stages]]
 name = "fk"
 binary = "clearance-fk"
-inputs = ["clearance/arm_state"]
-publishes = "clearance/arm_geometry"
 
 [[supervisor.stages]]
 name = "distance"
 binary = "clearance-distance"
-inputs = ["clearance/arm_geometry"]
-publishes = "clearance/clearance"
 
 [[supervisor.stages]]
 name = "alert"
 binary = "clearance-alert"
-inputs = ["clearance/clearance"]
-publishes = "clearance/alert"
 "#,
         scenario.display()
     )
@@ -187,34 +180,28 @@ fn broken() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec!["finishes_rn", "did you mean `finishes_run`"],
         ),
         (
-            "unknown topic",
+            "unknown stage kind of a stand-in",
             b.replace(
-                "inputs = [\"clearance/arm_state\"]",
-                "inputs = [\"clearance/arm_stat\"]",
+                "binary = \"clearance-fk\"",
+                "binary = \"/opt/fk-wrapper\"\nports = \"fks\"",
             ),
-            vec!["(fk).inputs", "did you mean `clearance/arm_state`"],
+            vec!["(fk).ports", "did you mean `fk`"],
         ),
         (
             "input without a publisher",
             b.replace(
-                "inputs = [\"clearance/clearance\"]",
-                "inputs = [\"clearance/clearance\", \"clearance/neural_clearance\"]",
+                "binary = \"clearance-fk\"",
+                "binary = \"clearance-fk\"\nenabled = false",
             ),
-            vec!["(alert).inputs", "no enabled stage publishes it"],
+            vec![
+                "(distance).inputs",
+                "\"clearance/arm_geometry\": no enabled stage publishes it",
+            ],
         ),
         (
             "health stage not upstream",
             append("[distance]\nhealth_stage = \"acquire\""),
             vec!["(distance).health_stage", "(fk)"],
-        ),
-        (
-            "cycle",
-            b.replace(
-                "inputs = [\"clearance/arm_state\"]",
-                "inputs = [\"clearance/clearance\"]",
-            )
-            ,
-            vec!["cycle", "fk -> distance -> fk"],
         ),
         (
             "the safety path reads an observer",
@@ -227,22 +214,30 @@ fn broken() -> Vec<(&'static str, String, Vec<&'static str>)> {
         (
             "missing model",
             append(
-                "[infer]\nmodel = \"models/no-such.onnx\"\n\n[[supervisor.stages]]\nname = \"infer\"\nbinary = \"clearance-infer\"\ninputs = [\"clearance/arm_state\"]\npublishes = \"clearance/neural_clearance\"",
+                "[infer]\nmodel = \"models/no-such.onnx\"\n\n[[supervisor.stages]]\nname = \"infer\"\nbinary = \"clearance-infer\"",
             ),
             vec!["[infer] model", "no-such.onnx not found"],
         ),
         (
-            "the alert's neural input against use_neural",
+            "the alert's neural input without infer",
             b.replace("use_neural = false\n", ""),
-            vec!["(alert).inputs", "use_neural = true"],
+            vec![
+                "(alert).inputs",
+                "\"clearance/neural_clearance\": no enabled stage publishes it",
+                "use_neural = true",
+            ],
         ),
         (
-            "a stage's real ports",
+            "a file that still declares a stage's ports",
             b.replace(
-                "publishes = \"clearance/arm_geometry\"",
-                "publishes = \"clearance/alert\"",
+                "binary = \"clearance-fk\"",
+                "binary = \"clearance-fk\"\ninputs = [\"clearance/arm_state\"]\npublishes = \"clearance/arm_geometry\"",
             ),
-            vec!["(fk).publishes", "clearance-fk publishes \"clearance/arm_geometry\""],
+            vec![
+                "broken.toml:20: [supervisor] stages[1] (fk).inputs: retired key",
+                "broken.toml:21: [supervisor] stages[1] (fk).publishes: retired key",
+                "the ports are declared by the stage itself",
+            ],
         ),
         (
             "a retired real-time key",
@@ -272,6 +267,15 @@ fn broken() -> Vec<(&'static str, String, Vec<&'static str>)> {
             b.replace("backend = \"mock\"", "backend = \"kortex\"")
                 + "\n[kortex]\nrate_hz = 1000\n[kortex.tracker]\nhots = \"x\"\n",
             vec!["[kortex]", "did you mean `host`"],
+        ),
+        (
+            "an arm age limit other than the staleness limit",
+            b.replace("backend = \"mock\"", "backend = \"kortex\"")
+                + "\n[kortex]\narm_max_age_ms = 5\n",
+            vec![
+                "[kortex] arm_max_age_ms",
+                "is the staleness limit, [alert] staleness_limit_ms = 10",
+            ],
         ),
         (
             "not a pipeline file",
@@ -323,8 +327,8 @@ fn a_config_error_is_exit_2_at_load_not_a_restart_loop() {
     assert!(run.leftovers().is_empty(), "{:?}", run.leftovers());
 }
 
-/// The port registry the supervisor checks `[[supervisor.stages]]` against is what the stages
-/// really open.
+/// The port registry the supervisor derives the graph from is what the stages really open (their
+/// loop's `INPUT` / `OUTPUT` are taken from it).
 #[test]
 fn the_port_registry_is_what_the_stages_open() {
     use clearance_messages::topics::ports;

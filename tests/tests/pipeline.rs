@@ -432,7 +432,6 @@ fn kortex_backend_with_simulated_arms_and_tracker_alerts_as_computed_offline() {
         r#"
 [kortex]
 rate_hz = 1000
-arm_max_age_ms = 200
 
 [[kortex.arm]]
 host = "127.0.0.1"

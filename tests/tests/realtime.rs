@@ -32,16 +32,14 @@ grace_ms = 2000
 [[supervisor.stages]]
 name = "acquire"
 binary = "{PUBLISHER}"
+ports = "acquire"
 args = ["--rate-hz", "200"]
-publishes = "clearance/arm_state"
 deadline_ms = 500
 hop_budget_us = 100000
 
 [[supervisor.stages]]
 name = "fk"
 binary = "{}"
-inputs = ["clearance/arm_state"]
-publishes = "clearance/arm_geometry"
 deadline_ms = 500
 hop_budget_us = 100000
 restart = {{ mode = "on-failure", backoff_ms = 50, backoff_max_ms = 400, max_restarts = 3 }}

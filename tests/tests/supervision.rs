@@ -22,8 +22,8 @@ grace_ms = 2000
 [[supervisor.stages]]
 name = "acquire"
 binary = "{PUBLISHER}"
+ports = "acquire"
 args = [{publisher_args}]
-publishes = "clearance/arm_state"
 deadline_ms = 20
 hop_budget_us = 5000
 finishes_run = true

@@ -202,7 +202,8 @@ pub fn prepare(source: &Path, run: &RunDir, sim_control: bool) -> Result<Prepare
     let mut tracker_port = None;
     if kortex {
         let k = table(&mut doc, "kortex");
-        limits.arm_max_age_ms = k.get("arm_max_age_ms").and_then(number).unwrap_or(5.0);
+        // The arm readings' age limit is the staleness limit (acquire derives it from [alert]).
+        limits.arm_max_age_ms = staleness_limit_ms;
         if let Some(Value::Array(arms)) = k.get_mut("arm") {
             for arm in arms.iter_mut().filter_map(Value::as_table_mut) {
                 let (t, u) = (free_port(&mut taken)?, free_port(&mut taken)?);

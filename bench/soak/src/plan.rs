@@ -64,7 +64,7 @@ pub const LATE_REPLY_MS: u64 = 2;
 pub struct Limits {
     /// `[alert] staleness_limit_ms`.
     pub staleness_limit_ms: f64,
-    /// `[kortex] arm_max_age_ms` (kortex backend only).
+    /// The age limit of an arm reading, the staleness limit (kortex backend only).
     pub arm_max_age_ms: f64,
     /// `[kortex.tracker] max_age_ms` (kortex backend only).
     pub tracker_max_age_ms: f64,

@@ -239,7 +239,10 @@ fn run_kortex(
     recorder: Recorder,
     shutdown: &Shutdown,
 ) -> Result<(SourceSummary, Recorder)> {
-    let section: KortexSection = load_section(config, "kortex")?;
+    // The age limit of an arm reading is the staleness limit, read from its one home.
+    let staleness_limit_ms = clearance_config::load_alert(config)?.staleness_limit_ms;
+    let section = load_section::<KortexSection>(config, "kortex")?
+        .with_staleness_limit(staleness_limit_ms)?;
     let source = KortexSource::start(&section)?;
     tracing::info!(rate_hz = section.rate_hz, tracker = ?section.tracker.mode, "kortex backend");
     let mut backend = KortexBackend {

@@ -62,8 +62,8 @@ fn kortex_backend_records_real_protocol_samples_and_faults() {
         )
     };
     let config = format!(
-        "[isolation]\nprefix = \"kb{pid}_\"\nroot = \"{root}/\"\n\n[acquire]\nbackend = \"kortex\"\nrecord = \"{record}\"\n\n\
-         [kortex]\nrate_hz = 500\narm_max_age_ms = 50\n{a1}{a2}\n[kortex.tracker]\nmode = \"capi\"\nhost = \"127.0.0.1\"\nport = {port}\n\
+        "[isolation]\nprefix = \"kb{pid}_\"\nroot = \"{root}/\"\n\n[acquire]\nbackend = \"kortex\"\nrecord = \"{record}\"\n\n[alert]\nstaleness_limit_ms = 50\n\n\
+         [kortex]\nrate_hz = 500\n{a1}{a2}\n[kortex.tracker]\nmode = \"capi\"\nhost = \"127.0.0.1\"\nport = {port}\n\
          max_age_ms = 100\ncalibration = [ {{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }}, {{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }} ]\n",
         pid = std::process::id(),
         root = dir.join("iox").display(),
@@ -157,8 +157,8 @@ fn a_refused_login_is_reported_backs_off_and_never_shows_the_password() {
         )
     };
     let config = format!(
-        "[isolation]\nprefix = \"kr{pid}_\"\nroot = \"{root}/\"\n\n[acquire]\nbackend = \"kortex\"\n\n\
-         [kortex]\nrate_hz = 200\narm_max_age_ms = 50\n{a1}{a2}\n[kortex.tracker]\nmode = \"fixed\"\nbase2 = {{ xyz = [1.2, 0, 0], rpy = [0, 0, 3.14159] }}\n",
+        "[isolation]\nprefix = \"kr{pid}_\"\nroot = \"{root}/\"\n\n[acquire]\nbackend = \"kortex\"\n\n[alert]\nstaleness_limit_ms = 50\n\n\
+         [kortex]\nrate_hz = 200\n{a1}{a2}\n[kortex.tracker]\nmode = \"fixed\"\nbase2 = {{ xyz = [1.2, 0, 0], rpy = [0, 0, 3.14159] }}\n",
         pid = std::process::id(),
         root = dir.join("iox").display(),
         a1 = arm(&a1, SECRET),

@@ -24,7 +24,7 @@ use clearance_geometry::{arm_distance_points, arm_distance_rate_points, Closest,
 use clearance_mesh::{ArmShapes, Bracelet, MeshClearance, MeshScene, ToolShape};
 use clearance_messages::clearance::{MESH_VALID, RATES_VALID};
 use clearance_messages::geometry::VALID;
-use clearance_messages::{reason, services, ArmGeometry, Clearance, ClosestPair, Stage as StageId};
+use clearance_messages::{reason, ArmGeometry, Clearance, ClosestPair, Stage as StageId};
 use clearance_runtime::Stage;
 use nalgebra::Point3;
 
@@ -208,8 +208,8 @@ impl Stage for DistanceStage {
     type In = ArmGeometry;
     type Out = Clearance;
     const STAGE: StageId = StageId::Distance;
-    const INPUT: &'static str = services::ARM_GEOMETRY;
-    const OUTPUT: &'static str = services::CLEARANCE;
+    const INPUT: &'static str = clearance_messages::topics::DISTANCE.input().name();
+    const OUTPUT: &'static str = clearance_messages::topics::DISTANCE.output().name();
 
     fn process(&mut self, g: &ArmGeometry) -> Clearance {
         if g.is_valid() {

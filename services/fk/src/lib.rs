@@ -16,7 +16,7 @@
 //! ```
 
 use clearance_kinematics::GeometryFk;
-use clearance_messages::{services, ArmGeometry, ArmState, Stage as StageId};
+use clearance_messages::{ArmGeometry, ArmState, Stage as StageId};
 use clearance_runtime::Stage;
 
 /// `[fk]`: its schema is in clearance-config (the supervisor checks it at load too).
@@ -43,8 +43,8 @@ impl Stage for FkStage {
     type In = ArmState;
     type Out = ArmGeometry;
     const STAGE: StageId = StageId::Fk;
-    const INPUT: &'static str = services::ARM_STATE;
-    const OUTPUT: &'static str = services::ARM_GEOMETRY;
+    const INPUT: &'static str = clearance_messages::topics::FK.input().name();
+    const OUTPUT: &'static str = clearance_messages::topics::FK.output().name();
 
     fn process(&mut self, s: &ArmState) -> ArmGeometry {
         // Do not trust the publisher's flags: recheck the data.

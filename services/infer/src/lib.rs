@@ -38,9 +38,7 @@ use clearance_kinematics::{wrap_angle, BasePose, JOINTS, JOINT_LIMITS};
 use clearance_messages::arm_state::flags as arm_flags;
 use clearance_messages::geometry::VALID;
 use clearance_messages::neural::EXTRAPOLATED_VALID;
-use clearance_messages::{
-    fixed_str, reason, services, ArmState, NeuralClearance, Stage as StageId,
-};
+use clearance_messages::{fixed_str, reason, ArmState, NeuralClearance, Stage as StageId};
 use clearance_neural::{Model, RawInput, Signature};
 use clearance_runtime::{Anticipation, Stage};
 use std::path::Path;
@@ -236,8 +234,8 @@ impl Stage for InferStage {
     type In = ArmState;
     type Out = NeuralClearance;
     const STAGE: StageId = StageId::Infer;
-    const INPUT: &'static str = services::ARM_STATE;
-    const OUTPUT: &'static str = services::NEURAL_CLEARANCE;
+    const INPUT: &'static str = clearance_messages::topics::INFER.input().name();
+    const OUTPUT: &'static str = clearance_messages::topics::INFER.output().name();
 
     fn process(&mut self, s: &ArmState) -> NeuralClearance {
         // Do not trust the publisher's flags: recheck the data.

@@ -7,9 +7,7 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use clearance_infer::{InferConfig, InferStage};
-use clearance_runtime::{
-    create_node, load_section, logging, read_table, run_stage, Isolation, Shutdown,
-};
+use clearance_runtime::{create_node, logging, read_table, run_stage, Isolation, Shutdown};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 
@@ -36,8 +34,9 @@ fn run(args: &Args) -> Result<()> {
         cfg.model = m.clone();
     }
     let path = clearance_runtime::config::resolve_path(&cfg.model, &args.config);
-    // The alert's horizon, so that the network's prediction is for the horizon the alert fuses.
-    let alert: clearance_alert::AlertConfig = load_section(&args.config, "alert")?;
+    // The horizon from its one home, `[alert]`, read and validated as the alert reads it: the
+    // network's prediction is for the horizon the alert fuses.
+    let alert = clearance_config::load_alert(&args.config)?;
     let mut stage = InferStage::load(&cfg, &path)
         .map_err(anyhow::Error::msg)
         .with_context(|| format!("[infer] model = {:?}", cfg.model))?

@@ -17,15 +17,44 @@
 //! attach = []              # more files to attach (the config and the model card always are)
 //! ```
 
-use serde::Deserialize;
 use std::path::PathBuf;
+
+use clearance_config::Document;
 
 /// The table's schema is in clearance-config (the supervisor checks it at load too).
 pub use clearance_config::stages::record::{CompressionKind, RecordConfig};
 
-/// The one key of `[infer]` the recorder reads: the model, whose card it attaches.
-#[derive(Clone, Debug, Default, Deserialize)]
-#[serde(default)]
-pub struct InferModel {
-    pub model: Option<PathBuf>,
+/// The model infer loads (`[infer] model`, its default where the key is absent), whose card the
+/// recorder attaches; None for a pipeline without an `[infer]` table. The table is read strictly,
+/// as infer reads it (its files are infer's to verify).
+pub fn infer_model(doc: &Document) -> Result<Option<PathBuf>, clearance_config::ConfigError> {
+    if !doc.has("infer") {
+        return Ok(None);
+    }
+    let infer: clearance_config::stages::InferConfig = doc.read_table()?;
+    Ok(Some(infer.model))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn the_model_is_infers_read_strictly() {
+        let doc = |t: &str| Document::parse(Path::new("p.toml"), t).unwrap();
+        assert_eq!(infer_model(&doc("[record]\n")).unwrap(), None);
+        assert_eq!(
+            infer_model(&doc("[infer]\nmodel = \"m.onnx\"\n")).unwrap(),
+            Some(PathBuf::from("m.onnx"))
+        );
+        assert_eq!(
+            infer_model(&doc("[infer]\n")).unwrap(),
+            Some(PathBuf::from(
+                clearance_config::stages::infer::DEFAULT_MODEL
+            ))
+        );
+        let e = infer_model(&doc("[infer]\nmodl = \"m.onnx\"\n")).unwrap_err();
+        assert_eq!(e.suggestion.as_deref(), Some("model"), "{e}");
+    }
 }

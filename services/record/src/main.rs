@@ -19,7 +19,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use clearance_messages::record::record_flag;
 use clearance_messages::{monotonic_ns, services, RecordStatus};
-use clearance_record::config::{CompressionKind, InferModel, RecordConfig};
+use clearance_record::config::{CompressionKind, RecordConfig};
 use clearance_record::file::FileOptions;
 use clearance_record::receive::{Drain, DrainError};
 use clearance_record::scene::SceneBuilder;
@@ -75,8 +75,8 @@ fn attachments(args: &Args, cfg: &RecordConfig) -> Result<Vec<(String, String, V
         "application/toml".into(),
         read(&args.config)?,
     ));
-    let infer: InferModel = load_section(&args.config, "infer")?;
-    if let Some(model) = infer.model {
+    let doc = clearance_config::Document::load(&args.config)?;
+    if let Some(model) = clearance_record::config::infer_model(&doc)? {
         let card = resolve_path(&model.with_extension("toml"), &args.config);
         match std::fs::read(&card) {
             Ok(bytes) => out.push(("model-card.toml".into(), "application/toml".into(), bytes)),

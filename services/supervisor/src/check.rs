@@ -1,10 +1,13 @@
 //! The whole pipeline file checked at load, before anything starts (and by `--check CONFIG`):
 //! every table and key strict, each stage's own table parsed and verified as the stage will
-//! (so that a wrong value is exit 2 here, never a restart loop), and the graph of the stages.
+//! (so that a wrong value is exit 2 here, never a restart loop), and the graph of the stages,
+//! derived from their binaries (the file declares no topic).
 
 use std::path::Path;
 
 use clearance_config::{ConfigError, Document, Invalid, TABLES};
+use clearance_messages::topics::ALERT;
+use clearance_messages::Topic;
 
 use crate::config::{self, SupervisorConfig};
 use crate::graph;
@@ -84,10 +87,8 @@ pub fn check_document(doc: &Document, enable: &[String]) -> Result<Checked, Vec<
         for e in graph::check(&nodes) {
             errors.push(doc.invalid("supervisor", e));
         }
-        for (i, s) in cfg.stages.iter().enumerate() {
-            if let Some(e) = neural_input(doc, i, s) {
-                errors.push(doc.invalid("supervisor", e));
-            }
+        if let Some(e) = neural_input(doc, &cfg.stages) {
+            errors.push(doc.invalid("supervisor", e));
         }
     }
     match (supervisor, errors.is_empty()) {
@@ -109,6 +110,15 @@ fn supervisor_table(
         ));
         return None;
     }
+    if let Some(raw) = doc.get("supervisor") {
+        let retired = config::retired_port_keys(raw);
+        if !retired.is_empty() {
+            for (field, why) in retired {
+                errors.push(doc.invalid("supervisor", Invalid::new(field, why)));
+            }
+            return None;
+        }
+    }
     let mut cfg: SupervisorConfig = match doc.table_opt("supervisor", &[]) {
         Ok(cfg) => cfg?,
         Err(e) => {
@@ -126,7 +136,7 @@ fn supervisor_table(
         errors.push(located(e));
         return None;
     }
-    if let Err(e) = cfg.apply_enabled(doc.path(), enable) {
+    if let Err(e) = cfg.apply_enabled(doc.path(), enable, use_neural(doc)) {
         errors.push(located(e));
         return None;
     }
@@ -147,29 +157,32 @@ fn health_stage(doc: &Document, binary: &str) -> Option<String> {
     .map(|s| s.health_stage)
 }
 
-/// The alert reads the neural estimate exactly when `[alert] use_neural` says so: its entry must
-/// list that input then, and only then.
-fn neural_input(doc: &Document, i: usize, stage: &config::StageConfig) -> Option<Invalid> {
-    if graph::table_of(&stage.binary) != Some("alert") {
-        return None;
-    }
-    let use_neural = doc
-        .table::<clearance_alert::AlertConfig>("alert")
+/// `[alert] use_neural` (its default where the table cannot be read: its own check reports it).
+fn use_neural(doc: &Document) -> bool {
+    doc.table::<clearance_alert::AlertConfig>("alert")
         .unwrap_or_default()
-        .use_neural;
-    let neural = clearance_messages::Topic::NeuralClearance.name();
-    let listed = stage.inputs.iter().any(|t| t == neural);
-    let why = match (use_neural, listed) {
-        (true, false) => format!(
-            "[alert] use_neural = true (the default): list {neural:?} here, or set use_neural = false"
-        ),
-        (false, true) => format!("[alert] use_neural = false: the alert does not read {neural:?}"),
-        _ => return None,
-    };
-    Some(Invalid::new(
-        format!("stages[{i}] ({}).inputs", stage.name),
-        why,
-    ))
+        .use_neural
+}
+
+/// With `[alert] use_neural` the alert reads the neural estimate: an enabled stage must publish
+/// it (the derived graph leaves an input nobody publishes out, so it is checked here).
+fn neural_input(doc: &Document, stages: &[config::StageConfig]) -> Option<Invalid> {
+    let (i, alert) = stages
+        .iter()
+        .enumerate()
+        .find(|(_, s)| s.kind().is_some_and(|k| k.stage == ALERT.stage))?;
+    let neural = Topic::NeuralClearance.name();
+    let published = stages
+        .iter()
+        .any(|s| s.publishes.as_deref() == Some(neural));
+    (use_neural(doc) && !published).then(|| {
+        Invalid::new(
+            format!("stages[{i}] ({}).inputs", alert.name),
+            format!(
+                "{neural:?}: no enabled stage publishes it, and [alert] use_neural = true (the default) reads it: enable infer, or set use_neural = false"
+            ),
+        )
+    })
 }
 
 /// A mesh threshold written in `[alert]` needs the distance stage to compute the mesh
@@ -205,6 +218,14 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
     };
     if doc.has("kortex") || cfg.backend == Backend::Kortex {
         let kortex: clearance_hardware::kortex::source::KortexSection = doc.table("kortex")?;
+        // An arm reading's age limit is the staleness limit (`[alert]`, its one home).
+        let limit = doc
+            .table::<clearance_config::stages::AlertConfig>("alert")
+            .unwrap_or_default()
+            .staleness_limit_ms;
+        let kortex = kortex
+            .with_staleness_limit(limit)
+            .map_err(|e| doc.invalid("kortex", kortex_error(e)))?;
         if cfg.backend == Backend::Kortex {
             kortex
                 .check()
@@ -230,6 +251,7 @@ fn kortex_error(e: clearance_hardware::kortex::source::KortexSetupError) -> Inva
         K::Calibrations(_) | K::BadCalibration(_) => "tracker.calibration",
         K::NoFixedBase => "tracker.base2",
         K::Rom { .. } => "tracker.roms",
+        K::ArmMaxAge { .. } => "arm_max_age_ms",
     };
     Invalid::new(key, e.to_string())
 }

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use clearance_messages::topics::{self, Ports};
 use serde::Deserialize;
 
 /// Everything wrong with a pipeline file, named so that the user can fix it.
@@ -107,11 +108,18 @@ pub struct StageConfig {
     /// Extra environment variables for this stage.
     #[serde(default)]
     pub env: std::collections::BTreeMap<String, String>,
-    /// The topic this stage publishes (a service name), watched with `deadline_ms`.
+    /// For a binary that is not one of the pipeline's own (a test stand-in, a wrapper): the
+    /// kind of stage whose ports it has (`ports = "acquire"`). Otherwise the kind is the
+    /// binary's (`clearance-fk`: fk).
     #[serde(default)]
+    pub ports: Option<String>,
+    /// The topic this stage publishes (a service name), watched with `deadline_ms`: derived from
+    /// its kind's ports ([`crate::graph::derive`]), never written in the file.
+    #[serde(skip)]
     pub publishes: Option<String>,
-    /// The topics this stage reads (for Health's input status: closed while their publisher is down).
-    #[serde(default)]
+    /// The topics this stage reads in this run (for Health's input status: closed while their
+    /// publisher is down): derived like `publishes`.
+    #[serde(skip)]
     pub inputs: Vec<String>,
     /// Longest silence allowed on `publishes` before it is a fault.
     #[serde(default = "default_deadline_ms")]
@@ -135,6 +143,46 @@ pub struct StageConfig {
     #[serde(default)]
     pub realtime: Realtime,
 }
+
+impl StageConfig {
+    /// The ports of its kind: `ports` where set, else its binary's; None for a binary that is
+    /// not one of the pipeline's (it reads and publishes nothing the supervisor watches).
+    pub fn kind(&self) -> Option<&'static Ports> {
+        match &self.ports {
+            Some(kind) => topics::ports(kind),
+            None => topics::ports_of_binary(&self.binary),
+        }
+    }
+}
+
+/// The keys a stage entry had while the file declared the graph: each one written, as the
+/// field (`stages[1] (fk).inputs`) and why it is an error.
+pub fn retired_port_keys(supervisor: &toml::Value) -> Vec<(String, String)> {
+    let Some(stages) = supervisor.get("stages").and_then(toml::Value::as_array) else {
+        return Vec::new();
+    };
+    let mut found = Vec::new();
+    for (i, stage) in stages.iter().enumerate() {
+        let name = stage
+            .get("name")
+            .and_then(toml::Value::as_str)
+            .unwrap_or("");
+        for key in ["inputs", "publishes"] {
+            if stage.get(key).is_some() {
+                found.push((
+                    format!("stages[{i}] ({name}).{key}"),
+                    RETIRED_PORTS.to_owned(),
+                ));
+            }
+        }
+    }
+    found
+}
+
+/// Why `inputs` and `publishes` are errors now.
+pub const RETIRED_PORTS: &str = "retired key: the ports are declared by the stage itself \
+(clearance_messages::topics::PORTS) and the graph is derived from the enabled stages' binaries: \
+remove it (a stand-in binary names the kind whose ports it has: `ports = \"acquire\"`)";
 
 /// When and how fast a failed stage is started again.
 #[derive(Debug, Clone, Deserialize)]
@@ -230,13 +278,32 @@ impl SupervisorConfig {
         Self::parse(path, &text)
     }
 
+    /// The `[supervisor]` table of `text`, validated, with every listed stage's ports derived
+    /// (the alert's neural input as `[alert] use_neural` says).
     pub fn parse(path: &Path, text: &str) -> Result<Self, ConfigError> {
+        let raw: toml::Table = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            path: path.to_owned(),
+            source,
+        })?;
+        if let Some((field, reason)) = raw
+            .get("supervisor")
+            .and_then(|s| retired_port_keys(s).into_iter().next())
+        {
+            return Err(ConfigError::Invalid {
+                path: path.to_owned(),
+                field,
+                reason,
+            });
+        }
         let file: File = toml::from_str(text).map_err(|source| ConfigError::Parse {
             path: path.to_owned(),
             source,
         })?;
-        let cfg = file.supervisor;
+        let mut cfg = file.supervisor;
         cfg.validate(path)?;
+        let use_neural =
+            clearance_alert::AlertConfig::from_pipeline_str(text).map_or(true, |a| a.use_neural);
+        crate::graph::derive(&mut cfg.stages, use_neural);
         Ok(cfg)
     }
 
@@ -287,6 +354,30 @@ impl SupervisorConfig {
             if stage.binary.is_empty() {
                 return Err(invalid(field("binary"), "empty".into()));
             }
+            if let Some(kind) = stage
+                .ports
+                .as_deref()
+                .filter(|k| topics::ports(k).is_none())
+            {
+                let e =
+                    clearance_config::Invalid::not_one_of("", "stage kind", kind, &topics::kinds());
+                let hint = e
+                    .suggestion
+                    .map_or(String::new(), |s| format!(" (did you mean `{s}`?)"));
+                return Err(invalid(field("ports"), format!("{}{hint}", e.message)));
+            }
+            if let (Some(kind), Some(own)) = (&stage.ports, topics::ports_of_binary(&stage.binary))
+            {
+                if kind != own.stage {
+                    return Err(invalid(
+                        field("ports"),
+                        format!(
+                            "{} has the ports of {:?}, its own: remove `ports`",
+                            stage.binary, own.stage
+                        ),
+                    ));
+                }
+            }
             if stage.deadline_ms == 0 {
                 return Err(invalid(field("deadline_ms"), "must be at least 1".into()));
             }
@@ -309,8 +400,14 @@ impl SupervisorConfig {
     }
 
     /// Turns on the stages named in `names` (listed with `enabled = false`), then drops the
-    /// stages still disabled. An unknown name is an error.
-    pub fn apply_enabled(&mut self, path: &Path, names: &[String]) -> Result<(), ConfigError> {
+    /// stages still disabled and derives the graph of those that run (`use_neural`: `[alert]
+    /// use_neural`). An unknown name is an error.
+    pub fn apply_enabled(
+        &mut self,
+        path: &Path,
+        names: &[String],
+        use_neural: bool,
+    ) -> Result<(), ConfigError> {
         for name in names {
             let Some(s) = self.stages.iter_mut().find(|s| &s.name == name) else {
                 let known: Vec<&str> = self.stages.iter().map(|s| s.name.as_str()).collect();
@@ -326,6 +423,7 @@ impl SupervisorConfig {
             s.enabled = true;
         }
         self.stages.retain(|s| s.enabled);
+        crate::graph::derive(&mut self.stages, use_neural);
         self.announce_arm_state_readers();
         if self.stages.is_empty() {
             return Err(ConfigError::Invalid {
@@ -339,7 +437,7 @@ impl SupervisorConfig {
 
     /// Tells the stage that publishes ArmState how many readers it has in this run (its start
     /// gate: no sample before every one of them listens, the recorder included): the
-    /// supervisor's own watcher plus every enabled stage with ArmState in its `inputs`. A value
+    /// supervisor's own watcher plus every enabled stage that reads ArmState. A value
     /// the stage's `env` sets itself is kept.
     fn announce_arm_state_readers(&mut self) {
         let topic = clearance_messages::services::ARM_STATE;
@@ -394,7 +492,6 @@ mod tests {
         name = "acquire"
         binary = "clearance-acquire"
         args = ["--scenario", "approach"]
-        publishes = "clearance/arm_state"
         finishes_run = true
         restart = { mode = "never" }
         realtime = { cpus = [0], fifo_priority = 10 }
@@ -478,14 +575,17 @@ mod tests {
         let path = Path::new("t.toml");
         let mut cfg = SupervisorConfig::parse(path, &text).unwrap();
         assert!(cfg.stages[1].observer && !cfg.stages[0].observer);
-        cfg.clone().apply_enabled(path, &[]).map(|_| ()).unwrap();
+        cfg.clone()
+            .apply_enabled(path, &[], true)
+            .map(|_| ())
+            .unwrap();
         let mut off = cfg.clone();
-        off.apply_enabled(path, &[]).unwrap();
+        off.apply_enabled(path, &[], true).unwrap();
         assert_eq!(off.stages.len(), 1);
-        cfg.apply_enabled(path, &["view".into()]).unwrap();
+        cfg.apply_enabled(path, &["view".into()], true).unwrap();
         assert_eq!(cfg.stages.len(), 2);
         let err = off
-            .apply_enabled(path, &["viw".into()])
+            .apply_enabled(path, &["viw".into()], true)
             .unwrap_err()
             .to_string();
         assert!(err.contains("viw") && err.contains("acquire"), "{err}");
@@ -494,8 +594,8 @@ mod tests {
     #[test]
     fn the_source_is_told_how_many_readers_of_arm_state_were_started() {
         let text = format!(
-            "{MINIMAL}\n[[supervisor.stages]]\nname = \"fk\"\nbinary = \"f\"\ninputs = [\"clearance/arm_state\"]\n\
-             [[supervisor.stages]]\nname = \"record\"\nbinary = \"r\"\ninputs = [\"clearance/arm_state\"]\nobserver = true\nenabled = false\n"
+            "{MINIMAL}\n[[supervisor.stages]]\nname = \"fk\"\nbinary = \"clearance-fk\"\n\
+             [[supervisor.stages]]\nname = \"record\"\nbinary = \"/opt/x/record-wrapper\"\nports = \"record\"\nobserver = true\nenabled = false\n"
         );
         let path = Path::new("t.toml");
         let cfg = SupervisorConfig::parse(path, &text).unwrap();
@@ -505,7 +605,7 @@ mod tests {
         );
         let readers = |enable: &[String]| {
             let mut c = cfg.clone();
-            c.apply_enabled(path, enable).unwrap();
+            c.apply_enabled(path, enable, true).unwrap();
             c.stages[0]
                 .env
                 .get(clearance_config::stages::acquire::READERS_ENV)
@@ -514,6 +614,55 @@ mod tests {
         // The supervisor's watcher and fk; with the recorder enabled for this run, it too.
         assert_eq!(readers(&[]).as_deref(), Some("2"));
         assert_eq!(readers(&["record".into()]).as_deref(), Some("3"));
+    }
+
+    #[test]
+    fn the_ports_come_from_the_registry_and_the_file_may_not_declare_them() {
+        let cfg = SupervisorConfig::parse(Path::new("t.toml"), MINIMAL).unwrap();
+        assert_eq!(
+            cfg.stages[0].publishes.as_deref(),
+            Some("clearance/arm_state")
+        );
+        assert!(cfg.stages[0].inputs.is_empty());
+        for (key, line) in [
+            ("publishes", "publishes = \"clearance/arm_state\""),
+            ("inputs", "inputs = []"),
+        ] {
+            let text = MINIMAL.replace(
+                "finishes_run = true",
+                &format!("finishes_run = true\n{line}"),
+            );
+            let msg = SupervisorConfig::parse(Path::new("t.toml"), &text)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.starts_with("t.toml: [supervisor] stages[0] (acquire).")
+                    && msg.contains(&format!(".{key}: retired key"))
+                    && msg.contains("declared by the stage itself"),
+                "{msg}"
+            );
+        }
+        // A stand-in names the kind whose ports it has; an unknown kind is named.
+        let stand_in = MINIMAL.replace("clearance-acquire", "/tmp/publisher");
+        let cfg = SupervisorConfig::parse(Path::new("t.toml"), &stand_in).unwrap();
+        assert_eq!(cfg.stages[0].publishes, None);
+        let text = stand_in.replace(
+            "finishes_run = true",
+            "finishes_run = true\nports = \"acquire\"",
+        );
+        let cfg = SupervisorConfig::parse(Path::new("t.toml"), &text).unwrap();
+        assert_eq!(
+            cfg.stages[0].publishes.as_deref(),
+            Some("clearance/arm_state")
+        );
+        let text = text.replace("ports = \"acquire\"", "ports = \"acquir\"");
+        let msg = SupervisorConfig::parse(Path::new("t.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("stages[0] (acquire).ports") && msg.contains("did you mean `acquire`"),
+            "{msg}"
+        );
     }
 
     #[test]

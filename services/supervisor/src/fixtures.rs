@@ -12,17 +12,15 @@ use crate::monitor::Drained;
 
 /// A stage as the config file gives it (defaults for every key not named here).
 pub fn stage(name: &str, inputs: &[&str], publishes: Option<&str>) -> StageConfig {
-    let mut text = format!("[supervisor]\n[[supervisor.stages]]\nname = \"{name}\"\n");
-    text.push_str("binary = \"b\"\n");
-    if let Some(p) = publishes {
-        text.push_str(&format!("publishes = \"{p}\"\n"));
-    }
-    let inputs: Vec<String> = inputs.iter().map(|t| format!("\"{t}\"")).collect();
-    text.push_str(&format!("inputs = [{}]\n", inputs.join(", ")));
-    crate::config::SupervisorConfig::parse(std::path::Path::new("t.toml"), &text)
+    let text = format!("[supervisor]\n[[supervisor.stages]]\nname = \"{name}\"\nbinary = \"b\"\n");
+    let mut s = crate::config::SupervisorConfig::parse(std::path::Path::new("t.toml"), &text)
         .unwrap()
         .stages
-        .remove(0)
+        .remove(0);
+    // The ports by hand (a binary of no known kind has none).
+    s.publishes = publishes.map(str::to_owned);
+    s.inputs = inputs.iter().map(|t| t.to_string()).collect();
+    s
 }
 
 /// acquire -> fk -> alert, and an observer reading acquire's topic.

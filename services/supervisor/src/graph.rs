@@ -1,12 +1,14 @@
-//! The pipeline graph of `[[supervisor.stages]]`, checked before anything starts: every topic a
-//! name of the registry (clearance_messages::Topic, each tied to its payload type), every input
-//! with exactly one publisher, no topic published twice, the supervisor's own Health published
-//! by nobody else, each stage's `health_stage` one of its inputs' publishers, no cycle, and no
-//! observer publishing what the safety path reads.
+//! The pipeline graph, derived and checked before anything starts: each stage's ports are its
+//! kind's in the registry (clearance_messages::topics::PORTS, the one declaration the stages
+//! themselves open), for the stages this run enables ([`derive`]); then every input with
+//! exactly one publisher, no topic published twice, the supervisor's own Health published by
+//! nobody else, each stage's `health_stage` one of its inputs' publishers, no cycle, and no
+//! observer publishing what the safety path reads ([`check`]).
 
 use std::collections::BTreeMap;
 
 use clearance_config::Invalid;
+use clearance_messages::topics::ALERT;
 use clearance_messages::Topic;
 
 use crate::config::StageConfig;
@@ -23,11 +25,6 @@ pub fn check(nodes: &[Node]) -> Vec<Invalid> {
     let mut errors = Vec::new();
     let key = |i: usize, k: &str| format!("stages[{i}] ({}).{k}", nodes[i].stage.name);
     let names = Topic::names();
-
-    // The pipeline's own binaries read and publish what they do, whatever the file says.
-    for (i, n) in nodes.iter().enumerate() {
-        errors.extend(check_ports(n, &key(i, "")));
-    }
 
     // Topics known, and who publishes each.
     let mut publisher: BTreeMap<Topic, usize> = BTreeMap::new();
@@ -142,61 +139,41 @@ pub fn check(nodes: &[Node]) -> Vec<Invalid> {
     errors
 }
 
-/// A stage entry of one of the pipeline's own binaries against its real ports.
-fn check_ports(n: &Node, key: &str) -> Vec<Invalid> {
-    let mut errors = Vec::new();
-    let Some(ports) = table_of(&n.stage.binary).and_then(clearance_messages::topics::ports) else {
-        return errors;
-    };
-    let key = |k: &str| format!("{key}{k}");
-    let want = ports.publishes.map(|t| t.name());
-    if n.stage.publishes.as_deref() != want {
-        errors.push(Invalid::new(
-            key("publishes"),
-            format!(
-                "{} publishes {}, not {}",
-                n.stage.binary,
-                want.map_or("nothing".into(), |t| format!("{t:?}")),
-                n.stage
-                    .publishes
-                    .as_deref()
-                    .map_or("nothing".into(), |t| format!("{t:?}"))
-            ),
-        ));
-    }
-    for t in ports.inputs {
-        if !n.stage.inputs.iter().any(|i| i == t.name()) {
-            errors.push(Invalid::new(
-                key("inputs"),
-                format!("{} reads {:?}: list it", n.stage.binary, t.name()),
-            ));
-        }
-    }
-    for i in &n.stage.inputs {
-        let known = ports
+/// Sets every stage's `publishes` and `inputs` from its kind's ports: its inputs, and each of
+/// its optional inputs that an enabled stage publishes (the alert's neural estimate only with
+/// `use_neural`, `[alert] use_neural`: without it the alert does not read it). A stage of no
+/// known kind has none. `stages` are the ones this run starts.
+pub fn derive(stages: &mut [StageConfig], use_neural: bool) {
+    let published: Vec<Topic> = stages
+        .iter()
+        .filter_map(|s| s.kind().and_then(|p| p.publishes))
+        .collect();
+    for s in stages.iter_mut() {
+        let Some(ports) = s.kind() else {
+            s.publishes = None;
+            s.inputs.clear();
+            continue;
+        };
+        let reads =
+            |t: &&Topic| published.contains(t) && (ports.stage != ALERT.stage || use_neural);
+        s.publishes = ports.publishes.map(|t| t.name().to_owned());
+        s.inputs = ports
             .inputs
             .iter()
-            .chain(ports.optional_inputs)
-            .any(|t| t.name() == i);
-        if !known && Topic::from_name(i).is_some() {
-            errors.push(Invalid::new(
-                key("inputs"),
-                format!("{} does not read {i:?}", n.stage.binary),
-            ));
-        }
+            .chain(ports.optional_inputs.iter().filter(reads))
+            .map(|t| t.name().to_owned())
+            .collect();
     }
-    errors
 }
 
 /// The table a stage binary reads (`clearance-fk` reads `[fk]`), where it is one of the
-/// pipeline's own stages.
+/// pipeline's own stages with a table.
 pub fn table_of(binary: &str) -> Option<&'static str> {
-    let file = std::path::Path::new(binary).file_name()?.to_str()?;
-    let table = file.strip_prefix("clearance-")?;
+    let kind = clearance_messages::topics::ports_of_binary(binary)?.stage;
     clearance_config::TABLES
         .iter()
         .copied()
-        .find(|t| *t == table && !matches!(*t, "isolation" | "supervisor" | "kortex"))
+        .find(|t| *t == kind)
 }
 
 /// A cycle of the graph (`upstream[i]`: the stages stage `i` reads from), as the stages along it
@@ -243,12 +220,18 @@ fn find_cycle(upstream: &[Vec<usize>]) -> Option<Vec<usize>> {
 mod tests {
     use super::*;
 
+    /// A stage whose ports are set by hand (the check must hold for any graph, also for one
+    /// the registry cannot make).
     fn stage(name: &str, inputs: &[&str], publishes: Option<&str>) -> StageConfig {
-        let text = format!(
-            "name = {name:?}\nbinary = \"clearance-{name}\"\ninputs = {inputs:?}\n{}",
-            publishes.map_or(String::new(), |p| format!("publishes = {p:?}\n"))
-        );
-        toml::from_str(&text).unwrap()
+        let mut s = listed(name);
+        s.inputs = inputs.iter().map(|t| t.to_string()).collect();
+        s.publishes = publishes.map(str::to_owned);
+        s
+    }
+
+    /// An entry `name` of binary `clearance-<name>`, ports not derived yet.
+    fn listed(name: &str) -> StageConfig {
+        toml::from_str(&format!("name = {name:?}\nbinary = \"clearance-{name}\"\n")).unwrap()
     }
 
     fn errors(stages: &[StageConfig], health: &[Option<&str>]) -> Vec<String> {
@@ -368,10 +351,66 @@ mod tests {
     }
 
     #[test]
+    fn the_graph_is_derived_from_the_binaries() {
+        let mut s: Vec<StageConfig> = ["acquire", "fk", "distance", "infer", "alert"]
+            .into_iter()
+            .map(listed)
+            .collect();
+        derive(&mut s, true);
+        let ports = |s: &[StageConfig]| -> Vec<(Vec<String>, Option<String>)> {
+            s.iter()
+                .map(|s| (s.inputs.clone(), s.publishes.clone()))
+                .collect()
+        };
+        assert_eq!(ports(&s), ports(&demo()));
+        assert_eq!(errors(&s, &HEALTH), Vec::<String>::new());
+        // `[alert] use_neural = false`: the alert does not read the neural estimate.
+        derive(&mut s, false);
+        assert_eq!(s[4].inputs, ["clearance/clearance"]);
+        // An observer reads what the run has; a binary of no known kind has no ports.
+        let mut s: Vec<StageConfig> = ["acquire", "fk", "record", "view", "sim-gen3"]
+            .into_iter()
+            .map(listed)
+            .collect();
+        s[2].observer = true;
+        s[3].observer = true;
+        s.push(toml::from_str("name = \"pub\"\nbinary = \"/tmp/publisher\"\n").unwrap());
+        derive(&mut s, true);
+        assert_eq!(
+            s[2].inputs,
+            ["clearance/arm_state", "clearance/arm_geometry"]
+        );
+        assert_eq!(s[3].inputs, ["clearance/arm_geometry"]);
+        assert_eq!(
+            (s[2].publishes.as_deref(), s[3].publishes.as_deref()),
+            (None, None)
+        );
+        assert!(s[4].inputs.is_empty() && s[4].publishes.is_none());
+        assert!(s[5].inputs.is_empty() && s[5].publishes.is_none());
+        // Without fk, distance's input has no publisher: still an error.
+        let mut s: Vec<StageConfig> = ["acquire", "distance", "alert"]
+            .into_iter()
+            .map(listed)
+            .collect();
+        derive(&mut s, false);
+        let e = errors(&s, &[None; 3]);
+        assert!(
+            e.iter().any(|e| e.contains("(distance).inputs")
+                && e.contains("\"clearance/arm_geometry\": no enabled stage publishes it")),
+            "{e:?}"
+        );
+    }
+
+    #[test]
     fn tables_of_binaries() {
         assert_eq!(table_of("clearance-fk"), Some("fk"));
         assert_eq!(table_of("/x/target/release/clearance-alert"), Some("alert"));
-        assert_eq!(table_of("clearance-sim-gen3"), None);
+        assert_eq!(
+            table_of("clearance-sim-gen3"),
+            None,
+            "a kind without a table"
+        );
+        assert_eq!(table_of("clearance-record"), Some("record"));
         assert_eq!(table_of("clearance-supervisor"), None);
         assert_eq!(table_of("/tmp/mock-publisher"), None);
     }

@@ -9,29 +9,27 @@
 //! max_clients = 64                  # page connections served at once; more are refused
 //! ```
 //!
-//! The warning threshold shown on the plot is the alert stage's own (`[alert] warn_axis_m`), and
-//! the capsule radii are the distance stage's (`[distance] radii` / `link_radii_m`), read from
-//! the same file so that the picture matches what the pipeline computes.
+//! The warning threshold shown on the plot is the alert stage's own (`[alert] warn_axis_m`, its
+//! one home), and the capsule radii and the bracelet are the distance stage's (`[distance]`),
+//! read from the same file so that the picture matches what the pipeline computes. Every table
+//! is read strictly and verified, as its own stage reads it.
 
 use std::net::SocketAddr;
 use std::path::Path;
 
+use clearance_config::Document;
 use clearance_geometry::LinkRadii;
 
 /// The table's schema is in clearance-config (the supervisor checks it at load too).
 pub use clearance_config::stages::ViewConfig;
 
-/// Everything wrong with the `[view]` table, named.
+/// Everything wrong with the tables the view reads, named (file, line, table, key).
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("[view] {0}")]
-    Table(#[from] clearance_config::Invalid),
     #[error(transparent)]
-    Runtime(#[from] clearance_runtime::RuntimeError),
+    File(#[from] clearance_config::ConfigError),
     #[error("[distance]: {0}")]
     Radii(String),
-    #[error("[alert]: {0}")]
-    Alert(String),
 }
 
 /// What the view needs from the whole pipeline file.
@@ -49,12 +47,17 @@ pub struct Settings {
 
 impl Settings {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let view: ViewConfig = clearance_runtime::load_section(path, "view")?;
-        let (page_addr, foxglove_addr) = view.check()?;
-        let distance: clearance_config::stages::DistanceConfig =
-            clearance_runtime::load_section(path, "distance")?;
+        let doc = Document::load(path)?;
+        doc.check_tables(clearance_config::TABLES)?;
+        Self::from_document(&doc)
+    }
+
+    pub fn from_document(doc: &Document) -> Result<Self, ConfigError> {
+        let view: ViewConfig = doc.load_table()?;
+        let (page_addr, foxglove_addr) = view.check().map_err(|e| doc.invalid("view", e))?;
+        let distance: clearance_config::stages::DistanceConfig = doc.load_table()?;
         let radii = clearance_mesh::pipeline::link_radii(&distance).map_err(ConfigError::Radii)?;
-        let warn_axis_m = warn_threshold(path)?;
+        let warn_axis_m = clearance_config::check_alert(doc)?.warn_axis_m;
         Ok(Settings {
             view,
             page_addr,
@@ -63,32 +66,6 @@ impl Settings {
             warn_axis_m,
             bracelet: clearance_mesh::pipeline::bracelet(distance.bracelet),
         })
-    }
-}
-
-/// `[alert] warn_axis_m` (the alert's default when absent). Only this key is read: the view
-/// must not fail on the alert table's other keys (the alert stage checks those).
-fn warn_threshold(path: &Path) -> Result<f64, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| {
-        clearance_runtime::RuntimeError::ConfigRead {
-            path: path.to_owned(),
-            source,
-        }
-    })?;
-    let table: toml::Table =
-        toml::from_str(&text).map_err(|e| clearance_runtime::RuntimeError::ConfigParse {
-            path: path.to_owned(),
-            message: e.to_string(),
-        })?;
-    match table.get("alert").and_then(|a| a.get("warn_axis_m")) {
-        None => Ok(clearance_alert::AlertConfig::default().warn_axis_m),
-        Some(v) => v
-            .as_float()
-            .or_else(|| v.as_integer().map(|i| i as f64))
-            .filter(|v| v.is_finite() && *v > 0.0)
-            .ok_or_else(|| {
-                ConfigError::Alert(format!("warn_axis_m = {v}: not a distance in metres > 0"))
-            }),
     }
 }
 
@@ -117,5 +94,30 @@ mod tests {
             ..ViewConfig::default()
         };
         assert!(slow.check().unwrap_err().to_string().contains("frame_hz"));
+    }
+
+    fn settings(text: &str) -> Result<Settings, ConfigError> {
+        Settings::from_document(&Document::parse(Path::new("p.toml"), text).unwrap())
+    }
+
+    /// `[alert]` is read as the alert reads it: strictly and validated, not one key by hand.
+    #[test]
+    fn the_threshold_is_the_alerts_read_strictly() {
+        let s = settings("[alert]\nwarn_axis_m = 0.15\nclear_axis_m = 0.17\n").unwrap();
+        assert_eq!(s.warn_axis_m, 0.15);
+        assert_eq!(settings("").unwrap().warn_axis_m, 0.2);
+        for (text, wanted) in [
+            ("[alert]\nwarn_axs_m = 0.15\n", "did you mean `warn_axis_m`"),
+            ("[alert]\nwarn_axis_m = 0.3\n", "clear_axis_m"),
+            (
+                "[alert]\nwarn_axis_m = \"x\"\n",
+                "p.toml:2: [alert] warn_axis_m",
+            ),
+            ("[view]\nfram_hz = 5\n", "did you mean `frame_hz`"),
+            ("[view]\n\nframe_hz = 0\n", "p.toml:3: [view] frame_hz"),
+        ] {
+            let e = settings(text).unwrap_err().to_string();
+            assert!(e.contains(wanted), "{text}: {e}");
+        }
     }
 }

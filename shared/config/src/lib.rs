@@ -15,6 +15,15 @@
 //!   `[supervisor]`: services/supervisor (the supervisor checks those three);
 //! - every process's real-time settings, its `realtime` table in the supervisor's stage list:
 //!   [`Realtime`] ([`realtime`]), the one schema every process honours.
+//!
+//! A parameter several processes need has one home, read strictly and validated there by each
+//! of them, never copied into another table or sent on the wire to be compared:
+//! - the staleness limit, the stopping horizon and the thresholds: `[alert]`
+//!   (`staleness_limit_ms`, `horizon_ms`, `warn_axis_m`, ...), read with [`load_alert`] by the
+//!   alert, infer (the horizon of its extrapolated estimate), the kortex source (the age limit
+//!   of an arm reading) and the view (the threshold it draws);
+//! - whether the mesh clearance is on: `[distance] mesh`, read by the distance stage and checked
+//!   by the supervisor against the alert's mesh rule.
 
 pub mod document;
 pub mod error;
@@ -53,6 +62,14 @@ pub fn check_alert(doc: &Document) -> Result<stages::AlertConfig, ConfigError> {
         }
         other => doc.invalid("alert", Invalid::new("", other.to_string())),
     })
+}
+
+/// `[alert]` of the pipeline file `path` (the home of the parameters several processes need),
+/// read strictly and validated as the alert reads it; its defaults where the file has none.
+pub fn load_alert(path: &Path) -> Result<clearance_alert::AlertConfig, ConfigError> {
+    let doc = Document::load(path)?;
+    doc.check_tables(TABLES)?;
+    check_alert(&doc)
 }
 
 /// A table check: its name and what reads and verifies it.
@@ -165,6 +182,34 @@ mod tests {
             Some("realtime = { mlockall = true }"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn the_shared_parameters_are_read_strictly_from_their_home() {
+        let dir = std::env::temp_dir().join(format!("clearance-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("p.toml");
+        let read = |text: &str| {
+            std::fs::write(&file, text).unwrap();
+            load_alert(&file)
+        };
+        let a = read("[alert]\nhorizon_ms = 250\nstaleness_limit_ms = 20\nwarn_axis_m = 0.15\nclear_axis_m = 0.17\n")
+            .unwrap();
+        assert_eq!(
+            (a.horizon_ms, a.staleness_limit_ms, a.warn_axis_m),
+            (250, 20, 0.15)
+        );
+        assert_eq!(
+            read("[fk]\n").unwrap(),
+            clearance_alert::AlertConfig::default()
+        );
+        let e = read("[alert]\nwarn_axs_m = 0.3\n").unwrap_err();
+        assert_eq!(e.suggestion.as_deref(), Some("warn_axis_m"), "{e}");
+        let e = read("[alert]\nwarn_axis_m = 0.3\n").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("clear_axis_m"), "{e}");
+        let e = read("[alrt]\nwarn_axis_m = 0.3\n").unwrap_err();
+        assert_eq!(e.suggestion.as_deref(), Some("alert"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -187,56 +187,134 @@ impl Payload for Health {
     }
 }
 
-/// The topics a pipeline stage binary reads and publishes: the supervisor checks each
-/// `[[supervisor.stages]]` entry of these binaries against it (and the e2e tests check it against
-/// the stages' own `Stage` constants).
+// The graph of the pipeline, declared once: what every kind of stage reads and publishes. The
+// stages open these topics (the stage loop's `INPUT` / `OUTPUT` are taken from here) and the
+// supervisor derives the graph of a pipeline file from the binaries of its enabled stages: the
+// file names no topic.
+
+/// The ports of one kind of stage (or of a process the supervisor starts beside the pipeline,
+/// such as a hardware simulator: no ports). Health, the supervisor's own topic, is read by every
+/// stage that watches its upstream and by the observers; it is no stage's port.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Ports {
-    /// The stage's table and binary (`fk`: `[fk]`, `clearance-fk`).
+    /// The kind: its table and its binary (`fk`: `[fk]`, `clearance-fk`).
     pub stage: &'static str,
-    /// Read always.
+    /// Read always: an enabled stage must publish each one.
     pub inputs: &'static [Topic],
-    /// Read when configured so (the alert's neural estimate: `[alert] use_neural`).
+    /// Read where the run has them: where an enabled stage publishes it (what an observer shows
+    /// or records), and for the alert's neural estimate only with `[alert] use_neural`.
     pub optional_inputs: &'static [Topic],
     pub publishes: Option<Topic>,
 }
 
+impl Ports {
+    /// The one input of a stage with one (fk, distance, infer).
+    pub const fn input(&self) -> Topic {
+        match self.inputs {
+            [t] => *t,
+            _ => panic!("not a stage with one input"),
+        }
+    }
+
+    /// The topic it publishes, for a stage that publishes one.
+    pub const fn output(&self) -> Topic {
+        match self.publishes {
+            Some(t) => t,
+            None => panic!("not a stage with an output"),
+        }
+    }
+}
+
+pub const ACQUIRE: Ports = Ports {
+    stage: "acquire",
+    inputs: &[],
+    optional_inputs: &[],
+    publishes: Some(Topic::ArmState),
+};
+pub const FK: Ports = Ports {
+    stage: "fk",
+    inputs: &[Topic::ArmState],
+    optional_inputs: &[],
+    publishes: Some(Topic::ArmGeometry),
+};
+pub const DISTANCE: Ports = Ports {
+    stage: "distance",
+    inputs: &[Topic::ArmGeometry],
+    optional_inputs: &[],
+    publishes: Some(Topic::Clearance),
+};
+pub const INFER: Ports = Ports {
+    stage: "infer",
+    inputs: &[Topic::ArmState],
+    optional_inputs: &[],
+    publishes: Some(Topic::NeuralClearance),
+};
+pub const ALERT: Ports = Ports {
+    stage: "alert",
+    inputs: &[Topic::Clearance],
+    optional_inputs: &[Topic::NeuralClearance],
+    publishes: Some(Topic::Alert),
+};
+/// The recorder records every pipeline topic the run has (its RecordStatus is no pipeline
+/// topic: the supervisor reads it apart).
+pub const RECORD: Ports = Ports {
+    stage: "record",
+    inputs: &[],
+    optional_inputs: &[
+        Topic::ArmState,
+        Topic::ArmGeometry,
+        Topic::Clearance,
+        Topic::NeuralClearance,
+        Topic::Alert,
+    ],
+    publishes: None,
+};
+/// The operator page shows the arms, the distances, the neural estimate and the decision.
+pub const VIEW: Ports = Ports {
+    stage: "view",
+    inputs: &[],
+    optional_inputs: &[
+        Topic::ArmGeometry,
+        Topic::Clearance,
+        Topic::NeuralClearance,
+        Topic::Alert,
+    ],
+    publishes: None,
+};
+/// The simulated Gen3 arm (TCP/UDP on loopback, no iceoryx2 topic).
+pub const SIM_GEN3: Ports = Ports {
+    stage: "sim-gen3",
+    inputs: &[],
+    optional_inputs: &[],
+    publishes: None,
+};
+/// The simulated NDI tracker (TCP on loopback, no iceoryx2 topic).
+pub const SIM_NDI: Ports = Ports {
+    stage: "sim-ndi",
+    inputs: &[],
+    optional_inputs: &[],
+    publishes: None,
+};
+
+/// Every kind of stage the supervisor may start.
 pub const PORTS: &[Ports] = &[
-    Ports {
-        stage: "acquire",
-        inputs: &[],
-        optional_inputs: &[],
-        publishes: Some(Topic::ArmState),
-    },
-    Ports {
-        stage: "fk",
-        inputs: &[Topic::ArmState],
-        optional_inputs: &[],
-        publishes: Some(Topic::ArmGeometry),
-    },
-    Ports {
-        stage: "distance",
-        inputs: &[Topic::ArmGeometry],
-        optional_inputs: &[],
-        publishes: Some(Topic::Clearance),
-    },
-    Ports {
-        stage: "infer",
-        inputs: &[Topic::ArmState],
-        optional_inputs: &[],
-        publishes: Some(Topic::NeuralClearance),
-    },
-    Ports {
-        stage: "alert",
-        inputs: &[Topic::Clearance],
-        optional_inputs: &[Topic::NeuralClearance],
-        publishes: Some(Topic::Alert),
-    },
+    ACQUIRE, FK, DISTANCE, INFER, ALERT, RECORD, VIEW, SIM_GEN3, SIM_NDI,
 ];
 
-/// The ports of stage `stage` (its table's name), if it is one of the pipeline's own.
+/// The ports of the stage kind `stage` (`fk`).
 pub fn ports(stage: &str) -> Option<&'static Ports> {
     PORTS.iter().find(|p| p.stage == stage)
+}
+
+/// The ports of a binary of the pipeline (`clearance-fk`, or a path to it); None for any other.
+pub fn ports_of_binary(binary: &str) -> Option<&'static Ports> {
+    let file = std::path::Path::new(binary).file_name()?.to_str()?;
+    ports(file.strip_prefix("clearance-")?)
+}
+
+/// The names of the stage kinds, for messages.
+pub fn kinds() -> Vec<&'static str> {
+    PORTS.iter().map(|p| p.stage).collect()
 }
 
 #[cfg(test)]
@@ -267,5 +345,23 @@ mod tests {
         h.t_acquired_ns = 50;
         assert_eq!(h.publish_ns(), 50);
         assert!(h.reason_mut().is_none());
+    }
+
+    #[test]
+    fn the_registry_knows_each_binary_once_and_no_stage_publishes_health() {
+        let mut kinds = kinds();
+        kinds.sort();
+        kinds.dedup();
+        assert_eq!(kinds.len(), PORTS.len());
+        assert_eq!(ports_of_binary("/x/target/release/clearance-fk"), Some(&FK));
+        assert_eq!(ports_of_binary("clearance-sim-ndi"), Some(&SIM_NDI));
+        assert_eq!(ports_of_binary("clearance-supervisor"), None);
+        assert_eq!(ports_of_binary("/tmp/mock-publisher"), None);
+        for p in PORTS {
+            assert_ne!(p.publishes, Some(Topic::Health), "{}", p.stage);
+            assert!(!p.inputs.contains(&Topic::Health), "{}", p.stage);
+        }
+        assert_eq!(FK.input(), Topic::ArmState);
+        assert_eq!(DISTANCE.output(), Topic::Clearance);
     }
 }

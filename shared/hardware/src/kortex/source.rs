@@ -6,8 +6,8 @@
 //! ```toml
 //! [kortex]
 //! rate_hz = 1000            # ArmState rate
-//! arm_max_age_ms = 10       # an arm reading older than this is not served (set it to the
-//!                           # alert's staleness_limit_ms; see "The age of a sample" below)
+//! # arm_max_age_ms            # not set: an arm reading older than the staleness limit,
+//!                           # [alert] staleness_limit_ms, is not served ("The age of a sample")
 //! [[kortex.arm]]            # robot 1, then robot 2 (crate::kortex::ArmConfig)
 //! host = "192.168.1.10"
 //! [[kortex.arm]]
@@ -39,11 +39,13 @@
 //! from it against the one staleness limit (docs/alert.md), so a late arm reading is a counted
 //! notice while the decision stays within the limit, and a FAULT (`stale_input`) once it is
 //! older: never SAFE on data older than the limit, never a FAULT on data within it.
-//! `arm_max_age_ms` only says how long a reading is served at all: one older than it leaves its
-//! joints NaN (SOURCE_FAULT), and the sample keeps the reading's time, so it is stale as well.
-//! Set it to the staleness limit (the default, 10 ms): lower values turn a late reading into a
-//! FAULT before the system is blind (the false alarm issue 14 forbids), higher ones change no
-//! decision but serve older joints to the observers.
+//! How long a reading is served at all is the staleness limit itself, read from its one home,
+//! `[alert] staleness_limit_ms`: one older than it leaves its joints NaN (SOURCE_FAULT), and the
+//! sample keeps the reading's time, so it is stale as well. A lower limit would turn a late
+//! reading into a FAULT before the system is blind (the false alarm issue 14 forbids), a higher
+//! one changes no decision but serves older joints to the observers; so `arm_max_age_ms`, which
+//! once had to be set to the limit by hand, is derived: written with another value, it is an
+//! error ([`KortexSection::with_staleness_limit`]).
 
 use crate::base_pose::{BaseInvalid, BasePoseHold, Calibration};
 use crate::kortex::{ArmClient, ArmConfig, ArmReading, ArmStats, KortexError, PermanentError};
@@ -65,7 +67,9 @@ use thiserror::Error;
 #[serde(default, deny_unknown_fields)]
 pub struct KortexSection {
     pub rate_hz: f64,
-    pub arm_max_age_ms: f64,
+    /// The staleness limit ([`KortexSection::with_staleness_limit`]); None in a file that does
+    /// not write it (the stage sets it from `[alert]`).
+    pub arm_max_age_ms: Option<f64>,
     #[serde(rename = "arm")]
     pub arms: Vec<ArmConfig>,
     pub tracker: TrackerConfig,
@@ -75,7 +79,7 @@ impl Default for KortexSection {
     fn default() -> Self {
         KortexSection {
             rate_hz: 1000.0,
-            arm_max_age_ms: 10.0,
+            arm_max_age_ms: None,
             arms: Vec::new(),
             tracker: TrackerConfig::default(),
         }
@@ -141,6 +145,11 @@ pub enum KortexSetupError {
     BadCalibration(String),
     #[error("[kortex.tracker] mode = \"fixed\" needs base2 = {{ xyz = [..], rpy = [..] }}")]
     NoFixedBase,
+    #[error(
+        "[kortex] arm_max_age_ms = {set}: the age limit of an arm reading is the staleness limit, \
+         [alert] staleness_limit_ms = {limit}: remove the key (it is derived) or set the limit there"
+    )]
+    ArmMaxAge { set: f64, limit: u64 },
     #[error("[kortex.tracker] rom {path}: {source}")]
     Rom {
         path: PathBuf,
@@ -175,7 +184,25 @@ pub struct KortexSource {
     pub period: Duration,
 }
 
+/// The age limit of an arm reading where no staleness limit was given: the alert's default.
+pub const DEFAULT_ARM_MAX_AGE_MS: f64 = 10.0;
+
 impl KortexSection {
+    /// The section with `arm_max_age_ms` set to the staleness limit (`[alert]
+    /// staleness_limit_ms`, its one home); a file that writes another value is refused.
+    pub fn with_staleness_limit(mut self, limit_ms: u64) -> Result<Self, KortexSetupError> {
+        match self.arm_max_age_ms {
+            Some(set) if set != limit_ms as f64 => Err(KortexSetupError::ArmMaxAge {
+                set,
+                limit: limit_ms,
+            }),
+            _ => {
+                self.arm_max_age_ms = Some(limit_ms as f64);
+                Ok(self)
+            }
+        }
+    }
+
     /// What [`KortexSource::start`] refuses, checked without connecting to anything (the
     /// supervisor checks it at load, so that a wrong table is a config error, not a restart loop).
     pub fn check(&self) -> Result<(), KortexSetupError> {
@@ -274,7 +301,7 @@ impl KortexSource {
             base,
             base_t_ns,
             tracker_error,
-            arm_max_age_ns: (cfg.arm_max_age_ms * 1e6) as u64,
+            arm_max_age_ns: (cfg.arm_max_age_ms.unwrap_or(DEFAULT_ARM_MAX_AGE_MS) * 1e6) as u64,
             stop,
             threads,
             period,
@@ -655,7 +682,7 @@ mod tests {
         };
         let cfg = KortexSection {
             rate_hz: 500.0,
-            arm_max_age_ms: 50.0,
+            arm_max_age_ms: Some(50.0),
             arms: vec![arm(&a1), arm(&a2)],
             tracker: TrackerConfig {
                 host: "127.0.0.1".into(),
@@ -736,7 +763,7 @@ mod tests {
         .unwrap();
         let cfg = KortexSection {
             rate_hz: 500.0,
-            arm_max_age_ms: 50.0,
+            arm_max_age_ms: Some(50.0),
             arms: vec![arm(&a1), arm(&a2)],
             tracker: TrackerConfig {
                 host: "127.0.0.1".into(),
@@ -776,7 +803,7 @@ mod tests {
         wrong.permanent_backoff_max_ms = 400;
         let cfg = KortexSection {
             rate_hz: 500.0,
-            arm_max_age_ms: 50.0,
+            arm_max_age_ms: Some(50.0),
             arms: vec![wrong, arm(&a2)],
             tracker: TrackerConfig {
                 host: "no-such-host.invalid".into(),
@@ -924,5 +951,28 @@ mod tests {
         };
         let e = KortexSource::start(&cfg).err().unwrap();
         assert!(e.to_string().contains("calibration"), "{e}");
+    }
+
+    #[test]
+    fn the_arm_age_limit_is_the_staleness_limit() {
+        let derived = KortexSection::default().with_staleness_limit(25).unwrap();
+        assert_eq!(derived.arm_max_age_ms, Some(25.0));
+        let same = KortexSection {
+            arm_max_age_ms: Some(25.0),
+            ..Default::default()
+        };
+        assert_eq!(
+            same.with_staleness_limit(25).unwrap().arm_max_age_ms,
+            Some(25.0)
+        );
+        let other = KortexSection {
+            arm_max_age_ms: Some(5.0),
+            ..Default::default()
+        };
+        let e = other.with_staleness_limit(10).unwrap_err().to_string();
+        assert!(
+            e.contains("arm_max_age_ms = 5") && e.contains("staleness_limit_ms = 10"),
+            "{e}"
+        );
     }
 }
