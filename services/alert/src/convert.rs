@@ -41,7 +41,7 @@ pub fn neural(n: &NeuralClearance) -> NeuralInput {
         t_acquired_ns: n.t_acquired_ns,
         distance_m: n.predicted_m,
         valid: n.is_valid(),
-        extrapolated: n.extrapolated().map(|(m, h)| (m, u64::from(h))),
+        extrapolated: n.extrapolated(),
     }
 }
 

@@ -258,7 +258,6 @@ impl Stage for InferStage {
                 n.flags = VALID;
                 if let Some(e) = ahead.filter(|e| e.is_finite()) {
                     n.extrapolated_m = e;
-                    n.horizon_ms = self.horizon_ms;
                     n.flags |= EXTRAPOLATED_VALID;
                 }
             }

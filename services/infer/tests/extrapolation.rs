@@ -28,10 +28,9 @@ fn the_extrapolated_estimate_is_the_network_on_the_extrapolated_configuration() 
     for s in states.iter().step_by(97) {
         let n = infer.process(s);
         assert!(n.is_valid());
-        let (e, h) = n
+        let e = n
             .extrapolated()
             .expect("valid velocities: an extrapolated estimate");
-        assert_eq!(h, 160);
         let q = extrapolate(&s.q, &s.dq, 0.16);
         let q1: [f64; 7] = q[..7].try_into().unwrap();
         let q2: [f64; 7] = q[7..].try_into().unwrap();
@@ -102,8 +101,21 @@ fn no_extrapolation_without_valid_velocities_or_horizon() {
             .extrapolated(),
         None
     );
-    let n = stage(&InferConfig::default())
-        .with_horizon_ms(250)
-        .process(&s);
-    assert_eq!(n.extrapolated().map(|x| x.1), Some(250));
+    // Another horizon: the network on the configuration that far ahead.
+    let mut at_250 = stage(&InferConfig::default()).with_horizon_ms(250);
+    assert_eq!(at_250.horizon_ms(), 250);
+    let e = at_250
+        .process(&s)
+        .extrapolated()
+        .expect("an extrapolated estimate");
+    let q = extrapolate(&s.q, &s.dq, 0.25);
+    let model = clearance_neural::Model::load(clearance_neural::default_model_path()).unwrap();
+    let want = model
+        .predict(
+            &q[..7].try_into().unwrap(),
+            &q[7..].try_into().unwrap(),
+            &s.base2.to_base_pose(),
+        )
+        .unwrap();
+    assert!((e - want).abs() < 1e-5, "{e} vs {want}");
 }

@@ -82,9 +82,9 @@ pub struct NeuralInput {
     /// Estimated axis-to-axis minimum distance (m).
     pub distance_m: f64,
     pub valid: bool,
-    /// The network's estimate at the extrapolated configuration `q + q_dot x horizon` (m) and
-    /// that horizon (ms): its own prediction, fused only for the policy's `horizon_ms`.
-    pub extrapolated: Option<(f64, u64)>,
+    /// The network's estimate at the extrapolated configuration `q + q_dot x horizon` (m): its
+    /// own prediction, for the policy's `horizon_ms` (infer reads it from `[alert]` too).
+    pub extrapolated: Option<f64>,
 }
 
 /// What Health says about the pipeline.
@@ -196,8 +196,6 @@ pub struct Counters {
     pub prediction_unavailable: u64,
     /// Fused neural estimates that carried the network's own prediction over the horizon.
     pub neural_predictions: u64,
-    /// Neural predictions ignored because they were made for another horizon than `horizon_ms`.
-    pub neural_prediction_mismatched: u64,
 }
 
 /// The part of the state that a sample changes; copied to decide a sample again.
@@ -561,18 +559,11 @@ impl Policy {
         self.external_step(Reasons::NONE, t_ns, DecisionSource::Deadline)
     }
 
-    /// The network's own prediction carried by a neural estimate, when the prediction is on, it
-    /// was made for this policy's horizon and it is a distance (finite, not negative).
-    fn neural_prediction(&mut self, n: &NeuralInput) -> Option<f64> {
-        let (e, horizon_ms) = n.extrapolated?;
-        if self.config.horizon_ms == 0 {
-            return None;
-        }
-        if horizon_ms != self.config.horizon_ms {
-            self.counters.neural_prediction_mismatched += 1;
-            return None;
-        }
-        (e.is_finite() && e >= 0.0).then_some(e)
+    /// The network's own prediction carried by a neural estimate, when the prediction is on and
+    /// it is a distance (finite, not negative).
+    fn neural_prediction(&self, n: &NeuralInput) -> Option<f64> {
+        let e = n.extrapolated?;
+        (self.config.horizon_ms > 0 && e.is_finite() && e >= 0.0).then_some(e)
     }
 
     /// The prediction of a sample: none when the prediction is off, the sample's distances are

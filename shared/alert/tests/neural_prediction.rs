@@ -13,13 +13,13 @@ use std::collections::BTreeMap;
 mod common;
 use common::{sample as input, MS};
 
-fn neural(seq: u64, d: f64, ext: Option<f64>, horizon_ms: u64) -> NeuralInput {
+fn neural(seq: u64, d: f64, ext: Option<f64>) -> NeuralInput {
     NeuralInput {
         seq,
         t_acquired_ns: seq * MS,
         distance_m: d,
         valid: true,
-        extrapolated: ext.map(|e| (e, horizon_ms)),
+        extrapolated: ext,
     }
 }
 
@@ -52,11 +52,11 @@ fn decide(p: &mut Policy, seq: u64, axis: f64, n: NeuralInput) -> clearance_aler
 fn the_networks_prediction_warns_with_hysteresis_and_hold_and_never_lowers() {
     let mut p = Policy::new(config(3, 160), 0);
     // Far apart, not closing by the rates; the network's extrapolation says 0.25 m: SAFE.
-    let d = decide(&mut p, 1, 0.5, neural(1, 0.5, Some(0.25), 160));
+    let d = decide(&mut p, 1, 0.5, neural(1, 0.5, Some(0.25)));
     assert_eq!(d.state, AlertState::Safe);
     assert_eq!(d.neural_predicted_m, Some(0.25));
     // The network predicts 0.19 m at the horizon: WARNING, predicted_below, nothing else.
-    let d = decide(&mut p, 2, 0.5, neural(2, 0.5, Some(0.19), 160));
+    let d = decide(&mut p, 2, 0.5, neural(2, 0.5, Some(0.19)));
     assert_eq!(
         (d.state, d.active),
         (AlertState::Warning, Reasons::PREDICTED_BELOW)
@@ -71,11 +71,11 @@ fn the_networks_prediction_warns_with_hysteresis_and_hold_and_never_lowers() {
         "the analytical prediction is logged beside it"
     );
     // 0.21 m: inside the hysteresis band, still below.
-    let d = decide(&mut p, 3, 0.5, neural(3, 0.5, Some(0.21), 160));
+    let d = decide(&mut p, 3, 0.5, neural(3, 0.5, Some(0.21)));
     assert_eq!(d.active, Reasons::PREDICTED_BELOW);
     // 0.23 m: clear; the state is held for hold_samples (3).
     let states: Vec<AlertState> = (4..=7)
-        .map(|seq| decide(&mut p, seq, 0.5, neural(seq, 0.5, Some(0.23), 160)).state)
+        .map(|seq| decide(&mut p, seq, 0.5, neural(seq, 0.5, Some(0.23))).state)
         .collect();
     assert_eq!(
         states,
@@ -87,10 +87,10 @@ fn the_networks_prediction_warns_with_hysteresis_and_hold_and_never_lowers() {
         ]
     );
     // 0.21 m after it cleared: above the warning level, so no warning (hysteresis).
-    let d = decide(&mut p, 8, 0.5, neural(8, 0.5, Some(0.21), 160));
+    let d = decide(&mut p, 8, 0.5, neural(8, 0.5, Some(0.21)));
     assert_eq!(d.state, AlertState::Safe);
     // The arms below the threshold while the network predicts them apart: still WARNING.
-    let d = decide(&mut p, 9, 0.15, neural(9, 0.15, Some(0.5), 160));
+    let d = decide(&mut p, 9, 0.15, neural(9, 0.15, Some(0.5)));
     assert_eq!(d.state, AlertState::Warning);
     assert!(d
         .active
@@ -98,19 +98,13 @@ fn the_networks_prediction_warns_with_hysteresis_and_hold_and_never_lowers() {
     assert_eq!(p.counters().neural_predictions, 9);
 }
 
+/// The network's prediction is for the alert's own horizon (both read `[alert] horizon_ms`):
+/// nothing on the wire to compare. What is not a distance is not fused.
 #[test]
-fn a_prediction_for_another_horizon_or_not_a_distance_is_not_fused() {
+fn a_prediction_that_is_not_a_distance_is_not_fused() {
     let mut p = Policy::new(config(0, 160), 0);
-    let d = decide(&mut p, 1, 0.5, neural(1, 0.5, Some(0.05), 100));
-    assert_eq!(
-        d.state,
-        AlertState::Safe,
-        "made for 100 ms, the alert predicts 160 ms"
-    );
-    assert_eq!(d.neural_predicted_m, None);
-    assert_eq!(p.counters().neural_prediction_mismatched, 1);
-    for (seq, e) in [(2, f64::NAN), (3, -0.01), (4, f64::NEG_INFINITY)] {
-        let d = decide(&mut p, seq, 0.5, neural(seq, 0.5, Some(e), 160));
+    for (seq, e) in [(1, f64::NAN), (2, -0.01), (3, f64::NEG_INFINITY)] {
+        let d = decide(&mut p, seq, 0.5, neural(seq, 0.5, Some(e)));
         assert_eq!(
             (d.state, d.neural_predicted_m),
             (AlertState::Safe, None),
@@ -120,9 +114,9 @@ fn a_prediction_for_another_horizon_or_not_a_distance_is_not_fused() {
     assert_eq!(p.counters().neural_predictions, 0);
     // Horizon 0: the prediction is off, the network's too.
     let mut p = Policy::new(config(0, 0), 0);
-    let d = decide(&mut p, 1, 0.5, neural(1, 0.5, Some(0.05), 160));
-    assert_eq!(d.state, AlertState::Safe);
-    assert_eq!(p.counters().neural_prediction_mismatched, 0);
+    let d = decide(&mut p, 1, 0.5, neural(1, 0.5, Some(0.05)));
+    assert_eq!((d.state, d.neural_predicted_m), (AlertState::Safe, None));
+    assert_eq!(p.counters().neural_predictions, 0);
 }
 
 #[test]
@@ -136,7 +130,7 @@ fn a_late_neural_prediction_raises_the_provisional_decision() {
     assert!(d.provisional);
     assert_eq!(d.state, AlertState::Safe);
     let raised = p
-        .on_neural(neural(1, 0.5, Some(0.1), 160), MS + 300_000)
+        .on_neural(neural(1, 0.5, Some(0.1)), MS + 300_000)
         .unwrap();
     assert_eq!(raised.state, AlertState::Warning);
     assert_eq!(raised.active, Reasons::PREDICTED_BELOW);
@@ -144,7 +138,7 @@ fn a_late_neural_prediction_raises_the_provisional_decision() {
     let d = p.on_analytical_with_rate(input(2, 0.5), rate, 2 * MS);
     assert!(d.provisional);
     let late = 2 * MS + p.config().neural_budget_us * 1000 + 1;
-    assert!(p.on_neural(neural(2, 0.5, Some(0.1), 160), late).is_none());
+    assert!(p.on_neural(neural(2, 0.5, Some(0.1)), late).is_none());
     assert_eq!(p.counters().neural_late, 1);
 }
 
@@ -175,7 +169,7 @@ fn offline(samples: &[Sample], with: bool) -> Vec<OfflineSample> {
         .map(|(i, &(axis, r, nn, has_rate, _))| {
             let seq = i as u64 + 1;
             OfflineSample {
-                neural: nn.map(|(d, e)| neural(seq, d, e.filter(|_| with), 160)),
+                neural: nn.map(|(d, e)| neural(seq, d, e.filter(|_| with))),
                 t_ns: seq * MS + 100_000,
                 rate: has_rate.then_some(RateInput {
                     axis_m_s: r,

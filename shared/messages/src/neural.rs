@@ -28,13 +28,14 @@ pub struct NeuralClearance {
     /// [`crate::reason`] bits.
     pub reason: u32,
     /// The network's estimate at the extrapolated configuration `q + q_dot x horizon_ms`
-    /// (limited joints held at their limits), metres: its own prediction of the axis distance
+    /// (limited joints held at their limits; the horizon is `[alert] horizon_ms`, which infer
+    /// and the alert read from that one place), metres: its own prediction of the axis distance
     /// `horizon_ms` ahead, the second opinion of the alert's predicted distance; meaningful
     /// only with [`EXTRAPOLATED_VALID`].
     pub extrapolated_m: f64,
-    /// The horizon of `extrapolated_m` (ms); 0 = none computed.
-    pub horizon_ms: u32,
-    pub _pad_end: [u8; 4],
+    /// Where the horizon (ms, u32) was sent until the horizon had one home: zero now, kept so
+    /// that the size and layout stay those of the recordings made before.
+    pub _pad_end: [u8; 8],
 }
 
 impl NeuralClearance {
@@ -49,8 +50,7 @@ impl NeuralClearance {
             flags: 0,
             reason,
             extrapolated_m: f64::NAN,
-            horizon_ms: 0,
-            _pad_end: [0; 4],
+            _pad_end: [0; 8],
         }
     }
 
@@ -58,16 +58,26 @@ impl NeuralClearance {
         self.flags & VALID != 0 && self.reason & crate::reason::BLOCKING == 0
     }
 
-    /// The network's prediction at the horizon: `(extrapolated_m, horizon_ms)` when valid.
-    pub fn extrapolated(&self) -> Option<(f64, u32)> {
-        (self.is_valid()
-            && self.flags & EXTRAPOLATED_VALID != 0
-            && self.horizon_ms > 0
-            && self.extrapolated_m.is_finite())
-        .then_some((self.extrapolated_m, self.horizon_ms))
+    /// The network's prediction at the horizon, `extrapolated_m`, when valid.
+    pub fn extrapolated(&self) -> Option<f64> {
+        (self.is_valid() && self.flags & EXTRAPOLATED_VALID != 0 && self.extrapolated_m.is_finite())
+            .then_some(self.extrapolated_m)
     }
 
     pub fn model_name(&self) -> &str {
         crate::str_of(&self.model_name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The horizon's old place is padding: the size and alignment of the recordings before.
+    #[test]
+    fn the_layout_is_unchanged() {
+        assert_eq!(std::mem::size_of::<NeuralClearance>(), 128);
+        assert_eq!(std::mem::align_of::<NeuralClearance>(), 8);
+        assert_eq!(std::mem::offset_of!(NeuralClearance, _pad_end), 120);
     }
 }

@@ -174,7 +174,6 @@ struct NeuralOut<'a> {
     reason: u32,
     valid: bool,
     extrapolated_m: f64,
-    horizon_ms: u32,
 }
 
 pub fn neural(n: &NeuralClearance, out: &mut Vec<u8>) {
@@ -189,7 +188,6 @@ pub fn neural(n: &NeuralClearance, out: &mut Vec<u8>) {
         reason: n.reason,
         valid: n.is_valid(),
         extrapolated_m: n.extrapolated_m,
-        horizon_ms: n.horizon_ms,
     };
     write(out, &v);
 }
@@ -546,7 +544,6 @@ pub fn neural_schema() -> String {
             ("reason", int()),
             ("valid", boolean()),
             ("extrapolated_m", num()),
-            ("horizon_ms", int()),
         ]),
     )
 }
