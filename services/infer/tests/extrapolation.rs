@@ -76,7 +76,7 @@ fn no_extrapolation_without_valid_velocities_or_horizon() {
     );
     assert!(n.predicted_m.is_finite());
     assert_eq!(n.extrapolated(), None);
-    assert!(n.extrapolated_m.is_nan() && n.horizon_ms == 0);
+    assert!(n.extrapolated_m.is_nan() && n.extrapolated().is_none());
 
     // Implausible velocities (beyond the Gen3's limits x the plausibility factor): the same.
     s.dq[3] = 30.0;

@@ -89,8 +89,8 @@ fn infer_process_predicts_every_sample() {
                 let want = offline.process(s);
                 assert_eq!(n.predicted_m, want.predicted_m);
                 assert!(n.predicted_m.is_finite());
-                // The network's own prediction at the alert's default horizon, as offline.
-                assert_eq!(n.horizon_ms, 160, "seq {}", s.seq);
+                // The network's own prediction at the alert's default horizon (read from
+                // [alert], not sent), as offline.
                 assert_eq!(n.extrapolated_m.to_bits(), want.extrapolated_m.to_bits());
                 assert!(n.extrapolated().is_some(), "seq {}", s.seq);
             } else {
