@@ -114,7 +114,7 @@ fn no_extrapolation_without_valid_velocities_or_horizon() {
         .predict(
             &q[..7].try_into().unwrap(),
             &q[7..].try_into().unwrap(),
-            &s.base2.to_base_pose(),
+            &clearance_kinematics::BasePose::from(s.base2),
         )
         .unwrap();
     assert!((e - want).abs() < 1e-5, "{e} vs {want}");

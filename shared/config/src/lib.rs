@@ -66,7 +66,7 @@ pub fn check_alert(doc: &Document) -> Result<stages::AlertConfig, ConfigError> {
 
 /// `[alert]` of the pipeline file `path` (the home of the parameters several processes need),
 /// read strictly and validated as the alert reads it; its defaults where the file has none.
-pub fn load_alert(path: &Path) -> Result<clearance_alert::AlertConfig, ConfigError> {
+pub fn load_alert(path: &Path) -> Result<stages::AlertConfig, ConfigError> {
     let doc = Document::load(path)?;
     doc.check_tables(TABLES)?;
     check_alert(&doc)
@@ -201,7 +201,7 @@ mod tests {
         );
         assert_eq!(
             read("[fk]\n").unwrap(),
-            clearance_alert::AlertConfig::default()
+            stages::AlertConfig::default()
         );
         let e = read("[alert]\nwarn_axs_m = 0.3\n").unwrap_err();
         assert_eq!(e.suggestion.as_deref(), Some("warn_axis_m"), "{e}");
