@@ -372,6 +372,7 @@ mod tests {
             prediction: None,
             neural_predicted_m: None,
             hold_left: 120,
+            clearing: clearance_alert::Reasons::NONE,
         };
         let a = alert(&d, Stamps::default());
         assert!(a.time_to_threshold_s.is_nan() && a.estimates & estimates::PREDICTION == 0);

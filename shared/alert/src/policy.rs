@@ -142,6 +142,9 @@ pub struct Decision {
     /// While the state is held (`state > active.state()`: what raised it no longer holds), the
     /// fresh samples without such a reason still needed before it may drop; 0 otherwise.
     pub hold_left: u32,
+    /// The warning reasons active only through their hysteresis: the estimate is back at or
+    /// above its warning level but not yet at its clearing level.
+    pub clearing: Reasons,
 }
 
 /// One change of the final state: a line of the event log.
@@ -306,6 +309,7 @@ impl Policy {
             prediction: None,
             neural_predicted_m: None,
             hold_left: 0,
+            clearing: Reasons::NONE,
         };
         Policy {
             surface_clear_m: config.surface_clear_m(),
@@ -658,16 +662,19 @@ impl Policy {
         let cfg = &self.config;
         let core = &mut self.core;
         let mut active = external;
+        let mut clearing = Reasons::NONE;
         let analytical_ok = !external.intersects(Reasons::INVALID_DATA);
 
         if analytical_ok {
             let axis = a.axis_m < cfg.warn_axis_m
                 || (core.below.contains(Reasons::AXIS_BELOW) && a.axis_m < cfg.clear_axis_m);
             core.below.set(Reasons::AXIS_BELOW, axis);
+            clearing.set(Reasons::AXIS_BELOW, axis && a.axis_m >= cfg.warn_axis_m);
             if let (Some(warn), Some(clear)) = (cfg.warn_surface_m, self.surface_clear_m) {
                 let surface = a.surface_m < warn
                     || (core.below.contains(Reasons::SURFACE_BELOW) && a.surface_m < clear);
                 core.below.set(Reasons::SURFACE_BELOW, surface);
+                clearing.set(Reasons::SURFACE_BELOW, surface && a.surface_m >= warn);
             }
             active |= core.below & (Reasons::AXIS_BELOW | Reasons::SURFACE_BELOW);
         }
@@ -682,26 +689,34 @@ impl Policy {
         };
         core.below.set(Reasons::MESH_BELOW, mesh_below);
         active.set(Reasons::MESH_BELOW, mesh_below);
+        let mesh_warn = self.mesh_levels.map(|(warn, _)| warn);
+        clearing.set(
+            Reasons::MESH_BELOW,
+            mesh_below && mesh.zip(mesh_warn).is_some_and(|(m, warn)| m >= warn),
+        );
 
         // The predicted distances against the same thresholds and hysteresis: one more warning
         // reason, so the prediction can raise the state and never lower it.
-        let predicted = match prediction {
+        // (below, below the warning level itself rather than only within the hysteresis)
+        let (predicted, predicted_below_warn) = match prediction {
             Some(p) if analytical_ok => {
                 let held = core.below.contains(Reasons::PREDICTED_BELOW);
-                let axis = p.predicted_axis_m < cfg.warn_axis_m
-                    || (held && p.predicted_axis_m < cfg.clear_axis_m);
-                let surface = match (cfg.warn_surface_m, self.surface_clear_m) {
+                let axis_warn = p.predicted_axis_m < cfg.warn_axis_m;
+                let axis = axis_warn || (held && p.predicted_axis_m < cfg.clear_axis_m);
+                let (surface_warn, surface) = match (cfg.warn_surface_m, self.surface_clear_m) {
                     (Some(warn), Some(clear)) => {
-                        p.predicted_surface_m < warn || (held && p.predicted_surface_m < clear)
+                        let w = p.predicted_surface_m < warn;
+                        (w, w || (held && p.predicted_surface_m < clear))
                     }
-                    _ => false,
+                    _ => (false, false),
                 };
-                axis || surface
+                (axis || surface, axis_warn || surface_warn)
             }
-            _ => false,
+            _ => (false, false),
         };
         core.below.set(Reasons::PREDICTED_BELOW, predicted);
         active.set(Reasons::PREDICTED_BELOW, predicted);
+        clearing.set(Reasons::PREDICTED_BELOW, predicted && !predicted_below_warn);
 
         // The runs as they stood before this sample count too, so that a fused estimate never
         // clears a reason the provisional decision had.
@@ -720,12 +735,18 @@ impl Policy {
                 core.below.set(NEURAL_PREDICTED_LATCH, ahead);
                 if ahead {
                     active |= Reasons::PREDICTED_BELOW;
+                    if ext.is_some_and(|e| e < cfg.warn_axis_m) {
+                        clearing.set(Reasons::PREDICTED_BELOW, false);
+                    } else if !predicted {
+                        clearing |= Reasons::PREDICTED_BELOW;
+                    }
                 }
                 neural_predicted_m = ext;
                 let below = n < cfg.warn_axis_m
                     || (core.below.contains(Reasons::NEURAL_BELOW) && n < cfg.clear_axis_m);
                 core.below.set(Reasons::NEURAL_BELOW, below);
                 active.set(Reasons::NEURAL_BELOW, below);
+                clearing.set(Reasons::NEURAL_BELOW, below && n >= cfg.warn_axis_m);
                 if analytical_ok && (a.axis_m - n).abs() > cfg.disagreement_m {
                     core.disagree_run = core.disagree_run.saturating_add(1);
                 } else if analytical_ok {
@@ -766,6 +787,7 @@ impl Policy {
             prediction,
             neural_predicted_m,
             hold_left,
+            clearing,
         }
     }
 
@@ -786,6 +808,7 @@ impl Policy {
             t_ns,
             state,
             hold_left: hold_left(&self.core, &self.config, active),
+            clearing: Reasons::NONE,
             reasons: active | self.core.cause,
             active,
             source,

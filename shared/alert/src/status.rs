@@ -4,6 +4,7 @@
 
 use crate::config::StatusMode;
 use crate::policy::{Counters, Decision, Prediction};
+use crate::reasons::{AlertState, Reasons};
 use crate::sound::Silence;
 use std::io::Write;
 
@@ -66,10 +67,26 @@ fn prediction(p: Option<Prediction>) -> String {
     }
 }
 
+const CLEARING: &str = "clearing: above the warning level, not yet at the clearing level";
+
 /// The state's reasons in words. A held state says what holds it (the hold time, in ms at the
 /// interval's sample rate) instead of the reasons that raised it and no longer hold.
+/// A WARNING kept only by the hysteresis (every warning reason back above its warning level,
+/// not yet at its clearing level) says so too.
 fn reasons_in_words(d: &Decision, rate_hz: f64) -> String {
     if d.state <= d.active.state() || d.hold_left == 0 {
+        let warning = d.active & Reasons::WARNING_MASK;
+        let only_clearing = !warning.is_empty()
+            && d.clearing.contains(warning)
+            && !d.active.intersects(Reasons::FAULT_MASK);
+        if d.state == AlertState::Warning && only_clearing {
+            let rest = d.active & Reasons::NOTICE_MASK;
+            return if rest.is_empty() {
+                CLEARING.into()
+            } else {
+                format!("{CLEARING}; {}", rest.words())
+            };
+        }
         return d.reasons.words();
     }
     let hold = if rate_hz >= 1.0 {
@@ -412,7 +429,6 @@ impl<W: Write> StatusLine<W> {
 mod tests {
     use super::*;
     use crate::policy::DecisionSource;
-    use crate::reasons::{AlertState, Reasons};
 
     fn decision(state: AlertState, neural: Option<f64>) -> Decision {
         Decision {
@@ -433,6 +449,7 @@ mod tests {
             prediction: None,
             neural_predicted_m: None,
             hold_left: 0,
+            clearing: Reasons::NONE,
         }
     }
 
@@ -549,6 +566,36 @@ mod tests {
         );
         s.rate_hz = 0.0;
         assert!(format_status(&s).starts_with("WARNING  holding: clear for 120 samples more;"));
+    }
+
+    #[test]
+    fn a_warning_kept_by_the_hysteresis_says_it_is_clearing() {
+        // Back above the warning level (0.213 m), below the clearing level: "too close" would
+        // read wrong; the line says what keeps the WARNING.
+        let mut s = busy();
+        s.decision.reasons = Reasons::AXIS_BELOW | Reasons::PREDICTED_BELOW;
+        s.decision.active = s.decision.reasons;
+        s.decision.clearing = s.decision.reasons;
+        s.decision.axis_m = 0.213;
+        let line = format_status(&s);
+        assert!(
+            line.starts_with(&format!("WARNING  {CLEARING} | axis 0.213")),
+            "{line}"
+        );
+        assert!(!line.contains("too close"), "{line}");
+        s.decision.active |= Reasons::MISSED_BUDGET;
+        let line = format_status(&s);
+        assert!(
+            line.starts_with(&format!("WARNING  {CLEARING}; late sample |")),
+            "{line}"
+        );
+        // One reason truly below its level: the reasons are said as they are.
+        s.decision.clearing = Reasons::PREDICTED_BELOW;
+        assert!(
+            format_status(&s).contains("too close"),
+            "{}",
+            format_status(&s)
+        );
     }
 
     #[test]

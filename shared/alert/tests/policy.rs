@@ -102,6 +102,20 @@ fn a_held_state_says_how_many_clean_samples_it_still_needs() {
 }
 
 #[test]
+fn a_warning_within_the_hysteresis_is_marked_clearing() {
+    let mut p = safe_policy(config());
+    // 0.19 is below the warning level; 0.21 and 0.215 only within the hysteresis (0.20-0.22);
+    // 0.195 below again; 0.23 clear (held, no reason active).
+    let mut clearing = Vec::new();
+    for (i, axis) in [0.19, 0.21, 0.215, 0.195, 0.23].into_iter().enumerate() {
+        let seq = 3 + i as u64;
+        let d = p.on_analytical(sample(seq, axis), seq * MS + 100_000);
+        clearing.push(d.clearing.contains(Reasons::AXIS_BELOW));
+    }
+    assert_eq!(clearing, [false, true, true, false, false]);
+}
+
+#[test]
 fn a_dip_during_the_hold_restarts_it() {
     let mut p = safe_policy(config());
     let got = states(&mut p, 3, &[0.1, 0.3, 0.3, 0.19, 0.3, 0.3, 0.3]);

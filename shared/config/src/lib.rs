@@ -199,10 +199,7 @@ mod tests {
             (a.horizon_ms, a.staleness_limit_ms, a.warn_axis_m),
             (250, 20, 0.15)
         );
-        assert_eq!(
-            read("[fk]\n").unwrap(),
-            stages::AlertConfig::default()
-        );
+        assert_eq!(read("[fk]\n").unwrap(), stages::AlertConfig::default());
         let e = read("[alert]\nwarn_axs_m = 0.3\n").unwrap_err();
         assert_eq!(e.suggestion.as_deref(), Some("warn_axis_m"), "{e}");
         let e = read("[alert]\nwarn_axis_m = 0.3\n").unwrap_err();
