@@ -79,6 +79,9 @@ fn a_supervised_run_is_recorded_whole_and_its_replay_reproduces_the_alert_log() 
             c["schema"].as_str().unwrap().starts_with("clearance."),
             "{c}"
         );
+        if topic == services::ALARM_PAUSE {
+            continue; // its channel is there; no one asked for a pause in this run
+        }
         assert_eq!(py["topics"][topic]["log_time_monotonic"], true, "{topic}");
     }
     assert_eq!(

@@ -2,6 +2,13 @@
 //! the analytical input and an interval tick), Alert out, and the event log, the sound sink and
 //! the status line driven from the policy's decisions and transitions.
 //!
+//! What sounds is the annunciator's ([`clearance_alert::Annunciator`]), told every decision: the
+//! priority's signal on each change of it, the audio pause (requests on `clearance/alarm_pause`,
+//! polled: an operator control never wakes the stage, it is read on every wake-up and the tick)
+//! and the escalation of an unanswered WARNING. It never touches a decision: the Alert topic and
+//! the log's transitions are the policy's alone. Its state goes out on `clearance/alarm_audio`
+//! (the page's and `--pause`'s countdown) and its events into the event log.
+//!
 //! The neural estimate never wakes the stage: it is read (without a system call) before each
 //! analytical sample is decided and at every other wake-up (tick, deadline, Health). Its arrival
 //! thus never preempts the analytical path, which runs at lower priorities on the same CPU
@@ -13,11 +20,16 @@
 use crate::convert;
 use anyhow::{Context, Result};
 use clearance_alert::status::StatusLine;
-use clearance_alert::{AlertConfig, Counters, Decision, DecisionSource, EventLog, Policy};
-use clearance_messages::{
-    monotonic_ns, services, Alert, Clearance, Health, NeuralClearance, Stage, Stamps,
+use clearance_alert::{
+    AlarmSignal, AlertConfig, Annunciator, AnnunciatorConfig, AnnunciatorEvent, Counters,
+    Decision, DecisionSource, EventLog, Policy,
 };
-use clearance_runtime::{run_sink, Inputs, Output, Shutdown, SinkInput};
+use clearance_messages::alarm::answer;
+use clearance_messages::{
+    monotonic_ns, services, AlarmAudio, AlarmPause, Alert, Clearance, Health, NeuralClearance,
+    Stage, Stamps,
+};
+use clearance_runtime::{run_sink, Inputs, Output, PolledInput, Shutdown, SinkInput};
 use iceoryx2::prelude::*;
 use std::io::{IsTerminal, Stdout};
 use std::time::Duration;
@@ -27,6 +39,9 @@ use std::time::Duration;
 pub struct Summary {
     pub alerts_published: u64,
     pub transitions: u64,
+    /// Audio pause requests taken, and the pauses they began.
+    pub pause_requests: u64,
+    pub pauses: u64,
     /// Clearance samples found on the re-arm check (its silent staleness check), not by a
     /// wake-up: a lost notification, or one no sooner than the check (a stalled vCPU wakes to
     /// both).
@@ -47,7 +62,19 @@ struct Fusion {
     log_failed: bool,
     status: StatusLine<Stdout>,
     summary: Summary,
+    /// What sounds: the annunciator, and the signal the sink was last told.
+    annunciator: Annunciator,
+    /// Set by the first transition (out of the start-up FAULT): nothing sounds before it.
+    armed: bool,
+    sounding: AlarmSignal,
+    audio_out: Output<ipc::Service, AlarmAudio>,
+    audio: AlarmAudio,
+    audio_published_ns: u64,
 }
+
+/// `clearance/alarm_audio` goes out on every change and at least this often (ns): the page's
+/// countdown and `--pause`'s answer.
+const AUDIO_EVERY_NS: u64 = 250_000_000;
 
 impl Fusion {
     /// A decision on a sample carries that sample's stamps; one on a deadline or on Health
@@ -67,6 +94,112 @@ impl Fusion {
         alert.stamps.set(Stage::Alert, monotonic_ns());
         self.out.publish(alert)?;
         self.summary.alerts_published += 1;
+        // Every decision reaches the annunciator, so that a change of priority (a brief
+        // contact among them) sounds at once, whatever the wake-up drains with it. The start-up
+        // FAULT (no data yet) is shown, not sounded: the first transition arms the sound.
+        self.armed |= d.state != clearance_alert::AlertState::Fault;
+        if self.armed {
+            self.annunciator.update(d.condition(), d.t_ns);
+            self.sound();
+        }
+        Ok(())
+    }
+
+    /// Tell the sink the annunciator's signal when it changed (a sink loops a signal by itself:
+    /// its burst, then the interburst silence of its priority, while it lasts).
+    fn sound(&mut self) {
+        let signal = self.annunciator.signal();
+        if signal != self.sounding {
+            self.sounding = signal;
+            self.sink.play(signal);
+        }
+    }
+
+    /// An operator's audio pause request (the page's button or `--pause`).
+    fn pause(&mut self, p: &AlarmPause, now: u64) {
+        self.summary.pause_requests += 1;
+        // What the annunciator said before belongs to no requester.
+        self.log_events(None);
+        let asked = (p.seconds > 0).then(|| u64::from(p.seconds) * 1_000_000_000);
+        let until = self.annunciator.pause(now, asked);
+        let by = format!("{} (pid {})", p.requester(), p.requester_pid);
+        match until {
+            Some(until) => {
+                self.summary.pauses += 1;
+                tracing::warn!(
+                    by = %by,
+                    seconds = until.saturating_sub(now).div_ceil(1_000_000_000),
+                    "audio paused: the alarm is silent, the decision and the display unchanged"
+                );
+            }
+            None => tracing::info!(by = %by, "audio pause asked while nothing sounds: ignored"),
+        }
+        self.log_events(Some(&by));
+        self.audio.request_pid = p.requester_pid;
+        self.audio.request_seq = p.seq;
+        self.audio.answer = if until.is_some() {
+            answer::PAUSED
+        } else {
+            answer::NOTHING_TO_PAUSE
+        };
+        self.sound();
+    }
+
+    /// The annunciator's events into the event log (and the stage's log).
+    fn log_events(&mut self, requester: Option<&str>) {
+        for e in self.annunciator.take_events() {
+            match e {
+                AnnunciatorEvent::AudioPauseEnded { why, .. } => {
+                    tracing::info!(?why, "audio pause ended: the alarm sounds again")
+                }
+                AnnunciatorEvent::Escalated { .. } => tracing::warn!(
+                    "WARNING unanswered: escalated (its bursts repeat sooner)"
+                ),
+                AnnunciatorEvent::AudioPaused { .. } | AnnunciatorEvent::PauseIgnored { .. } => {}
+            }
+            if let Some(log) = &mut self.event_log {
+                let written = match requester {
+                    Some(by) => log.write_event_by(&e, by),
+                    None => log.write_event(&e),
+                };
+                if let Err(e) = written {
+                    if !self.log_failed {
+                        tracing::error!("{e}: events are no longer logged");
+                        self.log_failed = true;
+                    }
+                }
+            }
+        }
+    }
+
+    /// `clearance/alarm_audio` on a change, and every [`AUDIO_EVERY_NS`].
+    fn publish_audio(&mut self, now: u64) -> Result<()> {
+        let a = &self.annunciator;
+        let mut next = AlarmAudio {
+            paused_until_ns: a.paused_for(now).map_or(0, |left| now + left),
+            sounding: self.sounding.priority.code(),
+            paused_priority: a.paused_priority().map_or(0, |p| p.code()),
+            escalated: u8::from(a.escalated()),
+            no_sound: u8::from(self.silence.is_silent()),
+            ..self.audio
+        };
+        let changed = AlarmAudio {
+            seq: 0,
+            t_ns: 0,
+            ..next
+        } != AlarmAudio {
+            seq: 0,
+            t_ns: 0,
+            ..self.audio
+        };
+        if !changed && now.saturating_sub(self.audio_published_ns) < AUDIO_EVERY_NS {
+            return Ok(());
+        }
+        next.seq = self.audio.seq + 1;
+        next.t_ns = now;
+        self.audio_out.publish(next)?;
+        self.audio = next;
+        self.audio_published_ns = now;
         Ok(())
     }
 
@@ -154,14 +287,12 @@ impl Fusion {
         Ok(())
     }
 
-    /// Log and sound the transitions, draw the status line.
-    fn after(&mut self) -> Result<()> {
+    /// Log the transitions and the annunciator's events, take the pause requests, keep the
+    /// sound and `clearance/alarm_audio` current, draw the status line.
+    fn after(&mut self, pause_in: &PolledInput<ipc::Service, AlarmPause>) -> Result<()> {
         for t in self.policy.take_transitions() {
             self.summary.transitions += 1;
-            tracing::info!(seq = t.seq, from = %t.from, to = %t.to, reasons = ?t.reasons, "alert transition");
-            self.sink.play(clearance_alert::AlarmSignal::of(
-                self.policy.last_decision().priority(),
-            ));
+            tracing::info!(seq = t.seq, from = %t.from, to = %t.to, priority = %t.priority, reasons = ?t.reasons, "alert transition");
             if let Some(log) = &mut self.event_log {
                 if let Err(e) = log.write(&t) {
                     if !self.log_failed {
@@ -171,8 +302,27 @@ impl Fusion {
                 }
             }
         }
+        let now = monotonic_ns();
+        // The clock alone ends a pause and escalates a WARNING: on every wake-up and tick.
+        if self.armed {
+            self.annunciator
+                .update(self.policy.last_decision().condition(), now);
+        }
+        let mut requests = Vec::new();
+        pause_in.receive_pending(|p| requests.push(*p))?;
+        for p in &requests {
+            self.pause(p, now);
+        }
+        self.log_events(None);
+        self.sound();
+        self.publish_audio(now)?;
+        self.status.set_paused_until(
+            self.annunciator
+                .paused_for(now)
+                .map(|left| now.saturating_add(left)),
+        );
         self.status.tick(
-            monotonic_ns(),
+            now,
             self.policy.last_decision(),
             self.policy.last_neural(),
             self.policy.counters(),
@@ -193,6 +343,9 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
         None
     };
     let health_in = SinkInput::<ipc::Service, Health>::woken(node)?;
+    // An operator control, from the view or `--pause`: polled, never a wake-up of its own, and
+    // no sample input (its seqs are each requester's own).
+    let pause_in = PolledInput::<ipc::Service, AlarmPause>::open(node, services::ALARM_PAUSE)?;
     let stdout = std::io::stdout();
     let is_tty = stdout.is_terminal();
     let sink = clearance_alert::sound::open(config.sound, &config.sound_dir);
@@ -212,6 +365,12 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
             .with_sound(sink.silence()),
         sink,
         summary: Summary::default(),
+        annunciator: Annunciator::new(AnnunciatorConfig::from_alert(&config)),
+        armed: false,
+        sounding: AlarmSignal::SILENT,
+        audio_out: Output::<ipc::Service, AlarmAudio>::open(node, services::ALARM_AUDIO)?,
+        audio: AlarmAudio::EMPTY,
+        audio_published_ns: 0,
     };
     tracing::info!(
         warn_axis_m = config.warn_axis_m,
@@ -221,6 +380,9 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
         staleness_limit_ms = config.staleness_limit_ms,
         event_log = ?config.event_log,
         sound = %f.sink.describe(),
+        audio_pause_s = config.audio_pause_s,
+        audio_pause_max_s = config.audio_pause_max_s,
+        escalate_after_s = config.escalate_after_s,
         "alert stage running"
     );
 
@@ -262,7 +424,7 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
         if wake.tick {
             f.tick(clearance_in.publishers() > 0)?;
         }
-        f.after()
+        f.after(&pause_in)
     });
     let _ = f.status.finish();
     f.summary.policy = *f.policy.counters();

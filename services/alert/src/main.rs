@@ -2,6 +2,7 @@
 
 mod convert;
 mod live;
+mod pause;
 
 use anyhow::Result;
 use clap::Parser;
@@ -35,6 +36,12 @@ struct Args {
     /// contact), through the configured sink and exit (non-zero when none could be sounded).
     #[arg(long)]
     sound_test: bool,
+    /// Pause the running alert stage's alarm sound for SECONDS (0: `[alert] audio_pause_s`,
+    /// 2 minutes by default; at most `audio_pause_max_s`), say what it answered and exit: the
+    /// status-line terminal's audio pause. The display keeps showing the alarm; a higher
+    /// priority or contact sounds at once. Exit 1 when no alert stage answers.
+    #[arg(long, value_name = "SECONDS")]
+    pause: Option<u32>,
 }
 
 fn parse_sound(s: &str) -> Result<SoundKind, String> {
@@ -95,6 +102,16 @@ fn main() -> Result<()> {
             Ok(lines) => lines.iter().for_each(|line| println!("{line}")),
             Err(e) => {
                 eprintln!("clearance-alert --sound-test: {e}");
+                std::process::exit(1);
+            }
+        }
+        return Ok(());
+    }
+    if let Some(seconds) = args.pause {
+        match pause::request(&isolation, seconds) {
+            Ok(line) => println!("{line}"),
+            Err(e) => {
+                eprintln!("clearance-alert --pause: {e:#}");
                 std::process::exit(1);
             }
         }

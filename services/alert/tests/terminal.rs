@@ -134,7 +134,7 @@ fn run_on_a_terminal(cols: u16) -> (String, Vec<Alert>) {
     let warning_lines = |screen: &[u8]| {
         String::from_utf8_lossy(screen)
             .split(['\r', '\n'])
-            .filter(|l| l.starts_with("WARNING"))
+            .filter(|l| l.starts_with("!! WARNING"))
             .count()
     };
     let mut alerts = Vec::new();
@@ -199,7 +199,8 @@ fn check(cols: u16, must_show: &[&str]) {
     let status: Vec<&&str> = lines
         .iter()
         .filter(|l| {
-            ["SAFE", "WARNING", "FAULT"]
+            // The priority's marks before the state: `!!!` high, `!!` medium.
+            ["SAFE", "!! WARNING", "!!! WARNING", "!!! FAULT"]
                 .iter()
                 .any(|s| l.starts_with(s))
         })
@@ -216,10 +217,10 @@ fn check(cols: u16, must_show: &[&str]) {
     // samples).
     let warning = status
         .iter()
-        .find(|l| l.starts_with("WARNING"))
+        .find(|l| l.starts_with("!! WARNING"))
         .expect("a WARNING line");
     assert!(
-        warning.starts_with("WARNING  arms too close, approaching fast | axis 0.183 surf 0.033"),
+        warning.starts_with("!! WARNING  arms too close, approaching fast | axis 0.183 surf 0.033"),
         "{warning}"
     );
     for field in must_show {

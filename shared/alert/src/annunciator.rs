@@ -27,6 +27,20 @@ pub struct AnnunciatorConfig {
     pub pause_ns: u64,
     /// How long a WARNING may sound unanswered before it escalates (ns).
     pub escalate_after_ns: u64,
+    /// The longest pause a request may ask for (ns; at most [`MAX_PAUSE_NS`]).
+    pub max_pause_ns: u64,
+}
+
+impl AnnunciatorConfig {
+    /// `[alert] audio_pause_s`, `audio_pause_max_s` and `escalate_after_s`.
+    pub fn from_alert(c: &crate::AlertConfig) -> Self {
+        const S: u64 = 1_000_000_000;
+        AnnunciatorConfig {
+            pause_ns: c.audio_pause_s.saturating_mul(S),
+            escalate_after_ns: (c.escalate_after_s * 1e9) as u64,
+            max_pause_ns: c.audio_pause_max_s.saturating_mul(S).min(MAX_PAUSE_NS),
+        }
+    }
 }
 
 impl Default for AnnunciatorConfig {
@@ -34,6 +48,7 @@ impl Default for AnnunciatorConfig {
         AnnunciatorConfig {
             pause_ns: DEFAULT_PAUSE_NS,
             escalate_after_ns: DEFAULT_ESCALATE_AFTER_NS,
+            max_pause_ns: MAX_PAUSE_NS,
         }
     }
 }
@@ -162,7 +177,7 @@ impl Annunciator {
     }
 
     /// The operator asks for quiet at `t_ns` for `duration_ns` (the configured pause when
-    /// `None`; capped at [`MAX_PAUSE_NS`]). Returns the time the pause ends, or `None` when
+    /// `None`; capped at the configured maximum, itself at most [`MAX_PAUSE_NS`]). Returns the time the pause ends, or `None` when
     /// nothing sounds (nothing to pause; logged as such).
     pub fn pause(&mut self, t_ns: u64, duration_ns: Option<u64>) -> Option<u64> {
         if self.condition.priority == AlarmPriority::None {
@@ -171,6 +186,7 @@ impl Annunciator {
         }
         let duration = duration_ns
             .unwrap_or(self.config.pause_ns)
+            .min(self.config.max_pause_ns)
             .min(MAX_PAUSE_NS);
         let until_ns = t_ns.saturating_add(duration);
         self.pause = Some(Pause {
@@ -211,6 +227,16 @@ impl Annunciator {
     /// The time left in the pause at `t_ns` (ns), for the countdown; `None` when not paused.
     pub fn paused_for(&self, t_ns: u64) -> Option<u64> {
         self.pause.map(|p| p.until_ns.saturating_sub(t_ns))
+    }
+
+    /// The priority that sounded when the current pause began (None when not paused).
+    pub fn paused_priority(&self) -> Option<AlarmPriority> {
+        self.pause.map(|p| p.priority)
+    }
+
+    /// The condition last given to [`Self::update`].
+    pub fn condition(&self) -> Condition {
+        self.condition
     }
 
     pub fn escalated(&self) -> bool {
@@ -321,6 +347,15 @@ mod tests {
         let mut a = annunciator();
         a.update(HIGH, 0);
         assert_eq!(a.pause(0, Some(3_600 * S)), Some(300 * S));
+        let mut short = Annunciator::new(AnnunciatorConfig {
+            max_pause_ns: 60 * S,
+            ..AnnunciatorConfig::default()
+        });
+        short.update(MEDIUM, 0);
+        assert_eq!(short.pause(0, Some(90 * S)), Some(60 * S));
+        assert_eq!(short.paused_priority(), Some(AlarmPriority::Medium));
+        let c = AnnunciatorConfig::from_alert(&crate::AlertConfig::default());
+        assert_eq!(c, AnnunciatorConfig::default());
     }
 
     #[test]

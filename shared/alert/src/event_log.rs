@@ -120,6 +120,19 @@ impl EventLog {
         self.write_line(&line)
     }
 
+    /// Append one event of the annunciator with who caused it (an audio pause's requester).
+    pub fn write_event_by(
+        &mut self,
+        event: &AnnunciatorEvent,
+        requester: &str,
+    ) -> Result<(), EventLogError> {
+        let mut v = serde_json::to_value(event).expect("an event always serializes");
+        if let Some(o) = v.as_object_mut() {
+            o.insert("requester".into(), requester.into());
+        }
+        self.write_line(&v.to_string())
+    }
+
     fn write_line(&mut self, line: &str) -> Result<(), EventLogError> {
         let io = |source| EventLogError::Io {
             path: self.path.clone(),
@@ -189,7 +202,17 @@ mod tests {
                 priority: crate::AlarmPriority::Medium,
             })
             .unwrap();
-        let reopened = std::fs::read_to_string(&path).unwrap();
+        again
+            .write_event_by(
+                &AnnunciatorEvent::PauseIgnored { t_ns: 3_000 },
+                "terminal pid 7",
+            )
+            .unwrap();
+        let all = std::fs::read_to_string(&path).unwrap();
+        let by: serde_json::Value = serde_json::from_str(all.lines().last().unwrap()).unwrap();
+        assert_eq!(by["event"], "pause_ignored");
+        assert_eq!(by["requester"], "terminal pid 7");
+        let reopened: String = all.lines().take(4).map(|l| format!("{l}\n")).collect();
         assert_eq!(reopened.lines().count(), 4, "{reopened}");
         let event: serde_json::Value =
             serde_json::from_str(reopened.lines().last().unwrap()).unwrap();
@@ -201,6 +224,7 @@ mod tests {
             3,
             "event lines are not transitions"
         );
+        assert_eq!(again.lines(), 3);
         let reopened: String = reopened.lines().take(3).map(|l| format!("{l}\n")).collect();
         assert!(reopened.lines().last().unwrap().contains("\"seq\":44"));
         let text: String = reopened.lines().take(2).map(|l| format!("{l}\n")).collect();

@@ -104,21 +104,31 @@ pub fn priority(state: AlertState, surface_m: f64, mesh_m: Option<f64>) -> Alarm
     match state {
         AlertState::Safe => AlarmPriority::None,
         AlertState::Fault => AlarmPriority::High,
-        AlertState::Warning => {
-            let touches = |d: f64| d.is_finite() && d <= 0.0;
-            if touches(surface_m) || mesh_m.is_some_and(touches) {
-                AlarmPriority::High
-            } else {
-                AlarmPriority::Medium
-            }
-        }
+        AlertState::Warning if contact(surface_m, mesh_m) => AlarmPriority::High,
+        AlertState::Warning => AlarmPriority::Medium,
     }
+}
+
+/// The surfaces touch: the capsule clearance `surface_m` or the mesh clearance `mesh_m` (where
+/// measured) at or below 0; a non-finite value is no contact (invalid data is a FAULT already).
+pub fn contact(surface_m: f64, mesh_m: Option<f64>) -> bool {
+    let touches = |d: f64| d.is_finite() && d <= 0.0;
+    touches(surface_m) || mesh_m.is_some_and(touches)
 }
 
 impl crate::policy::Decision {
     /// This decision's alarm priority ([`priority`]).
     pub fn priority(&self) -> AlarmPriority {
         priority(self.state, self.surface_m, self.mesh_m)
+    }
+
+    /// This decision as the annunciator sees it: its priority, and whether the arms touch
+    /// (contact ends an audio pause at once; SAFE is never contact).
+    pub fn condition(&self) -> crate::annunciator::Condition {
+        crate::annunciator::Condition {
+            priority: self.priority(),
+            contact: self.state != AlertState::Safe && contact(self.surface_m, self.mesh_m),
+        }
     }
 }
 

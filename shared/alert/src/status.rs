@@ -24,6 +24,8 @@ pub struct StatusSnapshot {
     pub counters: Counters,
     /// Detail for the reasons (e.g. which stage is down), from the live stage.
     pub detail: Option<String>,
+    /// The audio pause's time left (ns), while the sound is paused.
+    pub paused_for_ns: Option<u64>,
 }
 
 fn metres(v: Option<f64>) -> String {
@@ -103,10 +105,19 @@ fn reasons_in_words(d: &Decision, rate_hz: f64) -> String {
     }
 }
 
+/// The audio pause's countdown, `AUDIO PAUSED 1:58` (whole seconds, rounded up: it never
+/// shows 0:00 while still paused).
+pub fn pause_countdown(left_ns: u64) -> String {
+    let s = left_ns.div_ceil(1_000_000_000);
+    format!("AUDIO PAUSED {}:{:02}", s / 60, s % 60)
+}
+
 /// The line's groups, separated by " | "; the distances share one unit (" m").
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Group {
     State,
+    Pause,
+    Priority,
     Distances,
     Prediction,
     Rate,
@@ -122,8 +133,10 @@ struct Field {
     text: String,
 }
 
-/// The fields in the order of the line. Priorities: the state and its reason, then the axis
-/// distance, the surface, the neural estimate, the prediction, then the rest.
+/// The fields in the order of the line. Priorities: the audio pause's countdown (while paused)
+/// and the state (with the alarm priority's marks, `!!!` high, `!!` medium, so that colour is
+/// never the only carrier) with its reason, then the axis distance, the priority in words, the surface, the neural
+/// estimate, the prediction, then the rest.
 fn fields(s: &StatusSnapshot) -> Vec<Field> {
     let d = &s.decision;
     let mut words = reasons_in_words(d, s.rate_hz);
@@ -136,23 +149,36 @@ fn fields(s: &StatusSnapshot) -> Vec<Field> {
         priority,
         text,
     };
-    vec![
-        field(Group::State, 0, format!("{:<7}  {words}", d.state.name())),
+    let priority = d.priority();
+    let state = match priority.marks() {
+        "" => format!("{:<7}  {words}", d.state.name()),
+        marks => format!("{marks} {:<7}  {words}", d.state.name()),
+    };
+    // The pause first, always kept: the operator must never miss that the sound is off.
+    let mut fields = Vec::new();
+    if let Some(left) = s.paused_for_ns {
+        fields.push(field(Group::Pause, 0, pause_countdown(left)));
+    }
+    fields.push(field(Group::State, 0, state));
+    if priority != crate::AlarmPriority::None {
+        fields.push(field(Group::Priority, 6, priority.words().to_owned()));
+    }
+    fields.extend([
         field(
             Group::Distances,
-            1,
+            2,
             format!("axis {}", metres(Some(d.axis_m))),
         ),
         field(
             Group::Distances,
-            2,
+            3,
             format!("surf {}", metres(Some(d.surface_m))),
         ),
-        field(Group::Distances, 3, format!("nn {}", neural(s.neural))),
-        field(Group::Prediction, 4, prediction(d.prediction)),
+        field(Group::Distances, 4, format!("nn {}", neural(s.neural))),
+        field(Group::Prediction, 5, prediction(d.prediction)),
         field(
             Group::Rate,
-            5,
+            7,
             format!(
                 "{:4.0} Hz lat {}/{} µs",
                 s.rate_hz,
@@ -162,15 +188,16 @@ fn fields(s: &StatusSnapshot) -> Vec<Field> {
         ),
         field(
             Group::Counts,
-            6,
+            8,
             format!("W {} F {} late {}", c.warnings, c.faults, c.budget_misses),
         ),
         field(
             Group::Neural,
-            7,
+            9,
             format!("nn miss {} late {}", c.neural_missing, c.neural_late),
         ),
-    ]
+    ]);
+    fields
 }
 
 fn render(fields: &[&Field]) -> String {
@@ -196,8 +223,9 @@ fn render(fields: &[&Field]) -> String {
     out
 }
 
-/// One line, no newline: the state and what it means in words first, then the figures:
-/// `WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | rate -0.52 m/s pred 0.100 m ttt 0.00 s | 1000 Hz lat 42/120 µs | W 3 F 1 late 0 | nn miss 0 late 0`
+/// One line, no newline: the state and what it means in words first (after the audio pause's
+/// countdown, while paused), then the figures:
+/// `!! WARNING  arms too close | medium priority | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | rate -0.52 m/s pred 0.100 m ttt 0.00 s | 1000 Hz lat 42/120 µs | W 3 F 1 late 0 | nn miss 0 late 0`
 pub fn format_status(s: &StatusSnapshot) -> String {
     render(&fields(s).iter().collect::<Vec<_>>())
 }
@@ -219,10 +247,11 @@ pub fn fit_status(s: &StatusSnapshot, columns: usize) -> String {
             .map(|(f, _)| f)
             .collect()
     };
-    for (n, &i) in by_priority.iter().enumerate() {
+    for &i in &by_priority {
         keep[i] = true;
-        // The state and its words always stay (cut below if they alone are too long).
-        if n > 0 && render(&kept(&keep)).chars().count() > max {
+        // The pause, the state and its words always stay (cut below if they alone are too
+        // long).
+        if all[i].priority > 0 && render(&kept(&keep)).chars().count() > max {
             keep[i] = false;
         }
     }
@@ -255,6 +284,8 @@ pub struct StatusLine<W: Write> {
     /// The sound sink's silence: said once, on a line of its own, when it falls silent.
     sound: Option<Silence>,
     sound_said: bool,
+    /// The audio pause's end (the stage's clock, ns), while paused.
+    paused_until_ns: Option<u64>,
 }
 
 /// What `tick` was last given.
@@ -289,6 +320,7 @@ impl<W: Write> StatusLine<W> {
             undrawn: None,
             sound: None,
             sound_said: false,
+            paused_until_ns: None,
         }
     }
 
@@ -307,6 +339,11 @@ impl<W: Write> StatusLine<W> {
     /// Words shown after the reasons until changed (None: nothing).
     pub fn set_detail(&mut self, detail: Option<String>) {
         self.detail = detail;
+    }
+
+    /// The audio pause ends at `until_ns` (None: not paused); the line counts it down.
+    pub fn set_paused_until(&mut self, until_ns: Option<u64>) {
+        self.paused_until_ns = until_ns;
     }
 
     /// Count an analytical sample and its acquisition-to-alert latency.
@@ -385,6 +422,9 @@ impl<W: Write> StatusLine<W> {
             latency_us: self.latest_latency_ns.map(us),
             max_latency_us: self.max_latency_ns.map(us),
             counters: l.counters,
+            paused_for_ns: self
+                .paused_until_ns
+                .map(|until| until.saturating_sub(l.now_ns)),
         };
         let line = match (self.redraw, self.width) {
             (true, Some(w)) => fit_status(&snapshot, w),
@@ -482,6 +522,7 @@ mod tests {
                 ..Counters::default()
             },
             detail: None,
+            paused_for_ns: None,
         }
     }
 
@@ -489,13 +530,13 @@ mod tests {
     fn the_line_fits_80_120_and_200_columns_by_priority() {
         let s = busy();
         let full = format_status(&s);
-        assert_eq!(full.chars().count(), 214, "{full}");
+        assert_eq!(full.chars().count(), 235, "{full}");
         let fits: Vec<String> = [80, 120, 200].map(|w| fit_status(&s, w)).into();
         for (line, w) in fits.iter().zip([80, 120, 200]) {
             assert!(line.chars().count() < w, "{w}: {line}");
             assert!(
                 line.starts_with(
-                    "WARNING  arms too close, network: too close, approaching fast | axis 0.165"
+                    "!! WARNING  arms too close, network: too close, approaching fast | "
                 ),
                 "{w}: {line}"
             );
@@ -509,31 +550,47 @@ mod tests {
                 );
             }
         }
-        // 80: the state, its reasons and the axis distance; the surface would not fit whole.
+        // 80: the marks, the state, its reasons and the axis distance; the surface would not
+        // fit whole.
         assert_eq!(
             fits[0],
-            "WARNING  arms too close, network: too close, approaching fast | axis 0.165 m"
+            "!! WARNING  arms too close, network: too close, approaching fast | axis 0.165 m"
         );
         // 120: the surface and the neural estimate too; the prediction would not fit, nor
-        // would any of the rest.
+        // would any of the rest (the priority in words among them: the marks say it).
         assert_eq!(
             fits[1],
-            "WARNING  arms too close, network: too close, approaching fast | axis 0.165 surf 0.057 nn 0.165 (1 ms ago) m"
+            "!! WARNING  arms too close, network: too close, approaching fast | axis 0.165 surf 0.057 nn 0.165 (1 ms ago) m"
         );
-        // 200: all but the neural counts.
+        // 200: all but the counts.
         assert_eq!(
             fits[2],
-            "WARNING  arms too close, network: too close, approaching fast | axis 0.165 surf 0.057 nn 0.165 (1 ms ago) m | rate -0.52 m/s pred 0.082 m ttt 0.00 s |  840 Hz lat 60/2385 µs | W 1 F 2 late 26"
+            "!! WARNING  arms too close, network: too close, approaching fast | medium priority | axis 0.165 surf 0.057 nn 0.165 (1 ms ago) m | rate -0.52 m/s pred 0.082 m ttt 0.00 s |  840 Hz lat 60/2385 µs"
         );
         // Wide enough, the line is the whole line.
-        assert_eq!(fit_status(&s, 215), full);
+        assert_eq!(fit_status(&s, 236), full);
+        // Paused: the countdown comes first and always stays; at 80 columns the reasons' words
+        // give way to it (cut, visibly).
+        let mut paused = busy();
+        paused.paused_for_ns = Some(118_200_000_000);
+        let p: Vec<String> = [80, 120].map(|w| fit_status(&paused, w)).into();
+        assert_eq!(
+            p[0],
+            "AUDIO PAUSED 1:59 | !! WARNING  arms too close, network: too close, approachin…"
+        );
+        assert_eq!(
+            p[1],
+            "AUDIO PAUSED 1:59 | !! WARNING  arms too close, network: too close, approaching fast | axis 0.165 surf 0.057 m"
+        );
+        assert_eq!(pause_countdown(1), "AUDIO PAUSED 0:01");
+        assert_eq!(pause_countdown(300_000_000_000), "AUDIO PAUSED 5:00");
         // Reasons too long for the terminal alone: only the words are cut, visibly.
         let mut long = busy();
         long.detail = Some("down: infer; record: NOT RECORDING (No space left on device)".into());
         let cut = fit_status(&long, 40);
         assert_eq!(cut.chars().count(), 39, "{cut}");
         assert!(
-            cut.starts_with("WARNING  arms too close") && cut.ends_with('…'),
+            cut.starts_with("!! WARNING  arms too close") && cut.ends_with('…'),
             "{cut}"
         );
     }
@@ -549,7 +606,9 @@ mod tests {
         s.decision.axis_m = 0.263;
         let line = format_status(&s);
         assert!(
-            line.starts_with("WARNING  holding: clear for 120 ms more | axis 0.263"),
+            line.starts_with(
+                "!! WARNING  holding: clear for 120 ms more | medium priority | axis 0.263"
+            ),
             "{line}"
         );
         assert!(
@@ -560,12 +619,13 @@ mod tests {
         s.decision.active = Reasons::MISSED_BUDGET;
         s.rate_hz = 500.0;
         assert!(
-            format_status(&s).starts_with("WARNING  holding: clear for 240 ms more; late sample |"),
+            format_status(&s)
+                .starts_with("!! WARNING  holding: clear for 240 ms more; late sample |"),
             "{}",
             format_status(&s)
         );
         s.rate_hz = 0.0;
-        assert!(format_status(&s).starts_with("WARNING  holding: clear for 120 samples more;"));
+        assert!(format_status(&s).starts_with("!! WARNING  holding: clear for 120 samples more;"));
     }
 
     #[test]
@@ -630,7 +690,7 @@ mod tests {
         assert!(notice_line.starts_with("\rNO AUDIBLE WARNING"), "{text:?}");
         let last = text.trim_end().rsplit('\r').next().unwrap();
         assert!(
-            last.starts_with("FAULT    blind: no fresh data"),
+            last.starts_with("!!! FAULT    blind: no fresh data | high priority |"),
             "{text:?}"
         );
         assert!(last.contains("W 0 F 1"), "{last}");
@@ -664,10 +724,11 @@ mod tests {
                 ..Counters::default()
             },
             detail: None,
+            paused_for_ns: None,
         });
         assert_eq!(
             line,
-            "WARNING  arms too close | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | rate   --  m/s pred   --  m ttt   --  | 1000 Hz lat 42/120 µs | W 3 F 1 late 2 | nn miss 7 late 0"
+            "!! WARNING  arms too close | medium priority | axis 0.183 surf 0.033 nn 0.190 (1 ms ago) m | rate   --  m/s pred   --  m ttt   --  | 1000 Hz lat 42/120 µs | W 3 F 1 late 2 | nn miss 7 late 0"
         );
         let mut approaching = decision(AlertState::Warning, None);
         approaching.reasons = Reasons::PREDICTED_BELOW;
@@ -686,9 +747,10 @@ mod tests {
             max_latency_us: None,
             counters: Counters::default(),
             detail: None,
+            paused_for_ns: None,
         });
         assert!(
-            line.starts_with("WARNING  approaching fast | axis 0.300")
+            line.starts_with("!! WARNING  approaching fast | medium priority | axis 0.300")
                 && line.contains("| rate -0.80 m/s pred 0.172 m ttt 0.13 s |"),
             "{line}"
         );
@@ -705,6 +767,7 @@ mod tests {
             max_latency_us: None,
             counters: Counters::default(),
             detail: None,
+            paused_for_ns: None,
         });
         assert!(
             line.contains("rate +0.10 m/s pred 0.172 m ttt   --  |"),
@@ -720,9 +783,10 @@ mod tests {
             max_latency_us: None,
             counters: Counters::default(),
             detail: Some("infer".into()),
+            paused_for_ns: None,
         });
         assert!(
-            no_nn.starts_with("FAULT    a stage is down (infer) | axis 0.183")
+            no_nn.starts_with("!!! FAULT    a stage is down (infer) | high priority | axis 0.183")
                 && no_nn.contains("nn   --  (none yet) m"),
             "{no_nn}"
         );

@@ -6,6 +6,7 @@
 //! always explicit: a flag bitmask plus a [`reason`] bitmask saying why a sample is not valid;
 //! zeros never mean "valid". Units: radians, metres, nanoseconds.
 
+pub mod alarm;
 pub mod alert;
 pub mod arm_state;
 pub mod clearance;
@@ -20,6 +21,7 @@ pub mod services;
 pub mod stamps;
 pub mod topics;
 
+pub use alarm::{AlarmAudio, AlarmPause, PauseSource};
 pub use alert::{Alert, AlertState};
 pub use arm_state::{ArmState, RigidTransform, SourceKind};
 pub use clearance::{Clearance, ClosestPair};

@@ -10,16 +10,23 @@ pub const CLEARANCE: &str = Topic::Clearance.name();
 pub const NEURAL_CLEARANCE: &str = Topic::NeuralClearance.name();
 pub const ALERT: &str = Topic::Alert.name();
 pub const HEALTH: &str = Topic::Health.name();
+pub const ALARM_PAUSE: &str = Topic::AlarmPause.name();
 
 /// The recorder's status, read by the supervisor ([`crate::RecordStatus`]); not a pipeline
 /// topic (not in [`ALL`], no stage reads it, the recorder does not record it: Health carries it).
 pub const RECORD_STATUS: &str = "clearance/record_status";
 
-pub const ALL: [&str; 6] = [
+/// The alert stage's account of its sound ([`crate::AlarmAudio`]: the audio pause and its time
+/// left), read by the view and `clearance-alert --pause`; not a pipeline topic (not in [`ALL`],
+/// not recorded: the event log has every pause).
+pub const ALARM_AUDIO: &str = "clearance/alarm_audio";
+
+pub const ALL: [&str; 7] = [
     ARM_STATE,
     ARM_GEOMETRY,
     CLEARANCE,
     NEURAL_CLEARANCE,
     ALERT,
     HEALTH,
+    ALARM_PAUSE,
 ];

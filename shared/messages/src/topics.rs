@@ -4,7 +4,7 @@
 //! its payload, and its `Payload` impl.
 
 use crate::{
-    Alert, AlertState, ArmGeometry, ArmState, Clearance, Health, NeuralClearance, Stage, Stamps,
+    AlarmPause, Alert, AlertState, ArmGeometry, ArmState, Clearance, Health, NeuralClearance, Stage, Stamps,
 };
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
@@ -18,16 +18,20 @@ pub enum Topic {
     Alert,
     /// Published by the supervisor only.
     Health,
+    /// The operator's audio pause request: an operator control ([`CONTROLS`]), published by the
+    /// view (the page's button) and by `clearance-alert --pause`, read by the alert.
+    AlarmPause,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 6] = [
+    pub const ALL: [Topic; 7] = [
         Topic::ArmState,
         Topic::ArmGeometry,
         Topic::Clearance,
         Topic::NeuralClearance,
         Topic::Alert,
         Topic::Health,
+        Topic::AlarmPause,
     ];
 
     /// The iceoryx2 service name (its event service has the same name).
@@ -39,6 +43,7 @@ impl Topic {
             Topic::NeuralClearance => "clearance/neural_clearance",
             Topic::Alert => "clearance/alert",
             Topic::Health => "clearance/health",
+            Topic::AlarmPause => "clearance/alarm_pause",
         }
     }
 
@@ -51,6 +56,7 @@ impl Topic {
             Topic::NeuralClearance => "NeuralClearance",
             Topic::Alert => "Alert",
             Topic::Health => "Health",
+            Topic::AlarmPause => "AlarmPause",
         }
     }
 
@@ -58,8 +64,13 @@ impl Topic {
         Topic::ALL.into_iter().find(|t| t.name() == name)
     }
 
-    pub fn names() -> [&'static str; 6] {
+    pub fn names() -> [&'static str; 7] {
         Topic::ALL.map(Topic::name)
+    }
+
+    /// An operator control ([`CONTROLS`]), not data: no deadline, never a stage's input.
+    pub fn is_control(self) -> bool {
+        CONTROLS.iter().any(|c| c.topic == self)
     }
 }
 
@@ -187,6 +198,12 @@ impl Payload for Health {
     }
 }
 
+impl Payload for AlarmPause {
+    const TOPIC: Topic = Topic::AlarmPause;
+    const PUBLISHER: Option<Stage> = None;
+    common_fields!();
+}
+
 // The graph of the pipeline, declared once: what every kind of stage reads and publishes. The
 // stages open these topics (the stage loop's `INPUT` / `OUTPUT` are taken from here) and the
 // supervisor derives the graph of a pipeline file from the binaries of its enabled stages: the
@@ -301,6 +318,29 @@ pub const PORTS: &[Ports] = &[
     ACQUIRE, FK, DISTANCE, INFER, ALERT, RECORD, VIEW, SIM_GEN3, SIM_NDI,
 ];
 
+/// An operator control: a topic an observer (or a short-lived tool) publishes for a stage of the
+/// safety path to act on. Not data: no deadline is watched on it, it is no stage's input (its
+/// publisher being down never closes the reader's input nor excuses its silence), and the
+/// reader never lets it change a decision. The supervisor allows exactly these observer ->
+/// pipeline edges and refuses every other.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Control {
+    pub topic: Topic,
+    /// The kind of stage (an observer) that publishes it.
+    pub publisher: &'static str,
+    /// The kind of stage that reads it.
+    pub reader: &'static str,
+}
+
+/// The operator controls: the page's audio pause, from the view to the alert (it silences the
+/// sound for at most 5 minutes; the decision, the Alert topic and the event log's states stay
+/// the same). `clearance-alert --pause` publishes it too, from outside the supervised graph.
+pub const CONTROLS: &[Control] = &[Control {
+    topic: Topic::AlarmPause,
+    publisher: "view",
+    reader: "alert",
+}];
+
 /// The ports of the stage kind `stage` (`fk`).
 pub fn ports(stage: &str) -> Option<&'static Ports> {
     PORTS.iter().find(|p| p.stage == stage)
@@ -332,6 +372,12 @@ mod tests {
         assert_eq!(names.len(), Topic::ALL.len());
         assert_eq!(Topic::from_name("clearance/alrt"), None);
         assert_eq!(<ArmState as Payload>::TOPIC.payload(), "ArmState");
+        assert!(Topic::AlarmPause.is_control() && !Topic::Alert.is_control());
+        // A control is read by a stage of the registry and is none of its data inputs.
+        for c in CONTROLS {
+            let reader = ports(c.reader).expect("a pipeline stage reads it");
+            assert!(!reader.inputs.contains(&c.topic) && !reader.optional_inputs.contains(&c.topic));
+        }
     }
 
     #[test]

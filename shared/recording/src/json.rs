@@ -7,7 +7,7 @@
 
 use clearance_messages::health::fault;
 use clearance_messages::{
-    alert, reason, Alert, ArmGeometry, ArmState, Clearance, ClosestPair, Health, NeuralClearance,
+    alert, reason, AlarmPause, Alert, ArmGeometry, ArmState, Clearance, ClosestPair, Health, NeuralClearance,
     RigidTransform, SourceKind, StageHealth, StageStatus, Stamps,
 };
 use serde::{Deserialize, Serialize};
@@ -350,6 +350,29 @@ pub fn health(h: &Health, out: &mut Vec<u8>) {
     write(out, &v);
 }
 
+#[derive(Serialize)]
+struct AlarmPauseOut<'a> {
+    seq: u64,
+    t_acquired_ns: u64,
+    seconds: u32,
+    requester_pid: u32,
+    source: &'a str,
+    requester: &'a str,
+}
+
+/// An audio pause request (an operator control: what the operator asked, for the record).
+pub fn alarm_pause(p: &AlarmPause, out: &mut Vec<u8>) {
+    let v = AlarmPauseOut {
+        seq: p.seq,
+        t_acquired_ns: p.t_acquired_ns,
+        seconds: p.seconds,
+        requester_pid: p.requester_pid,
+        source: p.source().map_or("unknown", |s| s.name()),
+        requester: p.requester(),
+    };
+    write(out, &v);
+}
+
 fn write<T: Serialize>(out: &mut Vec<u8>, v: &T) {
     out.clear();
     // Serializing plain structs of numbers and strings into a Vec cannot fail.
@@ -600,6 +623,21 @@ pub fn health_schema() -> String {
     )
 }
 
+pub fn alarm_pause_schema() -> String {
+    titled(
+        "clearance.AlarmPause",
+        "An operator's audio pause request (seconds 0 = the configured pause); it silences the sound only",
+        object(&[
+            ("seq", int()),
+            ("t_acquired_ns", int()),
+            ("seconds", int()),
+            ("requester_pid", int()),
+            ("source", string()),
+            ("requester", string()),
+        ]),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -652,6 +690,7 @@ mod tests {
             neural_schema(),
             alert_schema(),
             health_schema(),
+            alarm_pause_schema(),
         ] {
             serde_json::from_str::<Value>(&s).unwrap();
         }

@@ -3,7 +3,7 @@
 
 use crate::json;
 use clearance_messages::{
-    services, Alert, ArmGeometry, ArmState, Clearance, Health, NeuralClearance, Payload,
+    services, AlarmPause, Alert, ArmGeometry, ArmState, Clearance, Health, NeuralClearance, Payload,
 };
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
@@ -106,6 +106,20 @@ impl Recorded for Health {
     }
 }
 
+impl Recorded for AlarmPause {
+    const SERVICE: &'static str = services::ALARM_PAUSE;
+    const SCHEMA_NAME: &'static str = "clearance.AlarmPause";
+    fn schema() -> String {
+        json::alarm_pause_schema()
+    }
+    fn to_json(&self, out: &mut Vec<u8>) {
+        json::alarm_pause(self, out)
+    }
+    fn captured(self) -> Captured {
+        Captured::AlarmPause(self)
+    }
+}
+
 /// What is done per recorded topic's payload type (the recorder opens a subscriber on each).
 pub trait TopicVisitor {
     type Error;
@@ -200,7 +214,8 @@ topics!(
     Clearance,
     NeuralClearance,
     Alert,
-    Health
+    Health,
+    AlarmPause
 );
 
 /// The derived 3D scene channel (not a pipeline topic).

@@ -106,7 +106,20 @@ pub struct AlertConfig {
     /// A sample without a prediction (its distance rates missing or invalid: joint velocities
     /// invalid) is a FAULT (`prediction_missing`) instead of a notice.
     pub prediction_required: bool,
+    /// How long an audio pause silences the alarm when the request names no duration (s): the
+    /// operator page's button and `clearance-alert --pause 0`. IEC 60601-1-8's audio pause;
+    /// the display still shows the alarm. At most `audio_pause_max_s`.
+    pub audio_pause_s: u64,
+    /// The longest audio pause a request may ask for (s); longer requests are cut to it. At
+    /// most 300: a pause is a nurse's "not now", not an off switch.
+    pub audio_pause_max_s: u64,
+    /// A WARNING (medium priority) sounding unanswered (no pause) for longer than this (s)
+    /// escalates: its bursts repeat at the shorter interval; the escalation is logged.
+    pub escalate_after_s: f64,
 }
+
+/// The longest audio pause `audio_pause_max_s` may allow (s).
+pub const MAX_AUDIO_PAUSE_S: u64 = 300;
 
 /// The default mesh warning threshold (m): see [`AlertConfig::warn_mesh_m`].
 pub const DEFAULT_WARN_MESH_M: f64 = 0.05;
@@ -143,6 +156,9 @@ impl Default for AlertConfig {
             tick_ms: 10,
             horizon_ms: DEFAULT_HORIZON_MS,
             prediction_required: false,
+            audio_pause_s: 120,
+            audio_pause_max_s: MAX_AUDIO_PAUSE_S,
+            escalate_after_s: 10.0,
         }
     }
 }
@@ -284,6 +300,27 @@ impl AlertConfig {
                 "needs horizon_ms > 0 (0 turns the prediction off)",
             ));
         }
+        if self.audio_pause_max_s == 0 || self.audio_pause_max_s > MAX_AUDIO_PAUSE_S {
+            return Err(bad(
+                "audio_pause_max_s",
+                self.audio_pause_max_s,
+                "must be between 1 and 300 (a pause is not an off switch)",
+            ));
+        }
+        if self.audio_pause_s == 0 || self.audio_pause_s > self.audio_pause_max_s {
+            return Err(bad(
+                "audio_pause_s",
+                self.audio_pause_s,
+                "must be between 1 and audio_pause_max_s",
+            ));
+        }
+        if !(self.escalate_after_s.is_finite() && self.escalate_after_s > 0.0) {
+            return Err(bad(
+                "escalate_after_s",
+                self.escalate_after_s,
+                "must be a finite number > 0",
+            ));
+        }
         for (field, v) in [
             ("neural_miss_limit", self.neural_miss_limit),
             ("disagreement_samples", self.disagreement_samples),
@@ -380,6 +417,23 @@ mod tests {
         assert!(e.contains("horizon_ms = 60000"), "{e}");
         let c = AlertConfig::from_section_str("horizon_ms = 0\n").unwrap();
         assert_eq!(c.horizon_ms, 0);
+        for (text, key) in [
+            ("audio_pause_max_s = 301\n", "audio_pause_max_s = 301"),
+            ("audio_pause_max_s = 0\n", "audio_pause_max_s = 0"),
+            ("audio_pause_s = 0\n", "audio_pause_s = 0"),
+            ("audio_pause_max_s = 60\n", "audio_pause_s = 120"),
+            ("escalate_after_s = 0\n", "escalate_after_s = 0"),
+            ("escalate_after_s = nan\n", "escalate_after_s = NaN"),
+        ] {
+            let e = AlertConfig::from_section_str(text).unwrap_err().to_string();
+            assert!(e.contains(key), "{text:?}: {e}");
+        }
+        let c = AlertConfig::from_section_str(
+            "audio_pause_s = 30\naudio_pause_max_s = 60\nescalate_after_s = 2.5\n",
+        )
+        .unwrap();
+        assert_eq!((c.audio_pause_s, c.audio_pause_max_s), (30, 60));
+        assert_eq!(c.escalate_after_s, 2.5);
         let e = AlertConfig::from_section_str("sound = \"loud\"\n")
             .unwrap_err()
             .to_string();
