@@ -281,14 +281,21 @@ pub struct LoggedTransition {
     pub source: String,
 }
 
+/// The transitions of an event log (the annunciator's lines, with an `event` field, are
+/// skipped: [`read_log_events`] has them).
 pub fn read_event_log(path: &Path) -> Result<Vec<LoggedTransition>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     text.lines()
         .filter(|l| !l.trim().is_empty())
         .enumerate()
-        .map(|(i, l)| {
-            let v: serde_json::Value =
-                serde_json::from_str(l).with_context(|| format!("{}:{}", path.display(), i + 1))?;
+        .filter_map(
+            |(i, l)| match serde_json::from_str::<serde_json::Value>(l) {
+                Ok(v) if v.get("event").is_some() => None,
+                parsed => Some((i, parsed)),
+            },
+        )
+        .map(|(i, parsed)| {
+            let v = parsed.with_context(|| format!("{}:{}", path.display(), i + 1))?;
             let s = |k: &str| {
                 v[k].as_str()
                     .map(str::to_owned)
@@ -304,6 +311,16 @@ pub fn read_event_log(path: &Path) -> Result<Vec<LoggedTransition>> {
             })
         })
         .collect()
+}
+
+/// The annunciator's lines of an event log (audio pauses, their ends, escalations), in order.
+pub fn read_log_events(path: &Path) -> Result<Vec<serde_json::Value>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v.get("event").is_some())
+        .collect())
 }
 
 /// The state in force at `seq` given the transitions (the initial state is FAULT).

@@ -21,8 +21,8 @@ use crate::convert;
 use anyhow::{Context, Result};
 use clearance_alert::status::StatusLine;
 use clearance_alert::{
-    AlarmSignal, AlertConfig, Annunciator, AnnunciatorConfig, AnnunciatorEvent, Counters,
-    Decision, DecisionSource, EventLog, Policy,
+    AlarmSignal, AlertConfig, Annunciator, AnnunciatorConfig, AnnunciatorEvent, Counters, Decision,
+    DecisionSource, EventLog, Policy,
 };
 use clearance_messages::alarm::answer;
 use clearance_messages::{
@@ -152,9 +152,9 @@ impl Fusion {
                 AnnunciatorEvent::AudioPauseEnded { why, .. } => {
                     tracing::info!(?why, "audio pause ended: the alarm sounds again")
                 }
-                AnnunciatorEvent::Escalated { .. } => tracing::warn!(
-                    "WARNING unanswered: escalated (its bursts repeat sooner)"
-                ),
+                AnnunciatorEvent::Escalated { .. } => {
+                    tracing::warn!("WARNING unanswered: escalated (its bursts repeat sooner)")
+                }
                 AnnunciatorEvent::AudioPaused { .. } | AnnunciatorEvent::PauseIgnored { .. } => {}
             }
             if let Some(log) = &mut self.event_log {

@@ -16,7 +16,8 @@ const ANSWER_TIMEOUT: Duration = Duration::from_secs(10);
 
 pub fn request(isolation: &Isolation, seconds: u32) -> Result<String> {
     let pid = std::process::id();
-    let node = create_node::<ipc::Service>(&format!("alert-pause-{pid}"), &isolation.iox_config()?)?;
+    let node =
+        create_node::<ipc::Service>(&format!("alert-pause-{pid}"), &isolation.iox_config()?)?;
     let out = Output::<ipc::Service, AlarmPause>::open(&node, services::ALARM_PAUSE)?;
     let audio = PolledInput::<ipc::Service, AlarmAudio>::open(&node, services::ALARM_AUDIO)?;
     let end = Instant::now() + ANSWER_TIMEOUT;

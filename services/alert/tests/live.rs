@@ -446,14 +446,18 @@ fn live_stage_matches_the_offline_policy_and_fails_safe() {
         "{logged:?}"
     );
 
-    // Sounds: one WAV per transition into WARNING or FAULT.
-    let mut wavs: Vec<String> = std::fs::read_dir(&sounds)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    wavs.sort();
-    let raised = logged.iter().filter(|l| l.2 != P::Safe).count();
-    assert_eq!(wavs.len(), raised, "{wavs:?}");
+    // Sounds: one WAV per change of the annunciator's signal: at least one per transition out
+    // of SAFE, and the contacts of the approach (its capsule surfaces below 0) on top, high
+    // priority at once (a step down waits a second, so they cannot chatter).
+    let wavs = wavs(&sounds);
+    let raised = logged
+        .windows(2)
+        .filter(|l| l[0].2 == P::Safe && l[1].2 != P::Safe)
+        .count();
+    assert!(
+        wavs.len() >= raised && wavs.len() <= 3 * logged.len(),
+        "{wavs:?} for {logged:?}"
+    );
     assert!(wavs.iter().any(|w| w.ends_with("MEDIUM.wav")));
     assert!(wavs.iter().any(|w| w.ends_with("HIGH.wav")));
 
@@ -519,4 +523,190 @@ fn the_run_dir_holds_the_event_log() {
     }
     assert!(run.terminate().success(), "{}", run.stderr());
     assert!(!configured.exists(), "the configured path was used too");
+}
+
+/// The names of the WAV files the sink wrote so far, in order (`0001-MEDIUM.wav`, ...).
+fn wavs(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.ends_with(".wav"))
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+/// The signal names of the WAV files (`MEDIUM`, `HIGH`, `MEDIUM-ESCALATED`).
+fn signals(dir: &Path) -> Vec<String> {
+    wavs(dir)
+        .iter()
+        .map(|n| n[5..n.len() - 4].to_owned())
+        .collect()
+}
+
+/// The annunciator's lines of the event log.
+fn log_events(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v.get("event").is_some())
+        .collect()
+}
+
+impl Peer {
+    /// Keep publishing `(axis, neural)` (from seq `*seq` on) until `done` holds (at most 60 s),
+    /// so that the stage never goes stale meanwhile; what was given, for the replay.
+    fn hold(
+        &mut self,
+        seq: &mut u64,
+        sample: (f64, f64),
+        mut done: impl FnMut() -> bool,
+    ) -> Vec<OfflineSample> {
+        let mut given = Vec::new();
+        let end = Instant::now() + Duration::from_secs(60);
+        while !done() {
+            assert!(Instant::now() < end, "not done within 60 s");
+            given.extend(self.script(*seq, &[sample; 5]));
+            *seq += 5;
+        }
+        given
+    }
+}
+
+/// `clearance-alert --pause SECONDS` as the status-line terminal runs it.
+fn pause_command(config: &Path, seconds: u32) -> Child {
+    Command::new(BIN)
+        .arg("--config")
+        .arg(config)
+        .arg("--pause")
+        .arg(seconds.to_string())
+        .env_remove("CLEARANCE_IOX_PREFIX")
+        .env_remove("CLEARANCE_IOX_ROOT")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn finished(child: &mut Child) -> bool {
+    child.try_wait().unwrap().is_some()
+}
+
+fn output(child: Child) -> (bool, String) {
+    let o = child.wait_with_output().unwrap();
+    (
+        o.status.success(),
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        ),
+    )
+}
+
+/// The audio pause and the escalation (issue 25) on the live stage: what sounds is the
+/// annunciator's (one WAV per change of signal), the pause silences a WARNING and is logged with
+/// its requester, contact sounds at once and ends it, an unanswered WARNING escalates; and the
+/// Alerts are the offline policy's all along: pausing changes no decision.
+#[test]
+fn the_audio_pause_silences_a_warning_and_contact_sounds_at_once() {
+    let mut run = Run::new("p");
+    let events = run.path("events.jsonl");
+    let sounds = run.path("sounds");
+    let config = run.write_config(&format!(
+        "{SECTION}event_log = \"{}\"\nsound_dir = \"{}\"\naudio_pause_s = 60\nescalate_after_s = 1.5\n",
+        events.display(),
+        sounds.display()
+    ));
+    let mut peer = Peer::new(&run);
+    run.spawn(&config);
+    assert!(
+        peer.clearance
+            .wait_for_subscribers(1, Duration::from_secs(20)),
+        "the stage never subscribed: {}",
+        run.stderr()
+    );
+    assert!(peer.neural.wait_for_subscribers(1, Duration::from_secs(5)));
+    let mut given = Vec::new();
+    let mut seq = 1;
+    const SAFE: (f64, f64) = (0.5, 0.5);
+    const WARN: (f64, f64) = (0.18, 0.18);
+    // Contact: the capsule surfaces (axis - 0.15 here) below 0.
+    const CONTACT: (f64, f64) = (0.14, 0.14);
+
+    // SAFE: nothing sounds, and a pause has nothing to pause (logged).
+    let mut cli = pause_command(&config, 0);
+    given.extend(peer.hold(&mut seq, SAFE, || finished(&mut cli)));
+    let (ok, said) = output(cli);
+    assert!(ok && said.contains("nothing to pause"), "{said}");
+    assert!(wavs(&sounds).is_empty(), "{:?}", wavs(&sounds));
+
+    // WARNING: the medium priority signal.
+    given.extend(peer.hold(&mut seq, WARN, || !wavs(&sounds).is_empty()));
+    // Paused from the terminal for 30 s: silent, even past the escalation time.
+    let mut cli = pause_command(&config, 30);
+    given.extend(peer.hold(&mut seq, WARN, || finished(&mut cli)));
+    let (ok, said) = output(cli);
+    assert!(ok && said.starts_with("AUDIO PAUSED 0:"), "{said}");
+    let t = Instant::now();
+    given.extend(peer.hold(&mut seq, WARN, || t.elapsed() > Duration::from_millis(2000)));
+    assert_eq!(signals(&sounds), ["MEDIUM"], "the pause is silent");
+
+    // Contact: high priority at once, the pause ended.
+    given.extend(peer.hold(&mut seq, CONTACT, || wavs(&sounds).len() == 2));
+    // Apart again, a WARNING nobody answers: medium, then escalated after 1.5 s.
+    given.extend(peer.hold(&mut seq, WARN, || wavs(&sounds).len() == 4));
+    assert_eq!(
+        signals(&sounds),
+        ["MEDIUM", "HIGH", "MEDIUM", "MEDIUM-ESCALATED"]
+    );
+    peer.wait_for_seq(seq - 1);
+    std::thread::sleep(Duration::from_millis(50));
+    peer.collect();
+    let status = run.terminate();
+    assert!(status.success(), "{status:?}: {}", run.stderr());
+
+    // Pausing changed no decision: the live Alerts are the offline policy's.
+    let cfg = AlertConfig::from_pipeline_str(&std::fs::read_to_string(&config).unwrap()).unwrap();
+    let (offline, offline_log) = replay(&cfg, &given);
+    let expected: BTreeMap<u64, AlertState> =
+        offline.iter().map(|d| (d.seq, wire(d.state))).collect();
+    assert_eq!(peer.final_states(), expected, "live and offline differ");
+    let logged: Vec<(u64, clearance_alert::AlertState)> = clearance_alert::event_log::read(&events)
+        .unwrap()
+        .iter()
+        .map(|t| (t.seq, t.to))
+        .collect();
+    let want: Vec<(u64, clearance_alert::AlertState)> =
+        offline_log.iter().map(|t| (t.seq, t.to)).collect();
+    assert_eq!(logged, want, "the log's states are the policy's");
+
+    // Every pause and its end, and the escalation, in the log.
+    let ev = log_events(&events);
+    let kinds: Vec<&str> = ev.iter().map(|e| e["event"].as_str().unwrap()).collect();
+    assert_eq!(
+        kinds,
+        [
+            "pause_ignored",
+            "audio_paused",
+            "audio_pause_ended",
+            "escalated"
+        ],
+        "{ev:#?}"
+    );
+    assert!(
+        ev[0]["requester"]
+            .as_str()
+            .unwrap()
+            .starts_with("terminal pid "),
+        "{ev:#?}"
+    );
+    assert_eq!(ev[1]["priority"], "medium");
+    let paused_ns = ev[1]["until_ns"].as_u64().unwrap() - ev[1]["t_ns"].as_u64().unwrap();
+    assert_eq!(paused_ns, 30_000_000_000);
+    assert_eq!(ev[2]["why"], "contact");
 }

@@ -219,8 +219,11 @@ fn check(cols: u16, must_show: &[&str]) {
         .iter()
         .find(|l| l.starts_with("!! WARNING"))
         .expect("a WARNING line");
+    // The priority in words follows the state where the line has room for it.
     assert!(
-        warning.starts_with("!! WARNING  arms too close, approaching fast | axis 0.183 surf 0.033"),
+        warning
+            .replacen(" | medium priority", "", 1)
+            .starts_with("!! WARNING  arms too close, approaching fast | axis 0.183 surf 0.033"),
         "{warning}"
     );
     for field in must_show {
@@ -252,6 +255,7 @@ fn the_status_line_fits_200_columns() {
     check(
         200,
         &[
+            "!! WARNING  arms too close, approaching fast | medium priority | axis",
             "nn 0.250 (",
             "rate -0.52 m/s pred 0.100 m ttt 0.00 s",
             " Hz lat ",

@@ -10,6 +10,10 @@
 //!   later WARNING sounds again, and when it times out.
 //! - **Escalation**: a WARNING (medium priority) that lasts longer than `escalate_after` without
 //!   a pause repeats at the shorter escalated interval until it clears or is paused.
+//! - **No chatter**: a higher priority sounds at once, silence (SAFE: the policy has its own hold)
+//!   too; a lower priority that is still an alarm (contact over, the arms still too close; a
+//!   FAULT cleared into a WARNING) only once it has lasted [`DOWNGRADE_NS`], so that a surface
+//!   clearance flickering around 0 does not restart the bursts on every sample.
 
 use crate::priority::AlarmPriority;
 use crate::tone::AlarmSignal;
@@ -20,6 +24,8 @@ use serde::Serialize;
 pub const MAX_PAUSE_NS: u64 = 300 * 1_000_000_000;
 pub const DEFAULT_PAUSE_NS: u64 = 120 * 1_000_000_000;
 pub const DEFAULT_ESCALATE_AFTER_NS: u64 = 10 * 1_000_000_000;
+/// How long a lower, still alarming priority must last before the sound steps down to it (ns).
+pub const DOWNGRADE_NS: u64 = 1_000_000_000;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct AnnunciatorConfig {
@@ -117,6 +123,10 @@ struct Pause {
 pub struct Annunciator {
     config: AnnunciatorConfig,
     condition: Condition,
+    /// The priority the sound gives (the condition's, a step down delayed by [`DOWNGRADE_NS`]),
+    /// and since when the condition has been lower than it.
+    sounded: AlarmPriority,
+    lower_since_ns: Option<u64>,
     /// When the current medium priority condition began sounding (or was last answered).
     medium_since_ns: Option<u64>,
     escalated: bool,
@@ -129,6 +139,8 @@ impl Annunciator {
         Annunciator {
             config,
             condition: Condition::CLEAR,
+            sounded: AlarmPriority::None,
+            lower_since_ns: None,
             medium_since_ns: None,
             escalated: false,
             pause: None,
@@ -141,6 +153,16 @@ impl Annunciator {
     pub fn update(&mut self, condition: Condition, t_ns: u64) {
         let before = self.condition;
         self.condition = condition;
+        if condition.priority >= self.sounded || condition.priority == AlarmPriority::None {
+            self.sounded = condition.priority;
+            self.lower_since_ns = None;
+        } else {
+            let since = *self.lower_since_ns.get_or_insert(t_ns);
+            if t_ns.saturating_sub(since) >= DOWNGRADE_NS {
+                self.sounded = condition.priority;
+                self.lower_since_ns = None;
+            }
+        }
         if let Some(p) = self.pause {
             let why = if condition.priority == AlarmPriority::None {
                 Some(PauseEnd::Cleared)
@@ -189,17 +211,16 @@ impl Annunciator {
             .min(self.config.max_pause_ns)
             .min(MAX_PAUSE_NS);
         let until_ns = t_ns.saturating_add(duration);
-        self.pause = Some(Pause {
-            until_ns,
-            priority: self.condition.priority,
-        });
+        // What is silenced is what sounds (a step down may still be pending).
+        let priority = self.sounded.max(self.condition.priority);
+        self.pause = Some(Pause { until_ns, priority });
         // A pause answers the WARNING: it no longer escalates, and its clock starts again.
         self.escalated = false;
         self.medium_since_ns = (self.condition.priority == AlarmPriority::Medium).then_some(t_ns);
         self.events.push(AnnunciatorEvent::AudioPaused {
             t_ns,
             until_ns,
-            priority: self.condition.priority,
+            priority,
         });
         Some(until_ns)
     }
@@ -219,8 +240,8 @@ impl Annunciator {
             return AlarmSignal::SILENT;
         }
         AlarmSignal {
-            priority: self.condition.priority,
-            escalated: self.escalated,
+            priority: self.sounded,
+            escalated: self.escalated && self.sounded == AlarmPriority::Medium,
         }
     }
 
@@ -388,5 +409,35 @@ mod tests {
         assert!(!a.signal().escalated);
         a.update(MEDIUM, 28 * S);
         assert!(!a.escalated());
+    }
+
+    #[test]
+    fn a_step_down_waits_a_second_and_a_flickering_contact_does_not_chatter() {
+        let mut a = annunciator();
+        a.update(MEDIUM, 0);
+        // The surfaces touch and part on alternate samples (1 ms apart): high all along.
+        for i in 1..500 {
+            a.update(if i % 2 == 1 { CONTACT } else { MEDIUM }, i * 1_000_000);
+            assert_eq!(a.signal(), AlarmSignal::of(AlarmPriority::High), "{i}");
+        }
+        // Apart for good: medium once that has lasted a second.
+        a.update(MEDIUM, 500_000_000);
+        a.update(MEDIUM, 1_499_000_000);
+        assert_eq!(a.signal().priority, AlarmPriority::High);
+        a.update(MEDIUM, 1_500_000_000);
+        assert_eq!(a.signal(), AlarmSignal::of(AlarmPriority::Medium));
+        // Silence (SAFE) at once.
+        a.update(HIGH, 2 * S);
+        a.update(Condition::CLEAR, 2 * S + 1);
+        assert_eq!(a.signal(), AlarmSignal::SILENT);
+        // A pause during a pending step down silences the high priority that sounds: a
+        // FAULT again does not end it, contact does.
+        a.update(HIGH, 3 * S);
+        a.update(MEDIUM, 3 * S + 1);
+        a.pause(3 * S + 2, None);
+        a.update(HIGH, 3 * S + 3);
+        assert_eq!(a.signal(), AlarmSignal::SILENT);
+        a.update(CONTACT, 3 * S + 4);
+        assert_eq!(a.signal(), AlarmSignal::of(AlarmPriority::High));
     }
 }

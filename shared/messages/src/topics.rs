@@ -4,7 +4,8 @@
 //! its payload, and its `Payload` impl.
 
 use crate::{
-    AlarmPause, Alert, AlertState, ArmGeometry, ArmState, Clearance, Health, NeuralClearance, Stage, Stamps,
+    AlarmPause, Alert, AlertState, ArmGeometry, ArmState, Clearance, Health, NeuralClearance,
+    Stage, Stamps,
 };
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
@@ -376,7 +377,9 @@ mod tests {
         // A control is read by a stage of the registry and is none of its data inputs.
         for c in CONTROLS {
             let reader = ports(c.reader).expect("a pipeline stage reads it");
-            assert!(!reader.inputs.contains(&c.topic) && !reader.optional_inputs.contains(&c.topic));
+            assert!(
+                !reader.inputs.contains(&c.topic) && !reader.optional_inputs.contains(&c.topic)
+            );
         }
     }
 

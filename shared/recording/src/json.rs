@@ -7,8 +7,8 @@
 
 use clearance_messages::health::fault;
 use clearance_messages::{
-    alert, reason, AlarmPause, Alert, ArmGeometry, ArmState, Clearance, ClosestPair, Health, NeuralClearance,
-    RigidTransform, SourceKind, StageHealth, StageStatus, Stamps,
+    alert, reason, AlarmPause, Alert, ArmGeometry, ArmState, Clearance, ClosestPair, Health,
+    NeuralClearance, RigidTransform, SourceKind, StageHealth, StageStatus, Stamps,
 };
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
