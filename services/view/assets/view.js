@@ -1,5 +1,6 @@
 // clearance operator display. Receives one frame (JSON) per display period over a WebSocket
-// from the view process and draws it; sends nothing back (the page is read-only).
+// from the view process and draws it; sends nothing back but for the audio pause button (a POST
+// with this run's token, which the view passes to the alert stage: it silences the sound only).
 // Silence is shown as silence: no frame for LOST_MS means the display is not live.
 "use strict";
 
@@ -43,16 +44,51 @@ function setText(id, text) {
   if (el.textContent !== text) el.textContent = text;
 }
 
-function showState(state, reason, linkText, lost) {
-  const cls = { SAFE: "safe", WARNING: "warning", FAULT: "fault" }[state] || "nodata";
+// The banner's colour and flashing follow the alarm priority (view.css); the marks (!!! high,
+// !! medium) and the words say it without colour. Setting the same class again would restart
+// the flashing, so it is set only when it changes.
+function showState(state, reason, linkText, lost, priority, marks, words) {
+  priority = priority || "none";
+  let cls = "nodata";
+  if (state === "SAFE") cls = "safe";
+  else if (state !== "NO DATA") cls = priority === "medium" ? "medium" : "high";
   const banner = $("banner");
   if (banner.className !== cls) banner.className = cls;
-  setText("state", state);
+  setText("state", marks ? marks + " " + state : state);
+  setText("priority", words || "");
   setText("reason", reason);
   setText("link", linkText);
   $("link").className = lost ? "lost" : "";
   document.body.dataset.state = state;
+  document.body.dataset.priority = state === "NO DATA" ? "none" : priority;
 }
+
+// ---- the audio pause --------------------------------------------------------------------
+const TOKEN = (document.querySelector("meta[name=clearance-pause-token]") || {}).content || "";
+let pauseAsked = 0;
+
+function countdown(s) {
+  const t = Math.ceil(s);
+  return Math.floor(t / 60) + ":" + String(t % 60).padStart(2, "0");
+}
+
+function showPause(f, lost) {
+  const paused = !lost && f && f.audio_paused_s !== null && f.audio_paused_s !== undefined;
+  const p = $("paused");
+  p.hidden = !paused;
+  if (paused) setText("paused", "AUDIO PAUSED " + countdown(f.audio_paused_s));
+  const sounding = !lost && f && f.live && f.priority !== "none";
+  // Asked a moment ago: wait for the alert's answer before offering it again.
+  $("pause").disabled = !sounding || paused || performance.now() - pauseAsked < 2000;
+}
+
+$("pause").addEventListener("click", () => {
+  pauseAsked = performance.now();
+  $("pause").disabled = true;
+  fetch("/pause", { method: "POST", headers: { "X-Clearance-Token": TOKEN }, body: "" })
+    .then((r) => { if (!r.ok) r.text().then((t) => setText("paused", t.trim())); })
+    .catch(() => { /* the frames say whether the pause took */ });
+});
 
 function render() {
   const f = frame;
@@ -61,7 +97,9 @@ function render() {
   if (lost) return; // the watchdog shows it
   const reason = f.reasons.length ? f.reasons.join(" · ") : "arms clear";
   const link = f.live ? "live" : "pipeline silent";
-  showState(f.state, reason, link, !f.live);
+  const words = f.priority_words === "no alarm" ? "" : f.priority_words + (f.escalated ? ", escalated" : "");
+  showState(f.state, reason, link, !f.live, f.priority, f.marks, words);
+  showPause(f, false);
   // The alert stage cannot sound its alarm: said until it can.
   $("no-sound").hidden = !f.no_sound;
   setText("axis", metres(f.axis_m));
@@ -110,6 +148,7 @@ setInterval(() => {
       : "lost the pipeline display: the view process is not reachable";
     const last = frame && frame.live ? " (last state " + frame.state + ")" : "";
     showState("NO DATA", frame === null ? "connecting to the view process" : why + last, "LOST", true);
+    showPause(frame, true);
     for (const id of ["axis", "surface", "neural", "mesh"]) $(id).classList.add("old");
   }
 }, 50);

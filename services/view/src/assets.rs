@@ -5,7 +5,15 @@ const INDEX: &str = include_str!("../assets/index.html");
 const SCRIPT: &str = include_str!("../assets/view.js");
 const STYLE: &str = include_str!("../assets/view.css");
 
-/// Content type and body of the asset at `path`.
+/// Where the page carries this run's pause token.
+const TOKEN_MARK: &str = "__CLEARANCE_PAUSE_TOKEN__";
+
+/// The page with this run's pause token in it (the page's POST /pause sends it back).
+pub fn index(token: &str) -> String {
+    INDEX.replace(TOKEN_MARK, token)
+}
+
+/// Content type and body of the asset at `path` (the page itself: [`index`]).
 pub fn get(path: &str) -> Option<(&'static str, &'static [u8])> {
     match path {
         "/" | "/index.html" => Some(("text/html; charset=utf-8", INDEX.as_bytes())),
@@ -23,6 +31,7 @@ mod tests {
         let (_, index) = super::get("/").unwrap();
         let index = std::str::from_utf8(index).unwrap();
         assert!(index.contains("/view.js") && index.contains("/view.css"));
+        assert!(super::index("abc").contains("content=\"abc\""));
         for (_, body) in ["/", "/view.js", "/view.css"].map(|p| super::get(p).unwrap()) {
             let text = std::str::from_utf8(body).unwrap();
             assert!(!text.contains("http://") && !text.contains("https://"));

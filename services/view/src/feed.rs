@@ -9,8 +9,10 @@
 //! queue holds 64 samples (64 ms at 1 kHz); the view only needs the latest, so what overflows
 //! is what it would have dropped anyway.
 
-use clearance_messages::{monotonic_ns, Alert, ArmGeometry, Clearance, Health, NeuralClearance};
-use clearance_runtime::{Inputs, SinkInput};
+use clearance_messages::{
+    monotonic_ns, services, AlarmAudio, Alert, ArmGeometry, Clearance, Health, NeuralClearance,
+};
+use clearance_runtime::{Inputs, PolledInput, SinkInput};
 use iceoryx2::prelude::*;
 
 use crate::model::Model;
@@ -23,6 +25,8 @@ pub struct Feed {
     neural: Sub<NeuralClearance>,
     geometry: Sub<ArmGeometry>,
     health: Sub<Health>,
+    /// The alert stage's sound (the audio pause's countdown): not a pipeline topic.
+    audio: PolledInput<ipc::Service, AlarmAudio>,
 }
 
 impl Feed {
@@ -33,6 +37,7 @@ impl Feed {
             neural: Sub::polled(node)?.latest_only(),
             geometry: Sub::polled(node)?.latest_only(),
             health: Sub::polled(node)?.latest_only(),
+            audio: PolledInput::open(node, services::ALARM_AUDIO)?,
         })
     }
 
@@ -53,6 +58,7 @@ impl Feed {
         n += self.geometry.receive_pending(|g| model.on_geometry(g))?;
         n += self.clearance.receive_pending(|c| model.on_clearance(c))?;
         n += self.neural.receive_pending(|x| model.on_neural(x, now))?;
+        n += self.audio.receive_pending(|a| model.on_audio(a, now))?;
         // Alert last: its receive time is what the staleness is measured from.
         let now = monotonic_ns();
         n += self.alert.receive_pending(|a| model.on_alert(a, now))?;

@@ -8,8 +8,8 @@ use std::time::Duration;
 
 use anyhow::{Context as _, Result};
 use clap::Parser;
-use clearance_messages::monotonic_ns;
-use clearance_runtime::{create_node, logging, run_sink, Isolation, Shutdown};
+use clearance_messages::{monotonic_ns, services, AlarmPause, PauseSource};
+use clearance_runtime::{create_node, logging, run_sink, Isolation, Output, Shutdown};
 use clearance_view::config::Settings;
 use clearance_view::feed::Feed;
 use clearance_view::foxglove_out::FoxgloveOut;
@@ -49,10 +49,19 @@ fn run(args: &Args) -> Result<()> {
         .context("start the server threads")?;
     let first = serde_json::to_string(&model.frame(monotonic_ns()))?;
     let (frames, frames_rx) = tokio::sync::watch::channel(Utf8Bytes::from(first));
+    // The page's audio pause button: requests the page server accepted, published here (the
+    // iceoryx2 ports stay on this thread) on the operator control topic the alert reads.
+    let (pause_tx, pause_rx) = std::sync::mpsc::sync_channel::<web::PauseRequest>(16);
+    let control = Arc::new(
+        web::Control::new(settings.page_addr, pause_tx).context("the page's pause token")?,
+    );
+    let pause_out = Output::<ipc::Service, AlarmPause>::open(&node, services::ALARM_PAUSE)?;
+    let mut pause_seq = 0u64;
     runtime.spawn(web::bind_and_serve(
         settings.page_addr,
         frames_rx,
         settings.view.max_clients,
+        control,
     ));
 
     // A port in use must not crash-loop the view: both servers retry their bind.
@@ -105,6 +114,17 @@ fn run(args: &Args) -> Result<()> {
         period,
         &shutdown,
         |_| -> Result<()> {
+            while let Ok(p) = pause_rx.try_recv() {
+                pause_seq += 1;
+                let requester = format!("page {}", p.peer);
+                pause_out.publish(AlarmPause::new(
+                    pause_seq,
+                    p.seconds,
+                    PauseSource::Page,
+                    &requester,
+                    monotonic_ns(),
+                ))?;
+            }
             feed.poll(&mut model)?;
             let frame = model.frame(monotonic_ns());
             frames.send_replace(Utf8Bytes::from(serde_json::to_string(&frame)?));

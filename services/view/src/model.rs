@@ -3,9 +3,11 @@
 //! are unit-tested: a state more severe than the latest one seen within the period is the one
 //! shown, and silence is shown as silence, never as the last state.
 
+use clearance_alert::AlarmPriority;
 use clearance_geometry::LinkRadii;
 use clearance_messages::{
-    Alert, AlertState, ArmGeometry, Clearance, ClosestPair, Health, NeuralClearance, Stage,
+    AlarmAudio, Alert, AlertState, ArmGeometry, Clearance, ClosestPair, Health, NeuralClearance,
+    Stage,
 };
 use serde::Serialize;
 
@@ -15,6 +17,9 @@ use crate::words;
 const HEALTH_STALE_NS: u64 = 1_000_000_000;
 /// Latency maxima are kept over windows of this length (the page shows last and max).
 const LATENCY_WINDOW_NS: u64 = 1_000_000_000;
+/// The alert stage says what it sounds every 250 ms: silent for this long, its pause is not
+/// shown (the page never shows a pause it cannot vouch for).
+const AUDIO_STALE_NS: u64 = 2_000_000_000;
 
 /// The latency paths shown, in the page's order.
 pub const LATENCY_PATHS: [&str; 7] = [
@@ -73,6 +78,16 @@ pub struct Frame {
     /// The latest Alert says the alert stage cannot sound its audible warning (the page then
     /// says so: the operator must know that only the screens warn).
     pub no_sound: bool,
+    /// The alarm priority of the state shown (IEC 60601-1-8): "high", "medium" or "none" (also
+    /// while NO DATA: the page shows that its own way), in words, and its marks (`!!!`, `!!`),
+    /// so that colour is never the only carrier. The banner flashes by it.
+    pub priority: &'static str,
+    pub priority_words: &'static str,
+    pub marks: &'static str,
+    /// The audio pause's time left (s), while the alert stage says the sound is paused.
+    pub audio_paused_s: Option<f64>,
+    /// An unanswered WARNING escalated (its bursts repeat sooner).
+    pub escalated: bool,
     pub seq: u64,
     /// Distances, metres (null: not available).
     pub axis_m: Option<f64>,
@@ -204,6 +219,8 @@ pub struct Model {
     neural: Option<NeuralClearance>,
     geometry: Option<ArmGeometry>,
     health: Option<(Health, u64)>,
+    /// The alert stage's latest account of its sound, and when it came.
+    audio: Option<(AlarmAudio, u64)>,
     latency: [Window; 7],
     meshes: Option<MeshModel>,
 }
@@ -225,6 +242,7 @@ impl Model {
             neural: None,
             geometry: None,
             health: None,
+            audio: None,
             latency: [Window::default(); 7],
             meshes: None,
         }
@@ -255,6 +273,10 @@ impl Model {
                 w.add(ns, now_ns);
             }
         }
+    }
+
+    pub fn on_audio(&mut self, a: &AlarmAudio, now_ns: u64) {
+        self.audio = Some((*a, now_ns));
     }
 
     pub fn on_clearance(&mut self, c: &Clearance) {
@@ -331,6 +353,16 @@ impl Model {
             .unwrap_or_default();
         let mut radii = [0.0; 8];
         radii.copy_from_slice(&self.radii.0[..8]);
+        let priority = match shown {
+            Some(a) if live => {
+                AlarmPriority::from_code(a.priority()).unwrap_or(AlarmPriority::High)
+            }
+            _ => AlarmPriority::None,
+        };
+        let audio = self
+            .audio
+            .filter(|(_, t)| live && now_ns.saturating_sub(*t) <= AUDIO_STALE_NS)
+            .map(|(a, t)| (a, now_ns.saturating_sub(t)));
         Frame {
             t_ms: now_ns.saturating_sub(self.start_ns) as f64 / 1e6,
             live,
@@ -340,6 +372,19 @@ impl Model {
             reasons,
             no_sound: latest
                 .is_some_and(|a| a.reason & clearance_messages::alert::reason::NO_SOUND != 0),
+            priority: match priority {
+                AlarmPriority::High => "high",
+                AlarmPriority::Medium => "medium",
+                AlarmPriority::None => "none",
+            },
+            priority_words: priority.words(),
+            marks: priority.marks(),
+            // Counted down from the alert stage's own publish time.
+            audio_paused_s: audio.and_then(|(a, age)| {
+                a.paused_for(a.t_ns.saturating_add(age))
+                    .map(|left| left as f64 / 1e9)
+            }),
+            escalated: audio.is_some_and(|(a, _)| a.escalated != 0),
             seq: shown.map_or(0, |a| a.seq),
             axis_m: clearance
                 .and_then(|c| finite(c.axis.distance_m))
@@ -437,6 +482,36 @@ mod tests {
             ("NO DATA", false, Some("SAFE"))
         );
         assert!(f.reasons[0].contains("last state SAFE"), "{:?}", f.reasons);
+    }
+
+    /// The priority in words and marks, and the audio pause's countdown while the alert stage
+    /// (heard within 2 s) says the sound is paused.
+    #[test]
+    fn the_priority_and_the_pause_are_shown() {
+        let mut m = model();
+        let mut a = alert(1, AlertState::Warning, 0);
+        a.priority = clearance_messages::alert::priority::MEDIUM;
+        m.on_alert(&a, MS);
+        let f = m.frame(2 * MS);
+        assert_eq!(
+            (f.priority, f.priority_words, f.marks),
+            ("medium", "medium priority", "!!")
+        );
+        assert_eq!(f.audio_paused_s, None);
+        let mut audio = AlarmAudio::EMPTY;
+        audio.t_ns = 2 * MS;
+        audio.paused_until_ns = 2 * MS + 120_000 * MS;
+        m.on_audio(&audio, 2 * MS);
+        m.on_alert(&a, 100 * MS);
+        let f = m.frame(102 * MS);
+        assert_eq!(f.audio_paused_s, Some(119.9));
+        // The alert stage silent (or the feed lost): no pause shown.
+        m.on_alert(&a, 2_500 * MS);
+        assert_eq!(m.frame(2_600 * MS).audio_paused_s, None);
+        a.priority = 9; // unknown: high (fail-safe)
+        m.on_alert(&a, 2_700 * MS);
+        assert_eq!(m.frame(2_701 * MS).marks, "!!!");
+        assert_eq!(m.frame(9_000 * MS).priority, "none", "NO DATA");
     }
 
     /// A cart that cannot sound its alarm is said on the page (a notice: no reason of the

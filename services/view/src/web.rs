@@ -2,8 +2,13 @@
 //! pushes the display frames, on the tokio + tungstenite stack the Foxglove SDK already brings
 //! (no second server stack in the binary).
 //!
-//! Read-only by construction: GET only, fixed routes, anything a client sends on the WebSocket
-//! is read and dropped. Bounded by construction: at most `max_clients` connections (more are
+//! Read-only but for one control, by construction: GET only, fixed routes, anything a client
+//! sends on the WebSocket is read and dropped; the one exception is `POST /pause`, the audio
+//! pause button ([`Control`]), accepted only from the page itself: the request's `Host` must be
+//! the page's own address (no DNS rebinding), its `Origin` the page's origin (no other site's
+//! page), and it must carry the token embedded in this run's page (`X-Clearance-Token`; a
+//! custom header, so that a cross-origin script cannot even send it without a preflight the
+//! server never answers). Everything refused is answered 403 and logged. Bounded by construction: at most `max_clients` connections (more are
 //! closed at once), a request head of at most 8 KiB read within 5 s, WebSocket messages from the
 //! client of at most 4 KiB, and per client one pending frame: the frames go through a
 //! `watch` channel that holds only the newest, so a client that reads slowly skips frames and a
@@ -11,6 +16,7 @@
 //! iceoryx2 side: the feed thread only replaces the newest frame.
 
 use std::net::SocketAddr;
+use std::sync::mpsc::SyncSender;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -31,6 +37,83 @@ pub const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// The newest frame (JSON), shared by every client.
 pub type Frames = watch::Receiver<Utf8Bytes>;
+
+/// The most a pause request's body may hold (the seconds, as decimal digits).
+const MAX_PAUSE_BODY: usize = 64;
+
+/// An accepted pause request, on its way to the view's iceoryx2 thread (which publishes it on
+/// `clearance/alarm_pause`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PauseRequest {
+    /// 0: the alert's configured pause.
+    pub seconds: u32,
+    pub peer: SocketAddr,
+}
+
+/// The page's one control: who may ask for an audio pause, and where the requests go.
+pub struct Control {
+    /// This run's token, embedded in the page it serves.
+    token: String,
+    /// `Host` values (and, with `http://`, `Origin` values) of the page itself.
+    hosts: Vec<String>,
+    /// The page with the token in it.
+    index: String,
+    requests: SyncSender<PauseRequest>,
+}
+
+impl Control {
+    /// The control of a page served at `addr`, its requests going to `requests`, with a fresh
+    /// random token.
+    pub fn new(addr: SocketAddr, requests: SyncSender<PauseRequest>) -> std::io::Result<Self> {
+        let mut bytes = [0u8; 16];
+        std::io::Read::read_exact(&mut std::fs::File::open("/dev/urandom")?, &mut bytes)?;
+        let token: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+        let mut hosts = vec![addr.to_string()];
+        if addr.ip().is_loopback() {
+            hosts.push(format!("localhost:{}", addr.port()));
+        }
+        Ok(Control {
+            index: assets::index(&token),
+            token,
+            hosts,
+            requests,
+        })
+    }
+
+    pub fn token(&self) -> &str {
+        &self.token
+    }
+
+    /// Why `head` may not pause the audio, if it may not.
+    fn refuse(&self, head: &Head) -> Option<&'static str> {
+        let Some(host) = head
+            .host
+            .as_deref()
+            .filter(|h| self.hosts.iter().any(|a| a == h))
+        else {
+            return Some("Host is not the page's own address");
+        };
+        match head.origin.as_deref() {
+            None => return Some("no Origin"),
+            Some(o) if o != format!("http://{host}") => return Some("Origin is another site"),
+            Some(_) => {}
+        }
+        match head.token.as_deref() {
+            None => Some("no token"),
+            // Compared whole, in constant time for equal lengths.
+            Some(t)
+                if t.len() != self.token.len()
+                    || t.bytes()
+                        .zip(self.token.bytes())
+                        .fold(0, |d, (a, b)| d | (a ^ b))
+                        != 0 =>
+            {
+                Some("wrong token")
+            }
+            Some(_) => None,
+        }
+    }
+}
 
 /// How often a bind that failed (the port in use, the address not yet up) is tried again.
 pub const BIND_RETRY: Duration = Duration::from_secs(2);
@@ -59,14 +142,24 @@ pub async fn bind_with_retry(addr: SocketAddr, what: &'static str) -> TcpListene
 }
 
 /// Bind `addr` (retrying) and serve the page until the runtime stops.
-pub async fn bind_and_serve(addr: SocketAddr, frames: Frames, max_clients: usize) {
+pub async fn bind_and_serve(
+    addr: SocketAddr,
+    frames: Frames,
+    max_clients: usize,
+    control: Arc<Control>,
+) {
     let listener = bind_with_retry(addr, "operator page").await;
     tracing::info!(url = %format!("http://{addr}/"), "operator page");
-    serve(listener, frames, max_clients).await
+    serve(listener, frames, max_clients, control).await
 }
 
 /// Serve the page on `listener` until the runtime stops.
-pub async fn serve(listener: TcpListener, frames: Frames, max_clients: usize) {
+pub async fn serve(
+    listener: TcpListener,
+    frames: Frames,
+    max_clients: usize,
+    control: Arc<Control>,
+) {
     let slots = Arc::new(Semaphore::new(max_clients));
     loop {
         let (stream, peer) = match listener.accept().await {
@@ -83,9 +176,10 @@ pub async fn serve(listener: TcpListener, frames: Frames, max_clients: usize) {
             continue;
         };
         let frames = frames.clone();
+        let control = control.clone();
         tokio::spawn(async move {
             let _slot = slot;
-            if let Err(e) = connection(stream, peer, frames).await {
+            if let Err(e) = connection(stream, peer, frames, &control).await {
                 tracing::debug!(%peer, error = %e, "page: connection ended");
             }
         });
@@ -99,6 +193,12 @@ struct Head {
     path: String,
     upgrade_websocket: bool,
     websocket_key: Option<String>,
+    host: Option<String>,
+    origin: Option<String>,
+    token: Option<String>,
+    content_length: usize,
+    /// What came after the head in the same reads (the start of the body).
+    body: Vec<u8>,
 }
 
 fn parse_head(buf: &[u8]) -> Result<Option<Head>, httparse::Error> {
@@ -106,18 +206,30 @@ fn parse_head(buf: &[u8]) -> Result<Option<Head>, httparse::Error> {
     let mut req = httparse::Request::new(&mut headers);
     match req.parse(buf)? {
         httparse::Status::Partial => Ok(None),
-        httparse::Status::Complete(_) => {
+        httparse::Status::Complete(len) => {
             let mut head = Head {
                 method: req.method.unwrap_or("").to_owned(),
                 path: req.path.unwrap_or("").to_owned(),
+                body: buf[len..].to_vec(),
                 ..Head::default()
             };
             for h in req.headers.iter() {
+                let value = || Some(String::from_utf8_lossy(h.value).trim().to_owned());
                 if h.name.eq_ignore_ascii_case("upgrade") {
                     head.upgrade_websocket =
                         String::from_utf8_lossy(h.value).eq_ignore_ascii_case("websocket");
                 } else if h.name.eq_ignore_ascii_case("sec-websocket-key") {
-                    head.websocket_key = Some(String::from_utf8_lossy(h.value).trim().to_owned());
+                    head.websocket_key = value();
+                } else if h.name.eq_ignore_ascii_case("host") {
+                    head.host = value();
+                } else if h.name.eq_ignore_ascii_case("origin") {
+                    head.origin = value();
+                } else if h.name.eq_ignore_ascii_case("x-clearance-token") {
+                    head.token = value();
+                } else if h.name.eq_ignore_ascii_case("content-length") {
+                    // Unparsable is too long: refused below.
+                    head.content_length =
+                        value().and_then(|v| v.parse().ok()).unwrap_or(usize::MAX);
                 }
             }
             Ok(Some(head))
@@ -165,7 +277,72 @@ async fn respond(
     Ok(())
 }
 
-async fn connection(mut stream: TcpStream, peer: SocketAddr, frames: Frames) -> anyhow::Result<()> {
+/// `POST /pause`: the page's audio pause button.
+async fn pause(
+    stream: &mut TcpStream,
+    peer: SocketAddr,
+    mut head: Head,
+    control: &Control,
+) -> anyhow::Result<()> {
+    if let Some(why) = control.refuse(&head) {
+        tracing::warn!(
+            %peer,
+            host = head.host.as_deref().unwrap_or(""),
+            origin = head.origin.as_deref().unwrap_or(""),
+            why,
+            "page: audio pause refused"
+        );
+        let body = format!("audio pause refused: {why}\n");
+        return respond(stream, "403 Forbidden", "text/plain", body.as_bytes()).await;
+    }
+    if head.content_length > MAX_PAUSE_BODY {
+        return respond(stream, "413 Payload Too Large", "text/plain", b"too long\n").await;
+    }
+    while head.body.len() < head.content_length {
+        let mut chunk = [0u8; MAX_PAUSE_BODY];
+        let n = tokio::time::timeout(HEAD_TIMEOUT, stream.read(&mut chunk)).await??;
+        if n == 0 {
+            anyhow::bail!("closed before the body");
+        }
+        head.body.extend_from_slice(&chunk[..n]);
+    }
+    let text = String::from_utf8_lossy(&head.body[..head.content_length.min(head.body.len())]);
+    let seconds = match text.trim() {
+        "" => Some(0),
+        t => t.parse::<u32>().ok(),
+    };
+    let Some(seconds) = seconds else {
+        return respond(
+            stream,
+            "400 Bad Request",
+            "text/plain",
+            b"the body is the pause in seconds (or empty)\n",
+        )
+        .await;
+    };
+    match control.requests.try_send(PauseRequest { seconds, peer }) {
+        Ok(()) => {
+            tracing::info!(%peer, seconds, "page: audio pause asked");
+            respond(stream, "202 Accepted", "text/plain", b"audio pause asked\n").await
+        }
+        Err(_) => {
+            respond(
+                stream,
+                "503 Service Unavailable",
+                "text/plain",
+                b"busy: try again\n",
+            )
+            .await
+        }
+    }
+}
+
+async fn connection(
+    mut stream: TcpStream,
+    peer: SocketAddr,
+    frames: Frames,
+    control: &Control,
+) -> anyhow::Result<()> {
     let _ = stream.set_nodelay(true);
     let head = match tokio::time::timeout(HEAD_TIMEOUT, read_head(&mut stream)).await {
         Ok(Ok(h)) => h,
@@ -181,16 +358,24 @@ async fn connection(mut stream: TcpStream, peer: SocketAddr, frames: Frames) -> 
         }
         Err(_) => anyhow::bail!("no request within {HEAD_TIMEOUT:?}"),
     };
+    let path = head.path.split('?').next().unwrap_or("").to_owned();
+    if head.method == "POST" && path == "/pause" {
+        return pause(&mut stream, peer, head, control).await;
+    }
     if head.method != "GET" {
         return respond(
             &mut stream,
             "405 Method Not Allowed",
             "text/plain",
-            b"this page is read-only\n",
+            b"this page is read-only (but for POST /pause)\n",
         )
         .await;
     }
-    let path = head.path.split('?').next().unwrap_or("");
+    let path = path.as_str();
+    if path == "/" || path == "/index.html" {
+        let page = control.index.as_bytes();
+        return respond(&mut stream, "200 OK", "text/html; charset=utf-8", page).await;
+    }
     if path == "/ws" {
         return match (head.upgrade_websocket, head.websocket_key) {
             (true, Some(key)) => websocket(stream, peer, &key, frames).await,
@@ -281,5 +466,65 @@ mod tests {
         assert_eq!(h.websocket_key.as_deref(), Some("abc"));
         assert!(parse_head(b"GET / HTTP/1.1\r\nHost").unwrap().is_none());
         assert!(parse_head(b"\x00\x01garbage\r\n\r\n").is_err());
+    }
+
+    #[test]
+    fn a_pause_comes_only_from_the_page_itself() {
+        let (tx, _rx) = std::sync::mpsc::sync_channel(4);
+        let c = Control::new("127.0.0.1:8080".parse().unwrap(), tx).unwrap();
+        assert_eq!(c.token().len(), 32);
+        assert!(c.index.contains(c.token()));
+        let head = |host: &str, origin: Option<&str>, token: Option<&str>| Head {
+            host: Some(host.into()),
+            origin: origin.map(Into::into),
+            token: token.map(Into::into),
+            ..Head::default()
+        };
+        let t = c.token().to_owned();
+        let ok = Some("http://127.0.0.1:8080");
+        assert_eq!(c.refuse(&head("127.0.0.1:8080", ok, Some(&t))), None);
+        assert_eq!(
+            c.refuse(&head(
+                "localhost:8080",
+                Some("http://localhost:8080"),
+                Some(&t)
+            )),
+            None
+        );
+        assert_eq!(
+            c.refuse(&head(
+                "127.0.0.1:8080",
+                Some("http://evil.example"),
+                Some(&t)
+            )),
+            Some("Origin is another site")
+        );
+        assert_eq!(
+            c.refuse(&head("127.0.0.1:8080", None, Some(&t))),
+            Some("no Origin")
+        );
+        assert_eq!(
+            c.refuse(&head("127.0.0.1:8080", ok, None)),
+            Some("no token")
+        );
+        assert_eq!(
+            c.refuse(&head("127.0.0.1:8080", ok, Some("00"))),
+            Some("wrong token")
+        );
+        // DNS rebinding: the attacker's name for our address.
+        assert_eq!(
+            c.refuse(&head(
+                "evil.example:8080",
+                Some("http://evil.example:8080"),
+                Some(&t)
+            )),
+            Some("Host is not the page's own address")
+        );
+        let other = Control::new(
+            "127.0.0.1:8080".parse().unwrap(),
+            std::sync::mpsc::sync_channel(1).0,
+        )
+        .unwrap();
+        assert_ne!(other.token(), c.token(), "a token per run");
     }
 }
