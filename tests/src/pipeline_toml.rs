@@ -25,6 +25,8 @@ pub struct Pipeline {
     infer: bool,
     view: Option<(String, String)>,
     record: Option<Record>,
+    /// The alert's sound goes to WAV files in `<dir>/sounds` instead of nowhere.
+    sound_wav: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -48,7 +50,14 @@ impl Pipeline {
             infer: false,
             view: None,
             record: None,
+            sound_wav: false,
         }
+    }
+
+    /// The alert's sound as WAV files in the run's `sounds/` folder (one per change of signal).
+    pub fn sound_wav(mut self) -> Self {
+        self.sound_wav = true;
+        self
     }
 
     /// No `wait_for_subscribers` and no start delay: acquire starts on the supervisor's own
@@ -128,10 +137,15 @@ impl Pipeline {
         if !self.infer {
             t.push_str("use_neural = false\n");
         }
+        let sound = if self.sound_wav {
+            format!("sound = \"wav\"\nsound_dir = \"{dir}/sounds\"")
+        } else {
+            "sound = \"null\"".to_owned()
+        };
         let _ = writeln!(
             t,
             r#"event_log = "{dir}/alert-events.jsonl"
-sound = "null"
+{sound}
 status = "off"
 staleness_limit_ms = 500
 analytical_budget_us = 500000

@@ -12,7 +12,9 @@ use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::time::{Duration, Instant};
 
 use clearance_e2e::browser::{http_get, screenshot_dir, Browser};
-use clearance_e2e::{config_dir, read_event_log, HealthWatch, LoggedTransition, Pipeline, Run};
+use clearance_e2e::{
+    config_dir, read_event_log, read_log_events, HealthWatch, LoggedTransition, Pipeline, Run,
+};
 use clearance_messages::{services, Alert, AlertState, Clearance, Health};
 use clearance_supervisor::iox;
 use serde_json::Value;
@@ -517,4 +519,321 @@ fn the_alert_log_is_the_same_without_the_view_with_it_and_with_it_killed() {
     );
     assert_eq!(without, with, "the view changed the alert log");
     assert_eq!(without, killed, "killing the view changed the alert log");
+}
+
+// ---- the alarm as IEC 60601-1-8 wants it: flashing by priority, the audio pause (issue 25) ----
+
+/// The arms lean in on joint 2 (as in approach.toml: 0.2 rad far apart, 0.59 rad 0.2 m, 0.75 rad
+/// nearly touching): SAFE for 4 s, then a WARNING held 14 s (0.61 rad, the capsule surfaces
+/// still apart), then contact (0.78 rad) for 2 s, then the source stops (FAULT).
+const ALARM_SCENARIO: &str = r#"name = "alarm"
+rate_hz = 1000
+base2 = { xyz = [1.2, 0.0, 0.0], rpy = [0.0, 0.0, 3.141592653589793] }
+start = [0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+[[segment]]
+kind = "hold"
+duration_s = 4.0
+
+[[segment]]
+kind = "move"
+to = [0.0, 0.61, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.61, 0.0, 0.0, 0.0, 0.0, 0.0]
+duration_s = 1.5
+
+[[segment]]
+kind = "hold"
+duration_s = 14.0
+
+[[segment]]
+kind = "move"
+to = [0.0, 0.78, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.78, 0.0, 0.0, 0.0, 0.0, 0.0]
+duration_s = 0.5
+
+[[segment]]
+kind = "hold"
+duration_s = 2.0
+"#;
+
+/// A raw `POST /pause` with the given Origin and token; the status code.
+fn post_pause(page: SocketAddr, origin: Option<&str>, token: Option<&str>) -> u16 {
+    let mut s = TcpStream::connect(page).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut head = format!("POST /pause HTTP/1.1\r\nHost: {page}\r\nContent-Length: 0\r\n");
+    if let Some(o) = origin {
+        head.push_str(&format!("Origin: {o}\r\n"));
+    }
+    if let Some(t) = token {
+        head.push_str(&format!("X-Clearance-Token: {t}\r\n"));
+    }
+    head.push_str("\r\n");
+    s.write_all(head.as_bytes()).unwrap();
+    let mut answer = String::new();
+    let _ = s.read_to_string(&mut answer);
+    answer
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or_else(|| panic!("no status in {answer:?}"))
+}
+
+/// The token this run's page carries.
+fn page_token(page: SocketAddr) -> String {
+    let (code, body) = http_get(page, "/").unwrap();
+    assert_eq!(code, 200);
+    let mark = "name=\"clearance-pause-token\" content=\"";
+    let start = body.find(mark).expect("the token in the page") + mark.len();
+    body[start..start + 32].to_owned()
+}
+
+const START_SAMPLING: &str =
+    "(() => { window.__flash = []; const b = document.getElementById('banner'); \
+     window.__flashTimer = setInterval(() => window.__flash.push([performance.now(), \
+     getComputedStyle(b).backgroundColor, \
+     document.body.dataset.state + ':' + document.body.dataset.priority]), 10); return true; })()";
+
+/// The banner's background colour sampled every 10 ms for `seconds` (page time ms, colour,
+/// `STATE:priority` shown).
+fn sample_banner(browser: &mut Browser, seconds: f64) -> Vec<(f64, String, String)> {
+    browser.eval(START_SAMPLING).unwrap();
+    std::thread::sleep(Duration::from_secs_f64(seconds));
+    let v = browser
+        .eval("(() => { clearInterval(window.__flashTimer); return JSON.stringify(window.__flash); })()")
+        .unwrap();
+    let rows: Vec<(f64, String, String)> = serde_json::from_str(v.as_str().unwrap()).unwrap();
+    rows
+}
+
+/// The flashing frequency (Hz) of the samples showing `priority`: from the first to the last
+/// change into the `bright` colour; None with fewer than three such changes.
+fn flash_hz(samples: &[(f64, String, String)], priority: &str, bright: &str) -> Option<f64> {
+    let ours: Vec<&(f64, String, String)> = samples
+        .iter()
+        .filter(|s| s.2.ends_with(&format!(":{priority}")))
+        .collect();
+    let rises: Vec<f64> = ours
+        .windows(2)
+        .filter(|w| w[0].1 != bright && w[1].1 == bright)
+        .map(|w| w[1].0)
+        .collect();
+    (rises.len() >= 3)
+        .then(|| (rises.len() - 1) as f64 / ((rises[rises.len() - 1] - rises[0]) / 1000.0))
+}
+
+fn wav_names(run: &Run) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(run.dir.join("sounds"))
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+/// The page as IEC 60601-1-8 wants the alarm seen, and its audio pause, with the real pipeline:
+/// the banner steady while SAFE, flashing yellow at 0.4-0.8 Hz for the WARNING (medium) and red
+/// at 1.4-2.8 Hz for contact and the FAULT (high), measured from the page's computed style; pause
+/// requests from another origin, without the token or with a wrong one refused and logged; the
+/// page's own button pauses the sound (the alert's event log says so, with the page as the
+/// requester; the page counts down), and contact sounds at once and ends the pause.
+#[test]
+fn the_banner_flashes_by_priority_and_the_page_pauses_the_audio() {
+    let ports = Ports::new();
+    let mut run = Run::new("").unwrap();
+    let scenario = run.dir.join("alarm.toml");
+    std::fs::write(&scenario, ALARM_SCENARIO).unwrap();
+    let acquire = format!(
+        "backend = \"mock\"\nscenario = \"{}\"\nat_end = \"exit\"",
+        scenario.display()
+    );
+    let text = Pipeline::new(&run, &acquire)
+        .drain_ms(8000)
+        .sound_wav()
+        .view(ports.page, ports.foxglove)
+        .render();
+    std::fs::write(&run.config, text).unwrap();
+    run.start_supervisor().unwrap();
+    wait_for_page(&run, ports.page);
+    let node = iox::create_node("e2e-alarm", &run.iox_config()).unwrap();
+    let alert = iox::watch::<Alert>(&node, services::ALERT).unwrap();
+    let url = format!("http://{}/", ports.page);
+    let mut browser = Browser::open(&url, &run.dir).unwrap();
+    let shots = screenshot_dir();
+    let events = run.dir.join("alert-events.jsonl");
+    let state = |browser: &mut Browser| -> (String, String) {
+        let v = browser
+            .eval("JSON.stringify([document.body.dataset.state, document.body.dataset.priority])")
+            .unwrap();
+        serde_json::from_str(v.as_str().unwrap_or("[\"\",\"\"]")).unwrap_or_default()
+    };
+    let wait_state = |browser: &mut Browser, want: &str, within: Duration| {
+        let end = Instant::now() + within;
+        while state(browser).0 != want {
+            assert!(
+                Instant::now() < end,
+                "the page never showed {want}: {:?}\n{}",
+                state(browser),
+                run.logs()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+
+    // SAFE: steady green.
+    wait_state(&mut browser, "SAFE", Duration::from_secs(60));
+    let safe = sample_banner(&mut browser, 1.5);
+    let colours: HashSet<&str> = safe
+        .iter()
+        .filter(|s| s.2 == "SAFE:none")
+        .map(|s| s.1.as_str())
+        .collect();
+    assert_eq!(colours.len(), 1, "SAFE is steady: {colours:?}");
+    assert!(colours.contains("rgb(31, 122, 58)"), "{colours:?}");
+
+    // Requests not from the page itself: refused (403) and logged.
+    let token = page_token(ports.page);
+    let own = format!("http://{}", ports.page);
+    assert_eq!(
+        post_pause(ports.page, Some("http://evil.example"), Some(&token)),
+        403
+    );
+    assert_eq!(post_pause(ports.page, Some(&own), None), 403);
+    assert_eq!(post_pause(ports.page, Some(&own), Some("0123abcd")), 403);
+    assert_eq!(post_pause(ports.page, None, Some(&token)), 403);
+    assert!(
+        clearance_e2e::wait_until(Duration::from_secs(10), || {
+            let logs = run.logs();
+            [
+                "Origin is another site",
+                "no token",
+                "wrong token",
+                "no Origin",
+            ]
+            .iter()
+            .all(|why| logs.contains("audio pause refused") && logs.contains(why))
+        }),
+        "the refusals are logged\n{}",
+        run.logs()
+    );
+
+    // WARNING, medium priority: yellow, 0.4-0.8 Hz; it sounds.
+    wait_state(&mut browser, "WARNING", Duration::from_secs(60));
+    let medium = sample_banner(&mut browser, 4.0);
+    let hz = flash_hz(&medium, "medium", "rgb(242, 182, 0)").expect("the WARNING flashes");
+    println!("medium priority banner: {hz:.2} Hz");
+    assert!((0.4..=0.8).contains(&hz), "medium flashes at {hz:.2} Hz");
+    assert!(!wav_names(&run).is_empty(), "the WARNING sounds");
+    assert!(
+        read_log_events(&events)
+            .unwrap()
+            .iter()
+            .all(|e| e["event"] == "escalated"),
+        "nothing refused reached the alert"
+    );
+
+    // The page's own button: the alert pauses the sound (logged, the page as requester) and
+    // the page counts the pause down.
+    browser
+        .eval("document.getElementById('pause').click()")
+        .unwrap();
+    let paused = Instant::now();
+    let end = paused + Duration::from_secs(20);
+    let pause_event = loop {
+        let ev = read_log_events(&events).unwrap();
+        if let Some(e) = ev.iter().find(|e| e["event"] == "audio_paused") {
+            break e.clone();
+        }
+        assert!(
+            Instant::now() < end,
+            "no pause in the log: {ev:?}\n{}",
+            run.logs()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(
+        pause_event["requester"]
+            .as_str()
+            .unwrap()
+            .starts_with("page 127.0.0.1:"),
+        "{pause_event}"
+    );
+    assert_eq!(pause_event["priority"], "medium");
+    let sounded_before = wav_names(&run);
+    let end = Instant::now() + Duration::from_secs(10);
+    let shown = loop {
+        let v = browser
+            .eval("document.getElementById('paused').hidden ? '' : document.getElementById('paused').textContent")
+            .unwrap();
+        let text = v.as_str().unwrap_or("").to_owned();
+        if text.starts_with("AUDIO PAUSED") {
+            break text;
+        }
+        assert!(
+            Instant::now() < end,
+            "the page shows no pause\n{}",
+            run.logs()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(shown.starts_with("AUDIO PAUSED 1:"), "{shown}");
+    browser.screenshot(&shots.join("view-paused.png")).unwrap();
+    // The decision is untouched: still WARNING on the page and the Alert topic.
+    assert_eq!(state(&mut browser).0, "WARNING");
+    std::thread::sleep(Duration::from_secs(2));
+    if state(&mut browser).0 == "WARNING" {
+        assert_eq!(wav_names(&run), sounded_before, "paused, nothing sounds");
+    }
+
+    // Contact: high priority sounds at once, the pause ends; red, 1.4-2.8 Hz.
+    let end = Instant::now() + Duration::from_secs(60);
+    let high_at = 'high: loop {
+        while let Some(a) = alert.subscriber.receive().unwrap() {
+            if a.priority() == clearance_messages::alert::priority::HIGH {
+                break 'high Instant::now();
+            }
+        }
+        assert!(Instant::now() < end, "no contact\n{}", run.logs());
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let end = high_at + Duration::from_secs(10);
+    while !wav_names(&run)
+        .last()
+        .is_some_and(|w| w.ends_with("HIGH.wav"))
+    {
+        assert!(
+            Instant::now() < end,
+            "contact never sounded: {:?}",
+            wav_names(&run)
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    println!(
+        "contact on the Alert topic -> its HIGH signal written: {:.0} ms (2 ms polling)",
+        high_at.elapsed().as_secs_f64() * 1e3
+    );
+    let high = sample_banner(&mut browser, 3.0);
+    browser.screenshot(&shots.join("view-high.png")).unwrap();
+    let hz = flash_hz(&high, "high", "rgb(196, 22, 42)").expect("high priority flashes");
+    println!("high priority banner: {hz:.2} Hz");
+    assert!((1.4..=2.8).contains(&hz), "high flashes at {hz:.2} Hz");
+
+    drop(alert);
+    drop(node);
+    drop(browser);
+    finish(&mut run);
+    let ev = read_log_events(&events).unwrap();
+    let ended: Vec<&Value> = ev
+        .iter()
+        .filter(|e| e["event"] == "audio_pause_ended")
+        .collect();
+    assert_eq!(ended.len(), 1, "{ev:?}");
+    assert_eq!(ended[0]["why"], "contact", "{ev:?}");
+    // Pausing changed no state: SAFE -> WARNING, then the FAULT of the end.
+    let log = read_event_log(&events).unwrap();
+    let states: Vec<&str> = log.iter().map(|t| t.to.as_str()).collect();
+    assert!(
+        states.starts_with(&["SAFE", "WARNING", "FAULT"]),
+        "{states:?}"
+    );
 }

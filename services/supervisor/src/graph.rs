@@ -3,7 +3,10 @@
 //! themselves open), for the stages this run enables ([`derive`]); then every input with
 //! exactly one publisher, no topic published twice, the supervisor's own Health published by
 //! nobody else, each stage's `health_stage` one of its inputs' publishers, no cycle, and no
-//! observer publishing what the safety path reads ([`check`]).
+//! observer publishing what the safety path reads ([`check`]). The one edge from an observer into the
+//! safety path is an operator control's (clearance_messages::topics::CONTROLS: the view's audio
+//! pause requests to the alert), declared by the registry, never a stage's input or output, and
+//! never data ([`control_edges`]).
 
 use std::collections::BTreeMap;
 
@@ -126,6 +129,32 @@ pub fn check(nodes: &[Node]) -> Vec<Invalid> {
         }
     }
 
+    // Operator controls are not data: no stage lists one (the reader takes it by itself, with no
+    // deadline and no closed input when its publisher is down).
+    for (i, n) in nodes.iter().enumerate() {
+        let listed = n
+            .stage
+            .inputs
+            .iter()
+            .map(|t| ("inputs", t))
+            .chain(n.stage.publishes.iter().map(|t| ("publishes", t)));
+        for (k, name) in listed {
+            let Some(c) = clearance_messages::topics::CONTROLS
+                .iter()
+                .find(|c| c.topic.name() == name)
+            else {
+                continue;
+            };
+            errors.push(Invalid::new(
+                key(i, k),
+                format!(
+                    "{name:?} is an operator control ({} -> {}), not data: no stage lists it (the {} reads it by itself)",
+                    c.publisher, c.reader, c.reader
+                ),
+            ));
+        }
+    }
+
     if let Some(cycle) = find_cycle(&upstream) {
         let path: Vec<&str> = cycle
             .iter()
@@ -137,6 +166,22 @@ pub fn check(nodes: &[Node]) -> Vec<Invalid> {
         ));
     }
     errors
+}
+
+/// The operator-control edges of the stages `nodes`: (topic, publishing stage, reading stage),
+/// for every control of the registry whose publisher and reader kinds both run. These are the
+/// only edges allowed from an observer into the safety path: a control can only ask (the audio
+/// pause silences the sound for at most 5 minutes), never feed a decision.
+pub fn control_edges(stages: &[&StageConfig]) -> Vec<(Topic, usize, usize)> {
+    let of_kind = |kind: &str| {
+        stages
+            .iter()
+            .position(|s| s.kind().is_some_and(|p| p.stage == kind))
+    };
+    clearance_messages::topics::CONTROLS
+        .iter()
+        .filter_map(|c| Some((c.topic, of_kind(c.publisher)?, of_kind(c.reader)?)))
+        .collect()
 }
 
 /// Sets every stage's `publishes` and `inputs` from its kind's ports: its inputs, and each of
@@ -348,6 +393,51 @@ mod tests {
         s[3].observer = true; // infer as an observer, read by the alert
         let e = errors(&s, &[None; 5]);
         assert!(e.iter().any(|e| e.contains("observer \"infer\"")), "{e:?}");
+    }
+
+    /// The view's audio pause into the alert is the one observer -> safety path edge allowed, and
+    /// only as the registry's control: listed as data it is refused, and an observer publishing
+    /// anything the safety path reads still is.
+    #[test]
+    fn the_operator_control_is_the_one_edge_from_an_observer() {
+        let mut s = demo();
+        let mut view = stage("view", &["clearance/clearance", "clearance/alert"], None);
+        view.observer = true;
+        s.push(view);
+        let mut health = HEALTH.to_vec();
+        health.push(None);
+        assert_eq!(errors(&s, &health), Vec::<String>::new());
+        let refs: Vec<&StageConfig> = s.iter().collect();
+        assert_eq!(
+            control_edges(&refs),
+            [(Topic::AlarmPause, 5, 4)],
+            "view -> alert"
+        );
+        assert!(control_edges(&refs[..5]).is_empty(), "no view, no edge");
+
+        // Written into the file as data: refused, on both ends.
+        let mut listed = s.clone();
+        listed[4].inputs.push("clearance/alarm_pause".into());
+        listed[5].publishes = Some("clearance/alarm_pause".into());
+        let e = errors(&listed, &health);
+        for k in ["(alert).inputs", "(view).publishes"] {
+            assert!(
+                e.iter()
+                    .any(|e| e.contains(k) && e.contains("is an operator control (view -> alert)")),
+                "{k}: {e:?}"
+            );
+        }
+        // Any other observer -> pipeline edge: refused as before.
+        let mut other = s.clone();
+        other.remove(2); // no distance stage: the view publishes Clearance instead
+        other[4].publishes = Some("clearance/clearance".into());
+        other[4].inputs = vec!["clearance/arm_geometry".into()];
+        let e = errors(&other, &[None; 5]);
+        assert!(
+            e.iter().any(|e| e.contains("(alert).inputs")
+                && e.contains("published by the observer \"view\"")),
+            "{e:?}"
+        );
     }
 
     #[test]

@@ -112,8 +112,17 @@ fn check_only(path: &std::path::Path, enable: &[String]) -> ! {
         Ok(checked) => {
             let s = &checked.supervisor;
             let topics = s.stages.iter().filter(|st| st.publishes.is_some()).count();
+            let stages: Vec<&_> = s.stages.iter().collect();
+            let controls: Vec<String> = clearance_supervisor::graph::control_edges(&stages)
+                .into_iter()
+                .map(|(t, p, r)| format!("{} -> {} ({t})", stages[p].name, stages[r].name))
+                .collect();
+            let controls = match controls.is_empty() {
+                true => String::new(),
+                false => format!("; operator control {}", controls.join(", ")),
+            };
             println!(
-                "{}: ok ({} stages, {topics} topics)",
+                "{}: ok ({} stages, {topics} topics{controls})",
                 path.display(),
                 s.stages.len()
             );

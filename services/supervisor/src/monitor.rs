@@ -373,6 +373,11 @@ pub fn open_topic(
             "stage {}: publishes = {topic:?}: Health is the supervisor's own topic",
             stage.name
         ),
+        // Refused at load (graph::check): a control has no deadline to watch.
+        Registered::AlarmPause => bail!(
+            "stage {}: publishes = {topic:?}: an operator control is not watched",
+            stage.name
+        ),
     }
 }
 
