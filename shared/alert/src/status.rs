@@ -639,14 +639,14 @@ mod tests {
         s.decision.axis_m = 0.213;
         let line = format_status(&s);
         assert!(
-            line.starts_with(&format!("WARNING  {CLEARING} | axis 0.213")),
+            line.starts_with(&format!("!! WARNING  {CLEARING} | medium priority | axis 0.213")),
             "{line}"
         );
         assert!(!line.contains("too close"), "{line}");
         s.decision.active |= Reasons::MISSED_BUDGET;
         let line = format_status(&s);
         assert!(
-            line.starts_with(&format!("WARNING  {CLEARING}; late sample |")),
+            line.starts_with(&format!("!! WARNING  {CLEARING}; late sample |")),
             "{line}"
         );
         // One reason truly below its level: the reasons are said as they are.
