@@ -639,7 +639,9 @@ mod tests {
         s.decision.axis_m = 0.213;
         let line = format_status(&s);
         assert!(
-            line.starts_with(&format!("!! WARNING  {CLEARING} | medium priority | axis 0.213")),
+            line.starts_with(&format!(
+                "!! WARNING  {CLEARING} | medium priority | axis 0.213"
+            )),
             "{line}"
         );
         assert!(!line.contains("too close"), "{line}");
