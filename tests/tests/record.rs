@@ -72,6 +72,9 @@ fn a_supervised_run_is_recorded_whole_and_its_replay_reproduces_the_alert_log() 
         if topic == services::NEURAL_CLEARANCE {
             continue; // no infer stage in this pipeline
         }
+        if topic == services::ALARM_PAUSE && c.is_null() {
+            continue; // no view and no pause asked in this run: nothing was recorded on it
+        }
         assert_eq!(c["schema_encoding"], "jsonschema", "{topic}: {c}");
         assert_eq!(c["message_encoding"], "json", "{topic}: {c}");
         assert_eq!(c["schema_is_json"], true, "{topic}: {c}");
@@ -80,7 +83,7 @@ fn a_supervised_run_is_recorded_whole_and_its_replay_reproduces_the_alert_log() 
             "{c}"
         );
         if topic == services::ALARM_PAUSE {
-            continue; // its channel is there; no one asked for a pause in this run
+            continue; // no one asked for a pause in this run
         }
         assert_eq!(py["topics"][topic]["log_time_monotonic"], true, "{topic}");
     }

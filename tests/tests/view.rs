@@ -662,8 +662,12 @@ fn the_banner_flashes_by_priority_and_the_page_pauses_the_audio() {
     let shots = screenshot_dir();
     let events = run.dir.join("alert-events.jsonl");
     let state = |browser: &mut Browser| -> (String, String) {
+        // Before the page has loaded there is no body yet: no state.
         let v = browser
-            .eval("JSON.stringify([document.body.dataset.state, document.body.dataset.priority])")
+            .eval(
+                "JSON.stringify(document.body \
+                 ? [document.body.dataset.state, document.body.dataset.priority] : ['', ''])",
+            )
             .unwrap();
         serde_json::from_str(v.as_str().unwrap_or("[\"\",\"\"]")).unwrap_or_default()
     };
@@ -719,8 +723,15 @@ fn the_banner_flashes_by_priority_and_the_page_pauses_the_audio() {
 
     // WARNING, medium priority: yellow, 0.4-0.8 Hz; it sounds.
     wait_state(&mut browser, "WARNING", Duration::from_secs(60));
-    let medium = sample_banner(&mut browser, 4.0);
-    let hz = flash_hz(&medium, "medium", "rgb(242, 182, 0)").expect("the WARNING flashes");
+    // At 0.625 Hz three rises take up to 4.8 s (two periods and the phase): sample 6 s.
+    let medium = sample_banner(&mut browser, 6.0);
+    let hz = flash_hz(&medium, "medium", "rgb(242, 182, 0)").unwrap_or_else(|| {
+        let seen: HashSet<(&str, &str)> = medium
+            .iter()
+            .map(|s| (s.1.as_str(), s.2.as_str()))
+            .collect();
+        panic!("the WARNING flashes: {} samples, {seen:?}", medium.len())
+    });
     println!("medium priority banner: {hz:.2} Hz");
     assert!((0.4..=0.8).contains(&hz), "medium flashes at {hz:.2} Hz");
     assert!(!wav_names(&run).is_empty(), "the WARNING sounds");
@@ -776,7 +787,11 @@ fn the_banner_flashes_by_priority_and_the_page_pauses_the_audio() {
         );
         std::thread::sleep(Duration::from_millis(20));
     };
-    assert!(shown.starts_with("AUDIO PAUSED 1:"), "{shown}");
+    // The 2-minute pause counts down from 2:00 (whole seconds, rounded up).
+    assert!(
+        shown.starts_with("AUDIO PAUSED 2:00") || shown.starts_with("AUDIO PAUSED 1:"),
+        "{shown}"
+    );
     browser.screenshot(&shots.join("view-paused.png")).unwrap();
     // The decision is untouched: still WARNING on the page and the Alert topic.
     assert_eq!(state(&mut browser).0, "WARNING");
