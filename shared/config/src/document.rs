@@ -22,6 +22,8 @@ pub const TABLES: &[&str] = &[
     "alert",
     "record",
     "view",
+    "ros2_source",
+    "ros2",
 ];
 
 /// A table of the pipeline file with a schema of its own here.

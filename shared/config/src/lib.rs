@@ -89,6 +89,8 @@ pub const STAGE_TABLE_CHECKS: &[Check] = &[
     ("alert", |doc| check_alert(doc).map(|_| ())),
     ("record", check::<stages::RecordConfig>),
     ("view", check::<stages::ViewConfig>),
+    ("ros2_source", check::<stages::Ros2SourceConfig>),
+    ("ros2", check::<stages::Ros2Config>),
 ];
 
 #[cfg(test)]

@@ -15,6 +15,8 @@ pub enum SourceKind {
     Mock = 1,
     Replay = 2,
     Kortex = 3,
+    /// ROS 2 JointState and tf (acquire's `ros2` backend).
+    Ros2 = 4,
 }
 
 impl SourceKind {
@@ -23,16 +25,18 @@ impl SourceKind {
             1 => Some(SourceKind::Mock),
             2 => Some(SourceKind::Replay),
             3 => Some(SourceKind::Kortex),
+            4 => Some(SourceKind::Ros2),
             _ => None,
         }
     }
 
-    /// The name used in recordings ("mock", "replay", "kortex"; "unknown" for any other byte).
+    /// The name used in recordings ("mock", "replay", "kortex", "ros2"; "unknown" for any other byte).
     pub fn name_of(v: u8) -> &'static str {
         match Self::from_u8(v) {
             Some(SourceKind::Mock) => "mock",
             Some(SourceKind::Replay) => "replay",
             Some(SourceKind::Kortex) => "kortex",
+            Some(SourceKind::Ros2) => "ros2",
             None => "unknown",
         }
     }
@@ -43,6 +47,7 @@ impl SourceKind {
             "mock" => Some(SourceKind::Mock),
             "replay" => Some(SourceKind::Replay),
             "kortex" => Some(SourceKind::Kortex),
+            "ros2" => Some(SourceKind::Ros2),
             _ => None,
         }
     }

@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [acquire]
-//! backend = "mock"                 # "mock", "replay" or "kortex" (real arms: [kortex], docs/hardware.md)
+//! backend = "mock"                 # "mock", "replay", "kortex" (real arms: [kortex], docs/hardware.md) or "ros2" ([ros2_source], docs/ros2.md)
 //! scenario = "config/scenarios/approach.toml"   # mock: the script (relative: from the CWD, the config's folder or its parent)
 //! rate_hz = 1000                   # mock: overrides the scenario's rate
 //! replay = "session.csv"           # replay: a recording (docs/recording.md)
@@ -29,6 +29,8 @@ pub enum Backend {
     Replay,
     /// Real arms over the Kortex API and the NDI tracker ([kortex] table).
     Kortex,
+    /// ROS 2 JointState and tf over DDS ([ros2_source] table, docs/ros2.md).
+    Ros2,
 }
 
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
@@ -117,7 +119,7 @@ impl Table for AcquireConfig {
         let (key, file) = match self.backend {
             Backend::Mock => ("scenario", &self.scenario),
             Backend::Replay => ("replay", &self.replay),
-            Backend::Kortex => return Ok(()),
+            Backend::Kortex | Backend::Ros2 => return Ok(()),
         };
         match file {
             None => Err(Invalid::new(

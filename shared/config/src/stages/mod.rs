@@ -7,6 +7,7 @@ pub mod distance;
 pub mod fk;
 pub mod infer;
 pub mod record;
+pub mod ros2;
 pub mod view;
 
 pub use acquire::AcquireConfig;
@@ -15,4 +16,5 @@ pub use distance::DistanceConfig;
 pub use fk::FkConfig;
 pub use infer::InferConfig;
 pub use record::RecordConfig;
+pub use ros2::{Ros2Config, Ros2SourceConfig};
 pub use view::ViewConfig;

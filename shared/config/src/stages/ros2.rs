@@ -1,0 +1,331 @@
+//! `[ros2_source]`: the acquire stage's `ros2` backend, and `[ros2]`: the observer
+//! `clearance-ros2` (docs/ros2.md). Their schema is here so that the supervisor checks them at
+//! load without linking a DDS implementation; the code is shared/ros2 and services/ros2.
+//!
+//! ```toml
+//! [ros2_source]                    # acquire backend = "ros2"; the domain is ROS_DOMAIN_ID's
+//! joint_states = ["/joint_states"] # one topic for both arms, or two: arm 1's, then arm 2's
+//! joint_prefix = ["arm_1_", "arm_2_"]   # joint names are prefix + joint, per arm
+//! joints = ["joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "joint_7"]
+//! reliability = "reliable"         # "reliable" (ROS 2 default, ros2_control) or "best_effort" (sensor data)
+//! depth = 10                       # keep-last history of the readers
+//! stamp = "header"                 # date a reading by its header stamp, or by its "arrival"
+//! max_age_ms = 10                  # a reading older than this is not served (set it to the staleness limit)
+//! future_tolerance_ms = 5          # a header stamp later than now by more is refused
+//! idle_publish_ms = 5              # while no JointState arrives, publish the held (ageing) data this often
+//! publisher_window_ms = 1000       # two writers of one arm within this window: that arm is refused
+//! base = "tf"                      # robot 2's base from "tf" (/tf, /tf_static) or "fixed" (base2)
+//! base_frames = ["arm_1_base_link", "arm_2_base_link"]
+//! tf_max_age_ms = 500              # a dynamic (/tf) transform on the path older than this is invalid
+//! base2 = { xyz = [0.9, 0, 0], rpy = [0, 0, 3.14159] }   # base = "fixed"
+//!
+//! [ros2]                           # the observer clearance-ros2
+//! decimation = 1                   # distances and velocity scale: every Nth decision
+//! status_hz = 10                   # /clearance/status and /diagnostics (and on every state change)
+//! markers_hz = 10                  # /clearance/markers (0 = off)
+//! stale_ms = 300                   # no Alert for this long: STALE, velocity scale 0
+//! poll_ms = 2                      # how often the observer takes what the pipeline published
+//! frame_id = "arm_1_base_link"     # robot 1's base frame, the markers' frame
+//! depth = 10                       # keep-last history of its writers (reliable, volatile)
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Document, Invalid, Table};
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Reliability {
+    #[default]
+    Reliable,
+    BestEffort,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StampSource {
+    #[default]
+    Header,
+    Arrival,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum BaseSource {
+    #[default]
+    Tf,
+    Fixed,
+}
+
+/// Robot 2's base in robot 1's frame, measured once: position (m), roll, pitch, yaw (rad).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FixedBase {
+    pub xyz: [f64; 3],
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct Ros2SourceConfig {
+    pub joint_states: Vec<String>,
+    pub joint_prefix: Vec<String>,
+    pub joints: Vec<String>,
+    pub reliability: Reliability,
+    pub depth: i32,
+    pub stamp: StampSource,
+    pub max_age_ms: f64,
+    pub future_tolerance_ms: f64,
+    pub idle_publish_ms: u64,
+    pub publisher_window_ms: u64,
+    pub base: BaseSource,
+    pub base_frames: Vec<String>,
+    pub tf_max_age_ms: f64,
+    pub base2: Option<FixedBase>,
+}
+
+impl Default for Ros2SourceConfig {
+    fn default() -> Self {
+        Ros2SourceConfig {
+            joint_states: vec!["/joint_states".into()],
+            joint_prefix: vec!["arm_1_".into(), "arm_2_".into()],
+            joints: (1..=7).map(|j| format!("joint_{j}")).collect(),
+            reliability: Reliability::Reliable,
+            depth: 10,
+            stamp: StampSource::Header,
+            max_age_ms: 10.0,
+            future_tolerance_ms: 5.0,
+            idle_publish_ms: 5,
+            publisher_window_ms: 1000,
+            base: BaseSource::Tf,
+            base_frames: vec!["arm_1_base_link".into(), "arm_2_base_link".into()],
+            tf_max_age_ms: 500.0,
+            base2: None,
+        }
+    }
+}
+
+fn topic_ok(t: &str) -> bool {
+    t.len() > 1 && t.starts_with('/') && !t.contains(char::is_whitespace)
+}
+
+impl Ros2SourceConfig {
+    /// The joint names of arm `i` (0 = robot 1), in joint order.
+    pub fn joint_names(&self, arm: usize) -> Vec<String> {
+        let prefix = self.joint_prefix.get(arm).map_or("", String::as_str);
+        self.joints.iter().map(|j| format!("{prefix}{j}")).collect()
+    }
+
+    pub fn check(&self) -> Result<(), Invalid> {
+        if !(1..=2).contains(&self.joint_states.len()) {
+            return Err(Invalid::new(
+                "joint_states",
+                format!(
+                    "{:?}: one topic (both arms) or two (arm 1's, arm 2's)",
+                    self.joint_states
+                ),
+            ));
+        }
+        if let Some(t) = self.joint_states.iter().find(|t| !topic_ok(t)) {
+            return Err(Invalid::new(
+                "joint_states",
+                format!("{t:?}: a ROS 2 topic name starts with '/' and has no spaces"),
+            ));
+        }
+        if self.joint_prefix.len() != 2 {
+            return Err(Invalid::new(
+                "joint_prefix",
+                format!("{:?}: two prefixes, arm 1's and arm 2's", self.joint_prefix),
+            ));
+        }
+        if self.joints.len() != 7 || self.joints.iter().any(String::is_empty) {
+            return Err(Invalid::new(
+                "joints",
+                format!(
+                    "{:?}: the seven joint names of a Gen3, in order",
+                    self.joints
+                ),
+            ));
+        }
+        let (a, b) = (self.joint_names(0), self.joint_names(1));
+        if self.joint_states.len() == 1 && a.iter().any(|n| b.contains(n)) {
+            return Err(Invalid::new(
+                "joint_prefix",
+                format!(
+                    "{:?}: both arms on one topic need different joint names (prefixes)",
+                    self.joint_prefix
+                ),
+            ));
+        }
+        if !(1..=1000).contains(&self.depth) {
+            return Err(Invalid::new(
+                "depth",
+                format!("{}: must be 1..=1000", self.depth),
+            ));
+        }
+        for (key, v) in [
+            ("max_age_ms", self.max_age_ms),
+            ("future_tolerance_ms", self.future_tolerance_ms),
+            ("tf_max_age_ms", self.tf_max_age_ms),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Invalid::new(key, format!("{v}: must be a duration >= 0")));
+            }
+        }
+        if self.max_age_ms <= 0.0 {
+            return Err(Invalid::new("max_age_ms", "0: must be above 0"));
+        }
+        if self.idle_publish_ms == 0 {
+            return Err(Invalid::new("idle_publish_ms", "0: must be at least 1"));
+        }
+        match self.base {
+            BaseSource::Tf => {
+                if self.base_frames.len() != 2 || self.base_frames.iter().any(String::is_empty) {
+                    return Err(Invalid::new(
+                        "base_frames",
+                        format!(
+                            "{:?}: robot 1's and robot 2's base frames",
+                            self.base_frames
+                        ),
+                    ));
+                }
+            }
+            BaseSource::Fixed => match &self.base2 {
+                None => {
+                    return Err(Invalid::new(
+                        "base2",
+                        "base = \"fixed\" needs base2 = { xyz = [..], rpy = [..] }",
+                    ))
+                }
+                Some(b) if b.xyz.iter().chain(&b.rpy).any(|v| !v.is_finite()) => {
+                    return Err(Invalid::new("base2", "not finite"))
+                }
+                Some(_) => {}
+            },
+        }
+        Ok(())
+    }
+}
+
+impl Table for Ros2SourceConfig {
+    const NAME: &'static str = "ros2_source";
+
+    fn verify(&self, _doc: &Document) -> Result<(), Invalid> {
+        self.check()
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct Ros2Config {
+    pub decimation: u32,
+    pub status_hz: f64,
+    pub markers_hz: f64,
+    pub stale_ms: u64,
+    pub poll_ms: u64,
+    pub frame_id: String,
+    pub depth: i32,
+}
+
+impl Default for Ros2Config {
+    fn default() -> Self {
+        Ros2Config {
+            decimation: 1,
+            status_hz: 10.0,
+            markers_hz: 10.0,
+            stale_ms: 300,
+            poll_ms: 2,
+            frame_id: "arm_1_base_link".into(),
+            depth: 10,
+        }
+    }
+}
+
+impl Ros2Config {
+    pub fn check(&self) -> Result<(), Invalid> {
+        if self.decimation == 0 {
+            return Err(Invalid::new("decimation", "0: must be at least 1"));
+        }
+        if !(self.status_hz.is_finite() && self.status_hz > 0.0 && self.status_hz <= 1000.0) {
+            return Err(Invalid::new(
+                "status_hz",
+                format!("{}: must be in (0, 1000]", self.status_hz),
+            ));
+        }
+        if !(self.markers_hz.is_finite() && (0.0..=100.0).contains(&self.markers_hz)) {
+            return Err(Invalid::new(
+                "markers_hz",
+                format!("{}: must be in [0, 100] (0 = off)", self.markers_hz),
+            ));
+        }
+        if self.stale_ms == 0 {
+            return Err(Invalid::new("stale_ms", "0: must be at least 1"));
+        }
+        if !(1..=100).contains(&self.poll_ms) {
+            return Err(Invalid::new(
+                "poll_ms",
+                format!("{}: must be 1..=100", self.poll_ms),
+            ));
+        }
+        if self.frame_id.is_empty() {
+            return Err(Invalid::new("frame_id", "empty: robot 1's base frame"));
+        }
+        if !(1..=1000).contains(&self.depth) {
+            return Err(Invalid::new(
+                "depth",
+                format!("{}: must be 1..=1000", self.depth),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Table for Ros2Config {
+    const NAME: &'static str = "ros2";
+
+    fn verify(&self, _doc: &Document) -> Result<(), Invalid> {
+        self.check()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_pass_and_errors_name_the_key() {
+        Ros2SourceConfig::default().check().unwrap();
+        Ros2Config::default().check().unwrap();
+        assert_eq!(
+            Ros2SourceConfig::default().joint_names(1)[6],
+            "arm_2_joint_7"
+        );
+        let same = Ros2SourceConfig {
+            joint_prefix: vec![String::new(), String::new()],
+            ..Default::default()
+        };
+        assert_eq!(same.check().unwrap_err().key, "joint_prefix");
+        let per_arm = Ros2SourceConfig {
+            joint_states: vec!["/arm_1/joint_states".into(), "/arm_2/joint_states".into()],
+            joint_prefix: vec![String::new(), String::new()],
+            ..Default::default()
+        };
+        per_arm.check().unwrap();
+        let bad = Ros2SourceConfig {
+            joint_states: vec!["joint_states".into()],
+            ..Default::default()
+        };
+        assert_eq!(bad.check().unwrap_err().key, "joint_states");
+        let fixed = Ros2SourceConfig {
+            base: BaseSource::Fixed,
+            ..Default::default()
+        };
+        assert_eq!(fixed.check().unwrap_err().key, "base2");
+        let r = Ros2Config {
+            decimation: 0,
+            ..Default::default()
+        };
+        assert_eq!(r.check().unwrap_err().key, "decimation");
+    }
+}

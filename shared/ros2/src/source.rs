@@ -1,0 +1,471 @@
+//! The acquire stage's `ros2` backend: both arms' `sensor_msgs/msg/JointState` (one topic for
+//! both, or one per arm), joints matched by name, and robot 2's base pose from the tf tree or the
+//! config, combined into ArmState (docs/ros2.md).
+//!
+//! Event-driven: [`Ros2Source::next_sample`] waits for JointState and returns a sample as soon as
+//! every arm's topic brought a new reading (one message per sample for the usual single
+//! `/joint_states` of a dual-arm ros2_kortex launch), or after `idle_publish_ms` without one, so
+//! that silence reaches the alert as ageing data (stale, then not served) and never as SAFE.
+//!
+//! The age of a sample is the kortex backend's rule (docs/hardware.md): its `t_acquired_ns` is
+//! the time of its oldest arm reading, each reading dated by its header stamp (mapped from the
+//! ROS clock, CLOCK_REALTIME, onto CLOCK_MONOTONIC) or by its arrival; a reading older than
+//! `max_age_ms` is not served (its joints NaN, SOURCE_FAULT), and the alert's staleness limit
+//! judges the rest.
+//!
+//! Bad input never passes as valid data: a message with arrays of different lengths, an arm's
+//! joints only partly named, a stamp in the future, unset or before boot, or an arm published by
+//! two writers at once is refused and that arm has no reading until a good message comes (its
+//! joints NaN, SOURCE_FAULT); NaN and out-of-limit positions are served as they are and the
+//! sample's own validation flags them. Each problem is logged once when it starts, and once
+//! when its arm recovers.
+
+use crate::context::{Context, Qos, Reader, Ros2Error};
+use crate::msg::{JointState, TfMessage, TransformStamped};
+use crate::tf::TfTree;
+use crate::time::{date, realtime_ns, Dated};
+use clearance_config::stages::ros2::{BaseSource, Reliability, Ros2SourceConfig, StampSource};
+use clearance_hardware::kortex::source::{compose_arms, Sourced};
+use clearance_hardware::kortex::{ArmReading, ReadingSource};
+use clearance_kinematics::BasePose;
+use clearance_messages::limits::check_limits;
+use clearance_messages::{monotonic_ns, reason, ArmState, RigidTransform, SourceKind, JOINTS};
+use rustdds::mio1::{Events, Interest, Poll, Token};
+use rustdds::GUID;
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+/// One JointState topic and the arms it may carry.
+struct JointTopic {
+    name: String,
+    reader: Reader<JointState>,
+    arms: Vec<usize>,
+    fresh: bool,
+}
+
+/// The newest reading of one arm and who sent it.
+#[derive(Default)]
+struct ArmHold {
+    /// None: no reading, or the last message about this arm was refused.
+    reading: Option<ArmReading>,
+    /// The writer of the held reading, and another seen within the window (two publishers).
+    writer: Option<(GUID, u64)>,
+    other_writer: Option<(GUID, u64)>,
+}
+
+/// Problems being reported: each logged when it starts and cleared (logged) on recovery.
+#[derive(Default)]
+struct Problems {
+    active: BTreeMap<String, String>,
+}
+
+impl Problems {
+    /// Raise problem `key` (per arm: "arm 1: ..."); logged only when it is new.
+    fn raise(&mut self, key: String, message: impl FnOnce() -> String) {
+        if !self.active.contains_key(&key) {
+            let m = message();
+            tracing::warn!(problem = %key, "ros2 input refused: {m}");
+            self.active.insert(key, m);
+        }
+    }
+
+    /// Clear every problem whose key starts with `prefix`, logging the recovery once.
+    fn clear(&mut self, prefix: &str) {
+        let gone: Vec<String> = self
+            .active
+            .keys()
+            .filter(|k| k.starts_with(prefix))
+            .cloned()
+            .collect();
+        for k in gone {
+            self.active.remove(&k);
+            tracing::info!(problem = %k, "ros2 input recovered");
+        }
+    }
+}
+
+/// Counts of one run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Ros2Stats {
+    pub messages: u64,
+    pub refused: u64,
+    pub idle_samples: u64,
+    pub tf_messages: u64,
+}
+
+pub struct Ros2Source {
+    cfg: Ros2SourceConfig,
+    names: [Vec<String>; 2],
+    topics: Vec<JointTopic>,
+    tf: Option<[Reader<TfMessage>; 2]>,
+    tree: TfTree,
+    fixed_base: Option<BasePose>,
+    base_t_ns: u64,
+    poll: Poll,
+    events: Events,
+    arms: [ArmHold; 2],
+    problems: Problems,
+    last_sample_ns: u64,
+    pub stats: Ros2Stats,
+    // Keeps the participant (and its threads) alive as long as the readers.
+    ctx: Context,
+}
+
+const TF_TOKEN: usize = 100;
+
+fn dds_io(topic: &str, e: std::io::Error) -> Ros2Error {
+    Ros2Error::Dds {
+        topic: topic.to_owned(),
+        what: "register with the poll",
+        detail: e.to_string(),
+    }
+}
+
+impl Ros2Source {
+    /// Subscribe on the domain of `ROS_DOMAIN_ID`; `cfg` must have passed its check.
+    pub fn start(cfg: &Ros2SourceConfig) -> Result<Self, Ros2Error> {
+        let ctx = Context::from_env()?;
+        let qos = match cfg.reliability {
+            Reliability::Reliable => Qos::Reliable { depth: cfg.depth },
+            Reliability::BestEffort => Qos::BestEffort { depth: cfg.depth },
+        };
+        let poll = Poll::new().map_err(|e| dds_io("", e))?;
+        let mut topics = Vec::new();
+        for (i, name) in cfg.joint_states.iter().enumerate() {
+            let mut reader = ctx.reader::<JointState>(name, qos)?;
+            poll.registry()
+                .register(&mut reader, Token(i), Interest::READABLE)
+                .map_err(|e| dds_io(name, e))?;
+            let arms = if cfg.joint_states.len() == 1 {
+                vec![0, 1]
+            } else {
+                vec![i]
+            };
+            topics.push(JointTopic {
+                name: name.clone(),
+                reader,
+                arms,
+                fresh: false,
+            });
+        }
+        let (tf, fixed_base) = match cfg.base {
+            BaseSource::Tf => {
+                // /tf as ROS 2 publishes it (reliable, volatile, depth 100), /tf_static latched.
+                let mut dynamic = ctx.reader::<TfMessage>("/tf", Qos::Reliable { depth: 100 })?;
+                let mut latched = ctx.reader::<TfMessage>("/tf_static", Qos::Latched)?;
+                for (k, r) in [&mut dynamic, &mut latched].into_iter().enumerate() {
+                    poll.registry()
+                        .register(r, Token(TF_TOKEN + k), Interest::READABLE)
+                        .map_err(|e| dds_io("/tf", e))?;
+                }
+                (Some([dynamic, latched]), None)
+            }
+            BaseSource::Fixed => {
+                let b = cfg.base2.as_ref().expect("checked: base = fixed has base2");
+                let [x, y, z] = b.xyz;
+                let [r, p, yaw] = b.rpy;
+                (None, Some(BasePose::from_xyz_rpy(x, y, z, r, p, yaw)))
+            }
+        };
+        tracing::info!(
+            domain_id = ctx.domain_id(),
+            topics = ?cfg.joint_states,
+            base = ?cfg.base,
+            "ros2 source subscribed"
+        );
+        Ok(Ros2Source {
+            cfg: cfg.clone(),
+            names: [cfg.joint_names(0), cfg.joint_names(1)],
+            topics,
+            tf,
+            tree: TfTree::default(),
+            fixed_base,
+            base_t_ns: 0,
+            poll,
+            events: Events::with_capacity(16),
+            arms: Default::default(),
+            problems: Problems::default(),
+            last_sample_ns: monotonic_ns(),
+            stats: Ros2Stats::default(),
+            ctx,
+        })
+    }
+
+    pub fn domain_id(&self) -> u16 {
+        self.ctx.domain_id()
+    }
+
+    /// Wait for the next sample (module docs) and compose it: the sample for `seq` and where its
+    /// data came from, as the kortex backend's [`Sourced`].
+    pub fn next_sample(&mut self, seq: u64) -> Result<(ArmState, Sourced), Ros2Error> {
+        let idle_ns = self.cfg.idle_publish_ms * 1_000_000;
+        loop {
+            self.drain();
+            let now = monotonic_ns();
+            if self.topics.iter().all(|t| t.fresh) {
+                break;
+            }
+            let due = self.last_sample_ns + idle_ns;
+            if now >= due {
+                self.stats.idle_samples += 1;
+                break;
+            }
+            let wait = Duration::from_nanos(due - now);
+            if let Err(e) = self.poll.poll(&mut self.events, Some(wait)) {
+                if e.kind() != std::io::ErrorKind::Interrupted {
+                    return Err(dds_io("", e));
+                }
+            }
+        }
+        for t in &mut self.topics {
+            t.fresh = false;
+        }
+        let now = monotonic_ns();
+        self.last_sample_ns = now;
+        Ok(self.compose(seq, now))
+    }
+
+    /// Take everything the readers hold.
+    fn drain(&mut self) {
+        for k in 0..self.topics.len() {
+            loop {
+                let taken = self.topics[k].reader.take_next_sample();
+                let sample = match taken {
+                    Ok(Some(s)) => s,
+                    Ok(None) => break,
+                    Err(e) => {
+                        let topic = self.topics[k].name.clone();
+                        self.stats.refused += 1;
+                        self.problems.raise(format!("{topic}: undecodable"), || {
+                            format!("{topic}: a message that is not a sensor_msgs/msg/JointState: {e:?}")
+                        });
+                        continue;
+                    }
+                };
+                let writer = sample.sample_info().writer_guid();
+                let msg = sample.into_value();
+                self.on_joint_state(k, &msg, writer);
+            }
+        }
+        if let Some(readers) = &mut self.tf {
+            let real = realtime_ns();
+            let mono = monotonic_ns();
+            let tolerance = (self.cfg.future_tolerance_ms * 1e6) as u64;
+            let mut msgs = Vec::new();
+            for (k, r) in readers.iter_mut().enumerate() {
+                while let Ok(Some(s)) = r.take_next_sample() {
+                    msgs.push((k == 1, s.into_value()));
+                }
+            }
+            for (is_static, m) in msgs {
+                self.stats.tf_messages += 1;
+                let refused = self.tree.insert(&m, is_static, |t: &TransformStamped| {
+                    match date(&t.header.stamp, real, mono, tolerance) {
+                        Dated::At(t) => t,
+                        // An unset or odd stamp on /tf: as old as can be (stale at once).
+                        Dated::Future(_) | Dated::Unset => 0,
+                    }
+                });
+                for r in refused {
+                    self.problems.raise(format!("tf {}", r.child), || {
+                        format!("tf transform of {:?} refused: {}", r.child, r.why)
+                    });
+                }
+                self.base_t_ns = mono;
+            }
+        }
+    }
+
+    fn on_joint_state(&mut self, topic: usize, msg: &JointState, writer: GUID) {
+        self.stats.messages += 1;
+        let t_receive = monotonic_ns();
+        let name = self.topics[topic].name.clone();
+        let n = msg.name.len();
+        if msg.position.len() != n || !(msg.velocity.is_empty() || msg.velocity.len() == n) {
+            self.refuse_topic(topic, "lengths", || {
+                format!(
+                    "{name}: arrays of different lengths (name {n}, position {}, velocity {}): message refused",
+                    msg.position.len(),
+                    msg.velocity.len()
+                )
+            });
+            return;
+        }
+        let t_data = match self.cfg.stamp {
+            StampSource::Arrival => t_receive,
+            StampSource::Header => {
+                let tolerance = (self.cfg.future_tolerance_ms * 1e6) as u64;
+                match date(&msg.header.stamp, realtime_ns(), t_receive, tolerance) {
+                    Dated::At(t) => t,
+                    Dated::Future(ahead) => {
+                        let tolerance_ms = self.cfg.future_tolerance_ms;
+                        self.refuse_topic(topic, "future stamp", || {
+                            format!(
+                                "{name}: header stamp {:.1} ms in the future (tolerance {} ms; are the clocks synchronised?): message refused",
+                                ahead as f64 / 1e6,
+                                tolerance_ms
+                            )
+                        });
+                        return;
+                    }
+                    Dated::Unset => {
+                        self.refuse_topic(topic, "unset stamp", || {
+                            format!("{name}: header stamp {}.{:09} is unset or before this machine booted (set [ros2_source] stamp = \"arrival\" for a publisher that does not stamp): message refused", msg.header.stamp.sec, msg.header.stamp.nanosec)
+                        });
+                        return;
+                    }
+                }
+            }
+        };
+        let window = self.cfg.publisher_window_ms * 1_000_000;
+        for arm in self.topics[topic].arms.clone() {
+            let idx: Vec<Option<usize>> = self.names[arm]
+                .iter()
+                .map(|j| msg.name.iter().position(|m| m == j))
+                .collect();
+            let found = idx.iter().filter(|i| i.is_some()).count();
+            if found == 0 {
+                continue; // a message about the other arm (or other joints)
+            }
+            self.topics[topic].fresh = true;
+            let label = format!("arm {}", arm + 1);
+            if found < JOINTS {
+                let missing: Vec<&str> = self.names[arm]
+                    .iter()
+                    .zip(&idx)
+                    .filter(|(_, i)| i.is_none())
+                    .map(|(n, _)| n.as_str())
+                    .collect();
+                self.stats.refused += 1;
+                self.arms[arm].reading = None;
+                self.problems.raise(format!("{label}: missing joints"), || {
+                    format!("{label} on {name}: joints {missing:?} missing from the JointState: arm refused")
+                });
+                continue;
+            }
+            // Two writers of one arm: which one is the arm? Refuse both while it lasts.
+            let hold = &mut self.arms[arm];
+            match hold.writer {
+                Some((w, _)) if w != writer => hold.other_writer = Some((w, t_receive)),
+                _ => {}
+            }
+            hold.writer = Some((writer, t_receive));
+            let conflict = hold
+                .other_writer
+                .is_some_and(|(w, t)| w != writer && t_receive.saturating_sub(t) <= window);
+            if conflict {
+                self.stats.refused += 1;
+                hold.reading = None;
+                self.problems.raise(format!("{label}: two publishers"), || {
+                    format!("{label} on {name}: published by two writers at once (two drivers or a replay beside the robot?): arm refused")
+                });
+                continue;
+            }
+            hold.other_writer = None;
+            let mut q = [f64::NAN; JOINTS];
+            let mut dq = [f64::NAN; JOINTS];
+            for (j, i) in idx.iter().enumerate() {
+                let i = i.expect("all found");
+                q[j] = msg.position[i];
+                if !msg.velocity.is_empty() {
+                    dq[j] = msg.velocity[i];
+                }
+            }
+            hold.reading = Some(ArmReading {
+                q,
+                dq,
+                frame_id: None,
+                jitter_comm_us: [0; JOINTS],
+                t_receive_ns: t_receive,
+                // The time the data is of: compose_arms judges its age by this.
+                t_request_ns: t_data,
+                source: ReadingSource::Cyclic,
+            });
+            self.problems.clear(&format!("{label}: "));
+            self.problems.clear(&format!("{name}: "));
+            if let Err(e) = check_limits(&q) {
+                // Served as it is: the sample's validation flags it (never SAFE).
+                self.problems.raise(format!("{label}: limits"), || {
+                    format!("{label} on {name}: {e} (joint names {:?})", self.names[arm])
+                });
+            }
+        }
+    }
+
+    /// Refuse a whole message of `topic`: its arms have no reading until a good one.
+    fn refuse_topic(&mut self, topic: usize, what: &str, message: impl FnOnce() -> String) {
+        self.stats.refused += 1;
+        self.topics[topic].fresh = true;
+        for arm in self.topics[topic].arms.clone() {
+            self.arms[arm].reading = None;
+        }
+        let key = format!("{}: {what}", self.topics[topic].name);
+        self.problems.raise(key, message);
+    }
+
+    /// The sample for `seq` at `now_ns` from the held readings and the base.
+    fn compose(&mut self, seq: u64, now_ns: u64) -> (ArmState, Sourced) {
+        let mut s = ArmState::empty(seq, SourceKind::Ros2);
+        let readings = [0, 1].map(|i| self.arms[i].reading);
+        let max_age_ns = (self.cfg.max_age_ms * 1e6) as u64;
+        let arms = compose_arms(&mut s, &readings, now_ns, max_age_ns);
+        for (i, r) in readings.iter().enumerate() {
+            let label = format!("arm {}", i + 1);
+            match r {
+                Some(r) if now_ns.saturating_sub(r.t_request_ns) > max_age_ns => {
+                    let age = now_ns.saturating_sub(r.t_request_ns) as f64 / 1e6;
+                    self.problems.raise(format!("{label}: silent"), || {
+                        format!("{label}: newest JointState is {age:.1} ms old (max_age_ms {}): not served", self.cfg.max_age_ms)
+                    });
+                }
+                None if !self.problems.active.keys().any(|k| k.starts_with(&label)) => {
+                    self.problems.raise(format!("{label}: silent"), || {
+                        format!(
+                            "{label}: no JointState with its joints {:?} yet",
+                            self.names[i]
+                        )
+                    });
+                }
+                _ => {}
+            }
+        }
+        let base = match (&self.fixed_base, &self.tf) {
+            (Some(p), _) => Ok(*p),
+            _ => {
+                let [a, b] = [&self.cfg.base_frames[0], &self.cfg.base_frames[1]];
+                let max = (self.cfg.tf_max_age_ms * 1e6) as u64;
+                self.tree
+                    .lookup(a, b, now_ns, max)
+                    .map(|iso| BasePose::from_isometry(&iso))
+            }
+        };
+        let present = match base {
+            Ok(p) => {
+                self.problems.clear("base: ");
+                s.base2 = RigidTransform::from(p);
+                true
+            }
+            Err(e) => {
+                self.problems.raise("base: tf".into(), || {
+                    format!(
+                        "robot 2's base: {e} (base_frames {:?})",
+                        self.cfg.base_frames
+                    )
+                });
+                false
+            }
+        };
+        s.t_source_ns = arms.t_receive_ns[0];
+        if arms.fault || !present {
+            s.reason |= reason::SOURCE_FAULT;
+        }
+        s.validate(present);
+        (
+            s,
+            Sourced {
+                t_sources_ns: [arms.t_receive_ns[0], arms.t_receive_ns[1], self.base_t_ns],
+                t_data_ns: arms.t_data_ns,
+            },
+        )
+    }
+}
