@@ -1,12 +1,14 @@
-//! clearance-acquire: publishes ArmState on "clearance/arm_state" from a mock scenario or a
-//! recorded session, optionally recording what it publishes.
+//! clearance-acquire: publishes ArmState on "clearance/arm_state" from a mock scenario, a
+//! recorded session, the arms over the Kortex API or ROS 2, optionally recording what it
+//! publishes.
 //!
 //! `clearance-acquire --config pipeline.toml [--record FILE] [--scenario FILE] [--replay FILE]`
 //!
 //! Its section of the pipeline TOML (all keys optional):
 //! ```toml
 //! [acquire]
-//! backend = "mock"                 # "mock", "replay" or "kortex" (real arms: [kortex], docs/hardware.md)
+//! backend = "mock"                 # "mock", "replay", "kortex" (real arms: [kortex], docs/hardware.md)
+//!                                  # or "ros2" (JointState and tf: [ros2_source], docs/ros2.md)
 //! scenario = "config/scenarios/approach.toml"   # mock: the script (relative: from the CWD, the config's folder or its parent)
 //! rate_hz = 1000                   # mock: overrides the scenario's rate
 //! replay = "session.csv"           # replay: a recording (docs/recording.md)
@@ -24,9 +26,11 @@
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use clearance_config::stages::acquire::{AcquireConfig, AtEnd, Backend, Timing};
+use clearance_config::stages::ros2::Ros2SourceConfig;
 use clearance_hardware::kortex::source::{KortexSection, KortexSource};
 use clearance_messages::{monotonic_ns, services, ArmState};
 use clearance_recording::{read_recording, RecordedSample, RecordingWriter};
+use clearance_ros2::Ros2Source;
 use clearance_runtime::pacing::Pacer;
 use clearance_runtime::{
     create_node, load_section, logging, run_source, sleep_until_or, Isolation, Output, Shutdown,
@@ -38,7 +42,10 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 #[derive(Parser, Debug)]
-#[command(version, about = "clearance acquire stage: mock scenarios and replay")]
+#[command(
+    version,
+    about = "clearance acquire stage: mock scenarios, replay, Kortex and ROS 2"
+)]
 struct Args {
     /// The pipeline TOML; this stage reads [acquire] and [isolation].
     #[arg(long)]
@@ -259,6 +266,61 @@ fn run_kortex(
     Ok((summary, backend.recorder))
 }
 
+/// The ros2 backend: a sample per JointState (both arms' readings new), or the held, ageing
+/// data after `idle_publish_ms` of silence ([ros2_source], docs/ros2.md).
+struct Ros2Backend {
+    source: Ros2Source,
+    seq: u64,
+    t_sources: [u64; 3],
+    recorder: Recorder,
+}
+
+impl Source for Ros2Backend {
+    type Out = ArmState;
+    type Error = anyhow::Error;
+
+    /// Event-driven: due now, and [`Source::sample`] waits for the data.
+    fn next_due(&mut self, now_ns: u64) -> Option<u64> {
+        Some(now_ns)
+    }
+
+    /// Dated by its oldest arm reading's time (header stamp or arrival), as the kortex backend.
+    fn sample(&mut self, _now_ns: u64) -> Result<ArmState> {
+        let (mut s, sourced) = self.source.next_sample(self.seq)?;
+        self.seq += 1;
+        s.t_acquired_ns = sourced.t_data_ns.clamp(1, monotonic_ns());
+        self.t_sources = sourced.t_sources_ns;
+        Ok(s)
+    }
+
+    fn published(&mut self, s: &ArmState) -> Result<()> {
+        self.recorder.write(s, Some(self.t_sources))
+    }
+}
+
+fn run_ros2(
+    config: &Path,
+    out: &Output<ipc::Service, ArmState>,
+    recorder: Recorder,
+    shutdown: &Shutdown,
+) -> Result<(SourceSummary, Recorder)> {
+    let section: Ros2SourceConfig = load_section(config, "ros2_source")?;
+    section
+        .check()
+        .map_err(|e| anyhow::anyhow!("[ros2_source] {e}"))?;
+    let source = Ros2Source::start(&section)?;
+    tracing::info!(domain_id = source.domain_id(), "ros2 backend");
+    let mut backend = Ros2Backend {
+        source,
+        seq: 1,
+        t_sources: [0; 3],
+        recorder,
+    };
+    let summary = run_source(out, &mut backend, shutdown)?;
+    tracing::info!(stats = ?backend.source.stats, "ros2 input statistics");
+    Ok((summary, backend.recorder))
+}
+
 fn saturating_u32(v: u64) -> u32 {
     v.min(u64::from(u32::MAX)) as u32
 }
@@ -304,7 +366,7 @@ fn run(args: &Args) -> Result<()> {
             }
             Some(s)
         }
-        Backend::Replay | Backend::Kortex => None,
+        Backend::Replay | Backend::Kortex | Backend::Ros2 => None,
     };
 
     let shutdown = Shutdown::on_signals()?;
@@ -340,6 +402,7 @@ fn run(args: &Args) -> Result<()> {
             (run_source(&out, &mut source, &shutdown)?, source.recorder)
         }
         (None, Backend::Kortex) => run_kortex(&args.config, &out, recorder, &shutdown)?,
+        (None, Backend::Ros2) => run_ros2(&args.config, &out, recorder, &shutdown)?,
         (None, _) => {
             let path = cfg
                 .replay

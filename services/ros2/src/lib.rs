@@ -1,1 +1,396 @@
+//! clearance-ros2: the pipeline's decision into ROS 2, with standard message types only
+//! (docs/ros2.md). An observer: it reads Alert, Clearance and ArmGeometry without a listener and
+//! publishes nothing into the pipeline, so its death or slowness changes no decision.
+//!
+//! What it publishes is computed here, without DDS, so that it is tested on its own:
+//! [`velocity_scale`], [`status`] (the one DiagnosticStatus named `clearance`) and [`markers`].
 
+use clearance_geometry::LinkRadii;
+use clearance_messages::alert::{estimates, reason};
+use clearance_messages::{Alert, AlertState, ArmGeometry, Clearance};
+use clearance_ros2::msg::{
+    level, marker, ColorRgba, DiagnosticStatus, Header, KeyValue, Marker, MarkerArray, Point, Pose,
+    Quaternion, RosDuration, Vector3,
+};
+
+/// The DiagnosticStatus name.
+pub const STATUS_NAME: &str = "clearance";
+pub const HARDWARE_ID: &str = "clearance";
+
+/// The factor a teleoperation or servo node multiplies its command by (docs/ros2.md):
+///
+/// - 0 on FAULT, or without a valid analytical axis and surface distance (blind);
+/// - otherwise, with `d` the axis distance, `s` the surface distance and `w` the warning
+///   threshold (`[alert] warn_axis_m`): the capsules touch when the axis distance is
+///   `c = d - s` (the two closest links' radii), and the scale is the smoothstep
+///   `x² (3 - 2x)` of `x = clamp((d - c) / (w - c), 0, 1) = clamp(s / (w - c), 0, 1)`:
+///   1 at and above the warning threshold, 0 at contact, C¹-continuous, monotone in `d`.
+pub fn velocity_scale(alert: &Alert, warn_axis_m: f64) -> f64 {
+    if alert.state() == AlertState::Fault {
+        return 0.0;
+    }
+    let both = estimates::AXIS | estimates::SURFACE;
+    if alert.estimates & both != both {
+        return 0.0;
+    }
+    let (d, s) = (alert.axis_m, alert.surface_m);
+    if !(d.is_finite() && s.is_finite()) {
+        return 0.0;
+    }
+    let contact = d - s;
+    let span = warn_axis_m - contact;
+    if d >= warn_axis_m {
+        return 1.0;
+    }
+    if span <= 0.0 {
+        // The threshold is inside the capsules' contact distance: nothing left to scale.
+        return if s > 0.0 { 1.0 } else { 0.0 };
+    }
+    let x = (s / span).clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// The alert's reasons in words, e.g. "arms too close; held by hysteresis or hold time".
+pub fn reason_words(bits: u32) -> String {
+    let words: Vec<&str> = reason::names(bits)
+        .into_iter()
+        .map(reason::words)
+        .filter(|w| !w.is_empty())
+        .collect();
+    if words.is_empty() {
+        "clear".into()
+    } else {
+        words.join("; ")
+    }
+}
+
+fn metres(v: f64, valid: bool) -> String {
+    if valid && v.is_finite() {
+        format!("{v:.4}")
+    } else {
+        "none".into()
+    }
+}
+
+/// The one DiagnosticStatus: OK for SAFE, WARN for WARNING, ERROR for FAULT, STALE when no
+/// Alert has come for the stale limit (`alert` None, or `stale`); its values the distances, the
+/// closest links (from the Clearance of the same seq, when the observer has it) and the seq.
+pub fn status(
+    alert: Option<&Alert>,
+    clearance: Option<&Clearance>,
+    stale: bool,
+) -> DiagnosticStatus {
+    let mut st = DiagnosticStatus {
+        name: STATUS_NAME.into(),
+        hardware_id: HARDWARE_ID.into(),
+        ..Default::default()
+    };
+    let Some(a) = alert.filter(|_| !stale) else {
+        st.level = level::STALE;
+        st.message = match alert {
+            None => "no decision from the pipeline yet".into(),
+            Some(a) => format!("no decision from the pipeline since seq {}", a.seq),
+        };
+        st.values = vec![kv("state", "STALE")];
+        return st;
+    };
+    let state = a.state();
+    st.level = match state {
+        AlertState::Safe => level::OK,
+        AlertState::Warning => level::WARN,
+        AlertState::Fault => level::ERROR,
+    };
+    st.message = format!("{}: {}", state.name(), reason_words(a.reason));
+    let e = a.estimates;
+    let mesh = clearance
+        .filter(|c| c.seq == a.seq && c.flags & clearance_messages::clearance::MESH_VALID != 0);
+    let links = clearance.filter(|c| c.seq == a.seq);
+    st.values = vec![
+        kv("state", state.name()),
+        kv("seq", &a.seq.to_string()),
+        kv(
+            "axis_distance_m",
+            &metres(a.axis_m, e & estimates::AXIS != 0),
+        ),
+        kv(
+            "surface_distance_m",
+            &metres(a.surface_m, e & estimates::SURFACE != 0),
+        ),
+        kv(
+            "mesh_distance_m",
+            &metres(mesh.map_or(f64::NAN, |c| c.mesh.distance_m), mesh.is_some()),
+        ),
+        kv(
+            "neural_distance_m",
+            &metres(a.neural_m, e & estimates::NEURAL != 0),
+        ),
+        kv(
+            "predicted_distance_m",
+            &metres(a.predicted_axis_m, e & estimates::PREDICTION != 0),
+        ),
+        kv(
+            "closest_links",
+            &links.map_or("none".into(), |c| {
+                format!(
+                    "robot 1 link {}, robot 2 link {}",
+                    c.axis.link[0], c.axis.link[1]
+                )
+            }),
+        ),
+        kv("reasons", &reason::names(a.reason).join("|")),
+    ];
+    st
+}
+
+fn kv(key: &str, value: &str) -> KeyValue {
+    KeyValue {
+        key: key.into(),
+        value: value.into(),
+    }
+}
+
+fn point(p: &[f64; 3]) -> Point {
+    Point {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+const RED: ColorRgba = ColorRgba {
+    r: 1.0,
+    g: 0.1,
+    b: 0.1,
+    a: 1.0,
+};
+
+fn arm_color(arm: usize) -> ColorRgba {
+    match arm {
+        0 => ColorRgba {
+            r: 0.2,
+            g: 0.5,
+            b: 1.0,
+            a: 0.5,
+        },
+        _ => ColorRgba {
+            r: 1.0,
+            g: 0.6,
+            b: 0.1,
+            a: 0.5,
+        },
+    }
+}
+
+/// The rotation that turns +z onto the unit vector `u`.
+fn z_onto(u: [f64; 3]) -> Quaternion {
+    let (x, y, z) = (u[0], u[1], u[2]);
+    // Half-way quaternion between (0, 0, 1) and u: (cross, 1 + dot), normalised.
+    let (qx, qy, qz, qw) = (-y, x, 0.0, 1.0 + z);
+    let n = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
+    if n < 1e-9 {
+        // u = -z: half a turn about x.
+        return Quaternion {
+            x: 1.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+    }
+    Quaternion {
+        x: qx / n,
+        y: qy / n,
+        z: qz / n,
+        w: qw / n,
+    }
+}
+
+/// rviz markers in `frame` (robot 1's base): each link's capsule (a cylinder between its two
+/// model points and a sphere list at its ends) per arm, and the closest pair of the surface
+/// distance as a red line between its witness points. The first marker deletes the previous set
+/// (DELETEALL), so that a link without geometry never lingers.
+pub fn markers(
+    geometry: &ArmGeometry,
+    radii: &LinkRadii,
+    clearance: Option<&Clearance>,
+    frame: &str,
+    stamp: clearance_ros2::msg::Time,
+) -> MarkerArray {
+    let header = Header {
+        stamp,
+        frame_id: frame.into(),
+    };
+    let base = |ns: &str, id: i32, kind: i32| Marker {
+        header: header.clone(),
+        ns: ns.into(),
+        id,
+        r#type: kind,
+        action: marker::ADD,
+        pose: Pose::default(),
+        lifetime: RosDuration { sec: 1, nanosec: 0 },
+        ..Default::default()
+    };
+    let mut out = vec![Marker {
+        header: header.clone(),
+        action: marker::DELETEALL,
+        ..Default::default()
+    }];
+    if geometry.flags & clearance_messages::geometry::VALID != 0 {
+        for arm in 0..2 {
+            let n = geometry.point_count[arm] as usize;
+            let pts = &geometry.points[arm];
+            for link in 0..n.saturating_sub(1) {
+                let (a, b) = (pts[link], pts[link + 1]);
+                let r = radii.0.get(link).copied().unwrap_or(0.05);
+                let v = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                let id = (arm * 16 + link) as i32;
+                let ns = if arm == 0 { "robot_1" } else { "robot_2" };
+                if len > 1e-9 {
+                    let mut c = base(ns, id, marker::CYLINDER);
+                    c.pose = Pose {
+                        position: point(&[
+                            (a[0] + b[0]) / 2.0,
+                            (a[1] + b[1]) / 2.0,
+                            (a[2] + b[2]) / 2.0,
+                        ]),
+                        orientation: z_onto([v[0] / len, v[1] / len, v[2] / len]),
+                    };
+                    c.scale = Vector3 {
+                        x: 2.0 * r,
+                        y: 2.0 * r,
+                        z: len,
+                    };
+                    c.color = arm_color(arm);
+                    out.push(c);
+                }
+                let mut s = base(ns, id + 8, marker::SPHERE_LIST);
+                s.scale = Vector3 {
+                    x: 2.0 * r,
+                    y: 2.0 * r,
+                    z: 2.0 * r,
+                };
+                s.points = vec![point(&a), point(&b)];
+                s.color = arm_color(arm);
+                out.push(s);
+            }
+        }
+    }
+    if let Some(c) = clearance.filter(|c| c.surface.distance_m.is_finite()) {
+        let mut l = base("closest_pair", 0, marker::LINE_STRIP);
+        l.scale = Vector3 {
+            x: 0.005,
+            ..Default::default()
+        };
+        l.color = RED;
+        l.points = vec![point(&c.surface.witness[0]), point(&c.surface.witness[1])];
+        out.push(l);
+    }
+    MarkerArray { markers: out }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clearance_messages::Stamps;
+
+    fn alert(state: AlertState, axis: f64, surface: f64) -> Alert {
+        Alert {
+            seq: 7,
+            t_acquired_ns: 1,
+            stamps: Stamps::default(),
+            axis_m: axis,
+            surface_m: surface,
+            neural_m: f64::NAN,
+            state: state as u8,
+            priority: 0,
+            _pad: [0; 2],
+            reason: 0,
+            estimates: estimates::AXIS | estimates::SURFACE,
+            _pad2: 0,
+            axis_rate_m_s: 0.0,
+            predicted_axis_m: f64::NAN,
+            time_to_threshold_s: f64::NAN,
+        }
+    }
+
+    #[test]
+    fn velocity_scale_is_one_above_the_threshold_zero_at_contact_and_smooth_between() {
+        let w = 0.2;
+        // Radii sum 0.126 m: contact at axis 0.126.
+        let at = |d: f64| velocity_scale(&alert(AlertState::Warning, d, d - 0.126), w);
+        assert_eq!(at(0.5), 1.0);
+        assert_eq!(at(0.2), 1.0);
+        assert_eq!(at(0.126), 0.0);
+        assert_eq!(at(0.1), 0.0);
+        let mid = at(0.163);
+        assert!((mid - 0.5).abs() < 1e-9, "{mid}");
+        let mut last = 0.0;
+        for k in 0..=100 {
+            let v = at(0.126 + 0.074 * k as f64 / 100.0);
+            assert!((0.0..=1.0).contains(&v) && v >= last - 1e-12);
+            last = v;
+        }
+        // Near both ends the slope vanishes (no jump in the command).
+        assert!(at(0.1265) < 1e-3 && at(0.1995) > 1.0 - 1e-3);
+        assert_eq!(velocity_scale(&alert(AlertState::Fault, 0.5, 0.4), w), 0.0);
+        let mut blind = alert(AlertState::Safe, 0.5, 0.4);
+        blind.estimates = 0;
+        assert_eq!(velocity_scale(&blind, w), 0.0);
+    }
+
+    #[test]
+    fn status_levels_follow_the_state() {
+        let s = status(Some(&alert(AlertState::Safe, 0.5, 0.4)), None, false);
+        assert_eq!((s.level, s.name.as_str()), (level::OK, "clearance"));
+        assert!(s
+            .values
+            .iter()
+            .any(|kv| kv.key == "axis_distance_m" && kv.value == "0.5000"));
+        assert_eq!(
+            status(Some(&alert(AlertState::Warning, 0.1, 0.0)), None, false).level,
+            level::WARN
+        );
+        let mut f = alert(AlertState::Fault, 0.5, 0.4);
+        f.reason = reason::STALE_INPUT;
+        let s = status(Some(&f), None, false);
+        assert_eq!(s.level, level::ERROR);
+        assert!(
+            s.message.contains("FAULT") && s.message.contains("blind"),
+            "{}",
+            s.message
+        );
+        assert_eq!(status(Some(&f), None, true).level, level::STALE);
+        assert_eq!(status(None, None, false).level, level::STALE);
+    }
+
+    #[test]
+    fn z_onto_turns_z_onto_the_axis() {
+        for u in [
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, -1.0],
+            [0.0, 0.6, 0.8],
+            [0.0, 0.0, 1.0],
+        ] {
+            let q = z_onto(u);
+            let r = nalgebra_free_rotate(q, [0.0, 0.0, 1.0]);
+            for k in 0..3 {
+                assert!((r[k] - u[k]).abs() < 1e-9, "{u:?} -> {r:?}");
+            }
+        }
+    }
+
+    /// v rotated by the unit quaternion q.
+    fn nalgebra_free_rotate(q: Quaternion, v: [f64; 3]) -> [f64; 3] {
+        let (x, y, z, w) = (q.x, q.y, q.z, q.w);
+        let t = [
+            2.0 * (y * v[2] - z * v[1]),
+            2.0 * (z * v[0] - x * v[2]),
+            2.0 * (x * v[1] - y * v[0]),
+        ];
+        [
+            v[0] + w * t[0] + (y * t[2] - z * t[1]),
+            v[1] + w * t[1] + (z * t[0] - x * t[2]),
+            v[2] + w * t[2] + (x * t[1] - y * t[0]),
+        ]
+    }
+}

@@ -299,6 +299,14 @@ pub const VIEW: Ports = Ports {
     ],
     publishes: None,
 };
+/// The ROS 2 observer (services/ros2, docs/ros2.md): the decision into ROS 2, with the closest
+/// links and the arms' capsules where the run has them; publishes nothing of the pipeline's.
+pub const ROS2: Ports = Ports {
+    stage: "ros2",
+    inputs: &[Topic::Alert],
+    optional_inputs: &[Topic::Clearance, Topic::ArmGeometry],
+    publishes: None,
+};
 /// The simulated Gen3 arm (TCP/UDP on loopback, no iceoryx2 topic).
 pub const SIM_GEN3: Ports = Ports {
     stage: "sim-gen3",
@@ -316,7 +324,7 @@ pub const SIM_NDI: Ports = Ports {
 
 /// Every kind of stage the supervisor may start.
 pub const PORTS: &[Ports] = &[
-    ACQUIRE, FK, DISTANCE, INFER, ALERT, RECORD, VIEW, SIM_GEN3, SIM_NDI,
+    ACQUIRE, FK, DISTANCE, INFER, ALERT, RECORD, VIEW, ROS2, SIM_GEN3, SIM_NDI,
 ];
 
 /// An operator control: a topic an observer (or a short-lived tool) publishes for a stage of the

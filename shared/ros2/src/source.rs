@@ -53,33 +53,46 @@ struct ArmHold {
     other_writer: Option<(GUID, u64)>,
 }
 
-/// Problems being reported: each logged when it starts and cleared (logged) on recovery.
+/// Problems being reported: each logged when it starts and when it ends (recovery). A problem
+/// that comes back within [`QUIET`] of its recovery (a publisher flapping around a limit) is
+/// counted, not logged again, so that the log says each problem once, not once per sample.
 #[derive(Default)]
 struct Problems {
-    active: BTreeMap<String, String>,
+    active: BTreeMap<String, bool>,
+    recovered: BTreeMap<String, u64>,
+    suppressed: u64,
 }
+
+const QUIET: u64 = 10_000_000_000;
 
 impl Problems {
     /// Raise problem `key` (per arm: "arm 1: ..."); logged only when it is new.
     fn raise(&mut self, key: String, message: impl FnOnce() -> String) {
-        if !self.active.contains_key(&key) {
-            let m = message();
-            tracing::warn!(problem = %key, "ros2 input refused: {m}");
-            self.active.insert(key, m);
+        if self.active.contains_key(&key) {
+            return;
         }
+        let now = monotonic_ns();
+        let quiet = self
+            .recovered
+            .get(&key)
+            .is_some_and(|t| now.saturating_sub(*t) < QUIET);
+        if quiet {
+            self.suppressed += 1;
+        } else {
+            tracing::warn!(problem = %key, "ros2 input refused: {}", message());
+        }
+        self.active.insert(key, !quiet);
     }
 
-    /// Clear every problem whose key starts with `prefix`, logging the recovery once.
-    fn clear(&mut self, prefix: &str) {
-        let gone: Vec<String> = self
-            .active
-            .keys()
-            .filter(|k| k.starts_with(prefix))
-            .cloned()
-            .collect();
+    /// Clear the problems `which` selects, logging each recovery that was logged as a problem.
+    fn clear(&mut self, which: impl Fn(&str) -> bool) {
+        let gone: Vec<String> = self.active.keys().filter(|k| which(k)).cloned().collect();
+        let now = monotonic_ns();
         for k in gone {
-            self.active.remove(&k);
-            tracing::info!(problem = %k, "ros2 input recovered");
+            if self.active.remove(&k) == Some(true) {
+                tracing::info!(problem = %k, "ros2 input recovered");
+            }
+            self.recovered.insert(k, now);
         }
     }
 }
@@ -91,6 +104,8 @@ pub struct Ros2Stats {
     pub refused: u64,
     pub idle_samples: u64,
     pub tf_messages: u64,
+    /// Problems that came back soon after their recovery: counted, not logged again.
+    pub repeated_problems: u64,
 }
 
 pub struct Ros2Source {
@@ -222,13 +237,17 @@ impl Ros2Source {
         }
         let now = monotonic_ns();
         self.last_sample_ns = now;
+        self.stats.repeated_problems = self.problems.suppressed;
         Ok(self.compose(seq, now))
     }
 
-    /// Take everything the readers hold.
+    /// Take the tf messages waiting, then JointState until every topic brought one: at most one
+    /// per topic, so that each message becomes a sample of its own (the rest wait in the reader's
+    /// history for the next call).
     fn drain(&mut self) {
+        self.drain_tf();
         for k in 0..self.topics.len() {
-            loop {
+            while !self.topics[k].fresh {
                 let taken = self.topics[k].reader.take_next_sample();
                 let sample = match taken {
                     Ok(Some(s)) => s,
@@ -247,6 +266,9 @@ impl Ros2Source {
                 self.on_joint_state(k, &msg, writer);
             }
         }
+    }
+
+    fn drain_tf(&mut self) {
         if let Some(readers) = &mut self.tf {
             let real = realtime_ns();
             let mono = monotonic_ns();
@@ -317,6 +339,18 @@ impl Ros2Source {
                 }
             }
         };
+        let max_age_ns = (self.cfg.max_age_ms * 1e6) as u64;
+        let age_ns = t_receive.saturating_sub(t_data);
+        if age_ns > max_age_ns {
+            let max_age_ms = self.cfg.max_age_ms;
+            self.refuse_topic(topic, "old stamp", || {
+                format!(
+                    "{name}: header stamp {:.1} ms old on arrival, older than max_age_ms {max_age_ms} (a late publisher, or unsynchronised clocks): message refused",
+                    age_ns as f64 / 1e6
+                )
+            });
+            return;
+        }
         let window = self.cfg.publisher_window_ms * 1_000_000;
         for arm in self.topics[topic].arms.clone() {
             let idx: Vec<Option<usize>> = self.names[arm]
@@ -381,11 +415,18 @@ impl Ros2Source {
                 t_request_ns: t_data,
                 source: ReadingSource::Cyclic,
             });
-            self.problems.clear(&format!("{label}: "));
-            self.problems.clear(&format!("{name}: "));
-            if let Err(e) = check_limits(&q) {
+            let limits_key = format!("{label}: limits");
+            let arm_prefix = format!("{label}: ");
+            let topic_prefix = format!("{name}: ");
+            let limits = check_limits(&q);
+            let keep = limits.is_err();
+            self.problems.clear(|k| {
+                (k.starts_with(&arm_prefix) && !(keep && k == limits_key))
+                    || k.starts_with(&topic_prefix)
+            });
+            if let Err(e) = limits {
                 // Served as it is: the sample's validation flags it (never SAFE).
-                self.problems.raise(format!("{label}: limits"), || {
+                self.problems.raise(limits_key, || {
                     format!("{label} on {name}: {e} (joint names {:?})", self.names[arm])
                 });
             }
@@ -418,7 +459,14 @@ impl Ros2Source {
                         format!("{label}: newest JointState is {age:.1} ms old (max_age_ms {}): not served", self.cfg.max_age_ms)
                     });
                 }
-                None if !self.problems.active.keys().any(|k| k.starts_with(&label)) => {
+                None if !self.problems.active.keys().any(|k| {
+                    k.starts_with(&label)
+                        || self
+                            .topics
+                            .iter()
+                            .any(|t| t.arms.contains(&i) && k.starts_with(&format!("{}: ", t.name)))
+                }) =>
+                {
                     self.problems.raise(format!("{label}: silent"), || {
                         format!(
                             "{label}: no JointState with its joints {:?} yet",
@@ -441,7 +489,7 @@ impl Ros2Source {
         };
         let present = match base {
             Ok(p) => {
-                self.problems.clear("base: ");
+                self.problems.clear(|k| k.starts_with("base: "));
                 s.base2 = RigidTransform::from(p);
                 true
             }
