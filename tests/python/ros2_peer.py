@@ -217,6 +217,7 @@ out_lock = threading.Lock()
 
 
 def emit(obj):
+    obj["t"] = time.monotonic()
     with out_lock:
         sys.stdout.write(json.dumps(obj) + "\n")
         sys.stdout.flush()
@@ -297,6 +298,8 @@ class Publisher:
         self.tf_static = DataWriter(dp, Topic(dp, dds("/tf_static"), TFMessage, qos=LATCHED), qos=LATCHED)
         self.topics = topics
         self.prefixes = prefixes
+        self.second = None
+        self.dp = dp
 
     def bases(self, base2, static=True, offset_ms=0.0, frames=("arm_1_base_link", "arm_2_base_link")):
         """world -> arm_1 base at the origin, world -> arm_2 base at (x, y, z, yaw)."""
@@ -314,7 +317,15 @@ class Publisher:
         )
         (self.tf_static if static else self.tf).write(msg)
 
-    def joints(self, q, dq=None, offset_ms=0.0, names=None, position=None, velocity=None, topic_index=None):
+    def second_writer(self):
+        """A second JointState writer on the first topic (two drivers of one arm)."""
+        if self.second is None:
+            t = self.topics[0]
+            self.second = DataWriter(self.dp, Topic(self.dp, dds(t), JointState, qos=RELIABLE), qos=RELIABLE)
+            wait_for_readers(self.second)
+        return self.second
+
+    def joints(self, q, dq=None, offset_ms=0.0, names=None, position=None, velocity=None, topic_index=None, both_writers=False):
         """Both arms' 14 joints: on one topic, or arm 1's and arm 2's on their own."""
         st = stamp_now(offset_ms)
         if len(self.topics) == 1:
@@ -327,9 +338,10 @@ class Publisher:
             n = names if names is not None else [self.prefixes[i // 7] + JOINTS[i % 7] for i in idx]
             p = position if position is not None else [q[i] for i in idx]
             v = velocity if velocity is not None else ([dq[i] for i in idx] if dq is not None else [])
-            self.writers[topic].write(
-                JointState(header=Header(stamp=st, frame_id=""), name=n, position=p, velocity=v)
-            )
+            msg = JointState(header=Header(stamp=st, frame_id=""), name=n, position=p, velocity=v)
+            self.writers[topic].write(msg)
+            if both_writers:
+                self.second_writer().write(msg)
 
 
 def wait_for_readers(writer, n=1, timeout=10.0):
@@ -343,6 +355,7 @@ def wait_for_readers(writer, n=1, timeout=10.0):
 
 def play(pub, rows, rate, base2):
     pub.bases(base2)
+    time.sleep(0.5)  # the latched tree reaches the reader before the first joints
     period = 1.0 / rate
     t0 = time.monotonic()
     for k, (q, dq) in enumerate(rows):
@@ -374,7 +387,8 @@ def read_csv(path):
 def run_script(pub, steps):
     """Steps: {"hold_s": S, "rate": HZ, "q": [...14], "dq": [...], "offset_ms": MS, "names": [...],
     "position": [...], "velocity": [...], "topic_index": K, "silent": true, "bases": [x,y,z,yaw],
-    "bases_frames": [...], "label": "..."}: each publishes at its rate for hold_s seconds."""
+    "bases_frames": [...], "two_writers": true, "label": "..."}: each publishes at its rate for
+    hold_s seconds ("nan" in position is NaN; two_writers: a second writer sends the same)."""
     for step in steps:
         if "label" in step:
             emit({"event": "step", "label": step["label"]})
@@ -398,6 +412,7 @@ def run_script(pub, steps):
                     position=position,
                     velocity=step.get("velocity"),
                     topic_index=step.get("topic_index"),
+                    both_writers=step.get("two_writers", False),
                 )
             time.sleep(1.0 / rate)
     emit({"event": "script done"})
@@ -428,15 +443,16 @@ def main():
         listener = threading.Thread(target=listen, args=(dp, a.listen_seconds, stop), daemon=True)
         listener.start()
     pub = Publisher(dp, a.topics.split(","), a.prefixes.split(","))
-    for w in pub.writers.values():
-        if not wait_for_readers(w, a.wait_readers):
-            emit({"event": "no reader", "timeout_s": 10})
+    for w in list(pub.writers.values()) + [pub.tf_static]:
+        if not wait_for_readers(w, a.wait_readers, timeout=60.0):
+            emit({"event": "no reader", "timeout_s": 60})
     emit({"event": "matched"})
     base2 = [float(v) for v in a.base2.split(",")]
     if a.mode == "play":
         play(pub, read_csv(a.csv), a.rate, base2)
     else:
         pub.bases(base2)
+        time.sleep(0.5)
         with open(a.script) as f:
             run_script(pub, json.load(f))
     if listener is not None:

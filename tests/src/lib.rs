@@ -17,6 +17,7 @@ use clearance_supervisor::iox::{self, Isolation};
 use iceoryx2::prelude::*;
 
 pub mod browser;
+pub mod netns;
 pub mod pipeline_toml;
 
 pub use pipeline_toml::Pipeline;

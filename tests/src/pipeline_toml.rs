@@ -27,6 +27,9 @@ pub struct Pipeline {
     record: Option<Record>,
     /// The alert's sound goes to WAV files in `<dir>/sounds` instead of nowhere.
     sound_wav: bool,
+    tables: String,
+    stages: String,
+    finishes_run: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -50,8 +53,32 @@ impl Pipeline {
             infer: false,
             view: None,
             record: None,
+            tables: String::new(),
+            stages: String::new(),
+            finishes_run: true,
             sound_wav: false,
         }
+    }
+
+    /// More tables (`[ros2_source]`, `[ros2]`, ...), written before `[supervisor]`.
+    pub fn tables(mut self, text: &str) -> Self {
+        self.tables.push_str(text);
+        self.tables.push('\n');
+        self
+    }
+
+    /// More `[[supervisor.stages]]` entries, after the chain (before the view and the recorder).
+    pub fn stages(mut self, text: &str) -> Self {
+        self.stages.push_str(text);
+        self.stages.push('\n');
+        self
+    }
+
+    /// Whether acquire's end ends the run (the mock and replay scenarios; a ROS 2 source runs
+    /// until the test stops the supervisor).
+    pub fn finishes_run(mut self, yes: bool) -> Self {
+        self.finishes_run = yes;
+        self
     }
 
     /// The alert's sound as WAV files in the run's `sounds/` folder (one per change of signal).
@@ -164,6 +191,7 @@ health_deadline_ms = 2000"#
                 "\n[record]\ndir = \"{dir}/recordings\"\nflush_ms = 200\nfsync = false"
             );
         }
+        t.push_str(&self.tables);
         let _ = writeln!(
             t,
             r#"
@@ -186,11 +214,12 @@ budgets = {{ end_to_end_us = 2000000, neural_us = 2000000 }}"#,
                 "\n[[supervisor.stages]]\nname = \"{name}\"\nbinary = \"clearance-{name}\"\ndeadline_ms = {}\nhop_budget_us = 2000000",
                 self.deadline_ms
             );
-            if name == "acquire" {
+            if name == "acquire" && self.finishes_run {
                 t.push_str("finishes_run = true\n");
             }
             let _ = writeln!(t, "restart = {{ {} }}", self.restart);
         }
+        t.push_str(&self.stages);
         if self.view.is_some() {
             t.push_str(
                 r#"

@@ -1,0 +1,582 @@
+//! ROS 2 in and out, against an independent DDS: Eclipse Cyclone DDS's Python binding (the DDS
+//! of rmw_cyclonedds_cpp, tests/python/ros2_peer.py) publishes JointState and tf as a dual-arm
+//! ros2_kortex launch does and reads every topic clearance-ros2 publishes, while the real
+//! pipeline runs on acquire's ros2 backend (docs/ros2.md).
+//!
+//! Every test runs inside a private network namespace it creates (clearance_e2e::netns): loopback
+//! only, so no discovery or data traffic reaches the machine's real interface.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use clearance_e2e::netns::inside_private_netns;
+use clearance_e2e::{config_dir, read_event_log, LoggedTransition, Pipeline, Run};
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The Python environment with cyclonedds (scripts/setup-test-python): outside the namespace,
+/// where the package index can be reached.
+fn python_ready() {
+    let out = Command::new(root().join("scripts/setup-test-python"))
+        .output()
+        .expect("run scripts/setup-test-python");
+    assert!(
+        out.status.success(),
+        "scripts/setup-test-python failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The ros2 pipeline of a test: acquire on ROS 2 (`source`: more [ros2_source] keys), fk,
+/// distance, the alert (no neural estimate) and the observer clearance-ros2, with the tests'
+/// generous limits (staleness 500 ms: a loaded machine must not make a FAULT of a late sample).
+fn ros2_pipeline(run: &Run, source: &str, record: bool) -> String {
+    let acquire = if record {
+        format!(
+            "backend = \"ros2\"\nrecord = \"{}\"",
+            run.dir.join("acquired.csv").display()
+        )
+    } else {
+        "backend = \"ros2\"".to_owned()
+    };
+    Pipeline::new(run, &acquire)
+        .finishes_run(false)
+        .tables(&format!(
+            "\n[ros2_source]\nmax_age_ms = 500\npublisher_window_ms = 300\n{source}\n\n[ros2]\nstatus_hz = 20\nmarkers_hz = 5\nstale_ms = 1000\n"
+        ))
+        .stages(
+            r#"
+[[supervisor.stages]]
+name = "ros2"
+binary = "clearance-ros2"
+inputs = ["clearance/alert", "clearance/clearance", "clearance/arm_geometry"]
+observer = true
+restart = { mode = "never" }"#,
+        )
+        .render()
+}
+
+/// The Cyclone DDS peer with `args`, its JSON lines to `out`.
+fn peer(args: &[&str], out: &Path) -> Child {
+    Command::new(root().join(".venv-test/bin/python"))
+        .arg(root().join("tests/python/ros2_peer.py"))
+        .args(args)
+        .stdout(std::fs::File::create(out).unwrap())
+        .stderr(std::fs::File::create(out.with_extension("err")).unwrap())
+        .stdin(Stdio::null())
+        .spawn()
+        .expect("start the Cyclone DDS peer")
+}
+
+fn wait_child(mut c: Child, timeout: Duration, what: &str, err: &Path) {
+    let end = std::time::Instant::now() + timeout;
+    loop {
+        if let Some(status) = c.try_wait().unwrap() {
+            assert!(
+                status.success(),
+                "{what} failed ({status}):\n{}",
+                std::fs::read_to_string(err).unwrap_or_default()
+            );
+            return;
+        }
+        if std::time::Instant::now() > end {
+            let _ = c.kill();
+            panic!(
+                "{what} did not end within {timeout:?}:\n{}",
+                std::fs::read_to_string(err).unwrap_or_default()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// The peer's output, split by the script's step labels: (label, lines read during it).
+fn by_step(out: &Path) -> Vec<(String, Vec<Value>)> {
+    let mut steps: Vec<(String, Vec<Value>)> = vec![("before".into(), Vec::new())];
+    for line in std::fs::read_to_string(out).unwrap().lines() {
+        let v: Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{line}: {e}"));
+        if v["event"] == "step" {
+            steps.push((v["label"].as_str().unwrap().to_owned(), Vec::new()));
+        } else {
+            steps.last_mut().unwrap().1.push(v);
+        }
+    }
+    steps
+}
+
+fn step<'a>(steps: &'a [(String, Vec<Value>)], label: &str) -> &'a [Value] {
+    &steps
+        .iter()
+        .find(|(l, _)| l == label)
+        .unwrap_or_else(|| panic!("no step {label}"))
+        .1
+}
+
+fn on<'a>(lines: &'a [Value], topic: &'a str) -> impl Iterator<Item = &'a Value> + 'a {
+    lines.iter().filter(move |v| v["topic"] == topic)
+}
+
+/// The levels of the `clearance` DiagnosticStatus on `topic` during a step.
+fn levels(lines: &[Value], topic: &str) -> Vec<u64> {
+    on(lines, topic)
+        .map(|v| {
+            let s = &v["status"][0];
+            assert_eq!(s["name"], "clearance", "{v}");
+            s["level"].as_u64().unwrap()
+        })
+        .collect()
+}
+
+fn floats(lines: &[Value], topic: &str) -> Vec<f64> {
+    on(lines, topic)
+        .map(|v| v["data"].as_f64().unwrap_or(f64::NAN))
+        .collect()
+}
+
+/// The last part of a step (what it settled to): from its middle on.
+fn tail(v: &[Value]) -> &[Value] {
+    &v[v.len() / 2..]
+}
+
+fn script(run: &Run, steps: Value) -> PathBuf {
+    let p = run.dir.join("script.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&steps).unwrap()).unwrap();
+    p
+}
+
+/// Both arms leaning in on joint 2 by `j2` rad, robot 2 facing robot 1 from 1.2 m (the approach
+/// scenario's geometry): 0.2 rad is 0.84 m apart, 0.65 rad about 0.14 m (WARNING).
+fn q(j2: f64) -> Value {
+    let mut q = vec![0.0; 14];
+    q[1] = j2;
+    q[8] = j2;
+    serde_json::json!(q)
+}
+
+const BASE2: &str = "1.2,0,0,3.141592653589793";
+
+fn stop(run: &mut Run) {
+    run.signal_supervisor(libc::SIGINT);
+    let code = run.wait_supervisor(Duration::from_secs(20)).unwrap();
+    assert_eq!(code, 0, "{}", run.logs());
+    assert!(
+        run.leftovers().is_empty(),
+        "left behind: {:?}",
+        run.leftovers()
+    );
+}
+
+#[test]
+fn a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic() {
+    python_ready();
+    if !inside_private_netns("a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic") {
+        return;
+    }
+    let mut run = Run::new("").unwrap();
+    std::fs::write(&run.config, ros2_pipeline(&run, "", false)).unwrap();
+    run.start_supervisor().unwrap();
+    let zero = vec![0.0; 14];
+    let steps = serde_json::json!([
+        {"label": "warmup", "hold_s": 3.0, "rate": 400, "q": q(0.2), "dq": zero},
+        {"label": "far", "hold_s": 1.5, "rate": 400, "q": q(0.2), "dq": zero},
+        {"label": "close", "hold_s": 1.5, "rate": 400, "q": q(0.65), "dq": zero},
+        {"label": "silent", "hold_s": 2.0, "silent": true},
+        {"label": "back", "hold_s": 2.5, "rate": 400, "q": q(0.2), "dq": zero},
+    ]);
+    let script = script(&run, steps);
+    let out = run.dir.join("peer.jsonl");
+    let p = peer(
+        &[
+            "script",
+            "--script",
+            script.to_str().unwrap(),
+            "--base2",
+            BASE2,
+            "--listen-seconds",
+            "11.5",
+        ],
+        &out,
+    );
+    wait_child(
+        p,
+        Duration::from_secs(90),
+        "the Cyclone DDS peer",
+        &out.with_extension("err"),
+    );
+    let steps = by_step(&out);
+    stop(&mut run);
+    let logs = run.logs();
+
+    // Far apart: SAFE (OK), the distances above the threshold, full speed.
+    let far = step(&steps, "far");
+    let l = levels(far, "/clearance/status");
+    assert!(
+        !l.is_empty() && l.iter().all(|&l| l == 0),
+        "far: {l:?}\n{logs}"
+    );
+    assert!(!levels(far, "/diagnostics").is_empty());
+    let axis = floats(far, "/clearance/axis_distance");
+    assert!(
+        axis.len() > 100 && axis.iter().all(|&d| d > 0.5),
+        "far: {axis:?}"
+    );
+    let surface = floats(far, "/clearance/surface_distance");
+    assert!(!surface.is_empty() && surface.iter().all(|&d| d > 0.3 && d < 0.84));
+    let scale = floats(far, "/clearance/velocity_scale");
+    assert!(
+        !scale.is_empty() && scale.iter().all(|&s| s == 1.0),
+        "far: {scale:?}"
+    );
+    let st = &on(far, "/clearance/status").last().unwrap()["status"][0];
+    for key in [
+        "state",
+        "seq",
+        "axis_distance_m",
+        "surface_distance_m",
+        "mesh_distance_m",
+        "neural_distance_m",
+        "predicted_distance_m",
+        "closest_links",
+    ] {
+        assert!(st["values"][key].is_string(), "no {key}: {st}");
+    }
+    assert_eq!(st["values"]["state"], "SAFE");
+    assert!(st["message"].as_str().unwrap().starts_with("SAFE"), "{st}");
+
+    // Close: WARNING (WARN), the axis distance below 0.2 m, the scale between 0 and 1.
+    let close = tail(step(&steps, "close"));
+    let l = levels(close, "/clearance/status");
+    assert!(
+        !l.is_empty() && l.iter().all(|&l| l == 1),
+        "close: {l:?}\n{logs}"
+    );
+    let axis = floats(close, "/clearance/axis_distance");
+    assert!(
+        !axis.is_empty() && axis.iter().all(|&d| d < 0.2 && d > 0.0),
+        "close: {axis:?}"
+    );
+    let scale = floats(close, "/clearance/velocity_scale");
+    assert!(
+        !scale.is_empty() && scale.iter().all(|&s| s > 0.0 && s < 1.0),
+        "close: {scale:?}"
+    );
+
+    // ROS silent: blind, FAULT (ERROR) and the scale 0; never OK.
+    let silent = step(&steps, "silent");
+    let l = levels(silent, "/clearance/status");
+    assert!(l.contains(&2) && !l.contains(&0), "silent: {l:?}\n{logs}");
+    let fault = on(silent, "/clearance/status")
+        .find(|v| v["status"][0]["level"] == 2)
+        .unwrap();
+    assert!(
+        fault["status"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("blind"),
+        "{fault}"
+    );
+    let scale = floats(tail(silent), "/clearance/velocity_scale");
+    assert!(
+        !scale.is_empty() && scale.iter().all(|&s| s == 0.0),
+        "silent: {scale:?}"
+    );
+
+    // Back: SAFE again.
+    let back = tail(step(&steps, "back"));
+    let l = levels(back, "/clearance/status");
+    assert!(
+        !l.is_empty() && l.iter().all(|&l| l == 0),
+        "back: {l:?}\n{logs}"
+    );
+
+    // rviz markers in robot 1's base frame: both arms' capsules and the closest pair's line.
+    let markers: Vec<&Value> = steps
+        .iter()
+        .flat_map(|(_, v)| on(v, "/clearance/markers"))
+        .collect();
+    assert!(!markers.is_empty(), "no MarkerArray");
+    let m = markers.last().unwrap()["markers"].as_array().unwrap();
+    let shaped: Vec<&Value> = m.iter().filter(|m| m["action"] == 0).collect();
+    assert!(shaped.iter().all(|m| m["frame"] == "arm_1_base_link"));
+    let cylinders = shaped.iter().filter(|m| m["type"] == 3).count();
+    assert!(cylinders >= 14, "{cylinders} cylinders: {m:?}");
+    let line = shaped
+        .iter()
+        .find(|m| m["ns"] == "closest_pair" && m["type"] == 4)
+        .expect("the closest pair's line");
+    assert_eq!(line["points"].as_array().unwrap().len(), 2);
+
+    // The alert's own log: SAFE, WARNING, FAULT (blind), SAFE again.
+    let log = read_event_log(&run.dir.join("alert-events.jsonl")).unwrap();
+    let states: Vec<&str> = log.iter().map(|t| t.to.as_str()).collect();
+    let want = ["SAFE", "WARNING", "FAULT", "SAFE"];
+    let mut it = states.iter();
+    for w in want {
+        assert!(it.any(|s| *s == w), "{w} missing in {states:?}");
+    }
+}
+
+/// Count of log lines containing `needle`.
+fn count(logs: &str, needle: &str) -> usize {
+    logs.lines().filter(|l| l.contains(needle)).count()
+}
+
+#[test]
+fn bad_ros2_input_is_never_safe_is_logged_once_and_recovers() {
+    python_ready();
+    if !inside_private_netns("bad_ros2_input_is_never_safe_is_logged_once_and_recovers") {
+        return;
+    }
+    let mut run = Run::new("").unwrap();
+    std::fs::write(&run.config, ros2_pipeline(&run, "", true)).unwrap();
+    run.start_supervisor().unwrap();
+    const TAG: f64 = 0.123;
+    let tagged = |mut v: Vec<f64>| {
+        v[0] = TAG;
+        v
+    };
+    let good_q: Vec<f64> = serde_json::from_value(q(0.2)).unwrap();
+    let names: Vec<String> = (1..=2)
+        .flat_map(|a| (1..=7).map(move |j| format!("arm_{a}_joint_{j}")))
+        .collect();
+    let good =
+        |label: &str| serde_json::json!({"label": label, "hold_s": 1.5, "rate": 400, "q": good_q});
+    let mut nan = tagged(good_q.clone())
+        .into_iter()
+        .map(serde_json::Value::from)
+        .collect::<Vec<_>>();
+    nan[9] = "nan".into();
+    let mut limits = tagged(good_q.clone());
+    limits[8] = 2.5; // arm 2 joint 2: its limit is 2.24 rad
+    let steps = serde_json::json!([
+        {"label": "warmup", "hold_s": 3.0, "rate": 400, "q": good_q},
+        {"label": "missing", "hold_s": 1.0, "rate": 400, "q": good_q,
+         "names": names[..13], "position": tagged(good_q.clone())[..13]},
+        good("good 1"),
+        {"label": "nan", "hold_s": 1.0, "rate": 400, "q": good_q, "names": names, "position": nan},
+        good("good 2"),
+        {"label": "limits", "hold_s": 1.0, "rate": 400, "q": limits},
+        good("good 3"),
+        {"label": "future", "hold_s": 1.0, "rate": 400, "q": tagged(good_q.clone()), "offset_ms": 1000},
+        good("good 4"),
+        {"label": "old", "hold_s": 1.0, "rate": 400, "q": tagged(good_q.clone()), "offset_ms": -2000},
+        good("good 5"),
+        {"label": "lengths", "hold_s": 1.0, "rate": 400, "q": tagged(good_q.clone()), "velocity": [0.0, 0.0, 0.0]},
+        good("good 6"),
+        {"label": "two writers", "hold_s": 1.0, "rate": 400, "q": good_q, "two_writers": true},
+        {"label": "good 7", "hold_s": 2.0, "rate": 400, "q": good_q},
+        {"label": "silent", "hold_s": 1.5, "silent": true},
+        {"label": "good 8", "hold_s": 2.0, "rate": 400, "q": good_q},
+    ]);
+    let script = script(&run, steps);
+    let out = run.dir.join("peer.jsonl");
+    let p = peer(
+        &[
+            "script",
+            "--script",
+            script.to_str().unwrap(),
+            "--base2",
+            BASE2,
+            "--listen-seconds",
+            "26",
+        ],
+        &out,
+    );
+    wait_child(
+        p,
+        Duration::from_secs(120),
+        "the Cyclone DDS peer",
+        &out.with_extension("err"),
+    );
+    let steps = by_step(&out);
+    stop(&mut run);
+    let logs = run.logs();
+
+    for (bad, after) in [
+        ("missing", "good 1"),
+        ("nan", "good 2"),
+        ("limits", "good 3"),
+        ("future", "good 4"),
+        ("old", "good 5"),
+        ("lengths", "good 6"),
+        ("two writers", "good 7"),
+        ("silent", "good 8"),
+    ] {
+        let l = levels(tail(step(&steps, bad)), "/clearance/status");
+        assert!(
+            !l.is_empty() && l.contains(&2) && !l.contains(&0),
+            "{bad}: never SAFE, FAULT: {l:?}\n{logs}"
+        );
+        let l = levels(tail(step(&steps, after)), "/clearance/status");
+        assert!(
+            !l.is_empty() && l.iter().all(|&l| l == 0),
+            "{after} after {bad}: recovered: {l:?}\n{logs}"
+        );
+    }
+    // Each problem in one clear line, not one per sample.
+    for (needle, n) in [
+        ("missing from the JointState", 1),
+        ("which is not a finite number", 1),
+        ("outside its limit", 1),
+        ("in the future", 1),
+        ("old on arrival", 1),
+        ("arrays of different lengths", 1),
+    ] {
+        assert_eq!(count(&logs, needle), n, "{needle:?}:\n{logs}");
+    }
+    let two = count(&logs, "published by two writers");
+    assert!((1..=2).contains(&two), "two writers: {two}\n{logs}");
+    let silent = count(&logs, "newest JointState is");
+    assert!((1..=2).contains(&silent), "silence: {silent}\n{logs}");
+    assert!(count(&logs, "ros2 input recovered") >= 8, "{logs}");
+
+    // No bad message ever became a valid sample: every sample that carries a bad message's
+    // values is invalid, and the refused ones never reached a sample at all.
+    let samples = clearance_recording::read_recording(&run.dir.join("acquired.csv")).unwrap();
+    let from_bad: Vec<_> = samples.iter().filter(|s| s.state.q[0] == TAG).collect();
+    assert!(from_bad.len() > 100, "{} tagged samples", from_bad.len());
+    for s in &from_bad {
+        assert!(
+            !s.state.revalidated().is_valid(),
+            "seq {} is valid: {:?}",
+            s.state.seq,
+            s.state
+        );
+    }
+}
+
+#[test]
+fn a_base_frame_missing_from_the_tf_tree_is_never_safe() {
+    python_ready();
+    if !inside_private_netns("a_base_frame_missing_from_the_tf_tree_is_never_safe") {
+        return;
+    }
+    let mut run = Run::new("").unwrap();
+    let source = "base_frames = [\"arm_1_base_link\", \"arm_9_base_link\"]";
+    std::fs::write(&run.config, ros2_pipeline(&run, source, false)).unwrap();
+    run.start_supervisor().unwrap();
+    let steps = serde_json::json!([
+        {"label": "warmup", "hold_s": 2.0, "rate": 400, "q": q(0.2)},
+        {"label": "good joints", "hold_s": 2.0, "rate": 400, "q": q(0.2)},
+    ]);
+    let script = script(&run, steps);
+    let out = run.dir.join("peer.jsonl");
+    let p = peer(
+        &[
+            "script",
+            "--script",
+            script.to_str().unwrap(),
+            "--base2",
+            BASE2,
+            "--listen-seconds",
+            "4.5",
+        ],
+        &out,
+    );
+    wait_child(
+        p,
+        Duration::from_secs(60),
+        "the Cyclone DDS peer",
+        &out.with_extension("err"),
+    );
+    let steps = by_step(&out);
+    stop(&mut run);
+    let logs = run.logs();
+    let l = levels(step(&steps, "good joints"), "/clearance/status");
+    assert!(!l.is_empty() && l.iter().all(|&l| l == 2), "{l:?}\n{logs}");
+    assert_eq!(
+        count(&logs, "frame \"arm_9_base_link\" is not in the tf tree"),
+        1,
+        "{logs}"
+    );
+}
+
+/// Transitions decided on samples (not the end-of-run silence), seq shifted by `offset`.
+fn on_samples(log: &[LoggedTransition], offset: u64, last: u64) -> Vec<(u64, String, String)> {
+    log.iter()
+        .filter(|t| t.source == "analytical" || t.source == "neural")
+        .filter(|t| t.seq > offset && t.seq <= offset + last)
+        .map(|t| (t.seq - offset, t.from.clone(), t.to.clone()))
+        .collect()
+}
+
+#[test]
+fn a_scenario_played_over_ros2_gives_the_mock_backends_alert_log() {
+    python_ready();
+    if !inside_private_netns("a_scenario_played_over_ros2_gives_the_mock_backends_alert_log") {
+        return;
+    }
+    // The mock backend: the approach scenario, recorded.
+    let mut mock = Run::new("").unwrap();
+    let scenario = config_dir().join("scenarios/approach.toml");
+    let acquire = format!(
+        "backend = \"mock\"\nscenario = \"{}\"\nrecord = \"{}\"",
+        scenario.display(),
+        mock.dir.join("mock.csv").display()
+    );
+    std::fs::write(&mock.config, Pipeline::new(&mock, &acquire).render()).unwrap();
+    mock.start_supervisor().unwrap();
+    let code = mock.wait_supervisor(Duration::from_secs(60)).unwrap();
+    assert_eq!(code, 0, "{}", mock.logs());
+    let played = clearance_recording::read_recording(&mock.dir.join("mock.csv")).unwrap();
+    let mock_log = read_event_log(&mock.dir.join("alert-events.jsonl")).unwrap();
+
+    // The same samples as JointState from the Cyclone DDS peer (1 kHz, stamped when sent).
+    let mut ros = Run::new("").unwrap();
+    // Idle samples only after a long stall of the peer, so that each message is one sample.
+    std::fs::write(
+        &ros.config,
+        ros2_pipeline(&ros, "idle_publish_ms = 200", true),
+    )
+    .unwrap();
+    ros.start_supervisor().unwrap();
+    let out = ros.dir.join("peer.jsonl");
+    let p = peer(
+        &[
+            "play",
+            "--csv",
+            mock.dir.join("mock.csv").to_str().unwrap(),
+            "--rate",
+            "1000",
+            "--base2",
+            BASE2,
+        ],
+        &out,
+    );
+    wait_child(
+        p,
+        Duration::from_secs(120),
+        "the Cyclone DDS peer",
+        &out.with_extension("err"),
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    stop(&mut ros);
+    let acquired = clearance_recording::read_recording(&ros.dir.join("acquired.csv")).unwrap();
+    let first = acquired
+        .iter()
+        .position(|s| s.state.q == played[0].state.q)
+        .expect("the scenario's first sample over ROS 2");
+    // Every message one sample, none lost, none repeated, bit for bit.
+    for (k, m) in played.iter().enumerate() {
+        let r = &acquired[first + k];
+        assert_eq!(r.state.q, m.state.q, "sample {} of the scenario", k + 1);
+        assert_eq!(r.state.dq, m.state.dq, "sample {} of the scenario", k + 1);
+        assert!(
+            r.state.revalidated().is_valid(),
+            "sample {}: {:?}",
+            k + 1,
+            r.state
+        );
+    }
+    let offset = acquired[first].state.seq - 1;
+    let ros_log = read_event_log(&ros.dir.join("alert-events.jsonl")).unwrap();
+    let n = played.len() as u64;
+    let want = on_samples(&mock_log, 0, n);
+    let got = on_samples(&ros_log, offset, n);
+    assert!(want.len() >= 3, "{want:?}");
+    assert_eq!(got, want, "ROS 2 log {ros_log:?}\nmock log {mock_log:?}");
+}
