@@ -238,7 +238,8 @@ def quat_yaw(yaw):
 
 def summarise(topic, msg):
     if isinstance(msg, Float64):
-        return {"topic": topic, "data": msg.data}
+        # JSON has no NaN: null (clearance publishes NaN when a decision has no distance).
+        return {"topic": topic, "data": None if math.isnan(msg.data) else msg.data}
     if isinstance(msg, DiagnosticArray):
         return {
             "topic": topic,

@@ -20,10 +20,12 @@ const SETUP: &str = "set -e; ip link set lo up; ip link set lo multicast on; \
 /// returns false (the caller returns: the body ran in the child).
 pub fn inside_private_netns(name: &str) -> bool {
     if std::env::var_os(INSIDE).is_some() {
-        let interfaces: Vec<String> = std::fs::read_dir("/sys/class/net")
-            .expect("/sys/class/net")
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
+        // /proc/net/dev is this network namespace's (sysfs would still show the host's).
+        let interfaces: Vec<String> = std::fs::read_to_string("/proc/self/net/dev")
+            .expect("/proc/self/net/dev")
+            .lines()
+            .skip(2)
+            .filter_map(|l| l.split(':').next().map(|n| n.trim().to_owned()))
             .collect();
         assert_eq!(
             interfaces,

@@ -53,7 +53,6 @@ fn ros2_pipeline(run: &Run, source: &str, record: bool) -> String {
 [[supervisor.stages]]
 name = "ros2"
 binary = "clearance-ros2"
-inputs = ["clearance/alert", "clearance/clearance", "clearance/arm_geometry"]
 observer = true
 restart = { mode = "never" }"#,
         )
@@ -303,7 +302,8 @@ fn a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic() {
     let shaped: Vec<&Value> = m.iter().filter(|m| m["action"] == 0).collect();
     assert!(shaped.iter().all(|m| m["frame"] == "arm_1_base_link"));
     let cylinders = shaped.iter().filter(|m| m["type"] == 3).count();
-    assert!(cylinders >= 14, "{cylinders} cylinders: {m:?}");
+    // Six links per arm have a length (the base point and the first joint's coincide).
+    assert!(cylinders >= 12, "{cylinders} cylinders: {m:?}");
     let line = shaped
         .iter()
         .find(|m| m["ns"] == "closest_pair" && m["type"] == 4)

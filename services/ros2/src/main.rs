@@ -58,8 +58,8 @@ impl WriteErrors {
 fn run(args: &Args) -> Result<()> {
     let cfg: Ros2Config = load_section(&args.config, "ros2")?;
     cfg.check().map_err(|e| anyhow::anyhow!("[ros2] {e}"))?;
-    let alert_cfg: clearance_alert::AlertConfig = load_section(&args.config, "alert")?;
-    let warn_axis_m = alert_cfg.warn_axis_m;
+    // The alert's own threshold, read strictly and validated where it has its one home.
+    let warn_axis_m = clearance_config::load_alert(&args.config)?.warn_axis_m;
     let distance: clearance_config::stages::DistanceConfig =
         load_section(&args.config, "distance")?;
     let radii = clearance_mesh::pipeline::link_radii(&distance)

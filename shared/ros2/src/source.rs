@@ -415,10 +415,16 @@ impl Ros2Source {
                 t_request_ns: t_data,
                 source: ReadingSource::Cyclic,
             });
-            let limits_key = format!("{label}: limits");
+            let limits = check_limits(&q);
+            // NaN and out of limits are two problems (each logged once on its own).
+            let limits_key = match &limits {
+                Err(clearance_messages::limits::LimitViolation::NotFinite { .. }) => {
+                    format!("{label}: not finite")
+                }
+                _ => format!("{label}: limits"),
+            };
             let arm_prefix = format!("{label}: ");
             let topic_prefix = format!("{name}: ");
-            let limits = check_limits(&q);
             let keep = limits.is_err();
             self.problems.clear(|k| {
                 (k.starts_with(&arm_prefix) && !(keep && k == limits_key))
@@ -469,7 +475,7 @@ impl Ros2Source {
                 {
                     self.problems.raise(format!("{label}: silent"), || {
                         format!(
-                            "{label}: no JointState with its joints {:?} yet",
+                            "{label}: no usable JointState with its joints {:?} (none yet, or the last was refused)",
                             self.names[i]
                         )
                     });
@@ -494,7 +500,11 @@ impl Ros2Source {
                 true
             }
             Err(e) => {
-                self.problems.raise("base: tf".into(), || {
+                // Keyed by its reason: a base that fails otherwise is a new problem.
+                let key = format!("base: {e}");
+                self.problems
+                    .clear(|k| k.starts_with("base: ") && k != key.as_str());
+                self.problems.raise(key, || {
                     format!(
                         "robot 2's base: {e} (base_frames {:?})",
                         self.cfg.base_frames
