@@ -125,7 +125,7 @@ fn run(args: &Args) -> Result<()> {
             let now = monotonic_ns();
             for a in &taken {
                 decisions += 1;
-                if (decisions - 1) % u64::from(cfg.decimation) == 0 {
+                if (decisions - 1).is_multiple_of(u64::from(cfg.decimation)) {
                     let e = a.estimates;
                     use clearance_messages::alert::estimates;
                     // NaN: no valid distance in this decision (docs/ros2.md).

@@ -51,6 +51,9 @@ pub struct Refused {
     pub why: &'static str,
 }
 
+/// An ancestor frame, the pose of the frame looked up in it, and the first stale edge between.
+type Ancestor = (String, Isometry3<f64>, Option<TfError>);
+
 #[derive(Default)]
 pub struct TfTree {
     edges: HashMap<String, Edge>,
@@ -117,15 +120,14 @@ impl TfTree {
         self.edges.contains_key(frame) || self.edges.values().any(|e| e.parent == frame)
     }
 
-    /// The chain from `frame` up to its root: (frame, pose of frame in the root) per ancestor,
-    /// starting with `frame` itself at identity... expressed as a map ancestor -> pose of
-    /// `frame` in that ancestor.
+    /// The ancestors of `frame`, nearest first (itself included, at identity), each with the
+    /// pose of `frame` in it and the first stale edge met on the way up.
     fn chain(
         &self,
         frame: &str,
         now_ns: u64,
         max_age_ns: u64,
-    ) -> Result<Vec<(String, Isometry3<f64>, Option<TfError>)>, TfError> {
+    ) -> Result<Vec<Ancestor>, TfError> {
         let mut out = vec![(frame.to_owned(), Isometry3::identity(), None)];
         let mut pose = Isometry3::identity();
         let mut cur = frame.to_owned();
