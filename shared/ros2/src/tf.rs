@@ -122,12 +122,7 @@ impl TfTree {
 
     /// The ancestors of `frame`, nearest first (itself included, at identity), each with the
     /// pose of `frame` in it and the first stale edge met on the way up.
-    fn chain(
-        &self,
-        frame: &str,
-        now_ns: u64,
-        max_age_ns: u64,
-    ) -> Result<Vec<Ancestor>, TfError> {
+    fn chain(&self, frame: &str, now_ns: u64, max_age_ns: u64) -> Result<Vec<Ancestor>, TfError> {
         let mut out = vec![(frame.to_owned(), Isometry3::identity(), None)];
         let mut pose = Isometry3::identity();
         let mut cur = frame.to_owned();
