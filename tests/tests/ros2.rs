@@ -141,10 +141,36 @@ fn tail(v: &[Value]) -> &[Value] {
     &v[v.len() / 2..]
 }
 
-fn script(run: &Run, steps: Value) -> PathBuf {
-    let p = run.dir.join("script.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&steps).unwrap()).unwrap();
-    p
+/// The peer plays `steps` (written to the run's script.json) and listens `listen_s` seconds
+/// (within `timeout_s`); what it read, by step.
+fn play_script(
+    run: &Run,
+    steps: Value,
+    listen_s: &str,
+    timeout_s: u64,
+) -> Vec<(String, Vec<Value>)> {
+    let script = run.dir.join("script.json");
+    std::fs::write(&script, serde_json::to_string_pretty(&steps).unwrap()).unwrap();
+    let out = run.dir.join("peer.jsonl");
+    let p = peer(
+        &[
+            "script",
+            "--script",
+            script.to_str().unwrap(),
+            "--base2",
+            BASE2,
+            "--listen-seconds",
+            listen_s,
+        ],
+        &out,
+    );
+    wait_child(
+        p,
+        Duration::from_secs(timeout_s),
+        "the Cyclone DDS peer",
+        &out.with_extension("err"),
+    );
+    by_step(&out)
 }
 
 /// Both arms leaning in on joint 2 by `j2` rad, robot 2 facing robot 1 from 1.2 m (the approach
@@ -186,27 +212,7 @@ fn a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic() {
         {"label": "silent", "hold_s": 2.0, "silent": true},
         {"label": "back", "hold_s": 2.5, "rate": 400, "q": q(0.2), "dq": zero},
     ]);
-    let script = script(&run, steps);
-    let out = run.dir.join("peer.jsonl");
-    let p = peer(
-        &[
-            "script",
-            "--script",
-            script.to_str().unwrap(),
-            "--base2",
-            BASE2,
-            "--listen-seconds",
-            "11.5",
-        ],
-        &out,
-    );
-    wait_child(
-        p,
-        Duration::from_secs(90),
-        "the Cyclone DDS peer",
-        &out.with_extension("err"),
-    );
-    let steps = by_step(&out);
+    let steps = play_script(&run, steps, "11.5", 90);
     stop(&mut run);
     let logs = run.logs();
 
@@ -372,27 +378,7 @@ fn bad_ros2_input_is_never_safe_is_logged_once_and_recovers() {
         {"label": "silent", "hold_s": 1.5, "silent": true},
         {"label": "good 8", "hold_s": 2.0, "rate": 400, "q": good_q},
     ]);
-    let script = script(&run, steps);
-    let out = run.dir.join("peer.jsonl");
-    let p = peer(
-        &[
-            "script",
-            "--script",
-            script.to_str().unwrap(),
-            "--base2",
-            BASE2,
-            "--listen-seconds",
-            "26",
-        ],
-        &out,
-    );
-    wait_child(
-        p,
-        Duration::from_secs(120),
-        "the Cyclone DDS peer",
-        &out.with_extension("err"),
-    );
-    let steps = by_step(&out);
+    let steps = play_script(&run, steps, "26", 120);
     stop(&mut run);
     let logs = run.logs();
 
@@ -463,27 +449,7 @@ fn a_base_frame_missing_from_the_tf_tree_is_never_safe() {
         {"label": "warmup", "hold_s": 2.0, "rate": 400, "q": q(0.2)},
         {"label": "good joints", "hold_s": 2.0, "rate": 400, "q": q(0.2)},
     ]);
-    let script = script(&run, steps);
-    let out = run.dir.join("peer.jsonl");
-    let p = peer(
-        &[
-            "script",
-            "--script",
-            script.to_str().unwrap(),
-            "--base2",
-            BASE2,
-            "--listen-seconds",
-            "4.5",
-        ],
-        &out,
-    );
-    wait_child(
-        p,
-        Duration::from_secs(60),
-        "the Cyclone DDS peer",
-        &out.with_extension("err"),
-    );
-    let steps = by_step(&out);
+    let steps = play_script(&run, steps, "4.5", 60);
     stop(&mut run);
     let logs = run.logs();
     let l = levels(step(&steps, "good joints"), "/clearance/status");
