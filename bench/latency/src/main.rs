@@ -54,6 +54,12 @@ struct Args {
     /// tells the FAULTs the machine caused from the pipeline's own).
     #[arg(long)]
     no_stall_probe: bool,
+    /// Compare with another build: a checkout of the repository whose binaries are built
+    /// (`DIR/target/release`). Every run is done twice, with this build and with DIR's,
+    /// alternating which goes first; DIR's runs use DIR's copy of `--config` and run in DIR. The
+    /// figures "this / against" are medians over the runs of each (issue 22's before/after).
+    #[arg(long, value_name = "DIR", conflicts_with = "with")]
+    against: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -87,6 +93,9 @@ struct Targets {
 struct RunFigures {
     /// The stages started beyond the config's enabled ones.
     with: Vec<String>,
+    /// The checkout whose binaries ran (`--against`); absent for this build.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    build: Option<PathBuf>,
     seconds: f64,
     end_to_end: Option<LatencyReport>,
     neural: Option<LatencyReport>,
@@ -123,6 +132,8 @@ struct RunFigures {
 #[derive(Serialize)]
 struct Medians {
     with: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    build: Option<PathBuf>,
     runs: usize,
     end_to_end_p50_us: f64,
     end_to_end_p99_us: f64,
@@ -137,6 +148,14 @@ struct Medians {
     samples_lost: u64,
 }
 
+/// One build's median figures over another's (`--against`).
+#[derive(Serialize)]
+struct Ratios {
+    end_to_end_p50: f64,
+    end_to_end_p99: f64,
+    neural_p99: f64,
+}
+
 #[derive(Serialize)]
 struct Figures {
     seconds: f64,
@@ -147,6 +166,9 @@ struct Figures {
     /// With `--with`: median end-to-end p99 with the stages over without (target <= 1.1).
     #[serde(skip_serializing_if = "Option::is_none")]
     with_over_without_end_to_end_p99: Option<f64>,
+    /// With `--against`: this build's medians over the other build's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    this_over_against: Option<Ratios>,
     false_faults_per_hour: f64,
     /// The same, less the FAULTs the machine's own stalls explain (see RunFigures).
     pipeline_false_faults_per_hour: f64,
@@ -227,17 +249,21 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
     let load = procstat::load_average_1min();
     let mut runs = Vec::new();
     for i in 0..args.runs.max(1) {
-        let mut kinds = vec![Vec::new()];
+        // A variant: the stages started beyond the config's, and the build (None: this one).
+        let mut variants: Vec<(Vec<String>, Option<&Path>)> = vec![(Vec::new(), None)];
         if !args.with.is_empty() {
-            kinds.push(args.with.clone());
+            variants.push((args.with.clone(), None));
         }
-        // Alternate which kind goes first, so that a drift of the machine hits both alike.
+        if let Some(dir) = &args.against {
+            variants.push((Vec::new(), Some(dir.as_path())));
+        }
+        // Alternate which variant goes first, so that a drift of the machine hits both alike.
         if i % 2 == 1 {
-            kinds.reverse();
+            variants.reverse();
         }
-        for with in kinds {
+        for (with, build) in variants {
             eprintln!(
-                "pipeline run {}/{}: {} s at 1 kHz under the supervisor ({}){} ...",
+                "pipeline run {}/{}: {} s at 1 kHz under the supervisor ({}){}{} ...",
                 i + 1,
                 args.runs.max(1),
                 args.seconds,
@@ -246,20 +272,35 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
                     String::new()
                 } else {
                     format!(" with {}", with.join(", "))
-                }
+                },
+                build.map_or(String::new(), |d| format!(", the build in {}", d.display()))
             );
             runs.push(run_pipeline(
-                args, &bin_dir, root, &env, &with, &compute, &ipc_floor,
+                args, &bin_dir, build, root, &env, &with, &compute, &ipc_floor,
             )?);
         }
     }
-    let base: Vec<&RunFigures> = runs.iter().filter(|r| r.with.is_empty()).collect();
-    let mut medians = vec![medians_of(&base, Vec::new())];
+    let this: Vec<&RunFigures> = runs
+        .iter()
+        .filter(|r| r.with.is_empty() && r.build.is_none())
+        .collect();
+    let mut medians = vec![medians_of(&this, Vec::new(), None)];
     let mut with_over_without = None;
     if !args.with.is_empty() {
         let with: Vec<&RunFigures> = runs.iter().filter(|r| !r.with.is_empty()).collect();
-        let m = medians_of(&with, args.with.clone());
+        let m = medians_of(&with, args.with.clone(), None);
         with_over_without = Some(m.end_to_end_p99_us / medians[0].end_to_end_p99_us);
+        medians.push(m);
+    }
+    let mut this_over_against = None;
+    if let Some(dir) = &args.against {
+        let other: Vec<&RunFigures> = runs.iter().filter(|r| r.build.is_some()).collect();
+        let m = medians_of(&other, Vec::new(), Some(dir.clone()));
+        this_over_against = Some(Ratios {
+            end_to_end_p50: medians[0].end_to_end_p50_us / m.end_to_end_p50_us,
+            end_to_end_p99: medians[0].end_to_end_p99_us / m.end_to_end_p99_us,
+            neural_p99: medians[0].neural_p99_us / m.neural_p99_us,
+        });
         medians.push(m);
     }
     let m0 = &medians[0];
@@ -280,6 +321,7 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
         runs,
         medians,
         with_over_without_end_to_end_p99: with_over_without,
+        this_over_against,
         compute_floor: compute,
         ipc_floor,
         ipc_floor_lost: ipc_lost,
@@ -306,12 +348,13 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-fn medians_of(runs: &[&RunFigures], with: Vec<String>) -> Medians {
+fn medians_of(runs: &[&RunFigures], with: Vec<String>, build: Option<PathBuf>) -> Medians {
     let of = |f: &dyn Fn(&RunFigures) -> f64| median(runs.iter().map(|r| f(r)).collect());
     let e2e =
         |r: &RunFigures, f: fn(&LatencyReport) -> f64| r.end_to_end.as_ref().map_or(f64::NAN, f);
     Medians {
         with,
+        build,
         runs: runs.len(),
         end_to_end_p50_us: of(&|r| e2e(r, |l| l.p50_us)),
         end_to_end_p99_us: of(&|r| e2e(r, |l| l.p99_us)),
@@ -327,9 +370,11 @@ fn medians_of(runs: &[&RunFigures], with: Vec<String>) -> Medians {
 }
 
 /// One run of the pipeline under the supervisor, measured.
+#[allow(clippy::too_many_arguments)]
 fn run_pipeline(
     args: &Args,
     bin_dir: &Path,
+    build: Option<&Path>,
     root: &Path,
     env: &[(&str, String); 2],
     with: &[String],
@@ -339,14 +384,24 @@ fn run_pipeline(
     let summary_path = root.join("summary.json");
     std::fs::create_dir_all(root)?;
     let _ = std::fs::remove_file(&summary_path);
-    let supervisor = bin_dir.join("clearance-supervisor");
+    // Another build runs in its own checkout, with its own copy of the config.
+    let (supervisor, workdir) = match build {
+        None => (bin_dir.join("clearance-supervisor"), PathBuf::from(".")),
+        Some(dir) => (
+            dir.join("target/release/clearance-supervisor"),
+            dir.to_path_buf(),
+        ),
+    };
+    let base_config = workdir.join(&args.config);
     let settings: Vec<Setting> = with.iter().filter_map(|w| Setting::parse(w)).collect();
     let config = if settings.is_empty() {
-        args.config.clone()
+        base_config.clone()
     } else {
-        with_settings(&args.config, root, &settings)?
+        with_settings(&base_config, root, &settings)?
     };
+    let config = std::path::absolute(&config)?;
     let mut cmd = Command::new(&supervisor);
+    cmd.current_dir(&workdir);
     cmd.arg("--config")
         .arg(&config)
         .arg("--max-seconds")
@@ -356,7 +411,8 @@ fn run_pipeline(
     for stage in with.iter().filter(|w| Setting::parse(w).is_none()) {
         cmd.arg("--enable").arg(stage);
     }
-    let (event_log, staleness_limit_ns) = alert_event_log(&args.config)?;
+    let (event_log, staleness_limit_ns) = alert_event_log(&base_config)?;
+    let event_log = workdir.join(event_log);
     let probe = (!args.no_stall_probe).then(|| {
         let cpus: Vec<usize> =
             (0..std::thread::available_parallelism().map_or(1, |n| n.get())).collect();
@@ -448,6 +504,7 @@ fn run_pipeline(
     let cost_per_hop = (e2e_p50 - compute.p50_us) / 3.0; // acquire -> fk -> distance -> alert
     Ok(RunFigures {
         with: with.to_vec(),
+        build: build.map(Path::to_path_buf),
         seconds: run_s,
         samples_sent: sent,
         samples_received: received,
@@ -603,14 +660,17 @@ fn read_children(parent: u32) -> Vec<(u32, String, procstat::ProcSample)> {
 fn print_table(f: &Figures) {
     for r in &f.runs {
         println!(
-            "run: {} s at 1 kHz on {} CPUs{}",
+            "run: {} s at 1 kHz on {} CPUs{}{}",
             r.seconds.round(),
             f.cpus,
             if r.with.is_empty() {
                 String::new()
             } else {
                 format!(", with {}", r.with.join(", "))
-            }
+            },
+            r.build
+                .as_ref()
+                .map_or(String::new(), |d| format!(", the build in {}", d.display()))
         );
         println!("{}", LatencyReport::header());
         for l in r
@@ -683,7 +743,8 @@ fn print_table(f: &Figures) {
         println!(
             "median of {} run(s){}: e2e p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs, e2e p99 = {:.2} x raw hop p99, cost per hop {:.2} x raw hop, neural p99 {:.1} µs ({:.2} x e2e p99), false FAULTs {:.1} per hour ({:.1} the pipeline's), lost {}",
             m.runs,
-            if m.with.is_empty() { String::new() } else { format!(" with {}", m.with.join(", ")) },
+            if m.with.is_empty() { String::new() } else { format!(" with {}", m.with.join(", ")) }
+                + &m.build.as_ref().map_or(String::new(), |d| format!(" of the build in {}", d.display())),
             m.end_to_end_p50_us,
             m.end_to_end_p99_us,
             m.end_to_end_p999_us,
@@ -694,6 +755,12 @@ fn print_table(f: &Figures) {
             m.false_faults_per_hour,
             m.pipeline_false_faults_per_hour,
             m.samples_lost
+        );
+    }
+    if let Some(r) = &f.this_over_against {
+        println!(
+            "this build / the other: e2e p50 {:.2}, e2e p99 {:.2}, neural p99 {:.2} (issue 22: p50 and p99 <= 1.05)",
+            r.end_to_end_p50, r.end_to_end_p99, r.neural_p99
         );
     }
     if let Some(r) = f.with_over_without_end_to_end_p99 {
