@@ -21,7 +21,7 @@ use clearance_runtime::{
 };
 use common::isolated_config;
 use iceoryx2::prelude::*;
-use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::mpsc::channel;
 use std::sync::Mutex;
 use std::time::Duration;
 
@@ -107,14 +107,10 @@ fn a_lost_wake_up_is_permanent_until_the_input_is_drained() {
     assert_eq!(input.drain(|_| {}).unwrap(), 1);
 }
 
-/// A stage that holds `process` for the seqs the test names, until told to go on.
-struct Held {
-    hold: Vec<u64>,
-    held: Sender<u64>,
-    go: Receiver<()>,
-}
+/// A stage that passes each sample on (as an invalid Clearance of the same seq).
+struct PassOn;
 
-impl Stage for Held {
+impl Stage for PassOn {
     type In = ArmState;
     type Out = Clearance;
     const STAGE: StageId = StageId::Distance;
@@ -122,16 +118,12 @@ impl Stage for Held {
     const OUTPUT: &'static str = services::CLEARANCE;
 
     fn process(&mut self, s: &ArmState) -> Clearance {
-        if self.hold.contains(&s.seq) {
-            self.held.send(s.seq).unwrap();
-            self.go.recv().unwrap();
-        }
         Clearance::invalid(s.seq, s.t_acquired_ns, s.stamps, s.reason)
     }
 }
 
-/// Every socket of this process but `keep` gives up one waiting datagram; how many did.
-fn steal_from_every_socket_but(keep: i32) -> usize {
+/// Every socket of this process gives up one waiting datagram; how many did.
+fn steal_from_every_socket() -> usize {
     let mut stolen = 0;
     for entry in std::fs::read_dir("/proc/self/fd").unwrap().flatten() {
         let Ok(fd) = entry.file_name().to_string_lossy().parse::<i32>() else {
@@ -140,7 +132,7 @@ fn steal_from_every_socket_but(keep: i32) -> usize {
         let is_socket = std::fs::read_link(entry.path())
             .map(|l| l.to_string_lossy().starts_with("socket:"))
             .unwrap_or(false);
-        if fd != keep && is_socket && steal_from(fd) {
+        if is_socket && steal_from(fd) {
             stolen += 1;
         }
     }
@@ -161,19 +153,20 @@ fn a_stage_whose_wake_up_was_lost_takes_its_input_within_the_rearm_check() {
     let node = create_node::<ipc::Service>("rearm_driver", &cfg).unwrap();
     let out = Input::<ipc::Service, Clearance>::open(&node, services::CLEARANCE).unwrap();
     let arm = Output::<ipc::Service, ArmState>::open(&node, services::ARM_STATE).unwrap();
-    // SAFETY: only compared.
-    let ours = unsafe { out.listener().file_descriptor().native_handle() };
-    let (held_tx, held) = channel();
-    let (go, go_rx) = channel();
+    // A second publisher on the same service that sends without notifying: its sample waits in
+    // the stage's queue with nothing to wake the stage, the state a lost wake-up leaves (the
+    // stage's own drain re-arms its listener each time, so the race inside iceoryx2's try_wait
+    // cannot be staged from outside; its outcome can).
+    let silent =
+        clearance_runtime::ipc::pubsub::<ipc::Service, ArmState>(&node, services::ARM_STATE)
+            .unwrap()
+            .publisher_builder()
+            .create()
+            .unwrap();
     let (cfg2, sd2) = (cfg.clone(), shutdown.clone());
     let worker = std::thread::spawn(move || {
         let node = create_node::<ipc::Service>("rearm_stage", &cfg2).unwrap();
-        let mut stage = Held {
-            hold: vec![1, 2],
-            held: held_tx,
-            go: go_rx,
-        };
-        run_stage(&node, &mut stage, &settings, &sd2)
+        run_stage(&node, &mut PassOn, &settings, &sd2)
     });
     assert!(arm.wait_for_subscribers(1, Duration::from_secs(10)));
     let sample = |seq| {
@@ -183,45 +176,39 @@ fn a_stage_whose_wake_up_was_lost_takes_its_input_within_the_rearm_check() {
     };
     let wait = Duration::from_secs(5);
 
-    // The stage takes 1 and is held in it; 2 is published meanwhile (no datagram: the
-    // listener's state still says NOTIFIED from 1). Let go: the stage's drain re-arms the
-    // listener and takes 2, and is held in 2, after the re-arm.
+    // The normal case: a notified sample wakes the stage.
     arm.publish(sample(1)).unwrap();
-    assert_eq!(held.recv_timeout(wait).unwrap(), 1);
-    arm.publish(sample(2)).unwrap();
-    go.send(()).unwrap();
-    assert_eq!(held.recv_timeout(wait).unwrap(), 2);
-    // 3 now sends a datagram (the state was IDLE): taken from the stage's socket before the
-    // stage sees it, the race's outcome. The stage takes 3 itself when let go (it drains its
-    // samples), so the state stays NOTIFIED with nothing to wake it.
-    arm.publish(sample(3)).unwrap();
-    assert_eq!(
-        steal_from_every_socket_but(ours),
-        1,
-        "the stage's listener had the datagram"
-    );
-    go.send(()).unwrap();
-    for seq in 1..=3 {
-        assert_eq!(out.recv_timeout(wait).unwrap().map(|c| c.seq), Some(seq));
-    }
-    // 4 wakes nothing (tested above). The re-arm check drains the silent input within 2 ms
-    // (taking 4, or re-arming the listener before 4 is published, so that 4 wakes the stage):
-    // 4 comes long before the 10 s input deadline, which was all that drained it before.
-    arm.publish(sample(4)).unwrap();
+    assert_eq!(out.recv_timeout(wait).unwrap().map(|c| c.seq), Some(1));
+    // Let the stage settle in its wait, woken by nothing.
+    std::thread::sleep(Duration::from_millis(50));
+    // 2 without its wake-up: the re-arm check drains the silent input within 2 ms, long before
+    // the 10 s input deadline, which was all that drained it before the check.
+    silent.send_copy(sample(2)).unwrap();
     let t0 = std::time::Instant::now();
     let got = out
         .recv_timeout(Duration::from_secs(5))
         .unwrap()
         .map(|c| c.seq);
     let took = t0.elapsed();
-    assert_eq!(got, Some(4), "the stage did not take 4 within 5 s");
+    assert_eq!(got, Some(2), "the stage did not take 2 within 5 s");
     assert!(
         took < Duration::from_secs(2),
-        "4 came after {took:?}: only the input deadline took it"
+        "2 came after {took:?}: only the input deadline took it"
     );
+    // The listener still works: 3, notified, wakes the stage.
+    arm.publish(sample(3)).unwrap();
+    assert_eq!(out.recv_timeout(wait).unwrap().map(|c| c.seq), Some(3));
     shutdown.request();
     let summary = worker.join().unwrap().unwrap();
-    assert_eq!(summary.deadline_misses, 0, "{summary:?}");
+    assert_eq!(
+        (
+            summary.received,
+            summary.taken_on_rearm,
+            summary.deadline_misses
+        ),
+        (3, 1, 0),
+        "{summary:?}"
+    );
 }
 
 #[test]
@@ -276,7 +263,7 @@ fn a_sink_whose_wake_up_was_lost_takes_its_input_within_the_rearm_check() {
     // the race's outcome. The state says NOTIFIED, the socket is empty, 2 waits unseen.
     arm.publish(sample(2)).unwrap();
     assert_eq!(
-        steal_from_every_socket_but(-1),
+        steal_from_every_socket(),
         1,
         "the sink's listener had the datagram"
     );
