@@ -90,6 +90,14 @@ fn a_quiet_run_is_recorded_without_losing_a_sample() {
             .is_some_and(|f| f.iter().any(|k| k == "extrapolated_m")),
         "{fields}"
     );
+    // Every decision is recorded with its alarm priority (issue 25).
+    let fields = &py["topics"][services::ALERT]["fields"];
+    assert!(
+        ["priority", "priority_name"].iter().all(|want| fields
+            .as_array()
+            .is_some_and(|f| f.iter().any(|k| k == want))),
+        "{fields}"
+    );
     // And the recorder says so itself: nothing dropped (queue full), nothing lost (overflow).
     let out = std::fs::read_to_string(run.dir.join("stdout.txt")).unwrap();
     assert!(out.contains("lossless:"), "{out}");

@@ -64,8 +64,11 @@ struct Fusion {
     summary: Summary,
     /// What sounds: the annunciator, and the signal the sink was last told.
     annunciator: Annunciator,
-    /// Set by the first transition (out of the start-up FAULT): nothing sounds before it.
+    /// Set by the first transition (out of the start-up FAULT), or when the start-up FAULT
+    /// outlasts `startup_grace_ns` after `started_ns`: nothing sounds before.
     armed: bool,
+    started_ns: u64,
+    startup_grace_ns: u64,
     sounding: AlarmSignal,
     audio_out: Output<ipc::Service, AlarmAudio>,
     audio: AlarmAudio,
@@ -96,8 +99,20 @@ impl Fusion {
         self.summary.alerts_published += 1;
         // Every decision reaches the annunciator, so that a change of priority (a brief
         // contact among them) sounds at once, whatever the wake-up drains with it. The start-up
-        // FAULT (no data yet) is shown, not sounded: the first transition arms the sound.
-        self.armed |= d.state != clearance_alert::AlertState::Fault;
+        // FAULT (no data yet) is shown, not sounded, while the arms connect: the first
+        // transition arms the sound, or the grace running out on a cart still blind (the
+        // deadline re-publishes the FAULT every tick, so this is seen within a tick).
+        if !self.armed {
+            if d.state != clearance_alert::AlertState::Fault {
+                self.armed = true;
+            } else if d.t_ns.saturating_sub(self.started_ns) >= self.startup_grace_ns {
+                self.armed = true;
+                tracing::warn!(
+                    grace_s = self.startup_grace_ns as f64 / 1e9,
+                    "no fresh decision since start-up: the FAULT sounds (high priority)"
+                );
+            }
+        }
         if self.armed {
             self.annunciator.update(d.condition(), d.t_ns);
             self.sound();
@@ -349,8 +364,9 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
     let stdout = std::io::stdout();
     let is_tty = stdout.is_terminal();
     let sink = clearance_alert::sound::open(config.sound, &config.sound_dir);
+    let started_ns = monotonic_ns();
     let mut f = Fusion {
-        policy: Policy::new(config.clone(), monotonic_ns()),
+        policy: Policy::new(config.clone(), started_ns),
         out: Output::<ipc::Service, Alert>::open(node, services::ALERT)?,
         health_reader: convert::HealthReader::new(Stage::Alert.name()),
         last_stamps: Stamps::default(),
@@ -367,6 +383,8 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
         summary: Summary::default(),
         annunciator: Annunciator::new(AnnunciatorConfig::from_alert(&config)),
         armed: false,
+        started_ns,
+        startup_grace_ns: (config.startup_grace_s * 1e9) as u64,
         sounding: AlarmSignal::SILENT,
         audio_out: Output::<ipc::Service, AlarmAudio>::open(node, services::ALARM_AUDIO)?,
         audio: AlarmAudio::EMPTY,
@@ -383,6 +401,7 @@ pub fn run(node: &Node<ipc::Service>, config: AlertConfig, shutdown: &Shutdown) 
         audio_pause_s = config.audio_pause_s,
         audio_pause_max_s = config.audio_pause_max_s,
         escalate_after_s = config.escalate_after_s,
+        startup_grace_s = config.startup_grace_s,
         "alert stage running"
     );
 

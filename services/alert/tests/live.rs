@@ -314,6 +314,42 @@ status_interval_ms = 100
 sound = \"wav\"
 ";
 
+/// A started stage: its config (SECTION, its event log and WAV folder, then `extra`), and the
+/// test's side of the pipeline once the stage has subscribed to it.
+struct Started {
+    config: PathBuf,
+    events: PathBuf,
+    sounds: PathBuf,
+    peer: Peer,
+}
+
+impl Run {
+    fn start(&mut self, extra: &str) -> Started {
+        let events = self.path("events.jsonl");
+        let sounds = self.path("sounds");
+        let config = self.write_config(&format!(
+            "{SECTION}event_log = \"{}\"\nsound_dir = \"{}\"\n{extra}",
+            events.display(),
+            sounds.display()
+        ));
+        let peer = Peer::new(self);
+        self.spawn(&config);
+        assert!(
+            peer.clearance
+                .wait_for_subscribers(1, Duration::from_secs(20)),
+            "the stage never subscribed: {}",
+            self.stderr()
+        );
+        assert!(peer.neural.wait_for_subscribers(1, Duration::from_secs(5)));
+        Started {
+            config,
+            events,
+            sounds,
+            peer,
+        }
+    }
+}
+
 fn wire(state: clearance_alert::AlertState) -> AlertState {
     match state {
         clearance_alert::AlertState::Safe => AlertState::Safe,
@@ -325,22 +361,12 @@ fn wire(state: clearance_alert::AlertState) -> AlertState {
 #[test]
 fn live_stage_matches_the_offline_policy_and_fails_safe() {
     let mut run = Run::new("a");
-    let events = run.path("events.jsonl");
-    let sounds = run.path("sounds");
-    let config = run.write_config(&format!(
-        "{SECTION}event_log = \"{}\"\nsound_dir = \"{}\"\n",
-        events.display(),
-        sounds.display()
-    ));
-    let mut peer = Peer::new(&run);
-    run.spawn(&config);
-    assert!(
-        peer.clearance
-            .wait_for_subscribers(1, Duration::from_secs(20)),
-        "the stage never subscribed: {}",
-        run.stderr()
-    );
-    assert!(peer.neural.wait_for_subscribers(1, Duration::from_secs(5)));
+    let Started {
+        config,
+        events,
+        sounds,
+        mut peer,
+    } = run.start("");
     peer.wait_for(Duration::from_secs(5), |a| a.t_acquired_ns == 0);
 
     // A slow approach to 0.12 m and retreat with ±12 mm noise around the thresholds; the neural
@@ -615,22 +641,12 @@ fn output(child: Child) -> (bool, String) {
 #[test]
 fn the_audio_pause_silences_a_warning_and_contact_sounds_at_once() {
     let mut run = Run::new("p");
-    let events = run.path("events.jsonl");
-    let sounds = run.path("sounds");
-    let config = run.write_config(&format!(
-        "{SECTION}event_log = \"{}\"\nsound_dir = \"{}\"\naudio_pause_s = 60\nescalate_after_s = 1.5\n",
-        events.display(),
-        sounds.display()
-    ));
-    let mut peer = Peer::new(&run);
-    run.spawn(&config);
-    assert!(
-        peer.clearance
-            .wait_for_subscribers(1, Duration::from_secs(20)),
-        "the stage never subscribed: {}",
-        run.stderr()
-    );
-    assert!(peer.neural.wait_for_subscribers(1, Duration::from_secs(5)));
+    let Started {
+        config,
+        events,
+        sounds,
+        mut peer,
+    } = run.start("audio_pause_s = 60\nescalate_after_s = 1.5\n");
     let mut given = Vec::new();
     let mut seq = 1;
     const SAFE: (f64, f64) = (0.5, 0.5);
@@ -709,4 +725,45 @@ fn the_audio_pause_silences_a_warning_and_contact_sounds_at_once() {
     let paused_ns = ev[1]["until_ns"].as_u64().unwrap() - ev[1]["t_ns"].as_u64().unwrap();
     assert_eq!(paused_ns, 30_000_000_000);
     assert_eq!(ev[2]["why"], "contact");
+}
+
+/// The start-up FAULT (no data yet) is shown, not sounded, while the arms connect; a cart still
+/// blind when `startup_grace_s` has passed sounds its high priority alarm (issue 25).
+#[test]
+fn a_cart_blind_since_start_up_sounds_after_the_grace() {
+    let mut run = Run::new("g");
+    let t0 = Instant::now();
+    let Started {
+        config: _,
+        events: _,
+        sounds,
+        mut peer,
+    } = run.start("startup_grace_s = 1.5\n");
+    // No data at all: FAULT from the first Alert on, and high priority.
+    let a = peer.wait_for(Duration::from_secs(5), |a| a.t_acquired_ns == 0);
+    assert_eq!(a.state(), AlertState::Fault);
+    assert_eq!(a.priority(), clearance_messages::alert::priority::HIGH);
+    let end = Instant::now() + Duration::from_secs(20);
+    while wavs(&sounds).is_empty() {
+        assert!(
+            Instant::now() < end,
+            "the blind cart never sounded: {}",
+            run.stderr()
+        );
+        peer.collect();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Never before the grace ran out (a lower bound: no load can make it sound early).
+    assert!(
+        t0.elapsed() >= Duration::from_millis(1500),
+        "{:?}",
+        t0.elapsed()
+    );
+    assert_eq!(signals(&sounds), ["HIGH"]);
+    assert!(
+        run.stderr().contains("no fresh decision since start-up"),
+        "{}",
+        run.stderr()
+    );
+    assert!(run.terminate().success());
 }

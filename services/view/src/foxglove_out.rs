@@ -15,8 +15,8 @@ use std::sync::Arc;
 
 use foxglove::schemas::{
     line_primitive, Color, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive,
-    Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TriangleListPrimitive,
-    Vector3,
+    Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive,
+    TriangleListPrimitive, Vector3,
 };
 use foxglove::{Channel, ChannelBuilder, Context, RawChannel, Schema};
 use serde_json::json;
@@ -53,6 +53,23 @@ const CLOSEST: Color = Color {
     b: 0.1,
     a: 1.0,
 };
+/// The alarm text in the scene by priority (IEC 60601-1-8's colours: high red, medium yellow);
+/// the marks and words carry the priority without colour too.
+const HIGH: Color = CLOSEST;
+const MEDIUM: Color = Color {
+    r: 0.95,
+    g: 0.8,
+    b: 0.1,
+    a: 1.0,
+};
+const NO_ALARM: Color = Color {
+    r: 0.85,
+    g: 0.85,
+    b: 0.85,
+    a: 1.0,
+};
+/// Where the alarm text floats: above robot 1's base, clear of the arms (m).
+const ALARM_TEXT_AT: [f64; 3] = [0.0, 0.0, 1.4];
 const MESH_CLOSEST: Color = Color {
     r: 0.9,
     g: 0.1,
@@ -119,6 +136,8 @@ impl FoxgloveOut {
                 "clearance.Alert",
                 json!({"type": "object", "properties": {
                     "state": {"type": "string"}, "level": {"type": "integer"},
+                    "priority": {"type": "string", "enum": ["none", "medium", "high"]},
+                    "marks": {"type": "string"},
                     "live": {"type": "boolean"}, "seq": {"type": "integer"},
                     "reasons": {"type": "array", "items": {"type": "string"}}}}),
             )?,
@@ -174,7 +193,8 @@ impl FoxgloveOut {
             ),
             (
                 &self.alert,
-                json!({"state": frame.state, "level": level, "live": frame.live,
+                json!({"state": frame.state, "level": level, "priority": frame.priority,
+                       "marks": frame.marks, "live": frame.live,
                        "seq": frame.seq, "reasons": frame.reasons}),
             ),
             (
@@ -464,8 +484,40 @@ pub fn closest_scene(frame: &Frame) -> SceneUpdate {
         }
     }
     SceneUpdate {
-        entities: vec![entity],
+        entities: vec![entity, alarm_text(frame)],
         ..SceneUpdate::default()
+    }
+}
+
+/// The decision and its alarm priority as text in the scene ("!!! FAULT (high priority)"), so
+/// that a 3D panel alone shows the alarm: coloured by priority, marked and worded for when
+/// colour is not seen.
+fn alarm_text(frame: &Frame) -> SceneEntity {
+    let color = match frame.priority {
+        "high" => HIGH,
+        "medium" => MEDIUM,
+        _ => NO_ALARM,
+    };
+    let text = if frame.marks.is_empty() {
+        format!("{} ({})", frame.state, frame.priority_words)
+    } else {
+        format!("{} {} ({})", frame.marks, frame.state, frame.priority_words)
+    };
+    SceneEntity {
+        frame_id: "robot1_base".into(),
+        id: "alarm".into(),
+        texts: vec![TextPrimitive {
+            pose: Some(Pose {
+                position: Some(v3(&ALARM_TEXT_AT)),
+                orientation: Some(IDENTITY),
+            }),
+            billboard: true,
+            font_size: 24.0,
+            scale_invariant: true,
+            color: Some(color),
+            text,
+        }],
+        ..SceneEntity::default()
     }
 }
 
@@ -634,6 +686,31 @@ mod tests {
             // Every link a capsule (link 6 has no length: its spheres only).
             assert_eq!((e.cylinders.len(), e.spheres.len()), (7, 16));
         }
+    }
+
+    /// The alarm floats in the scene as text, coloured, marked and worded by its priority.
+    #[test]
+    fn the_scene_says_the_alarm_with_its_priority() {
+        let text = |frame: &Frame| {
+            let scene = closest_scene(frame);
+            let alarm = scene.entities.iter().find(|e| e.id == "alarm").unwrap();
+            let t = &alarm.texts[0];
+            (t.text.clone(), t.color.unwrap())
+        };
+        let mut f = frame_of(&geometry(
+            [0.0; 14],
+            clearance_kinematics::BasePose::IDENTITY,
+            None,
+        ));
+        f.state = "WARNING";
+        (f.priority, f.priority_words, f.marks) = ("medium", "medium priority", "!!");
+        assert_eq!(text(&f), ("!! WARNING (medium priority)".into(), MEDIUM));
+        f.state = "FAULT";
+        (f.priority, f.priority_words, f.marks) = ("high", "high priority", "!!!");
+        assert_eq!(text(&f), ("!!! FAULT (high priority)".into(), HIGH));
+        f.state = "SAFE";
+        (f.priority, f.priority_words, f.marks) = ("none", "no alarm", "");
+        assert_eq!(text(&f), ("SAFE (no alarm)".into(), NO_ALARM));
     }
 
     #[test]

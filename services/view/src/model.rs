@@ -372,11 +372,7 @@ impl Model {
             reasons,
             no_sound: latest
                 .is_some_and(|a| a.reason & clearance_messages::alert::reason::NO_SOUND != 0),
-            priority: match priority {
-                AlarmPriority::High => "high",
-                AlarmPriority::Medium => "medium",
-                AlarmPriority::None => "none",
-            },
+            priority: clearance_messages::alert::priority::name(priority.code()),
             priority_words: priority.words(),
             marks: priority.marks(),
             // Counted down from the alert stage's own publish time.

@@ -141,6 +141,16 @@ pub mod priority {
     pub const MEDIUM: u8 = 2;
     /// FAULT, or contact (a surface clearance at or below 0).
     pub const HIGH: u8 = 3;
+
+    /// The code's name in recordings and the Foxglove / ROS outputs: "none", "medium", "high"
+    /// (an unknown code is "high", fail-safe like [`super::Alert::priority`]).
+    pub fn name(code: u8) -> &'static str {
+        match code {
+            NONE => "none",
+            MEDIUM => "medium",
+            _ => "high",
+        }
+    }
 }
 
 /// Which estimates the decision used (`Alert::estimates`).

@@ -231,6 +231,8 @@ struct AlertOut {
     neural_m: f64,
     state: u8,
     state_name: &'static str,
+    priority: u8,
+    priority_name: &'static str,
     reason: u32,
     reason_names: Vec<&'static str>,
     estimates: u32,
@@ -249,6 +251,8 @@ pub fn alert(a: &Alert, out: &mut Vec<u8>) {
         neural_m: a.neural_m,
         state: a.state,
         state_name: a.state().name(),
+        priority: a.priority(),
+        priority_name: clearance_messages::alert::priority::name(a.priority()),
         reason: a.reason,
         reason_names: alert_reason_names(a.reason),
         estimates: a.estimates,
@@ -574,7 +578,7 @@ pub fn neural_schema() -> String {
 pub fn alert_schema() -> String {
     titled(
         "clearance.Alert",
-        "The fused decision: state 1 SAFE, 2 WARNING, 3 FAULT, with its reasons and the estimates used",
+        "The fused decision: state 1 SAFE, 2 WARNING, 3 FAULT, its alarm priority (IEC 60601-1-8: 0 none, 2 medium, 3 high), its reasons and the estimates used",
         object(&[
             ("seq", int()),
             ("t_acquired_ns", int()),
@@ -584,6 +588,8 @@ pub fn alert_schema() -> String {
             ("neural_m", num()),
             ("state", int()),
             ("state_name", string()),
+            ("priority", int()),
+            ("priority_name", string()),
             ("reason", int()),
             ("reason_names", list(string())),
             ("estimates", int()),

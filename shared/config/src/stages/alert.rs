@@ -116,7 +116,14 @@ pub struct AlertConfig {
     /// A WARNING (medium priority) sounding unanswered (no pause) for longer than this (s)
     /// escalates: its bursts repeat at the shorter interval; the escalation is logged.
     pub escalate_after_s: f64,
+    /// The start-up FAULT (no data yet) is shown but not sounded for this long (s) after the
+    /// alert stage starts, while the arms connect; a cart still blind after it sounds its high
+    /// priority alarm. 0 sounds at once; at most 60.
+    pub startup_grace_s: f64,
 }
+
+/// The longest start-up grace `startup_grace_s` may allow (s): a cart blind for longer must sound.
+pub const MAX_STARTUP_GRACE_S: f64 = 60.0;
 
 /// The longest audio pause `audio_pause_max_s` may allow (s).
 pub const MAX_AUDIO_PAUSE_S: u64 = 300;
@@ -159,6 +166,7 @@ impl Default for AlertConfig {
             audio_pause_s: 120,
             audio_pause_max_s: MAX_AUDIO_PAUSE_S,
             escalate_after_s: 10.0,
+            startup_grace_s: 10.0,
         }
     }
 }
@@ -321,6 +329,15 @@ impl AlertConfig {
                 "must be a finite number > 0",
             ));
         }
+        if !(self.startup_grace_s.is_finite()
+            && (0.0..=MAX_STARTUP_GRACE_S).contains(&self.startup_grace_s))
+        {
+            return Err(bad(
+                "startup_grace_s",
+                self.startup_grace_s,
+                "must be between 0 and 60 (a cart blind for longer must sound)",
+            ));
+        }
         for (field, v) in [
             ("neural_miss_limit", self.neural_miss_limit),
             ("disagreement_samples", self.disagreement_samples),
@@ -424,6 +441,8 @@ mod tests {
             ("audio_pause_max_s = 60\n", "audio_pause_s = 120"),
             ("escalate_after_s = 0\n", "escalate_after_s = 0"),
             ("escalate_after_s = nan\n", "escalate_after_s = NaN"),
+            ("startup_grace_s = 61\n", "startup_grace_s = 61"),
+            ("startup_grace_s = -1\n", "startup_grace_s = -1"),
         ] {
             let e = AlertConfig::from_section_str(text).unwrap_err().to_string();
             assert!(e.contains(key), "{text:?}: {e}");
