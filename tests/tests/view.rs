@@ -132,13 +132,35 @@ fn the_page_shows_the_approach_then_fault_then_the_lost_pipeline() {
     run.start_supervisor().unwrap();
     wait_for_page(&run, ports.page);
     let node = iox::create_node("e2e-view", &run.iox_config()).unwrap();
-    let clearance = iox::watch::<Clearance>(&node, services::CLEARANCE).unwrap();
     let alert = iox::watch::<Alert>(&node, services::ALERT).unwrap();
+    // Every published distance, taken by a thread of its own every millisecond: the loop below
+    // waits on the browser, and on a loaded machine its pauses would overflow a subscriber's
+    // queue and make a shown distance look unpublished.
+    let published = std::sync::Arc::new(std::sync::Mutex::new(HashSet::<u64>::new()));
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let collector = {
+        let (published, done, cfg) = (published.clone(), done.clone(), run.iox_config());
+        std::thread::spawn(move || {
+            let node = iox::create_node("e2e-view-clearance", &cfg).unwrap();
+            let clearance = iox::watch::<Clearance>(&node, services::CLEARANCE).unwrap();
+            loop {
+                let last = done.load(std::sync::atomic::Ordering::Relaxed);
+                let mut set = published.lock().unwrap();
+                while let Some(c) = clearance.subscriber.receive().unwrap() {
+                    set.insert(c.axis.distance_m.to_bits());
+                }
+                drop(set);
+                if last {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        })
+    };
     let url = format!("http://{}/", ports.page);
     let mut browser = Browser::open(&url, &run.dir).unwrap();
     let shots = screenshot_dir();
 
-    let mut published: HashSet<u64> = HashSet::new();
     let mut shown: Vec<f64> = Vec::new();
     let mut seen_warning_at: Option<Instant> = None;
     let mut alert_warning_at: Option<Instant> = None;
@@ -151,9 +173,6 @@ fn the_page_shows_the_approach_then_fault_then_the_lost_pipeline() {
             "no FAULT after WARNING\n{}",
             run.logs()
         );
-        while let Some(c) = clearance.subscriber.receive().unwrap() {
-            published.insert(c.axis.distance_m.to_bits());
-        }
         while let Some(a) = alert.subscriber.receive().unwrap() {
             if a.state() == AlertState::Warning && alert_warning_at.is_none() {
                 alert_warning_at = Some(Instant::now());
@@ -196,9 +215,9 @@ fn the_page_shows_the_approach_then_fault_then_the_lost_pipeline() {
     }
     assert!(approach_shot, "the page never stayed in WARNING");
     // The distance shown is a distance the Clearance topic published, exactly.
-    while let Some(c) = clearance.subscriber.receive().unwrap() {
-        published.insert(c.axis.distance_m.to_bits());
-    }
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    collector.join().unwrap();
+    let published = published.lock().unwrap();
     let distinct: HashSet<u64> = shown.iter().map(|v| v.to_bits()).collect();
     assert!(
         distinct.len() >= 10,
@@ -216,7 +235,6 @@ fn the_page_shows_the_approach_then_fault_then_the_lost_pipeline() {
 
     // The run ends (drain_ms after the source stopped): the page must say it lost the pipeline.
     drop(alert);
-    drop(clearance);
     drop(node);
     let code = run.wait_supervisor(Duration::from_secs(60)).unwrap();
     assert_eq!(code, 0, "{}", run.logs());
@@ -526,8 +544,11 @@ fn the_alert_log_is_the_same_without_the_view_with_it_and_with_it_killed() {
 /// The arms lean in on joint 2 (as in approach.toml: 0.2 rad far apart, 0.59 rad 0.2 m, 0.75 rad
 /// nearly touching): SAFE for 4 s, then a WARNING held 14 s (0.61 rad, the capsule surfaces
 /// still apart), then contact (0.78 rad) for 2 s, then the source stops (FAULT).
+// 200 Hz, not 1 kHz: the page's flashing and the pause are what is tested, and a pipeline that
+// loses samples on a loaded machine (a 64-sample queue overflowing while a stage is descheduled)
+// raises seq-gap FAULTs, whose high priority rightly ends the pause under test.
 const ALARM_SCENARIO: &str = r#"name = "alarm"
-rate_hz = 1000
+rate_hz = 200
 base2 = { xyz = [1.2, 0.0, 0.0], rpy = [0.0, 0.0, 3.141592653589793] }
 start = [0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0]
 
@@ -829,7 +850,8 @@ fn the_banner_flashes_by_priority_and_the_page_pauses_the_audio() {
     );
     let high = sample_banner(&mut browser, 3.0);
     browser.screenshot(&shots.join("view-high.png")).unwrap();
-    let hz = flash_hz(&high, "high", "rgb(196, 22, 42)").expect("high priority flashes");
+    let hz = flash_hz(&high, "high", "rgb(196, 22, 42)")
+        .unwrap_or_else(|| panic!("high priority flashes: {high:?}\n{}", run.logs()));
     println!("high priority banner: {hz:.2} Hz");
     assert!((1.4..=2.8).contains(&hz), "high flashes at {hz:.2} Hz");
 
