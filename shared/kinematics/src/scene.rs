@@ -44,9 +44,14 @@ pub struct SceneResult {
 
 impl Scene {
     fn chain(&self, arm: usize, pose: &ArmPose) -> ArmChain {
+        Self::chain_of(self.tools[arm], pose)
+    }
+
+    /// The chain of an arm at `pose` holding `tool`: its 8 model points, then the tool tip.
+    pub fn chain_of(tool: Option<Tool>, pose: &ArmPose) -> ArmChain {
         let mut pts = [Point3::origin(); POINTS + 1];
         pts[..POINTS].copy_from_slice(&pose.points);
-        match self.tools[arm] {
+        match tool {
             Some(tool) => {
                 let z = pose.flange.rotation * nalgebra::Vector3::z();
                 pts[POINTS] = pose.points[POINTS - 1] + z * tool.length;
