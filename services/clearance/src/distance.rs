@@ -2,16 +2,17 @@
 //! axis (line-segment) model and the capsule surface model, with the closest link pair; when the
 //! input has the joint velocities `r1_dq1..r1_dq7,r2_dq1..r2_dq7` (rad/s), the exact rate of
 //! change of both distances; with `--geometry mesh` also the surface clearance of the convex
-//! hulls of the Gen3 link meshes.
+//! hulls of the Gen3 link meshes. Three or four arms (r3_*, r4_* columns) give the minimum over
+//! every pair and every pair's axis distance instead (docs/cli.md).
 
-use crate::config::ConfigColumns;
+use crate::config::{Arms, ArmsColumns, ConfigColumns};
 use crate::engine_args::{log_report, IoArgs};
 use crate::limits::{warn_about, LimitReport, LimitsMode};
 use crate::scene_args::SceneArgs;
 use clearance_csvio::{Chunk, Columns, CsvError, Header, Line, Processor, RowOutput};
 use clearance_kinematics::{
-    distance_batch, distance_rate_batch, ConfigRow, DistanceRateRow, DistanceRow, MotionRow, Scene,
-    JOINTS,
+    distance_batch, distance_rate_batch, pair_index, ArmsScene, ConfigRow, DistanceRateRow,
+    DistanceRow, MotionRow, Scene, JOINTS,
 };
 use clearance_mesh::{Bracelet, MeshClearance, MeshScene};
 use std::time::Instant;
@@ -106,11 +107,55 @@ pub struct Args {
     pub bracelet: BraceletArg,
 }
 
+/// Appended instead of [`COLUMNS`] for three or four arms: the minimum over every pair (the
+/// closest arms and links those of the axis minimum), then every pair's axis distance.
+pub fn arms_columns(count: usize) -> Vec<String> {
+    let mut names: Vec<String> = [
+        "axis_distance_m",
+        "surface_distance_m",
+        "closest_arm_a",
+        "closest_arm_b",
+        "link_a",
+        "link_b",
+    ]
+    .map(String::from)
+    .into();
+    names.extend(lex_pairs(count).map(|(i, j)| format!("axis_distance_{}_{}_m", i + 1, j + 1)));
+    names
+}
+
+/// The pairs `i < j` of `count` arms (0-based) in reading order: 1-2, 1-3, .., 2-3, ..
+pub fn lex_pairs(count: usize) -> impl Iterator<Item = (usize, usize)> {
+    (0..count).flat_map(move |i| (i + 1..count).map(move |j| (i, j)))
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let started = Instant::now();
-    let scene = args.scene.scene()?;
+    // The scene's options are checked before the input is opened.
+    let arms_scene = args.scene.arms_scene()?;
     let (reader, output, options) = args.io.open()?;
     let file = reader.header().file().to_string();
+    let config_columns = match Arms::resolve(reader.header())? {
+        Arms::Two(columns) => columns,
+        Arms::Many(columns) => {
+            anyhow::ensure!(
+                args.geometry != Geometry::Mesh,
+                "{file}: --geometry mesh takes two-arm files; this one has {} arms",
+                columns.count()
+            );
+            let names = arms_columns(columns.count());
+            let distance = ArmsDistance {
+                columns,
+                scene: arms_scene,
+                limits: args.limits,
+            };
+            let report = reader.transform(output, &names, &distance, &options)?;
+            warn_about(&report.summary, &file);
+            log_report(&report, started);
+            return Ok(());
+        }
+    };
+    let scene = arms_scene.pair_scene(0, 1);
     let mesh = (args.geometry == Geometry::Mesh)
         .then(|| MeshScene::from_scene(&scene, [args.bracelet.bracelet(); 2]));
     let velocities = velocity_columns(reader.header())?;
@@ -122,7 +167,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         columns.extend(MESH_COLUMNS);
     }
     let distance = Distance {
-        columns: ConfigColumns::resolve(reader.header())?,
+        columns: config_columns,
         velocities,
         scene,
         limits: args.limits,
@@ -249,5 +294,41 @@ fn row_of(d: &clearance_geometry::ArmDistance) -> DistanceRow {
         surface: d.surface.distance,
         link_r1: d.axis.link_a,
         link_r2: d.axis.link_b,
+    }
+}
+
+/// Three or four arms: every pair through the library's N-arm scene, one row at a time.
+struct ArmsDistance {
+    columns: ArmsColumns,
+    scene: ArmsScene,
+    limits: LimitsMode,
+}
+
+impl Processor for ArmsDistance {
+    type Scratch = ();
+    type Summary = LimitReport;
+
+    fn process(
+        &self,
+        chunk: &Chunk<'_>,
+        _: &mut (),
+        out: &mut RowOutput,
+        limits: &mut LimitReport,
+    ) -> Result<(), CsvError> {
+        let n = self.columns.count();
+        for line in chunk.lines() {
+            let config = self.columns.parse(&line)?;
+            self.limits.check_config(&line, &config, limits)?;
+            let r = self.scene.evaluate(&config);
+            let (i, j, axis) = r.min_axis();
+            out.row(&line, |a| {
+                a.f64(axis.distance).f64(r.min_surface().2.distance);
+                a.int(i + 1).int(j + 1).int(axis.link_a).int(axis.link_b);
+                for (i, j) in lex_pairs(n) {
+                    a.f64(r.pairs[pair_index(i, j)].axis.distance);
+                }
+            });
+        }
+        Ok(())
     }
 }

@@ -2,7 +2,7 @@
 
 use crate::config::joint_column;
 use clearance_csvio::{CsvError, Line, Summary};
-use clearance_kinematics::{check_limits, ConfigRow, LimitViolation};
+use clearance_kinematics::{check_limits, ArmsConfig, ConfigRow, LimitViolation, JOINTS, MAX_ARMS};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq)]
 pub enum LimitsMode {
@@ -33,18 +33,42 @@ impl Summary for LimitReport {
 }
 
 impl LimitsMode {
-    /// Checks both arms of a row.
+    /// Checks both arms of a two-arm row.
     pub fn check(
         self,
         line: &Line<'_>,
         row: &ConfigRow,
         report: &mut LimitReport,
     ) -> Result<(), CsvError> {
+        self.check_arms(line, &[&row.q1, &row.q2], report)
+    }
+
+    /// Checks every arm of an N-arm row.
+    pub fn check_config(
+        self,
+        line: &Line<'_>,
+        config: &ArmsConfig,
+        report: &mut LimitReport,
+    ) -> Result<(), CsvError> {
+        let mut qs = [&[0.0; JOINTS]; MAX_ARMS];
+        for (arm, q) in qs.iter_mut().enumerate().take(config.count()) {
+            *q = config.joints(arm);
+        }
+        self.check_arms(line, &qs[..config.count()], report)
+    }
+
+    /// Checks the arms' joints, arm 1 first.
+    fn check_arms(
+        self,
+        line: &Line<'_>,
+        arms: &[&[f64; JOINTS]],
+        report: &mut LimitReport,
+    ) -> Result<(), CsvError> {
         if self == LimitsMode::Ignore {
             return Ok(());
         }
         let mut outside = false;
-        for (arm, q) in [(1, &row.q1), (2, &row.q2)] {
+        for (arm, q) in (1..).zip(arms) {
             if let Err(v) = check_limits(q) {
                 let joint = match v {
                     LimitViolation::NotFinite { joint, .. }

@@ -1,15 +1,35 @@
 //! `clearance predict`: the neural estimate of every row (tract-onnx), with the warning flag of
-//! the model's safety operating threshold (from its model card).
+//! the model's safety operating threshold (from its model card). The model is two-arm: with three
+//! or four arms every pair is evaluated in its lower arm's frame (the relative base pose), all
+//! pairs of a chunk's rows in one batch.
 
-use crate::config::ConfigColumns;
+use crate::config::{Arms, ArmsColumns, ConfigColumns};
+use crate::distance::lex_pairs;
 use crate::engine_args::{log_report, IoArgs};
 use crate::limits::{warn_about, LimitReport, LimitsMode};
 use clearance_csvio::{Chunk, CsvError, Processor, RowOutput};
+use clearance_kinematics::{pair_count, pair_index, PAIRS};
 use clearance_neural::{Model, RawInput};
 use std::path::PathBuf;
 use std::time::Instant;
 
 pub const COLUMNS: [&str; 2] = ["predicted_distance_m", "neural_warning"];
+
+/// Appended for three or four arms: the smallest estimate over every pair, its warning flag and
+/// arms, then every pair's estimate.
+pub fn arms_columns(count: usize) -> Vec<String> {
+    let mut names: Vec<String> = [
+        "predicted_distance_m",
+        "neural_warning",
+        "predicted_closest_arm_a",
+        "predicted_closest_arm_b",
+    ]
+    .map(String::from)
+    .into();
+    names
+        .extend(lex_pairs(count).map(|(i, j)| format!("predicted_distance_{}_{}_m", i + 1, j + 1)));
+    names
+}
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -63,8 +83,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let (reader, output, options) = args.io.open()?;
     let file = reader.header().file().to_string();
+    let columns = match Arms::resolve(reader.header())? {
+        Arms::Two(columns) => columns,
+        Arms::Many(columns) => {
+            let names = arms_columns(columns.count());
+            let predict = ArmsPredict {
+                columns,
+                model,
+                threshold,
+                limits: args.limits,
+            };
+            let report = reader.transform(output, &names, &predict, &options)?;
+            warn_about(&report.summary, &file);
+            log_report(&report, started);
+            return Ok(());
+        }
+    };
     let predict = Predict {
-        columns: ConfigColumns::resolve(reader.header())?,
+        columns,
         model,
         threshold,
         limits: args.limits,
@@ -129,6 +165,75 @@ impl Processor for Predict {
         for (line, &d) in chunk.lines().zip(&scratch.predicted) {
             out.row(&line, |a| {
                 a.f64(d).int(u8::from(d < self.threshold));
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Three or four arms: every pair of every row of a chunk in one model call.
+struct ArmsPredict {
+    columns: ArmsColumns,
+    model: Model,
+    threshold: f64,
+    limits: LimitsMode,
+}
+
+impl Processor for ArmsPredict {
+    type Scratch = Scratch;
+    type Summary = LimitReport;
+
+    fn process(
+        &self,
+        chunk: &Chunk<'_>,
+        scratch: &mut Scratch,
+        out: &mut RowOutput,
+        limits: &mut LimitReport,
+    ) -> Result<(), CsvError> {
+        let encoding = self.model.signature().encoding;
+        let n = encoding.features();
+        let pairs = pair_count(self.columns.count());
+        scratch.features.clear();
+        let mut rows = 0;
+        for line in chunk.lines() {
+            let config = self.columns.parse(&line)?;
+            self.limits.check_config(&line, &config, limits)?;
+            for &(i, j) in &PAIRS[..pairs] {
+                let base = config.relative_base(i, j);
+                let start = scratch.features.len();
+                scratch.features.resize(start + n, 0.0);
+                let input = RawInput {
+                    q1: config.joints(i),
+                    q2: config.joints(j),
+                    base: &base,
+                };
+                encoding
+                    .encode(input, &mut scratch.features[start..])
+                    .map_err(|e| line.row_error(format!("arms {} and {}: {e}", i + 1, j + 1)))?;
+            }
+            rows += 1;
+        }
+        scratch.predicted.resize(rows * pairs, 0.0);
+        if let Some(first) = chunk.lines().next() {
+            self.model
+                .predict_features(&scratch.features, &mut scratch.predicted)
+                .map_err(|e| first.row_error(format!("model failed on the rows from here: {e}")))?;
+        }
+        for (line, d) in chunk.lines().zip(scratch.predicted.chunks_exact(pairs)) {
+            // The smallest estimate; ties go to the lower pair index, as the distance's minimum.
+            let mut best = 0;
+            for p in 1..pairs {
+                if d[p] < d[best] {
+                    best = p;
+                }
+            }
+            let (i, j) = PAIRS[best];
+            out.row(&line, |a| {
+                a.f64(d[best]).int(u8::from(d[best] < self.threshold));
+                a.int(i + 1).int(j + 1);
+                for (i, j) in lex_pairs(self.columns.count()) {
+                    a.f64(d[pair_index(i, j)]);
+                }
             });
         }
         Ok(())

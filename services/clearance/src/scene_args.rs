@@ -3,7 +3,7 @@
 
 use anyhow::{bail, ensure, Context};
 use clearance_geometry::{LinkRadii, MAX_LINKS};
-use clearance_kinematics::{Scene, Tool};
+use clearance_kinematics::{ArmsScene, Tool, MAX_ARMS};
 use serde::Deserialize;
 use std::path::PathBuf;
 
@@ -15,7 +15,13 @@ pub struct SceneArgs {
     /// Instrument on robot 2's flange (m).
     #[arg(long, value_name = "M")]
     pub tool2_length: Option<f64>,
-    /// Capsule radii of both arms: 8 comma-separated metres (links 1..7, then the tool), or
+    /// Instrument on robot 3's flange (m), for files with three or four arms.
+    #[arg(long, value_name = "M")]
+    pub tool3_length: Option<f64>,
+    /// Instrument on robot 4's flange (m).
+    #[arg(long, value_name = "M")]
+    pub tool4_length: Option<f64>,
+    /// Capsule radii of every arm: 8 comma-separated metres (links 1..7, then the tool), or
     /// `gen3` (link meshes, the default) or `paper` (75 mm everywhere).
     #[arg(long, value_name = "R1,..,R8")]
     pub radii: Option<String>,
@@ -25,7 +31,13 @@ pub struct SceneArgs {
     /// Capsule radii of robot 2 only (overrides --radii).
     #[arg(long, value_name = "R1,..,R8")]
     pub radii2: Option<String>,
-    /// TOML scene file with [robot1] and [robot2] tables holding `tool_length` and `radii`.
+    /// Capsule radii of robot 3 only (overrides --radii).
+    #[arg(long, value_name = "R1,..,R8")]
+    pub radii3: Option<String>,
+    /// Capsule radii of robot 4 only (overrides --radii).
+    #[arg(long, value_name = "R1,..,R8")]
+    pub radii4: Option<String>,
+    /// TOML scene file with [robot1] to [robot4] tables holding `tool_length` and `radii`.
     #[arg(long, value_name = "FILE")]
     pub scene: Option<PathBuf>,
 }
@@ -37,6 +49,10 @@ struct SceneFile {
     robot1: ArmFile,
     #[serde(default)]
     robot2: ArmFile,
+    #[serde(default)]
+    robot3: ArmFile,
+    #[serde(default)]
+    robot4: ArmFile,
 }
 
 #[derive(Deserialize, Default)]
@@ -54,14 +70,16 @@ enum RadiiFile {
 }
 
 impl SceneArgs {
-    pub fn scene(&self) -> anyhow::Result<Scene> {
-        let mut scene = Scene::default();
+    /// The scene of all four arms (a file's arms beyond its count are not used).
+    pub fn arms_scene(&self) -> anyhow::Result<ArmsScene> {
+        let mut scene = ArmsScene::default();
         if let Some(path) = &self.scene {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading scene file {}", path.display()))?;
             let file: SceneFile =
                 toml::from_str(&text).with_context(|| format!("scene file {}", path.display()))?;
-            for (arm, spec) in [&file.robot1, &file.robot2].into_iter().enumerate() {
+            let arms = [&file.robot1, &file.robot2, &file.robot3, &file.robot4];
+            for (arm, spec) in arms.into_iter().enumerate() {
                 let what = |field: &str| format!("{}: robot{}.{field}", path.display(), arm + 1);
                 if let Some(length) = spec.tool_length {
                     scene.tools[arm] = Some(tool(length, &what("tool_length"))?);
@@ -75,22 +93,25 @@ impl SceneArgs {
                 }
             }
         }
-        for (arm, length) in [self.tool1_length, self.tool2_length]
-            .into_iter()
-            .enumerate()
-        {
+        let tools = [
+            self.tool1_length,
+            self.tool2_length,
+            self.tool3_length,
+            self.tool4_length,
+        ];
+        for (arm, length) in tools.into_iter().enumerate() {
             if let Some(length) = length {
                 scene.tools[arm] = Some(tool(length, &format!("--tool{}-length", arm + 1))?);
             }
         }
         if let Some(r) = &self.radii {
-            scene.radii = [parse_radii(r, "--radii")?; 2];
+            scene.radii = [parse_radii(r, "--radii")?; MAX_ARMS];
         }
-        if let Some(r) = &self.radii1 {
-            scene.radii[0] = parse_radii(r, "--radii1")?;
-        }
-        if let Some(r) = &self.radii2 {
-            scene.radii[1] = parse_radii(r, "--radii2")?;
+        let per_arm = [&self.radii1, &self.radii2, &self.radii3, &self.radii4];
+        for (arm, r) in per_arm.into_iter().enumerate() {
+            if let Some(r) = r {
+                scene.radii[arm] = parse_radii(r, &format!("--radii{}", arm + 1))?;
+            }
         }
         Ok(scene)
     }
@@ -151,9 +172,13 @@ mod tests {
         SceneArgs {
             tool1_length: None,
             tool2_length: None,
+            tool3_length: None,
+            tool4_length: None,
             radii: None,
             radii1: None,
             radii2: None,
+            radii3: None,
+            radii4: None,
             scene: None,
         }
     }
@@ -161,21 +186,21 @@ mod tests {
     #[test]
     fn command_line_radii_and_tools() {
         let mut a = args();
-        assert_eq!(a.scene().unwrap(), Scene::default());
+        assert_eq!(a.arms_scene().unwrap(), ArmsScene::default());
         a.radii = Some("paper".into());
         a.radii2 = Some("0.1,0.1,0.1,0.1,0.1,0.1,0.1,0.02".into());
         a.tool2_length = Some(0.3);
-        let s = a.scene().unwrap();
+        let s = a.arms_scene().unwrap();
         assert_eq!(s.radii[0], LinkRadii::PAPER);
         assert_eq!(s.radii[1].0[7], 0.02);
-        assert_eq!(s.tools, [None, Some(Tool { length: 0.3 })]);
+        assert_eq!(s.tools[..2], [None, Some(Tool { length: 0.3 })]);
         a.radii1 = Some("0.1,0.1".into());
-        let e = a.scene().unwrap_err().to_string();
+        let e = a.arms_scene().unwrap_err().to_string();
         assert!(e.contains("--radii1: 2 values given, expected 8"), "{e}");
         a.radii1 = None;
         a.tool1_length = Some(-1.0);
         assert!(a
-            .scene()
+            .arms_scene()
             .unwrap_err()
             .to_string()
             .contains("--tool1-length"));
@@ -192,15 +217,17 @@ mod tests {
         .unwrap();
         let mut a = args();
         a.scene = Some(path.clone());
-        let s = a.scene().unwrap();
-        assert_eq!(s.tools, [Some(Tool { length: 0.25 }), None]);
+        let s = a.arms_scene().unwrap();
+        assert_eq!(s.tools[..2], [Some(Tool { length: 0.25 }), None]);
         assert_eq!(s.radii[0], LinkRadii::PAPER);
         assert_eq!(s.radii[1].0[0], 0.05);
         // Command-line options override the file.
         a.tool1_length = Some(0.1);
-        assert_eq!(a.scene().unwrap().tools[0], Some(Tool { length: 0.1 }));
-        std::fs::write(&path, "[robot3]\n").unwrap();
-        let e = format!("{:#}", a.scene().unwrap_err());
-        assert!(e.contains("robot3"), "{e}");
+        assert_eq!(a.arms_scene().unwrap().tools[0], Some(Tool { length: 0.1 }));
+        std::fs::write(&path, "[robot3]\ntool_length = 0.2\n").unwrap();
+        assert_eq!(a.arms_scene().unwrap().tools[2], Some(Tool { length: 0.2 }));
+        std::fs::write(&path, "[robot5]\n").unwrap();
+        let e = format!("{:#}", a.arms_scene().unwrap_err());
+        assert!(e.contains("robot5"), "{e}");
     }
 }
