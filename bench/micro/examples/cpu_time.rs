@@ -3,11 +3,11 @@
 //! for a core, its CPU time does not. Prints the median of 7 repeats in ns per configuration.
 //!   cargo run --release -p clearance-bench-micro --example cpu_time
 
-use clearance_bench_micro::{kernel_inputs, KernelInputs};
+use clearance_bench_micro::{arms_configs, kernel_inputs, KernelInputs};
 use clearance_geometry::{arm_distance, arm_distance_rate_points, axis_distance, LinkRadii};
 use clearance_kinematics::{
-    axis_distance_batch, distance_batch, distance_rate_batch, forward, forward_velocity, AxisRow,
-    BasePose, DistanceRateRow, DistanceRow, MotionRow, Scene,
+    axis_distance_batch, distance_batch, distance_rate_batch, forward, forward_velocity, ArmsScene,
+    AxisRow, BasePose, DistanceRateRow, DistanceRow, MotionRow, Scene, MAX_ARMS,
 };
 use rand::{Rng, SeedableRng};
 use std::hint::black_box;
@@ -93,6 +93,17 @@ fn main() {
         axis_distance_batch(&scene, black_box(&configs), &mut axis_out);
         black_box(&axis_out);
     });
+
+    // Two to four arms (issue 24): every arm's FK and every pair's axis and surface distance
+    // with witnesses, the scalar N-arm scene; the target for four arms (six pairs) is at most
+    // 6 x two arms.
+    let arms_scene = ArmsScene::default();
+    for count in 2..=MAX_ARMS {
+        let inputs = arms_configs(N, count, 44);
+        measure(&format!("arms_{count}_fk_plus_every_pair"), 1, || {
+            black_box(arms_scene.evaluate(black_box(&inputs[next()])));
+        });
+    }
 
     // The same with joint velocities: point velocities and the rates of both distances
     // (docs/prediction.md; the budget is 1.5 x the kernels above).

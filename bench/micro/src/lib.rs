@@ -3,10 +3,10 @@
 //! x 0.4..1.2 m, y -0.4..0.4 m, z -0.05..0.05 m, yaw -pi..pi).
 
 use clearance_geometry::ArmChain;
-use clearance_kinematics::{forward, BasePose, ConfigRow, JOINTS, JOINT_LIMITS};
+use clearance_kinematics::{forward, ArmsConfig, BasePose, ConfigRow, JOINTS, JOINT_LIMITS};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::f64::consts::PI;
+use std::f64::consts::{FRAC_PI_2, PI};
 use std::io::{self, Write};
 
 /// `n` configurations from `seed`.
@@ -97,4 +97,29 @@ pub fn write_csv(mut w: impl Write, rows: usize, seed: u64) -> io::Result<()> {
         w.write_all(line.as_bytes())?;
     }
     Ok(())
+}
+
+/// `n` configurations of `count` arms (2 to 4) from `seed`: every arm's joints uniform in their
+/// ranges; arm 2's base by the uniform protocol; arms 3 and 4 likewise, turned by +90 and -90
+/// degrees about arm 1's base (carts around one table, every pair within reach sometimes).
+pub fn arms_configs(n: usize, count: usize, seed: u64) -> Vec<ArmsConfig> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            let mut c = ArmsConfig::new(count).expect("2 to 4 arms");
+            for arm in 0..count {
+                let r = uniform_config(&mut rng);
+                c.set_joints(arm, &r.q1);
+                if arm > 0 {
+                    let turn = [0.0, 0.0, FRAC_PI_2, -FRAC_PI_2][arm];
+                    let (s, co) = turn.sin_cos();
+                    let [x, y, z, yaw] = r.base;
+                    let base =
+                        BasePose::from_xyz_yaw(co * x - s * y, s * x + co * y, z, yaw + turn);
+                    c.set_base(arm, &base);
+                }
+            }
+            c
+        })
+        .collect()
 }
