@@ -5,9 +5,12 @@
 //! fixed arrays: no allocation, so that the pipeline's fixed-size messages can carry it.
 
 use crate::base::BasePose;
-use crate::gen3::{forward, ArmPose, JOINTS};
+use crate::gen3::{forward, ArmPose, JOINTS, POINTS};
 use crate::scene::{Scene, Tool};
-use clearance_geometry::{arm_distance, ArmChain, ArmDistance, Closest, LinkRadii};
+use clearance_geometry::{
+    arm_distance, arm_distance_rate_points, ArmChain, ArmDistance, ArmDistanceRate, Closest,
+    LinkRadii,
+};
 use nalgebra::{Isometry3, Point3};
 use thiserror::Error;
 
@@ -223,7 +226,7 @@ impl ArmsScene {
     pub fn evaluate(&self, config: &ArmsConfig) -> ArmsResult {
         let n = config.count;
         let identity = ArmPose {
-            points: [Point3::origin(); crate::POINTS],
+            points: [Point3::origin(); POINTS],
             flange: Isometry3::identity(),
         };
         let mut arms = [identity; MAX_ARMS];
@@ -243,6 +246,75 @@ impl ArmsScene {
             pairs,
             closest_axis: argmin(used.iter().map(|d| d.axis.distance)),
             closest_surface: argmin(used.iter().map(|d| d.surface.distance)),
+        }
+    }
+}
+
+/// Every pair's distances with their rates of change (m/s, negative = closing).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmsRates {
+    count: usize,
+    /// Per pair of [`PAIRS`], the first `pair_count(count)` set.
+    pub pairs: [ArmDistanceRate; MAX_PAIRS],
+    /// Index into [`PAIRS`] of the smallest axis distance (ties: the lower index).
+    pub closest_axis: usize,
+    /// Index into [`PAIRS`] of the smallest surface distance.
+    pub closest_surface: usize,
+}
+
+impl ArmsRates {
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// The distances and rates of arms `i < j` (0-based).
+    pub fn pair(&self, i: usize, j: usize) -> &ArmDistanceRate {
+        assert!(j < self.count, "arm {j} of {}", self.count);
+        &self.pairs[pair_index(i, j)]
+    }
+}
+
+impl ArmsScene {
+    /// Every pair's distances and their rates from every arm's joint velocities `dq` (rad/s;
+    /// the first `count` used); the bases do not move. Each pair is
+    /// [`Scene::evaluate_rates`]'s computation on the world-frame chains, so two arms give
+    /// exactly what it gives.
+    pub fn evaluate_rates(&self, config: &ArmsConfig, dq: &[[f64; JOINTS]; MAX_ARMS]) -> ArmsRates {
+        let n = config.count;
+        let zero = [[0.0; 3]; POINTS + 1];
+        let mut chains = [(zero, zero, 0); MAX_ARMS];
+        for (k, chain) in chains.iter_mut().enumerate().take(n) {
+            // The one-arm scene of arm k as Scene's arm 0 (its tool), at arm k's base.
+            let one = Scene {
+                tools: [self.tools[k], None],
+                radii: [self.radii[k]; 2],
+            };
+            let b = &config.bases[k];
+            *chain = one.chain_motion(0, &config.joints[k], &dq[k], b.position, b.axes);
+        }
+        let far = ArmDistanceRate {
+            distance: FAR_PAIR,
+            axis_rate: 0.0,
+            surface_rate: 0.0,
+        };
+        let mut pairs = [far; MAX_PAIRS];
+        for (p, &(i, j)) in PAIRS[..pair_count(n)].iter().enumerate() {
+            let ((a, va, na), (b, vb, nb)) = (&chains[i], &chains[j]);
+            pairs[p] = arm_distance_rate_points(
+                &a[..*na],
+                &va[..*na],
+                &b[..*nb],
+                &vb[..*nb],
+                &self.radii[i],
+                &self.radii[j],
+            );
+        }
+        let used = &pairs[..pair_count(n)];
+        ArmsRates {
+            count: n,
+            pairs,
+            closest_axis: argmin(used.iter().map(|d| d.distance.axis.distance)),
+            closest_surface: argmin(used.iter().map(|d| d.distance.surface.distance)),
         }
     }
 }
@@ -382,6 +454,85 @@ mod tests {
                 seen[..pair_count(n)].iter().all(|s| *s),
                 "{n} arms: {seen:?}"
             );
+        }
+    }
+
+    #[test]
+    fn rates_of_two_arms_are_bit_identical_and_every_pair_is_its_two_arm_pair() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let scene = ArmsScene {
+            tools: [
+                Some(Tool { length: 0.2 }),
+                None,
+                Some(Tool { length: 0.3 }),
+                None,
+            ],
+            ..ArmsScene::default()
+        };
+        let dq = |rng: &mut ChaCha8Rng| -> [[f64; JOINTS]; MAX_ARMS] {
+            std::array::from_fn(|_| std::array::from_fn(|_| rng.gen_range(-1.3..1.3)))
+        };
+        for _ in 0..500 {
+            let (q1, q2, base) = (
+                random_q(&mut rng),
+                random_q(&mut rng),
+                random_base(&mut rng),
+            );
+            let v = dq(&mut rng);
+            let two = scene
+                .pair_scene(0, 1)
+                .evaluate_rates(&q1, &v[0], &q2, &v[1], &base);
+            let n = scene.evaluate_rates(&ArmsConfig::two(&q1, &q2, &base), &v);
+            assert_eq!(n.pairs[0], two);
+            // The distances are evaluate's (to rounding, as Scene's: the tool tip there comes
+            // from the flange quaternion, here from the kernel's axes).
+            let plain = scene.evaluate(&ArmsConfig::two(&q1, &q2, &base));
+            let gap = n.pairs[0].distance.axis.distance - plain.pairs[0].axis.distance;
+            assert!(gap.abs() < 1e-12, "{gap}");
+        }
+        for count in 3..=MAX_ARMS {
+            for _ in 0..300 {
+                let mut c = ArmsConfig::new(count).unwrap();
+                for k in 0..count {
+                    c.set_joints(k, &random_q(&mut rng));
+                    if k > 0 {
+                        c.set_base(k, &random_base(&mut rng));
+                    }
+                }
+                let v = dq(&mut rng);
+                let r = scene.evaluate_rates(&c, &v);
+                let plain = scene.evaluate(&c);
+                for (p, &(i, j)) in PAIRS[..pair_count(count)].iter().enumerate() {
+                    // Seen from arm i: the same distance and, the bases being fixed, the same
+                    // rate (a rate does not depend on the frame).
+                    let local = scene.pair_scene(i, j).evaluate_rates(
+                        c.joints(i),
+                        &v[i],
+                        c.joints(j),
+                        &v[j],
+                        &c.relative_base(i, j),
+                    );
+                    let d = &r.pairs[p];
+                    assert!(
+                        (d.distance.axis.distance - plain.pairs[p].axis.distance).abs() < 1e-12
+                    );
+                    assert!((d.distance.axis.distance - local.distance.axis.distance).abs() < 1e-9);
+                    // Where the closest links tie the one-sided rates may differ: compare
+                    // where both frames found the same links.
+                    if (d.distance.axis.link_a, d.distance.axis.link_b)
+                        == (local.distance.axis.link_a, local.distance.axis.link_b)
+                        && d.distance.axis.distance > 1e-3
+                    {
+                        assert!(
+                            (d.axis_rate - local.axis_rate).abs() < 1e-6,
+                            "{d:?} {local:?}"
+                        );
+                    }
+                }
+                let best = r.pairs[r.closest_axis].distance.axis.distance;
+                assert!((best - plain.min_axis().2.distance).abs() < 1e-12);
+                assert_eq!(r.pair(0, 1), &r.pairs[0]);
+            }
         }
     }
 
