@@ -278,6 +278,15 @@ fn broken() -> Vec<(&'static str, String, Vec<&'static str>)> {
             ],
         ),
         (
+            "a JointState age limit other than the staleness limit",
+            b.replace("backend = \"mock\"", "backend = \"ros2\"")
+                + "\n[ros2_source]\nmax_age_ms = 500\n",
+            vec![
+                "[ros2_source] max_age_ms",
+                "500: the age limit of a JointState reading is the staleness limit, [alert] staleness_limit_ms = 10",
+            ],
+        ),
+        (
             "not a pipeline file",
             "[acquire]\nbackend = \"mock\"\n".into(),
             vec!["no [supervisor] table"],

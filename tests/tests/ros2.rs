@@ -33,7 +33,8 @@ fn python_ready() {
 
 /// The ros2 pipeline of a test: acquire on ROS 2 (`source`: more [ros2_source] keys), fk,
 /// distance, the alert (no neural estimate) and the observer clearance-ros2, with the tests'
-/// generous limits (staleness 500 ms: a loaded machine must not make a FAULT of a late sample).
+/// generous limits (staleness 500 ms: a loaded machine must not make a FAULT of a late sample;
+/// the source's max_age_ms is derived from it).
 fn ros2_pipeline(run: &Run, source: &str, record: bool) -> String {
     let acquire = if record {
         format!(
@@ -46,7 +47,7 @@ fn ros2_pipeline(run: &Run, source: &str, record: bool) -> String {
     Pipeline::new(run, &acquire)
         .finishes_run(false)
         .tables(&format!(
-            "\n[ros2_source]\nmax_age_ms = 500\npublisher_window_ms = 300\n{source}\n\n[ros2]\nstatus_hz = 20\nmarkers_hz = 5\nstale_ms = 1000\n"
+            "\n[ros2_source]\npublisher_window_ms = 300\n{source}\n\n[ros2]\nstatus_hz = 20\nmarkers_hz = 5\nstale_ms = 1000\n"
         ))
         .stages(
             r#"

@@ -33,8 +33,8 @@ use clearance_recording::{read_recording, RecordedSample, RecordingWriter};
 use clearance_ros2::Ros2Source;
 use clearance_runtime::pacing::Pacer;
 use clearance_runtime::{
-    create_node, load_section, logging, run_source, sleep_until_or, Isolation, Output, Shutdown,
-    Source, SourceSummary,
+    create_node, load_section, load_table, logging, run_source, sleep_until_or, Isolation, Output,
+    Shutdown, Source, SourceSummary,
 };
 use clearance_scenario::{Scenario, ScenarioRun};
 use iceoryx2::prelude::*;
@@ -304,9 +304,11 @@ fn run_ros2(
     recorder: Recorder,
     shutdown: &Shutdown,
 ) -> Result<(SourceSummary, Recorder)> {
-    let section: Ros2SourceConfig = load_section(config, "ros2_source")?;
-    section
-        .check()
+    // The age limit of a reading is the staleness limit, read from its one home (a file that
+    // writes another max_age_ms is refused by the table's check, naming both).
+    let staleness_limit_ms = clearance_config::load_alert(config)?.staleness_limit_ms;
+    let section = load_table::<Ros2SourceConfig>(config)?
+        .with_staleness_limit(staleness_limit_ms)
         .map_err(|e| anyhow::anyhow!("[ros2_source] {e}"))?;
     let source = Ros2Source::start(&section)?;
     tracing::info!(domain_id = source.domain_id(), "ros2 backend");

@@ -20,8 +20,8 @@
 //! of them, never copied into another table or sent on the wire to be compared:
 //! - the staleness limit, the stopping horizon and the thresholds: `[alert]`
 //!   (`staleness_limit_ms`, `horizon_ms`, `warn_axis_m`, ...), read with [`load_alert`] by the
-//!   alert, infer (the horizon of its extrapolated estimate), the kortex source (the age limit
-//!   of an arm reading) and the view (the threshold it draws);
+//!   alert, infer (the horizon of its extrapolated estimate), the kortex and ros2 sources (the
+//!   age limit of an arm reading) and the view (the threshold it draws);
 //! - whether the mesh clearance is on: `[distance] mesh`, read by the distance stage and checked
 //!   by the supervisor against the alert's mesh rule.
 

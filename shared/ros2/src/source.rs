@@ -10,8 +10,8 @@
 //! The age of a sample is the kortex backend's rule (docs/hardware.md): its `t_acquired_ns` is
 //! the time of its oldest arm reading, each reading dated by its header stamp (mapped from the
 //! ROS clock, CLOCK_REALTIME, onto CLOCK_MONOTONIC) or by its arrival; a reading older than
-//! `max_age_ms` is not served (its joints NaN, SOURCE_FAULT), and the alert's staleness limit
-//! judges the rest.
+//! `max_age_ms` (the staleness limit, derived from `[alert]`) is not served (its joints NaN,
+//! SOURCE_FAULT), and the alert's staleness limit judges the rest.
 //!
 //! Bad input never passes as valid data: a message with arrays of different lengths, an arm's
 //! joints only partly named, a stamp in the future, unset or before boot, or an arm published by
@@ -137,7 +137,8 @@ fn dds_io(topic: &str, e: std::io::Error) -> Ros2Error {
 }
 
 impl Ros2Source {
-    /// Subscribe on the domain of `ROS_DOMAIN_ID`; `cfg` must have passed its check.
+    /// Subscribe on the domain of `ROS_DOMAIN_ID`; `cfg` must have passed its check, its
+    /// `max_age_ms` derived from the staleness limit ([`Ros2SourceConfig::with_staleness_limit`]).
     pub fn start(cfg: &Ros2SourceConfig) -> Result<Self, Ros2Error> {
         let ctx = Context::from_env()?;
         let qos = match cfg.reliability {
@@ -339,10 +340,10 @@ impl Ros2Source {
                 }
             }
         };
-        let max_age_ns = (self.cfg.max_age_ms * 1e6) as u64;
+        let max_age_ms = self.cfg.max_age_ms();
+        let max_age_ns = (max_age_ms * 1e6) as u64;
         let age_ns = t_receive.saturating_sub(t_data);
         if age_ns > max_age_ns {
-            let max_age_ms = self.cfg.max_age_ms;
             self.refuse_topic(topic, "old stamp", || {
                 format!(
                     "{name}: header stamp {:.1} ms old on arrival, older than max_age_ms {max_age_ms} (a late publisher, or unsynchronised clocks): message refused",
@@ -454,7 +455,7 @@ impl Ros2Source {
     fn compose(&mut self, seq: u64, now_ns: u64) -> (ArmState, Sourced) {
         let mut s = ArmState::empty(seq, SourceKind::Ros2);
         let readings = [0, 1].map(|i| self.arms[i].reading);
-        let max_age_ns = (self.cfg.max_age_ms * 1e6) as u64;
+        let max_age_ns = (self.cfg.max_age_ms() * 1e6) as u64;
         let arms = compose_arms(&mut s, &readings, now_ns, max_age_ns);
         for (i, r) in readings.iter().enumerate() {
             let label = format!("arm {}", i + 1);
@@ -462,7 +463,7 @@ impl Ros2Source {
                 Some(r) if now_ns.saturating_sub(r.t_request_ns) > max_age_ns => {
                     let age = now_ns.saturating_sub(r.t_request_ns) as f64 / 1e6;
                     self.problems.raise(format!("{label}: silent"), || {
-                        format!("{label}: newest JointState is {age:.1} ms old (max_age_ms {}): not served", self.cfg.max_age_ms)
+                        format!("{label}: newest JointState is {age:.1} ms old (max_age_ms {}): not served", self.cfg.max_age_ms())
                     });
                 }
                 None if !self.problems.active.keys().any(|k| {

@@ -10,7 +10,7 @@
 //! reliability = "reliable"         # "reliable" (ROS 2 default, ros2_control) or "best_effort" (sensor data)
 //! depth = 10                       # keep-last history of the readers
 //! stamp = "header"                 # date a reading by its header stamp, or by its "arrival"
-//! max_age_ms = 10                  # a reading older than this is not served (set it to the staleness limit)
+//! # max_age_ms                     # not set: derived, = [alert] staleness_limit_ms (another value is refused)
 //! future_tolerance_ms = 5          # a header stamp later than now by more is refused
 //! idle_publish_ms = 5              # while no JointState arrives, publish the held (ageing) data this often
 //! publisher_window_ms = 1000       # two writers of one arm within this window: that arm is refused
@@ -75,7 +75,10 @@ pub struct Ros2SourceConfig {
     pub reliability: Reliability,
     pub depth: i32,
     pub stamp: StampSource,
-    pub max_age_ms: f64,
+    /// How old a reading may be and still be served: the staleness limit, derived from its one
+    /// home `[alert] staleness_limit_ms` ([`Ros2SourceConfig::with_staleness_limit`]); None in a
+    /// file that does not write it.
+    pub max_age_ms: Option<f64>,
     pub future_tolerance_ms: f64,
     pub idle_publish_ms: u64,
     pub publisher_window_ms: u64,
@@ -94,7 +97,7 @@ impl Default for Ros2SourceConfig {
             reliability: Reliability::Reliable,
             depth: 10,
             stamp: StampSource::Header,
-            max_age_ms: 10.0,
+            max_age_ms: None,
             future_tolerance_ms: 5.0,
             idle_publish_ms: 5,
             publisher_window_ms: 1000,
@@ -110,7 +113,37 @@ fn topic_ok(t: &str) -> bool {
     t.len() > 1 && t.starts_with('/') && !t.contains(char::is_whitespace)
 }
 
+/// The age limit of a reading where no staleness limit was given: the alert's default.
+pub const DEFAULT_MAX_AGE_MS: f64 = 10.0;
+
 impl Ros2SourceConfig {
+    /// The section with `max_age_ms` set to the staleness limit (`[alert] staleness_limit_ms`,
+    /// its one home), as the kortex backend's `arm_max_age_ms`: a lower value would turn a late
+    /// reading into a FAULT before the system is blind, a higher one would serve joints the alert
+    /// already judges stale. A file that writes another value is refused.
+    pub fn with_staleness_limit(mut self, limit_ms: u64) -> Result<Self, Invalid> {
+        match self.max_age_ms {
+            Some(set) if set != limit_ms as f64 => Err(Invalid::new(
+                "max_age_ms",
+                format!(
+                    "{set}: the age limit of a JointState reading is the staleness limit, \
+                     [alert] staleness_limit_ms = {limit_ms}: remove the key (it is derived) or \
+                     set the limit there"
+                ),
+            )),
+            _ => {
+                self.max_age_ms = Some(limit_ms as f64);
+                Ok(self)
+            }
+        }
+    }
+
+    /// The age limit of a reading in ms: the derived staleness limit, or the alert's default
+    /// before [`Ros2SourceConfig::with_staleness_limit`].
+    pub fn max_age_ms(&self) -> f64 {
+        self.max_age_ms.unwrap_or(DEFAULT_MAX_AGE_MS)
+    }
+
     /// The joint names of arm `i` (0 = robot 1), in joint order.
     pub fn joint_names(&self, arm: usize) -> Vec<String> {
         let prefix = self.joint_prefix.get(arm).map_or("", String::as_str);
@@ -165,16 +198,12 @@ impl Ros2SourceConfig {
             ));
         }
         for (key, v) in [
-            ("max_age_ms", self.max_age_ms),
             ("future_tolerance_ms", self.future_tolerance_ms),
             ("tf_max_age_ms", self.tf_max_age_ms),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Invalid::new(key, format!("{v}: must be a duration >= 0")));
             }
-        }
-        if self.max_age_ms <= 0.0 {
-            return Err(Invalid::new("max_age_ms", "0: must be above 0"));
         }
         if self.idle_publish_ms == 0 {
             return Err(Invalid::new("idle_publish_ms", "0: must be at least 1"));
@@ -211,7 +240,14 @@ impl Ros2SourceConfig {
 impl Table for Ros2SourceConfig {
     const NAME: &'static str = "ros2_source";
 
-    fn verify(&self, _doc: &Document) -> Result<(), Invalid> {
+    /// The table's own rules, and `max_age_ms` against `[alert] staleness_limit_ms` (an invalid
+    /// `[alert]` is its own table's error: its default limit here).
+    fn verify(&self, doc: &Document) -> Result<(), Invalid> {
+        let limit = doc
+            .table::<super::AlertConfig>("alert")
+            .unwrap_or_default()
+            .staleness_limit_ms;
+        self.clone().with_staleness_limit(limit)?;
         self.check()
     }
 }
@@ -327,5 +363,55 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(r.check().unwrap_err().key, "decimation");
+    }
+
+    #[test]
+    fn max_age_is_the_staleness_limit_derived_and_another_value_is_refused() {
+        let derived = Ros2SourceConfig::default()
+            .with_staleness_limit(25)
+            .unwrap();
+        assert_eq!(derived.max_age_ms, Some(25.0));
+        assert_eq!(derived.max_age_ms(), 25.0);
+        let same = Ros2SourceConfig {
+            max_age_ms: Some(25.0),
+            ..Default::default()
+        };
+        assert_eq!(same.with_staleness_limit(25).unwrap().max_age_ms(), 25.0);
+        let other = Ros2SourceConfig {
+            max_age_ms: Some(500.0),
+            ..Default::default()
+        };
+        let e = other.with_staleness_limit(10).unwrap_err();
+        assert_eq!(e.key, "max_age_ms");
+        assert!(
+            e.message.starts_with("500:") && e.message.contains("staleness_limit_ms = 10"),
+            "{}",
+            e.message
+        );
+    }
+
+    #[test]
+    fn a_file_is_refused_naming_file_key_and_both_values() {
+        let text = "[alert]\nstaleness_limit_ms = 20\n\n[ros2_source]\nmax_age_ms = 10\n";
+        let doc = Document::parse(std::path::Path::new("pipeline.toml"), text).unwrap();
+        let e = doc
+            .load_table::<Ros2SourceConfig>()
+            .unwrap_err()
+            .to_string();
+        for want in [
+            "pipeline.toml",
+            "ros2_source",
+            "max_age_ms",
+            "10",
+            "staleness_limit_ms = 20",
+        ] {
+            assert!(e.contains(want), "{want:?} not in {e}");
+        }
+        let ok = "[alert]\nstaleness_limit_ms = 20\n\n[ros2_source]\nmax_age_ms = 20\n";
+        let doc = Document::parse(std::path::Path::new("pipeline.toml"), ok).unwrap();
+        doc.load_table::<Ros2SourceConfig>().unwrap();
+        let unset = "[alert]\nstaleness_limit_ms = 20\n\n[ros2_source]\n";
+        let doc = Document::parse(std::path::Path::new("pipeline.toml"), unset).unwrap();
+        doc.load_table::<Ros2SourceConfig>().unwrap();
     }
 }
