@@ -240,6 +240,7 @@ fn a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic() {
     let st = &on(far, "/clearance/status").last().unwrap()["status"][0];
     for key in [
         "state",
+        "priority",
         "seq",
         "axis_distance_m",
         "surface_distance_m",
@@ -251,7 +252,14 @@ fn a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic() {
         assert!(st["values"][key].is_string(), "no {key}: {st}");
     }
     assert_eq!(st["values"]["state"], "SAFE");
-    assert!(st["message"].as_str().unwrap().starts_with("SAFE"), "{st}");
+    assert_eq!(st["values"]["priority"], "none", "{st}");
+    assert!(
+        st["message"]
+            .as_str()
+            .unwrap()
+            .starts_with("SAFE, no alarm"),
+        "{st}"
+    );
 
     // Close: WARNING (WARN), the axis distance below 0.2 m, the scale between 0 and 1.
     let close = tail(step(&steps, "close"));
@@ -270,6 +278,18 @@ fn a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic() {
         !scale.is_empty() && scale.iter().all(|&s| s > 0.0 && s < 1.0),
         "close: {scale:?}"
     );
+    // The alarm priority as the Alert carries it (issue 25): medium, in the value and the words.
+    for v in on(close, "/clearance/status") {
+        let st = &v["status"][0];
+        assert_eq!(st["values"]["priority"], "medium", "{st}");
+        assert!(
+            st["message"]
+                .as_str()
+                .unwrap()
+                .starts_with("WARNING, medium priority !!"),
+            "{st}"
+        );
+    }
 
     // ROS silent: blind, FAULT (ERROR) and the scale 0; never OK.
     let silent = step(&steps, "silent");
@@ -278,13 +298,12 @@ fn a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic() {
     let fault = on(silent, "/clearance/status")
         .find(|v| v["status"][0]["level"] == 2)
         .unwrap();
+    let message = fault["status"][0]["message"].as_str().unwrap();
     assert!(
-        fault["status"][0]["message"]
-            .as_str()
-            .unwrap()
-            .contains("blind"),
+        message.starts_with("FAULT, high priority !!!") && message.contains("blind"),
         "{fault}"
     );
+    assert_eq!(fault["status"][0]["values"]["priority"], "high", "{fault}");
     let scale = floats(tail(silent), "/clearance/velocity_scale");
     assert!(
         !scale.is_empty() && scale.iter().all(|&s| s == 0.0),

@@ -5,8 +5,9 @@
 //! What it publishes is computed here, without DDS, so that it is tested on its own:
 //! [`velocity_scale`], [`status`] (the one DiagnosticStatus named `clearance`) and [`markers`].
 
+use clearance_alert::priority::AlarmPriority;
 use clearance_geometry::LinkRadii;
-use clearance_messages::alert::{estimates, reason};
+use clearance_messages::alert::{self, estimates, reason};
 use clearance_messages::{Alert, AlertState, ArmGeometry, Clearance};
 use clearance_ros2::msg::{
     level, marker, ColorRgba, DiagnosticStatus, Header, KeyValue, Marker, MarkerArray, Point, Pose,
@@ -91,7 +92,8 @@ pub fn status(
             None => "no decision from the pipeline yet".into(),
             Some(a) => format!("no decision from the pipeline since seq {}", a.seq),
         };
-        st.values = vec![kv("state", "STALE")];
+        // No Alert to take a priority from: unknown, never "none" (the level says STALE).
+        st.values = vec![kv("state", "STALE"), kv("priority", "unknown")];
         return st;
     };
     let state = a.state();
@@ -100,33 +102,41 @@ pub fn status(
         AlertState::Warning => level::WARN,
         AlertState::Fault => level::ERROR,
     };
-    st.message = format!("{}: {}", state.name(), reason_words(a.reason));
+    // The alarm priority as the Alert carries it (an unknown code is high: fail-safe), as a value
+    // and in words and marks, so that a lab's tools need not map the state themselves.
+    let priority = AlarmPriority::from_code(a.priority()).unwrap_or(AlarmPriority::High);
+    st.message = format!(
+        "{}, {}{}: {}",
+        state.name(),
+        priority.words(),
+        if priority.marks().is_empty() {
+            String::new()
+        } else {
+            format!(" {}", priority.marks())
+        },
+        reason_words(a.reason)
+    );
     let e = a.estimates;
     let mesh = clearance
         .filter(|c| c.seq == a.seq && c.flags & clearance_messages::clearance::MESH_VALID != 0);
     let links = clearance.filter(|c| c.seq == a.seq);
+    // A distance of the decision: metres where its estimate is in the decision, else "none".
+    let estimate = |key: &str, v: f64, bit: u32| kv(key, &metres(v, e & bit != 0));
     st.values = vec![
         kv("state", state.name()),
+        kv("priority", alert::priority::name(priority.code())),
         kv("seq", &a.seq.to_string()),
-        kv(
-            "axis_distance_m",
-            &metres(a.axis_m, e & estimates::AXIS != 0),
-        ),
-        kv(
-            "surface_distance_m",
-            &metres(a.surface_m, e & estimates::SURFACE != 0),
-        ),
+        estimate("axis_distance_m", a.axis_m, estimates::AXIS),
+        estimate("surface_distance_m", a.surface_m, estimates::SURFACE),
         kv(
             "mesh_distance_m",
             &metres(mesh.map_or(f64::NAN, |c| c.mesh.distance_m), mesh.is_some()),
         ),
-        kv(
-            "neural_distance_m",
-            &metres(a.neural_m, e & estimates::NEURAL != 0),
-        ),
-        kv(
+        estimate("neural_distance_m", a.neural_m, estimates::NEURAL),
+        estimate(
             "predicted_distance_m",
-            &metres(a.predicted_axis_m, e & estimates::PREDICTION != 0),
+            a.predicted_axis_m,
+            estimates::PREDICTION,
         ),
         kv(
             "closest_links",
@@ -291,6 +301,7 @@ pub fn markers(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clearance_messages::alert::priority;
     use clearance_messages::Stamps;
 
     fn alert(state: AlertState, axis: f64, surface: f64) -> Alert {
@@ -352,15 +363,56 @@ mod tests {
         );
         let mut f = alert(AlertState::Fault, 0.5, 0.4);
         f.reason = reason::STALE_INPUT;
+        f.priority = priority::HIGH;
         let s = status(Some(&f), None, false);
         assert_eq!(s.level, level::ERROR);
         assert!(
-            s.message.contains("FAULT") && s.message.contains("blind"),
+            s.message.starts_with("FAULT, high priority !!!: ") && s.message.contains("blind"),
             "{}",
             s.message
         );
+        assert_eq!(value(&s, "priority"), "high");
         assert_eq!(status(Some(&f), None, true).level, level::STALE);
         assert_eq!(status(None, None, false).level, level::STALE);
+        assert_eq!(value(&status(None, None, false), "priority"), "unknown");
+    }
+
+    fn value<'a>(s: &'a DiagnosticStatus, key: &str) -> &'a str {
+        &s.values.iter().find(|kv| kv.key == key).unwrap().value
+    }
+
+    #[test]
+    fn status_carries_the_alerts_priority_as_a_value_and_in_words() {
+        let mut w = alert(AlertState::Warning, 0.1, 0.05);
+        w.priority = priority::MEDIUM;
+        w.reason = reason::AXIS_BELOW_THRESHOLD;
+        let s = status(Some(&w), None, false);
+        assert_eq!(value(&s, "priority"), "medium");
+        assert!(
+            s.message.starts_with("WARNING, medium priority !!: "),
+            "{}",
+            s.message
+        );
+        let safe = status(Some(&alert(AlertState::Safe, 0.5, 0.4)), None, false);
+        assert_eq!(value(&safe, "priority"), "none");
+        assert!(
+            safe.message.starts_with("SAFE, no alarm: "),
+            "{}",
+            safe.message
+        );
+        // Contact while WARNING is high priority: the Alert's code, not the state's.
+        let mut touch = alert(AlertState::Warning, 0.1, 0.0);
+        touch.priority = priority::HIGH;
+        assert_eq!(
+            value(&status(Some(&touch), None, false), "priority"),
+            "high"
+        );
+        // An unknown code is high (fail-safe).
+        touch.priority = 9;
+        assert_eq!(
+            value(&status(Some(&touch), None, false), "priority"),
+            "high"
+        );
     }
 
     #[test]
