@@ -21,7 +21,8 @@ import math
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+import types
+from dataclasses import dataclass, field, fields
 from typing import List
 
 from cyclonedds.core import Policy, Qos
@@ -40,10 +41,19 @@ class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
     nanosec: uint32 = 0
 
 
-@dataclass
-class Duration(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
-    sec: int32 = 0
-    nanosec: uint32 = 0
+def same_layout(base, typename):
+    """A ROS type with the fields of `base` under another DDS type name (Duration is Time's
+    layout, Point is Vector3's): declared once, so the two cannot drift apart."""
+
+    def body(ns):
+        ns["__annotations__"] = {f.name: f.type for f in fields(base)}
+        ns.update({f.name: f.default for f in fields(base)})
+
+    name = typename.split("::")[-1].rstrip("_")
+    return dataclass(types.new_class(name, (IdlStruct,), {"typename": typename}, body))
+
+
+Duration = same_layout(Time, "builtin_interfaces::msg::dds_::Duration_")
 
 
 @dataclass
@@ -68,11 +78,7 @@ class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
     z: float64 = 0.0
 
 
-@dataclass
-class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
-    x: float64 = 0.0
-    y: float64 = 0.0
-    z: float64 = 0.0
+Point = same_layout(Vector3, "geometry_msgs::msg::dds_::Point_")
 
 
 @dataclass

@@ -51,6 +51,30 @@ pub fn velocity_scale(alert: &Alert, warn_axis_m: f64) -> f64 {
     x * x * (3.0 - 2.0 * x)
 }
 
+/// The `std_msgs/msg/Float64` topics published per decision, in the order of [`floats`].
+pub const FLOAT_TOPICS: [&str; 3] = [
+    "/clearance/axis_distance",
+    "/clearance/surface_distance",
+    "/clearance/velocity_scale",
+];
+
+/// A decision's values on [`FLOAT_TOPICS`]: the axis and surface distances (NaN where the
+/// decision has no valid one: docs/ros2.md) and the [`velocity_scale`].
+pub fn floats(alert: &Alert, warn_axis_m: f64) -> [f64; 3] {
+    let valid = |v: f64, bit: u32| {
+        if alert.estimates & bit != 0 {
+            v
+        } else {
+            f64::NAN
+        }
+    };
+    [
+        valid(alert.axis_m, estimates::AXIS),
+        valid(alert.surface_m, estimates::SURFACE),
+        velocity_scale(alert, warn_axis_m),
+    ]
+}
+
 /// The alert's reasons in words, e.g. "arms too close; held by hysteresis or hold time".
 pub fn reason_words(bits: u32) -> String {
     let words: Vec<&str> = reason::names(bits)
@@ -347,6 +371,16 @@ mod tests {
         let mut blind = alert(AlertState::Safe, 0.5, 0.4);
         blind.estimates = 0;
         assert_eq!(velocity_scale(&blind, w), 0.0);
+    }
+
+    #[test]
+    fn floats_are_nan_without_their_estimate() {
+        let a = alert(AlertState::Safe, 0.5, 0.4);
+        assert_eq!(floats(&a, 0.2), [0.5, 0.4, 1.0]);
+        let mut blind = a;
+        blind.estimates = 0;
+        let f = floats(&blind, 0.2);
+        assert!(f[0].is_nan() && f[1].is_nan() && f[2] == 0.0, "{f:?}");
     }
 
     #[test]

@@ -15,7 +15,7 @@ use clearance_messages::{monotonic_ns, Alert, AlertState, ArmGeometry, Clearance
 use clearance_ros2::msg::{DiagnosticArray, Float64, Header, MarkerArray};
 use clearance_ros2::time::now_stamp;
 use clearance_ros2::{Context, Qos, Writer};
-use clearance_ros2_bridge::{markers, status, velocity_scale};
+use clearance_ros2_bridge::{floats, markers, status, FLOAT_TOPICS};
 use clearance_runtime::{
     create_node, load_section, logging, run_sink, Inputs, Isolation, Shutdown, SinkInput,
 };
@@ -32,11 +32,13 @@ struct Args {
 struct Writers {
     status: Writer<DiagnosticArray>,
     diagnostics: Writer<DiagnosticArray>,
-    axis: Writer<Float64>,
-    surface: Writer<Float64>,
-    scale: Writer<Float64>,
+    /// The writers of [`FLOAT_TOPICS`], in its order (the velocity scale last).
+    floats: Vec<Writer<Float64>>,
     markers: Writer<MarkerArray>,
 }
+
+/// The velocity scale's index in [`FLOAT_TOPICS`].
+const SCALE: usize = 2;
 
 /// A write that fails is counted and logged once: ROS being down must not stop the observer.
 #[derive(Default)]
@@ -71,9 +73,10 @@ fn run(args: &Args) -> Result<()> {
     let w = Writers {
         status: ctx.writer("/clearance/status", qos)?,
         diagnostics: ctx.writer("/diagnostics", qos)?,
-        axis: ctx.writer("/clearance/axis_distance", qos)?,
-        surface: ctx.writer("/clearance/surface_distance", qos)?,
-        scale: ctx.writer("/clearance/velocity_scale", qos)?,
+        floats: FLOAT_TOPICS
+            .iter()
+            .map(|t| ctx.writer(t, qos))
+            .collect::<Result<_, _>>()?,
         markers: ctx.writer("/clearance/markers", qos)?,
     };
     tracing::info!(domain_id = ctx.domain_id(), warn_axis_m, "ROS 2 writers up");
@@ -126,36 +129,10 @@ fn run(args: &Args) -> Result<()> {
             for a in &taken {
                 decisions += 1;
                 if (decisions - 1).is_multiple_of(u64::from(cfg.decimation)) {
-                    let e = a.estimates;
-                    use clearance_messages::alert::estimates;
-                    // NaN: no valid distance in this decision (docs/ros2.md).
-                    let axis = if e & estimates::AXIS != 0 {
-                        a.axis_m
-                    } else {
-                        f64::NAN
-                    };
-                    let surface = if e & estimates::SURFACE != 0 {
-                        a.surface_m
-                    } else {
-                        f64::NAN
-                    };
-                    errors.check(
-                        "/clearance/axis_distance",
-                        w.axis.write(Float64 { data: axis }, None),
-                    );
-                    errors.check(
-                        "/clearance/surface_distance",
-                        w.surface.write(Float64 { data: surface }, None),
-                    );
-                    errors.check(
-                        "/clearance/velocity_scale",
-                        w.scale.write(
-                            Float64 {
-                                data: velocity_scale(a, warn_axis_m),
-                            },
-                            None,
-                        ),
-                    );
+                    let values = floats(a, warn_axis_m);
+                    for ((topic, writer), data) in FLOAT_TOPICS.iter().zip(&w.floats).zip(values) {
+                        errors.check(topic, writer.write(Float64 { data }, None));
+                    }
                 }
             }
             if let Some(a) = taken.last() {
@@ -195,8 +172,8 @@ fn run(args: &Args) -> Result<()> {
                 if stale || last_alert.is_none() {
                     // Blind: tell a servo node to stop, at the status rate.
                     errors.check(
-                        "/clearance/velocity_scale",
-                        w.scale.write(Float64 { data: 0.0 }, None),
+                        FLOAT_TOPICS[SCALE],
+                        w.floats[SCALE].write(Float64 { data: 0.0 }, None),
                     );
                 }
             }
