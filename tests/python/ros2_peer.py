@@ -202,6 +202,13 @@ RELIABLE = Qos(
     Policy.History.KeepLast(10),
     XCDR1,
 )
+# The sensor-data profile (a best-effort JointState publisher).
+BEST_EFFORT = Qos(
+    Policy.Reliability.BestEffort,
+    Policy.Durability.Volatile,
+    Policy.History.KeepLast(10),
+    XCDR1,
+)
 LATCHED = Qos(
     Policy.Reliability.Reliable(duration(milliseconds=100)),
     Policy.Durability.TransientLocal,
@@ -297,16 +304,18 @@ def listen(dp, seconds, stop):
 
 
 class Publisher:
-    def __init__(self, dp, topics, prefixes):
-        self.writers = {}
-        for t in topics:
-            self.writers[t] = DataWriter(dp, Topic(dp, dds(t), JointState, qos=RELIABLE), qos=RELIABLE)
+    def __init__(self, dp, topics, prefixes, joint_qos=RELIABLE):
+        self.joint_qos = joint_qos
+        self.writers = {t: self.joint_writer(dp, t) for t in topics}
         self.tf = DataWriter(dp, Topic(dp, dds("/tf"), TFMessage, qos=RELIABLE), qos=RELIABLE)
         self.tf_static = DataWriter(dp, Topic(dp, dds("/tf_static"), TFMessage, qos=LATCHED), qos=LATCHED)
         self.topics = topics
         self.prefixes = prefixes
         self.second = None
         self.dp = dp
+
+    def joint_writer(self, dp, topic):
+        return DataWriter(dp, Topic(dp, dds(topic), JointState, qos=RELIABLE), qos=self.joint_qos)
 
     def bases(self, base2, static=True, offset_ms=0.0, frames=("arm_1_base_link", "arm_2_base_link")):
         """world -> arm_1 base at the origin, world -> arm_2 base at (x, y, z, yaw)."""
@@ -327,8 +336,7 @@ class Publisher:
     def second_writer(self):
         """A second JointState writer on the first topic (two drivers of one arm)."""
         if self.second is None:
-            t = self.topics[0]
-            self.second = DataWriter(self.dp, Topic(self.dp, dds(t), JointState, qos=RELIABLE), qos=RELIABLE)
+            self.second = self.joint_writer(self.dp, self.topics[0])
             wait_for_readers(self.second)
         return self.second
 
@@ -391,11 +399,14 @@ def read_csv(path):
     return rows
 
 
-def run_script(pub, steps):
+def run_script(pub, steps, dynamic_tf=None):
     """Steps: {"hold_s": S, "rate": HZ, "q": [...14], "dq": [...], "offset_ms": MS, "names": [...],
     "position": [...], "velocity": [...], "topic_index": K, "silent": true, "bases": [x,y,z,yaw],
-    "bases_frames": [...], "two_writers": true, "label": "..."}: each publishes at its rate for
-    hold_s seconds ("nan" in position is NaN; two_writers: a second writer sends the same)."""
+    "bases_frames": [...], "two_writers": true, "tf_silent": true, "label": "..."}: each publishes
+    at its rate for hold_s seconds ("nan" in position is NaN; two_writers: a second writer sends
+    the same). With `dynamic_tf` (the base2 pose), the bases go on /tf (not latched) every tenth
+    tick, as a tracker or a mobile base would publish them, except in a step with tf_silent."""
+    tick = 0
     for step in steps:
         if "label" in step:
             emit({"event": "step", "label": step["label"]})
@@ -404,6 +415,9 @@ def run_script(pub, steps):
         rate = step.get("rate", 500.0)
         end = time.monotonic() + step.get("hold_s", 0.0)
         while time.monotonic() < end:
+            if dynamic_tf is not None and tick % 10 == 0 and not step.get("tf_silent", False):
+                pub.bases(dynamic_tf, static=False)
+            tick += 1
             if not step.get("silent", False):
                 q = step.get("q")
                 if isinstance(q, str):
@@ -438,6 +452,8 @@ def main():
     ap.add_argument("--listen-seconds", type=float, default=0.0)
     ap.add_argument("--wait-readers", type=int, default=1)
     ap.add_argument("--domain", type=int, default=None)
+    ap.add_argument("--best-effort", action="store_true", help="JointState writers best effort (sensor data)")
+    ap.add_argument("--dynamic-tf", action="store_true", help="script: the bases on /tf, not /tf_static")
     a = ap.parse_args()
 
     dp = DomainParticipant(a.domain) if a.domain is not None else DomainParticipant()
@@ -449,8 +465,9 @@ def main():
     if a.listen_seconds > 0:
         listener = threading.Thread(target=listen, args=(dp, a.listen_seconds, stop), daemon=True)
         listener.start()
-    pub = Publisher(dp, a.topics.split(","), a.prefixes.split(","))
-    for w in list(pub.writers.values()) + [pub.tf_static]:
+    pub = Publisher(dp, a.topics.split(","), a.prefixes.split(","), BEST_EFFORT if a.best_effort else RELIABLE)
+    latched = [] if a.dynamic_tf else [pub.tf_static]
+    for w in list(pub.writers.values()) + latched:
         if not wait_for_readers(w, a.wait_readers, timeout=60.0):
             emit({"event": "no reader", "timeout_s": 60})
     emit({"event": "matched"})
@@ -458,10 +475,11 @@ def main():
     if a.mode == "play":
         play(pub, read_csv(a.csv), a.rate, base2)
     else:
-        pub.bases(base2)
-        time.sleep(0.5)
+        if not a.dynamic_tf:
+            pub.bases(base2)
+            time.sleep(0.5)
         with open(a.script) as f:
-            run_script(pub, json.load(f))
+            run_script(pub, json.load(f), base2 if a.dynamic_tf else None)
     if listener is not None:
         listener.join()
     emit({"event": "done"})

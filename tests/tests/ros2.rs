@@ -143,28 +143,28 @@ fn tail(v: &[Value]) -> &[Value] {
 }
 
 /// The peer plays `steps` (written to the run's script.json) and listens `listen_s` seconds
-/// (within `timeout_s`); what it read, by step.
+/// (within `timeout_s`), with more peer arguments `extra`; what it read, by step.
 fn play_script(
     run: &Run,
     steps: Value,
     listen_s: &str,
     timeout_s: u64,
+    extra: &[&str],
 ) -> Vec<(String, Vec<Value>)> {
     let script = run.dir.join("script.json");
     std::fs::write(&script, serde_json::to_string_pretty(&steps).unwrap()).unwrap();
     let out = run.dir.join("peer.jsonl");
-    let p = peer(
-        &[
-            "script",
-            "--script",
-            script.to_str().unwrap(),
-            "--base2",
-            BASE2,
-            "--listen-seconds",
-            listen_s,
-        ],
-        &out,
-    );
+    let mut args = vec![
+        "script",
+        "--script",
+        script.to_str().unwrap(),
+        "--base2",
+        BASE2,
+        "--listen-seconds",
+        listen_s,
+    ];
+    args.extend_from_slice(extra);
+    let p = peer(&args, &out);
     wait_child(
         p,
         Duration::from_secs(timeout_s),
@@ -213,7 +213,7 @@ fn a_cyclone_peer_drives_the_pipeline_and_reads_every_clearance_topic() {
         {"label": "silent", "hold_s": 2.0, "silent": true},
         {"label": "back", "hold_s": 2.5, "rate": 400, "q": q(0.2), "dq": zero},
     ]);
-    let steps = play_script(&run, steps, "11.5", 90);
+    let steps = play_script(&run, steps, "11.5", 90, &[]);
     stop(&mut run);
     let logs = run.logs();
 
@@ -398,7 +398,7 @@ fn bad_ros2_input_is_never_safe_is_logged_once_and_recovers() {
         {"label": "silent", "hold_s": 1.5, "silent": true},
         {"label": "good 8", "hold_s": 2.0, "rate": 400, "q": good_q},
     ]);
-    let steps = play_script(&run, steps, "26", 120);
+    let steps = play_script(&run, steps, "26", 120, &[]);
     stop(&mut run);
     let logs = run.logs();
 
@@ -469,7 +469,7 @@ fn a_base_frame_missing_from_the_tf_tree_is_never_safe() {
         {"label": "warmup", "hold_s": 2.0, "rate": 400, "q": q(0.2)},
         {"label": "good joints", "hold_s": 2.0, "rate": 400, "q": q(0.2)},
     ]);
-    let steps = play_script(&run, steps, "4.5", 60);
+    let steps = play_script(&run, steps, "4.5", 60, &[]);
     stop(&mut run);
     let logs = run.logs();
     let l = levels(step(&steps, "good joints"), "/clearance/status");
@@ -565,4 +565,122 @@ fn a_scenario_played_over_ros2_gives_the_mock_backends_alert_log() {
     let got = on_samples(&ros_log, offset, n);
     assert!(want.len() >= 3, "{want:?}");
     assert_eq!(got, want, "ROS 2 log {ros_log:?}\nmock log {mock_log:?}");
+}
+
+/// SAFE in the tail of step `label`, and FAULT without any OK in the tail of each of `faults`.
+fn settles(steps: &[(String, Vec<Value>)], safe: &[&str], faults: &[&str], logs: &str) {
+    for label in safe {
+        let l = levels(tail(step(steps, label)), "/clearance/status");
+        assert!(
+            !l.is_empty() && l.iter().all(|&l| l == 0),
+            "{label}: SAFE: {l:?}\n{logs}"
+        );
+    }
+    for label in faults {
+        let l = levels(tail(step(steps, label)), "/clearance/status");
+        assert!(
+            !l.is_empty() && l.contains(&2) && !l.contains(&0),
+            "{label}: FAULT, never SAFE: {l:?}\n{logs}"
+        );
+    }
+}
+
+#[test]
+fn one_joint_state_topic_per_arm_from_config_end_to_end() {
+    python_ready();
+    if !inside_private_netns("one_joint_state_topic_per_arm_from_config_end_to_end") {
+        return;
+    }
+    // One namespace per arm, both arms' joints named joint_1 .. joint_7.
+    let mut run = Run::new("").unwrap();
+    let source = "joint_states = [\"/arm_1/joint_states\", \"/arm_2/joint_states\"]\njoint_prefix = [\"\", \"\"]";
+    std::fs::write(&run.config, ros2_pipeline(&run, source, false)).unwrap();
+    run.start_supervisor().unwrap();
+    let steps = serde_json::json!([
+        {"label": "warmup", "hold_s": 3.0, "rate": 400, "q": q(0.2)},
+        {"label": "far", "hold_s": 1.5, "rate": 400, "q": q(0.2)},
+        {"label": "close", "hold_s": 1.5, "rate": 400, "q": q(0.65)},
+        {"label": "arm 2 silent", "hold_s": 1.5, "rate": 400, "q": q(0.2), "topic_index": 0},
+        {"label": "back", "hold_s": 2.5, "rate": 400, "q": q(0.2)},
+    ]);
+    let extra = [
+        "--topics",
+        "/arm_1/joint_states,/arm_2/joint_states",
+        "--prefixes",
+        ",",
+    ];
+    let steps = play_script(&run, steps, "11.5", 90, &extra);
+    stop(&mut run);
+    let logs = run.logs();
+    settles(&steps, &["far", "back"], &["arm 2 silent"], &logs);
+    // Both arms' readings reach the decision (SAFE needs both): close is WARNING.
+    let l = levels(tail(step(&steps, "close")), "/clearance/status");
+    assert!(
+        !l.is_empty() && l.iter().all(|&l| l == 1),
+        "close: {l:?}\n{logs}"
+    );
+    let silent = count(&logs, "arm 2: newest JointState is");
+    assert!((1..=2).contains(&silent), "arm 2 silent: {silent}\n{logs}");
+}
+
+#[test]
+fn a_best_effort_joint_state_publisher_drives_the_pipeline() {
+    python_ready();
+    if !inside_private_netns("a_best_effort_joint_state_publisher_drives_the_pipeline") {
+        return;
+    }
+    // The sensor-data profile on both ends (a reliable reader does not match a best-effort
+    // writer in DDS: the config says which).
+    let mut run = Run::new("").unwrap();
+    let source = "reliability = \"best_effort\"";
+    std::fs::write(&run.config, ros2_pipeline(&run, source, false)).unwrap();
+    run.start_supervisor().unwrap();
+    let steps = serde_json::json!([
+        {"label": "warmup", "hold_s": 3.0, "rate": 400, "q": q(0.2)},
+        {"label": "far", "hold_s": 1.5, "rate": 400, "q": q(0.2)},
+        {"label": "close", "hold_s": 1.5, "rate": 400, "q": q(0.65)},
+        {"label": "silent", "hold_s": 1.5, "silent": true},
+        {"label": "back", "hold_s": 2.5, "rate": 400, "q": q(0.2)},
+    ]);
+    let steps = play_script(&run, steps, "10.5", 90, &["--best-effort"]);
+    stop(&mut run);
+    let logs = run.logs();
+    settles(&steps, &["far", "back"], &["silent"], &logs);
+    let l = levels(tail(step(&steps, "close")), "/clearance/status");
+    assert!(
+        !l.is_empty() && l.iter().all(|&l| l == 1),
+        "close: {l:?}\n{logs}"
+    );
+    let axis = floats(step(&steps, "far"), "/clearance/axis_distance");
+    assert!(axis.len() > 100, "far: {} decisions", axis.len());
+}
+
+#[test]
+fn a_stale_dynamic_transform_invalidates_the_base_and_recovers() {
+    python_ready();
+    if !inside_private_netns("a_stale_dynamic_transform_invalidates_the_base_and_recovers") {
+        return;
+    }
+    // Robot 2's base only on /tf (a tracker or a mobile base, not latched), every tenth joint
+    // message (40 Hz); older than tf_max_age_ms, the base is invalid: never SAFE.
+    let mut run = Run::new("").unwrap();
+    std::fs::write(
+        &run.config,
+        ros2_pipeline(&run, "tf_max_age_ms = 300", false),
+    )
+    .unwrap();
+    run.start_supervisor().unwrap();
+    let steps = serde_json::json!([
+        {"label": "warmup", "hold_s": 3.0, "rate": 400, "q": q(0.2)},
+        {"label": "tf live", "hold_s": 1.5, "rate": 400, "q": q(0.2)},
+        {"label": "tf stale", "hold_s": 1.5, "rate": 400, "q": q(0.2), "tf_silent": true},
+        {"label": "tf again", "hold_s": 2.5, "rate": 400, "q": q(0.2)},
+    ]);
+    let steps = play_script(&run, steps, "9", 90, &["--dynamic-tf"]);
+    stop(&mut run);
+    let logs = run.logs();
+    settles(&steps, &["tf live", "tf again"], &["tf stale"], &logs);
+    // One line for the ageing transform, not one per sample (its age is no part of the key).
+    let stale = count(&logs, "robot 2's base: the transform of");
+    assert!((1..=2).contains(&stale), "stale tf: {stale}\n{logs}");
 }

@@ -501,8 +501,8 @@ impl Ros2Source {
                 true
             }
             Err(e) => {
-                // Keyed by its reason: a base that fails otherwise is a new problem.
-                let key = format!("base: {e}");
+                // Keyed by its reason (not its age): a base that fails otherwise is a new problem.
+                let key = format!("base: {}", e.key());
                 self.problems
                     .clear(|k| k.starts_with("base: ") && k != key.as_str());
                 self.problems.raise(key, || {

@@ -28,6 +28,19 @@ pub enum TfError {
     Loop(String),
 }
 
+impl TfError {
+    /// What the error is about, without its changing figures (a stale edge's age): the key of
+    /// its one log line, so that an ageing transform is one problem, not one per sample.
+    pub fn key(&self) -> String {
+        match self {
+            TfError::UnknownFrame(x) => format!("unknown frame {x}"),
+            TfError::NotConnected(a, b) => format!("not connected {a} {b}"),
+            TfError::Stale(x, _) => format!("stale {x}"),
+            TfError::Loop(x) => format!("loop {x}"),
+        }
+    }
+}
+
 impl std::fmt::Display for TfError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
