@@ -2,10 +2,12 @@
 //! per-hop and end-to-end latency percentiles (from the supervisor's HDR histograms over the payload
 //! stamps), CPU use and resident memory per process (from /proc, start vs end), samples sent and
 //! received, and in the same run the compute floor and the IPC floor. Writes JSON and prints a
-//! table. `scripts/bench-latency --seconds N --json FILE` builds and runs it.
+//! table. `scripts/bench-latency --seconds N --json FILE` builds and runs it. With a pipeline file
+//! on the ros2 backend (config/bench-ros2.toml) it measures the ROS 2 input instead ([`ros2`]).
 
 mod floors;
 mod procstat;
+mod ros2;
 mod stalls;
 
 use std::path::{Path, PathBuf};
@@ -118,6 +120,10 @@ struct RunFigures {
     pipeline_false_faults_per_hour: f64,
     /// The stall probe's figures per CPU (empty with --no-stall-probe).
     machine_stalls: Vec<stalls::StallFigures>,
+    /// With the ros2 backend: the raw DDS one-way latency of the same JointState messages to a
+    /// second reader placed like acquire (the end-to-end figure is then header stamp -> decision).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ros2_raw_dds: Option<ros2::RawDds>,
     /// Alert samples per state and FAULT entries by reason (from the supervisor's summary).
     alert_states: Value,
     /// End-to-end p99 over the raw iceoryx2 hop's p99 of the same invocation.
@@ -146,6 +152,11 @@ struct Medians {
     false_faults_per_hour: f64,
     pipeline_false_faults_per_hour: f64,
     samples_lost: u64,
+    /// With the ros2 backend: the medians of the runs' raw DDS one-way p50 and p99.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ros2_raw_dds_p50_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ros2_raw_dds_p99_us: Option<f64>,
 }
 
 /// One build's median figures over another's (`--against`).
@@ -189,6 +200,12 @@ fn main() -> Result<()> {
         Some(Cmd::IpcPub { seconds }) => return floors::ipc_publish(&iso, seconds, 1000.0),
         Some(Cmd::IpcSub { timeout_s }) => return floors::ipc_subscribe(&iso, timeout_s),
         None => {}
+    }
+    // DDS only inside a private network namespace: the harness re-runs itself there.
+    if ros2::is_ros2(&args.config) {
+        if let Some(status) = ros2::in_private_netns()? {
+            std::process::exit(status.code().unwrap_or(1));
+        }
     }
     let run_prefix = format!("bench{}_", std::process::id());
     let run_root = std::env::temp_dir().join(format!("clearance-{run_prefix}"));
@@ -366,6 +383,14 @@ fn medians_of(runs: &[&RunFigures], with: Vec<String>, build: Option<PathBuf>) -
         false_faults_per_hour: of(&|r| r.false_faults_per_hour),
         pipeline_false_faults_per_hour: of(&|r| r.pipeline_false_faults_per_hour),
         samples_lost: runs.iter().map(|r| r.samples_lost).sum(),
+        ros2_raw_dds_p50_us: runs
+            .iter()
+            .any(|r| r.ros2_raw_dds.is_some())
+            .then(|| of(&|r| r.ros2_raw_dds.as_ref().map_or(f64::NAN, |d| d.p50_us))),
+        ros2_raw_dds_p99_us: runs
+            .iter()
+            .any(|r| r.ros2_raw_dds.is_some())
+            .then(|| of(&|r| r.ros2_raw_dds.as_ref().map_or(f64::NAN, |d| d.p99_us))),
     }
 }
 
@@ -427,6 +452,28 @@ fn run_pipeline(
         .spawn()
         .with_context(|| format!("start {}", supervisor.display()))?;
     let sup_pid = sup.id();
+    // The ROS 2 publisher and the raw DDS reader (placed like acquire), from the same build.
+    let peers = if ros2::is_ros2(&base_config) {
+        let (acquire_rt, _) = first_hop_placement(&base_config)?;
+        // Real-time like ros2_control's loop (a publisher at normal priority stalls past the
+        // staleness limit under load: docs/ros2.md), above infer's 40 on CPU 0.
+        let play_rt = Realtime {
+            cpus: vec![0],
+            fifo_priority: Some(45),
+            ..Default::default()
+        };
+        let dir = build.map_or(bin_dir.to_path_buf(), |d| d.join("target/release"));
+        Some(ros2::Peers::start(
+            &dir,
+            root,
+            args.seconds,
+            &acquire_rt,
+            &play_rt,
+            place,
+        )?)
+    } else {
+        None
+    };
     let t0 = Instant::now();
     // Start readings after a warm-up, end readings shortly before the run ends.
     let warmup = Duration::from_secs_f64((args.seconds * 0.1).clamp(1.0, 5.0));
@@ -438,6 +485,7 @@ fn run_pipeline(
     let end_readings = read_children(sup_pid);
     let dt = start_at.elapsed().as_secs_f64();
     let status = sup.wait()?;
+    let ros2_raw_dds = peers.map(ros2::Peers::finish).transpose()?;
     let (machine_stalls, stall_list) = probe.map(|p| p.finish()).unwrap_or_default();
     if !status.success() {
         bail!("the supervisor exited with {status}");
@@ -520,6 +568,7 @@ fn run_pipeline(
         faults,
         faults_explained_by_machine_stalls,
         machine_stalls,
+        ros2_raw_dds,
         alert_states: alert.map(|a| a["alerts"].clone()).unwrap_or(Value::Null),
         end_to_end_p99_over_raw_hop_p99: e2e_p99 / ipc_floor.p99_us,
         neural_p99_over_end_to_end_p99: neural.as_ref().map_or(f64::NAN, |l| l.p99_us) / e2e_p99,
@@ -691,6 +740,12 @@ fn print_table(f: &Figures) {
             r.end_to_end_p99_over_raw_hop_p99,
             r.neural_p99_over_end_to_end_p99
         );
+        if let Some(d) = &r.ros2_raw_dds {
+            println!(
+                "ROS 2: end to end is the JointState header stamp -> the alert's decision; raw DDS one-way (stamp -> arrival at a reader placed like acquire, same messages): p50 {:.1} / p99 {:.1} / p99.9 {:.1} / max {:.1} µs over {}",
+                d.p50_us, d.p99_us, d.p999_us, d.max_us, d.count
+            );
+        }
         if !r.machine_stalls.is_empty() {
             let stalls: Vec<String> = r
                 .machine_stalls
@@ -756,6 +811,12 @@ fn print_table(f: &Figures) {
             m.pipeline_false_faults_per_hour,
             m.samples_lost
         );
+        if let (Some(p50), Some(p99)) = (m.ros2_raw_dds_p50_us, m.ros2_raw_dds_p99_us) {
+            println!(
+                "  ROS 2: JointState stamp -> decision p50 {:.1} / p99 {:.1} µs beside raw DDS one-way p50 {p50:.1} / p99 {p99:.1} µs",
+                m.end_to_end_p50_us, m.end_to_end_p99_us
+            );
+        }
     }
     if let Some(r) = &f.this_over_against {
         println!(

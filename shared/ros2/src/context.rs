@@ -148,6 +148,18 @@ impl Context {
             .map_err(|e| dds_error(ros_name, "create writer", e))
     }
 
+    /// The number of readers of `ros_name` discovered so far (other participants').
+    pub fn readers_of(&self, ros_name: &str) -> usize {
+        let Ok(name) = dds_topic_name(ros_name) else {
+            return 0;
+        };
+        self.participant
+            .discovered_readers()
+            .iter()
+            .filter(|r| r.subscription_topic_data.topic_name == name)
+            .count()
+    }
+
     /// The number of writers of `ros_name` discovered so far (other participants' and ours).
     pub fn writers_of(&self, ros_name: &str) -> usize {
         let Ok(name) = dds_topic_name(ros_name) else {
