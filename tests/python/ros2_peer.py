@@ -196,12 +196,17 @@ class MarkerArray(IdlStruct, typename="visualization_msgs::msg::dds_::MarkerArra
 
 XCDR1 = Policy.DataRepresentation(use_cdrv0_representation=True)
 # rclcpp's default profile (ros2_kortex's joint_state_broadcaster, clearance-ros2's writers).
-RELIABLE = Qos(
-    Policy.Reliability.Reliable(duration(milliseconds=100)),
-    Policy.Durability.Volatile,
-    Policy.History.KeepLast(10),
-    XCDR1,
-)
+def reliable(depth):
+    """rclcpp's default profile with a history of `depth`."""
+    return Qos(
+        Policy.Reliability.Reliable(duration(milliseconds=100)),
+        Policy.Durability.Volatile,
+        Policy.History.KeepLast(depth),
+        XCDR1,
+    )
+
+
+RELIABLE = reliable(10)
 # The sensor-data profile (a best-effort JointState publisher).
 BEST_EFFORT = Qos(
     Policy.Reliability.BestEffort,
@@ -453,6 +458,7 @@ def main():
     ap.add_argument("--wait-readers", type=int, default=1)
     ap.add_argument("--domain", type=int, default=None)
     ap.add_argument("--best-effort", action="store_true", help="JointState writers best effort (sensor data)")
+    ap.add_argument("--depth", type=int, default=10, help="the JointState writers' keep-last history")
     ap.add_argument("--dynamic-tf", action="store_true", help="script: the bases on /tf, not /tf_static")
     a = ap.parse_args()
 
@@ -465,7 +471,7 @@ def main():
     if a.listen_seconds > 0:
         listener = threading.Thread(target=listen, args=(dp, a.listen_seconds, stop), daemon=True)
         listener.start()
-    pub = Publisher(dp, a.topics.split(","), a.prefixes.split(","), BEST_EFFORT if a.best_effort else RELIABLE)
+    pub = Publisher(dp, a.topics.split(","), a.prefixes.split(","), BEST_EFFORT if a.best_effort else reliable(a.depth))
     latched = [] if a.dynamic_tf else [pub.tf_static]
     for w in list(pub.writers.values()) + latched:
         if not wait_for_readers(w, a.wait_readers, timeout=60.0):

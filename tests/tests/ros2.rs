@@ -101,6 +101,9 @@ fn by_step(out: &Path) -> Vec<(String, Vec<Value>)> {
         let v: Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{line}: {e}"));
         if v["event"] == "step" {
             steps.push((v["label"].as_str().unwrap().to_owned(), Vec::new()));
+        } else if v["event"] == "script done" {
+            // What is read after the script (the silence at its end) is no step's.
+            steps.push(("after".into(), Vec::new()));
         } else {
             steps.last_mut().unwrap().1.push(v);
         }
@@ -394,11 +397,13 @@ fn bad_ros2_input_is_never_safe_is_logged_once_and_recovers() {
         {"label": "lengths", "hold_s": 1.0, "rate": 400, "q": tagged(good_q.clone()), "velocity": [0.0, 0.0, 0.0]},
         good("good 6"),
         {"label": "two writers", "hold_s": 1.0, "rate": 400, "q": good_q, "two_writers": true},
-        {"label": "good 7", "hold_s": 2.0, "rate": 400, "q": good_q},
+        // The window of the two writers (300 ms), then the FAULT hold (200 samples): a loaded
+        // machine needs more than a second for both.
+        {"label": "good 7", "hold_s": 3.0, "rate": 400, "q": good_q},
         {"label": "silent", "hold_s": 1.5, "silent": true},
         {"label": "good 8", "hold_s": 2.0, "rate": 400, "q": good_q},
     ]);
-    let steps = play_script(&run, steps, "26", 120, &[]);
+    let steps = play_script(&run, steps, "27", 120, &[]);
     stop(&mut run);
     let logs = run.logs();
 
@@ -513,10 +518,11 @@ fn a_scenario_played_over_ros2_gives_the_mock_backends_alert_log() {
 
     // The same samples as JointState from the Cyclone DDS peer (1 kHz, stamped when sent).
     let mut ros = Run::new("").unwrap();
-    // Idle samples only after a long stall of the peer, so that each message is one sample.
+    // Idle samples only after a long stall of the peer, and histories deep enough on both ends
+    // that a stalled acquire on a loaded machine loses no message: each message is one sample.
     std::fs::write(
         &ros.config,
-        ros2_pipeline(&ros, "idle_publish_ms = 200", true),
+        ros2_pipeline(&ros, "idle_publish_ms = 200\ndepth = 1000", true),
     )
     .unwrap();
     ros.start_supervisor().unwrap();
@@ -530,6 +536,8 @@ fn a_scenario_played_over_ros2_gives_the_mock_backends_alert_log() {
             "1000",
             "--base2",
             BASE2,
+            "--depth",
+            "1000",
         ],
         &out,
     );

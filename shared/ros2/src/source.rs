@@ -474,7 +474,9 @@ impl Ros2Source {
                             .any(|t| t.arms.contains(&i) && k.starts_with(&format!("{}: ", t.name)))
                 }) =>
                 {
-                    self.problems.raise(format!("{label}: silent"), || {
+                    // Its own key: "none yet" at start-up recovering must not make a later
+                    // silence a repeat (counted, not logged) within the quiet time.
+                    self.problems.raise(format!("{label}: no reading"), || {
                         format!(
                             "{label}: no usable JointState with its joints {:?} (none yet, or the last was refused)",
                             self.names[i]
