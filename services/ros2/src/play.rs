@@ -15,11 +15,11 @@
 //!
 //! Exit codes: 0 done or stopped by SIGINT/SIGTERM, 1 error.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context as _, Result};
-use clap::{Parser, Subcommand};
+use clap::{Args as ClapArgs, Parser, Subcommand};
 use clearance_kinematics::BasePose;
 use clearance_messages::{monotonic_ns, ArmState, JOINTS};
 use clearance_ros2::msg::{
@@ -44,29 +44,7 @@ struct Args {
 #[derive(Subcommand)]
 enum Cmd {
     /// Publish the scenario as JointState at its rate, the bases on /tf_static.
-    Play {
-        /// The mock scenario (config/scenarios/*.toml).
-        #[arg(long, default_value = "config/scenarios/approach.toml")]
-        scenario: PathBuf,
-        /// Messages per second (default: the scenario's rate).
-        #[arg(long)]
-        rate: Option<f64>,
-        /// Stop after this many seconds (0: after the scenario, or never with --repeat).
-        #[arg(long, default_value_t = 0.0)]
-        seconds: f64,
-        /// From the start again after the scenario's end.
-        #[arg(long)]
-        repeat: bool,
-        /// Best-effort writer (the sensor-data profile) instead of reliable.
-        #[arg(long)]
-        best_effort: bool,
-        /// Wait until this many JointState readers are discovered before the first message (at
-        /// most --wait-s; 0: do not wait).
-        #[arg(long, default_value_t = 1)]
-        wait_readers: usize,
-        #[arg(long, default_value_t = 60.0)]
-        wait_s: f64,
-    },
+    Play(PlayArgs),
     /// Read /joint_states and write the one-way latency (header stamp to arrival) as JSON.
     Listen {
         #[arg(long)]
@@ -76,6 +54,31 @@ enum Cmd {
         #[arg(long)]
         best_effort: bool,
     },
+}
+
+#[derive(ClapArgs)]
+struct PlayArgs {
+    /// The mock scenario (config/scenarios/*.toml).
+    #[arg(long, default_value = "config/scenarios/approach.toml")]
+    scenario: PathBuf,
+    /// Messages per second (default: the scenario's rate).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Stop after this many seconds (0: after the scenario, or never with --repeat).
+    #[arg(long, default_value_t = 0.0)]
+    seconds: f64,
+    /// From the start again after the scenario's end.
+    #[arg(long)]
+    repeat: bool,
+    /// Best-effort writer (the sensor-data profile) instead of reliable.
+    #[arg(long)]
+    best_effort: bool,
+    /// Wait until this many JointState readers are discovered before the first message (at
+    /// most --wait-s; 0: do not wait).
+    #[arg(long, default_value_t = 1)]
+    wait_readers: usize,
+    #[arg(long, default_value_t = 60.0)]
+    wait_s: f64,
 }
 
 const TOPIC: &str = "/joint_states";
@@ -120,17 +123,18 @@ fn transform(child: &str, pose: &BasePose) -> TransformStamped {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn play(
-    scenario: &PathBuf,
-    rate: Option<f64>,
-    seconds: f64,
-    repeat: bool,
-    best_effort: bool,
-    wait_readers: usize,
-    wait_s: f64,
-    shutdown: &Shutdown,
-) -> Result<()> {
+fn play(a: &PlayArgs, shutdown: &Shutdown) -> Result<()> {
+    let PlayArgs {
+        scenario,
+        rate,
+        seconds,
+        repeat,
+        best_effort,
+        wait_readers,
+        wait_s,
+    } = a;
+    let (seconds, repeat, best_effort, wait_readers, wait_s) =
+        (*seconds, *repeat, *best_effort, *wait_readers, *wait_s);
     let sc = Scenario::load(scenario).with_context(|| format!("{}", scenario.display()))?;
     let rate = rate.unwrap_or(sc.rate_hz);
     anyhow::ensure!(
@@ -213,7 +217,7 @@ fn play(
     Ok(())
 }
 
-fn listen(seconds: f64, json: &PathBuf, best_effort: bool, shutdown: &Shutdown) -> Result<()> {
+fn listen(seconds: f64, json: &Path, best_effort: bool, shutdown: &Shutdown) -> Result<()> {
     let ctx = Context::from_env()?;
     let qos = if best_effort {
         Qos::BestEffort { depth: 10 }
@@ -264,24 +268,7 @@ fn main() {
     let run = || -> Result<()> {
         let shutdown = Shutdown::on_signals()?;
         match &args.cmd {
-            Cmd::Play {
-                scenario,
-                rate,
-                seconds,
-                repeat,
-                best_effort,
-                wait_readers,
-                wait_s,
-            } => play(
-                scenario,
-                *rate,
-                *seconds,
-                *repeat,
-                *best_effort,
-                *wait_readers,
-                *wait_s,
-                &shutdown,
-            ),
+            Cmd::Play(a) => play(a, &shutdown),
             Cmd::Listen {
                 seconds,
                 json,
