@@ -692,3 +692,94 @@ fn a_stale_dynamic_transform_invalidates_the_base_and_recovers() {
     let stale = count(&logs, "robot 2's base: the transform of");
     assert!((1..=2).contains(&stale), "stale tf: {stale}\n{logs}");
 }
+
+#[test]
+fn robot_2s_base_from_the_ndi_tracker_with_ros2_joints() {
+    python_ready();
+    if !inside_private_netns("robot_2s_base_from_the_ndi_tracker_with_ros2_joints") {
+        return;
+    }
+    // The joints from ROS 2, robot 2's base from a (simulated) NDI Vega on loopback: robot 1's
+    // marker at the tracker's origin, robot 2's 1.2 m along x turned 180 deg about z (the
+    // script's geometry); the peer's tf is not read (base = "ndi" subscribes no tf). The
+    // tracker falls silent for 2 s in the middle: the base goes stale, FAULT, then recovers.
+    let mut run = Run::new("").unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let control = run.dir.join("sim-ndi.sock");
+    let source = format!(
+        r#"base = "ndi"
+
+[ros2_source.tracker]
+mode = "capi"
+host = "127.0.0.1"
+port = {port}
+poll_hz = 60
+timeout_ms = 100
+max_age_ms = 300
+reconnect_backoff_ms = 100
+calibration = [
+    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
+    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
+]"#
+    );
+    let mut config = ros2_pipeline(&run, &source, false);
+    config.push_str(&format!(
+        r#"
+[[supervisor.stages]]
+name = "sim-ndi"
+binary = "clearance-sim-ndi"
+args = ["--port", "{port}", "--control", "{}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,1200,0,-1500"]
+"#,
+        control.display()
+    ));
+    std::fs::write(&run.config, config).unwrap();
+    run.start_supervisor().unwrap();
+    let steps = serde_json::json!([
+        {"label": "warmup", "hold_s": 3.0, "rate": 400, "q": q(0.2)},
+        {"label": "far", "hold_s": 1.5, "rate": 400, "q": q(0.2)},
+        {"label": "close", "hold_s": 1.5, "rate": 400, "q": q(0.65)},
+        {"label": "tracker silent", "hold_s": 2.0, "rate": 400, "q": q(0.2)},
+        {"label": "back", "hold_s": 3.0, "rate": 400, "q": q(0.2)},
+    ]);
+    // The tracker's silence starts with its step (the peer says when a step begins).
+    let out = run.dir.join("peer.jsonl");
+    let silencer = std::thread::spawn(move || {
+        let end = std::time::Instant::now() + Duration::from_secs(60);
+        while std::time::Instant::now() < end {
+            let text = std::fs::read_to_string(&out).unwrap_or_default();
+            if text.contains("\"label\": \"tracker silent\"")
+                || text.contains("\"label\":\"tracker silent\"")
+            {
+                return clearance_hardware::sim_control::send_command(&control, "silence 2000")
+                    .map_err(|e| e.to_string());
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Err("the peer never began the step \"tracker silent\"".to_owned())
+    });
+    // --dynamic-tf: the peer's bases on /tf, which nobody reads here (it would wait for a reader
+    // of /tf_static).
+    let steps = play_script(&run, steps, "11", 90, &["--dynamic-tf"]);
+    let answer = silencer.join().unwrap();
+    stop(&mut run);
+    let logs = run.logs();
+    assert_eq!(
+        answer.as_deref(),
+        Ok("ok"),
+        "the simulator's control socket\n{logs}"
+    );
+    settles(&steps, &["far", "back"], &["tracker silent"], &logs);
+    let l = levels(tail(step(&steps, "close")), "/clearance/status");
+    assert!(
+        !l.is_empty() && l.iter().all(|&l| l == 1),
+        "close: WARNING with the tracker's base: {l:?}\n{logs}"
+    );
+    assert!(
+        logs.contains("robot 2's base: newest tracker frame is"),
+        "the stale base said in words:\n{logs}"
+    );
+}

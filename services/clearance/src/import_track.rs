@@ -6,7 +6,7 @@
 use crate::track_import::import;
 use anyhow::{anyhow, Context, Result};
 use clap::Args as ClapArgs;
-use clearance_hardware::kortex::source::TrackerConfig;
+use clearance_hardware::ndi::tracked_base::TrackerConfig;
 use std::path::PathBuf;
 
 #[derive(ClapArgs, Debug)]

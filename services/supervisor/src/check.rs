@@ -232,6 +232,9 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
                 .map_err(|e| doc.invalid("kortex", kortex_error(e)))?;
         }
     }
+    if cfg.backend == Backend::Ros2 {
+        ros2_tracker(doc)?;
+    }
     if let (Backend::Mock, Some(scenario), false) = (cfg.backend, &cfg.scenario, overridden) {
         let path = doc.resolve(scenario);
         if path.is_file() {
@@ -242,16 +245,39 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
     Ok(())
 }
 
+/// `[ros2_source] base = "ndi"`: its `tracker` table read and checked as the source will (the
+/// `[kortex.tracker]` schema, shared/hardware's).
+fn ros2_tracker(doc: &Document) -> Result<(), ConfigError> {
+    use clearance_config::stages::ros2::{BaseSource, Ros2SourceConfig};
+    use clearance_hardware::ndi::tracked_base::TrackerConfig;
+    let Ok(cfg) = doc.table::<Ros2SourceConfig>("ros2_source") else {
+        return Ok(()); // reported by the table's own check
+    };
+    let (BaseSource::Ndi, Some(table)) = (cfg.base, cfg.tracker) else {
+        return Ok(());
+    };
+    let tracker: TrackerConfig = table.try_into().map_err(|e: toml::de::Error| {
+        doc.invalid(
+            "ros2_source",
+            Invalid::new("tracker", e.message().to_owned()),
+        )
+    })?;
+    tracker.check().map_err(|e| {
+        doc.invalid(
+            "ros2_source",
+            Invalid::new(format!("tracker.{}", e.key()), e.to_string()),
+        )
+    })
+}
+
 /// A `[kortex]` setup error as the key it names.
 fn kortex_error(e: clearance_hardware::kortex::source::KortexSetupError) -> Invalid {
     use clearance_hardware::kortex::source::KortexSetupError as K;
     let key = match &e {
-        K::ArmCount(_) => "arm",
-        K::Rate(_) => "rate_hz",
-        K::Calibrations(_) | K::BadCalibration(_) => "tracker.calibration",
-        K::NoFixedBase => "tracker.base2",
-        K::Rom { .. } => "tracker.roms",
-        K::ArmMaxAge { .. } => "arm_max_age_ms",
+        K::ArmCount(_) => "arm".to_owned(),
+        K::Rate(_) => "rate_hz".to_owned(),
+        K::Tracker(t) => format!("tracker.{}", t.key()),
+        K::ArmMaxAge { .. } => "arm_max_age_ms".to_owned(),
     };
     Invalid::new(key, e.to_string())
 }
@@ -278,6 +304,27 @@ mod tests {
         assert!(mesh_rule(&doc(on)).is_none());
         assert!(mesh_rule(&doc("[alert]\nwarn_mesh_m = 0\n")).is_none());
         assert!(mesh_rule(&doc("[alert]\nwarn_axis_m = 0.2\n")).is_none());
+    }
+
+    #[test]
+    fn an_ndi_base_of_the_ros2_backend_is_checked_as_the_kortex_tracker() {
+        let doc = |t: &str| Document::parse(Path::new("p.toml"), t).unwrap();
+        let head = "[acquire]\nbackend = \"ros2\"\n[ros2_source]\nbase = \"ndi\"\n";
+        let one = format!(
+            "{head}[ros2_source.tracker]\ncalibration = [{{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }}]\n"
+        );
+        let e = ros2_tracker(&doc(&one)).expect_err("one calibration of two");
+        assert!(
+            e.to_string().contains("tracker.calibration") && e.to_string().contains("found 1"),
+            "{e}"
+        );
+        let typo = format!("{head}[ros2_source.tracker]\nhots = \"127.0.0.1\"\n");
+        let e = ros2_tracker(&doc(&typo)).expect_err("an unknown key");
+        assert!(e.to_string().contains("hots"), "{e}");
+        let two = format!(
+            "{head}[ros2_source.tracker]\ncalibration = [{{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }}, {{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }}]\n"
+        );
+        ros2_tracker(&doc(&two)).unwrap();
     }
 
     #[test]

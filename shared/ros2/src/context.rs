@@ -25,6 +25,8 @@ pub enum Ros2Error {
     },
     #[error("ROS 2 topic name {0:?}: must start with '/' and contain no spaces")]
     TopicName(String),
+    #[error("[ros2_source.tracker] {0}")]
+    Tracker(String),
 }
 
 /// The domain of `ROS_DOMAIN_ID` (unset or empty: 0, as in ROS 2).

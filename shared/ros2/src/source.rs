@@ -22,17 +22,23 @@
 
 use crate::context::{Context, Qos, Reader, Ros2Error};
 use crate::msg::{JointState, TfMessage, TransformStamped};
-use crate::tf::TfTree;
+use crate::tf::{TfError, TfTree};
 use crate::time::{date, realtime_ns, Dated};
 use clearance_config::stages::ros2::{BaseSource, Reliability, Ros2SourceConfig, StampSource};
+use clearance_hardware::base_pose::BaseInvalid;
 use clearance_hardware::kortex::source::{compose_arms, Sourced};
 use clearance_hardware::kortex::{ArmReading, ReadingSource};
+use clearance_hardware::ndi::tracked_base::{TrackedBase, TrackerConfig};
 use clearance_kinematics::BasePose;
+use clearance_messages::arm_state::source_error::Device;
 use clearance_messages::limits::check_limits;
 use clearance_messages::{monotonic_ns, reason, ArmState, RigidTransform, SourceKind, JOINTS};
 use rustdds::mio1::{Events, Interest, Poll, Token};
 use rustdds::GUID;
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::Duration;
 
 /// One JointState topic and the arms it may carry.
@@ -115,6 +121,9 @@ pub struct Ros2Source {
     tf: Option<[Reader<TfMessage>; 2]>,
     tree: TfTree,
     fixed_base: Option<BasePose>,
+    /// base = "ndi": the tracker thread's pose, stopped and joined on drop.
+    tracked: Option<(TrackedBase, Option<JoinHandle<()>>)>,
+    stop: Arc<AtomicBool>,
     base_t_ns: u64,
     poll: Poll,
     events: Events,
@@ -127,6 +136,30 @@ pub struct Ros2Source {
 }
 
 const TF_TOKEN: usize = 100;
+
+/// Why a sample has no base pose: the tf tree's answer or the tracker's.
+enum BaseProblem {
+    Tf(TfError),
+    Tracker(BaseInvalid),
+}
+
+impl BaseProblem {
+    /// The key of its one log line (without changing figures such as an age).
+    fn key(&self) -> String {
+        match self {
+            BaseProblem::Tf(e) => e.key(),
+            BaseProblem::Tracker(BaseInvalid::Stale { .. }) => "tracker stale".into(),
+            BaseProblem::Tracker(e) => format!("tracker {e}"),
+        }
+    }
+
+    fn words(&self, base_frames: &[String]) -> String {
+        match self {
+            BaseProblem::Tf(e) => format!("{e} (base_frames {base_frames:?})"),
+            BaseProblem::Tracker(e) => format!("{e} (NDI tracker)"),
+        }
+    }
+}
 
 fn dds_io(topic: &str, e: std::io::Error) -> Ros2Error {
     Ros2Error::Dds {
@@ -164,6 +197,8 @@ impl Ros2Source {
                 fresh: false,
             });
         }
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut tracked = None;
         let (tf, fixed_base) = match cfg.base {
             BaseSource::Tf => {
                 // /tf as ROS 2 publishes it (reliable, volatile, depth 100), /tf_static latched.
@@ -182,6 +217,16 @@ impl Ros2Source {
                 let [r, p, yaw] = b.rpy;
                 (None, Some(BasePose::from_xyz_rpy(x, y, z, r, p, yaw)))
             }
+            BaseSource::Ndi => {
+                let table = cfg.tracker.clone().unwrap_or_default();
+                let tracker: TrackerConfig = table
+                    .try_into()
+                    .map_err(|e: toml::de::Error| Ros2Error::Tracker(e.message().to_owned()))?;
+                let started = TrackedBase::start(&tracker, stop.clone())
+                    .map_err(|e| Ros2Error::Tracker(e.to_string()))?;
+                tracked = Some(started);
+                (None, None)
+            }
         };
         tracing::info!(
             domain_id = ctx.domain_id(),
@@ -196,6 +241,8 @@ impl Ros2Source {
             tf,
             tree: TfTree::default(),
             fixed_base,
+            tracked,
+            stop,
             base_t_ns: 0,
             poll,
             events: Events::with_capacity(16),
@@ -486,14 +533,21 @@ impl Ros2Source {
                 _ => {}
             }
         }
-        let base = match (&self.fixed_base, &self.tf) {
+        let base = match (&self.fixed_base, &self.tracked) {
             (Some(p), _) => Ok(*p),
-            _ => {
+            (None, Some((tracked, _))) => {
+                let (pose, t) = tracked.at(now_ns);
+                self.base_t_ns = t;
+                s.source_errors = tracked.error_bits() << (8 * Device::Tracker as u32);
+                pose.map_err(BaseProblem::Tracker)
+            }
+            (None, None) => {
                 let [a, b] = [&self.cfg.base_frames[0], &self.cfg.base_frames[1]];
                 let max = (self.cfg.tf_max_age_ms * 1e6) as u64;
                 self.tree
                     .lookup(a, b, now_ns, max)
                     .map(|iso| BasePose::from_isometry(&iso))
+                    .map_err(BaseProblem::Tf)
             }
         };
         let present = match base {
@@ -508,16 +562,13 @@ impl Ros2Source {
                 self.problems
                     .clear(|k| k.starts_with("base: ") && k != key.as_str());
                 self.problems.raise(key, || {
-                    format!(
-                        "robot 2's base: {e} (base_frames {:?})",
-                        self.cfg.base_frames
-                    )
+                    format!("robot 2's base: {}", e.words(&self.cfg.base_frames))
                 });
                 false
             }
         };
         s.t_source_ns = arms.t_receive_ns[0];
-        if arms.fault || !present {
+        if arms.fault || !present || s.source_errors != 0 {
             s.reason |= reason::SOURCE_FAULT;
         }
         s.validate(present);
@@ -528,5 +579,15 @@ impl Ros2Source {
                 t_data_ns: arms.t_data_ns,
             },
         )
+    }
+}
+
+impl Drop for Ros2Source {
+    /// Stops the tracker thread (base = "ndi") and waits for it.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some((_, Some(thread))) = self.tracked.take() {
+            let _ = thread.join();
+        }
     }
 }

@@ -14,10 +14,12 @@
 //! future_tolerance_ms = 5          # a header stamp later than now by more is refused
 //! idle_publish_ms = 5              # while no JointState arrives, publish the held (ageing) data this often
 //! publisher_window_ms = 1000       # two writers of one arm within this window: that arm is refused
-//! base = "tf"                      # robot 2's base from "tf" (/tf, /tf_static) or "fixed" (base2)
+//! base = "tf"                      # robot 2's base from "tf" (/tf, /tf_static), "fixed" (base2)
+//!                                  # or "ndi" (the tracker: [ros2_source.tracker], as [kortex.tracker])
 //! base_frames = ["arm_1_base_link", "arm_2_base_link"]
 //! tf_max_age_ms = 500              # a dynamic (/tf) transform on the path older than this is invalid
 //! base2 = { xyz = [0.9, 0, 0], rpy = [0, 0, 3.14159] }   # base = "fixed"
+//! # [ros2_source.tracker]          # base = "ndi": mode = "capi", host, port, calibration, ...
 //!
 //! [ros2]                           # the observer clearance-ros2
 //! decimation = 1                   # distances and velocity scale: every Nth decision
@@ -55,6 +57,8 @@ pub enum BaseSource {
     #[default]
     Tf,
     Fixed,
+    /// The NDI tracker (`[ros2_source.tracker]`, the schema of `[kortex.tracker]`).
+    Ndi,
 }
 
 /// Robot 2's base in robot 1's frame, measured once: position (m), roll, pitch, yaw (rad).
@@ -86,6 +90,9 @@ pub struct Ros2SourceConfig {
     pub base_frames: Vec<String>,
     pub tf_max_age_ms: f64,
     pub base2: Option<FixedBase>,
+    /// base = "ndi": the tracker, the `[kortex.tracker]` schema (shared/hardware's
+    /// `TrackerConfig`, checked there: the supervisor at load, the source at start).
+    pub tracker: Option<toml::Table>,
 }
 
 impl Default for Ros2SourceConfig {
@@ -105,6 +112,7 @@ impl Default for Ros2SourceConfig {
             base_frames: vec!["arm_1_base_link".into(), "arm_2_base_link".into()],
             tf_max_age_ms: 500.0,
             base2: None,
+            tracker: None,
         }
     }
 }
@@ -232,6 +240,14 @@ impl Ros2SourceConfig {
                 }
                 Some(_) => {}
             },
+            BaseSource::Ndi if self.tracker.is_none() => {
+                return Err(Invalid::new(
+                    "tracker",
+                    "base = \"ndi\" needs a [ros2_source.tracker] table (mode, host, port, \
+                     calibration: as [kortex.tracker])",
+                ))
+            }
+            BaseSource::Ndi => {}
         }
         Ok(())
     }
@@ -358,6 +374,11 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(fixed.check().unwrap_err().key, "base2");
+        let ndi = Ros2SourceConfig {
+            base: BaseSource::Ndi,
+            ..Default::default()
+        };
+        assert_eq!(ndi.check().unwrap_err().key, "tracker");
         let r = Ros2Config {
             decimation: 0,
             ..Default::default()

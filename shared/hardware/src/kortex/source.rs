@@ -47,16 +47,13 @@
 //! once had to be set to the limit by hand, is derived: written with another value, it is an
 //! error ([`KortexSection::with_staleness_limit`]).
 
-use crate::base_pose::{BaseInvalid, BasePoseHold, Calibration};
 use crate::kortex::{ArmClient, ArmConfig, ArmReading, ArmStats, KortexError, PermanentError};
-use crate::ndi::capi::{CapiClient, CapiError};
-use clearance_kinematics::BasePose;
+use crate::ndi::tracked_base::TrackedBase;
+/// The `[kortex.tracker]` table's schema (shared with `[ros2_source.tracker]`).
+pub use crate::ndi::tracked_base::{TrackerConfig, TrackerMode, TrackerSetupError};
 use clearance_messages::arm_state::source_error::{self, Device, Kind};
 use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
-use clearance_scenario::BaseSpec;
 use serde::Deserialize;
-use std::net::ToSocketAddrs;
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -86,75 +83,19 @@ impl Default for KortexSection {
     }
 }
 
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum TrackerMode {
-    #[default]
-    Capi,
-    Fixed,
-}
-
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(default, deny_unknown_fields)]
-pub struct TrackerConfig {
-    pub mode: TrackerMode,
-    pub host: String,
-    pub port: u16,
-    pub poll_hz: f64,
-    pub timeout_ms: u64,
-    pub max_age_ms: f64,
-    pub reconnect_backoff_ms: u64,
-    /// After a permanent error (unknown host, unsupported firmware) the reconnection backs off
-    /// from `reconnect_backoff_ms`, doubling, up to this.
-    pub permanent_backoff_max_ms: u64,
-    /// Marker-to-base calibration of robot 1 and robot 2 (H_mk^bk).
-    pub calibration: Vec<Calibration>,
-    /// Passive tool definitions (.rom) uploaded with PVWR, robot 1 then robot 2; empty = none.
-    pub roms: Vec<PathBuf>,
-    /// mode = "fixed": robot 2's base in robot 1's frame, measured once.
-    pub base2: Option<BaseSpec>,
-}
-
-impl Default for TrackerConfig {
-    fn default() -> Self {
-        TrackerConfig {
-            mode: TrackerMode::Capi,
-            host: "192.168.1.20".into(),
-            port: 8765,
-            poll_hz: 60.0,
-            timeout_ms: 100,
-            max_age_ms: 50.0,
-            reconnect_backoff_ms: 500,
-            permanent_backoff_max_ms: 5_000,
-            calibration: Vec::new(),
-            roms: Vec::new(),
-            base2: None,
-        }
-    }
-}
-
 #[derive(Debug, Error)]
 pub enum KortexSetupError {
     #[error("[kortex] needs exactly two [[kortex.arm]] tables (robot 1, robot 2), found {0}")]
     ArmCount(usize),
     #[error("[kortex] rate_hz = {0} must be in (0, 1000]")]
     Rate(f64),
-    #[error("[kortex.tracker] mode = \"capi\" needs calibration = [robot 1, robot 2], found {0}")]
-    Calibrations(usize),
-    #[error("[kortex.tracker] calibration: {0}")]
-    BadCalibration(String),
-    #[error("[kortex.tracker] mode = \"fixed\" needs base2 = {{ xyz = [..], rpy = [..] }}")]
-    NoFixedBase,
+    #[error("[kortex.tracker] {0}")]
+    Tracker(#[from] TrackerSetupError),
     #[error(
         "[kortex] arm_max_age_ms = {set}: the age limit of an arm reading is the staleness limit, \
          [alert] staleness_limit_ms = {limit}: remove the key (it is derived) or set the limit there"
     )]
     ArmMaxAge { set: f64, limit: u64 },
-    #[error("[kortex.tracker] rom {path}: {source}")]
-    Rom {
-        path: PathBuf,
-        source: std::io::Error,
-    },
 }
 
 /// The newest reading of one arm, shared by its polling thread.
@@ -165,19 +106,11 @@ struct ArmSlot {
     permanent: Option<PermanentError>,
 }
 
-enum Base {
-    Fixed(BasePose),
-    Tracked(Arc<Mutex<BasePoseHold>>),
-}
-
 /// The running backend: threads poll the arms and the tracker; [`KortexSource::sample`] combines
 /// their newest data into one ArmState.
 pub struct KortexSource {
     arms: [Arc<Mutex<ArmSlot>>; 2],
-    base: Base,
-    base_t_ns: Arc<Mutex<u64>>,
-    /// The tracker's permanent error ([`source_error::Kind`] bits; 0 = none).
-    tracker_error: Arc<Mutex<u32>>,
+    base: TrackedBase,
     arm_max_age_ns: u64,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
@@ -212,24 +145,7 @@ impl KortexSection {
         if !(self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
             return Err(KortexSetupError::Rate(self.rate_hz));
         }
-        let t = &self.tracker;
-        match t.mode {
-            TrackerMode::Fixed if t.base2.is_none() => return Err(KortexSetupError::NoFixedBase),
-            TrackerMode::Fixed => {}
-            TrackerMode::Capi => {
-                if t.calibration.len() != 2 {
-                    return Err(KortexSetupError::Calibrations(t.calibration.len()));
-                }
-                BasePoseHold::new(&t.calibration[0], &t.calibration[1], t.max_age_ms)
-                    .map_err(|e| KortexSetupError::BadCalibration(e.to_string()))?;
-                if let Some(p) = t.roms.iter().find(|p| !p.is_file()) {
-                    return Err(KortexSetupError::Rom {
-                        path: p.clone(),
-                        source: std::io::ErrorKind::NotFound.into(),
-                    });
-                }
-            }
-        }
+        self.tracker.check()?;
         Ok(())
     }
 }
@@ -246,51 +162,8 @@ impl KortexSource {
         let period = Duration::from_secs_f64(1.0 / cfg.rate_hz);
         let stop = Arc::new(AtomicBool::new(false));
         let mut threads = Vec::new();
-        let base_t_ns = Arc::new(Mutex::new(0u64));
-        let tracker_error = Arc::new(Mutex::new(0u32));
-        let base = match cfg.tracker.mode {
-            TrackerMode::Fixed => Base::Fixed(
-                cfg.tracker
-                    .base2
-                    .as_ref()
-                    .ok_or(KortexSetupError::NoFixedBase)?
-                    .pose(),
-            ),
-            TrackerMode::Capi => {
-                let t = &cfg.tracker;
-                if t.calibration.len() != 2 {
-                    return Err(KortexSetupError::Calibrations(t.calibration.len()));
-                }
-                let hold = BasePoseHold::new(&t.calibration[0], &t.calibration[1], t.max_age_ms)
-                    .map_err(|e| KortexSetupError::BadCalibration(e.to_string()))?;
-                let roms = if t.roms.is_empty() {
-                    vec![None, None]
-                } else {
-                    t.roms
-                        .iter()
-                        .map(|p| {
-                            std::fs::read(p)
-                                .map(Some)
-                                .map_err(|source| KortexSetupError::Rom {
-                                    path: p.clone(),
-                                    source,
-                                })
-                        })
-                        .collect::<Result<_, _>>()?
-                };
-                let hold = Arc::new(Mutex::new(hold));
-                let shared = TrackerShared {
-                    hold: hold.clone(),
-                    base_t_ns: base_t_ns.clone(),
-                    error: tracker_error.clone(),
-                };
-                let (s, t2) = (stop.clone(), t.clone());
-                threads.push(std::thread::spawn(move || {
-                    tracker_loop(t2, roms, shared, s)
-                }));
-                Base::Tracked(hold)
-            }
-        };
+        let (base, tracker) = TrackedBase::start(&cfg.tracker, stop.clone())?;
+        threads.extend(tracker);
         let arms = [(); 2].map(|_| Arc::new(Mutex::new(ArmSlot::default())));
         for (i, a) in cfg.arms.iter().enumerate() {
             let (slot, s, a) = (arms[i].clone(), stop.clone(), a.clone());
@@ -299,8 +172,6 @@ impl KortexSource {
         Ok(KortexSource {
             arms,
             base,
-            base_t_ns,
-            tracker_error,
             arm_max_age_ns: (cfg.arm_max_age_ms.unwrap_or(DEFAULT_ARM_MAX_AGE_MS) * 1e6) as u64,
             stop,
             threads,
@@ -322,13 +193,8 @@ impl KortexSource {
         let arms = compose_arms(&mut s, &readings, now_ns, self.arm_max_age_ns);
         let mut t = [arms.t_receive_ns[0], arms.t_receive_ns[1], 0];
         let mut fault = arms.fault;
-        let base: Result<BasePose, BaseInvalid> = match &self.base {
-            Base::Fixed(p) => Ok(*p),
-            Base::Tracked(hold) => {
-                t[2] = *self.base_t_ns.lock().expect("base lock");
-                hold.lock().expect("base lock").at(now_ns)
-            }
-        };
+        let (base, t_base) = self.base.at(now_ns);
+        t[2] = t_base;
         let present = match base {
             Ok(p) => {
                 s.base2 = RigidTransform::from(p);
@@ -362,8 +228,7 @@ impl KortexSource {
                 bits |= source_error::bit(Device::arm(i), kind_of(p));
             }
         }
-        let tracker = *self.tracker_error.lock().expect("tracker lock");
-        bits | (tracker << (8 * Device::Tracker as u32))
+        bits | (self.base.error_bits() << (8 * Device::Tracker as u32))
     }
 }
 
@@ -481,141 +346,11 @@ fn arm_loop(cfg: ArmConfig, period: Duration, slot: Arc<Mutex<ArmSlot>>, stop: A
     client.close();
 }
 
-/// What the tracker thread shares with the sampling side.
-struct TrackerShared {
-    hold: Arc<Mutex<BasePoseHold>>,
-    /// Receive time of the newest tracker frame (the first reply carrying its frame number).
-    base_t_ns: Arc<Mutex<u64>>,
-    /// Permanent error ([`Kind`] bits, 0 = none).
-    error: Arc<Mutex<u32>>,
-}
-
-/// Why a tracker session could not start, when retrying will not cure it.
-fn tracker_permanent(e: &CapiError) -> Option<Kind> {
-    match e {
-        // ERROR01: the command is unknown to this firmware (not the Combined API we speak).
-        CapiError::ErrorReply { code, .. } if code == "01" => Some(Kind::WrongFirmware),
-        _ => None,
-    }
-}
-
-fn tracker_loop(
-    cfg: TrackerConfig,
-    roms: Vec<Option<Vec<u8>>>,
-    shared: TrackerShared,
-    stop: Arc<AtomicBool>,
-) {
-    let period = Duration::from_secs_f64(1.0 / cfg.poll_hz.clamp(1.0, 1000.0));
-    let timeout = Duration::from_millis(cfg.timeout_ms);
-    let max_age_ns = (cfg.max_age_ms * 1e6) as u64;
-    let mut crc_errors = 0u64;
-    let mut failed_attempts = 0u32;
-    // The frame numbers of the newest new frame, kept across reconnections: a tracker that
-    // answers with the same frame number has measured nothing new.
-    let mut last_frames: Option<(u32, u32)> = None;
-    let mut frozen_logged = false;
-    let set_error = |bits: u32| *shared.error.lock().expect("tracker lock") = bits;
-    while !stop.load(Ordering::Relaxed) {
-        let addr = (cfg.host.as_str(), cfg.port)
-            .to_socket_addrs()
-            .ok()
-            .and_then(|mut a| a.next());
-        let session = match addr {
-            None => Err((
-                format!("cannot resolve {}:{}", cfg.host, cfg.port),
-                Some(Kind::UnknownHost),
-            )),
-            Some(a) => CapiClient::connect(a, timeout)
-                .and_then(|mut c| c.start_tracking(&roms).map(|_| c))
-                .map_err(|e| (e.to_string(), tracker_permanent(&e))),
-        };
-        let mut client = match session {
-            Ok(c) => c,
-            Err((error, permanent)) => {
-                failed_attempts = failed_attempts.saturating_add(1);
-                let mut backoff = cfg.reconnect_backoff_ms.max(1);
-                if let Some(kind) = permanent {
-                    let doubled =
-                        backoff.saturating_mul(1u64 << failed_attempts.saturating_sub(1).min(20));
-                    backoff = doubled.min(cfg.permanent_backoff_max_ms.max(backoff));
-                    let before = *shared.error.lock().expect("tracker lock");
-                    set_error(kind as u32);
-                    if before != kind as u32 {
-                        tracing::error!(host = %cfg.host, %error, retry_in_ms = backoff, "tracker refuses us permanently: {}", kind.words());
-                    }
-                } else {
-                    set_error(0);
-                }
-                if failed_attempts.is_power_of_two() {
-                    tracing::warn!(%error, attempts = failed_attempts, retry_in_ms = backoff, "tracker connect failed");
-                }
-                sleep_unless_stopped(Duration::from_millis(backoff), &stop);
-                continue;
-            }
-        };
-        failed_attempts = 0;
-        set_error(0);
-        tracing::info!(host = %cfg.host, "tracker tracking");
-        let mut last_new_ns = crate::monotonic_ns();
-        while !stop.load(Ordering::Relaxed) {
-            match client.bx() {
-                Ok(bx) if bx.tools.len() >= 2 => {
-                    let t = crate::monotonic_ns();
-                    let frames = (bx.tools[0].frame, bx.tools[1].frame);
-                    if last_frames != Some(frames) {
-                        last_frames = Some(frames);
-                        last_new_ns = t;
-                        frozen_logged = false;
-                        shared.hold.lock().expect("base lock").update(
-                            t,
-                            &bx.tools[0].pose,
-                            &bx.tools[1].pose,
-                        );
-                        *shared.base_t_ns.lock().expect("base lock") = t;
-                    } else if !frozen_logged && t.saturating_sub(last_new_ns) > max_age_ns {
-                        frozen_logged = true;
-                        tracing::warn!(
-                            frame = frames.0,
-                            "tracker frame number not advancing: the base pose is stale"
-                        );
-                    }
-                }
-                Ok(bx) => tracing::warn!(
-                    tools = bx.tools.len(),
-                    "tracker reports fewer than two tools"
-                ),
-                // A corrupt reply is dropped; the held pose goes stale if they continue.
-                Err(CapiError::Crc { .. }) => {
-                    crc_errors += 1;
-                    if crc_errors.is_power_of_two() {
-                        tracing::warn!(crc_errors, "tracker reply CRC errors");
-                    }
-                }
-                Err(e) => {
-                    tracing::warn!(error = %e, "tracker lost; reconnecting");
-                    break;
-                }
-            }
-            std::thread::sleep(period);
-        }
-    }
-}
-
-/// Sleep for `d`, waking early when `stop` is set (a long backoff must not delay the exit).
-fn sleep_unless_stopped(d: Duration, stop: &AtomicBool) {
-    let end = std::time::Instant::now() + d;
-    while !stop.load(Ordering::Relaxed) {
-        let left = end.saturating_duration_since(std::time::Instant::now());
-        if left.is_zero() {
-            return;
-        }
-        std::thread::sleep(left.min(Duration::from_millis(20)));
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::base_pose::Calibration;
+    use clearance_scenario::BaseSpec;
     use crate::kortex::sim::{Impairments, SimConfig, SimGen3, Still};
     use crate::ndi::sim::{SimBehaviour, SimNdi, SimTool};
     use crate::ndi::MarkerPose;

@@ -3,6 +3,7 @@
 pub mod capi;
 pub mod csv;
 pub mod sim;
+pub mod tracked_base;
 
 /// A tracked marker pose: rotation (unit quaternion, scalar first as NDI writes it) and
 /// translation in millimetres, the tracker's units.
