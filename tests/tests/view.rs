@@ -874,3 +874,47 @@ fn the_banner_flashes_by_priority_and_the_page_pauses_the_audio() {
         "{states:?}"
     );
 }
+
+#[test]
+fn the_page_is_served_on_an_inherited_socket_from_a_private_network_namespace() {
+    // `scripts/demo --ros2`'s way: the pipeline in a network namespace of its own (loopback
+    // only), the page's listening socket made here, in this namespace, and handed to the view
+    // (CLEARANCE_VIEW_LISTEN_FD): a socket stays in the namespace it was made in, so the page
+    // answers on this loopback. Had the view bound [view] bind itself, it would be inside, and
+    // nobody would answer the socket here (wait_for_page would time out).
+    use std::os::fd::AsRawFd;
+    let ports = Ports::new();
+    let mut run = Run::new("").unwrap();
+    std::fs::write(&run.config, pipeline(&run, &ports, true, 1000)).unwrap();
+    let listener = TcpListener::bind(ports.page).unwrap();
+    let fd = listener.as_raw_fd();
+    // Inherited by the children (Rust makes its descriptors close-on-exec).
+    // SAFETY: plain fcntl on a descriptor we own.
+    assert_eq!(unsafe { libc::fcntl(fd, libc::F_SETFD, 0) }, 0);
+    let sup = run.supervisor_command().unwrap();
+    let mut cmd = clearance_ros2::netns::command(std::path::Path::new(sup.get_program()));
+    cmd.args(sup.get_args());
+    for (k, v) in sup.get_envs() {
+        if let Some(v) = v {
+            cmd.env(k, v);
+        }
+    }
+    cmd.env("CLEARANCE_VIEW_LISTEN_FD", fd.to_string())
+        .stdout(std::fs::File::create(run.dir.join("stdout.txt")).unwrap())
+        .stderr(std::fs::File::create(run.dir.join("stderr.txt")).unwrap());
+    run.set_supervisor(
+        cmd.spawn()
+            .expect("unshare (util-linux; the tests run as root)"),
+    );
+    drop(listener); // the pipeline holds it now
+    let frame = wait_for_page(&run, ports.page);
+    assert!(frame.is_object(), "{frame}");
+    let (code, page) = http_get(ports.page, "/").unwrap();
+    assert_eq!(code, 200, "{page}");
+    finish(&mut run);
+    let logs = run.logs();
+    assert!(
+        logs.contains("the operator page on the inherited socket"),
+        "{logs}"
+    );
+}

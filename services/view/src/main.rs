@@ -28,6 +28,11 @@ struct Args {
 
 fn run(args: &Args) -> Result<()> {
     let settings = Settings::load(&args.config)?;
+    // Before any file of our own is opened (the descriptor is the launcher's).
+    let inherited = web::inherited_listener(settings.page_addr)?;
+    if inherited.is_some() {
+        tracing::info!(addr = %settings.page_addr, "the operator page on the inherited socket");
+    }
     let shutdown = Shutdown::on_signals()?;
     let iso = Isolation::load(&args.config)?;
     let node = create_node::<ipc::Service>("view", &iso.iox_config()?)?;
@@ -59,6 +64,7 @@ fn run(args: &Args) -> Result<()> {
     let mut pause_seq = 0u64;
     runtime.spawn(web::bind_and_serve(
         settings.page_addr,
+        inherited,
         frames_rx,
         settings.view.max_clients,
         control,

@@ -141,14 +141,67 @@ pub async fn bind_with_retry(addr: SocketAddr, what: &'static str) -> TcpListene
     }
 }
 
-/// Bind `addr` (retrying) and serve the page until the runtime stops.
+/// The environment variable that hands the view an open listening socket for the page (a file
+/// descriptor number) instead of binding one: how `scripts/demo --ros2` serves the page on the
+/// host's loopback while the pipeline runs in a private network namespace (a socket stays in the
+/// namespace it was made in: docs/view.md).
+pub const LISTEN_FD_ENV: &str = "CLEARANCE_VIEW_LISTEN_FD";
+
+/// The page's listening socket handed over in [`LISTEN_FD_ENV`], if any: it must be a TCP socket
+/// bound to `addr`, the configured address (anything else is an error naming both). Call it
+/// first thing in the process, before it opens files of its own.
+pub fn inherited_listener(addr: SocketAddr) -> anyhow::Result<Option<std::net::TcpListener>> {
+    match std::env::var(LISTEN_FD_ENV) {
+        Ok(text) => listener_from_fd(&text, addr).map(Some),
+        Err(_) => Ok(None),
+    }
+}
+
+/// The listening socket of descriptor `text` (a number), checked as [`inherited_listener`] says.
+/// The descriptor is owned (closed on error) from here on.
+fn listener_from_fd(text: &str, addr: SocketAddr) -> anyhow::Result<std::net::TcpListener> {
+    use std::os::fd::{FromRawFd, RawFd};
+    let fd: RawFd = text
+        .trim()
+        .parse()
+        .ok()
+        .filter(|fd| *fd > 2)
+        .ok_or_else(|| {
+            anyhow::anyhow!("{LISTEN_FD_ENV}={text:?}: not a descriptor number above 2")
+        })?;
+    // SAFETY: the launcher handed this descriptor to us for this purpose and nothing else in
+    // this process has used it yet (we are called before any file is opened); a number that is
+    // not an open TCP socket fails the checks below.
+    let listener = unsafe { std::net::TcpListener::from_raw_fd(fd) };
+    let bound = listener
+        .local_addr()
+        .map_err(|e| anyhow::anyhow!("{LISTEN_FD_ENV}={fd}: not a TCP socket ({e})"))?;
+    if bound != addr {
+        anyhow::bail!(
+            "{LISTEN_FD_ENV}={fd}: the socket is bound to {bound}, [view] bind is {addr}"
+        );
+    }
+    listener.set_nonblocking(true)?;
+    Ok(listener)
+}
+
+/// Serve the page on `inherited` when given, else bind `addr` (retrying), until the runtime
+/// stops.
 pub async fn bind_and_serve(
     addr: SocketAddr,
+    inherited: Option<std::net::TcpListener>,
     frames: Frames,
     max_clients: usize,
     control: Arc<Control>,
 ) {
-    let listener = bind_with_retry(addr, "operator page").await;
+    let listener = match inherited.map(TcpListener::from_std) {
+        Some(Ok(l)) => l,
+        Some(Err(e)) => {
+            tracing::error!(%addr, error = %e, "the inherited page socket: unusable; binding");
+            bind_with_retry(addr, "operator page").await
+        }
+        None => bind_with_retry(addr, "operator page").await,
+    };
     tracing::info!(url = %format!("http://{addr}/"), "operator page");
     serve(listener, frames, max_clients, control).await
 }
@@ -453,6 +506,37 @@ async fn websocket(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_inherited_page_socket_must_be_a_tcp_socket_bound_to_the_page_address() {
+        use std::os::fd::IntoRawFd;
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = l.local_addr().unwrap();
+        let fd = l.into_raw_fd();
+        let ok = listener_from_fd(&fd.to_string(), addr).unwrap();
+        assert_eq!(ok.local_addr().unwrap(), addr);
+        drop(ok);
+        let other = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let fd = other.into_raw_fd();
+        let e = listener_from_fd(&fd.to_string(), addr)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("bound to") && e.contains(&addr.to_string()),
+            "{e}"
+        );
+        let file = std::fs::File::open("/proc/self/status")
+            .unwrap()
+            .into_raw_fd();
+        let e = listener_from_fd(&file.to_string(), addr)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a TCP socket"), "{e}");
+        for bad in ["", "two", "1", "-4"] {
+            let e = listener_from_fd(bad, addr).unwrap_err().to_string();
+            assert!(e.contains(LISTEN_FD_ENV), "{bad:?}: {e}");
+        }
+    }
 
     #[test]
     fn heads_parse_and_partial_heads_wait() {

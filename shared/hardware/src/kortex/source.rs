@@ -350,11 +350,11 @@ fn arm_loop(cfg: ArmConfig, period: Duration, slot: Arc<Mutex<ArmSlot>>, stop: A
 mod tests {
     use super::*;
     use crate::base_pose::Calibration;
-    use clearance_scenario::BaseSpec;
     use crate::kortex::sim::{Impairments, SimConfig, SimGen3, Still};
     use crate::ndi::sim::{SimBehaviour, SimNdi, SimTool};
     use crate::ndi::MarkerPose;
     use clearance_messages::arm_state::flags;
+    use clearance_scenario::BaseSpec;
 
     const Q1: [f64; 7] = [0.0, 0.3, 0.0, -2.0, 0.0, 0.9, 1.5];
     const Q2: [f64; 7] = [0.5, -0.3, 0.2, -1.8, 0.1, 0.7, 0.0];
