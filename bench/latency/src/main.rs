@@ -62,6 +62,12 @@ struct Args {
     /// figures "this / against" are medians over the runs of each (issue 22's before/after).
     #[arg(long, value_name = "DIR", conflicts_with = "with")]
     against: Option<PathBuf>,
+    /// Compare with another pipeline file of this build (e.g. config/bench-rt-4arms.toml, four
+    /// arms): every run is done twice, with `--config` and with FILE, alternating which goes
+    /// first; the figures "FILE / --config" are medians over the runs of each (issue 24's four
+    /// arms beside two). The IPC floor and the stall probe are `--config`'s.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["with", "against"])]
+    versus: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -98,6 +104,9 @@ struct RunFigures {
     /// The checkout whose binaries ran (`--against`); absent for this build.
     #[serde(skip_serializing_if = "Option::is_none")]
     build: Option<PathBuf>,
+    /// The pipeline file of this run when it is `--versus`'s; absent for `--config`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    versus: Option<PathBuf>,
     seconds: f64,
     end_to_end: Option<LatencyReport>,
     neural: Option<LatencyReport>,
@@ -140,6 +149,8 @@ struct Medians {
     with: Vec<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     build: Option<PathBuf>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    versus: Option<PathBuf>,
     runs: usize,
     end_to_end_p50_us: f64,
     end_to_end_p99_us: f64,
@@ -180,6 +191,9 @@ struct Figures {
     /// With `--against`: this build's medians over the other build's.
     #[serde(skip_serializing_if = "Option::is_none")]
     this_over_against: Option<Ratios>,
+    /// With `--versus`: the medians of `--versus`'s file over `--config`'s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    versus_over_config: Option<Ratios>,
     false_faults_per_hour: f64,
     /// The same, less the FAULTs the machine's own stalls explain (see RunFigures).
     pipeline_false_faults_per_hour: f64,
@@ -266,25 +280,30 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
     let load = procstat::load_average_1min();
     let mut runs = Vec::new();
     for i in 0..args.runs.max(1) {
-        // A variant: the stages started beyond the config's, and the build (None: this one).
-        let mut variants: Vec<(Vec<String>, Option<&Path>)> = vec![(Vec::new(), None)];
+        // A variant: the stages started beyond the config's, the build (None: this one) and
+        // the pipeline file (None: --config).
+        type Choice<'a> = (Vec<String>, Option<&'a Path>, Option<&'a Path>);
+        let mut variants: Vec<Choice> = vec![(Vec::new(), None, None)];
         if !args.with.is_empty() {
-            variants.push((args.with.clone(), None));
+            variants.push((args.with.clone(), None, None));
         }
         if let Some(dir) = &args.against {
-            variants.push((Vec::new(), Some(dir.as_path())));
+            variants.push((Vec::new(), Some(dir.as_path()), None));
+        }
+        if let Some(file) = &args.versus {
+            variants.push((Vec::new(), None, Some(file.as_path())));
         }
         // Alternate which variant goes first, so that a drift of the machine hits both alike.
         if i % 2 == 1 {
             variants.reverse();
         }
-        for (with, build) in variants {
+        for (with, build, versus) in variants {
             eprintln!(
                 "pipeline run {}/{}: {} s at 1 kHz under the supervisor ({}){}{} ...",
                 i + 1,
                 args.runs.max(1),
                 args.seconds,
-                args.config.display(),
+                versus.unwrap_or(&args.config).display(),
                 if with.is_empty() {
                     String::new()
                 } else {
@@ -292,14 +311,19 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
                 },
                 build.map_or(String::new(), |d| format!(", the build in {}", d.display()))
             );
+            let variant = Variant {
+                build,
+                versus,
+                with: &with,
+            };
             runs.push(run_pipeline(
-                args, &bin_dir, build, root, &env, &with, &compute, &ipc_floor,
+                args, &bin_dir, &variant, root, &env, &compute, &ipc_floor,
             )?);
         }
     }
     let this: Vec<&RunFigures> = runs
         .iter()
-        .filter(|r| r.with.is_empty() && r.build.is_none())
+        .filter(|r| r.with.is_empty() && r.build.is_none() && r.versus.is_none())
         .collect();
     let mut medians = vec![medians_of(&this, Vec::new(), None)];
     let mut with_over_without = None;
@@ -317,6 +341,18 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
             end_to_end_p50: medians[0].end_to_end_p50_us / m.end_to_end_p50_us,
             end_to_end_p99: medians[0].end_to_end_p99_us / m.end_to_end_p99_us,
             neural_p99: medians[0].neural_p99_us / m.neural_p99_us,
+        });
+        medians.push(m);
+    }
+    let mut versus_over_config = None;
+    if let Some(file) = &args.versus {
+        let other: Vec<&RunFigures> = runs.iter().filter(|r| r.versus.is_some()).collect();
+        let mut m = medians_of(&other, Vec::new(), None);
+        m.versus = Some(file.clone());
+        versus_over_config = Some(Ratios {
+            end_to_end_p50: m.end_to_end_p50_us / medians[0].end_to_end_p50_us,
+            end_to_end_p99: m.end_to_end_p99_us / medians[0].end_to_end_p99_us,
+            neural_p99: m.neural_p99_us / medians[0].neural_p99_us,
         });
         medians.push(m);
     }
@@ -339,6 +375,7 @@ fn bench(args: &Args, prefix: &str, root: &Path) -> Result<()> {
         medians,
         with_over_without_end_to_end_p99: with_over_without,
         this_over_against,
+        versus_over_config,
         compute_floor: compute,
         ipc_floor,
         ipc_floor_lost: ipc_lost,
@@ -365,6 +402,14 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// What one run starts: the stages beyond the config's, the build (None: this one) and the
+/// pipeline file (None: `--config`).
+struct Variant<'a> {
+    with: &'a [String],
+    build: Option<&'a Path>,
+    versus: Option<&'a Path>,
+}
+
 fn medians_of(runs: &[&RunFigures], with: Vec<String>, build: Option<PathBuf>) -> Medians {
     let of = |f: &dyn Fn(&RunFigures) -> f64| median(runs.iter().map(|r| f(r)).collect());
     let e2e =
@@ -372,6 +417,7 @@ fn medians_of(runs: &[&RunFigures], with: Vec<String>, build: Option<PathBuf>) -
     Medians {
         with,
         build,
+        versus: None,
         runs: runs.len(),
         end_to_end_p50_us: of(&|r| e2e(r, |l| l.p50_us)),
         end_to_end_p99_us: of(&|r| e2e(r, |l| l.p99_us)),
@@ -399,13 +445,13 @@ fn medians_of(runs: &[&RunFigures], with: Vec<String>, build: Option<PathBuf>) -
 fn run_pipeline(
     args: &Args,
     bin_dir: &Path,
-    build: Option<&Path>,
+    variant: &Variant,
     root: &Path,
     env: &[(&str, String); 2],
-    with: &[String],
     compute: &LatencyReport,
     ipc_floor: &LatencyReport,
 ) -> Result<RunFigures> {
+    let (with, build) = (variant.with, variant.build);
     let summary_path = root.join("summary.json");
     std::fs::create_dir_all(root)?;
     let _ = std::fs::remove_file(&summary_path);
@@ -417,7 +463,7 @@ fn run_pipeline(
             dir.to_path_buf(),
         ),
     };
-    let base_config = workdir.join(&args.config);
+    let base_config = workdir.join(variant.versus.unwrap_or(&args.config));
     let settings: Vec<Setting> = with.iter().filter_map(|w| Setting::parse(w)).collect();
     let config = if settings.is_empty() {
         base_config.clone()
@@ -553,6 +599,7 @@ fn run_pipeline(
     Ok(RunFigures {
         with: with.to_vec(),
         build: build.map(Path::to_path_buf),
+        versus: variant.versus.map(Path::to_path_buf),
         seconds: run_s,
         samples_sent: sent,
         samples_received: received,
@@ -799,7 +846,8 @@ fn print_table(f: &Figures) {
             "median of {} run(s){}: e2e p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs, e2e p99 = {:.2} x raw hop p99, cost per hop {:.2} x raw hop, neural p99 {:.1} µs ({:.2} x e2e p99), false FAULTs {:.1} per hour ({:.1} the pipeline's), lost {}",
             m.runs,
             if m.with.is_empty() { String::new() } else { format!(" with {}", m.with.join(", ")) }
-                + &m.build.as_ref().map_or(String::new(), |d| format!(" of the build in {}", d.display())),
+                + &m.build.as_ref().map_or(String::new(), |d| format!(" of the build in {}", d.display()))
+                + &m.versus.as_ref().map_or(String::new(), |f| format!(" of {}", f.display())),
             m.end_to_end_p50_us,
             m.end_to_end_p99_us,
             m.end_to_end_p999_us,
@@ -826,6 +874,12 @@ fn print_table(f: &Figures) {
     }
     if let Some(r) = f.with_over_without_end_to_end_p99 {
         println!("end-to-end p99 with / without: {r:.2} (target <= 1.1)");
+    }
+    if let Some(r) = &f.versus_over_config {
+        println!(
+            "--versus / --config: e2e p50 {:.2}, e2e p99 {:.2}, neural p99 {:.2} (issue 24, four arms / two: e2e p99 <= 1.25)",
+            r.end_to_end_p50, r.end_to_end_p99, r.neural_p99
+        );
     }
     println!(
         "targets: e2e p99 <= 150 µs: {}, p99.9 <= 500 µs: {}, no sample lost: {}, cost per hop <= 1.25 x raw: {}",
