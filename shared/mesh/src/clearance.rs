@@ -15,7 +15,7 @@ use parry3d_f64::shape::SupportMap;
 use std::array::from_fn;
 
 /// Most bodies per arm: eight and an instrument.
-const MAX_BODIES: usize = 9;
+pub const MAX_BODIES: usize = 9;
 
 /// The mesh clearance of one configuration.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,8 +40,8 @@ impl MeshClearance {
         self
     }
 
-    /// Nothing found yet.
-    const NONE: MeshClearance = MeshClearance {
+    /// Nothing found (yet): no bodies, infinitely far.
+    pub const NONE: MeshClearance = MeshClearance {
         distance: f64::INFINITY,
         body_a: 0,
         body_b: 0,
@@ -53,8 +53,9 @@ impl MeshClearance {
 
 /// A pair of bodies and the capsule lower bound of their distance.
 #[derive(Clone, Copy, Debug, Default)]
-struct Candidate {
-    bound: f64,
+pub(crate) struct Candidate {
+    /// Metres; the pair of bodies is no closer than this.
+    pub(crate) bound: f64,
     a: u8,
     b: u8,
 }
@@ -75,82 +76,10 @@ impl MeshScene {
     /// Mesh clearance from the body frames of both arms.
     pub fn clearance_in_frames(&self, fa: &BodyFrames, fb: &BodyFrames) -> MeshClearance {
         let (ba, bb) = (&self.arms[0].bodies, &self.arms[1].bodies);
-        let ends = |bodies: &[BodyShape], frames: &BodyFrames| {
-            let mut out = [[Point3::origin(); 2]; MAX_BODIES];
-            for (o, b) in out.iter_mut().zip(bodies) {
-                let f = &frames[b.frame()];
-                *o = [f * b.bound.a, f * b.bound.b];
-            }
-            out
-        };
-        let (ea, eb) = (ends(ba, fa), ends(bb, fb));
-        // The second arm's bound axes side by side in SIMD lanes (the segment routine of the
-        // capsule distance), padded by repeating the last body: one pass per body of the first.
-        let last = bb.len() - 1;
-        let lane_point = |end: usize| {
-            [0, 1, 2].map(|c| Lanes::<MAX_BODIES>(from_fn(|l| eb[l.min(last)][end][c])))
-        };
-        let sb = PreparedSegment::new(lane_point(0), lane_point(1));
-        let rb = Lanes::<MAX_BODIES>(from_fn(|l| bb[l.min(last)].bound.radius));
-        let splat = |p: &Point3<f64>| [p.x, p.y, p.z].map(Lanes::splat);
-        let mut candidates = [Candidate::default(); MAX_BODIES * MAX_BODIES];
-        let mut n = 0;
-        for (i, a) in ba.iter().enumerate() {
-            let sa = PreparedSegment::new(splat(&ea[i][0]), splat(&ea[i][1]));
-            let bound =
-                closest_params_prepared(&sa, &sb).2.sqrt() - rb - Lanes::splat(a.bound.radius);
-            for j in 0..bb.len() {
-                candidates[n] = Candidate {
-                    bound: bound.0[j],
-                    a: i as u8,
-                    b: j as u8,
-                };
-                n += 1;
-            }
-        }
-        // The pairs in the order of their bounds, taken one at a time (a configuration needs a
-        // few: cheaper than sorting all 81).
-        let mut best = MeshClearance::NONE;
-        let mut len = n;
-        while len > 0 {
-            let k = (1..len).fold(0, |k, i| {
-                if candidates[i].bound < candidates[k].bound {
-                    i
-                } else {
-                    k
-                }
-            });
-            let c = candidates[k];
-            candidates.swap(k, len - 1);
-            len -= 1;
-            if c.bound >= best.distance {
-                break;
-            }
-            let (a, b) = (&ba[c.a as usize], &bb[c.b as usize]);
-            let (fa, fb) = (&fa[a.frame()], &fb[b.frame()]);
-            for pa in &a.parts {
-                for pb in &b.parts {
-                    let axis = bound_axes(pa, fa, pb, fb);
-                    if axis.distance - pa.bound.radius - pb.bound.radius >= best.distance {
-                        continue;
-                    }
-                    best.exact_queries += 1;
-                    let hint = axis.on_b - axis.on_a;
-                    if let Some((d, wa, wb)) =
-                        part_distance_from(pa, fa, pb, fb, best.distance, &hint)
-                    {
-                        if d < best.distance {
-                            best.distance = d;
-                            best.body_a = a.body;
-                            best.body_b = b.body;
-                            best.witness_a = wa;
-                            best.witness_b = wb;
-                        }
-                    }
-                }
-            }
-        }
-        best
+        let ea = body_ends(ba, fa);
+        let lb = BoundLanes::new(bb, &body_ends(bb, fb));
+        let (mut candidates, n) = candidates(ba, &ea, &lb, bb.len());
+        scan(ba, fa, bb, fb, &mut candidates[..n], f64::INFINITY)
     }
 
     /// The same minimum without bounds or culling: every pair of parts queried (the reference
@@ -181,6 +110,124 @@ impl MeshScene {
         }
         best
     }
+}
+
+/// World-frame ends of every body's bound axis (the first `bodies.len()` set).
+pub(crate) type BodyEnds = [[Point3<f64>; 2]; MAX_BODIES];
+
+pub(crate) fn body_ends(bodies: &[BodyShape], frames: &BodyFrames) -> BodyEnds {
+    let mut out = [[Point3::origin(); 2]; MAX_BODIES];
+    for (o, b) in out.iter_mut().zip(bodies) {
+        let f = &frames[b.frame()];
+        *o = [f * b.bound.a, f * b.bound.b];
+    }
+    out
+}
+
+/// An arm's body bound axes side by side in SIMD lanes (the segment routine of the capsule
+/// distance), padded by repeating the last body: the other arm of a pair is tested against it
+/// one body at a time.
+pub(crate) struct BoundLanes {
+    segments: PreparedSegment<Lanes<MAX_BODIES>>,
+    radii: Lanes<MAX_BODIES>,
+}
+
+impl BoundLanes {
+    pub(crate) fn new(bodies: &[BodyShape], ends: &BodyEnds) -> Self {
+        let last = bodies.len() - 1;
+        let lane_point = |end: usize| {
+            [0, 1, 2].map(|c| Lanes::<MAX_BODIES>(from_fn(|l| ends[l.min(last)][end][c])))
+        };
+        BoundLanes {
+            segments: PreparedSegment::new(lane_point(0), lane_point(1)),
+            radii: Lanes(from_fn(|l| bodies[l.min(last)].bound.radius)),
+        }
+    }
+}
+
+/// Every body pair's capsule lower bound (the first `n` of the array, body `a` of the first
+/// arm, `b` of the second).
+pub(crate) fn candidates(
+    ba: &[BodyShape],
+    ea: &BodyEnds,
+    lb: &BoundLanes,
+    nb: usize,
+) -> ([Candidate; MAX_BODIES * MAX_BODIES], usize) {
+    let splat = |p: &Point3<f64>| [p.x, p.y, p.z].map(Lanes::splat);
+    let mut candidates = [Candidate::default(); MAX_BODIES * MAX_BODIES];
+    let mut n = 0;
+    for (i, a) in ba.iter().enumerate() {
+        let sa = PreparedSegment::new(splat(&ea[i][0]), splat(&ea[i][1]));
+        let bound = closest_params_prepared(&sa, &lb.segments).2.sqrt()
+            - lb.radii
+            - Lanes::splat(a.bound.radius);
+        for j in 0..nb {
+            candidates[n] = Candidate {
+                bound: bound.0[j],
+                a: i as u8,
+                b: j as u8,
+            };
+            n += 1;
+        }
+    }
+    (candidates, n)
+}
+
+/// The smallest distance below `limit` over the body pairs `candidates` (shuffled): the pairs in
+/// the order of their bounds, taken one at a time (a configuration needs a few: cheaper than
+/// sorting all 81), until a bound is not below the best found. Nothing below `limit`: the
+/// result's distance is `limit` (and the pair is no closer than that).
+pub(crate) fn scan(
+    ba: &[BodyShape],
+    fa: &BodyFrames,
+    bb: &[BodyShape],
+    fb: &BodyFrames,
+    candidates: &mut [Candidate],
+    limit: f64,
+) -> MeshClearance {
+    let mut best = MeshClearance {
+        distance: limit,
+        ..MeshClearance::NONE
+    };
+    let mut len = candidates.len();
+    while len > 0 {
+        let k = (1..len).fold(0, |k, i| {
+            if candidates[i].bound < candidates[k].bound {
+                i
+            } else {
+                k
+            }
+        });
+        let c = candidates[k];
+        candidates.swap(k, len - 1);
+        len -= 1;
+        if c.bound >= best.distance {
+            break;
+        }
+        let (a, b) = (&ba[c.a as usize], &bb[c.b as usize]);
+        let (fa, fb) = (&fa[a.frame()], &fb[b.frame()]);
+        for pa in &a.parts {
+            for pb in &b.parts {
+                let axis = bound_axes(pa, fa, pb, fb);
+                if axis.distance - pa.bound.radius - pb.bound.radius >= best.distance {
+                    continue;
+                }
+                best.exact_queries += 1;
+                let hint = axis.on_b - axis.on_a;
+                if let Some((d, wa, wb)) = part_distance_from(pa, fa, pb, fb, best.distance, &hint)
+                {
+                    if d < best.distance {
+                        best.distance = d;
+                        best.body_a = a.body;
+                        best.body_b = b.body;
+                        best.witness_a = wa;
+                        best.witness_b = wb;
+                    }
+                }
+            }
+        }
+    }
+    best
 }
 
 /// Signed distance and witness points (world frame) of two parts placed at `fa` and `fb`, or
