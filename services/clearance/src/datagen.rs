@@ -1,12 +1,16 @@
 //! `clearance datagen`: labelled configurations for training and evaluation (clearance-dataset),
 //! with a progress bar; `--geometry mesh` adds the mesh surface clearance of every row
-//! (`mesh_distance.npy`, `mesh_bodies.npy`).
+//! (`mesh_distance.npy`, `mesh_bodies.npy`). `--arms 3` or `4`: rows of three or four arms,
+//! every pair labelled and the minimum over the pairs (docs/cli.md).
 
 use crate::distance::{BraceletArg, Geometry};
 use anyhow::Context;
-use clearance_dataset::{generate, write_dataset, Dataset, MeshLabels, Protocol, Range};
-use clearance_kinematics::{BasePose, Scene, JOINTS};
-use clearance_mesh::MeshScene;
+use clearance_dataset::{
+    arms_config, arms_row_len, generate, generate_arms, lex_pairs, write_dataset, Dataset,
+    MeshLabels, Protocol, Range,
+};
+use clearance_kinematics::{pair_index, ArmsScene, BasePose, Scene, JOINTS, MAX_ARMS};
+use clearance_mesh::{ArmsMeshScene, MeshScene};
 use clearance_neural::Encoding;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -43,9 +47,14 @@ pub struct Args {
     )]
     pub base_yaw: String,
     /// Feature encodings to write (comma-separated): sincos8, sincos14+base, fkpoints48,
-    /// fkpoints48+mid49, fkpoints48+sampled49 (the default: the shipped model's).
-    #[arg(long, value_name = "LIST", default_value = "fkpoints48+sampled49")]
-    pub encodings: String,
+    /// fkpoints48+mid49, fkpoints48+sampled49 (default: the shipped model's, fkpoints48+sampled49;
+    /// two arms only: the models are two-arm).
+    #[arg(long, value_name = "LIST")]
+    pub encodings: Option<String>,
+    /// Arms per row, 2 to 4: arms 3 and 4 get their bases drawn like robot 2's (the --base-*
+    /// box, independently) and every pair is labelled.
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    pub arms: usize,
     /// Worker threads (default: one per core).
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
@@ -59,6 +68,64 @@ pub struct Args {
     /// Bracelet of both arms for `--geometry mesh`.
     #[arg(long, value_enum, default_value_t)]
     pub bracelet: BraceletArg,
+}
+
+/// The mesh labels of every row of an N-arm `data` (3 or 4 arms), on `threads` threads: the
+/// minimum over the pairs, its bodies and arms, every pair's distance.
+pub fn arms_mesh_labels(
+    data: &Dataset,
+    count: usize,
+    mesh: &ArmsMeshScene,
+    threads: usize,
+) -> anyhow::Result<MeshLabels> {
+    let (cols, rows) = (arms_row_len(count), data.rows);
+    let pairs: Vec<(usize, usize)> = lex_pairs(count).collect();
+    let mut distance = vec![0.0; rows];
+    let mut bodies = vec![0u8; rows * 2];
+    let mut arms = vec![0u8; rows * 2];
+    let mut pair_distance = vec![0.0; rows * pairs.len()];
+    let per = rows.div_ceil(threads.max(1)).max(1);
+    let results: Vec<anyhow::Result<()>> = std::thread::scope(|s| {
+        let handles: Vec<_> = distance
+            .chunks_mut(per)
+            .zip(bodies.chunks_mut(2 * per))
+            .zip(arms.chunks_mut(2 * per))
+            .zip(pair_distance.chunks_mut(pairs.len() * per))
+            .zip(0..)
+            .map(|((((d, b), a), p), k)| {
+                let (inputs, pairs) = (&data.inputs, &pairs);
+                s.spawn(move || {
+                    for (i, d) in d.iter_mut().enumerate() {
+                        let row = k * per + i;
+                        let c = arms_config(count, &inputs[row * cols..][..cols]);
+                        let m = mesh
+                            .clearance(&c)
+                            .with_context(|| format!("mesh clearance of sample {row}"))?;
+                        let (ai, aj, min) = m.min();
+                        *d = min.distance;
+                        b[2 * i..2 * i + 2].copy_from_slice(&[min.body_a, min.body_b]);
+                        a[2 * i..2 * i + 2].copy_from_slice(&[ai as u8 + 1, aj as u8 + 1]);
+                        for (v, &(pi, pj)) in p[i * pairs.len()..].iter_mut().zip(pairs) {
+                            *v = m.pairs[pair_index(pi, pj)]
+                                .computed()
+                                .expect("every pair computed")
+                                .distance;
+                        }
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    results.into_iter().collect::<anyhow::Result<()>>()?;
+    Ok(MeshLabels {
+        model: String::new(),
+        distance,
+        bodies,
+        pair_distance,
+        closest_arms: arms,
+    })
 }
 
 /// The mesh labels of every row of `data`, on `threads` threads (rows in order).
@@ -103,6 +170,18 @@ fn range(flag: &str, text: &str) -> anyhow::Result<Range> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.rows > 0, "--rows must be at least 1");
+    anyhow::ensure!(
+        (2..=MAX_ARMS).contains(&args.arms),
+        "--arms {}: clearance takes 2 to {MAX_ARMS} arms",
+        args.arms
+    );
+    let many = args.arms > 2;
+    anyhow::ensure!(
+        !(many && args.encodings.is_some()),
+        "--encodings with --arms {}: the feature encodings are two-arm (the models see one pair); \
+         leave --encodings out for three or four arms",
+        args.arms
+    );
     let threads = crate::eval::threads(args.threads)?;
     let protocol = Protocol {
         name: if args.near_share > 0.0 {
@@ -121,6 +200,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let encodings = args
         .encodings
+        .as_deref()
+        .unwrap_or("fkpoints48+sampled49")
         .split(',')
         .map(|s| Encoding::parse(s.trim()))
         .collect::<Result<Vec<_>, _>>()?;
@@ -134,23 +215,44 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .expect("valid template"),
     );
     let started = Instant::now();
-    let mut data = generate(
-        &protocol,
-        &Scene::default(),
-        args.rows,
-        args.seed,
-        &encodings,
-        threads,
-        &|done| bar.set_position(done as u64),
-    )?;
+    let progress = |done: usize| bar.set_position(done as u64);
+    let mut data = if many {
+        generate_arms(
+            &protocol,
+            &ArmsScene::default(),
+            args.arms,
+            args.rows,
+            args.seed,
+            threads,
+            &progress,
+        )?
+    } else {
+        generate(
+            &protocol,
+            &Scene::default(),
+            args.rows,
+            args.seed,
+            &encodings,
+            threads,
+            &progress,
+        )?
+    };
     bar.finish_and_clear();
-    if args.geometry == Geometry::Mesh {
+    if many && args.geometry == Geometry::Mesh {
+        let mesh =
+            ArmsMeshScene::from_scene(&ArmsScene::default(), [args.bracelet.bracelet(); MAX_ARMS]);
+        data.mesh = Some(MeshLabels {
+            model: format!("{:?} bracelets, no instruments", args.bracelet),
+            ..arms_mesh_labels(&data, args.arms, &mesh, threads)?
+        });
+    } else if args.geometry == Geometry::Mesh {
         let mesh = MeshScene::from_scene(&Scene::default(), [args.bracelet.bracelet(); 2]);
         let (distance, bodies) = mesh_labels(&data, &mesh, threads);
         data.mesh = Some(MeshLabels {
             model: format!("{:?} bracelets, no instruments", args.bracelet),
             distance,
             bodies,
+            ..MeshLabels::default()
         });
     }
     let seconds = started.elapsed().as_secs_f64();

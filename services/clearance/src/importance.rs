@@ -58,7 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let mut results = Vec::new();
     let mut shuffled = data.inputs.clone();
-    for (c, column) in input_columns().into_iter().enumerate() {
+    for (c, column) in input_columns(2).into_iter().enumerate() {
         let mut values: Vec<f64> = (0..data.rows)
             .map(|i| data.inputs[i * RAW_COLUMNS + c])
             .collect();

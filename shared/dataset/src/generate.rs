@@ -2,7 +2,10 @@
 //! seeded from (seed, chunk index), so the output does not depend on the number of threads.
 
 use crate::protocol::Protocol;
-use clearance_kinematics::{distance_batch, ConfigRow, DistanceRow, Scene, BATCH_LANES};
+use clearance_kinematics::{
+    distance_batch, pair_count, pair_index, ArmsConfig, ArmsScene, ConfigRow, DistanceRow, Scene,
+    BATCH_LANES, JOINTS, MAX_ARMS,
+};
 use clearance_neural::encoding::RAW_COLUMNS;
 use clearance_neural::{Encoding, NeuralError};
 use rand::seq::SliceRandom;
@@ -44,10 +47,59 @@ pub struct Dataset {
     pub near_candidates: usize,
     /// Optional mesh labels (`clearance datagen --geometry mesh`), filled by the caller.
     pub mesh: Option<MeshLabels>,
+    /// Three or four arms ([`generate_arms`]): the inputs are [`arms_row_len`] values a row and
+    /// `axis`, `surface` and `links` the minimum over the pairs; `None`: two arms.
+    pub arms: Option<PairLabels>,
+}
+
+/// Per-pair labels of three or four arms, the pairs in reading order ([`lex_pairs`]).
+#[derive(Clone, Debug, Default)]
+pub struct PairLabels {
+    pub count: usize,
+    /// `rows * pair_count(count)`: every pair's axis distance (m).
+    pub axis: Vec<f64>,
+    /// `rows * pair_count(count)`: every pair's capsule surface distance (m).
+    pub surface: Vec<f64>,
+    /// `rows * 2`: the arms (1-based) of the axis minimum, whose links `Dataset::links` holds.
+    pub closest_arms: Vec<u8>,
+}
+
+/// The pairs `i < j` of `count` arms (0-based) in reading order: 1-2, 1-3, .., 2-3, ..
+pub fn lex_pairs(count: usize) -> impl Iterator<Item = (usize, usize)> {
+    (0..count).flat_map(move |i| (i + 1..count).map(move |j| (i, j)))
+}
+
+/// Values of an N-arm input row: the base (x, y, z, yaw) of every arm from the second, then
+/// the joints of every arm from the first (two arms: the 18 columns of today's schema).
+pub const fn arms_row_len(count: usize) -> usize {
+    4 * (count - 1) + JOINTS * count
+}
+
+/// The configuration of an N-arm input row (the [`arms_row_len`] layout).
+pub fn arms_config(count: usize, row: &[f64]) -> ArmsConfig {
+    let mut c = ArmsConfig::new(count).expect("2 to 4 arms");
+    for arm in 1..count {
+        let b = &row[4 * (arm - 1)..4 * arm];
+        c.set_base(
+            arm,
+            &clearance_kinematics::BasePose::from_xyz_yaw(b[0], b[1], b[2], b[3]),
+        );
+    }
+    let joints = &row[4 * (count - 1)..];
+    for arm in 0..count {
+        c.set_joints(
+            arm,
+            joints[JOINTS * arm..JOINTS * (arm + 1)]
+                .try_into()
+                .expect("7 joints"),
+        );
+    }
+    c
 }
 
 /// The mesh surface clearance of every row (the convex hulls of the Gen3 link meshes, negative
-/// when they overlap) and its closest bodies (0 = base .. 7 = bracelet, 8 = tool).
+/// when they overlap) and its closest bodies (0 = base .. 7 = bracelet, 8 = tool); for three or
+/// four arms the minimum over the pairs, with its arms and every pair's distance.
 #[derive(Clone, Debug, Default)]
 pub struct MeshLabels {
     /// The model, in words (bracelet, instruments), for the metadata.
@@ -55,6 +107,10 @@ pub struct MeshLabels {
     pub distance: Vec<f64>,
     /// `rows * 2`.
     pub bodies: Vec<u8>,
+    /// Three or four arms, else empty: `rows * pairs`, every pair's distance ([`lex_pairs`]).
+    pub pair_distance: Vec<f64>,
+    /// Three or four arms, else empty: `rows * 2`, the arms (1-based) of the minimum.
+    pub closest_arms: Vec<u8>,
 }
 
 struct Chunk {
@@ -122,6 +178,128 @@ pub fn generate(
             .push((encoding, encode_all(&data.inputs, encoding, threads)?));
     }
     Ok(data)
+}
+
+/// Generates `rows` samples of `count` (3 or 4) arms on `threads` threads: every arm's joints
+/// from the protocol's joint ranges and the bases of arms 2..`count` each drawn like arm 2's
+/// (the protocol's base box, independently); labelled with every pair's distances of the N-arm
+/// scene and the minimum over the pairs; the near share conditioned on the minimum axis
+/// distance. Chunked and seeded as [`generate`]; no feature encodings (the models are two-arm).
+pub fn generate_arms(
+    protocol: &Protocol,
+    scene: &ArmsScene,
+    count: usize,
+    rows: usize,
+    seed: u64,
+    threads: usize,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Dataset, GenerateError> {
+    protocol.validate().map_err(GenerateError::Protocol)?;
+    if !(3..=MAX_ARMS).contains(&count) {
+        return Err(GenerateError::Protocol(format!(
+            "{count} arms: the N-arm generator takes 3 to {MAX_ARMS} (two arms: generate)"
+        )));
+    }
+    let chunks = rows.div_ceil(CHUNK);
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<ArmsChunk>>> = Mutex::new((0..chunks).map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                if k >= chunks {
+                    break;
+                }
+                let len = CHUNK.min(rows - k * CHUNK);
+                let chunk = sample_arms_chunk(protocol, scene, count, seed, k as u64, len);
+                results.lock().unwrap()[k] = Some(chunk);
+                progress(done.fetch_add(len, Ordering::Relaxed) + len);
+            });
+        }
+    });
+    let pairs = pair_count(count);
+    let mut data = Dataset {
+        rows,
+        ..Dataset::default()
+    };
+    let mut labels = PairLabels {
+        count,
+        ..PairLabels::default()
+    };
+    data.inputs.reserve(rows * arms_row_len(count));
+    for c in results.into_inner().unwrap().into_iter().flatten() {
+        data.near_rows += c.near_rows;
+        data.near_candidates += c.near_candidates;
+        data.inputs.extend_from_slice(&c.inputs);
+        for r in &c.results {
+            let (i, j, axis) = r.min_axis();
+            data.axis.push(axis.distance);
+            data.surface.push(r.min_surface().2.distance);
+            data.links.extend_from_slice(&[axis.link_a, axis.link_b]);
+            labels
+                .closest_arms
+                .extend_from_slice(&[i as u8 + 1, j as u8 + 1]);
+            for (i, j) in lex_pairs(count) {
+                let d = &r.pairs[pair_index(i, j)];
+                labels.axis.push(d.axis.distance);
+                labels.surface.push(d.surface.distance);
+            }
+        }
+    }
+    debug_assert_eq!(labels.axis.len(), rows * pairs);
+    data.arms = Some(labels);
+    Ok(data)
+}
+
+struct ArmsChunk {
+    /// `len * arms_row_len(count)`.
+    inputs: Vec<f64>,
+    results: Vec<clearance_kinematics::ArmsResult>,
+    near_rows: usize,
+    near_candidates: usize,
+}
+
+fn sample_arms_chunk(
+    protocol: &Protocol,
+    scene: &ArmsScene,
+    count: usize,
+    seed: u64,
+    k: u64,
+    len: usize,
+) -> ArmsChunk {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(k + 1);
+    let near_target = (len as f64 * protocol.near_share).round() as usize;
+    let mut rows: Vec<Vec<f64>> = (0..len - near_target)
+        .map(|_| protocol.sample_arms(&mut rng, count))
+        .collect();
+    let mut results: Vec<_> = rows
+        .iter()
+        .map(|r| scene.evaluate(&arms_config(count, r)))
+        .collect();
+    let (mut near, mut near_candidates) = (0, 0);
+    while near < near_target {
+        let r = protocol.sample_arms(&mut rng, count);
+        near_candidates += 1;
+        let e = scene.evaluate(&arms_config(count, &r));
+        if e.min_axis().2.distance < protocol.near_below_m {
+            rows.push(r);
+            results.push(e);
+            near += 1;
+        }
+    }
+    let mut order: Vec<usize> = (0..rows.len()).collect();
+    order.shuffle(&mut rng);
+    ArmsChunk {
+        inputs: order
+            .iter()
+            .flat_map(|&i| rows[i].iter().copied())
+            .collect(),
+        results: order.iter().map(|&i| results[i]).collect(),
+        near_rows: near_target,
+        near_candidates,
+    }
 }
 
 fn sample_chunk(protocol: &Protocol, scene: &Scene, seed: u64, k: u64, len: usize) -> Chunk {

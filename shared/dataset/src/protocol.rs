@@ -105,6 +105,22 @@ impl Protocol {
             q2: std::array::from_fn(|j| self.joints[j].sample(rng)),
         }
     }
+
+    /// One configuration of `count` arms as an input row (`generate::arms_row_len` values):
+    /// the base of every arm from the second drawn like robot 2's (x, y, z, yaw from the base
+    /// box, each arm independently), then every arm's joints.
+    pub fn sample_arms(&self, rng: &mut impl Rng, count: usize) -> Vec<f64> {
+        let mut row = Vec::with_capacity(4 * (count - 1) + JOINTS * count);
+        for _ in 1..count {
+            for r in [self.base_x, self.base_y, self.base_z, self.base_yaw] {
+                row.push(r.sample(rng));
+            }
+        }
+        for _ in 0..count {
+            row.extend(self.joints.iter().map(|r| r.sample(rng)));
+        }
+        row
+    }
 }
 
 #[cfg(test)]

@@ -1,9 +1,8 @@
 //! Writes a dataset as .npy files plus `metadata.json` into a directory.
 
-use crate::generate::Dataset;
+use crate::generate::{arms_row_len, lex_pairs, Dataset};
 use crate::npy;
 use crate::protocol::Protocol;
-use clearance_neural::encoding::RAW_COLUMNS;
 use serde::Serialize;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -61,6 +60,14 @@ pub struct Metadata {
     pub near_rows: usize,
     pub near_candidates_drawn: usize,
     pub input_columns: Vec<String>,
+    /// Three or four arms only (two-arm metadata is as it was).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub arms: Option<usize>,
+    /// Three or four arms: the columns of pair_axis_distance.npy and pair_surface_distance.npy.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pair_axis_columns: Option<Vec<String>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pair_surface_columns: Option<Vec<String>>,
     pub axis_distance_m: LabelStats,
     pub surface_distance_m: LabelStats,
     /// With mesh labels only (`below_0_2m` counts below 0.2 m of surface clearance).
@@ -73,14 +80,29 @@ pub struct Metadata {
     pub seconds: f64,
 }
 
-pub fn input_columns() -> Vec<String> {
-    let mut cols: Vec<String> = ["base_x", "base_y", "base_z", "base_yaw"]
-        .map(String::from)
-        .into();
-    for arm in 1..=2 {
+/// The input columns of `arms` arms: two arms today's schema (`base_*`, then the joints);
+/// three or four `r{k}_base_*` of every arm from the second, then every arm's joints.
+pub fn input_columns(arms: usize) -> Vec<String> {
+    let mut cols: Vec<String> = Vec::new();
+    for arm in 2..=arms {
+        let prefix = if arms == 2 {
+            "base_".to_string()
+        } else {
+            format!("r{arm}_base_")
+        };
+        cols.extend(["x", "y", "z", "yaw"].map(|f| format!("{prefix}{f}")));
+    }
+    for arm in 1..=arms {
         cols.extend((1..=7).map(|j| format!("r{arm}_q{j}")));
     }
     cols
+}
+
+/// `{what}_{i}_{j}_m` for every pair of `arms` arms in reading order (1-based).
+pub fn pair_columns(what: &str, arms: usize) -> Vec<String> {
+    lex_pairs(arms)
+        .map(|(i, j)| format!("{what}_{}_{}_m", i + 1, j + 1))
+        .collect()
 }
 
 /// Feature file name of an encoding.
@@ -100,6 +122,9 @@ pub fn write_dataset(
         source,
     })?;
     let n = data.rows;
+    let arms = data.arms.as_ref().map_or(2, |a| a.count);
+    let cols = arms_row_len(arms);
+    let many = arms > 2;
     let mut files = Vec::new();
     let mut put = |name: String,
                    dtype: &str,
@@ -124,38 +149,73 @@ pub fn write_dataset(
     put(
         "inputs.npy".into(),
         "float64",
-        vec![n, RAW_COLUMNS],
-        "base pose and joint angles, input_columns order (m, rad)".into(),
-        &|o| npy::write(o, &[n, RAW_COLUMNS], &data.inputs),
+        vec![n, cols],
+        if many {
+            "every other arm's base pose and every arm's joint angles, input_columns order (m, rad)"
+        } else {
+            "base pose and joint angles, input_columns order (m, rad)"
+        }
+        .into(),
+        &|o| npy::write(o, &[n, cols], &data.inputs),
     )?;
+    let min = if many { " over every pair of arms" } else { "" };
     put(
         "axis_distance.npy".into(),
         "float64",
         vec![n],
-        "axis-to-axis minimum distance (m), the paper's quantity".into(),
+        format!("axis-to-axis minimum distance (m){min}, the paper's quantity"),
         &|o| npy::write(o, &[n], &data.axis),
     )?;
     put(
         "surface_distance.npy".into(),
         "float64",
         vec![n],
-        "capsule surface distance with the Gen3 link radii (m)".into(),
+        format!("capsule surface distance with the Gen3 link radii (m){min}"),
         &|o| npy::write(o, &[n], &data.surface),
     )?;
     put(
         "closest_links.npy".into(),
         "uint8",
         vec![n, 2],
-        "closest link of robot 1 and robot 2 on the axis model, 1-based".into(),
+        if many {
+            "closest links of the closest arms (closest_arms.npy) on the axis model, 1-based"
+        } else {
+            "closest link of robot 1 and robot 2 on the axis model, 1-based"
+        }
+        .into(),
         &|o| npy::write(o, &[n, 2], &data.links),
     )?;
+    if let Some(a) = &data.arms {
+        let p = a.axis.len() / n.max(1);
+        put(
+            "closest_arms.npy".into(),
+            "uint8",
+            vec![n, 2],
+            "the two arms (1-based, lower first) of the smallest axis distance".into(),
+            &|o| npy::write(o, &[n, 2], &a.closest_arms),
+        )?;
+        put(
+            "pair_axis_distance.npy".into(),
+            "float64",
+            vec![n, p],
+            "every pair's axis-to-axis distance (m), pair_axis_columns order".into(),
+            &|o| npy::write(o, &[n, p], &a.axis),
+        )?;
+        put(
+            "pair_surface_distance.npy".into(),
+            "float64",
+            vec![n, p],
+            "every pair's capsule surface distance (m), pair_surface_columns order".into(),
+            &|o| npy::write(o, &[n, p], &a.surface),
+        )?;
+    }
     if let Some(m) = &data.mesh {
         put(
             "mesh_distance.npy".into(),
             "float64",
             vec![n],
             format!(
-                "mesh surface clearance (m), convex hulls of the Gen3 link meshes ({}), negative = penetration depth",
+                "mesh surface clearance (m){min}, convex hulls of the Gen3 link meshes ({}), negative = penetration depth",
                 m.model
             ),
             &|o| npy::write(o, &[n], &m.distance),
@@ -164,9 +224,31 @@ pub fn write_dataset(
             "mesh_bodies.npy".into(),
             "uint8",
             vec![n, 2],
-            "closest bodies of robot 1 and robot 2 on the mesh model, 0 = base .. 7 = bracelet, 8 = tool".into(),
+            if many {
+                "closest bodies of the mesh minimum's arms (mesh_closest_arms.npy), 0 = base .. 7 = bracelet, 8 = tool"
+            } else {
+                "closest bodies of robot 1 and robot 2 on the mesh model, 0 = base .. 7 = bracelet, 8 = tool"
+            }
+            .into(),
             &|o| npy::write(o, &[n, 2], &m.bodies),
         )?;
+        if many {
+            let p = m.pair_distance.len() / n.max(1);
+            put(
+                "mesh_closest_arms.npy".into(),
+                "uint8",
+                vec![n, 2],
+                "the two arms (1-based, lower first) of the smallest mesh distance".into(),
+                &|o| npy::write(o, &[n, 2], &m.closest_arms),
+            )?;
+            put(
+                "mesh_pair_distance.npy".into(),
+                "float64",
+                vec![n, p],
+                "every pair's mesh surface clearance (m), mesh_distance_{i}_{j}_m in pair_axis_columns' pair order".into(),
+                &|o| npy::write(o, &[n, p], &m.pair_distance),
+            )?;
+        }
     }
     for (encoding, features) in &data.features {
         let f = encoding.features();
@@ -185,7 +267,10 @@ pub fn write_dataset(
         rows: n,
         near_rows: data.near_rows,
         near_candidates_drawn: data.near_candidates,
-        input_columns: input_columns(),
+        input_columns: input_columns(arms),
+        arms: many.then_some(arms),
+        pair_axis_columns: many.then(|| pair_columns("axis_distance", arms)),
+        pair_surface_columns: many.then(|| pair_columns("surface_distance", arms)),
         axis_distance_m: LabelStats::of(&data.axis),
         surface_distance_m: LabelStats::of(&data.surface),
         mesh_distance_m: data.mesh.as_ref().map(|m| LabelStats::of(&m.distance)),
