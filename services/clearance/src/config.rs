@@ -15,9 +15,14 @@ pub fn config_column_names() -> Vec<String> {
     names
 }
 
-/// Name of joint `joint` (1-based) of robot `arm` (1 or 2).
+/// Name of joint `joint` (1-based) of robot `arm` (1-based).
 pub fn joint_column(arm: usize, joint: usize) -> String {
     format!("r{arm}_q{joint}")
+}
+
+/// Name of the velocity of joint `joint` (1-based) of robot `arm` (1-based), rad/s.
+pub fn velocity_column(arm: usize, joint: usize) -> String {
+    format!("r{arm}_dq{joint}")
 }
 
 const VALUES: usize = 4 + 2 * JOINTS;
@@ -130,7 +135,23 @@ impl Arms {
                     "arm 1's base is the world frame: it has no base columns".into(),
                 ));
             }
-            last = last.max(arm);
+            // The arms are those with joints or a base; a velocity alone makes no arm.
+            if what != ArmColumn::Velocity {
+                last = last.max(arm);
+            }
+        }
+        let arms = last.max(2);
+        if let Some((name, arm)) = header.names().iter().find_map(|n| match arm_column(n) {
+            Some((arm, ArmColumn::Velocity)) if arm > arms => Some((n, arm)),
+            _ => None,
+        }) {
+            return Err(err(
+                name,
+                format!(
+                    "a joint velocity of arm {arm}, but the file has arms 1 to {arms} \
+                     (no r{arm}_q1..r{arm}_q7)"
+                ),
+            ));
         }
         if last < 3 {
             let has_arm2 = header
@@ -182,12 +203,15 @@ const BASE_FIELDS: [&str; 4] = ["x", "y", "z", "yaw"];
 const ROLL_PITCH: [&str; 2] = ["roll", "pitch"];
 
 /// The columns of three or four arms: per arm from the second its base (`r{k}_base_x, _y, _z,
-/// _yaw`, optionally `_roll, _pitch`; arm 2 also `base_*`), then every arm's joints.
+/// _yaw`, optionally `_roll, _pitch`; arm 2 also `base_*`), then every arm's joints; optionally
+/// every arm's joint velocities `r{k}_dq1..7`.
 pub struct ArmsColumns {
     count: usize,
     columns: Columns,
     /// Per arm (index 1..count): whether its base has roll and pitch.
     roll_pitch: [bool; MAX_ARMS],
+    /// `r1_dq1..r{count}_dq7`, arm by arm, when the file has joint velocities.
+    velocities: Option<Columns>,
 }
 
 impl ArmsColumns {
@@ -262,24 +286,54 @@ impl ArmsColumns {
             let arm = arm_column(name).map_or(2, |(k, _)| k);
             return Err(missing(arm, name.clone()));
         }
-        if let Some(v) = header
+        // Joint velocities: any of them needs all of every arm (as r1_dq*, r2_dq* of two arms).
+        let velocities = if header
             .names()
             .iter()
-            .find(|n| matches!(arm_column(n), Some((_, ArmColumn::Velocity))))
+            .any(|n| matches!(arm_column(n), Some((_, ArmColumn::Velocity))))
         {
-            return Err(err(
-                v.clone(),
-                format!(
-                    "joint velocities with {count} arms are not supported (the rate columns \
-                     are computed for two-arm files only)"
-                ),
-            ));
-        }
+            let names: Vec<String> = (1..=count)
+                .flat_map(|arm| (1..=JOINTS).map(move |j| velocity_column(arm, j)))
+                .collect();
+            if let Some(name) = names.iter().find(|n| !header.contains(n)) {
+                return Err(err(
+                    name.clone(),
+                    format!(
+                        "missing: the file has joint velocities, so every arm needs \
+                         r{{k}}_dq1..r{{k}}_dq7 (arms 1 to {count})"
+                    ),
+                ));
+            }
+            Some(header.columns(&names)?)
+        } else {
+            None
+        };
         Ok(ArmsColumns {
             count,
             columns: header.columns(&names)?,
             roll_pitch,
+            velocities,
         })
+    }
+
+    /// Whether the rows carry every arm's joint velocities.
+    pub fn has_velocities(&self) -> bool {
+        self.velocities.is_some()
+    }
+
+    /// Every arm's joint velocities (rad/s; the first `count` set), when the file has them.
+    pub fn parse_velocities(
+        &self,
+        line: &Line<'_>,
+    ) -> Result<Option<[[f64; JOINTS]; MAX_ARMS]>, CsvError> {
+        let Some(columns) = &self.velocities else {
+            return Ok(None);
+        };
+        let mut v = [0.0; MAX_ARMS * JOINTS];
+        line.numbers(columns, &mut v[..self.count * JOINTS])?;
+        Ok(Some(std::array::from_fn(|arm| {
+            std::array::from_fn(|j| v[arm * JOINTS + j])
+        })))
     }
 
     pub fn count(&self) -> usize {

@@ -3,7 +3,8 @@
 //! input has the joint velocities `r1_dq1..r1_dq7,r2_dq1..r2_dq7` (rad/s), the exact rate of
 //! change of both distances; with `--geometry mesh` also the surface clearance of the convex
 //! hulls of the Gen3 link meshes. Three or four arms (r3_*, r4_* columns) give the minimum over
-//! every pair and every pair's axis distance instead (docs/cli.md).
+//! every pair and every pair's axis distance instead, with every arm's `r{k}_dq*` also their
+//! rates (docs/cli.md).
 
 use crate::config::{Arms, ArmsColumns, ConfigColumns};
 use crate::engine_args::{log_report, IoArgs};
@@ -12,7 +13,7 @@ use crate::scene_args::SceneArgs;
 use clearance_csvio::{Chunk, Columns, CsvError, Header, Line, Processor, RowOutput};
 use clearance_kinematics::{
     distance_batch, distance_rate_batch, pair_index, ArmsScene, ConfigRow, DistanceRateRow,
-    DistanceRow, MotionRow, Scene, JOINTS,
+    DistanceRow, MotionRow, Scene, JOINTS, PAIRS,
 };
 use clearance_mesh::{Bracelet, MeshClearance, MeshScene};
 use std::time::Instant;
@@ -31,7 +32,7 @@ pub const RATE_COLUMNS: [&str; 2] = ["axis_distance_rate_m_s", "surface_distance
 /// r1_dq1..r1_dq7, r2_dq1..r2_dq7: the joint velocities (rad/s), in the order of the joints.
 pub fn velocity_column_names() -> Vec<String> {
     (1..=2)
-        .flat_map(|arm| (1..=JOINTS).map(move |j| format!("r{arm}_dq{j}")))
+        .flat_map(|arm| (1..=JOINTS).map(move |j| crate::config::velocity_column(arm, j)))
         .collect()
 }
 
@@ -124,10 +125,19 @@ pub fn arms_columns(count: usize) -> Vec<String> {
     names
 }
 
-/// The pairs `i < j` of `count` arms (0-based) in reading order: 1-2, 1-3, .., 2-3, ..
-pub fn lex_pairs(count: usize) -> impl Iterator<Item = (usize, usize)> {
-    (0..count).flat_map(move |i| (i + 1..count).map(move |j| (i, j)))
+/// Appended to [`arms_columns`] when every arm has its joint velocities (`r{k}_dq1..7`): the
+/// rates of the two minima (each for its closest pair, as [`RATE_COLUMNS`] for two arms), then
+/// every pair's axis distance rate.
+pub fn arms_rate_columns(count: usize) -> Vec<String> {
+    let mut names: Vec<String> = RATE_COLUMNS.map(String::from).into();
+    names.extend(
+        lex_pairs(count).map(|(i, j)| format!("axis_distance_rate_{}_{}_m_s", i + 1, j + 1)),
+    );
+    names
 }
+
+/// The pairs `i < j` of `count` arms (0-based) in reading order: 1-2, 1-3, .., 2-3, ..
+pub use clearance_dataset::lex_pairs;
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let started = Instant::now();
@@ -143,7 +153,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "{file}: --geometry mesh takes two-arm files; this one has {} arms",
                 columns.count()
             );
-            let names = arms_columns(columns.count());
+            let mut names = arms_columns(columns.count());
+            if columns.has_velocities() {
+                names.extend(arms_rate_columns(columns.count()));
+            }
             let distance = ArmsDistance {
                 columns,
                 scene: arms_scene,
@@ -319,6 +332,26 @@ impl Processor for ArmsDistance {
         for line in chunk.lines() {
             let config = self.columns.parse(&line)?;
             self.limits.check_config(&line, &config, limits)?;
+            if let Some(dq) = self.columns.parse_velocities(&line)? {
+                // With velocities every distance comes from the rate computation, as for two
+                // arms (the same distances to 1e-12).
+                let r = self.scene.evaluate_rates(&config, &dq);
+                let (ca, cs) = (&r.pairs[r.closest_axis], &r.pairs[r.closest_surface]);
+                let (i, j) = PAIRS[r.closest_axis];
+                let axis = &ca.distance.axis;
+                out.row(&line, |a| {
+                    a.f64(axis.distance).f64(cs.distance.surface.distance);
+                    a.int(i + 1).int(j + 1).int(axis.link_a).int(axis.link_b);
+                    for (i, j) in lex_pairs(n) {
+                        a.f64(r.pairs[pair_index(i, j)].distance.axis.distance);
+                    }
+                    a.f64(ca.axis_rate).f64(cs.surface_rate);
+                    for (i, j) in lex_pairs(n) {
+                        a.f64(r.pairs[pair_index(i, j)].axis_rate);
+                    }
+                });
+                continue;
+            }
             let r = self.scene.evaluate(&config);
             let (i, j, axis) = r.min_axis();
             out.row(&line, |a| {

@@ -494,9 +494,9 @@ fn bad_n_arm_input_names_file_row_and_column_and_leaves_no_output() {
         e.contains("row 2001, column \"r3_q5\": empty cell, expected a number"),
         "{e}"
     );
-    // Joint velocities are for two-arm files.
+    // A joint velocity of an arm the file does not have (a fourth of three).
     let mut h = header(3, false);
-    h.push("r3_dq1".into());
+    h.push("r4_dq3".into());
     let rows: Vec<_> = random_rows(3, 2, 8)
         .into_iter()
         .map(|(mut v, c)| {
@@ -506,7 +506,104 @@ fn bad_n_arm_input_names_file_row_and_column_and_leaves_no_output() {
         .collect();
     let e = fails(&csv(&h, &rows));
     assert!(
-        e.contains("column \"r3_dq1\": joint velocities with 3 arms"),
+        e.contains(
+            "row 1, column \"r4_dq3\": a joint velocity of arm 4, but the file has arms 1 to 3"
+        ),
         "{e}"
     );
+    // The same in a two-arm file.
+    let e = fails(&format!("{},r3_dq1\n", TWO_ARM_HEADER));
+    assert!(
+        e.contains("column \"r3_dq1\": a joint velocity of arm 3"),
+        "{e}"
+    );
+    // Velocities of some arms only: every arm needs all seven.
+    let mut h = header(3, false);
+    h.extend(velocity_names(3).into_iter().filter(|n| n != "r3_dq5"));
+    let rows: Vec<_> = random_rows(3, 2, 8)
+        .into_iter()
+        .map(|(mut v, c)| {
+            v.extend([0.1; 20]);
+            (v, c)
+        })
+        .collect();
+    let e = fails(&csv(&h, &rows));
+    assert!(
+        e.contains("row 1, column \"r3_dq5\": missing: the file has joint velocities"),
+        "{e}"
+    );
+}
+
+const TWO_ARM_HEADER: &str = "base_x,base_y,base_z,base_yaw,r1_q1,r1_q2,r1_q3,r1_q4,r1_q5,r1_q6,r1_q7,r2_q1,r2_q2,r2_q3,r2_q4,r2_q5,r2_q6,r2_q7";
+
+/// r1_dq1 .. r{count}_dq7.
+fn velocity_names(count: usize) -> Vec<String> {
+    (1..=count)
+        .flat_map(|arm| (1..=JOINTS).map(move |j| format!("r{arm}_dq{j}")))
+        .collect()
+}
+
+#[test]
+fn joint_velocities_of_every_arm_give_every_pairs_rate_as_the_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let scene = ArmsScene::default();
+    for count in [3, 4] {
+        let mut h = header(count, count == 4);
+        h.extend(velocity_names(count));
+        let rows: Vec<(Vec<f64>, ArmsConfig, [[f64; JOINTS]; 4])> = random_rows(count, 200, 40)
+            .into_iter()
+            .map(|(mut v, c)| {
+                let mut dq = [[0.0; JOINTS]; 4];
+                for q in dq.iter_mut().take(count) {
+                    *q = std::array::from_fn(|_| rng.gen_range(-1.0..1.0));
+                    v.extend(*q);
+                }
+                (v, c, dq)
+            })
+            .collect();
+        let plain: Vec<(Vec<f64>, ArmsConfig)> =
+            rows.iter().map(|(v, c, _)| (v.clone(), *c)).collect();
+        let text = csv(&h, &plain);
+        let input = dir.path().join("in.csv");
+        std::fs::write(&input, &text).unwrap();
+        let out = run_file(dir.path(), "distance", &input, &[]).unwrap();
+        let (oh, got) = table(&text, &out);
+        let added = 6 + pairs(count).len() + 2 + pairs(count).len();
+        assert_eq!(oh.len(), h.len() + added);
+        assert_eq!(
+            oh[h.len() + 6 + pairs(count).len()],
+            "axis_distance_rate_m_s"
+        );
+        let mut closing = 0;
+        for (row, (_, config, dq)) in got.iter().zip(&rows) {
+            let r = scene.evaluate_rates(config, dq);
+            let (ca, cs) = (&r.pairs[r.closest_axis], &r.pairs[r.closest_surface]);
+            assert_eq!(num(&oh, row, "axis_distance_m"), ca.distance.axis.distance);
+            assert_eq!(
+                num(&oh, row, "surface_distance_m"),
+                cs.distance.surface.distance
+            );
+            assert_eq!(num(&oh, row, "axis_distance_rate_m_s"), ca.axis_rate);
+            assert_eq!(num(&oh, row, "surface_distance_rate_m_s"), cs.surface_rate);
+            for (a, b) in pairs(count) {
+                let p = &r.pairs[pair_index(a, b)];
+                let name = format!("axis_distance_{}_{}_m", a + 1, b + 1);
+                assert_eq!(num(&oh, row, &name), p.distance.axis.distance);
+                let name = format!("axis_distance_rate_{}_{}_m_s", a + 1, b + 1);
+                assert_eq!(num(&oh, row, &name), p.axis_rate);
+                // The rate is every arm's, not zero: the columns were read.
+                closing += usize::from(p.axis_rate < 0.0);
+            }
+            // The distances are evaluate's to rounding.
+            let e = scene.evaluate(config);
+            assert!((e.min_axis().2.distance - ca.distance.axis.distance).abs() < 1e-12);
+        }
+        assert!(closing > 50, "{closing}");
+        // fk and predict take the same file (the velocities pass through).
+        for cmd in ["fk", "predict"] {
+            let out = run_file(dir.path(), cmd, &input, &[]).unwrap();
+            table(&text, &out);
+        }
+    }
 }
