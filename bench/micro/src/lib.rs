@@ -104,22 +104,62 @@ pub fn write_csv(mut w: impl Write, rows: usize, seed: u64) -> io::Result<()> {
 /// degrees about arm 1's base (carts around one table, every pair within reach sometimes).
 pub fn arms_configs(n: usize, count: usize, seed: u64) -> Vec<ArmsConfig> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n)
-        .map(|_| {
-            let mut c = ArmsConfig::new(count).expect("2 to 4 arms");
-            for arm in 0..count {
-                let r = uniform_config(&mut rng);
-                c.set_joints(arm, &r.q1);
-                if arm > 0 {
-                    let turn = [0.0, 0.0, FRAC_PI_2, -FRAC_PI_2][arm];
-                    let (s, co) = turn.sin_cos();
-                    let [x, y, z, yaw] = r.base;
-                    let base =
-                        BasePose::from_xyz_yaw(co * x - s * y, s * x + co * y, z, yaw + turn);
-                    c.set_base(arm, &base);
-                }
+    (0..n).map(|_| arms_row(&mut rng, count).1).collect()
+}
+
+/// One configuration of [`arms_configs`]: the bases (x, y, z, yaw) of arms 2..`count` and the
+/// joints of every arm, in the N-arm CSV's column order, and the configuration.
+pub fn arms_row(rng: &mut impl Rng, count: usize) -> (Vec<f64>, ArmsConfig) {
+    let mut c = ArmsConfig::new(count).expect("2 to 4 arms");
+    let (mut bases, mut joints) = (Vec::new(), Vec::new());
+    for arm in 0..count {
+        let r = uniform_config(rng);
+        c.set_joints(arm, &r.q1);
+        joints.extend(r.q1);
+        if arm > 0 {
+            let turn = [0.0, 0.0, FRAC_PI_2, -FRAC_PI_2][arm];
+            let (s, co) = turn.sin_cos();
+            let [x, y, z, yaw] = r.base;
+            let b = [co * x - s * y, s * x + co * y, z, yaw + turn];
+            c.set_base(arm, &BasePose::from_xyz_yaw(b[0], b[1], b[2], b[3]));
+            bases.extend(b);
+        }
+    }
+    bases.extend(joints);
+    (bases, c)
+}
+
+/// The CSV header of `count` arms (3 or 4): `r{k}_base_x, _y, _z, _yaw` of arms 2..`count`,
+/// then every arm's joints.
+pub fn arms_csv_header(count: usize) -> String {
+    let mut h: Vec<String> = Vec::new();
+    for arm in 2..=count {
+        h.extend(["x", "y", "z", "yaw"].map(|f| format!("r{arm}_base_{f}")));
+    }
+    for arm in 1..=count {
+        h.extend((1..=JOINTS).map(|j| format!("r{arm}_q{j}")));
+    }
+    h.join(",")
+}
+
+/// Writes `rows` configurations of `count` arms ([`arms_configs`]' layout) as CSV with 6
+/// decimals, the header first.
+pub fn write_arms_csv(mut w: impl Write, rows: usize, seed: u64, count: usize) -> io::Result<()> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    writeln!(w, "{}", arms_csv_header(count))?;
+    let mut line = String::with_capacity(512);
+    for _ in 0..rows {
+        let (values, _) = arms_row(&mut rng, count);
+        line.clear();
+        for (i, v) in values.iter().enumerate() {
+            use std::fmt::Write as _;
+            if i > 0 {
+                line.push(',');
             }
-            c
-        })
-        .collect()
+            write!(line, "{v:.6}").expect("writing to a String");
+        }
+        line.push('\n');
+        w.write_all(line.as_bytes())?;
+    }
+    Ok(())
 }
