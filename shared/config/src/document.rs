@@ -24,6 +24,7 @@ pub const TABLES: &[&str] = &[
     "view",
     "ros2_source",
     "ros2",
+    "arms",
 ];
 
 /// A table of the pipeline file with a schema of its own here.
@@ -216,6 +217,39 @@ impl Document {
         ConfigError {
             path: self.path.clone().into_boxed_path(),
             line: line.map(|l| l as u32),
+            table: Some(table.to_owned()),
+            key: (!e.key.is_empty()).then_some(e.key),
+            message: e.message,
+            suggestion: e.suggestion,
+        }
+    }
+
+    /// An [`Invalid`] of entry `index` (0-based) of the array of tables `[[table]]`, located at
+    /// its key in that entry (or at the entry's header).
+    pub fn invalid_in_array(&self, table: &str, index: usize, e: Invalid) -> ConfigError {
+        let start = self
+            .line_of_header(table, index)
+            .or_else(|| self.line_of_table(table));
+        let key_line = start.and_then(|l| {
+            let bare = e.key.split(['[', '.', ' ']).next().unwrap_or_default();
+            if bare.is_empty() {
+                return None;
+            }
+            self.text
+                .lines()
+                .enumerate()
+                .skip(l)
+                .take_while(|(_, t)| header_name(t).is_none())
+                .find(|(_, t)| {
+                    let code = t.split('#').next().unwrap_or("").trim_start();
+                    code.strip_prefix(bare)
+                        .is_some_and(|r| r.trim_start().starts_with('='))
+                })
+                .map(|(i, _)| i + 1)
+        });
+        ConfigError {
+            path: self.path.clone().into_boxed_path(),
+            line: key_line.or(start).map(|l| l as u32),
             table: Some(table.to_owned()),
             key: (!e.key.is_empty()).then_some(e.key),
             message: e.message,

@@ -25,6 +25,7 @@
 //! - whether the mesh clearance is on: `[distance] mesh`, read by the distance stage and checked
 //!   by the supervisor against the alert's mesh rule.
 
+pub mod arms;
 pub mod document;
 pub mod error;
 pub mod realtime;
@@ -32,6 +33,7 @@ pub mod stage;
 pub mod stages;
 pub mod suggest;
 
+pub use arms::{load_arms, load_arms_file, ArmEntry, Arms, BaseSource};
 pub use document::{keys_of, Document, Table, TABLES};
 pub use error::{ConfigError, Invalid};
 pub use realtime::Realtime;
@@ -91,6 +93,7 @@ pub const STAGE_TABLE_CHECKS: &[Check] = &[
     ("view", check::<stages::ViewConfig>),
     ("ros2_source", check::<stages::Ros2SourceConfig>),
     ("ros2", check::<stages::Ros2Config>),
+    ("arms", |doc| load_arms(doc).map(|_| ())),
 ];
 
 #[cfg(test)]
