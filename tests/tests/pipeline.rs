@@ -77,14 +77,15 @@ fn offline_transitions(
             let velocities = s.flags & clearance_messages::arm_state::flags::VELOCITIES_VALID != 0;
             let (d, rate) = if valid && velocities {
                 let (dq1, dq2) = (s.dq[..7].try_into().unwrap(), s.dq[7..].try_into().unwrap());
-                let r = scene.evaluate_rates(&s.q1(), dq1, &s.q2(), dq2, &BasePose::from(s.base2));
+                let r =
+                    scene.evaluate_rates(&s.q1(), dq1, &s.q2(), dq2, &BasePose::from(s.bases[1]));
                 let rate = RateInput {
                     axis_m_s: r.axis_rate,
                     surface_m_s: r.surface_rate,
                 };
                 (Some(r.distance), Some(rate))
             } else if valid {
-                let d = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.base2));
+                let d = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.bases[1]));
                 (Some(d.distance), None)
             } else {
                 (None, None)

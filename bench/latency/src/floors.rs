@@ -38,12 +38,12 @@ pub fn compute_floor(samples: u64) -> LatencyReport {
     for seq in 1..=samples {
         let t0 = monotonic_ns();
         let mut s = ArmState::empty(seq, SourceKind::Mock);
-        s.q = approach_q(seq);
-        s.dq = [0.0; 14];
-        s.base2 = clearance_messages::RigidTransform::from(base2);
+        s.q[..14].copy_from_slice(&approach_q(seq));
+        s.dq = [0.0; 28];
+        s.bases[1] = clearance_messages::RigidTransform::from(base2);
         s.t_acquired_ns = t0;
         s.validate(true);
-        let r = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.base2));
+        let r = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.bases[1]));
         let d = policy.on_analytical(
             AnalyticalInput {
                 seq,

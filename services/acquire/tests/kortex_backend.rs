@@ -114,9 +114,9 @@ fn kortex_backend_records_real_protocol_samples_and_faults() {
         for j in 0..7 {
             assert!((r.state.q[j] - Q1[j]).abs() < 1e-5 && (r.state.q[7 + j] - Q2[j]).abs() < 1e-5);
         }
-        assert!((r.state.base2.position[0] - 1.2).abs() < 1e-6);
+        assert!((r.state.bases[1].position[0] - 1.2).abs() < 1e-6);
         // Robot 2's x axis points back at robot 1.
-        assert!((r.state.base2.axes[0][0] + 1.0).abs() < 1e-6);
+        assert!((r.state.bases[1].axes[0][0] + 1.0).abs() < 1e-6);
         assert!(
             r.t_sources_ns.iter().all(|&t| t > 0),
             "{:?}",

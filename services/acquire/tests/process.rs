@@ -130,7 +130,7 @@ fn publishes_records_and_replays_every_sample() {
     for (r, l) in replayed.iter().zip(&live) {
         assert_eq!(r.seq, l.seq);
         assert_eq!(r.q.map(f64::to_bits), l.q.map(f64::to_bits));
-        assert_eq!(r.base2, l.base2);
+        assert_eq!(r.bases[1], l.bases[1]);
         assert_eq!((r.flags, r.reason), (l.flags, l.reason));
         assert_eq!(r.source_kind(), Some(SourceKind::Replay));
         assert_eq!(r.t_source_ns, l.t_acquired_ns);

@@ -1,7 +1,8 @@
 //! Between the pipeline's payloads (clearance-messages) and the policy's inputs and decisions.
 
 use clearance_alert::{
-    AlertState, AnalyticalInput, Decision, HealthInput, NeuralInput, RateInput, Reasons,
+    AlertState, AnalyticalInput, Decision, HealthInput, NeuralInput, PairInput, RateInput, Reasons,
+    MAX_PAIRS,
 };
 use clearance_messages::alert::{estimates, reason};
 use clearance_messages::health::fault;
@@ -20,6 +21,27 @@ pub fn analytical(c: &Clearance) -> AnalyticalInput {
         link_r1: c.axis.link[0],
         link_r2: c.axis.link[1],
     }
+}
+
+/// Every pair of arms a Clearance carries (none on an invalid one: the policy then judges its
+/// one top-level pair), for [`clearance_alert::Policy::set_pairs`]; the count of them.
+pub fn pairs(c: &Clearance) -> ([PairInput; MAX_PAIRS], usize) {
+    let mut out = [PairInput {
+        arms: [0; 2],
+        axis_m: f64::NAN,
+        surface_m: f64::NAN,
+        links: [0; 2],
+    }; MAX_PAIRS];
+    let n = c.pairs().len().min(MAX_PAIRS);
+    for (o, p) in out.iter_mut().zip(c.pairs()) {
+        *o = PairInput {
+            arms: p.axis.arms,
+            axis_m: p.axis.distance_m,
+            surface_m: p.surface.distance_m,
+            links: p.axis.link,
+        };
+    }
+    (out, n)
 }
 
 /// The mesh surface clearance of a Clearance, when it carries one (`[distance] mesh = true`).
@@ -221,6 +243,10 @@ pub fn alert(d: &Decision, stamps: Stamps) -> Alert {
         axis_rate_m_s: p.map_or(f64::NAN, |p| p.axis_rate_m_s),
         predicted_axis_m: p.map_or(f64::NAN, |p| p.predicted_axis_m),
         time_to_threshold_s: p.map_or(f64::NAN, |p| p.time_to_threshold_s),
+        arms: d.arms,
+        links: [d.link_r1, d.link_r2],
+        bad_arms: d.bad_arms,
+        _pad3: [0; 3],
     }
 }
 
@@ -367,6 +393,8 @@ mod tests {
             mesh_m: None,
             link_r1: 1,
             link_r2: 2,
+            arms: [1, 2],
+            bad_arms: 0,
             source: DecisionSource::Analytical,
             provisional: false,
             prediction: None,

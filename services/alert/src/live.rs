@@ -219,6 +219,8 @@ impl Fusion {
     }
 
     fn analytical(&mut self, c: &Clearance) -> Result<()> {
+        let (pairs, n) = convert::pairs(c);
+        self.policy.set_pairs(&pairs[..n], c.bad_arms);
         let d = self.policy.on_analytical_with_mesh(
             convert::analytical(c),
             convert::rate(c),
@@ -307,7 +309,7 @@ impl Fusion {
     fn after(&mut self, pause_in: &PolledInput<ipc::Service, AlarmPause>) -> Result<()> {
         for t in self.policy.take_transitions() {
             self.summary.transitions += 1;
-            tracing::info!(seq = t.seq, from = %t.from, to = %t.to, priority = %t.priority, reasons = ?t.reasons, "alert transition");
+            tracing::info!(seq = t.seq, from = %t.from, to = %t.to, priority = %t.priority, reasons = ?t.reasons, pair = %t.pair, arms_invalid = %t.arms_invalid, "alert transition");
             if let Some(log) = &mut self.event_log {
                 if let Err(e) = log.write(&t) {
                     if !self.log_failed {

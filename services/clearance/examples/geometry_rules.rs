@@ -280,7 +280,7 @@ fn main() -> anyhow::Result<()> {
             all.push(evaluate(
                 &q1,
                 &q2,
-                &BasePose::from(state.base2),
+                &BasePose::from(state.bases[1]),
                 &scene,
                 &mesh,
             ));

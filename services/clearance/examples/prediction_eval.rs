@@ -67,7 +67,7 @@ fn series(s: &Scenario) -> Vec<Sample> {
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
                 a.dq[7..].try_into().unwrap(),
-                &BasePose::from(a.base2),
+                &BasePose::from(a.bases[1]),
             );
             Sample {
                 seq: a.seq,

@@ -136,11 +136,11 @@ pub fn import(
         let mut s = ArmState::empty(k as u64 + 1, SourceKind::Kortex);
         s.t_acquired_ns = t;
         s.t_source_ns = t;
-        s.q = j.q;
-        s.dq = j.dq;
+        s.q[..14].copy_from_slice(&j.q);
+        s.dq[..14].copy_from_slice(&j.dq);
         let base = hold.at(t);
         if let Ok(p) = &base {
-            s.base2 = RigidTransform::from(*p);
+            s.bases[1] = RigidTransform::from(*p);
         } else {
             s.reason |= reason::SOURCE_FAULT;
             invalid += 1;
@@ -321,7 +321,7 @@ mod tests {
         assert_eq!(rec.len(), 4);
         assert!(!rec[0].state.is_valid(), "no tracker row yet");
         assert!(rec[1].state.is_valid() && rec[2].state.is_valid());
-        assert!((rec[1].state.base2.position[0] - 0.9).abs() < 1e-9);
+        assert!((rec[1].state.bases[1].position[0] - 0.9).abs() < 1e-9);
         assert!((rec[2].state.q[0] - 0.3).abs() < 1e-12);
         assert!(!rec[3].state.is_valid(), "marker 2 missing");
         assert_eq!(rec[2].t_receive_ns - rec[1].t_receive_ns, 9_000_000);

@@ -84,8 +84,8 @@ fn track_export_and_joint_log_become_a_replayable_recording() {
     assert_eq!(rec.len(), 3);
     assert!(rec[0].state.is_valid() && rec[1].state.is_valid());
     // Robot 2's marker at (800, 100) mm in the tracker frame, both calibrations identity.
-    assert!((rec[0].state.base2.position[0] - 0.8).abs() < 1e-9);
-    assert!((rec[0].state.base2.position[1] - 0.1).abs() < 1e-9);
+    assert!((rec[0].state.bases[1].position[0] - 0.8).abs() < 1e-9);
+    assert!((rec[0].state.bases[1].position[1] - 0.1).abs() < 1e-9);
     assert!(
         !rec[2].state.is_valid(),
         "robot 2's marker is missing in the newest tracker frame"
@@ -126,8 +126,8 @@ fn an_mcap_output_is_the_same_recording() {
             )
         };
         assert_eq!(
-            bits(p.base2.position, p.base2.axes),
-            bits(q.base2.position, q.base2.axes)
+            bits(p.bases[1].position, p.bases[1].axes),
+            bits(q.bases[1].position, q.bases[1].axes)
         );
         assert_eq!(x.t_receive_ns, y.t_receive_ns);
     }

@@ -25,7 +25,7 @@ fn series(s: &Scenario) -> Vec<(f64, f64, (u8, u8))> {
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
                 a.dq[7..].try_into().unwrap(),
-                &BasePose::from(a.base2),
+                &BasePose::from(a.bases[1]),
             );
             let d = r.distance.axis;
             (d.distance, r.axis_rate, (d.link_a, d.link_b))
@@ -77,7 +77,7 @@ fn first_warning(s: &Scenario, horizon_ms: u64) -> (u64, Vec<(u64, AlertState)>)
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
                 a.dq[7..].try_into().unwrap(),
-                &BasePose::from(a.base2),
+                &BasePose::from(a.bases[1]),
             );
             OfflineSample::analytical(AnalyticalInput {
                 seq: a.seq,

@@ -34,7 +34,7 @@ fn main() -> anyhow::Result<()> {
         let states: Vec<_> = scenario.run(1).collect();
         let configs: Vec<_> = states
             .iter()
-            .map(|s| (s.q1(), s.q2(), BasePose::from(s.base2)))
+            .map(|s| (s.q1(), s.q2(), BasePose::from(s.bases[1])))
             .collect();
         // Warm-up: the embedded hulls are decoded on first use.
         black_box(scene.clearance(&configs[0].0, &configs[0].1, &configs[0].2));

@@ -24,7 +24,9 @@ use clearance_geometry::{arm_distance_points, arm_distance_rate_points, Closest,
 use clearance_mesh::{ArmShapes, Bracelet, MeshClearance, MeshScene, ToolShape};
 use clearance_messages::clearance::{MESH_VALID, RATES_VALID};
 use clearance_messages::geometry::VALID;
-use clearance_messages::{reason, ArmGeometry, Clearance, ClosestPair, Stage as StageId};
+use clearance_messages::{
+    pair_count, reason, ArmGeometry, Clearance, ClosestPair, Stage as StageId, PAIRS,
+};
 use clearance_runtime::Stage;
 use nalgebra::Point3;
 
@@ -86,18 +88,32 @@ fn mesh_pair(m: &MeshClearance) -> ClosestPair {
         distance_m: m.distance,
         witness: [w(&m.witness_a), w(&m.witness_b)],
         link: [m.body_a, m.body_b],
-        _pad: [0; 6],
+        arms: [1, 2],
+        _pad: [0; 4],
     }
 }
 
-fn pair(c: &Closest) -> ClosestPair {
+/// The closest pair of arms `i < j` (0-based).
+fn pair(c: &Closest, (i, j): (usize, usize)) -> ClosestPair {
     let w = |p: &Point3<f64>| [p.x, p.y, p.z];
     ClosestPair {
         distance_m: c.distance,
         witness: [w(&c.witness_a), w(&c.witness_b)],
         link: [c.link_a, c.link_b],
-        _pad: [0; 6],
+        arms: [i as u8 + 1, j as u8 + 1],
+        _pad: [0; 4],
     }
+}
+
+/// Index of the smallest of `values` (the first on ties; NaN never smallest).
+fn argmin(values: impl Iterator<Item = f64>) -> usize {
+    let mut best = (0, f64::INFINITY);
+    for (k, v) in values.enumerate() {
+        if v < best.1 {
+            best = (k, v);
+        }
+    }
+    best.0
 }
 
 impl DistanceStage {
@@ -158,44 +174,79 @@ impl DistanceStage {
         Some(finite.then(|| mesh_pair(&m)))
     }
 
-    /// The clearance of valid geometry (also used offline by tests).
+    /// The clearance of valid geometry (also used offline by tests): every pair of its arms
+    /// (the two-arm computation on the world-frame chains), the minimum over them on top.
     pub fn clearance(&mut self, g: &ArmGeometry) -> Clearance {
         let mut c = Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason);
-        if (0..2).any(|arm| g.chain(arm).len() < 2) {
+        c.bad_arms = g.bad_arms;
+        let arms = g.arms();
+        if (0..arms).any(|arm| g.chain(arm).len() < 2) {
             c.reason |= reason::COMPUTE_FAILED;
             return c;
         }
-        let d = if g.has_velocities() {
-            let r = arm_distance_rate_points(
-                g.chain(0),
-                g.chain_velocities(0),
-                g.chain(1),
-                g.chain_velocities(1),
-                &self.radii,
-                &self.radii,
-            );
-            c.axis_rate_m_s = r.axis_rate;
-            c.surface_rate_m_s = r.surface_rate;
-            r.distance
+        let pairs = pair_count(arms);
+        for (p, &(i, j)) in PAIRS[..pairs].iter().enumerate() {
+            let out = &mut c.pairs[p];
+            let d = if g.has_velocities() {
+                let r = arm_distance_rate_points(
+                    g.chain(i),
+                    g.chain_velocities(i),
+                    g.chain(j),
+                    g.chain_velocities(j),
+                    &self.radii,
+                    &self.radii,
+                );
+                out.axis_rate_m_s = r.axis_rate;
+                out.surface_rate_m_s = r.surface_rate;
+                r.distance
+            } else {
+                arm_distance_points(g.chain(i), g.chain(j), &self.radii, &self.radii)
+            };
+            out.axis = pair(&d.axis, (i, j));
+            out.surface = pair(&d.surface, (i, j));
+        }
+        c.pair_count = pairs as u8;
+        // The minimum over the pairs, each with the rate of the pair that gives it.
+        let used = &c.pairs[..pairs];
+        let axis = argmin(used.iter().map(|p| p.axis.distance_m));
+        let surface = argmin(used.iter().map(|p| p.surface.distance_m));
+        c.axis = used[axis].axis;
+        c.axis_rate_m_s = used[axis].axis_rate_m_s;
+        c.surface = used[surface].surface;
+        c.surface_rate_m_s = used[surface].surface_rate_m_s;
+        let pair_values_finite = used
+            .iter()
+            .all(|p| p.axis.distance_m.is_finite() && p.surface.distance_m.is_finite());
+        let rates_finite = used
+            .iter()
+            .all(|p| p.axis_rate_m_s.is_finite() && p.surface_rate_m_s.is_finite());
+        // The mesh clearance is two-arm (three or more arms are refused with mesh at --check).
+        let mesh = if arms == 2 {
+            self.mesh_clearance(g)
         } else {
-            arm_distance_points(g.chain(0), g.chain(1), &self.radii, &self.radii)
+            None
         };
-        c.axis = pair(&d.axis);
-        c.surface = pair(&d.surface);
-        let mesh = self.mesh_clearance(g);
         if let Some(Some(m)) = mesh {
             c.mesh = m;
+            c.pairs[0].mesh = m;
         }
         let mesh_ok = !matches!(mesh, Some(None));
-        if c.axis.distance_m.is_finite() && c.surface.distance_m.is_finite() && mesh_ok {
+        if c.axis.distance_m.is_finite()
+            && c.surface.distance_m.is_finite()
+            && pair_values_finite
+            && mesh_ok
+        {
             c.flags = VALID;
             if mesh.is_some() {
                 c.flags |= MESH_VALID;
             }
-            if c.axis_rate_m_s.is_finite() && c.surface_rate_m_s.is_finite() {
+            if rates_finite {
                 c.flags |= RATES_VALID;
             } else {
                 (c.axis_rate_m_s, c.surface_rate_m_s) = (f64::NAN, f64::NAN);
+                for p in &mut c.pairs[..pairs] {
+                    (p.axis_rate_m_s, p.surface_rate_m_s) = (f64::NAN, f64::NAN);
+                }
             }
         } else {
             c.reason |= reason::COMPUTE_FAILED;
@@ -215,7 +266,9 @@ impl Stage for DistanceStage {
         if g.is_valid() {
             self.clearance(g)
         } else {
-            Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason)
+            let mut c = Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason);
+            c.bad_arms = g.bad_arms;
+            c
         }
     }
 }
@@ -230,7 +283,7 @@ mod tests {
         let mut s = ArmState::empty(5, SourceKind::Mock);
         s.q = q;
         s.dq = dq;
-        s.base2 = RigidTransform::from(BasePose::from_xyz_yaw(1.2, 0.0, 0.0, 3.1));
+        s.bases[1] = RigidTransform::from(BasePose::from_xyz_yaw(1.2, 0.0, 0.0, 3.1));
         s.t_acquired_ns = 1;
         s.validate(true);
         s
@@ -250,7 +303,7 @@ mod tests {
             s.dq[..7].try_into().unwrap(),
             &s.q2(),
             s.dq[7..].try_into().unwrap(),
-            &BasePose::from(s.base2),
+            &BasePose::from(s.bases[1]),
         );
         let (axis_rate, surface_rate) = c.rates().expect("rates");
         assert!((axis_rate - expected.axis_rate).abs() < 1e-12);
@@ -305,7 +358,7 @@ mod tests {
             assert!(c.is_valid() && c.mesh().is_none() && c.flags & MESH_VALID == 0);
             let c = on.process(&g);
             let m = c.mesh().expect("MESH_VALID on a valid sample");
-            let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.base2));
+            let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.bases[1]));
             // The same computation; the stage's warm search may round the last bit differently.
             assert!(
                 close(m.distance_m, want.distance),
@@ -325,10 +378,10 @@ mod tests {
         // Robot 2's base 0.1 m from robot 1's: the arms overlap, the clearance is a (negative)
         // penetration depth.
         let mut s = state(q_of(3), [0.0; 14]);
-        s.base2 = RigidTransform::from(BasePose::from_xyz_yaw(0.1, 0.0, 0.0, 3.1));
+        s.bases[1] = RigidTransform::from(BasePose::from_xyz_yaw(0.1, 0.0, 0.0, 3.1));
         s.validate(true);
         let m = *on.process(&fk.geometry(&s)).mesh().expect("mesh");
-        let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.base2));
+        let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.bases[1]));
         assert!(
             m.distance_m < 0.0 && close(m.distance_m, want.distance),
             "{m:?} vs {want:?}"
@@ -362,7 +415,7 @@ mod tests {
         for seed in 0..300 {
             let s = state(q_of(seed), [0.0; 14]);
             let g = fk.geometry(&s);
-            let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.base2));
+            let want = library.clearance(&s.q1(), &s.q2(), &BasePose::from(s.bases[1]));
             for stage in &mut stages {
                 let m = *stage.process(&g).mesh().expect("mesh");
                 // The second stage's model is rebuilt for the instrument length measured from

@@ -84,7 +84,7 @@ fn distance_process_at_1khz_loses_nothing() {
         assert!(c.is_valid());
         assert!(c.stamps.distance_ns >= c.stamps.fk_ns && c.stamps.fk_ns > 0);
         let want = scene
-            .evaluate(&s.q1(), &s.q2(), &BasePose::from(s.base2))
+            .evaluate(&s.q1(), &s.q2(), &BasePose::from(s.bases[1]))
             .distance;
         assert!(
             (c.axis.distance_m - want.axis.distance).abs() < 1e-12,

@@ -61,8 +61,8 @@ mod tests {
     fn state(q: [f64; 14]) -> ArmState {
         let mut s = ArmState::empty(7, SourceKind::Mock);
         s.q = q;
-        s.dq = [0.0; 14];
-        s.base2 = RigidTransform::from(BasePose::from_xyz_yaw(1.2, 0.1, 0.0, 3.0));
+        s.dq = [0.0; 28];
+        s.bases[1] = RigidTransform::from(BasePose::from_xyz_yaw(1.2, 0.1, 0.0, 3.0));
         s.t_acquired_ns = 11;
         s.stamps.acquire_ns = 12;
         s.validate(true);
@@ -86,7 +86,7 @@ mod tests {
             tools: [Some(Tool { length: 0.3 }), None],
             ..Scene::default()
         };
-        let r = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.base2));
+        let r = scene.evaluate(&s.q1(), &s.q2(), &BasePose::from(s.bases[1]));
         for arm in 0..2 {
             for (p, e) in g.points[arm].iter().zip(&r.arms[arm].points) {
                 assert!((p[0] - e.x).abs() < 1e-12 && (p[2] - e.z).abs() < 1e-12);
@@ -100,7 +100,7 @@ mod tests {
         let len = (0..3).map(|i| (tip[i] - p7[i]).powi(2)).sum::<f64>().sqrt();
         assert!((len - 0.3).abs() < 1e-12);
         // The inputs of the points travel with them (the mesh clearance places bodies by them).
-        assert_eq!((g.joints, g.base2), (s.q, s.base2));
+        assert_eq!((g.joints, g.bases[1]), (s.q, s.bases[1]));
     }
 
     #[test]

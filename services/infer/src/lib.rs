@@ -34,11 +34,13 @@
 //! 24 us, plus the wake-up of a halted vCPU. With `anticipate_lead_us` the stage runs warm for the
 //! sample that matters, at the price of one more network evaluation per sample and the polling.
 
-use clearance_kinematics::{wrap_angle, BasePose, JOINTS, JOINT_LIMITS};
+use clearance_kinematics::{wrap_angle, ArmsConfig, BasePose, JOINTS, JOINT_LIMITS};
 use clearance_messages::arm_state::flags as arm_flags;
 use clearance_messages::geometry::VALID;
 use clearance_messages::neural::EXTRAPOLATED_VALID;
-use clearance_messages::{fixed_str, reason, ArmState, NeuralClearance, Stage as StageId};
+use clearance_messages::{
+    fixed_str, pair_count, reason, ArmState, NeuralClearance, Stage as StageId, MAX_ARMS, PAIRS,
+};
 use clearance_neural::{Model, RawInput, Signature};
 use clearance_runtime::{Anticipation, Stage};
 use std::path::Path;
@@ -99,11 +101,7 @@ pub fn model_id(bytes: &[u8]) -> u64 {
 /// The configuration `horizon_s` ahead at the sample's joint velocities: `q + q_dot x
 /// horizon_s`, each limited joint (wrapped into [-pi, pi)) held at its limit, where the arm
 /// stops; continuous joints are not wrapped (the encodings are periodic).
-pub fn extrapolate(
-    q: &[f64; 2 * JOINTS],
-    dq: &[f64; 2 * JOINTS],
-    horizon_s: f64,
-) -> [f64; 2 * JOINTS] {
+pub fn extrapolate<const N: usize>(q: &[f64; N], dq: &[f64; N], horizon_s: f64) -> [f64; N] {
     std::array::from_fn(|j| match JOINT_LIMITS[j % JOINTS] {
         Some(limit) => (wrap_angle(q[j]) + dq[j] * horizon_s).clamp(-limit, limit),
         None => q[j] + dq[j] * horizon_s,
@@ -195,9 +193,9 @@ impl InferStage {
     fn evaluate(
         &self,
         s: &ArmState,
-        ext: Option<&[f64; 2 * JOINTS]>,
+        ext: Option<&[f64; MAX_ARMS * JOINTS]>,
     ) -> (Result<f64, clearance_neural::NeuralError>, Option<f64>) {
-        let (q1, q2, base) = (s.q1(), s.q2(), BasePose::from(s.base2));
+        let (q1, q2, base) = (s.q1(), s.q2(), BasePose::from(s.base2()));
         let current = RawInput {
             q1: &q1,
             q2: &q2,
@@ -207,7 +205,7 @@ impl InferStage {
             return (self.model.predict(&q1, &q2, &base), None);
         };
         let e1: [f64; JOINTS] = ext[..JOINTS].try_into().expect("7 joints");
-        let e2: [f64; JOINTS] = ext[JOINTS..].try_into().expect("7 joints");
+        let e2: [f64; JOINTS] = ext[JOINTS..2 * JOINTS].try_into().expect("7 joints");
         let ahead = RawInput {
             q1: &e1,
             q2: &e2,
@@ -228,6 +226,113 @@ impl InferStage {
     pub fn model_id(&self) -> u64 {
         self.model_id
     }
+
+    /// Every pair of three or four arms, each in its lower arm's frame (the model is two-arm:
+    /// it sees arm j's base relative to arm i's), now and, with `ext`, at the horizon: all rows
+    /// in one call of the N-arm plan. Per pair (PAIRS order): the estimate and the extrapolated.
+    fn evaluate_pairs(
+        &self,
+        s: &ArmState,
+        ext: Option<&[f64; MAX_ARMS * JOINTS]>,
+    ) -> Result<[(f64, f64); clearance_messages::MAX_PAIRS], clearance_neural::NeuralError> {
+        let n = s.arms();
+        let pairs = pair_count(n);
+        let config = |q: &[f64; MAX_ARMS * JOINTS]| {
+            let mut c = ArmsConfig::new(n).expect("2 to 4 arms");
+            for k in 0..n {
+                c.set_joints(k, q[k * JOINTS..(k + 1) * JOINTS].try_into().expect("7"));
+                if k > 0 {
+                    c.set_base(k, &BasePose::from(s.bases[k]));
+                }
+            }
+            c
+        };
+        let now = config(&s.q);
+        let ahead = ext.map(config);
+        let bases: [BasePose; clearance_messages::MAX_PAIRS] = std::array::from_fn(|p| {
+            let (i, j) = PAIRS[p];
+            if p < pairs {
+                now.relative_base(i, j)
+            } else {
+                BasePose::IDENTITY
+            }
+        });
+        let mut inputs = [clearance_neural::RawInput {
+            q1: now.joints(0),
+            q2: now.joints(1),
+            base: &bases[0],
+        }; clearance_neural::PAIR_ROWS];
+        let mut used = 0;
+        for (p, &(i, j)) in PAIRS[..pairs].iter().enumerate() {
+            inputs[used] = clearance_neural::RawInput {
+                q1: now.joints(i),
+                q2: now.joints(j),
+                base: &bases[p],
+            };
+            used += 1;
+        }
+        if let Some(a) = &ahead {
+            for (p, &(i, j)) in PAIRS[..pairs].iter().enumerate() {
+                inputs[used] = clearance_neural::RawInput {
+                    q1: a.joints(i),
+                    q2: a.joints(j),
+                    base: &bases[p],
+                };
+                used += 1;
+            }
+        }
+        let mut out = [f64::NAN; clearance_neural::PAIR_ROWS];
+        self.model.predict_rows(&inputs[..used], &mut out[..used])?;
+        Ok(std::array::from_fn(|p| {
+            if p < pairs {
+                let e = if ahead.is_some() {
+                    out[pairs + p]
+                } else {
+                    f64::NAN
+                };
+                (out[p], e)
+            } else {
+                (f64::NAN, f64::NAN)
+            }
+        }))
+    }
+
+    /// A valid sample of three or four arms: every pair's estimate, the minimum on top.
+    fn process_arms(&mut self, s: &ArmState, n: &mut NeuralClearance) {
+        let velocities_ok = s.flags & arm_flags::VELOCITIES_VALID != 0;
+        let ext = (self.horizon_ms > 0 && velocities_ok)
+            .then(|| extrapolate(&s.q, &s.dq, f64::from(self.horizon_ms) / 1000.0));
+        let pairs = pair_count(s.arms());
+        match self.evaluate_pairs(s, ext.as_ref()) {
+            Ok(est) if est[..pairs].iter().all(|(d, _)| d.is_finite()) => {
+                n.pair_count = pairs as u8;
+                for (p, (d, e)) in est[..pairs].iter().enumerate() {
+                    n.pair_predicted_m[p] = *d;
+                    n.pair_extrapolated_m[p] = *e;
+                }
+                n.predicted_m = est[..pairs]
+                    .iter()
+                    .map(|x| x.0)
+                    .fold(f64::INFINITY, f64::min);
+                n.flags = VALID;
+                if ext.is_some() && est[..pairs].iter().all(|(_, e)| e.is_finite()) {
+                    n.extrapolated_m = est[..pairs]
+                        .iter()
+                        .map(|x| x.1)
+                        .fold(f64::INFINITY, f64::min);
+                    n.flags |= EXTRAPOLATED_VALID;
+                }
+            }
+            Ok(_) => n.reason |= reason::MODEL_FAILED,
+            Err(e) => {
+                n.reason |= reason::MODEL_FAILED;
+                self.failures += 1;
+                if self.failures % 1000 == 1 {
+                    tracing::warn!(seq = s.seq, failures = self.failures, "model failed: {e}");
+                }
+            }
+        }
+    }
 }
 
 impl Stage for InferStage {
@@ -247,6 +352,10 @@ impl Stage for InferStage {
             return n;
         }
         self.last_valid = Some(*s);
+        if s.arms() > 2 {
+            self.process_arms(s, &mut n);
+            return n;
+        }
         // The velocities as validated (finite and plausible), or no extrapolation.
         let velocities_ok = s.flags & arm_flags::VELOCITIES_VALID != 0;
         let ext = (self.horizon_ms > 0 && velocities_ok)
@@ -256,8 +365,11 @@ impl Stage for InferStage {
             Ok(d) if d.is_finite() => {
                 n.predicted_m = d;
                 n.flags = VALID;
+                n.pair_count = 1;
+                n.pair_predicted_m[0] = d;
                 if let Some(e) = ahead.filter(|e| e.is_finite()) {
                     n.extrapolated_m = e;
+                    n.pair_extrapolated_m[0] = e;
                     n.flags |= EXTRAPOLATED_VALID;
                 }
             }
@@ -283,6 +395,10 @@ impl Stage for InferStage {
     fn warm_up(&mut self) {
         if let Some(s) = self.last_valid {
             let ext = (self.horizon_ms > 0).then_some(s.q);
+            if s.arms() > 2 {
+                std::hint::black_box(self.evaluate_pairs(&s, ext.as_ref()).ok());
+                return;
+            }
             let d = self.evaluate(&s, ext.as_ref());
             std::hint::black_box(d.0.ok());
         }

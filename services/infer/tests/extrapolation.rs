@@ -34,9 +34,11 @@ fn the_extrapolated_estimate_is_the_network_on_the_extrapolated_configuration() 
         let q = extrapolate(&s.q, &s.dq, 0.16);
         let q1: [f64; 7] = q[..7].try_into().unwrap();
         let q2: [f64; 7] = q[7..].try_into().unwrap();
-        let single = model.predict(&q1, &q2, &BasePose::from(s.base2)).unwrap();
+        let single = model
+            .predict(&q1, &q2, &BasePose::from(s.bases[1]))
+            .unwrap();
         let now = model
-            .predict(&s.q1(), &s.q2(), &BasePose::from(s.base2))
+            .predict(&s.q1(), &s.q2(), &BasePose::from(s.bases[1]))
             .unwrap();
         // One batched call of two rows gives what two single calls give (float rounding aside).
         assert!((e - single).abs() < 1e-5, "seq {}: {e} vs {single}", s.seq);
@@ -114,7 +116,7 @@ fn no_extrapolation_without_valid_velocities_or_horizon() {
         .predict(
             &q[..7].try_into().unwrap(),
             &q[7..].try_into().unwrap(),
-            &clearance_kinematics::BasePose::from(s.base2),
+            &clearance_kinematics::BasePose::from(s.bases[1]),
         )
         .unwrap();
     assert!((e - want).abs() < 1e-5, "{e} vs {want}");

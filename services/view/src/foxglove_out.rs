@@ -535,8 +535,8 @@ pub fn transforms(g: &ArmGeometry) -> FrameTransforms {
             tf(
                 "robot1_base",
                 "robot2_base",
-                v3(&g.base2.position),
-                quaternion(&g.base2),
+                v3(&g.bases[1].position),
+                quaternion(&g.bases[1]),
             ),
             tf(
                 "robot1_base",
@@ -584,7 +584,7 @@ mod tests {
         let mut g = ArmGeometry::invalid(1, 1, Default::default(), 0);
         g.flags = VALID;
         g.joints = q;
-        g.base2 = RigidTransform::from(base2);
+        g.bases[1] = RigidTransform::from(base2);
         let bases = [clearance_kinematics::BasePose::IDENTITY, base2];
         for arm in 0..2 {
             let qa: [f64; 7] = std::array::from_fn(|j| q[7 * arm + j]);
@@ -733,7 +733,7 @@ mod tests {
     fn robot2_base_is_published_with_its_measured_pose() {
         // Robot 2 facing robot 1: 1.2 m along x, turned 180 degrees about z.
         let mut g = ArmGeometry::invalid(1, 1, Default::default(), 0);
-        g.base2 = RigidTransform {
+        g.bases[1] = RigidTransform {
             position: [1.2, 0.0, 0.0],
             axes: [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]],
         };

@@ -582,7 +582,7 @@ mod tests {
         let mut m = model().with_meshes(clearance_mesh::Bracelet::Vision);
         let mut s = ArmState::empty(1, SourceKind::Mock);
         s.q = std::array::from_fn(|j| 0.3 - 0.07 * j as f64);
-        s.base2 = RigidTransform::from(clearance_kinematics::BasePose::from_xyz_yaw(
+        s.bases[1] = RigidTransform::from(clearance_kinematics::BasePose::from_xyz_yaw(
             1.0, 0.1, 0.0, 2.9,
         ));
         // The geometry fk publishes: points from the kinematics, joints and base copied.
@@ -590,10 +590,10 @@ mod tests {
         g.flags = VALID;
         g.point_count = [8, 8];
         g.joints = s.q;
-        g.base2 = s.base2;
+        g.bases[1] = s.bases[1];
         let bases = [
             clearance_kinematics::BasePose::IDENTITY,
-            clearance_kinematics::BasePose::from(s.base2),
+            clearance_kinematics::BasePose::from(s.bases[1]),
         ];
         let qs = [s.q1(), s.q2()];
         for arm in 0..2 {

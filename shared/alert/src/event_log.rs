@@ -43,6 +43,17 @@ pub struct LoggedTransition {
     #[serde(default)]
     pub mesh_m: Option<f64>,
     pub source: String,
+    /// The pair of arms the decision is about (absent in logs written before the arm count).
+    #[serde(default)]
+    pub arms: [u8; 2],
+    /// That pair in words ("arm 1 and arm 3, links 6 and 7").
+    #[serde(default)]
+    pub pair: String,
+    /// Bit k: arm k + 1 invalid or lost, and in words ("arm 3 invalid").
+    #[serde(default)]
+    pub bad_arms: u8,
+    #[serde(default)]
+    pub arms_invalid: String,
 }
 
 /// Read the transitions of an event log written by [`EventLog`] (the annunciator's event lines
@@ -173,6 +184,10 @@ mod tests {
             mesh_m: Some(0.031),
             link_r1: 4,
             link_r2: 8,
+            arms: [1, 3],
+            pair: "arm 1 and arm 3, links 4 and tool".into(),
+            bad_arms: 0,
+            arms_invalid: String::new(),
             source: DecisionSource::Analytical,
             axis_rate_m_s: Some(-0.5),
             predicted_axis_m: Some(0.11),

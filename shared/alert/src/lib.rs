@@ -25,8 +25,8 @@ pub use config::{
 pub use event_log::{EventLog, EventLogError, LoggedTransition};
 pub use offline::{final_states, replay, OfflineSample};
 pub use policy::{
-    AnalyticalInput, Counters, Decision, DecisionSource, HealthInput, NeuralInput, Policy,
-    Prediction, RateInput, Transition,
+    bad_arms_words, pair_words, AnalyticalInput, Counters, Decision, DecisionSource, HealthInput,
+    NeuralInput, PairInput, Policy, Prediction, RateInput, Transition, MAX_PAIRS,
 };
 pub use priority::AlarmPriority;
 pub use reasons::{AlertState, Reasons};

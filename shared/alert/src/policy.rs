@@ -52,6 +52,70 @@ pub struct AnalyticalInput {
     pub link_r2: u8,
 }
 
+/// One pair of arms' analytical clearance (the distance stage's per-pair values): the policy
+/// judges every pair with its own hysteresis ([`Policy::set_pairs`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairInput {
+    /// The pair's arms, 1-based, the lower first.
+    pub arms: [u8; 2],
+    pub axis_m: f64,
+    pub surface_m: f64,
+    /// The pair's closest links (1-based, 8 = tool), `arms[0]`'s first.
+    pub links: [u8; 2],
+}
+
+impl PairInput {
+    const NONE: PairInput = PairInput {
+        arms: [0; 2],
+        axis_m: f64::NAN,
+        surface_m: f64::NAN,
+        links: [0; 2],
+    };
+}
+
+/// Most pairs a sample carries (four arms).
+pub const MAX_PAIRS: usize = 6;
+
+/// A pair and its links in words: "arm 1 and arm 3, links 6 and 7" ("" for no pair).
+pub fn pair_words(arms: [u8; 2], links: [u8; 2]) -> String {
+    if arms[0] == 0 {
+        return String::new();
+    }
+    let link = |l: u8| {
+        if l == 8 {
+            "tool".to_string()
+        } else {
+            l.to_string()
+        }
+    };
+    let mut out = format!("arm {} and arm {}", arms[0], arms[1]);
+    if links[0] != 0 {
+        out.push_str(&format!(
+            ", links {} and {}",
+            link(links[0]),
+            link(links[1])
+        ));
+    }
+    out
+}
+
+/// The arms of a `bad_arms` mask in words: "arm 3 invalid", "arms 2 and 4 invalid" ("" for 0).
+pub fn bad_arms_words(bits: u8) -> String {
+    let arms: Vec<String> = (0..8)
+        .filter(|k| bits & (1 << k) != 0)
+        .map(|k| (k + 1).to_string())
+        .collect();
+    match arms.len() {
+        0 => String::new(),
+        1 => format!("arm {} invalid", arms[0]),
+        _ => format!(
+            "arms {} and {} invalid",
+            arms[..arms.len() - 1].join(", "),
+            arms[arms.len() - 1]
+        ),
+    }
+}
+
 /// The rates of change of one sample's analytical distances (from the distance stage), m/s,
 /// negative = closing.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -131,6 +195,12 @@ pub struct Decision {
     pub mesh_m: Option<f64>,
     pub link_r1: u8,
     pub link_r2: u8,
+    /// The pair of arms the decision is about (1-based): the closest of the pairs that raised
+    /// a warning, else the closest pair; `link_r1` / `link_r2` are its links. `[0, 0]` before
+    /// any data.
+    pub arms: [u8; 2],
+    /// Bit k: arm k + 1 was invalid or lost in the decided sample (a FAULT names it).
+    pub bad_arms: u8,
     pub source: DecisionSource,
     /// The neural estimate of this seq is still awaited (it may raise the state).
     pub provisional: bool,
@@ -166,6 +236,13 @@ pub struct Transition {
     pub mesh_m: Option<f64>,
     pub link_r1: u8,
     pub link_r2: u8,
+    /// The pair of arms the decision is about (1-based; 0 = none).
+    pub arms: [u8; 2],
+    /// That pair and its links in words ("arm 1 and arm 3, links 6 and 7"; "" = none).
+    pub pair: String,
+    /// Bit k: arm k + 1 invalid or lost; in words in `arms_invalid` ("arm 3 invalid").
+    pub bad_arms: u8,
+    pub arms_invalid: String,
     pub source: DecisionSource,
     /// The axis distance rate (m/s), when the decision had a prediction.
     pub axis_rate_m_s: Option<f64>,
@@ -209,6 +286,8 @@ struct Core {
     cause: Reasons,
     /// Hysteresis latches: AXIS_BELOW, SURFACE_BELOW, NEURAL_BELOW, MESH_BELOW, PREDICTED_BELOW.
     below: Reasons,
+    /// Per pair of arms, its own AXIS_BELOW and SURFACE_BELOW latches (`below` holds their OR).
+    pair_below: [Reasons; MAX_PAIRS],
     /// Consecutive samples without a warning reason.
     clean_warning: u32,
     /// Consecutive samples without a fault reason.
@@ -243,6 +322,9 @@ struct Analytical {
     external: Reasons,
     prediction: Option<Prediction>,
     mesh: Option<f64>,
+    pairs: [PairInput; MAX_PAIRS],
+    pair_count: usize,
+    bad_arms: u8,
 }
 
 /// Neural estimates that arrived before their analytical sample.
@@ -272,6 +354,8 @@ pub struct Policy {
     /// The latest fused neural estimate and its sample's acquisition time.
     last_neural: Option<(f64, u64)>,
     pending: Option<Pending>,
+    /// The pairs of the next analytical sample ([`Policy::set_pairs`]); none: its one pair.
+    next_pairs: Option<([PairInput; MAX_PAIRS], usize, u8)>,
     last: Decision,
     final_state: AlertState,
     transitions: Vec<Transition>,
@@ -285,6 +369,7 @@ impl Policy {
             state: AlertState::Fault,
             cause: Reasons::STALE_INPUT,
             below: Reasons::NONE,
+            pair_below: [Reasons::NONE; MAX_PAIRS],
             // No warning has been seen: none is held once the start-up FAULT clears.
             clean_warning: u32::MAX,
             clean_fault: 0,
@@ -304,6 +389,8 @@ impl Policy {
             mesh_m: None,
             link_r1: 0,
             link_r2: 0,
+            arms: [0; 2],
+            bad_arms: 0,
             source: DecisionSource::Deadline,
             provisional: false,
             prediction: None,
@@ -326,6 +413,7 @@ impl Policy {
             early_neural: VecDeque::with_capacity(EARLY_NEURAL_CAP),
             last_neural: None,
             pending: None,
+            next_pairs: None,
             last,
             final_state: AlertState::Fault,
             transitions: Vec::new(),
@@ -364,6 +452,17 @@ impl Policy {
     /// The transitions of the final state since the last call, in order.
     pub fn take_transitions(&mut self) -> Vec<Transition> {
         std::mem::take(&mut self.transitions)
+    }
+
+    /// The pairs of arms of the next analytical sample (three or four arms: 3 or 6 pairs, each
+    /// judged with its own hysteresis; the input's values are their minimum) and its invalid
+    /// or lost arms (`bad_arms`, bit k = arm k + 1). Without a call, the sample is one pair,
+    /// arms 1 and 2 (the two-arm pipeline: its behaviour unchanged).
+    pub fn set_pairs(&mut self, pairs: &[PairInput], bad_arms: u8) {
+        let mut all = [PairInput::NONE; MAX_PAIRS];
+        let n = pairs.len().min(MAX_PAIRS);
+        all[..n].copy_from_slice(&pairs[..n]);
+        self.next_pairs = Some((all, n, bad_arms));
     }
 
     /// An analytical sample arrived at `t_ns`: decide it (the fast path). Without rates: with
@@ -425,11 +524,27 @@ impl Policy {
         }
 
         let before = self.core;
+        let (pairs, pair_count, bad_arms) = match self.next_pairs.take() {
+            Some((p, n, bad)) if n > 0 => (p, n, bad),
+            other => {
+                let mut p = [PairInput::NONE; MAX_PAIRS];
+                p[0] = PairInput {
+                    arms: [1, 2],
+                    axis_m: input.axis_m,
+                    surface_m: input.surface_m,
+                    links: [input.link_r1, input.link_r2],
+                };
+                (p, 1, other.map_or(0, |o| o.2))
+            }
+        };
         let sample = Analytical {
             input,
             external,
             prediction,
             mesh,
+            pairs,
+            pair_count,
+            bad_arms,
         };
         let decision = self.decide(&sample, neural, t_ns, DecisionSource::Analytical);
         if matches!(neural, NeuralStatus::Pending) {
@@ -658,6 +773,9 @@ impl Policy {
             external,
             prediction,
             mesh,
+            ref pairs,
+            pair_count,
+            bad_arms,
         } = *sample;
         let cfg = &self.config;
         let core = &mut self.core;
@@ -665,19 +783,46 @@ impl Policy {
         let mut clearing = Reasons::NONE;
         let analytical_ok = !external.intersects(Reasons::INVALID_DATA);
 
+        // The pair the decision is about: the closest warning pair, else the closest pair.
+        let closest = (0..pair_count)
+            .min_by(|&x, &y| pairs[x].axis_m.total_cmp(&pairs[y].axis_m))
+            .unwrap_or(0);
+        let mut about = closest;
         if analytical_ok {
-            let axis = a.axis_m < cfg.warn_axis_m
-                || (core.below.contains(Reasons::AXIS_BELOW) && a.axis_m < cfg.clear_axis_m);
-            core.below.set(Reasons::AXIS_BELOW, axis);
-            clearing.set(Reasons::AXIS_BELOW, axis && a.axis_m >= cfg.warn_axis_m);
-            if let (Some(warn), Some(clear)) = (cfg.warn_surface_m, self.surface_clear_m) {
-                let surface = a.surface_m < warn
-                    || (core.below.contains(Reasons::SURFACE_BELOW) && a.surface_m < clear);
-                core.below.set(Reasons::SURFACE_BELOW, surface);
-                clearing.set(Reasons::SURFACE_BELOW, surface && a.surface_m >= warn);
+            // Every pair with its own hysteresis: a pair leaving its warning never hides
+            // another entering one, and each clears at its own clearing level.
+            let (mut axis_any, mut axis_warn) = (false, false);
+            let (mut surface_any, mut surface_warn) = (false, false);
+            let mut warned: Option<usize> = None;
+            for (p, pi) in pairs[..pair_count].iter().enumerate() {
+                let latch = &mut core.pair_below[p];
+                let axis = pi.axis_m < cfg.warn_axis_m
+                    || (latch.contains(Reasons::AXIS_BELOW) && pi.axis_m < cfg.clear_axis_m);
+                latch.set(Reasons::AXIS_BELOW, axis);
+                axis_any |= axis;
+                axis_warn |= pi.axis_m < cfg.warn_axis_m;
+                let mut surface = false;
+                if let (Some(warn), Some(clear)) = (cfg.warn_surface_m, self.surface_clear_m) {
+                    surface = pi.surface_m < warn
+                        || (latch.contains(Reasons::SURFACE_BELOW) && pi.surface_m < clear);
+                    latch.set(Reasons::SURFACE_BELOW, surface);
+                    surface_any |= surface;
+                    surface_warn |= pi.surface_m < warn;
+                }
+                if (axis || surface) && warned.is_none_or(|w| pi.axis_m < pairs[w].axis_m) {
+                    warned = Some(p);
+                }
+            }
+            about = warned.unwrap_or(closest);
+            core.below.set(Reasons::AXIS_BELOW, axis_any);
+            clearing.set(Reasons::AXIS_BELOW, axis_any && !axis_warn);
+            if cfg.warn_surface_m.is_some() && self.surface_clear_m.is_some() {
+                core.below.set(Reasons::SURFACE_BELOW, surface_any);
+                clearing.set(Reasons::SURFACE_BELOW, surface_any && !surface_warn);
             }
             active |= core.below & (Reasons::AXIS_BELOW | Reasons::SURFACE_BELOW);
         }
+        let pair = pairs[about];
         // The mesh rule judges the samples that carry a finite mesh clearance; a non-finite
         // one never reaches here (the distance stage flags the sample COMPUTE_FAILED).
         let mesh = mesh.filter(|m| m.is_finite());
@@ -780,8 +925,10 @@ impl Policy {
             surface_m: a.surface_m,
             neural_m,
             mesh_m: mesh,
-            link_r1: a.link_r1,
-            link_r2: a.link_r2,
+            link_r1: pair.links[0],
+            link_r2: pair.links[1],
+            arms: pair.arms,
+            bad_arms,
             source,
             provisional: matches!(neural, NeuralStatus::Pending),
             prediction,
@@ -856,6 +1003,10 @@ impl Policy {
             mesh_m: d.mesh_m,
             link_r1: d.link_r1,
             link_r2: d.link_r2,
+            arms: d.arms,
+            pair: pair_words(d.arms, [d.link_r1, d.link_r2]),
+            bad_arms: d.bad_arms,
+            arms_invalid: bad_arms_words(d.bad_arms),
             source: d.source,
             axis_rate_m_s: d.prediction.map(|p| p.axis_rate_m_s),
             predicted_axis_m: d.prediction.map(|p| p.predicted_axis_m),

@@ -484,6 +484,8 @@ mod tests {
             mesh_m: None,
             link_r1: 4,
             link_r2: 5,
+            arms: [1, 2],
+            bad_arms: 0,
             source: DecisionSource::Analytical,
             provisional: false,
             prediction: None,

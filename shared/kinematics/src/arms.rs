@@ -14,29 +14,9 @@ use clearance_geometry::{
 use nalgebra::{Isometry3, Point3};
 use thiserror::Error;
 
-/// Most arms a scene holds.
-pub const MAX_ARMS: usize = 4;
-/// Pairs of [`MAX_ARMS`] arms.
-pub const MAX_PAIRS: usize = MAX_ARMS * (MAX_ARMS - 1) / 2;
-
-/// The arm pairs `(i, j)`, `i < j`, 0-based, ordered by `j` then `i`: the pairs of the first
-/// `n` arms are the first `pair_count(n)` entries whatever `n` is, so one table serves every
-/// arm count (and pair 0 is always arms 1 and 2, the two-arm scene).
-pub const PAIRS: [(usize, usize); MAX_PAIRS] = [(0, 1), (0, 2), (1, 2), (0, 3), (1, 3), (2, 3)];
-
-/// Number of pairs of `arms` arms.
-pub const fn pair_count(arms: usize) -> usize {
-    arms * arms.saturating_sub(1) / 2
-}
-
-/// Index into [`PAIRS`] of arms `i < j` (0-based).
-pub const fn pair_index(i: usize, j: usize) -> usize {
-    assert!(
-        i < j && j < MAX_ARMS,
-        "a pair is two distinct arms, the lower first"
-    );
-    j * (j - 1) / 2 + i
-}
+/// The arm count and pair table are the messages' (one definition: the pipeline's fixed-size
+/// messages carry these arrays).
+pub use clearance_messages::{pair_count, pair_index, MAX_ARMS, MAX_PAIRS, PAIRS};
 
 #[derive(Debug, Error, Clone, Copy, PartialEq, Eq)]
 pub enum ArmsError {

@@ -30,15 +30,15 @@ pub fn bracelet(kind: BraceletKind) -> Bracelet {
 }
 
 /// What places the meshes of a geometry: the joint angles of both arms and robot 2's base pose
-/// (ArmGeometry.joints and .base2); None when any of them is not finite.
+/// (ArmGeometry.joints and .bases[1]); None when any of them is not finite.
 pub fn mesh_configuration(g: &ArmGeometry) -> Option<([[f64; JOINTS]; 2], BasePose)> {
     let q: [[f64; JOINTS]; 2] =
         std::array::from_fn(|a| std::array::from_fn(|j| g.joints[JOINTS * a + j]));
     let finite = q.iter().flatten().all(|v| v.is_finite())
-        && g.base2
+        && g.bases[1]
             .position
             .iter()
-            .chain(g.base2.axes.iter().flatten())
+            .chain(g.bases[1].axes.iter().flatten())
             .all(|v| v.is_finite());
-    finite.then(|| (q, BasePose::from(g.base2)))
+    finite.then(|| (q, BasePose::from(g.bases[1])))
 }

@@ -193,6 +193,14 @@ pub struct Alert {
     /// Time until the axis distance reaches the warning threshold at the current rate (s): 0 at
     /// or below it, +infinity when not closing; NaN without estimates::PREDICTION.
     pub time_to_threshold_s: f64,
+    /// The pair of arms the decision is about (1-based, the lower first): the pair that raised
+    /// a WARNING, else the closest pair; `[0, 0]` when none (no valid data).
+    pub arms: [u8; 2],
+    /// The closest links of that pair (1-based, 8 = tool; 0 = unknown), `arms[0]`'s first.
+    pub links: [u8; 2],
+    /// Bit k: arm k + 1 is invalid or lost (a FAULT that names the arm).
+    pub bad_arms: u8,
+    pub _pad3: [u8; 3],
 }
 
 impl Alert {

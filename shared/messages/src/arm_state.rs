@@ -1,11 +1,12 @@
-//! ArmState: what acquire publishes, the joint feedback of both arms and robot 2's base pose.
+//! ArmState: what acquire publishes, the joint feedback of two to four arms and the pose of
+//! every arm's base in arm 1's base frame (the world).
 
 pub mod source_error;
 
 use crate::limits::{check_limits, velocities_plausible};
 use crate::reason;
 use crate::stamps::Stamps;
-use crate::JOINTS;
+use crate::{JOINTS, MAX_ARMS};
 use iceoryx2::prelude::*;
 
 /// Where a sample came from.
@@ -95,13 +96,13 @@ impl RigidTransform {
 
 /// ArmState validity flags (`ArmState::flags`).
 pub mod flags {
-    /// All 14 joint angles present and finite.
+    /// Every joint angle of the first `arm_count` arms present and finite.
     pub const JOINTS_VALID: u32 = 1 << 0;
-    /// All 14 joint velocities present, finite and plausible: within
+    /// Every joint velocity of those arms present, finite and plausible: within
     /// `limits::VELOCITY_PLAUSIBILITY_FACTOR` times the joint's speed limit
     /// (beyond it a reading is corrupted, not a motion: docs/prediction.md).
     pub const VELOCITIES_VALID: u32 = 1 << 1;
-    /// Robot 2's base pose present and a rigid transform.
+    /// Every base pose (arms 2..) present and a rigid transform.
     pub const BASE_VALID: u32 = 1 << 2;
     /// Every joint within its limit (checked only when JOINTS_VALID).
     pub const IN_LIMITS: u32 = 1 << 3;
@@ -109,7 +110,9 @@ pub mod flags {
     pub const USABLE: u32 = JOINTS_VALID | BASE_VALID | IN_LIMITS;
 }
 
-/// Joint feedback of both arms and the pose of robot 2's base in robot 1's base frame.
+/// Joint feedback of `arm_count` arms (2 to [`MAX_ARMS`]) and the pose of every arm's base in
+/// arm 1's base frame. The arrays are sized for four arms; entries beyond `arm_count` are
+/// ignored by every check and every stage.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("clearance::ArmState")]
@@ -122,15 +125,24 @@ pub struct ArmState {
     /// The source's own time of the sample (replay: the recorded receive time; hardware: the
     /// feedback timestamp), in ns on the source's clock; 0 = none.
     pub t_source_ns: u64,
-    /// Joint angles, robot 1 joints 1..7 then robot 2 joints 1..7, rad.
-    pub q: [f64; 2 * JOINTS],
+    /// Joint angles, arm 1 joints 1..7, then arm 2's, ... (arm k at `7 (k - 1)..7 k`), rad.
+    pub q: [f64; MAX_ARMS * JOINTS],
     /// Joint velocities in the same order, rad/s.
-    pub dq: [f64; 2 * JOINTS],
-    /// Robot 2's base in robot 1's base frame.
-    pub base2: RigidTransform,
+    pub dq: [f64; MAX_ARMS * JOINTS],
+    /// Every arm's base in arm 1's base frame: `bases[0]` is the identity (arm 1 is the world).
+    pub bases: [RigidTransform; MAX_ARMS],
     /// [`SourceKind`] as u8.
     pub source: u8,
-    pub _pad: [u8; 3],
+    /// Arms in this sample, 2 to [`MAX_ARMS`] (0 from a publisher that never set it reads as
+    /// 2: [`ArmState::arms`]).
+    pub arm_count: u8,
+    /// Bit k: arm k + 1's data is invalid (non-finite or out-of-limit joints, a base that is
+    /// not rigid) or the source lost it ([`ArmState::lost_arms`]); set by
+    /// [`ArmState::validate`], so that a FAULT can name the arm.
+    pub bad_arms: u8,
+    /// Bit k: the source has no fresh reading of arm k + 1 (kept by [`ArmState::validate`],
+    /// which folds it into `bad_arms`).
+    pub lost_arms: u8,
     /// [`flags`] bits.
     pub flags: u32,
     /// [`crate::reason`] bits; 0 when the sample is valid.
@@ -145,18 +157,25 @@ pub struct ArmState {
 }
 
 impl ArmState {
-    /// A sample with nothing valid yet; fill it and call [`ArmState::validate`].
+    /// A two-arm sample with nothing valid yet; fill it and call [`ArmState::validate`].
     pub fn empty(seq: u64, source: SourceKind) -> Self {
+        Self::empty_of(seq, source, 2)
+    }
+
+    /// A sample of `arms` arms (2 to [`MAX_ARMS`]; clamped) with nothing valid yet.
+    pub fn empty_of(seq: u64, source: SourceKind, arms: usize) -> Self {
         ArmState {
             seq,
             t_acquired_ns: 0,
             stamps: Stamps::default(),
             t_source_ns: 0,
-            q: [f64::NAN; 2 * JOINTS],
-            dq: [f64::NAN; 2 * JOINTS],
-            base2: RigidTransform::IDENTITY,
+            q: [f64::NAN; MAX_ARMS * JOINTS],
+            dq: [f64::NAN; MAX_ARMS * JOINTS],
+            bases: [RigidTransform::IDENTITY; MAX_ARMS],
             source: source as u8,
-            _pad: [0; 3],
+            arm_count: arms.clamp(2, MAX_ARMS) as u8,
+            bad_arms: 0,
+            lost_arms: 0,
             flags: 0,
             reason: reason::JOINTS_NOT_FINITE | reason::BASE_INVALID | reason::VELOCITIES_INVALID,
             late_ticks: 0,
@@ -165,26 +184,74 @@ impl ArmState {
         }
     }
 
+    /// Arms in this sample: `arm_count` within 2..=[`MAX_ARMS`] (an unset 0 is the two arms of
+    /// publishers older than the count; a count beyond four is clamped: the arrays end there).
+    pub fn arms(&self) -> usize {
+        (self.arm_count as usize).clamp(2, MAX_ARMS)
+    }
+
+    /// Joint angles of arm `arm` (0-based).
+    pub fn joints_of(&self, arm: usize) -> [f64; JOINTS] {
+        self.q[arm * JOINTS..(arm + 1) * JOINTS]
+            .try_into()
+            .expect("7 joints")
+    }
+
+    /// Joint velocities of arm `arm` (0-based).
+    pub fn velocities_of(&self, arm: usize) -> [f64; JOINTS] {
+        self.dq[arm * JOINTS..(arm + 1) * JOINTS]
+            .try_into()
+            .expect("7 joints")
+    }
+
     pub fn q1(&self) -> [f64; JOINTS] {
-        self.q[..JOINTS].try_into().expect("7 joints")
+        self.joints_of(0)
     }
 
     pub fn q2(&self) -> [f64; JOINTS] {
-        self.q[JOINTS..].try_into().expect("7 joints")
+        self.joints_of(1)
     }
 
-    /// Set `flags` and `reason` from the data (keeping reasons the source already set, such as
-    /// SOURCE_FAULT). `base_present` is false when the source has no base pose for this sample.
+    /// Arm 2's base in arm 1's frame (the two-arm scene's base).
+    pub fn base2(&self) -> RigidTransform {
+        self.bases[1]
+    }
+
+    /// Set `flags`, `reason` and `bad_arms` from the data of the first `arm_count` arms
+    /// (keeping reasons the source already set, such as SOURCE_FAULT, and its `lost_arms`).
+    /// `base_present` is false when the source has no base pose for this sample.
     pub fn validate(&mut self, base_present: bool) {
+        let n = self.arms();
         let mut f = 0;
         let mut r = self.reason
             & !(reason::JOINTS_NOT_FINITE
                 | reason::JOINTS_OUT_OF_LIMITS
                 | reason::BASE_INVALID
                 | reason::VELOCITIES_INVALID);
-        if self.q.iter().all(|v| v.is_finite()) {
+        let mut bad = self.lost_arms & ((1u8 << n) - 1);
+        let (mut finite, mut in_limits, mut plausible, mut bases_ok) = (true, true, true, true);
+        for arm in 0..n {
+            let q = self.joints_of(arm);
+            let bit = 1u8 << arm;
+            if !q.iter().all(|v| v.is_finite()) {
+                finite = false;
+                bad |= bit;
+            } else if check_limits(&q).is_err() {
+                in_limits = false;
+                bad |= bit;
+            }
+            plausible &= velocities_plausible(&self.velocities_of(arm));
+            if arm > 0 && !(base_present && self.bases[arm].is_rigid()) {
+                bases_ok = false;
+                // A missing base is the source's, not one arm's; a broken one is that arm's.
+                if base_present {
+                    bad |= bit;
+                }
+            }
+        }
+        if finite {
             f |= flags::JOINTS_VALID;
-            if check_limits(&self.q1()).is_ok() && check_limits(&self.q2()).is_ok() {
+            if in_limits {
                 f |= flags::IN_LIMITS;
             } else {
                 r |= reason::JOINTS_OUT_OF_LIMITS;
@@ -192,20 +259,19 @@ impl ArmState {
         } else {
             r |= reason::JOINTS_NOT_FINITE;
         }
-        let dq1: &[f64; JOINTS] = self.dq[..JOINTS].try_into().expect("7 joints");
-        let dq2: &[f64; JOINTS] = self.dq[JOINTS..].try_into().expect("7 joints");
-        if velocities_plausible(dq1) && velocities_plausible(dq2) {
+        if plausible {
             f |= flags::VELOCITIES_VALID;
         } else {
             r |= reason::VELOCITIES_INVALID;
         }
-        if base_present && self.base2.is_rigid() {
+        if bases_ok {
             f |= flags::BASE_VALID;
         } else {
             r |= reason::BASE_INVALID;
         }
         self.flags = f;
         self.reason = r;
+        self.bad_arms = bad;
     }
 
     /// A copy with flags and reasons recomputed from the data (a consumer's check that does not

@@ -2,6 +2,7 @@
 
 use crate::geometry::VALID;
 use crate::stamps::Stamps;
+use crate::MAX_PAIRS;
 use iceoryx2::prelude::*;
 
 pub const MODEL_NAME_LEN: usize = 32;
@@ -17,7 +18,7 @@ pub struct NeuralClearance {
     pub seq: u64,
     pub t_acquired_ns: u64,
     pub stamps: Stamps,
-    /// Predicted axis-to-axis minimum distance, metres.
+    /// Predicted axis-to-axis minimum distance, metres: the minimum over every pair.
     pub predicted_m: f64,
     /// Identity of the model file (FNV-1a 64 of its bytes), 0 = none.
     pub model_id: u64,
@@ -36,6 +37,14 @@ pub struct NeuralClearance {
     /// Where the horizon (ms, u32) was sent until the horizon had one home: zero now, kept so
     /// that the size and layout stay those of the recordings made before.
     pub _pad_end: [u8; 8],
+    /// Pairs in `pair_predicted_m` / `pair_extrapolated_m` ([`crate::PAIRS`] order): 1 for
+    /// two arms.
+    pub pair_count: u8,
+    pub _pad_pairs: [u8; 7],
+    /// Every pair's estimate (each in its lower arm's frame: the model is two-arm), metres.
+    pub pair_predicted_m: [f64; MAX_PAIRS],
+    /// Every pair's estimate at the extrapolated configuration (with EXTRAPOLATED_VALID).
+    pub pair_extrapolated_m: [f64; MAX_PAIRS],
 }
 
 impl NeuralClearance {
@@ -51,6 +60,10 @@ impl NeuralClearance {
             reason,
             extrapolated_m: f64::NAN,
             _pad_end: [0; 8],
+            pair_count: 0,
+            _pad_pairs: [0; 7],
+            pair_predicted_m: [f64::NAN; MAX_PAIRS],
+            pair_extrapolated_m: [f64::NAN; MAX_PAIRS],
         }
     }
 
@@ -73,10 +86,14 @@ impl NeuralClearance {
 mod tests {
     use super::*;
 
-    /// The horizon's old place is padding: the size and alignment of the recordings before.
+    /// The horizon's old place is padding; the two-arm fields keep their offsets, the pairs
+    /// follow them.
     #[test]
     fn the_layout_is_unchanged() {
-        assert_eq!(std::mem::size_of::<NeuralClearance>(), 128);
+        assert_eq!(
+            std::mem::size_of::<NeuralClearance>(),
+            128 + 8 + 2 * 8 * MAX_PAIRS
+        );
         assert_eq!(std::mem::align_of::<NeuralClearance>(), 8);
         assert_eq!(std::mem::offset_of!(NeuralClearance, _pad_end), 120);
     }

@@ -10,7 +10,7 @@ pub mod signature;
 
 pub use encoding::{Encoding, RawInput, MAX_FEATURES, RAW_COLUMNS};
 pub use error::NeuralError;
-pub use model::Model;
+pub use model::{Model, PAIR_ROWS};
 pub use signature::Signature;
 
 /// The model shipped with the repository, relative to the workspace root.

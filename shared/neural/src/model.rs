@@ -19,8 +19,13 @@ pub struct Model {
     single: Mutex<TypedSimpleState>,
     /// Two-row state: the infer stage's current and extrapolated configurations in one call.
     pair: Mutex<TypedSimpleState>,
+    /// [`PAIR_ROWS`]-row state: every pair of four arms with its extrapolation, in one call.
+    pairs: Mutex<TypedSimpleState>,
     batch: Plan,
 }
+
+/// Rows of the N-arm plan: six pairs of arms, each now and at the horizon.
+pub const PAIR_ROWS: usize = 12;
 
 impl std::fmt::Debug for Model {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -64,12 +69,14 @@ impl Model {
         };
         let single = Mutex::new(plan(1)?.spawn().map_err(tract_err)?);
         let pair = Mutex::new(plan(2)?.spawn().map_err(tract_err)?);
+        let pairs = Mutex::new(plan(PAIR_ROWS)?.spawn().map_err(tract_err)?);
         let batch = plan(BATCH_ROWS)?;
         Ok(Model {
             path,
             signature,
             single,
             pair,
+            pairs,
             batch,
         })
     }
@@ -106,6 +113,36 @@ impl Model {
         self.signature.encoding.encode(rows[0], a)?;
         self.signature.encoding.encode(rows[1], &mut b[..n])?;
         self.predict_encoded_pair(&features[..2 * n])
+    }
+
+    /// Predicted distances (m) of up to [`PAIR_ROWS`] configurations in one evaluation of the
+    /// N-arm plan (the rows beyond `rows.len()` are zeros, their outputs dropped), into `out`.
+    pub fn predict_rows(&self, rows: &[RawInput<'_>], out: &mut [f64]) -> Result<(), NeuralError> {
+        let n = self.signature.encoding.features();
+        if rows.len() > PAIR_ROWS || out.len() != rows.len() {
+            return Err(NeuralError::FeatureCount {
+                expected: PAIR_ROWS.min(out.len()),
+                got: rows.len(),
+            });
+        }
+        let mut features = [0f32; PAIR_ROWS * MAX_FEATURES];
+        for (row, f) in rows.iter().zip(features.chunks_exact_mut(n)) {
+            self.signature.encoding.encode(*row, f)?;
+        }
+        let input = Tensor::from_shape(&[PAIR_ROWS, n], &features[..PAIR_ROWS * n])
+            .map_err(|e| self.tract_err(e))?;
+        let mut state = self
+            .pairs
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        let outputs = state
+            .run(tvec!(input.into()))
+            .map_err(|e| self.tract_err(e))?;
+        let raw = first_output(&outputs).map_err(|e| self.tract_err(e))?;
+        for (o, &r) in out.iter_mut().zip(raw.iter()) {
+            *o = self.finish(r)?;
+        }
+        Ok(())
     }
 
     /// Predicted distances (m) of two rows of already encoded features (two-row plan).

@@ -8,7 +8,8 @@
 use clearance_messages::health::fault;
 use clearance_messages::{
     alert, reason, AlarmPause, Alert, ArmGeometry, ArmState, Clearance, ClosestPair, Health,
-    NeuralClearance, RigidTransform, SourceKind, StageHealth, StageStatus, Stamps,
+    NeuralClearance, RigidTransform, SourceKind, StageHealth, StageStatus, Stamps, MAX_ARMS,
+    MAX_PAIRS,
 };
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -56,9 +57,15 @@ struct ArmStateOut<'a> {
     t_acquired_ns: u64,
     stamps: StampsOut,
     t_source_ns: u64,
-    q: &'a [f64; 14],
-    dq: &'a [f64; 14],
+    /// 7 per arm, arm 1's first (14 for two arms, as before the arm count).
+    q: &'a [f64],
+    dq: &'a [f64],
+    /// Arm 2's base (kept for the readers of two-arm files).
     base2: TransformOut<'a>,
+    arm_count: u8,
+    /// Every arm's base, arm 1's (the identity) first.
+    bases: Vec<TransformOut<'a>>,
+    bad_arms: u8,
     source: &'static str,
     flags: u32,
     reason: u32,
@@ -72,9 +79,12 @@ pub fn arm_state(s: &ArmState, out: &mut Vec<u8>) {
         t_acquired_ns: s.t_acquired_ns,
         stamps: stamps(&s.stamps),
         t_source_ns: s.t_source_ns,
-        q: &s.q,
-        dq: &s.dq,
-        base2: transform(&s.base2),
+        q: &s.q[..7 * s.arms()],
+        dq: &s.dq[..7 * s.arms()],
+        base2: transform(&s.bases[1]),
+        arm_count: s.arms() as u8,
+        bases: s.bases[..s.arms()].iter().map(transform).collect(),
+        bad_arms: s.bad_arms,
         source: SourceKind::name_of(s.source),
         flags: s.flags,
         reason: s.reason,
@@ -89,13 +99,16 @@ struct ArmGeometryOut<'a> {
     seq: u64,
     t_acquired_ns: u64,
     stamps: StampsOut,
-    points: &'a [[[f64; 3]; clearance_messages::MODEL_POINTS]; 2],
-    flange: [TransformOut<'a>; 2],
-    point_count: [u8; 2],
+    /// One entry per arm.
+    points: &'a [[[f64; 3]; clearance_messages::MODEL_POINTS]],
+    flange: Vec<TransformOut<'a>>,
+    point_count: &'a [u8],
+    arm_count: u8,
+    bad_arms: u8,
     flags: u32,
     reason: u32,
     valid: bool,
-    point_velocities: &'a [[[f64; 3]; clearance_messages::MODEL_POINTS]; 2],
+    point_velocities: &'a [[[f64; 3]; clearance_messages::MODEL_POINTS]],
 }
 
 pub fn arm_geometry(g: &ArmGeometry, out: &mut Vec<u8>) {
@@ -103,13 +116,15 @@ pub fn arm_geometry(g: &ArmGeometry, out: &mut Vec<u8>) {
         seq: g.seq,
         t_acquired_ns: g.t_acquired_ns,
         stamps: stamps(&g.stamps),
-        points: &g.points,
-        flange: [transform(&g.flange[0]), transform(&g.flange[1])],
-        point_count: g.point_count,
+        points: &g.points[..g.arms()],
+        flange: g.flange[..g.arms()].iter().map(transform).collect(),
+        point_count: &g.point_count[..g.arms()],
+        arm_count: g.arms() as u8,
+        bad_arms: g.bad_arms,
         flags: g.flags,
         reason: g.reason,
         valid: g.is_valid(),
-        point_velocities: &g.point_velocities,
+        point_velocities: &g.point_velocities[..g.arms()],
     };
     write(out, &v);
 }
@@ -119,6 +134,8 @@ struct PairOut<'a> {
     distance_m: f64,
     witness: &'a [[f64; 3]; 2],
     link: [u8; 2],
+    /// The pair's arms, 1-based (0 = none).
+    arms: [u8; 2],
 }
 
 fn pair(p: &ClosestPair) -> PairOut<'_> {
@@ -126,7 +143,17 @@ fn pair(p: &ClosestPair) -> PairOut<'_> {
         distance_m: p.distance_m,
         witness: &p.witness,
         link: p.link,
+        arms: p.arms,
     }
+}
+
+#[derive(Serialize)]
+struct PairClearanceOut<'a> {
+    axis: PairOut<'a>,
+    surface: PairOut<'a>,
+    mesh: PairOut<'a>,
+    axis_rate_m_s: f64,
+    surface_rate_m_s: f64,
 }
 
 #[derive(Serialize)]
@@ -143,6 +170,10 @@ struct ClearanceOut<'a> {
     surface_rate_m_s: f64,
     /// Meaningful only with flags & 4 (MESH_VALID): bodies 0 = base .. 8 = tool.
     mesh: PairOut<'a>,
+    pair_count: u8,
+    bad_arms: u8,
+    /// Every pair of arms (1-2; 1-3, 2-3; 1-4, 2-4, 3-4), the first `pair_count`.
+    pairs: Vec<PairClearanceOut<'a>>,
 }
 
 pub fn clearance(c: &Clearance, out: &mut Vec<u8>) {
@@ -158,6 +189,19 @@ pub fn clearance(c: &Clearance, out: &mut Vec<u8>) {
         axis_rate_m_s: c.axis_rate_m_s,
         surface_rate_m_s: c.surface_rate_m_s,
         mesh: pair(&c.mesh),
+        pair_count: c.pair_count,
+        bad_arms: c.bad_arms,
+        pairs: c
+            .pairs()
+            .iter()
+            .map(|p| PairClearanceOut {
+                axis: pair(&p.axis),
+                surface: pair(&p.surface),
+                mesh: pair(&p.mesh),
+                axis_rate_m_s: p.axis_rate_m_s,
+                surface_rate_m_s: p.surface_rate_m_s,
+            })
+            .collect(),
     };
     write(out, &v);
 }
@@ -174,6 +218,9 @@ struct NeuralOut<'a> {
     reason: u32,
     valid: bool,
     extrapolated_m: f64,
+    pair_count: u8,
+    pair_predicted_m: &'a [f64],
+    pair_extrapolated_m: &'a [f64],
 }
 
 pub fn neural(n: &NeuralClearance, out: &mut Vec<u8>) {
@@ -188,6 +235,9 @@ pub fn neural(n: &NeuralClearance, out: &mut Vec<u8>) {
         reason: n.reason,
         valid: n.is_valid(),
         extrapolated_m: n.extrapolated_m,
+        pair_count: n.pair_count,
+        pair_predicted_m: &n.pair_predicted_m[..(n.pair_count as usize).min(MAX_PAIRS)],
+        pair_extrapolated_m: &n.pair_extrapolated_m[..(n.pair_count as usize).min(MAX_PAIRS)],
     };
     write(out, &v);
 }
@@ -239,6 +289,10 @@ struct AlertOut {
     axis_rate_m_s: f64,
     predicted_axis_m: f64,
     time_to_threshold_s: f64,
+    /// The pair of arms the decision is about (1-based; 0 = none) and its closest links.
+    arms: [u8; 2],
+    links: [u8; 2],
+    bad_arms: u8,
 }
 
 pub fn alert(a: &Alert, out: &mut Vec<u8>) {
@@ -259,6 +313,9 @@ pub fn alert(a: &Alert, out: &mut Vec<u8>) {
         axis_rate_m_s: a.axis_rate_m_s,
         predicted_axis_m: a.predicted_axis_m,
         time_to_threshold_s: a.time_to_threshold_s,
+        arms: a.arms,
+        links: a.links,
+        bad_arms: a.bad_arms,
     };
     write(out, &v);
 }
@@ -391,9 +448,16 @@ pub struct ArmStateIn {
     pub t_acquired_ns: u64,
     #[serde(default)]
     pub t_source_ns: u64,
-    pub q: [Option<f64>; 14],
-    pub dq: [Option<f64>; 14],
+    /// 7 per arm (14 in the two-arm files written before the arm count).
+    pub q: Vec<Option<f64>>,
+    pub dq: Vec<Option<f64>>,
     pub base2: TransformIn,
+    /// Absent in those files: two arms.
+    #[serde(default)]
+    pub arm_count: Option<u8>,
+    /// Every arm's base (absent in the two-arm files: `base2` is arm 2's).
+    #[serde(default)]
+    pub bases: Option<Vec<TransformIn>>,
     pub source: String,
     #[serde(default)]
     pub reason: u32,
@@ -418,15 +482,43 @@ impl ArmStateIn {
                 self.source
             ));
         }
-        let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
-        let mut s = ArmState::empty(self.seq, SourceKind::Replay);
+        let arms = usize::from(self.arm_count.unwrap_or(2));
+        if !(2..=MAX_ARMS).contains(&arms) {
+            return Err(format!("arm_count {arms} must be 2 to {MAX_ARMS}"));
+        }
+        for (name, v) in [("q", &self.q), ("dq", &self.dq)] {
+            if v.len() != 7 * arms {
+                return Err(format!(
+                    "{name} has {} values: {arms} arms need {}",
+                    v.len(),
+                    7 * arms
+                ));
+            }
+        }
+        let nan = |v: &Option<f64>| v.unwrap_or(f64::NAN);
+        let mut s = ArmState::empty_of(self.seq, SourceKind::Replay, arms);
         s.t_source_ns = self.t_acquired_ns;
-        s.q = self.q.map(nan);
-        s.dq = self.dq.map(nan);
-        s.base2.position = self.base2.position.map(nan);
-        s.base2.axes = self.base2.axes.map(|c| c.map(nan));
-        let base_present = self.base2.position.iter().all(Option::is_some)
-            && self.base2.axes.iter().flatten().all(Option::is_some);
+        for (dst, v) in s.q.iter_mut().zip(&self.q) {
+            *dst = nan(v);
+        }
+        for (dst, v) in s.dq.iter_mut().zip(&self.dq) {
+            *dst = nan(v);
+        }
+        let bases: Vec<&TransformIn> = match &self.bases {
+            Some(b) if b.len() != arms => {
+                return Err(format!("bases has {} entries: {arms} arms", b.len()))
+            }
+            Some(b) => b.iter().skip(1).collect(),
+            None if arms == 2 => vec![&self.base2],
+            None => return Err(format!("{arms} arms need bases")),
+        };
+        let mut base_present = true;
+        for (k, b) in bases.into_iter().enumerate() {
+            s.bases[k + 1].position = b.position.map(|v| nan(&v));
+            s.bases[k + 1].axes = b.axes.map(|c| c.map(|v| nan(&v)));
+            base_present &= b.position.iter().all(Option::is_some)
+                && b.axes.iter().flatten().all(Option::is_some);
+        }
         s.reason = self.reason & reason::SOURCE_FAULT;
         s.validate(base_present);
         Ok(s)
@@ -487,21 +579,25 @@ fn pair_schema() -> Value {
         ("distance_m", num()),
         ("witness", array(vec3(), 2)),
         ("link", array(int(), 2)),
+        ("arms", array(int(), 2)),
     ])
 }
 
 pub fn arm_state_schema() -> String {
     titled(
         "clearance.ArmState",
-        "Joint feedback of both arms (rad, rad/s; robot 1 joints 1..7 then robot 2) and robot 2's base in robot 1's frame (m)",
+        "Joint feedback of two to four arms (rad, rad/s; arm 1 joints 1..7, then arm 2, ...) and every arm's base in arm 1's frame (m; base2 = arm 2's)",
         object(&[
             ("seq", int()),
             ("t_acquired_ns", int()),
             ("stamps", stamps_schema()),
             ("t_source_ns", int()),
-            ("q", array(num(), 14)),
-            ("dq", array(num(), 14)),
+            ("q", list(num())),
+            ("dq", list(num())),
             ("base2", transform_schema()),
+            ("arm_count", int()),
+            ("bases", list(transform_schema())),
+            ("bad_arms", int()),
             ("source", string()),
             ("flags", int()),
             ("reason", int()),
@@ -514,23 +610,25 @@ pub fn arm_state_schema() -> String {
 pub fn arm_geometry_schema() -> String {
     titled(
         "clearance.ArmGeometry",
-        "Model points p0..p7 (+ tool tip) and flange frames of both arms in robot 1's base frame, m",
+        "Model points p0..p7 (+ tool tip) and flange frames of every arm in arm 1's base frame, m",
         object(&[
             ("seq", int()),
             ("t_acquired_ns", int()),
             ("stamps", stamps_schema()),
             (
                 "points",
-                array(array(vec3(), clearance_messages::MODEL_POINTS), 2),
+                list(array(vec3(), clearance_messages::MODEL_POINTS)),
             ),
-            ("flange", array(transform_schema(), 2)),
-            ("point_count", array(int(), 2)),
+            ("flange", list(transform_schema())),
+            ("point_count", list(int())),
+            ("arm_count", int()),
+            ("bad_arms", int()),
             ("flags", int()),
             ("reason", int()),
             ("valid", boolean()),
             (
                 "point_velocities",
-                array(array(vec3(), clearance_messages::MODEL_POINTS), 2),
+                list(array(vec3(), clearance_messages::MODEL_POINTS)),
             ),
         ]),
     )
@@ -552,6 +650,18 @@ pub fn clearance_schema() -> String {
             ("axis_rate_m_s", num()),
             ("surface_rate_m_s", num()),
             ("mesh", pair_schema()),
+            ("pair_count", int()),
+            ("bad_arms", int()),
+            (
+                "pairs",
+                list(object(&[
+                    ("axis", pair_schema()),
+                    ("surface", pair_schema()),
+                    ("mesh", pair_schema()),
+                    ("axis_rate_m_s", num()),
+                    ("surface_rate_m_s", num()),
+                ])),
+            ),
         ]),
     )
 }
@@ -571,6 +681,9 @@ pub fn neural_schema() -> String {
             ("reason", int()),
             ("valid", boolean()),
             ("extrapolated_m", num()),
+            ("pair_count", int()),
+            ("pair_predicted_m", list(num())),
+            ("pair_extrapolated_m", list(num())),
         ]),
     )
 }
@@ -596,6 +709,9 @@ pub fn alert_schema() -> String {
             ("axis_rate_m_s", num()),
             ("predicted_axis_m", num()),
             ("time_to_threshold_s", num()),
+            ("arms", array(int(), 2)),
+            ("links", array(int(), 2)),
+            ("bad_arms", int()),
         ]),
     )
 }

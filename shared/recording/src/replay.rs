@@ -120,12 +120,19 @@ impl RecordingWriter {
                 // Missing in MCAP is null (NaN): never the placeholder base of an invalid one.
                 let mut s = *s;
                 if s.flags & flags::BASE_VALID == 0 {
-                    s.base2 = RigidTransform {
+                    s.bases[1..].fill(RigidTransform {
                         position: [f64::NAN; 3],
                         axes: [[f64::NAN; 3]; 3],
-                    };
+                    });
                 }
                 return w.write(&s).map_err(|e| RecordingError::Mcap(e.to_string()));
+            }
+            Format::Csv(_) if s.arms() > 2 => {
+                return Err(RecordingError::Mcap(format!(
+                    "{}: a CSV recording carries two arms, this sample {}: record to .mcap",
+                    self.path.display(),
+                    s.arms()
+                )));
             }
             Format::Csv(out) => out,
         };
@@ -138,18 +145,18 @@ impl RecordingWriter {
             s.t_acquired_ns,
             SourceKind::name_of(s.source)
         );
-        for v in s.q.iter().chain(&s.dq) {
+        for v in s.q[..14].iter().chain(&s.dq[..14]) {
             let _ = write!(l, ",{v}");
         }
         // A sample without a valid base pose has empty base fields (the format's "missing"):
         // never the placeholder values a reader skipping `source_fault` would take for a pose.
         if s.flags & flags::BASE_VALID != 0 {
-            for v in &s.base2.position {
+            for v in &s.bases[1].position {
                 let _ = write!(l, ",{v}");
             }
             for i in 0..3 {
                 for j in 0..3 {
-                    let _ = write!(l, ",{}", s.base2.axes[j][i]);
+                    let _ = write!(l, ",{}", s.bases[1].axes[j][i]);
                 }
             }
         } else {
@@ -288,13 +295,13 @@ pub fn parse_recording(text: &str, path: &Path) -> Result<Vec<RecordedSample>, R
         }
         let mut base_present = true;
         for j in 0..3 {
-            s.base2.position[j] = real(31 + j)?;
+            s.bases[1].position[j] = real(31 + j)?;
             base_present &= field(31 + j) != Some("");
         }
         for i in 0..3 {
             for j in 0..3 {
                 let k = 34 + 3 * i + j;
-                s.base2.axes[j][i] = real(k)?;
+                s.bases[1].axes[j][i] = real(k)?;
                 base_present &= field(k) != Some("");
             }
         }

@@ -11,7 +11,7 @@ use std::path::Path;
 fn sample(seq: u64) -> ArmState {
     let mut s = ArmState::empty(seq, SourceKind::Mock);
     s.q = std::array::from_fn(|j| 0.01 * seq as f64 + 0.1 * j as f64 / 3.0);
-    s.dq = [0.0; 14];
+    s.dq = [0.0; 28];
     s.t_acquired_ns = 1_000_000 * seq;
     s.stamps.acquire_ns = 1_000_000 * seq + 5;
     s.validate(true);

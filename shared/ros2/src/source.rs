@@ -553,7 +553,7 @@ impl Ros2Source {
         let present = match base {
             Ok(p) => {
                 self.problems.clear(|k| k.starts_with("base: "));
-                s.base2 = RigidTransform::from(p);
+                s.bases[1] = RigidTransform::from(p);
                 true
             }
             Err(e) => {

@@ -35,9 +35,9 @@ impl Stage for Echo {
 
 fn state(seq: u64, q0: f64) -> ArmState {
     let mut s = ArmState::empty(seq, SourceKind::Mock);
-    s.q = [0.0; 14];
+    s.q = [0.0; 28];
     s.q[0] = q0;
-    s.dq = [0.0; 14];
+    s.dq = [0.0; 28];
     s.t_acquired_ns = monotonic_ns();
     s.stamps.acquire_ns = s.t_acquired_ns;
     s.validate(true);

@@ -15,7 +15,7 @@ pub mod paper;
 
 use crate::paper::PAPER_CONFIGURATIONS;
 use clearance_kinematics::{wrap_angle, BasePose, JOINT_LIMITS};
-use clearance_messages::{ArmState, RigidTransform, SourceKind};
+use clearance_messages::{ArmState, RigidTransform, SourceKind, MAX_ARMS};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
@@ -24,7 +24,12 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 use thiserror::Error;
 
+/// Joints of a two-arm scenario.
 pub const JOINTS2: usize = 14;
+/// Joints of the largest scenario (four arms).
+pub const MAX_JOINTS: usize = MAX_ARMS * 7;
+/// Joint vector of a run: the first `7 x arms` used.
+type Q = [f64; MAX_JOINTS];
 
 #[derive(Debug, Error)]
 pub enum ScenarioError {
@@ -37,7 +42,7 @@ pub enum ScenarioError {
     Invalid { path: PathBuf, message: String },
 }
 
-/// Robot 2's base in robot 1's frame: position (m) and roll, pitch, yaw (rad).
+/// An arm's base in arm 1's frame: position (m) and roll, pitch, yaw (rad).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct BaseSpec {
@@ -54,14 +59,15 @@ impl BaseSpec {
     }
 }
 
-/// One part of the script. Durations in seconds; joint indices 1..14 (robot 1 then robot 2).
+/// One part of the script. Durations in seconds; joint indices 1..7 x arms (arm 1's, then arm
+/// 2's, ...).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Segment {
     /// Stay where the previous segment ended.
     Hold { duration_s: f64 },
     /// Move smoothly (cosine profile) to `to`.
-    Move { to: [f64; JOINTS2], duration_s: f64 },
+    Move { to: Vec<f64>, duration_s: f64 },
     /// Add `amplitude_rad * sin(2 pi t / period_s)` to `joints`, starting and ending at rest.
     Sweep {
         joints: Vec<usize>,
@@ -112,6 +118,9 @@ fn two() -> usize {
 fn default_rate() -> f64 {
     1000.0
 }
+fn two_arms() -> usize {
+    2
+}
 
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -121,8 +130,18 @@ pub struct Scenario {
     pub rate_hz: f64,
     #[serde(default)]
     pub seed: u64,
+    /// Arms, 2 to 4 (default 2): `start` and every move's `to` hold 7 joints per arm.
+    #[serde(default = "two_arms")]
+    pub arms: usize,
+    /// Arm 2's base in arm 1's frame.
     pub base2: BaseSpec,
-    pub start: [f64; JOINTS2],
+    /// Arm 3's base (three or four arms).
+    #[serde(default)]
+    pub base3: Option<BaseSpec>,
+    /// Arm 4's base (four arms).
+    #[serde(default)]
+    pub base4: Option<BaseSpec>,
+    pub start: Vec<f64>,
     /// Uniform noise of +/- this amplitude on every published joint angle (not on velocities).
     #[serde(default)]
     pub noise_rad: f64,
@@ -166,6 +185,33 @@ impl Scenario {
         finite("start", &self.start)?;
         finite("base2.xyz", &self.base2.xyz)?;
         finite("base2.rpy", &self.base2.rpy)?;
+        if !(2..=MAX_ARMS).contains(&self.arms) {
+            return Err(format!("arms = {} must be 2 to {MAX_ARMS}", self.arms));
+        }
+        let joints = self.joints();
+        for (k, (name, base)) in [("base3", &self.base3), ("base4", &self.base4)]
+            .into_iter()
+            .enumerate()
+        {
+            match (k + 3 <= self.arms, base) {
+                (true, None) => return Err(format!("arms = {} needs {name}", self.arms)),
+                (false, Some(_)) => {
+                    return Err(format!("{name} is for arm {}: arms = {}", k + 3, self.arms))
+                }
+                (_, Some(b)) => {
+                    finite(&format!("{name}.xyz"), &b.xyz)?;
+                    finite(&format!("{name}.rpy"), &b.rpy)?;
+                }
+                _ => {}
+            }
+        }
+        if self.start.len() != joints {
+            return Err(format!(
+                "start has {} joints: {} arms need {joints}",
+                self.start.len(),
+                self.arms
+            ));
+        }
         if !(self.noise_rad.is_finite() && self.noise_rad >= 0.0) {
             return Err(format!("noise_rad = {} must be >= 0", self.noise_rad));
         }
@@ -183,9 +229,16 @@ impl Scenario {
                 Segment::Move { to, duration_s } => {
                     positive("duration_s", *duration_s)?;
                     finite("to", to).map_err(at)?;
+                    if to.len() != joints {
+                        return Err(at(format!(
+                            "to has {} joints: {} arms need {joints}",
+                            to.len(),
+                            self.arms
+                        )));
+                    }
                 }
                 Segment::Sweep {
-                    joints,
+                    joints: joints_of,
                     amplitude_rad,
                     period_s,
                     duration_s,
@@ -193,8 +246,8 @@ impl Scenario {
                     positive("duration_s", *duration_s)?;
                     positive("period_s", *period_s)?;
                     finite("amplitude_rad", &[*amplitude_rad]).map_err(at)?;
-                    if let Some(j) = joints.iter().find(|&&j| !(1..=JOINTS2).contains(&j)) {
-                        return Err(at(format!("joint {j} is not in 1..14")));
+                    if let Some(j) = joints_of.iter().find(|&&j| !(1..=joints).contains(&j)) {
+                        return Err(at(format!("joint {j} is not in 1..{joints}")));
                     }
                 }
                 Segment::RandomWalk {
@@ -215,8 +268,8 @@ impl Scenario {
             if f.at_seq == 0 {
                 return Err(at("at_seq starts at 1".into()));
             }
-            if !(1..=JOINTS2).contains(&f.joint) {
-                return Err(at(format!("joint {} is not in 1..14", f.joint)));
+            if !(1..=joints).contains(&f.joint) {
+                return Err(at(format!("joint {} is not in 1..{joints}", f.joint)));
             }
             if f.kind == FaultKind::OutOfRange && JOINT_LIMITS[(f.joint - 1) % 7].is_none() {
                 return Err(at(format!(
@@ -238,8 +291,11 @@ impl Scenario {
             match seg {
                 Segment::Paper { move_s, hold_s } => {
                     for conf in PAPER_CONFIGURATIONS {
+                        // The paper's pairs on arms 1 and 2; further arms hold where they are.
+                        let mut to = conf.map(wrap_angle).to_vec();
+                        to.resize(self.joints(), f64::NAN);
                         out.push(Segment::Move {
-                            to: conf.map(wrap_angle),
+                            to,
                             duration_s: *move_s,
                         });
                         out.push(Segment::Hold {
@@ -255,6 +311,23 @@ impl Scenario {
 
     fn samples(&self, duration_s: f64) -> u64 {
         ((duration_s * self.rate_hz).round() as u64).max(1)
+    }
+
+    /// Joints of every arm: 7 x `arms`.
+    pub fn joints(&self) -> usize {
+        7 * self.arms
+    }
+
+    /// Every arm's base in arm 1's frame (arm 1's the identity; the first `arms` set).
+    pub fn bases(&self) -> [RigidTransform; MAX_ARMS] {
+        let mut out = [RigidTransform::IDENTITY; MAX_ARMS];
+        out[1] = RigidTransform::from(self.base2.pose());
+        for (k, b) in [(2, &self.base3), (3, &self.base4)] {
+            if let Some(b) = b {
+                out[k] = RigidTransform::from(b.pose());
+            }
+        }
+        out
     }
 
     /// Number of samples of one run.
@@ -297,16 +370,117 @@ fn duration(s: &Segment) -> f64 {
     }
 }
 
-/// Bound of joint `j` (0-based of 14) for the random walk.
+/// Bound of joint `j` (0-based) for the random walk.
 fn walk_bound(j: usize) -> f64 {
     JOINT_LIMITS[j % 7].map_or(PI, |l| 0.95 * l)
+}
+
+/// Which of a scenario's arms a pipeline's arms play (`[[arms]] mock_arm`), and the bases set
+/// in the config (`base = "fixed"`) instead of the scenario's: the mock backend's samples for a
+/// pipeline of `count` arms.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmMap {
+    count: usize,
+    /// Scenario arm (0-based) of each pipeline arm.
+    from: [usize; MAX_ARMS],
+    /// Every pipeline arm's base in its arm 1's frame.
+    bases: [RigidTransform; MAX_ARMS],
+    identity: bool,
+}
+
+impl ArmMap {
+    /// The map of `mock_arms` (1-based scenario arm per pipeline arm, 2 to 4 of them) with the
+    /// `fixed` bases (per pipeline arm; arm 1's is ignored: it is the world), checked against
+    /// the scenario: an error names the arm it cannot play.
+    pub fn new(
+        scenario: &Scenario,
+        mock_arms: &[usize],
+        fixed: &[Option<BasePose>],
+    ) -> Result<Self, String> {
+        let count = mock_arms.len();
+        if !(2..=MAX_ARMS).contains(&count) {
+            return Err(format!("{count} arms: a pipeline carries 2 to {MAX_ARMS}"));
+        }
+        let mut from = [0; MAX_ARMS];
+        for (k, &m) in mock_arms.iter().enumerate() {
+            if !(1..=scenario.arms).contains(&m) {
+                return Err(format!(
+                    "arm {} plays scenario arm {m}, but scenario {:?} has {} arms",
+                    k + 1,
+                    scenario.name,
+                    scenario.arms
+                ));
+            }
+            from[k] = m - 1;
+        }
+        let world = scenario.bases();
+        let origin = BasePose::from(world[from[0]]).to_isometry().inverse();
+        let mut bases = [RigidTransform::IDENTITY; MAX_ARMS];
+        for k in 1..count {
+            bases[k] = match fixed.get(k).copied().flatten() {
+                Some(b) => RigidTransform::from(b),
+                None => {
+                    let b = BasePose::from(world[from[k]]).to_isometry();
+                    RigidTransform::from(BasePose::from_isometry(&(origin * b)))
+                }
+            };
+        }
+        let identity = count == scenario.arms
+            && (0..count).all(|k| from[k] == k)
+            && fixed.iter().skip(1).all(Option::is_none);
+        Ok(ArmMap {
+            count,
+            from,
+            bases,
+            identity,
+        })
+    }
+
+    /// The scenario's arms as they are (a file without `[[arms]]`: the scenario must then have
+    /// two).
+    pub fn all(scenario: &Scenario) -> Self {
+        let mut from = [0; MAX_ARMS];
+        for (k, f) in from.iter_mut().enumerate() {
+            *f = k;
+        }
+        ArmMap {
+            count: scenario.arms,
+            from,
+            bases: scenario.bases(),
+            identity: true,
+        }
+    }
+
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// The pipeline's sample of a scenario sample (validated again).
+    pub fn apply(&self, s: &ArmState) -> ArmState {
+        if self.identity {
+            return *s;
+        }
+        let mut out = *s;
+        out.arm_count = self.count as u8;
+        out.q = [0.0; MAX_JOINTS];
+        out.dq = [0.0; MAX_JOINTS];
+        for k in 0..self.count {
+            let (dst, src) = (7 * k..7 * k + 7, 7 * self.from[k]..7 * self.from[k] + 7);
+            out.q[dst.clone()].copy_from_slice(&s.q[src.clone()]);
+            out.dq[dst].copy_from_slice(&s.dq[src]);
+        }
+        out.bases = self.bases;
+        out.validate(true);
+        out
+    }
 }
 
 /// The samples of one run of a scenario, in order.
 pub struct ScenarioRun {
     segments: Vec<Segment>,
     rate_hz: f64,
-    base2: RigidTransform,
+    arms: usize,
+    bases: [RigidTransform; MAX_ARMS],
     noise_rad: f64,
     faults: Vec<Fault>,
     first_seq: u64,
@@ -314,9 +488,9 @@ pub struct ScenarioRun {
     seg: usize,
     k: u64,
     n: u64,
-    seg_start: [f64; JOINTS2],
-    q: [f64; JOINTS2],
-    velocity: [f64; JOINTS2],
+    seg_start: Q,
+    q: Q,
+    velocity: Q,
     walk_rng: ChaCha8Rng,
     noise_rng: ChaCha8Rng,
 }
@@ -325,9 +499,12 @@ impl ScenarioRun {
     fn new(s: &Scenario, first_seq: u64) -> Self {
         let segments = s.expanded();
         let n = s.samples(duration(&segments[0]));
+        let mut start = [0.0; MAX_JOINTS];
+        start[..s.joints()].copy_from_slice(&s.start);
         ScenarioRun {
             rate_hz: s.rate_hz,
-            base2: RigidTransform::from(s.base2.pose()),
+            arms: s.arms,
+            bases: s.bases(),
             noise_rad: s.noise_rad,
             faults: s.faults.clone(),
             first_seq,
@@ -335,9 +512,9 @@ impl ScenarioRun {
             seg: 0,
             k: 0,
             n,
-            seg_start: s.start,
-            q: s.start,
-            velocity: [0.0; JOINTS2],
+            seg_start: start,
+            q: start,
+            velocity: [0.0; MAX_JOINTS],
             walk_rng: ChaCha8Rng::seed_from_u64(s.seed),
             noise_rng: ChaCha8Rng::seed_from_u64(s.seed ^ 0x006e_6f69_7365),
             segments,
@@ -346,16 +523,22 @@ impl ScenarioRun {
 
     /// Clean joint angles of the current sample of the current segment and their exact time
     /// derivatives (rad/s).
-    fn step(&mut self) -> ([f64; JOINTS2], [f64; JOINTS2]) {
+    fn step(&mut self) -> (Q, Q) {
+        let joints = 7 * self.arms;
         let dt = 1.0 / self.rate_hz;
         let s = (self.k + 1) as f64 / self.n as f64;
         match &self.segments[self.seg] {
-            Segment::Hold { .. } => (self.seg_start, [0.0; JOINTS2]),
+            Segment::Hold { .. } => (self.seg_start, [0.0; MAX_JOINTS]),
             Segment::Move { to, .. } => {
                 // w(s) = (1 - cos(pi s)) / 2 over the segment's n samples, s = (k + 1) / n.
                 let w = 0.5 - 0.5 * (PI * s).cos();
                 let dw_dt = 0.5 * PI * (PI * s).sin() * self.rate_hz / self.n as f64;
-                let delta: [f64; JOINTS2] = std::array::from_fn(|j| to[j] - self.seg_start[j]);
+                // A NaN target (the paper's moves of arms 3 and 4) holds that joint.
+                let delta: Q = std::array::from_fn(|j| {
+                    to.get(j)
+                        .filter(|t| t.is_finite())
+                        .map_or(0.0, |t| t - self.seg_start[j])
+                });
                 (
                     std::array::from_fn(|j| self.seg_start[j] + delta[j] * w),
                     std::array::from_fn(|j| delta[j] * dw_dt),
@@ -370,7 +553,7 @@ impl ScenarioRun {
                 let t = (self.k + 1) as f64 * dt;
                 let omega = 2.0 * PI / period_s;
                 let mut q = self.seg_start;
-                let mut dq = [0.0; JOINTS2];
+                let mut dq = [0.0; MAX_JOINTS];
                 for &j in joints {
                     q[j - 1] += amplitude_rad * (omega * t).sin();
                     dq[j - 1] += amplitude_rad * omega * (omega * t).cos();
@@ -380,8 +563,8 @@ impl ScenarioRun {
             Segment::RandomWalk { max_velocity, .. } => {
                 let vmax = *max_velocity;
                 let mut q = self.q;
-                let mut dq = [0.0; JOINTS2];
-                for (j, qj) in q.iter_mut().enumerate() {
+                let mut dq = [0.0; MAX_JOINTS];
+                for (j, qj) in q.iter_mut().enumerate().take(joints) {
                     let dv = self.walk_rng.gen_range(-1.0..=1.0) * vmax * 0.02;
                     let mut v = (self.velocity[j] + dv).clamp(-vmax, vmax);
                     let bound = walk_bound(j);
@@ -402,7 +585,7 @@ impl ScenarioRun {
         }
     }
 
-    fn apply_faults(&self, seq: u64, q: &mut [f64; JOINTS2], dq: &mut [f64; JOINTS2]) {
+    fn apply_faults(&self, seq: u64, q: &mut Q, dq: &mut Q) {
         let rel = seq - self.first_seq + 1;
         for f in &self.faults {
             if rel < f.at_seq || rel >= f.at_seq + f.count {
@@ -430,11 +613,11 @@ impl Iterator for ScenarioRun {
         }
         let (clean, mut dq) = self.step();
         self.q = clean;
-        let mut state = ArmState::empty(self.seq, SourceKind::Mock);
-        state.base2 = self.base2;
+        let mut state = ArmState::empty_of(self.seq, SourceKind::Mock, self.arms);
+        state.bases = self.bases;
         let mut q = clean;
         if self.noise_rad > 0.0 {
-            for v in q.iter_mut() {
+            for v in q.iter_mut().take(7 * self.arms) {
                 *v += self.noise_rng.gen_range(-self.noise_rad..=self.noise_rad);
             }
         }
@@ -639,5 +822,68 @@ joint = 9
             assert_eq!(n.q[1].to_bits(), a.q[1].to_bits());
         }
         assert!(differs);
+    }
+
+    #[test]
+    fn three_arms_play_and_map() {
+        let text = r#"
+name = "three"
+rate_hz = 100
+arms = 3
+base2 = { xyz = [1.2, 0.0, 0.0], rpy = [0.0, 0.0, 3.141592653589793] }
+base3 = { xyz = [1.2, 1.2, 0.0], rpy = [0.0, 0.0, -1.5707963267948966] }
+start = [0,0.2,0,0,0,0,0, 0,0.2,0,0,0,0,0, 0,0.2,0,0,0,0,0]
+[[segment]]
+kind = "move"
+to = [0,0.2,0,0,0,0,0, 0,0.2,0,0,0,0,0, 0,0.7,0,0,0,0,0]
+duration_s = 1.0
+[[fault]]
+kind = "nan"
+at_seq = 10
+joint = 17
+"#;
+        let s = Scenario::parse(text, Path::new("3.toml")).unwrap();
+        let a: Vec<ArmState> = s.run(1).collect();
+        assert_eq!(a[0].arms(), 3);
+        assert!((a[99].q[15] - 0.7).abs() < 1e-12 && a[50].dq[15] > 0.0);
+        assert_eq!(a[0].bases[2].position, [1.2, 1.2, 0.0]);
+        assert!(a[0].is_valid() && !a[9].is_valid());
+        assert_eq!(a[9].bad_arms, 0b100, "arm 3's NaN names arm 3");
+        // Arms 1 and 3 as a two-arm pipeline: arm 3's base seen from arm 1, its joints.
+        let map = ArmMap::new(&s, &[1, 3], &[None, None]).unwrap();
+        let two = map.apply(&a[99]);
+        assert_eq!(two.arms(), 2);
+        assert_eq!(two.q2(), a[99].joints_of(2));
+        assert_eq!(two.bases[1].position, [1.2, 1.2, 0.0]);
+        // Arms 2 and 3: arm 3's base in arm 2's frame (arm 2 faces -x: (1.2, 1.2) is 1.2 m to
+        // its right).
+        let map = ArmMap::new(&s, &[2, 3], &[None, None]).unwrap();
+        let p = map.apply(&a[0]).bases[1].position;
+        assert!(p[0].abs() < 1e-12 && (p[1] + 1.2).abs() < 1e-12, "{p:?}");
+        let fixed = BasePose::from_xyz_yaw(0.0, 2.0, 0.0, 0.0);
+        let map = ArmMap::new(&s, &[1, 2, 3], &[None, None, Some(fixed)]).unwrap();
+        assert_eq!(map.apply(&a[0]).bases[2].position, [0.0, 2.0, 0.0]);
+        let e = ArmMap::new(&s, &[1, 2, 3, 4], &[]).unwrap_err();
+        assert!(
+            e.contains("arm 4 plays scenario arm 4") && e.contains("has 3 arms"),
+            "{e}"
+        );
+        // Errors: the joints of the arm count, every base, joint indices within the arms.
+        for (from, to, want) in [
+            ("arms = 3", "arms = 5", "arms = 5 must be 2 to 4"),
+            ("base3 = {", "base5 = {", "unknown field `base5`"),
+            ("arms = 3\n", "arms = 4\n", "arms = 4 needs base4"),
+            (
+                ", 0,0.7,0,0,0,0,0]",
+                "]",
+                "to has 14 joints: 3 arms need 21",
+            ),
+            ("joint = 17", "joint = 22", "joint 22 is not in 1..21"),
+        ] {
+            let e = Scenario::parse(&text.replace(from, to), Path::new("3.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{from} -> {to}: {e}");
+        }
     }
 }

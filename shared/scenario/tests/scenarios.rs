@@ -19,7 +19,7 @@ fn distances(s: &Scenario, step: usize) -> Vec<(u64, f64)> {
         .step_by(step)
         .filter(ArmState::is_valid)
         .map(|a| {
-            let d = scene.axis_distance(&a.q1(), &a.q2(), &BasePose::from(a.base2));
+            let d = scene.axis_distance(&a.q1(), &a.q2(), &BasePose::from(a.base2()));
             (a.seq, d.distance)
         })
         .collect()

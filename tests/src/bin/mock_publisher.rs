@@ -52,9 +52,9 @@ fn main() -> Result<()> {
             std::thread::sleep(wait);
         }
         let mut s = ArmState::empty(seq, SourceKind::Mock);
-        s.q = [0.0; 14];
-        s.dq = [0.0; 14];
-        s.base2.position = [0.8, 0.0, 0.0];
+        s.q = [0.0; 28];
+        s.dq = [0.0; 28];
+        s.bases[1].position = [0.8, 0.0, 0.0];
         s.validate(true);
         s.t_acquired_ns = monotonic_ns();
         s.stamps.set(Stage::Acquire, monotonic_ns());

@@ -197,7 +197,7 @@ impl KortexSource {
         t[2] = t_base;
         let present = match base {
             Ok(p) => {
-                s.base2 = RigidTransform::from(p);
+                s.bases[1] = RigidTransform::from(p);
                 true
             }
             Err(_) => {
@@ -282,10 +282,13 @@ pub fn compose_arms(
                     out.t_receive_ns[i] = r.t_receive_ns;
                 } else {
                     out.fault = true;
+                    // The FAULT names the arm whose reading is too old.
+                    s.lost_arms |= 1 << i;
                 }
             }
             None => {
                 out.fault = true;
+                s.lost_arms |= 1 << i;
                 oldest = None;
             }
         }
@@ -433,7 +436,7 @@ mod tests {
         for j in 0..7 {
             assert!((s.q[j] - Q1[j]).abs() < 1e-5 && (s.q[7 + j] - Q2[j]).abs() < 1e-5);
         }
-        assert!((s.base2.position[0] - 0.9).abs() < 1e-6);
+        assert!((s.bases[1].position[0] - 0.9).abs() < 1e-6);
         assert_eq!(s.flags & flags::USABLE, flags::USABLE);
         // Robot 2's marker disappears: the base is invalid, never the last good pose.
         ndi.update(|b| b.tools[1].missing = true);
@@ -449,7 +452,7 @@ mod tests {
         let (s, t) = src.sample(3, crate::monotonic_ns());
         assert!(!s.is_valid());
         assert!(
-            s.q[7..].iter().all(|v| v.is_nan()),
+            s.q[7..14].iter().all(|v| v.is_nan()),
             "no stale joints served"
         );
         assert_eq!(t.t_sources_ns[1], 0);
@@ -630,7 +633,7 @@ mod tests {
             "the older reading's request, not its arrival"
         );
         assert_eq!(c.t_receive_ns, [99 * MS, 99 * MS]);
-        assert_eq!(&s.q[7..], &Q2);
+        assert_eq!(&s.q[7..14], &Q2);
         s.validate(true);
         assert!(
             s.is_valid(),
@@ -648,7 +651,7 @@ mod tests {
         assert!(c.fault);
         assert_eq!(c.t_data_ns, 88 * MS);
         assert_eq!(c.t_receive_ns, [99 * MS, 0]);
-        assert!(s.q[7..].iter().all(|v| v.is_nan()), "never stale joints");
+        assert!(s.q[7..14].iter().all(|v| v.is_nan()), "never stale joints");
         assert_eq!(&s.q[..7], &Q1);
     }
 
@@ -663,7 +666,7 @@ mod tests {
         );
         assert!(c.fault);
         assert_eq!(c.t_data_ns, 100 * MS);
-        assert!(s.q[7..].iter().all(|v| v.is_nan()));
+        assert!(s.q[7..14].iter().all(|v| v.is_nan()));
         // A reading stamped after `now` (another thread's clock read) never dates the future.
         let c = compose_arms(
             &mut ArmState::empty(1, SourceKind::Kortex),

@@ -1,0 +1,223 @@
+//! Three and four arms end to end (issue 24): the mock scenarios of config/scenarios/arms*.toml
+//! through acquire, fk, distance and alert under the supervisor, real processes over real
+//! shared memory. Every WARNING names the pair that raised it, SAFE when clear, an arm going
+//! invalid is a FAULT naming it; `--check` refuses what cannot work (exit 2, naming it).
+
+use std::path::Path;
+use std::time::Duration;
+
+use clearance_e2e::{config_dir, Pipeline, Run};
+
+const NO_RESTART: &str = r#"mode = "never""#;
+
+const THREE: &str = r#"
+[[arms]]
+name = "camera"
+
+[[arms]]
+name = "left"
+base = "scenario"
+
+[[arms]]
+name = "right"
+base = "scenario"
+"#;
+
+const FOUR: &str = r#"
+[[arms]]
+name = "a"
+
+[[arms]]
+name = "b"
+base = "scenario"
+
+[[arms]]
+name = "c"
+base = "scenario"
+
+[[arms]]
+name = "d"
+base = "scenario"
+"#;
+
+/// A folder of this test process's own.
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("clearance-arms-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn scenario(name: &str) -> String {
+    config_dir()
+        .join("scenarios")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+/// The decisions of the run's event log (the annunciator's lines skipped), as JSON.
+fn transitions(run: &Run) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(run.dir.join("alert-events.jsonl")).unwrap();
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v.get("event").is_none())
+        .collect()
+}
+
+/// Runs the mock `scenario` with `arms` to its end; its transitions.
+fn run_arms(scenario_file: &str, arms: &str) -> (Run, Vec<serde_json::Value>) {
+    let mut run = Run::new("").unwrap();
+    let text = Pipeline::new(
+        &run,
+        &format!("backend = \"mock\"\nscenario = \"{scenario_file}\""),
+    )
+    .restart(NO_RESTART)
+    .tables(arms)
+    .render();
+    std::fs::write(&run.config, text).unwrap();
+    run.start_supervisor().unwrap();
+    let code = run.wait_supervisor(Duration::from_secs(60)).unwrap();
+    assert_eq!(code, 0, "{}", run.logs());
+    let summary = run.summary().unwrap();
+    assert_eq!(summary["stop_reason"], "finished", "{summary:#}");
+    let t = transitions(&run);
+    (run, t)
+}
+
+/// The transitions decided on samples (not the end-of-run silence).
+fn on_samples(t: &[serde_json::Value]) -> Vec<&serde_json::Value> {
+    t.iter()
+        .filter(|v| v["source"] == "analytical" || v["source"] == "neural")
+        .collect()
+}
+
+fn to(v: &serde_json::Value) -> &str {
+    v["to"].as_str().unwrap_or("")
+}
+
+#[test]
+fn three_arms_two_approaches_in_turn_each_warning_names_its_pair() {
+    let (run, t) = run_arms(&scenario("arms3_in_turn.toml"), THREE);
+    let s = on_samples(&t);
+    let states: Vec<&str> = s.iter().map(|v| to(v)).collect();
+    assert_eq!(
+        states,
+        ["SAFE", "WARNING", "SAFE", "WARNING", "SAFE"],
+        "{t:#?}\n{}",
+        run.logs()
+    );
+    assert_eq!(s[1]["arms"], serde_json::json!([1, 2]), "{:#}", s[1]);
+    assert!(
+        s[1]["pair"]
+            .as_str()
+            .unwrap()
+            .starts_with("arm 1 and arm 2, links 7 and 7"),
+        "{:#}",
+        s[1]
+    );
+    assert_eq!(s[3]["arms"], serde_json::json!([2, 3]), "{:#}", s[3]);
+    assert!(
+        s[3]["pair"]
+            .as_str()
+            .unwrap()
+            .starts_with("arm 2 and arm 3"),
+        "{:#}",
+        s[3]
+    );
+    // The scenario's second approach starts after 5.5 s: the first WARNING ended before it.
+    assert!(s[2]["seq"].as_u64().unwrap() < 5_500, "{:#}", s[2]);
+}
+
+#[test]
+fn four_arms_the_last_pair_approaching_is_named() {
+    let (run, t) = run_arms(&scenario("arms4_approach.toml"), FOUR);
+    let s = on_samples(&t);
+    let states: Vec<&str> = s.iter().map(|v| to(v)).collect();
+    assert_eq!(
+        states,
+        ["SAFE", "WARNING", "SAFE"],
+        "{t:#?}\n{}",
+        run.logs()
+    );
+    assert_eq!(s[1]["arms"], serde_json::json!([3, 4]), "{:#}", s[1]);
+    assert!(
+        s[1]["pair"]
+            .as_str()
+            .unwrap()
+            .starts_with("arm 3 and arm 4"),
+        "{:#}",
+        s[1]
+    );
+}
+
+#[test]
+fn an_arm_going_invalid_is_a_fault_that_names_it() {
+    // arms3_approach with arm 3's joint 3 (joint 17 of 21) NaN for 100 samples while clear.
+    let file = scratch("fault").join("arms3_fault.toml");
+    let text = std::fs::read_to_string(scenario("arms3_approach.toml")).unwrap()
+        + "\n[[fault]]\nkind = \"nan\"\nat_seq = 600\ncount = 100\njoint = 17\n";
+    std::fs::write(&file, text).unwrap();
+    let (run, t) = run_arms(&file.display().to_string(), THREE);
+    let s = on_samples(&t);
+    let fault = s
+        .iter()
+        .find(|v| to(v) == "FAULT")
+        .unwrap_or_else(|| panic!("no FAULT: {t:#?}\n{}", run.logs()));
+    let seq = fault["seq"].as_u64().unwrap();
+    assert!((600..700).contains(&seq), "{fault:#}");
+    assert_eq!(fault["bad_arms"], 4, "{fault:#}");
+    assert_eq!(fault["arms_invalid"], "arm 3 invalid", "{fault:#}");
+    // Never SAFE during the fault; SAFE again after it, then the approach of arms 2 and 3.
+    let after: Vec<&str> = s
+        .iter()
+        .filter(|v| v["seq"].as_u64().unwrap() >= seq)
+        .map(|v| to(v))
+        .collect();
+    assert_eq!(after[..3], ["FAULT", "SAFE", "WARNING"], "{t:#?}");
+    let safe = s
+        .iter()
+        .find(|v| to(v) == "SAFE" && v["seq"].as_u64().unwrap() > seq);
+    assert!(safe.unwrap()["seq"].as_u64().unwrap() >= 700, "{t:#?}");
+    let warning = s.iter().find(|v| to(v) == "WARNING").unwrap();
+    assert_eq!(warning["arms"], serde_json::json!([2, 3]), "{warning:#}");
+}
+
+/// `clearance-supervisor --check` on `text` (a pipeline file): exit code and stderr.
+fn check(text: &str) -> (i32, String) {
+    let file = scratch("check").join("p.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = std::process::Command::new(clearance_e2e::binary("clearance-supervisor").unwrap())
+        .arg("--check")
+        .arg(&file)
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout),
+    )
+}
+
+#[test]
+fn check_refuses_what_three_or_four_arms_cannot_be() {
+    let base = std::fs::read_to_string(config_dir().join("demo-3arms.toml")).unwrap();
+    let (code, out) = check(&base);
+    assert_eq!(code, 0, "{out}");
+    for (from, to, want) in [
+        (
+            "name = \"right\"",
+            "name = \"left\"",
+            "arms 2 and 3 are both named \"left\"",
+        ),
+        ("base = \"scenario\"\n\n[[arms]]\nname = \"right\"", "\n[[arms]]\nname = \"right\"", "has no base source"),
+        ("[[arms]]\nname = \"camera\"", "[[arms]]\nname = \"camera\"\nkortex = \"10.0.0.9\"\n\n[[arms]]\nname = \"x\"\nbase = \"scenario\"\nkortex = \"10.0.0.9\"", "is used by arms 1 and 2"),
+        ("[[arms]]\nname = \"left\"", "[[arms]]\nname = \"e\"\nbase = \"scenario\"\n\n[[arms]]\nname = \"f\"\nbase = \"scenario\"\n\n[[arms]]\nname = \"left\"", "5 [[arms]] entries"),
+        ("[distance]\n", "[distance]\nmesh = true\n", "mesh clearance is two-arm"),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let (code, out) = check(&base.replacen(from, to, 1));
+        assert_eq!(code, 2, "{from} -> {to}: {out}");
+        assert!(out.contains(want), "{from} -> {to}: {out}");
+        assert!(out.contains("p.toml:"), "the file and line: {out}");
+    }
+}
