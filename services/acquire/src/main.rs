@@ -36,7 +36,7 @@ use clearance_runtime::{
     create_node, load_section, load_table, logging, run_source, sleep_until_or, Isolation, Output,
     Shutdown, Source, SourceSummary,
 };
-use clearance_scenario::{Scenario, ScenarioRun};
+use clearance_scenario::{ArmMap, Scenario, ScenarioRun};
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -80,6 +80,8 @@ impl Recorder {
 /// The mock backend: the scenario's samples on its rate's schedule, scripted pauses included.
 struct MockSource<'a> {
     scenario: &'a Scenario,
+    /// The scenario's arms the pipeline's arms play ([[arms]]).
+    map: ArmMap,
     at_end: AtEnd,
     pacer: Pacer,
     run: ScenarioRun,
@@ -89,10 +91,11 @@ struct MockSource<'a> {
 }
 
 impl<'a> MockSource<'a> {
-    fn new(scenario: &'a Scenario, cfg: &AcquireConfig, recorder: Recorder) -> Self {
+    fn new(scenario: &'a Scenario, map: ArmMap, cfg: &AcquireConfig, recorder: Recorder) -> Self {
         let period_ns = (1e9 / scenario.rate_hz).round() as u64;
         MockSource {
             scenario,
+            map,
             at_end: cfg.at_end,
             pacer: Pacer::new(period_ns),
             run: scenario.run(1),
@@ -146,12 +149,43 @@ impl Source for MockSource<'_> {
             .context("a mock sample made before it was due")?;
         s.late_ticks = saturating_u32(self.pacer.late);
         s.t_acquired_ns = now_ns;
-        Ok(s)
+        Ok(self.map.apply(&s))
     }
 
     fn published(&mut self, s: &ArmState) -> Result<()> {
         self.recorder.write(s, None)
     }
+}
+
+/// The arms a mock scenario plays for the pipeline file `config`: its `[[arms]]` (the scenario
+/// arm of each, fixed bases), or the scenario's own two arms without that table.
+fn mock_arms(scenario: &Scenario, config: &Path) -> Result<ArmMap> {
+    let arms = clearance_config::load_arms_file(config)?;
+    if !arms.declared {
+        if scenario.arms != 2 {
+            bail!(
+                "scenario {:?} has {} arms: declare them in [[arms]] (a file without it has two)",
+                scenario.name,
+                scenario.arms
+            );
+        }
+        return Ok(ArmMap::all(scenario));
+    }
+    let fixed: Vec<_> = arms
+        .arms
+        .iter()
+        .map(|a| {
+            a.base_xyz.map(|xyz| {
+                clearance_scenario::BaseSpec {
+                    xyz,
+                    rpy: a.base_rpy.unwrap_or_default(),
+                }
+                .pose()
+            })
+        })
+        .collect();
+    ArmMap::new(scenario, &arms.mock_arms(), &fixed)
+        .map_err(|e| anyhow::anyhow!("[[arms]] mock_arm: {e}"))
 }
 
 /// The replay backend: a recording's samples at their recorded receive times, or fast.
@@ -400,7 +434,9 @@ fn run(args: &Args) -> Result<()> {
     let (summary, recorder) = match (&scenario, cfg.backend) {
         (Some(s), _) => {
             tracing::info!(scenario = %s.name, rate_hz = s.rate_hz, samples = s.len(), "mock backend");
-            let mut source = MockSource::new(s, &cfg, recorder);
+            let map = mock_arms(s, &args.config)?;
+            tracing::info!(arms = map.count(), "mock arms");
+            let mut source = MockSource::new(s, map, &cfg, recorder);
             (run_source(&out, &mut source, &shutdown)?, source.recorder)
         }
         (None, Backend::Kortex) => run_kortex(&args.config, &out, recorder, &shutdown)?,

@@ -277,7 +277,8 @@ mod tests {
                 distance_m: axis,
                 witness: [[0.0; 3]; 2],
                 link: [3, 8],
-                _pad: [0; 6],
+                arms: [1, 2],
+                _pad: [0; 4],
             },
             surface: ClosestPair {
                 distance_m: axis - 0.15,
@@ -288,6 +289,10 @@ mod tests {
             axis_rate_m_s: -0.4,
             surface_rate_m_s: -0.3,
             mesh: ClosestPair::NONE,
+            pair_count: 0,
+            bad_arms: 0,
+            _pad_pairs: [0; 6],
+            pairs: [clearance_messages::PairClearance::NONE; 6],
         }
     }
 

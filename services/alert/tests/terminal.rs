@@ -51,7 +51,8 @@ fn clearance(seq: u64) -> Clearance {
         distance_m: d,
         witness: [[0.0; 3]; 2],
         link: [4, 5],
-        _pad: [0; 6],
+        arms: [1, 2],
+        _pad: [0; 4],
     };
     Clearance {
         seq,
@@ -69,6 +70,10 @@ fn clearance(seq: u64) -> Clearance {
         axis_rate_m_s: -0.52,
         surface_rate_m_s: -0.52,
         mesh: ClosestPair::NONE,
+        pair_count: 0,
+        bad_arms: 0,
+        _pad_pairs: [0; 6],
+        pairs: [clearance_messages::PairClearance::NONE; 6],
     }
 }
 

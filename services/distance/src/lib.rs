@@ -281,8 +281,8 @@ mod tests {
 
     fn state(q: [f64; 14], dq: [f64; 14]) -> ArmState {
         let mut s = ArmState::empty(5, SourceKind::Mock);
-        s.q = q;
-        s.dq = dq;
+        s.q[..14].copy_from_slice(&q);
+        s.dq[..14].copy_from_slice(&dq);
         s.bases[1] = RigidTransform::from(BasePose::from_xyz_yaw(1.2, 0.0, 0.0, 3.1));
         s.t_acquired_ns = 1;
         s.validate(true);

@@ -33,6 +33,13 @@ impl FkStage {
         }
     }
 
+    /// The stage of `[[arms]]`: the instrument length of every arm (0 = none).
+    pub fn with_tools(tool_length_m: [f64; clearance_messages::MAX_ARMS]) -> Self {
+        FkStage {
+            fk: GeometryFk::with_tools(tool_length_m),
+        }
+    }
+
     /// The geometry of a valid state (also used offline by tests).
     pub fn geometry(&self, s: &ArmState) -> ArmGeometry {
         self.fk.geometry(s)
@@ -60,7 +67,7 @@ mod tests {
 
     fn state(q: [f64; 14]) -> ArmState {
         let mut s = ArmState::empty(7, SourceKind::Mock);
-        s.q = q;
+        s.q[..14].copy_from_slice(&q);
         s.dq = [0.0; 28];
         s.bases[1] = RigidTransform::from(BasePose::from_xyz_yaw(1.2, 0.1, 0.0, 3.0));
         s.t_acquired_ns = 11;
@@ -81,7 +88,7 @@ mod tests {
         let g = stage.process(&s);
         assert!(g.is_valid());
         assert_eq!((g.seq, g.t_acquired_ns, g.stamps.acquire_ns), (7, 11, 12));
-        assert_eq!(g.point_count, [9, 8]);
+        assert_eq!(g.point_count, [9, 8, 0, 0]);
         let scene = Scene {
             tools: [Some(Tool { length: 0.3 }), None],
             ..Scene::default()
@@ -115,14 +122,14 @@ mod tests {
         let h = 1e-6;
         let at = |t: f64| {
             let mut s = state(std::array::from_fn(|j| q[j] + dq[j] * t));
-            s.dq = dq;
+            s.dq[..14].copy_from_slice(&dq);
             s.validate(true);
             s
         };
         let g = stage.process(&at(0.0));
         let (plus, minus) = (stage.process(&at(h)), stage.process(&at(-h)));
         assert!(g.has_velocities());
-        assert_eq!(g.point_count, [8, 9]);
+        assert_eq!(g.point_count, [8, 9, 0, 0]);
         for arm in 0..2 {
             for k in 0..g.point_count[arm] as usize {
                 for c in 0..3 {

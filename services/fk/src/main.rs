@@ -22,7 +22,13 @@ fn run(args: &Args) -> Result<()> {
     let shutdown = Shutdown::on_signals()?;
     let iso = Isolation::load(&args.config)?;
     let node = create_node::<ipc::Service>("fk", &iso.iox_config()?)?;
-    run_stage(&node, &mut FkStage::new(&cfg), &cfg.stage, &shutdown)?;
+    // With [[arms]], every arm's instrument is its tool_length_m there (its one home).
+    let arms = clearance_config::load_arms_file(&args.config)?;
+    let mut stage = match arms.tool_lengths() {
+        Some(tools) => FkStage::with_tools(tools),
+        None => FkStage::new(&cfg),
+    };
+    run_stage(&node, &mut stage, &cfg.stage, &shutdown)?;
     Ok(())
 }
 

@@ -345,6 +345,10 @@ mod tests {
             axis_rate_m_s: 0.0,
             predicted_axis_m: f64::NAN,
             time_to_threshold_s: f64::NAN,
+            arms: [1, 2],
+            links: [7, 7],
+            bad_arms: 0,
+            _pad3: [0; 3],
         }
     }
 

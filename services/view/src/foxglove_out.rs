@@ -583,7 +583,7 @@ mod tests {
         use clearance_messages::geometry::VALID;
         let mut g = ArmGeometry::invalid(1, 1, Default::default(), 0);
         g.flags = VALID;
-        g.joints = q;
+        g.joints[..14].copy_from_slice(&q);
         g.bases[1] = RigidTransform::from(base2);
         let bases = [clearance_kinematics::BasePose::IDENTITY, base2];
         for arm in 0..2 {

@@ -400,7 +400,7 @@ impl Model {
                 .and_then(Pair::of_mesh),
             arms: self
                 .geometry()
-                .map(|g| (0..2).map(|arm| g.chain(arm).to_vec()).collect())
+                .map(|g| (0..g.arms()).map(|arm| g.chain(arm).to_vec()).collect())
                 .unwrap_or_default(),
             meshes: match (&self.meshes, self.geometry()) {
                 (Some(m), Some(g)) => m.outlines(g).unwrap_or_default(),
@@ -456,6 +456,10 @@ mod tests {
             axis_rate_m_s: f64::NAN,
             predicted_axis_m: f64::NAN,
             time_to_threshold_s: f64::NAN,
+            arms: [1, 2],
+            links: [7, 7],
+            bad_arms: 0,
+            _pad3: [0; 3],
         }
     }
 
@@ -559,8 +563,8 @@ mod tests {
         assert!(f.arms.is_empty());
         let mut g = ArmGeometry::invalid(1, 0, Stamps::default(), 0);
         g.flags = VALID;
-        g.point_count = [8, 9];
-        g.points = [[[0.5; 3]; 9]; 2];
+        g.point_count = [8, 9, 0, 0];
+        g.points = [[[0.5; 3]; 9]; 4];
         m.on_geometry(&g);
         let mut h = Health::EMPTY;
         h.stage_count = 1;
@@ -588,7 +592,7 @@ mod tests {
         // The geometry fk publishes: points from the kinematics, joints and base copied.
         let mut g = ArmGeometry::invalid(1, 1, Stamps::default(), 0);
         g.flags = VALID;
-        g.point_count = [8, 8];
+        g.point_count = [8, 8, 0, 0];
         g.joints = s.q;
         g.bases[1] = s.bases[1];
         let bases = [

@@ -34,9 +34,12 @@ fn each_pair_has_its_own_hysteresis_and_the_decision_names_it() {
     let mid = (warn + clear) / 2.0;
     let mut p = Policy::new(cfg.clone(), 0);
     let far = 1.0;
-    for seq in 1..=5 {
-        assert_eq!(step(&mut p, seq, [far; 3]).state, AlertState::Safe);
+    // The start-up FAULT clears after the fault hold.
+    let mut d = step(&mut p, 1, [far; 3]);
+    for seq in 2..=5 {
+        d = step(&mut p, seq, [far; 3]);
     }
+    assert_eq!(d.state, AlertState::Safe);
     // Arms 1 and 3 below the threshold: WARNING about that pair and its links.
     let d = step(&mut p, 6, [far, warn - 0.01, far]);
     assert_eq!(d.state, AlertState::Warning);

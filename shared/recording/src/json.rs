@@ -767,9 +767,13 @@ mod tests {
 
     fn sample() -> ArmState {
         let mut s = ArmState::empty(7, SourceKind::Mock);
-        s.q = std::array::from_fn(|j| 0.1 * j as f64 + 1.0 / 3.0);
-        s.dq = std::array::from_fn(|j| -0.01 * j as f64 / 7.0);
-        s.base2.position = [1.2, 0.1 / 3.0, -0.0];
+        s.q[..14].copy_from_slice(&std::array::from_fn::<f64, 14, _>(|j| {
+            0.1 * j as f64 + 1.0 / 3.0
+        }));
+        s.dq[..14].copy_from_slice(&std::array::from_fn::<f64, 14, _>(|j| {
+            -0.01 * j as f64 / 7.0
+        }));
+        s.bases[1].position = [1.2, 0.1 / 3.0, -0.0];
         s.t_acquired_ns = 123_456_789_012;
         s.validate(true);
         s
@@ -787,7 +791,7 @@ mod tests {
         let r = back.to_replayed().unwrap();
         assert_eq!(r.q.map(f64::to_bits), s.q.map(f64::to_bits));
         assert_eq!(r.dq.map(f64::to_bits), s.dq.map(f64::to_bits));
-        assert_eq!(r.base2, s.base2);
+        assert_eq!(r.bases[1], s.bases[1]);
         assert_eq!(r.flags, s.flags);
         assert_eq!(r.reason, s.reason);
         assert_eq!(r.t_source_ns, s.t_acquired_ns);

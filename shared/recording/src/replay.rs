@@ -329,9 +329,11 @@ mod tests {
 
     fn sample(seq: u64) -> ArmState {
         let mut s = ArmState::empty(seq, SourceKind::Mock);
-        s.q = std::array::from_fn(|j| 0.1 * j as f64 + 1.0 / 3.0);
-        s.dq = std::array::from_fn(|j| -0.01 * j as f64);
-        s.base2 = RigidTransform::from(BasePose::from_xyz_rpy(1.2, 0.1, 0.0, 0.1, 0.2, 3.0));
+        s.q[..14].copy_from_slice(&std::array::from_fn::<f64, 14, _>(|j| {
+            0.1 * j as f64 + 1.0 / 3.0
+        }));
+        s.dq[..14].copy_from_slice(&std::array::from_fn::<f64, 14, _>(|j| -0.01 * j as f64));
+        s.bases[1] = RigidTransform::from(BasePose::from_xyz_rpy(1.2, 0.1, 0.0, 0.1, 0.2, 3.0));
         s.t_acquired_ns = 1_000_000 * seq;
         s.validate(true);
         s
@@ -359,8 +361,8 @@ mod tests {
             assert_eq!(r.state.seq, orig.seq);
             assert_eq!(r.t_receive_ns, orig.t_acquired_ns);
             assert_eq!(r.state.q.map(f64::to_bits), orig.q.map(f64::to_bits));
-            assert_eq!(r.state.dq, orig.dq);
-            assert_eq!(r.state.base2, orig.base2);
+            assert_eq!(r.state.dq[..14], orig.dq[..14]);
+            assert_eq!(r.state.bases[1], orig.bases[1]);
             assert_eq!(r.state.flags, orig.flags);
             assert_eq!(r.state.reason, orig.reason);
             assert_eq!(r.state.source_kind(), Some(SourceKind::Replay));
@@ -378,7 +380,7 @@ mod tests {
         let good = sample(1);
         // The tracker gave nothing: the base is the empty sample's placeholder (identity).
         let mut missing = sample(2);
-        missing.base2 = RigidTransform::IDENTITY;
+        missing.bases[1] = RigidTransform::IDENTITY;
         missing.reason |= reason::SOURCE_FAULT;
         missing.validate(false);
         w.write(&good, [0; 3]).unwrap();
@@ -425,8 +427,8 @@ mod tests {
             assert_eq!(r.state.seq, orig.seq);
             assert_eq!(r.t_receive_ns, orig.t_acquired_ns);
             assert_eq!(r.state.q.map(f64::to_bits), orig.q.map(f64::to_bits));
-            assert_eq!(r.state.dq, orig.dq);
-            assert_eq!(r.state.base2, orig.base2);
+            assert_eq!(r.state.dq[..14], orig.dq[..14]);
+            assert_eq!(r.state.bases[1], orig.bases[1]);
             assert_eq!(r.state.flags, orig.flags);
             assert_eq!(r.state.reason, orig.reason);
             assert_eq!(r.state.source_kind(), Some(SourceKind::Replay));

@@ -30,8 +30,8 @@ fn base2() -> BasePose {
 fn geometry(seq: u64) -> ArmGeometry {
     let mut g = ArmGeometry::invalid(seq, seq * MS, Stamps::default(), 0);
     g.flags = VALID;
-    g.joints = joints(seq);
-    g.base2 = RigidTransform::from(base2());
+    g.joints[..14].copy_from_slice(&joints(seq));
+    g.bases[1] = RigidTransform::from(base2());
     let bases = [Isometry3::identity(), base2().to_isometry()];
     for (arm, base) in bases.iter().enumerate() {
         let q: [f64; 7] = std::array::from_fn(|j| g.joints[7 * arm + j]);

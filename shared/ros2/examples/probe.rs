@@ -22,7 +22,7 @@ fn main() {
                 s.is_valid(),
                 s.reason,
                 s.q[0],
-                s.base2.position,
+                s.bases[1].position,
                 src.stats,
                 sourced.t_data_ns
             );
