@@ -918,3 +918,178 @@ fn the_page_is_served_on_an_inherited_socket_from_a_private_network_namespace() 
         "{logs}"
     );
 }
+
+/// Per arm colour of the page (ARM_COLOURS), the scene's pixels drawn in it (a link's body is
+/// drawn at 0.8 of its colour), and the links drawn per arm.
+const SCENE_ARMS: &str = "(() => { const c = document.getElementById('scene'); \
+     if (!c || typeof ARM_COLOURS === 'undefined') return null; \
+     const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; \
+     const want = ARM_COLOURS.map((h) => { const n = parseInt(h.slice(1), 16); \
+       return [(n >> 16) & 255, (n >> 8) & 255, n & 255].map((v) => Math.round(Math.min(255, v * 0.8))); }); \
+     const count = want.map(() => 0); \
+     for (let i = 0; i < d.length; i += 4) want.forEach((w, k) => { \
+       if (Math.abs(d[i] - w[0]) < 10 && Math.abs(d[i + 1] - w[1]) < 10 && Math.abs(d[i + 2] - w[2]) < 10) count[k]++; }); \
+     const cells = [...document.querySelectorAll('#pairs td[data-pair]')].map((td) => ({ \
+       pair: td.dataset.pair, value: td.dataset.value, cls: td.className, text: td.textContent })); \
+     return JSON.stringify({ pixels: count, links: c.dataset.links || '', \
+       matrix_hidden: document.getElementById('pairs-box').hidden, cells, \
+       hint: document.getElementById('hint').textContent, \
+       pair: document.getElementById('pair').textContent }); })()";
+
+fn scene_arms(browser: &mut Browser) -> Option<Value> {
+    let v = browser.eval(SCENE_ARMS).unwrap();
+    v.as_str().map(|s| serde_json::from_str(s).unwrap())
+}
+
+/// Three arms (issue 24): the mock arms3_approach (arms 2 and 3 close in, the camera arm 1
+/// stays clear) under the supervisor with the view. The page draws every arm in its own colour
+/// (pixels of each arm's colour on the scene canvas), shows the pair matrix with the three
+/// pairs (each a distance the page was sent, the closest pair starred, a pair below the
+/// threshold marked), and the WARNING says which pair, in words.
+#[test]
+fn three_arms_are_all_drawn_and_the_pair_matrix_names_the_closest_pair() {
+    let ports = Ports::new();
+    let mut run = Run::new("").unwrap();
+    let scenario = config_dir().join("scenarios/arms3_approach.toml");
+    let acquire = format!(
+        "backend = \"mock\"\nscenario = \"{}\"\nat_end = \"repeat\"",
+        scenario.display()
+    );
+    let arms = "[[arms]]\nname = \"camera\"\n\n[[arms]]\nname = \"left\"\nbase = \"scenario\"\n\n\
+                [[arms]]\nname = \"right\"\nbase = \"scenario\"\n";
+    let text = Pipeline::new(&run, &acquire)
+        .tables(arms)
+        .view(ports.page, ports.foxglove)
+        .render();
+    std::fs::write(&run.config, text).unwrap();
+    run.start_supervisor().unwrap();
+    wait_for_page(&run, ports.page);
+    let url = format!("http://{}/", ports.page);
+    let mut browser = Browser::open(&url, &run.dir).unwrap();
+    let shots = screenshot_dir();
+
+    let mut clear: Option<Value> = None;
+    let mut warning: Option<(Value, Value)> = None;
+    let end = Instant::now() + Duration::from_secs(120);
+    while clear.is_none() || warning.is_none() {
+        assert!(
+            Instant::now() < end,
+            "clear {clear:?} warning {warning:?}\n{}",
+            run.logs()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+        let (Some(page), Some(scene)) = (page_state(&mut browser), scene_arms(&mut browser)) else {
+            continue;
+        };
+        if scene["links"].as_str().unwrap_or("").is_empty() {
+            continue;
+        }
+        match page["state"].as_str().unwrap() {
+            "SAFE" if clear.is_none() => {
+                browser
+                    .screenshot(&shots.join("view-3arms-safe.png"))
+                    .unwrap();
+                clear = Some(scene);
+            }
+            "WARNING" if warning.is_none() => {
+                // The banner and the matrix come from frames a moment apart: take both again
+                // until the matrix has caught up with the WARNING (the pair below threshold).
+                let below = scene["cells"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|c| c["cls"].as_str().unwrap().contains("below"));
+                if below {
+                    browser
+                        .screenshot(&shots.join("view-3arms-warning.png"))
+                        .unwrap();
+                    warning = Some((page, scene));
+                }
+            }
+            _ => {}
+        }
+    }
+    let clear = clear.unwrap();
+    let (page, scene) = warning.unwrap();
+    println!("three arms, clear: {clear}\nthree arms, WARNING: {page}\n{scene}");
+    for s in [&clear, &scene] {
+        // Every arm drawn: its links, and its colour on the canvas (arm 4's colour unused).
+        let links: Vec<usize> = s["links"]
+            .as_str()
+            .unwrap()
+            .split(',')
+            .map(|n| n.parse().unwrap())
+            .collect();
+        assert_eq!(links.len(), 3, "{s}");
+        assert!(links.iter().all(|n| *n >= 7), "{s}");
+        let px: Vec<u64> = s["pixels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect();
+        assert!(
+            px[..3].iter().all(|n| *n > 200),
+            "every arm's colour drawn: {px:?}"
+        );
+        assert!(
+            px[3] < px[..3].iter().min().unwrap() / 10,
+            "no fourth arm: {px:?}"
+        );
+        assert_eq!(s["matrix_hidden"], false, "{s}");
+        assert!(s["hint"].as_str().unwrap().contains("arm 3 teal"), "{s}");
+        // Both halves of the matrix: three pairs, axis above the diagonal, surfaces below.
+        let cells = s["cells"].as_array().unwrap();
+        let mut pairs: Vec<&str> = cells.iter().map(|c| c["pair"].as_str().unwrap()).collect();
+        pairs.sort();
+        pairs.dedup();
+        assert_eq!(pairs, ["1-2", "1-3", "2-3"], "{s}");
+        assert_eq!(cells.len(), 6, "{s}");
+        for c in cells {
+            let v: f64 = c["value"].as_str().unwrap().parse().unwrap_or(f64::NAN);
+            assert!(v.is_finite() && v > -0.2 && v < 3.0, "{c}");
+        }
+        // Exactly one pair starred closest (both its cells).
+        let closest: Vec<&str> = cells
+            .iter()
+            .filter(|c| c["cls"].as_str().unwrap().contains("closest"))
+            .map(|c| c["pair"].as_str().unwrap())
+            .collect();
+        assert_eq!(closest.len(), 2, "{s}");
+        assert_eq!(closest[0], closest[1], "{s}");
+    }
+    // The camera arm stays clear: in the WARNING the closest and only pair below the threshold
+    // is arms 2 and 3, and the banner names it.
+    let cells = scene["cells"].as_array().unwrap();
+    let marked = |what: &str| -> Vec<&str> {
+        let mut v: Vec<&str> = cells
+            .iter()
+            .filter(|c| c["cls"].as_str().unwrap().contains(what))
+            .map(|c| c["pair"].as_str().unwrap())
+            .collect();
+        v.dedup();
+        v
+    };
+    assert_eq!(marked("closest"), ["2-3"], "{scene}");
+    assert_eq!(marked("below"), ["2-3"], "{scene}");
+    let reason = page["reason"].as_str().unwrap();
+    assert!(reason.starts_with("arm 2 and arm 3, links "), "{page}");
+    assert!(
+        scene["pair"].as_str().unwrap().starts_with("arm 2 link "),
+        "{scene}"
+    );
+    // Clear: nothing below the threshold.
+    assert!(
+        !clear["cells"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|c| c["cls"].as_str().unwrap().contains("below")),
+        "{clear}"
+    );
+    drop(browser);
+    run.signal_supervisor(libc::SIGINT);
+    let code = run.wait_supervisor(Duration::from_secs(60)).unwrap();
+    assert_eq!(code, 0, "{}", run.logs());
+    println!("screenshots in {}", shots.display());
+}

@@ -111,12 +111,70 @@ function render() {
   $("axis").dataset.value = f.axis_m === null ? "" : String(f.axis_m);
   for (const id of ["axis", "surface", "neural", "mesh"]) $(id).classList.toggle("old", !f.live);
   const p = f.axis_pair;
-  setText("pair", p ? "robot 1 link " + p.links[0] + " ↔ robot 2 link " + p.links[1] : "--");
+  const many = f.arm_count > 2;
+  // Two arms read as they always did; more name the pair's arms.
+  const pairText = !p ? "--" : many
+    ? "arm " + p.arms[0] + " link " + p.links[0] + " ↔ arm " + p.arms[1] + " link " + p.links[1]
+    : "robot 1 link " + p.links[0] + " ↔ robot 2 link " + p.links[1];
+  setText("pair", pairText);
+  renderPairs(f);
   setText("threshold", f.warn_m.toFixed(2) + " m axis to axis");
   setText("seq", f.seq ? "sample " + f.seq : "--");
   renderHealth(f);
   drawScene(f);
   drawPlot();
+}
+
+// Every arm's colour in the scene, the matrix and the hint (arms 1 and 2 as with two arms).
+const ARM_COLOURS = ["#4d8ff2", "#f29a33", "#2fc4a8", "#c77dff"];
+const ARM_COLOUR_NAMES = ["blue", "orange", "teal", "violet"];
+const HINT2 = "robot 1 blue, robot 2 orange (link meshes), closest links red · drag to turn, double-click to reset";
+
+// The pair matrix beside the plot (three or more arms): above the diagonal each pair's axis
+// distance and closest links, below it the capsule surfaces; the closest pair framed and
+// starred, a pair below the warning threshold red and marked "!" (never colour alone).
+function renderPairs(f) {
+  const box = $("pairs-box");
+  const many = f.arm_count > 2;
+  box.hidden = !many;
+  const hint = many
+    ? f.arms.map((_, k) => "arm " + (k + 1) + " " + ARM_COLOUR_NAMES[k]).join(", ") +
+      ", closest links red · drag to turn, double-click to reset"
+    : HINT2;
+  setText("hint", hint);
+  if (!many) return;
+  const n = f.arm_count;
+  const cell = new Map(f.pairs.map((p) => [p.arms[0] + "-" + p.arms[1], p]));
+  let html = "<thead><tr><th></th>";
+  for (let j = 1; j <= n; j++) {
+    html += "<th><span class=\"swatch\" style=\"background:" + ARM_COLOURS[j - 1] + "\"></span>arm " + j + "</th>";
+  }
+  html += "</tr></thead><tbody>";
+  for (let i = 1; i <= n; i++) {
+    html += "<tr><th><span class=\"swatch\" style=\"background:" + ARM_COLOURS[i - 1] + "\"></span>arm " + i + "</th>";
+    for (let j = 1; j <= n; j++) {
+      if (i === j) { html += "<td class=\"diag\"></td>"; continue; }
+      const key = Math.min(i, j) + "-" + Math.max(i, j);
+      const p = cell.get(key);
+      const cls = [i < j ? "axis" : "surface"];
+      if (p && p.closest) cls.push("closest");
+      if (p && p.below) cls.push("below");
+      const v = p ? (i < j ? p.axis_m : p.surface_m) : null;
+      const marks = (p && p.closest ? "★ " : "") + metres(v) + (p && p.below ? " !" : "");
+      const links = p && i < j && p.links[0] ? "<small>links " + p.links[0] + "·" + p.links[1] + "</small>" : "";
+      html += "<td class=\"" + cls.join(" ") + "\" data-pair=\"" + key + "\" data-value=\"" +
+        (v === null || v === undefined ? "" : String(v)) + "\">" + marks + links + "</td>";
+    }
+    html += "</tr>";
+  }
+  html += "</tbody>";
+  const t = $("pairs");
+  if (t.dataset.html !== html) { t.innerHTML = html; t.dataset.html = html; }
+  const c = f.pairs.find((p) => p.closest);
+  setText("pairs-note", c
+    ? "★ closest: arm " + c.arms[0] + " and arm " + c.arms[1] + " · ! below " + f.warn_m.toFixed(2) + " m"
+    : "no valid distances");
+  t.classList.toggle("old", !f.live);
 }
 
 function renderHealth(f) {
@@ -275,6 +333,7 @@ function drawScene(f) {
   const W = c.width, H = c.height;
   g.clearRect(0, 0, W, H);
   if (!f.arms.length) {
+    c.dataset.links = "";
     g.fillStyle = "#9aa4ae"; g.font = (18 * r) + "px sans-serif";
     g.fillText("no valid arm geometry", 20 * r, 40 * r);
     return;
@@ -299,19 +358,24 @@ function drawScene(f) {
     const q = P(v);
     g.strokeStyle = col; g.lineWidth = 2 * r; g.beginPath(); g.moveTo(o[0], o[1]); g.lineTo(q[0], q[1]); g.stroke();
   });
-  const closest = f.axis_pair ? f.axis_pair.links : null;
-  const colours = ["#4d8ff2", "#f29a33"];
+  const colours = ARM_COLOURS;
   const meshes = f.meshes || [];
   if (meshes.length) drawMeshes(g, f, meshes, P, colours, r);
   const links = [];
+  const drawn = [];
   f.arms.forEach((chain, arm) => {
     // With the meshes drawn, only the instrument (link 8) is still a capsule.
+    let count = 0;
     for (let i = meshes.length ? 7 : 0; i + 1 < chain.length; i++) {
       const a = P(chain[i]), b = P(chain[i + 1]);
-      const hot = closest && closest[arm] === i + 1;
+      const hot = isHot(f.axis_pair, arm, i + 1);
       links.push({ a, b, depth: (a[2] + b[2]) / 2, rad: f.radii[i] || 0.03, colour: hot ? "#ff3030" : colours[arm] });
+      count++;
     }
+    drawn.push(count);
   });
+  // What was drawn, per arm (read by the tests beside the pixels).
+  c.dataset.links = drawn.join(",");
   links.sort((p, q) => p.depth - q.depth);
   g.lineCap = "round";
   for (const l of links) {
@@ -357,15 +421,22 @@ function hull2(pts) {
   return lower.slice(0, -1).concat(upper.slice(0, -1));
 }
 
+// Link (or mesh body) `link` of arm `arm` (0-based) is one of the pair's closest two.
+function isHot(pair, arm, link) {
+  if (!pair) return false;
+  const arms = pair.arms || [1, 2];
+  return (arms[0] === arm + 1 && pair.links[0] === link) || (arms[1] === arm + 1 && pair.links[1] === link);
+}
+
 // Each convex part of the link meshes: the projection of a convex body is the convex hull of
 // its projected vertices; far parts first. The closest bodies (mesh pair, else the axis pair's
 // links) in red.
 function drawMeshes(g, f, meshes, P, colours, r) {
-  const hot = f.mesh_pair ? f.mesh_pair.links : (f.axis_pair ? f.axis_pair.links : null);
+  const hot = f.mesh_pair || f.axis_pair;
   const parts = meshes.map((m) => {
     const q = m.points.map(P);
     const depth = q.reduce((s, v) => s + v[2], 0) / Math.max(1, q.length);
-    const red = hot && hot[m.arm] === m.body;
+    const red = isHot(hot, m.arm, m.body);
     return { outline: hull2(q), depth, colour: red ? "#ff3030" : colours[m.arm] };
   });
   parts.sort((a, b) => a.depth - b.depth);

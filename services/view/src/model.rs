@@ -3,11 +3,11 @@
 //! are unit-tested: a state more severe than the latest one seen within the period is the one
 //! shown, and silence is shown as silence, never as the last state.
 
-use clearance_alert::AlarmPriority;
+use clearance_alert::{bad_arms_words, pair_words, AlarmPriority};
 use clearance_geometry::LinkRadii;
 use clearance_messages::{
     AlarmAudio, Alert, AlertState, ArmGeometry, Clearance, ClosestPair, Health, NeuralClearance,
-    Stage,
+    Stage, MAX_ARMS, PAIRS,
 };
 use serde::Serialize;
 
@@ -103,6 +103,12 @@ pub struct Frame {
     pub mesh_pair: Option<Pair>,
     /// Per arm the chain's points (robot 1's frame); empty when no valid geometry.
     pub arms: Vec<Vec<[f64; 3]>>,
+    /// Arms in the scene (2 to 4): the geometry's count, else the Clearance's pairs', else 2.
+    /// The page shows the pair matrix and names the pair in words only for three or more (two
+    /// arms look as they always did).
+    pub arm_count: usize,
+    /// Every pair's clearance (PAIRS order), empty without a valid Clearance.
+    pub pairs: Vec<PairRow>,
     /// The arms' link meshes as outlines (the page draws their projections' convex hulls
     /// instead of capsules); empty without valid geometry or without the mesh model.
     pub meshes: Vec<MeshOutline>,
@@ -117,9 +123,67 @@ pub struct Frame {
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Pair {
     pub distance_m: f64,
-    /// 1-based links of robot 1 and robot 2 (8 = tool).
+    /// 1-based numbers of the pair's arms, the lower first (`[1, 2]` for two arms).
+    pub arms: [u8; 2],
+    /// 1-based links of `arms[0]` and `arms[1]` (8 = tool).
     pub links: [u8; 2],
     pub witness: [[f64; 3]; 2],
+}
+
+/// One cell of the page's pair matrix.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct PairRow {
+    /// 1-based, the lower first.
+    pub arms: [u8; 2],
+    pub axis_m: Option<f64>,
+    pub surface_m: Option<f64>,
+    /// The closest links of the pair (1-based, 8 = tool; 0 = none).
+    pub links: [u8; 2],
+    /// This pair gives the minimum (the Clearance's top `axis`).
+    pub closest: bool,
+    /// Its axis distance is below the warning threshold.
+    pub below: bool,
+    /// The axis witness points (robot 1's frame), for the Foxglove scene's pair lines; not sent
+    /// to the page.
+    #[serde(skip)]
+    pub witness: [[f64; 3]; 2],
+}
+
+/// The arms of pair `k` of a Clearance: the pair's own numbers, else its place in PAIRS (a
+/// distance stage of before the arms were carried leaves them 0).
+fn pair_arms(p: &ClosestPair, k: usize) -> [u8; 2] {
+    if p.arms[0] != 0 {
+        p.arms
+    } else {
+        let (i, j) = PAIRS[k.min(PAIRS.len() - 1)];
+        [i as u8 + 1, j as u8 + 1]
+    }
+}
+
+fn pair_rows(c: &Clearance, warn_m: f64) -> Vec<PairRow> {
+    let top = pair_arms(&c.axis, 0);
+    c.pairs()
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let arms = pair_arms(&p.axis, k);
+            let axis_m = finite(p.axis.distance_m);
+            PairRow {
+                arms,
+                axis_m,
+                surface_m: finite(p.surface.distance_m),
+                links: p.axis.link,
+                closest: arms == top,
+                below: axis_m.is_some_and(|d| d < warn_m),
+                witness: p.axis.witness,
+            }
+        })
+        .collect()
+}
+
+/// Arms a Clearance carries by its pair count (1, 3, 6 pairs: 2, 3, 4 arms).
+fn arms_of_pairs(pairs: u8) -> Option<usize> {
+    (2..=MAX_ARMS).find(|n| clearance_messages::pair_count(*n) == pairs as usize)
 }
 
 impl Pair {
@@ -128,6 +192,7 @@ impl Pair {
         let finite = p.distance_m.is_finite() && p.witness.iter().flatten().all(|v| v.is_finite());
         finite.then_some(Pair {
             distance_m: p.distance_m,
+            arms: pair_arms(p, 0),
             links: p.link,
             witness: p.witness,
         })
@@ -137,6 +202,7 @@ impl Pair {
         let finite = p.distance_m.is_finite() && p.witness.iter().flatten().all(|v| v.is_finite());
         (finite && p.link[0] > 0 && p.link[1] > 0).then_some(Pair {
             distance_m: p.distance_m,
+            arms: pair_arms(p, 0),
             links: p.link,
             witness: p.witness,
         })
@@ -323,11 +389,14 @@ impl Model {
             (Some(l), Some(w)) if w.state() > l.state() => Some(w),
             (l, _) => l,
         };
+        let clearance = self.clearance.filter(|c| c.is_valid());
+        let arm_count = self
+            .geometry()
+            .map(|g| g.arms())
+            .or_else(|| self.clearance.and_then(|c| arms_of_pairs(c.pair_count)))
+            .unwrap_or(2);
         let (state, reasons) = match (&shown, age) {
-            (Some(a), Some(_)) if live => (
-                a.state().name(),
-                words::alert_reasons(a.reason, self.warn_m),
-            ),
+            (Some(a), Some(_)) if live => (a.state().name(), self.reasons_of(a, arm_count)),
             (Some(a), Some(age)) => (
                 "NO DATA",
                 vec![format!(
@@ -341,7 +410,6 @@ impl Model {
                 vec!["waiting for the first decision of the pipeline".to_owned()],
             ),
         };
-        let clearance = self.clearance.filter(|c| c.is_valid());
         let neural = self.neural.filter(|n| n.is_valid());
         let alert_axis = shown.and_then(|a| finite(a.axis_m));
         let health_live = self
@@ -402,8 +470,13 @@ impl Model {
                 .geometry()
                 .map(|g| (0..g.arms()).map(|arm| g.chain(arm).to_vec()).collect())
                 .unwrap_or_default(),
+            arm_count,
+            pairs: clearance
+                .map(|c| pair_rows(&c, self.warn_m))
+                .unwrap_or_default(),
+            // The mesh clearance is two arms' only (the config check refuses it for more).
             meshes: match (&self.meshes, self.geometry()) {
-                (Some(m), Some(g)) => m.outlines(g).unwrap_or_default(),
+                (Some(m), Some(g)) if g.arms() == 2 => m.outlines(g).unwrap_or_default(),
                 _ => Vec::new(),
             },
             radii,
@@ -415,6 +488,21 @@ impl Model {
                 .map(|(name, w)| (*name, w.shown()))
                 .collect(),
         }
+    }
+
+    /// The reasons of a live Alert in words; with three or more arms the pair it is about
+    /// first ("arm 1 and arm 3, links 6 and 7") when it is not SAFE, and an invalid arm by
+    /// number whatever the count ("arm 3 invalid").
+    fn reasons_of(&self, a: &Alert, arm_count: usize) -> Vec<String> {
+        let mut out = Vec::new();
+        if a.bad_arms != 0 {
+            out.push(bad_arms_words(a.bad_arms));
+        }
+        if arm_count > 2 && a.state() != AlertState::Safe && a.arms[0] != 0 && a.bad_arms == 0 {
+            out.push(pair_words(a.arms, a.links));
+        }
+        out.extend(words::alert_reasons(a.reason, self.warn_m));
+        out
     }
 
     /// Whether the state shown is a live SAFE/WARNING/FAULT (for tests and logs).
@@ -564,7 +652,7 @@ mod tests {
         let mut g = ArmGeometry::invalid(1, 0, Stamps::default(), 0);
         g.flags = VALID;
         g.point_count = [8, 9, 0, 0];
-        g.points = [[[0.5; 3]; 9]; 4];
+        g.points = [[[0.5; 3]; 9]; MAX_ARMS];
         m.on_geometry(&g);
         let mut h = Health::EMPTY;
         h.stage_count = 1;
@@ -578,6 +666,114 @@ mod tests {
         let json = serde_json::to_string(&f).unwrap();
         assert!(json.contains("\"state\":\"WARNING\""), "{json}");
         assert!(f.meshes.is_empty(), "no mesh model, no meshes");
+    }
+
+    /// Three arms: every arm's chain, the pair matrix (the closest pair and a pair below the
+    /// threshold marked), the WARNING naming its pair; two arms keep today's reasons.
+    #[test]
+    fn three_arms_give_every_chain_the_pairs_and_the_pair_in_words() {
+        use clearance_messages::{PairClearance, MAX_PAIRS};
+        let mut m = model();
+        let mut g = ArmGeometry::invalid(1, 0, Stamps::default(), 0);
+        g.flags = VALID;
+        g.arm_count = 3;
+        g.point_count = [9, 9, 9, 0];
+        g.points = std::array::from_fn(|a| [[a as f64; 3]; 9]);
+        m.on_geometry(&g);
+        let mut c = Clearance::invalid(1, 0, Stamps::default(), 0);
+        c.flags = VALID;
+        c.pair_count = 3;
+        let pair = |arms: [u8; 2], d: f64, links: [u8; 2]| {
+            let mut p = PairClearance::NONE;
+            p.axis = ClosestPair {
+                distance_m: d,
+                witness: [[0.0; 3], [d, 0.0, 0.0]],
+                link: links,
+                arms,
+                _pad: [0; 4],
+            };
+            p.surface = ClosestPair {
+                distance_m: d - 0.1,
+                ..p.axis
+            };
+            p
+        };
+        c.pairs = [PairClearance::NONE; MAX_PAIRS];
+        c.pairs[0] = pair([1, 2], 0.6, [7, 7]);
+        c.pairs[1] = pair([1, 3], 0.15, [6, 7]);
+        c.pairs[2] = pair([2, 3], 0.25, [8, 5]);
+        c.axis = c.pairs[1].axis;
+        c.surface = c.pairs[1].surface;
+        m.on_clearance(&c);
+        let mut a = alert(
+            1,
+            AlertState::Warning,
+            clearance_messages::alert::reason::AXIS_BELOW_THRESHOLD,
+        );
+        a.arms = [1, 3];
+        a.links = [6, 7];
+        m.on_alert(&a, MS);
+        let f = m.frame(2 * MS);
+        assert_eq!(f.arm_count, 3);
+        assert_eq!(f.arms.len(), 3);
+        assert_eq!(f.arms[2][0], [2.0; 3]);
+        let cells: Vec<([u8; 2], bool, bool)> = f
+            .pairs
+            .iter()
+            .map(|p| (p.arms, p.closest, p.below))
+            .collect();
+        assert_eq!(
+            cells,
+            [
+                ([1, 2], false, false),
+                ([1, 3], true, true),
+                ([2, 3], false, false)
+            ]
+        );
+        assert_eq!(f.pairs[2].links, [8, 5]);
+        assert_eq!(f.axis_pair.as_ref().unwrap().arms, [1, 3]);
+        assert_eq!(
+            f.reasons[0], "arm 1 and arm 3, links 6 and 7",
+            "{:?}",
+            f.reasons
+        );
+        assert!(
+            f.reasons[1].starts_with("arms closer than"),
+            "{:?}",
+            f.reasons
+        );
+        // An invalid arm is named (and no pair).
+        a.state = AlertState::Fault as u8;
+        a.reason = clearance_messages::alert::reason::INVALID_DATA;
+        a.bad_arms = 0b100;
+        m.on_alert(&a, 3 * MS);
+        let f = m.frame(4 * MS);
+        assert_eq!(f.reasons[0], "arm 3 invalid", "{:?}", f.reasons);
+        assert!(
+            !f.reasons.iter().any(|r| r.starts_with("arm 1 and")),
+            "{:?}",
+            f.reasons
+        );
+
+        // Two arms: the reasons as they always were, one pair.
+        let mut m = model();
+        let mut g2 = g;
+        g2.arm_count = 2;
+        m.on_geometry(&g2);
+        c.pair_count = 1;
+        c.pairs[0] = pair([1, 2], 0.15, [6, 7]);
+        c.axis = c.pairs[0].axis;
+        m.on_clearance(&c);
+        let mut a = alert(
+            1,
+            AlertState::Warning,
+            clearance_messages::alert::reason::AXIS_BELOW_THRESHOLD,
+        );
+        a.arms = [1, 2];
+        m.on_alert(&a, MS);
+        let f = m.frame(2 * MS);
+        assert_eq!((f.arm_count, f.arms.len(), f.pairs.len()), (2, 2, 1));
+        assert_eq!(f.reasons, ["arms closer than 0.20 m"]);
     }
 
     #[test]
