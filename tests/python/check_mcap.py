@@ -1,7 +1,9 @@
 """An independent reading of a clearance MCAP recording with the Python `mcap` package (Foxglove's
 reference reader), for tests/tests/record.rs. Prints one JSON object: the channels with their schema
 and encodings, per topic the message count, the seqs, the fields of its first message and whether
-log times never go backwards, the attachment and metadata names, and whether the file was complete.
+log times never go backwards (and, where its messages carry them, the arm counts seen and, for a
+foxglove.SceneUpdate, the entity ids and texts seen), the attachment and metadata names, and whether
+the file was complete.
 
     .venv-test/bin/python tests/python/check_mcap.py FILE [--stream]
 
@@ -38,6 +40,21 @@ def main():
                     t["fields"] = sorted(body)
                 if "seq" in body:
                     t["seqs"].append(body["seq"])
+                if isinstance(body, dict) and "arm_count" in body:
+                    counts = t.setdefault("arm_counts", [])
+                    if body["arm_count"] not in counts:
+                        counts.append(body["arm_count"])
+                if isinstance(body, dict) and isinstance(body.get("entities"), list):
+                    ids = t.setdefault("entity_ids", [])
+                    texts = t.setdefault("texts", [])
+                    for e in body["entities"]:
+                        if e.get("id") not in ids:
+                            ids.append(e.get("id"))
+                        for x in e.get("texts", []):
+                            # Just the words (the distances change every message).
+                            w = " ".join(p for p in x.get("text", "").split() if not p[:1].isdigit() and p != "m")
+                            if w not in texts and len(texts) < 50:
+                                texts.append(w)
                 if message.log_time < last_log.get(channel.id, 0):
                     t["log_time_monotonic"] = False
                 last_log[channel.id] = message.log_time

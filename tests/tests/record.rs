@@ -293,3 +293,173 @@ fn first_chunk_data_middle(bytes: &[u8]) -> Option<usize> {
     }
     None
 }
+
+const THREE_ARMS: &str =
+    "[[arms]]\nname = \"camera\"\n\n[[arms]]\nname = \"left\"\nbase = \"scenario\"\n\n\
+                          [[arms]]\nname = \"right\"\nbase = \"scenario\"\n";
+
+/// The decisions on samples of a run with the pair each names ("arm 2 and arm 3, ...").
+fn pairs_decided(run: &Run) -> Vec<(u64, String, String)> {
+    let text = std::fs::read_to_string(run.dir.join("alert-events.jsonl")).unwrap();
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["source"] == "analytical" || v["source"] == "neural")
+        .map(|v| {
+            (
+                v["seq"].as_u64().unwrap_or(0),
+                v["to"].as_str().unwrap_or("").to_owned(),
+                v["pair"].as_str().unwrap_or("").to_owned(),
+            )
+        })
+        .collect()
+}
+
+/// Three arms (issue 24) recorded whole: the independent reader sees three arms in ArmState
+/// and ArmGeometry, three pairs in Clearance, every arm and every pair's label in the scene;
+/// the replay of the file (three [[arms]] on the replay backend) decides the same transitions,
+/// naming the same pair; `clearance recording export` gives the third arm's columns.
+#[test]
+fn three_arms_are_recorded_and_their_replay_names_the_same_pair() {
+    let mut live = Run::new("").unwrap();
+    let text = Pipeline::new(
+        &live,
+        &format!(
+            "backend = \"mock\"\nscenario = \"{}\"",
+            scenario("arms3_approach.toml")
+        ),
+    )
+    .tables(THREE_ARMS)
+    .record("mode = \"never\"")
+    .render();
+    std::fs::write(&live.config, text).unwrap();
+    run_to_end(&mut live);
+    let live_t = pairs_decided(&live);
+    let warning = live_t
+        .iter()
+        .find(|t| t.1 == "WARNING")
+        .unwrap_or_else(|| panic!("no WARNING: {live_t:?}\n{}", live.logs()));
+    assert!(warning.2.starts_with("arm 2 and arm 3"), "{live_t:?}");
+    let files = recordings(&live);
+    assert_eq!(files.len(), 1, "{files:?}\n{}", live.logs());
+    let file = &files[0];
+
+    let py = python_read(file, false);
+    assert_eq!(py["complete"], true, "{py}");
+    for topic in [services::ARM_STATE, services::ARM_GEOMETRY] {
+        assert_eq!(
+            py["topics"][topic]["arm_counts"],
+            serde_json::json!([3]),
+            "{topic}: {}",
+            py["topics"][topic]
+        );
+    }
+    let fields = &py["topics"][services::CLEARANCE]["fields"];
+    assert!(
+        fields.as_array().unwrap().iter().any(|f| f == "pairs"),
+        "{fields}"
+    );
+    let scene = &py["topics"]["clearance/scene"];
+    assert_eq!(
+        py["channels"]["clearance/scene"]["schema"],
+        "foxglove.SceneUpdate"
+    );
+    let ids: BTreeSet<&str> = scene["entity_ids"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert_eq!(
+        ids,
+        BTreeSet::from(["arm1", "arm2", "arm3", "closest_pair"]),
+        "{scene}"
+    );
+    let texts: Vec<&str> = scene["texts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    // The closest pair's label names its arms; the two other pairs are labelled as well.
+    assert!(
+        texts.iter().any(|t| t.starts_with("arms 2-3 axis")),
+        "{texts:?}"
+    );
+    for other in ["arms 1-2 axis", "arms 1-3 axis"] {
+        assert!(
+            texts.iter().any(|t| t.starts_with(other)),
+            "{other}: {texts:?}"
+        );
+    }
+
+    // Ours agrees: every seq there.
+    let ours = summarize(file).unwrap();
+    assert!(ours.complete);
+    for t in &ours.topics {
+        assert_eq!(t.missing_seqs, 0, "{}", t.topic);
+    }
+
+    // `clearance recording export`: ArmState as CSV with the third arm's joints and base.
+    let csv = live.dir.join("arm_state.csv");
+    let out = clearance_cli(&[
+        "recording",
+        "export",
+        file.to_str().unwrap(),
+        "--topic",
+        services::ARM_STATE,
+        "-o",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for col in [
+        "q.20",
+        "bases.2.position.0",
+        "bases.2.position.1",
+        "arm_count",
+    ] {
+        assert!(header.contains(&col), "{col}: {header:?}");
+    }
+    assert!(!header.contains(&"q.21"), "{header:?}");
+    let count = header.iter().position(|c| *c == "arm_count").unwrap();
+    let x3 = header
+        .iter()
+        .position(|c| *c == "bases.2.position.0")
+        .unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(
+        rows.len() as u64,
+        py["topics"][services::ARM_STATE]["count"].as_u64().unwrap()
+    );
+    assert!(
+        rows.iter().all(|r| r[count] == "3" && r[x3] == "1.2"),
+        "{:?}",
+        &rows[..2]
+    );
+
+    // The replay of the three-arm file decides the same, naming the same pairs.
+    let mut replay = Run::new("").unwrap();
+    let text = Pipeline::new(
+        &replay,
+        &format!(
+            "backend = \"replay\"\nreplay = \"{}\"\nreplay_timing = \"fast\"\nfast_period_us = 500",
+            file.display()
+        ),
+    )
+    .tables(THREE_ARMS)
+    .render();
+    std::fs::write(&replay.config, text).unwrap();
+    run_to_end(&mut replay);
+    assert_eq!(
+        pairs_decided(&replay),
+        live_t,
+        "the replay's transitions differ"
+    );
+    assert!(replay.leftovers().is_empty(), "{:?}", replay.leftovers());
+}

@@ -1,12 +1,14 @@
-//! The Foxglove live endpoint (the official `foxglove` SDK's WebSocket server): both arms as
-//! their link meshes (triangle lists, an instrument as a capsule) in a `SceneUpdate`, the closest
-//! pairs as lines, the frames as `FrameTransforms`, and the distances, alert, health and latency
-//! as JSON messages Foxglove plots.
+//! The Foxglove live endpoint (the official `foxglove` SDK's WebSocket server): every arm (two
+//! to four; entities `arm1`..`arm4`) in a `SceneUpdate`, two arms as their link meshes
+//! (triangle lists, an instrument as a capsule), more as capsules; the closest pairs as lines
+//! (with three or more arms every pair's line and distance, the closest red, the others grey),
+//! the frames as `FrameTransforms`, and the distances, alert, health and latency as JSON
+//! messages Foxglove plots.
 //!
 //! Frames: `robot1_base` (robot 1's base, the frame every point of the pipeline is in; its
-//! parent `world` is the same frame), `robot2_base` (robot 2's base pose in robot 1's frame, as
-//! the acquire stage measured it: ArmGeometry's `base2`), `robot1_flange` and `robot2_flange`
-//! (from ArmGeometry).
+//! parent `world` is the same frame), `robotK_base` (arm K's base pose in robot 1's frame, as
+//! the acquire stage measured it: ArmGeometry's `bases`), `robotK_flange` (from ArmGeometry),
+//! for every arm K the geometry carries.
 //!
 //! Logging is non-blocking: the SDK queues per client and drops the oldest messages of a slow
 //! client; with no client connected a log call only checks that there is no sink.
@@ -33,7 +35,8 @@ pub const TOPIC_ALERT: &str = "/clearance/alert";
 pub const TOPIC_HEALTH: &str = "/clearance/health";
 pub const TOPIC_LATENCY: &str = "/clearance/latency";
 
-const ARM_COLOURS: [Color; 2] = [
+/// Per arm, as on the operator page (blue, orange, teal, violet).
+const ARM_COLOURS: [Color; 4] = [
     Color {
         r: 0.25,
         g: 0.55,
@@ -46,7 +49,26 @@ const ARM_COLOURS: [Color; 2] = [
         b: 0.2,
         a: 0.85,
     },
+    Color {
+        r: 0.18,
+        g: 0.77,
+        b: 0.66,
+        a: 0.85,
+    },
+    Color {
+        r: 0.78,
+        g: 0.49,
+        b: 1.0,
+        a: 0.85,
+    },
 ];
+/// The other pairs' lines and distances (three or more arms).
+const OTHER_PAIR: Color = Color {
+    r: 0.75,
+    g: 0.75,
+    b: 0.75,
+    a: 0.8,
+};
 const CLOSEST: Color = Color {
     r: 0.95,
     g: 0.1,
@@ -395,7 +417,7 @@ fn triangles(
     }
 }
 
-/// Both arms: with `meshes` (and finite joint angles and base) every convex part of the link
+/// Every arm: with two arms, `meshes` (and finite joint angles and base) every convex part of the link
 /// meshes as a triangle list, an instrument as a capsule; else every link as a capsule. The
 /// closest bodies (the mesh pair when the distance stage computes it, else the axis pair's
 /// links) in red.
@@ -405,20 +427,22 @@ pub fn arms_scene(
     radii: &[f64],
     meshes: Option<&ArmDisplay>,
 ) -> SceneUpdate {
-    let closest = frame
-        .mesh_pair
-        .as_ref()
-        .or(frame.axis_pair.as_ref())
-        .map(|p| p.links);
+    let closest = frame.mesh_pair.as_ref().or(frame.axis_pair.as_ref());
     let colour = |arm: usize, link: usize| {
-        if closest.is_some_and(|l| l[arm] as usize == link) {
+        let hot = closest.is_some_and(|p| {
+            (0..2).any(|k| p.arms[k] as usize == arm + 1 && p.links[k] as usize == link)
+        });
+        if hot {
             CLOSEST
         } else {
-            ARM_COLOURS[arm]
+            ARM_COLOURS[arm % ARM_COLOURS.len()]
         }
     };
-    let placed = meshes.zip(clearance_mesh::pipeline::mesh_configuration(g));
-    let entities = (0..2)
+    // The link meshes are two arms' only (the mesh clearance is refused for more).
+    let placed = meshes
+        .filter(|_| g.arms() == 2)
+        .zip(clearance_mesh::pipeline::mesh_configuration(g));
+    let entities = (0..g.arms())
         .map(|arm| {
             let mut entity = SceneEntity {
                 frame_id: "robot1_base".into(),
@@ -431,7 +455,7 @@ pub fn arms_scene(
                 } else {
                     base2.to_isometry()
                 };
-                for (part, pose) in display.posed(&q[arm], &base) {
+                for (part, pose) in display.posed(&q[arm.min(1)], &base) {
                     let c = colour(arm, part.body as usize);
                     entity.triangles.push(triangles(part, &pose, c));
                 }
@@ -455,13 +479,58 @@ pub fn arms_scene(
 }
 
 /// The closest pairs as lines between their witness points, with a sphere on each: the axis
-/// pair in red, the mesh pair (when the distance stage computes it) in magenta.
+/// pair in red, the mesh pair (when the distance stage computes it) in magenta; with three or
+/// more arms every other pair's line in grey, and every pair's arms and distance as text.
 pub fn closest_scene(frame: &Frame) -> SceneUpdate {
     let mut entity = SceneEntity {
         frame_id: "robot1_base".into(),
         id: "closest_pair".into(),
         ..SceneEntity::default()
     };
+    if frame.arm_count > 2 {
+        for row in &frame.pairs {
+            let Some(d) = row.axis_m else { continue };
+            if !row.witness.iter().flatten().all(|v| v.is_finite()) {
+                continue;
+            }
+            let color = if row.closest { CLOSEST } else { OTHER_PAIR };
+            if !row.closest {
+                entity.lines.push(LinePrimitive {
+                    r#type: line_primitive::Type::LineList as i32,
+                    pose: Some(Pose {
+                        position: Some(Vector3::default()),
+                        orientation: Some(IDENTITY),
+                    }),
+                    thickness: 2.0,
+                    scale_invariant: true,
+                    points: row.witness.iter().map(p3).collect(),
+                    color: Some(color),
+                    ..LinePrimitive::default()
+                });
+            }
+            let [a, b] = row.witness;
+            let mid = [
+                (a[0] + b[0]) / 2.0,
+                (a[1] + b[1]) / 2.0,
+                (a[2] + b[2]) / 2.0,
+            ];
+            let mark = if row.below { " !" } else { "" };
+            entity.texts.push(TextPrimitive {
+                pose: Some(Pose {
+                    position: Some(v3(&mid)),
+                    orientation: Some(IDENTITY),
+                }),
+                billboard: true,
+                font_size: 14.0,
+                scale_invariant: true,
+                color: Some(color),
+                text: format!(
+                    "arms {}-{} {d:.3} m (links {} / {}){mark}",
+                    row.arms[0], row.arms[1], row.links[0], row.links[1]
+                ),
+            });
+        }
+    }
     for (pair, color) in [
         (&frame.axis_pair, CLOSEST),
         (&frame.mesh_pair, MESH_CLOSEST),
@@ -529,29 +598,25 @@ pub fn transforms(g: &ArmGeometry) -> FrameTransforms {
         rotation: Some(r),
         ..FrameTransform::default()
     };
-    FrameTransforms {
-        transforms: vec![
-            tf("world", "robot1_base", Vector3::default(), IDENTITY),
-            tf(
-                "robot1_base",
-                "robot2_base",
-                v3(&g.bases[1].position),
-                quaternion(&g.bases[1]),
-            ),
-            tf(
-                "robot1_base",
-                "robot1_flange",
-                v3(&g.flange[0].position),
-                quaternion(&g.flange[0]),
-            ),
-            tf(
-                "robot1_base",
-                "robot2_flange",
-                v3(&g.flange[1].position),
-                quaternion(&g.flange[1]),
-            ),
-        ],
+    let mut transforms = vec![tf("world", "robot1_base", Vector3::default(), IDENTITY)];
+    // Bases first, then flanges (the two-arm order of before: robot2_base, robot1_flange, ...).
+    for arm in 1..g.arms() {
+        transforms.push(tf(
+            "robot1_base",
+            &format!("robot{}_base", arm + 1),
+            v3(&g.bases[arm].position),
+            quaternion(&g.bases[arm]),
+        ));
     }
+    for arm in 0..g.arms() {
+        transforms.push(tf(
+            "robot1_base",
+            &format!("robot{}_flange", arm + 1),
+            v3(&g.flange[arm].position),
+            quaternion(&g.flange[arm]),
+        ));
+    }
+    FrameTransforms { transforms }
 }
 
 #[cfg(test)]
@@ -750,6 +815,130 @@ mod tests {
         assert!(
             (r[0] + 1.0).abs() < 1e-9,
             "robot 2's x axis points back: {r:?}"
+        );
+    }
+
+    /// Three arms: an entity per arm (capsules, the mesh model set aside), the closest pair's
+    /// links red on both its arms, every pair labelled, a base and flange frame per arm.
+    #[test]
+    fn three_arms_are_three_entities_and_every_pair_is_labelled() {
+        use clearance_messages::{Clearance, ClosestPair, PairClearance};
+        let mut g = geometry([0.0; 14], clearance_kinematics::BasePose::IDENTITY, None);
+        g.arm_count = 3;
+        let base3 = clearance_kinematics::BasePose::from_xyz_yaw(1.2, 1.2, 0.0, -1.57);
+        let pose = clearance_kinematics::forward(&[0.0; 7], &base3);
+        for (dst, p) in g.points[2].iter_mut().zip(&pose.points) {
+            *dst = [p.x, p.y, p.z];
+        }
+        g.point_count[2] = 8;
+        g.bases[2] = RigidTransform::from(base3);
+        g.flange[2].position = [1.0, 2.0, 3.0];
+        let mut m = crate::model::Model::new(clearance_geometry::LinkRadii::GEN3, 0.2, 300, 0);
+        m.on_geometry(&g);
+        let mut c = Clearance::invalid(1, 0, Default::default(), 0);
+        c.flags = clearance_messages::geometry::VALID;
+        c.pair_count = 3;
+        for (k, (arms, d)) in [([1, 2], 0.9), ([1, 3], 0.7), ([2, 3], 0.1)]
+            .into_iter()
+            .enumerate()
+        {
+            let mut p = PairClearance::NONE;
+            p.axis = ClosestPair {
+                distance_m: d,
+                witness: [[0.0, 0.0, k as f64], [d, 0.0, k as f64]],
+                link: [7, 6],
+                arms,
+                _pad: [0; 4],
+            };
+            p.surface = p.axis;
+            c.pairs[k] = p;
+        }
+        c.axis = c.pairs[2].axis;
+        c.surface = c.pairs[2].surface;
+        m.on_clearance(&c);
+        let f = m.frame(1_000_000);
+        let meshes = ArmDisplay::new(Bracelet::Vision, 8);
+        let scene = arms_scene(&g, &f, &[0.05; 8], Some(&meshes));
+        let ids: Vec<&str> = scene.entities.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["arm1", "arm2", "arm3"]);
+        for (arm, e) in scene.entities.iter().enumerate() {
+            assert!(e.triangles.is_empty(), "three arms: capsules");
+            // Two spheres a link (a cylinder too where the link has a length).
+            assert_eq!(e.spheres.len(), 14, "arm {arm}");
+            // Arms 2 and 3 closest at links 7 and 6.
+            let red: Vec<usize> = e
+                .spheres
+                .chunks(2)
+                .enumerate()
+                .filter(|(_, c)| c[0].color == Some(CLOSEST))
+                .map(|(i, _)| i + 1)
+                .collect();
+            let want: &[usize] = match arm {
+                0 => &[],
+                1 => &[7],
+                _ => &[6],
+            };
+            assert_eq!(red, want, "arm {}", arm + 1);
+            assert!(e
+                .cylinders
+                .iter()
+                .all(|c| c.color == Some(CLOSEST) || c.color == Some(ARM_COLOURS[arm])));
+        }
+        let closest = closest_scene(&f);
+        let texts: Vec<&str> = closest.entities[0]
+            .texts
+            .iter()
+            .map(|t| t.text.as_str())
+            .collect();
+        assert_eq!(
+            texts,
+            [
+                "arms 1-2 0.900 m (links 7 / 6)",
+                "arms 1-3 0.700 m (links 7 / 6)",
+                "arms 2-3 0.100 m (links 7 / 6) !"
+            ]
+        );
+        // The closest pair's line red, the two others grey.
+        let colours: Vec<Color> = closest.entities[0]
+            .lines
+            .iter()
+            .map(|l| l.color.unwrap())
+            .collect();
+        assert_eq!(colours, [OTHER_PAIR, OTHER_PAIR, CLOSEST]);
+        let tfs = transforms(&g);
+        let names: Vec<&str> = tfs
+            .transforms
+            .iter()
+            .map(|t| t.child_frame_id.as_str())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "robot1_base",
+                "robot2_base",
+                "robot3_base",
+                "robot1_flange",
+                "robot2_flange",
+                "robot3_flange"
+            ]
+        );
+        let t = tfs.transforms[2].translation.as_ref().unwrap();
+        assert_eq!((t.x, t.y), (1.2, 1.2));
+        // Two arms: the frames of before, in their order.
+        g.arm_count = 2;
+        let names: Vec<String> = transforms(&g)
+            .transforms
+            .into_iter()
+            .map(|t| t.child_frame_id)
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "robot1_base",
+                "robot2_base",
+                "robot1_flange",
+                "robot2_flange"
+            ]
         );
     }
 

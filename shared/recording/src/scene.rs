@@ -1,6 +1,8 @@
 //! The derived 3D scene: a `foxglove.SceneUpdate` (the well-known Foxglove schema, JSON
-//! encoding) with both arms from ArmGeometry and the closest pairs from Clearance, so that
-//! Foxglove's 3D panel shows the arms next to the plots.
+//! encoding) with every arm from ArmGeometry (two to four, entities `arm1`..`arm4`) and the
+//! closest pairs from Clearance, so that Foxglove's 3D panel shows the arms next to the plots.
+//! With three or more arms every pair's witness line and distance is drawn too (the closest
+//! pair red, the others grey), each labelled with its arms.
 //!
 //! With the link meshes (the default of the recorder: [`SceneBuilder::with_meshes`]) each arm is
 //! its convex parts as triangle lists (clearance_mesh::display, the shapes the mesh clearance
@@ -175,10 +177,12 @@ fn arm_entity(
     placed: Option<(&SceneMeshes, &[f64; 7], Isometry3<f64>)>,
     t_ns: u64,
 ) -> Value {
-    let c = if arm == 0 {
-        color(0.20, 0.45, 0.90, 0.6)
-    } else {
-        color(0.20, 0.75, 0.35, 0.6)
+    // Arms 1 and 2 as with two arms; 3 and 4 apart from both and from the closest pair's red.
+    let c = match arm {
+        0 => color(0.20, 0.45, 0.90, 0.6),
+        1 => color(0.20, 0.75, 0.35, 0.6),
+        2 => color(0.95, 0.60, 0.20, 0.6),
+        _ => color(0.70, 0.40, 0.95, 0.6),
     };
     let mut triangles = Vec::new();
     if let Some((meshes, q, base)) = placed {
@@ -235,10 +239,14 @@ fn closest_entity(c: &Clearance, t_ns: u64) -> Value {
         let red = color(0.95, 0.15, 0.10, 1.0);
         lines.push(witness_line(&p.witness, &red));
         let mesh = c.mesh().filter(|m| finite(&m.witness));
+        let many = c.pair_count > 1;
         let mut text = format!(
             "axis {:.3} m (links {} / {}), surface {:.3} m",
             p.distance_m, p.link[0], p.link[1], c.surface.distance_m
         );
+        if many {
+            text = format!("arms {}-{} {text}", p.arms[0], p.arms[1]);
+        }
         if let Some(m) = mesh {
             lines.push(witness_line(&m.witness, &color(0.90, 0.10, 0.90, 1.0)));
             text += &format!(
@@ -250,6 +258,31 @@ fn closest_entity(c: &Clearance, t_ns: u64) -> Value {
             "pose": pose(&mid, IDENTITY), "billboard": true, "font_size": 14.0,
             "scale_invariant": true, "color": red, "text": text,
         }));
+        // Three or more arms: every other pair's witness line and distance, grey.
+        if many {
+            let grey = color(0.75, 0.75, 0.75, 0.8);
+            for q in c.pairs().iter().filter(|q| q.axis.arms != p.arms) {
+                let a = &q.axis;
+                if !(a.distance_m.is_finite() && finite(&a.witness)) {
+                    continue;
+                }
+                lines.push(witness_line(&a.witness, &grey));
+                let [u, v] = &a.witness;
+                let mid = [
+                    (u[0] + v[0]) / 2.0,
+                    (u[1] + v[1]) / 2.0,
+                    (u[2] + v[2]) / 2.0,
+                ];
+                texts.push(json!({
+                    "pose": pose(&mid, IDENTITY), "billboard": true, "font_size": 12.0,
+                    "scale_invariant": true, "color": grey,
+                    "text": format!(
+                        "arms {}-{} axis {:.3} m (links {} / {})",
+                        a.arms[0], a.arms[1], a.distance_m, a.link[0], a.link[1]
+                    ),
+                }));
+            }
+        }
     }
     json!({
         "timestamp": time(t_ns), "frame_id": FRAME, "id": "closest_pair",
@@ -270,7 +303,10 @@ pub fn scene(
 ) -> Value {
     let t = c.stamps.distance_ns;
     let entities = if g.is_valid() {
-        let configuration = meshes.zip(clearance_mesh::pipeline::mesh_configuration(g));
+        // The link meshes are two arms' only (the mesh clearance is refused for more).
+        let configuration = meshes
+            .filter(|_| g.arms() == 2)
+            .zip(clearance_mesh::pipeline::mesh_configuration(g));
         let placed = |arm: usize| {
             configuration.as_ref().map(|(m, (q, base2))| {
                 let base = if arm == 0 {
@@ -278,14 +314,14 @@ pub fn scene(
                 } else {
                     base2.to_isometry()
                 };
-                (*m, &q[arm], base)
+                (*m, &q[arm.min(1)], base)
             })
         };
-        vec![
-            arm_entity(g, 0, radii, placed(0), t),
-            arm_entity(g, 1, radii, placed(1), t),
-            closest_entity(c, t),
-        ]
+        let mut entities: Vec<Value> = (0..g.arms())
+            .map(|arm| arm_entity(g, arm, radii, placed(arm), t))
+            .collect();
+        entities.push(closest_entity(c, t));
+        entities
     } else {
         vec![closest_entity(c, t)]
     };
