@@ -17,6 +17,14 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 
 
+def number(word):
+    try:
+        float(word)
+        return True
+    except ValueError:
+        return False
+
+
 def main():
     path = sys.argv[1]
     stream = "--stream" in sys.argv[2:]
@@ -52,7 +60,7 @@ def main():
                             ids.append(e.get("id"))
                         for x in e.get("texts", []):
                             # Just the words (the distances change every message).
-                            w = " ".join(p for p in x.get("text", "").split() if not p[:1].isdigit() and p != "m")
+                            w = " ".join(p for p in x.get("text", "").split() if not number(p) and p != "m")
                             if w not in texts and len(texts) < 50:
                                 texts.append(w)
                 if message.log_time < last_log.get(channel.id, 0):

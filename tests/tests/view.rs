@@ -1038,25 +1038,24 @@ fn three_arms_are_all_drawn_and_the_pair_matrix_names_the_closest_pair() {
         );
         assert_eq!(s["matrix_hidden"], false, "{s}");
         assert!(s["hint"].as_str().unwrap().contains("arm 3 teal"), "{s}");
-        // Both halves of the matrix: three pairs, axis above the diagonal, surfaces below.
+        // The matrix: the three pairs, each once.
         let cells = s["cells"].as_array().unwrap();
         let mut pairs: Vec<&str> = cells.iter().map(|c| c["pair"].as_str().unwrap()).collect();
         pairs.sort();
         pairs.dedup();
         assert_eq!(pairs, ["1-2", "1-3", "2-3"], "{s}");
-        assert_eq!(cells.len(), 6, "{s}");
+        assert_eq!(cells.len(), 3, "{s}");
         for c in cells {
             let v: f64 = c["value"].as_str().unwrap().parse().unwrap_or(f64::NAN);
             assert!(v.is_finite() && v > -0.2 && v < 3.0, "{c}");
         }
-        // Exactly one pair starred closest (both its cells).
+        // Exactly one pair starred closest.
         let closest: Vec<&str> = cells
             .iter()
             .filter(|c| c["cls"].as_str().unwrap().contains("closest"))
             .map(|c| c["pair"].as_str().unwrap())
             .collect();
-        assert_eq!(closest.len(), 2, "{s}");
-        assert_eq!(closest[0], closest[1], "{s}");
+        assert_eq!(closest.len(), 1, "{s}");
     }
     // The camera arm stays clear: in the WARNING the closest and only pair below the threshold
     // is arms 2 and 3, and the banner names it.

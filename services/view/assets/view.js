@@ -130,9 +130,8 @@ const ARM_COLOURS = ["#4d8ff2", "#f29a33", "#2fc4a8", "#c77dff"];
 const ARM_COLOUR_NAMES = ["blue", "orange", "teal", "violet"];
 const HINT2 = "robot 1 blue, robot 2 orange (link meshes), closest links red · drag to turn, double-click to reset";
 
-// The pair matrix beside the plot (three or more arms): above the diagonal each pair's axis
-// distance and closest links, below it the capsule surfaces; the closest pair framed and
-// starred, a pair below the warning threshold red and marked "!" (never colour alone).
+// The pair matrix beside the plot (three or more arms): each pair's axis distance and closest
+// links; the closest pair framed and starred, a pair below the warning threshold red and marked "!" (never colour alone).
 function renderPairs(f) {
   const box = $("pairs-box");
   const many = f.arm_count > 2;
@@ -145,23 +144,24 @@ function renderPairs(f) {
   if (!many) return;
   const n = f.arm_count;
   const cell = new Map(f.pairs.map((p) => [p.arms[0] + "-" + p.arms[1], p]));
+  // The upper triangle only (rows arm 1..n-1, columns arm 2..n): compact beside the plot.
   let html = "<thead><tr><th></th>";
-  for (let j = 1; j <= n; j++) {
+  for (let j = 2; j <= n; j++) {
     html += "<th><span class=\"swatch\" style=\"background:" + ARM_COLOURS[j - 1] + "\"></span>arm " + j + "</th>";
   }
   html += "</tr></thead><tbody>";
-  for (let i = 1; i <= n; i++) {
+  for (let i = 1; i < n; i++) {
     html += "<tr><th><span class=\"swatch\" style=\"background:" + ARM_COLOURS[i - 1] + "\"></span>arm " + i + "</th>";
-    for (let j = 1; j <= n; j++) {
-      if (i === j) { html += "<td class=\"diag\"></td>"; continue; }
-      const key = Math.min(i, j) + "-" + Math.max(i, j);
+    for (let j = 2; j <= n; j++) {
+      if (j <= i) { html += "<td class=\"diag\"></td>"; continue; }
+      const key = i + "-" + j;
       const p = cell.get(key);
-      const cls = [i < j ? "axis" : "surface"];
+      const cls = ["axis"];
       if (p && p.closest) cls.push("closest");
       if (p && p.below) cls.push("below");
-      const v = p ? (i < j ? p.axis_m : p.surface_m) : null;
+      const v = p ? p.axis_m : null;
       const marks = (p && p.closest ? "★ " : "") + metres(v) + (p && p.below ? " !" : "");
-      const links = p && i < j && p.links[0] ? "<small>links " + p.links[0] + "·" + p.links[1] + "</small>" : "";
+      const links = p && p.links[0] ? "<small>links " + p.links[0] + "·" + p.links[1] + "</small>" : "";
       html += "<td class=\"" + cls.join(" ") + "\" data-pair=\"" + key + "\" data-value=\"" +
         (v === null || v === undefined ? "" : String(v)) + "\">" + marks + links + "</td>";
     }
