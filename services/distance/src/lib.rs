@@ -302,7 +302,7 @@ mod tests {
             &s.q1(),
             s.dq[..7].try_into().unwrap(),
             &s.q2(),
-            s.dq[7..].try_into().unwrap(),
+            s.dq[7..14].try_into().unwrap(),
             &BasePose::from(s.bases[1]),
         );
         let (axis_rate, surface_rate) = c.rates().expect("rates");

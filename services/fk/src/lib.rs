@@ -107,7 +107,7 @@ mod tests {
         let len = (0..3).map(|i| (tip[i] - p7[i]).powi(2)).sum::<f64>().sqrt();
         assert!((len - 0.3).abs() < 1e-12);
         // The inputs of the points travel with them (the mesh clearance places bodies by them).
-        assert_eq!((g.joints, g.bases[1]), (s.q, s.bases[1]));
+        assert_eq!((&g.joints[..14], g.bases[1]), (&s.q[..14], s.bases[1]));
     }
 
     #[test]

@@ -94,7 +94,11 @@ fn a_bad_arm_is_a_fault_that_names_it() {
 #[test]
 fn without_pairs_the_sample_is_arms_1_and_2() {
     let mut p = Policy::new(config(), 0);
-    let d = p.on_analytical(sample(1, 0.1), MS);
+    // Past the start-up FAULT's hold, far; then close with no pairs set: arms 1 and 2.
+    for seq in 1..=5 {
+        p.on_analytical(sample(seq, 1.0), seq * MS + MS / 2);
+    }
+    let d = p.on_analytical(sample(6, 0.1), 6 * MS + MS / 2);
     assert_eq!(
         (d.state, d.arms, d.link_r1),
         (AlertState::Warning, [1, 2], 7)

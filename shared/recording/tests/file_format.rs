@@ -10,8 +10,11 @@ use std::path::Path;
 
 fn sample(seq: u64) -> ArmState {
     let mut s = ArmState::empty(seq, SourceKind::Mock);
-    s.q = std::array::from_fn(|j| 0.01 * seq as f64 + 0.1 * j as f64 / 3.0);
-    s.dq = [0.0; 28];
+    // Two arms: 14 joints (the others are not recorded).
+    s.q[..14].copy_from_slice(&std::array::from_fn::<f64, 14, _>(|j| {
+        0.01 * seq as f64 + 0.1 * j as f64 / 3.0
+    }));
+    s.dq[..14].copy_from_slice(&[0.0; 14]);
     s.t_acquired_ns = 1_000_000 * seq;
     s.stamps.acquire_ns = 1_000_000 * seq + 5;
     s.validate(true);
@@ -59,7 +62,8 @@ fn round_trip_counts_and_replay_samples() {
     assert_eq!(samples.len(), 2000);
     for (i, r) in samples.iter().enumerate() {
         let orig = sample(i as u64 + 1);
-        assert_eq!(r.state.q.map(f64::to_bits), orig.q.map(f64::to_bits));
+        let bits = |q: &[f64]| q[..14].iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&r.state.q), bits(&orig.q));
         assert_eq!(r.t_receive_ns, orig.t_acquired_ns);
         assert_eq!(r.state.flags, orig.flags);
     }
