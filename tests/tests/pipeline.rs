@@ -76,7 +76,10 @@ fn offline_transitions(
             // (finite and plausible: ArmState::validate's verdict, as the stages see it).
             let velocities = s.flags & clearance_messages::arm_state::flags::VELOCITIES_VALID != 0;
             let (d, rate) = if valid && velocities {
-                let (dq1, dq2) = (s.dq[..7].try_into().unwrap(), s.dq[7..].try_into().unwrap());
+                let (dq1, dq2) = (
+                    s.dq[..7].try_into().unwrap(),
+                    s.dq[7..14].try_into().unwrap(),
+                );
                 let r =
                     scene.evaluate_rates(&s.q1(), dq1, &s.q2(), dq2, &BasePose::from(s.bases[1]));
                 let rate = RateInput {

@@ -552,13 +552,23 @@ fn a_scenario_played_over_ros2_gives_the_mock_backends_alert_log() {
     let acquired = clearance_recording::read_recording(&ros.dir.join("acquired.csv")).unwrap();
     let first = acquired
         .iter()
-        .position(|s| s.state.q == played[0].state.q)
+        .position(|s| s.state.q[..14] == played[0].state.q[..14])
         .expect("the scenario's first sample over ROS 2");
     // Every message one sample, none lost, none repeated, bit for bit.
     for (k, m) in played.iter().enumerate() {
         let r = &acquired[first + k];
-        assert_eq!(r.state.q, m.state.q, "sample {} of the scenario", k + 1);
-        assert_eq!(r.state.dq, m.state.dq, "sample {} of the scenario", k + 1);
+        assert_eq!(
+            r.state.q[..14],
+            m.state.q[..14],
+            "sample {} of the scenario",
+            k + 1
+        );
+        assert_eq!(
+            r.state.dq[..14],
+            m.state.dq[..14],
+            "sample {} of the scenario",
+            k + 1
+        );
         assert!(
             r.state.revalidated().is_valid(),
             "sample {}: {:?}",

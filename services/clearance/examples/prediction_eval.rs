@@ -66,7 +66,7 @@ fn series(s: &Scenario) -> Vec<Sample> {
                 &a.q1(),
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
-                a.dq[7..].try_into().unwrap(),
+                a.dq[7..14].try_into().unwrap(),
                 &BasePose::from(a.bases[1]),
             );
             Sample {

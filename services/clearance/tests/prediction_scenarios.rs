@@ -24,7 +24,7 @@ fn series(s: &Scenario) -> Vec<(f64, f64, (u8, u8))> {
                 &a.q1(),
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
-                a.dq[7..].try_into().unwrap(),
+                a.dq[7..14].try_into().unwrap(),
                 &BasePose::from(a.bases[1]),
             );
             let d = r.distance.axis;
@@ -76,7 +76,7 @@ fn first_warning(s: &Scenario, horizon_ms: u64) -> (u64, Vec<(u64, AlertState)>)
                 &a.q1(),
                 a.dq[..7].try_into().unwrap(),
                 &a.q2(),
-                a.dq[7..].try_into().unwrap(),
+                a.dq[7..14].try_into().unwrap(),
                 &BasePose::from(a.bases[1]),
             );
             OfflineSample::analytical(AnalyticalInput {

@@ -33,7 +33,7 @@ fn the_extrapolated_estimate_is_the_network_on_the_extrapolated_configuration() 
             .expect("valid velocities: an extrapolated estimate");
         let q = extrapolate(&s.q, &s.dq, 0.16);
         let q1: [f64; 7] = q[..7].try_into().unwrap();
-        let q2: [f64; 7] = q[7..].try_into().unwrap();
+        let q2: [f64; 7] = q[7..14].try_into().unwrap();
         let single = model
             .predict(&q1, &q2, &BasePose::from(s.bases[1]))
             .unwrap();
@@ -115,7 +115,7 @@ fn no_extrapolation_without_valid_velocities_or_horizon() {
     let want = model
         .predict(
             &q[..7].try_into().unwrap(),
-            &q[7..].try_into().unwrap(),
+            &q[7..14].try_into().unwrap(),
             &clearance_kinematics::BasePose::from(s.bases[1]),
         )
         .unwrap();

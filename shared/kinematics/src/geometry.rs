@@ -50,8 +50,8 @@ impl GeometryFk {
         g.bases = s.bases;
         g.bases[0] = RigidTransform::IDENTITY;
         let bases: [BasePose; MAX_ARMS] = std::array::from_fn(|k| BasePose::from(g.bases[k]));
-        for arm in 0..n {
-            let pose = forward(&s.joints_of(arm), &bases[arm]);
+        for (arm, base) in bases.iter().enumerate().take(n) {
+            let pose = forward(&s.joints_of(arm), base);
             for (dst, p) in g.points[arm].iter_mut().zip(&pose.points) {
                 *dst = [p.x, p.y, p.z];
             }
@@ -81,8 +81,8 @@ impl GeometryFk {
     /// The velocity of every chain point (the tool tip included) from the joint velocities.
     fn add_velocities(&self, s: &ArmState, bases: &[BasePose; MAX_ARMS], g: &mut ArmGeometry) {
         let n = s.arms();
-        for arm in 0..n {
-            let m = forward_velocity(&s.joints_of(arm), &s.velocities_of(arm), &bases[arm]);
+        for (arm, base) in bases.iter().enumerate().take(n) {
+            let m = forward_velocity(&s.joints_of(arm), &s.velocities_of(arm), base);
             g.point_velocities[arm][..POINTS].copy_from_slice(&m.velocities);
             let length = self.tool_length_m[arm];
             if length > 0.0 {
