@@ -297,6 +297,21 @@ impl InferStage {
         }))
     }
 
+    /// The model refused a valid sample: MODEL_FAILED, counted, logged rate-limited (the
+    /// first failure and then every 1000th).
+    fn model_failed(
+        &mut self,
+        seq: u64,
+        e: &clearance_neural::NeuralError,
+        n: &mut NeuralClearance,
+    ) {
+        n.reason |= reason::MODEL_FAILED;
+        self.failures += 1;
+        if self.failures % 1000 == 1 {
+            tracing::warn!(seq, failures = self.failures, "model failed: {e}");
+        }
+    }
+
     /// A valid sample of three or four arms: every pair's estimate, the minimum on top.
     fn process_arms(&mut self, s: &ArmState, n: &mut NeuralClearance) {
         let velocities_ok = s.flags & arm_flags::VELOCITIES_VALID != 0;
@@ -324,13 +339,7 @@ impl InferStage {
                 }
             }
             Ok(_) => n.reason |= reason::MODEL_FAILED,
-            Err(e) => {
-                n.reason |= reason::MODEL_FAILED;
-                self.failures += 1;
-                if self.failures % 1000 == 1 {
-                    tracing::warn!(seq = s.seq, failures = self.failures, "model failed: {e}");
-                }
-            }
+            Err(e) => self.model_failed(s.seq, &e, n),
         }
     }
 }
@@ -374,14 +383,7 @@ impl Stage for InferStage {
                 }
             }
             Ok(_) => n.reason |= reason::MODEL_FAILED,
-            Err(e) => {
-                n.reason |= reason::MODEL_FAILED;
-                self.failures += 1;
-                // Rate-limited: the first failure and then every 1000th.
-                if self.failures % 1000 == 1 {
-                    tracing::warn!(seq = s.seq, failures = self.failures, "model failed: {e}");
-                }
-            }
+            Err(e) => self.model_failed(s.seq, &e, &mut n),
         }
         n
     }
