@@ -463,3 +463,58 @@ fn three_arms_are_recorded_and_their_replay_names_the_same_pair() {
     );
     assert!(replay.leftovers().is_empty(), "{:?}", replay.leftovers());
 }
+
+/// Three arms recorded by acquire into the CSV replay format (`r3_*` columns, docs/recording.md)
+/// and replayed: the replay decides the same transitions, naming the same pairs.
+#[test]
+fn three_arms_recorded_to_csv_replay_naming_the_same_pairs() {
+    let mut live = Run::new("").unwrap();
+    let csv = live.dir.join("session.csv");
+    let text = Pipeline::new(
+        &live,
+        &format!(
+            "backend = \"mock\"\nscenario = \"{}\"\nrecord = \"{}\"",
+            scenario("arms3_approach.toml"),
+            csv.display()
+        ),
+    )
+    .tables(THREE_ARMS)
+    .render();
+    std::fs::write(&live.config, text).unwrap();
+    run_to_end(&mut live);
+    let live_t = pairs_decided(&live);
+    assert!(
+        live_t
+            .iter()
+            .any(|t| t.1 == "WARNING" && t.2.starts_with("arm 2 and arm 3")),
+        "{live_t:?}\n{}",
+        live.logs()
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(
+        header.contains(",r3_q7,") && header.contains(",r3_base_x,"),
+        "{header}"
+    );
+    let rows = clearance_recording::read_recording(&csv).unwrap();
+    assert!(!rows.is_empty() && rows.iter().all(|r| r.state.arms() == 3));
+
+    let mut replay = Run::new("").unwrap();
+    let text = Pipeline::new(
+        &replay,
+        &format!(
+            "backend = \"replay\"\nreplay = \"{}\"\nreplay_timing = \"fast\"\nfast_period_us = 500",
+            csv.display()
+        ),
+    )
+    .tables(THREE_ARMS)
+    .render();
+    std::fs::write(&replay.config, text).unwrap();
+    run_to_end(&mut replay);
+    assert_eq!(
+        pairs_decided(&replay),
+        live_t,
+        "the replay's transitions differ"
+    );
+    assert!(replay.leftovers().is_empty(), "{:?}", replay.leftovers());
+}

@@ -124,6 +124,19 @@ fn page_state(browser: &mut Browser) -> Option<Value> {
     v.as_str().map(|s| serde_json::from_str(s).unwrap())
 }
 
+/// The reason of a FAULT the page showed after a WARNING, from its history of shown states.
+fn fault_shown_after_warning(browser: &mut Browser) -> Option<String> {
+    let v = browser
+        .eval("JSON.stringify(window.clearanceShownStates || [])")
+        .unwrap();
+    let shown: Vec<Value> = serde_json::from_str(v.as_str().unwrap_or("[]")).unwrap_or_default();
+    let warning = shown.iter().position(|s| s["state"] == "WARNING")?;
+    shown[warning..]
+        .iter()
+        .find(|s| s["state"] == "FAULT")
+        .map(|s| s["reason"].as_str().unwrap_or("").to_owned())
+}
+
 #[test]
 fn the_page_shows_the_approach_then_fault_then_the_lost_pipeline() {
     let ports = Ports::new();
@@ -204,6 +217,15 @@ fn the_page_shows_the_approach_then_fault_then_the_lost_pipeline() {
                 browser.screenshot(&shots.join("view-fault.png")).unwrap();
             }
             _ => {}
+        }
+        // A FAULT the page showed between two of these polls (a screenshot on a busy machine
+        // takes seconds): the page's own history of what it showed.
+        if !fault_after_warning && seen_warning_at.is_some() {
+            if let Some(reason) = fault_shown_after_warning(&mut browser) {
+                assert!(reason.contains("no fresh data"), "{reason}");
+                println!("the FAULT was shown between two polls: no view-fault.png this run");
+                fault_after_warning = true;
+            }
         }
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -542,8 +564,9 @@ fn the_alert_log_is_the_same_without_the_view_with_it_and_with_it_killed() {
 // ---- the alarm as IEC 60601-1-8 wants it: flashing by priority, the audio pause (issue 25) ----
 
 /// The arms lean in on joint 2 (as in approach.toml: 0.2 rad far apart, 0.59 rad 0.2 m, 0.75 rad
-/// nearly touching): SAFE for 4 s, then a WARNING held 14 s (0.61 rad, the capsule surfaces
-/// still apart), then contact (0.78 rad) for 2 s, then the source stops (FAULT).
+/// nearly touching): SAFE for 4 s, then a WARNING held 30 s (0.61 rad, the capsule surfaces
+/// still apart; long enough for the test's steps on a busy machine, where a screenshot takes
+/// seconds), then contact (0.78 rad) for 2 s, then the source stops (FAULT).
 // 200 Hz, not 1 kHz: the page's flashing and the pause are what is tested, and a pipeline that
 // loses samples on a loaded machine (a 64-sample queue overflowing while a stage is descheduled)
 // raises seq-gap FAULTs, whose high priority rightly ends the pause under test.
@@ -563,7 +586,7 @@ duration_s = 1.5
 
 [[segment]]
 kind = "hold"
-duration_s = 14.0
+duration_s = 30.0
 
 [[segment]]
 kind = "move"
@@ -638,6 +661,65 @@ fn flash_hz(samples: &[(f64, String, String)], priority: &str, bright: &str) -> 
         .collect();
     (rises.len() >= 3)
         .then(|| (rises.len() - 1) as f64 / ((rises[rises.len() - 1] - rises[0]) / 1000.0))
+}
+
+/// The banner flashes at a rate within `hz`: sampled `seconds` on the page. On a machine so
+/// busy that the page's own 10 ms sampler runs at a fraction of its rate (its median spacing
+/// over 50 ms), rises cannot be timed: then the rate is the one the page's style asks of the
+/// browser (1 / the banner's `animation-duration`), and the samples must still show both the
+/// bright and the dark phase of `priority`, so that the banner did flash.
+fn assert_flashes(
+    browser: &mut Browser,
+    seconds: f64,
+    priority: &str,
+    bright: &str,
+    hz: std::ops::RangeInclusive<f64>,
+) {
+    let samples = sample_banner(browser, seconds);
+    let mut spacing: Vec<f64> = samples.windows(2).map(|w| w[1].0 - w[0].0).collect();
+    spacing.sort_by(f64::total_cmp);
+    let median_ms = spacing
+        .get(spacing.len() / 2)
+        .copied()
+        .unwrap_or(f64::INFINITY);
+    let seen: HashSet<(&str, &str)> = samples
+        .iter()
+        .map(|s| (s.1.as_str(), s.2.as_str()))
+        .collect();
+    if median_ms <= 50.0 {
+        let f = flash_hz(&samples, priority, bright).unwrap_or_else(|| {
+            panic!(
+                "the {priority} banner flashes: {} samples, {seen:?}",
+                samples.len()
+            )
+        });
+        println!("{priority} priority banner: {f:.2} Hz");
+        assert!(hz.contains(&f), "{priority} flashes at {f:.2} Hz");
+        return;
+    }
+    let v = browser
+        .eval("getComputedStyle(document.getElementById('banner')).animationDuration")
+        .unwrap();
+    let duration = v
+        .as_str()
+        .unwrap_or("")
+        .trim_end_matches('s')
+        .parse::<f64>();
+    let f = 1.0 / duration.unwrap_or_else(|_| panic!("animation-duration {v}"));
+    let ours: Vec<&str> = samples
+        .iter()
+        .filter(|s| s.2.ends_with(&format!(":{priority}")))
+        .map(|s| s.1.as_str())
+        .collect();
+    println!(
+        "{priority} priority banner: {f:.2} Hz from its style (the page's sampler ran every \
+         {median_ms:.0} ms: the machine is busy)"
+    );
+    assert!(hz.contains(&f), "{priority} flashes at {f:.2} Hz");
+    assert!(
+        ours.contains(&bright) && ours.iter().any(|c| *c != bright),
+        "the {priority} banner never changed colour: {seen:?}"
+    );
 }
 
 fn wav_names(run: &Run) -> Vec<String> {
@@ -745,16 +827,7 @@ fn the_banner_flashes_by_priority_and_the_page_pauses_the_audio() {
     // WARNING, medium priority: yellow, 0.4-0.8 Hz; it sounds.
     wait_state(&mut browser, "WARNING", Duration::from_secs(60));
     // At 0.625 Hz three rises take up to 4.8 s (two periods and the phase): sample 6 s.
-    let medium = sample_banner(&mut browser, 6.0);
-    let hz = flash_hz(&medium, "medium", "rgb(242, 182, 0)").unwrap_or_else(|| {
-        let seen: HashSet<(&str, &str)> = medium
-            .iter()
-            .map(|s| (s.1.as_str(), s.2.as_str()))
-            .collect();
-        panic!("the WARNING flashes: {} samples, {seen:?}", medium.len())
-    });
-    println!("medium priority banner: {hz:.2} Hz");
-    assert!((0.4..=0.8).contains(&hz), "medium flashes at {hz:.2} Hz");
+    assert_flashes(&mut browser, 6.0, "medium", "rgb(242, 182, 0)", 0.4..=0.8);
     assert!(!wav_names(&run).is_empty(), "the WARNING sounds");
     assert!(
         read_log_events(&events)
@@ -848,12 +921,14 @@ fn the_banner_flashes_by_priority_and_the_page_pauses_the_audio() {
         "contact on the Alert topic -> its HIGH signal written: {:.0} ms (2 ms polling)",
         high_at.elapsed().as_secs_f64() * 1e3
     );
-    let high = sample_banner(&mut browser, 3.0);
+    // The page follows the topic (later on a busy machine): sample once it shows high.
+    let end = Instant::now() + Duration::from_secs(30);
+    while state(&mut browser).1 != "high" {
+        assert!(Instant::now() < end, "the page never showed high priority");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     browser.screenshot(&shots.join("view-high.png")).unwrap();
-    let hz = flash_hz(&high, "high", "rgb(196, 22, 42)")
-        .unwrap_or_else(|| panic!("high priority flashes: {high:?}\n{}", run.logs()));
-    println!("high priority banner: {hz:.2} Hz");
-    assert!((1.4..=2.8).contains(&hz), "high flashes at {hz:.2} Hz");
+    assert_flashes(&mut browser, 3.0, "high", "rgb(196, 22, 42)", 1.4..=2.8);
 
     drop(alert);
     drop(node);

@@ -537,11 +537,95 @@ pub struct FalseFault {
     /// Blindness while the machine itself stalled for at least half the staleness limit: the
     /// machine's FAULT, not the pipeline's (the latency harness's rule).
     pub explained_by_machine: bool,
+    /// What the observer saw before it: where the blind time went.
+    pub lead_in: Option<LeadIn>,
+}
+
+/// The observer's view of the decisions before a stale FAULT: did the decisions stop coming
+/// (the pipeline or the machine did not run), or did they keep coming on older and older data
+/// (the source served old readings)?
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct LeadIn {
+    /// From the last sample decision before the FAULT to the FAULT (ms): nothing was decided.
+    pub silent_ms: f64,
+    /// That last decision's data age at its publication (ms).
+    pub last_age_ms: f64,
+    /// The oldest data age of the decisions in the 20 ms before that one (ms).
+    pub age_before_ms: f64,
+    /// Every probe stall in the blind window, summed over the CPUs (ms).
+    pub stalls_sum_ms: f64,
+}
+
+/// The decisions before a FAULT at `t_ns` whose blind window starts at `t_acquired_ns`.
+pub fn lead_in(tl: &Timeline, machine: &Machine, t_ns: u64, t_acquired_ns: u64) -> Option<LeadIn> {
+    let before: Vec<&AlertRecord> = tl
+        .alerts
+        .iter()
+        .filter(|a| a.t_ns < t_ns && a.t_acquired_ns != 0)
+        .collect();
+    let last = *before.last()?;
+    let age_before_ms = before
+        .iter()
+        .rev()
+        .take_while(|a| a.t_ns + 20_000_000 >= last.t_ns)
+        .map(|a| ms(a.t_ns.saturating_sub(a.t_acquired_ns)))
+        .fold(0.0, f64::max);
+    let stalls_sum_ms = machine
+        .stalls
+        .iter()
+        .filter(|s| s.woke_ns >= t_acquired_ns && s.due_ns <= t_ns)
+        .map(|s| s.late_ns() as f64 / 1e6)
+        .sum();
+    Some(LeadIn {
+        silent_ms: ms(t_ns.saturating_sub(last.t_ns)),
+        last_age_ms: ms(last.t_ns.saturating_sub(last.t_acquired_ns)),
+        age_before_ms,
+        stalls_sum_ms,
+    })
+}
+
+/// The data age of the sample decisions outside every window, at their publication (ms).
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct AgeFigures {
+    pub decisions: u64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub p999_ms: f64,
+    pub max_ms: f64,
+}
+
+/// [`AgeFigures`] of the decisions published between `from_ns` and `to_ns` outside `windows`.
+pub fn data_age_outside(
+    tl: &Timeline,
+    windows: &[(u64, u64)],
+    from_ns: u64,
+    to_ns: u64,
+) -> AgeFigures {
+    let mut ages: Vec<u64> = tl
+        .alerts
+        .iter()
+        .filter(|a| a.t_acquired_ns != 0 && (from_ns..=to_ns).contains(&a.t_ns))
+        .filter(|a| !windows.iter().any(|(w0, w1)| (*w0..=*w1).contains(&a.t_ns)))
+        .map(|a| a.t_ns.saturating_sub(a.t_acquired_ns))
+        .collect();
+    if ages.is_empty() {
+        return AgeFigures::default();
+    }
+    ages.sort_unstable();
+    let at = |q: f64| ms(ages[((ages.len() - 1) as f64 * q).round() as usize]);
+    AgeFigures {
+        decisions: ages.len() as u64,
+        p50_ms: at(0.5),
+        p99_ms: at(0.99),
+        p999_ms: at(0.999),
+        max_ms: at(1.0),
+    }
 }
 
 /// The FAULT entries of the alert's event log (with their stalls, [`crate::stalls`]) outside
 /// every window, between `from_ns` and `to_ns`.
 pub fn false_faults(
+    tl: &Timeline,
     machine: &Machine,
     windows: &[(u64, u64)],
     from_ns: u64,
@@ -558,6 +642,7 @@ pub fn false_faults(
             reasons: f.reasons.clone(),
             machine_stall_ms: f.machine_stall_us.map(|us| us / 1e3),
             explained_by_machine: f.explained_by_machine(machine.staleness_limit_ns),
+            lead_in: lead_in(tl, machine, f.t_ns, f.t_acquired_ns),
         })
         .collect()
 }
@@ -671,7 +756,19 @@ mod tests {
             faults: &faults,
             staleness_limit_ns: 10_000_000,
         };
-        let f = false_faults(&m, &[(3_000_000, 4_000_000)], 1_500_000, 100_000_000, 0);
+        let tl = Timeline {
+            alerts: Vec::new(),
+            health: Vec::new(),
+            full_drains_at: Vec::new(),
+        };
+        let f = false_faults(
+            &tl,
+            &m,
+            &[(3_000_000, 4_000_000)],
+            1_500_000,
+            100_000_000,
+            0,
+        );
         assert_eq!(f.len(), 3);
         assert!((f[0].at_s - 0.050).abs() < 1e-9);
         let explained: Vec<bool> = f.iter().map(|f| f.explained_by_machine).collect();

@@ -387,7 +387,7 @@ fn assemble(
         .saturating_sub(in_windows_ns)) as f64
         / 1e9;
     let false_faults =
-        judge::false_faults(&machine, &windows, fig.t_start, fig.t_stop, fig.t_start);
+        judge::false_faults(tl, &machine, &windows, fig.t_start, fig.t_stop, fig.t_start);
     let per_hour = false_faults.len() as f64 * 3600.0 / outside_s.max(1.0);
     let pipeline_false_faults = false_faults
         .iter()
@@ -473,6 +473,7 @@ fn assemble(
         safe_on_stale_data: safe_stale,
         safe_on_stale_data_in_machine_stalls: safe_stale_by_machine,
         oldest_safe_decision_ms: oldest_safe_ms,
+        data_age_outside_windows: judge::data_age_outside(tl, &windows, fig.t_start, fig.t_stop),
         machine_stalls: fig.machine_stalls,
         seconds_outside_windows: outside_s,
         processes,

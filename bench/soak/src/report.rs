@@ -81,6 +81,9 @@ pub struct Report {
     pub safe_on_stale_data_in_machine_stalls: u64,
     /// The oldest data a SAFE decision was published on (ms).
     pub oldest_safe_decision_ms: f64,
+    /// The data age of every sample decision outside the windows: the margin left to the
+    /// staleness limit in steady running.
+    pub data_age_outside_windows: crate::judge::AgeFigures,
     /// The machine-stall probe's figures per CPU.
     pub machine_stalls: Vec<crate::stalls::StallFigures>,
     /// Seconds outside every injection window (the base of the false-FAULT rate).
@@ -215,14 +218,19 @@ pub fn print_table(r: &Report) {
                 r.false_faults
                     .iter()
                     .map(|f| format!(
-                        "{:.1} s {}{}",
+                        "{:.1} s {}{}{}",
                         f.at_s,
                         f.reasons.join("+"),
                         match (f.explained_by_machine, f.machine_stall_ms) {
                             (true, Some(s)) => format!(" (machine stall {s:.1} ms)"),
                             (false, Some(s)) => format!(" (stall {s:.1} ms: not enough)"),
                             _ => String::new(),
-                        }
+                        },
+                        f.lead_in.map_or(String::new(), |l| format!(
+                            " [nothing decided for {:.1} ms after a decision on {:.1} ms old data \
+                             ({:.1} ms at most in the 20 ms before); stalls {:.1} ms summed]",
+                            l.silent_ms, l.last_age_ms, l.age_before_ms, l.stalls_sum_ms
+                        ))
                     ))
                     .collect::<Vec<_>>()
                     .join(", ")
@@ -232,6 +240,11 @@ pub fn print_table(r: &Report) {
     println!(
         "SAFE on data older than the staleness limit: {} (+{} in machine stalls); oldest data of a SAFE decision {:.2} ms",
         r.safe_on_stale_data, r.safe_on_stale_data_in_machine_stalls, r.oldest_safe_decision_ms
+    );
+    let age = &r.data_age_outside_windows;
+    println!(
+        "data age of the decisions outside the windows ({}): p50 {:.2} ms, p99 {:.2} ms, p99.9 {:.2} ms, max {:.2} ms (limit {:.0} ms)",
+        age.decisions, age.p50_ms, age.p99_ms, age.p999_ms, age.max_ms, r.limits.staleness_limit_ms
     );
     let stalls: Vec<String> = r
         .machine_stalls

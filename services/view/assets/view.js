@@ -59,9 +59,19 @@ function showState(state, reason, linkText, lost, priority, marks, words) {
   setText("reason", reason);
   setText("link", linkText);
   $("link").className = lost ? "lost" : "";
+  if (document.body.dataset.state !== state) {
+    shownStates.push({ state: state, reason: reason });
+    if (shownStates.length > 64) shownStates.shift();
+  }
   document.body.dataset.state = state;
   document.body.dataset.priority = state === "NO DATA" ? "none" : priority;
 }
+
+// The states this page has shown, oldest first (the last 64, each with its reason): what the
+// operator saw, for a look from the console and for the browser tests, whose polling on a busy
+// machine may miss a state the page showed for a second.
+const shownStates = [];
+window.clearanceShownStates = shownStates;
 
 // ---- the audio pause --------------------------------------------------------------------
 const TOKEN = (document.querySelector("meta[name=clearance-pause-token]") || {}).content || "";

@@ -6,24 +6,30 @@
 //! bytes, e.g. a whole session written by clearance-record) is read from its ArmState channel.
 
 use clearance_messages::arm_state::flags;
-use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
+use clearance_messages::{reason, ArmState, RigidTransform, SourceKind, JOINTS, MAX_ARMS};
 use std::fmt::Write as _;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-/// Column names in the order acquire writes them.
+/// Column names of a two-arm recording, in the order acquire writes them.
 pub fn columns() -> Vec<String> {
+    columns_for(2)
+}
+
+/// Column names of a recording of `arms` arms (2 to [`MAX_ARMS`]): every arm's joints, then
+/// every arm's velocities, arm 2's base as `base_*` (the two-arm format) and arm k's from 3 on
+/// as `r{k}_base_*`, then the per-source receive times. Two arms: exactly [`columns`].
+pub fn columns_for(arms: usize) -> Vec<String> {
     let mut c = vec!["seq".to_string(), "t_receive_ns".into(), "source".into()];
-    for arm in 1..=2 {
+    for arm in 1..=arms {
         c.extend((1..=7).map(|j| format!("r{arm}_q{j}")));
     }
-    for arm in 1..=2 {
+    for arm in 1..=arms {
         c.extend((1..=7).map(|j| format!("r{arm}_dq{j}")));
     }
-    c.extend(["base_x", "base_y", "base_z"].map(String::from));
-    for i in 0..3 {
-        c.extend((0..3).map(|j| format!("base_r{i}{j}")));
+    for arm in 2..=arms {
+        c.extend(base_columns(arm));
     }
     c.extend(["t_arm1_ns", "t_arm2_ns", "t_base_ns", "source_fault"].map(String::from));
     c
@@ -31,6 +37,28 @@ pub fn columns() -> Vec<String> {
 
 /// Columns a reader may go without.
 const OPTIONAL: [&str; 4] = ["t_arm1_ns", "t_arm2_ns", "t_base_ns", "source_fault"];
+
+/// Arm `arm`'s base columns (2..): position, then the rotation's rows.
+fn base_columns(arm: usize) -> Vec<String> {
+    let p = if arm == 2 {
+        "base_".to_string()
+    } else {
+        format!("r{arm}_base_")
+    };
+    let mut c: Vec<String> = ["x", "y", "z"].iter().map(|a| format!("{p}{a}")).collect();
+    for i in 0..3 {
+        c.extend((0..3).map(|j| format!("{p}r{i}{j}")));
+    }
+    c
+}
+
+/// The arm count of a header: the last arm k whose `r{k}_q1` is there (2 when none past it).
+fn arms_of(names: &[&str]) -> usize {
+    (3..=MAX_ARMS)
+        .take_while(|k| names.contains(&format!("r{k}_q1").as_str()))
+        .last()
+        .unwrap_or(2)
+}
 
 #[derive(Debug, Error)]
 pub enum RecordingError {
@@ -54,6 +82,13 @@ pub enum RecordingError {
         line: usize,
         message: String,
     },
+    #[error("recording {path}: sample {seq} has {found} arms, the recording {expected}: one recording, one arm count")]
+    ArmCount {
+        path: PathBuf,
+        seq: u64,
+        found: usize,
+        expected: usize,
+    },
     /// An MCAP recording's error (it names the file).
     #[error("{0}")]
     Mcap(String),
@@ -75,6 +110,8 @@ pub struct RecordingWriter {
     path: PathBuf,
     format: Format,
     line: String,
+    /// The CSV's arm count, fixed by its first sample (the header is written then).
+    arms: Option<usize>,
 }
 
 enum Format {
@@ -101,14 +138,13 @@ impl RecordingWriter {
             ))
         } else {
             let file = std::fs::File::create(path).map_err(io)?;
-            let mut out = std::io::BufWriter::with_capacity(1 << 16, file);
-            writeln!(out, "{}", columns().join(",")).map_err(io)?;
-            Format::Csv(out)
+            Format::Csv(std::io::BufWriter::with_capacity(1 << 16, file))
         };
         Ok(RecordingWriter {
             path: path.to_owned(),
             format,
             line: String::with_capacity(1024),
+            arms: None,
         })
     }
 
@@ -127,17 +163,28 @@ impl RecordingWriter {
                 }
                 return w.write(&s).map_err(|e| RecordingError::Mcap(e.to_string()));
             }
-            Format::Csv(_) if s.arms() > 2 => {
-                return Err(RecordingError::Mcap(format!(
-                    "{}: a CSV recording carries two arms, this sample {}: record to .mcap",
-                    self.path.display(),
-                    s.arms()
-                )));
-            }
             Format::Csv(out) => out,
         };
+        let n = s.arms();
         let l = &mut self.line;
         l.clear();
+        match self.arms {
+            // The header, with the arm count of the first sample.
+            None => {
+                l.push_str(&columns_for(n).join(","));
+                l.push('\n');
+                self.arms = Some(n);
+            }
+            Some(arms) if arms != n => {
+                return Err(RecordingError::ArmCount {
+                    path: self.path.clone(),
+                    seq: s.seq,
+                    found: n,
+                    expected: arms,
+                })
+            }
+            Some(_) => {}
+        }
         let _ = write!(
             l,
             "{},{},{}",
@@ -145,22 +192,24 @@ impl RecordingWriter {
             s.t_acquired_ns,
             SourceKind::name_of(s.source)
         );
-        for v in s.q[..14].iter().chain(&s.dq[..14]) {
+        for v in s.q[..n * JOINTS].iter().chain(&s.dq[..n * JOINTS]) {
             let _ = write!(l, ",{v}");
         }
         // A sample without a valid base pose has empty base fields (the format's "missing"):
         // never the placeholder values a reader skipping `source_fault` would take for a pose.
-        if s.flags & flags::BASE_VALID != 0 {
-            for v in &s.bases[1].position {
-                let _ = write!(l, ",{v}");
-            }
-            for i in 0..3 {
-                for j in 0..3 {
-                    let _ = write!(l, ",{}", s.bases[1].axes[j][i]);
+        for base in &s.bases[1..n] {
+            if s.flags & flags::BASE_VALID != 0 {
+                for v in &base.position {
+                    let _ = write!(l, ",{v}");
                 }
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let _ = write!(l, ",{}", base.axes[j][i]);
+                    }
+                }
+            } else {
+                l.push_str(",,,,,,,,,,,,");
             }
-        } else {
-            l.push_str(",,,,,,,,,,,,");
         }
         let fault = u8::from(s.reason & reason::SOURCE_FAULT != 0);
         let [a, b, c] = t_sources_ns;
@@ -173,12 +222,19 @@ impl RecordingWriter {
     }
 
     pub fn finish(self) -> Result<(), RecordingError> {
+        let io = |source| RecordingError::Io {
+            path: self.path.clone(),
+            source,
+        };
         match self.format {
             Format::Mcap(w) => w.finish().map_err(|e| RecordingError::Mcap(e.to_string())),
-            Format::Csv(mut out) => out.flush().map_err(|source| RecordingError::Io {
-                path: self.path.clone(),
-                source,
-            }),
+            Format::Csv(mut out) => {
+                // No sample: the two-arm header alone, a readable empty recording.
+                if self.arms.is_none() {
+                    writeln!(out, "{}", columns().join(",")).map_err(io)?;
+                }
+                out.flush().map_err(io)
+            }
         }
     }
 }
@@ -220,7 +276,8 @@ pub fn parse_recording(text: &str, path: &Path) -> Result<Vec<RecordedSample>, R
             message: "the file is empty".into(),
         })?;
     let names: Vec<&str> = header.split(',').map(str::trim).collect();
-    let wanted = columns();
+    let arms = arms_of(&names);
+    let wanted = columns_for(arms);
     let mut index = Vec::with_capacity(wanted.len());
     for w in &wanted {
         match names.iter().position(|n| n == w) {
@@ -229,12 +286,24 @@ pub fn parse_recording(text: &str, path: &Path) -> Result<Vec<RecordedSample>, R
             None => {
                 return Err(RecordingError::Header {
                     path: path.to_owned(),
-                    message: format!("missing column {w:?}"),
+                    message: format!("missing column {w:?} (a recording of {arms} arms)"),
                 })
             }
         }
     }
-
+    // Columns of an arm past the last complete one: a base or velocities without its joints.
+    if let Some(stray) = names
+        .iter()
+        .find(|n| (arms + 1..=MAX_ARMS + 1).any(|k| n.starts_with(&format!("r{k}_"))))
+    {
+        return Err(RecordingError::Header {
+            path: path.to_owned(),
+            message: format!(
+                "column {stray:?} belongs to an arm past arm {arms}, whose joints (r{}_q1..) are missing",
+                arms + 1
+            ),
+        });
+    }
     let mut out = Vec::new();
     let mut last_seq = 0u64;
     for (i, line) in lines {
@@ -287,29 +356,34 @@ pub fn parse_recording(text: &str, path: &Path) -> Result<Vec<RecordedSample>, R
         if SourceKind::from_name(source).is_none() {
             return Err(err(2, format!("{source:?} is not mock, replay or kortex")));
         }
-        let mut s = ArmState::empty(seq, SourceKind::Replay);
+        let mut s = ArmState::empty_of(seq, SourceKind::Replay, arms);
         s.t_source_ns = t_receive_ns;
-        for j in 0..14 {
+        let joints = arms * JOINTS;
+        for j in 0..joints {
             s.q[j] = real(3 + j)?;
-            s.dq[j] = real(17 + j)?;
+            s.dq[j] = real(3 + joints + j)?;
         }
         let mut base_present = true;
-        for j in 0..3 {
-            s.bases[1].position[j] = real(31 + j)?;
-            base_present &= field(31 + j) != Some("");
-        }
-        for i in 0..3 {
+        for arm in 1..arms {
+            let at = 3 + 2 * joints + 12 * (arm - 1);
             for j in 0..3 {
-                let k = 34 + 3 * i + j;
-                s.bases[1].axes[j][i] = real(k)?;
-                base_present &= field(k) != Some("");
+                s.bases[arm].position[j] = real(at + j)?;
+                base_present &= field(at + j) != Some("");
+            }
+            for i in 0..3 {
+                for j in 0..3 {
+                    let k = at + 3 + 3 * i + j;
+                    s.bases[arm].axes[j][i] = real(k)?;
+                    base_present &= field(k) != Some("");
+                }
             }
         }
-        let t_sources_ns = [int(43)?, int(44)?, int(45)?];
-        s.reason = match int(46)? {
+        let t = 3 + 2 * joints + 12 * (arms - 1);
+        let t_sources_ns = [int(t)?, int(t + 1)?, int(t + 2)?];
+        s.reason = match int(t + 3)? {
             0 => 0,
             1 => reason::SOURCE_FAULT,
-            v => return Err(err(46, format!("{v} is not 0 or 1"))),
+            v => return Err(err(t + 3, format!("{v} is not 0 or 1"))),
         };
         s.validate(base_present);
         out.push(RecordedSample {
@@ -480,6 +554,107 @@ mod tests {
         assert_eq!(
             s[0].state.reason & reason::BASE_INVALID,
             reason::BASE_INVALID
+        );
+    }
+
+    fn three_arm_sample(seq: u64) -> ArmState {
+        let mut s = ArmState::empty_of(seq, SourceKind::Mock, 3);
+        for j in 0..21 {
+            s.q[j] = 0.05 * j as f64 - 0.4;
+            s.dq[j] = 0.01 * j as f64;
+        }
+        s.bases[1] = RigidTransform::from(BasePose::from_xyz_rpy(1.2, 0.1, 0.0, 0.0, 0.0, 3.0));
+        s.bases[2] = RigidTransform::from(BasePose::from_xyz_rpy(0.6, 0.9, 0.0, 0.0, 0.1, -1.5));
+        s.t_acquired_ns = 1_000_000 * seq;
+        s.validate(true);
+        s
+    }
+
+    #[test]
+    fn a_three_arm_csv_round_trips_and_two_arm_files_keep_their_columns() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r3.csv");
+        let mut w = RecordingWriter::create(&path).unwrap();
+        let samples: Vec<ArmState> = (1..=3).map(three_arm_sample).collect();
+        for s in &samples {
+            w.write(s, [1, 2, 3]).unwrap();
+        }
+        // One recording, one arm count: a two-arm sample after three-arm ones is refused.
+        let e = w.write(&sample(9), [0; 3]).unwrap_err().to_string();
+        assert!(e.contains("sample 9 has 2 arms, the recording 3"), "{e}");
+        w.finish().unwrap();
+        let header = std::fs::read_to_string(&path).unwrap();
+        let header = header.lines().next().unwrap();
+        assert_eq!(header, columns_for(3).join(","));
+        assert!(header.contains(",r3_q7,") && header.contains(",r3_base_r22,"));
+        let back = read_recording(&path).unwrap();
+        assert_eq!(back.len(), 3);
+        for (orig, r) in samples.iter().zip(&back) {
+            assert_eq!(r.state.arms(), 3);
+            assert_eq!(r.state.q[..21], orig.q[..21]);
+            assert_eq!(r.state.dq[..21], orig.dq[..21]);
+            assert_eq!(r.state.bases[1], orig.bases[1]);
+            assert_eq!(r.state.bases[2], orig.bases[2]);
+            assert_eq!(r.state.flags, orig.flags);
+            assert_eq!(r.t_sources_ns, [1, 2, 3]);
+            assert!(r.state.is_valid());
+        }
+        // The two-arm header is today's, column for column.
+        assert_eq!(columns_for(2), columns());
+        assert_eq!(columns().len(), 47);
+        assert!(!columns().iter().any(|c| c.starts_with("r3_")));
+    }
+
+    #[test]
+    fn an_n_arm_csv_with_a_missing_or_stray_column_is_refused_by_name() {
+        let p = Path::new("r3.csv");
+        let full = columns_for(3);
+        let row = |n: usize| {
+            let mut r = vec!["1".to_string(), "5".into(), "mock".into()];
+            r.extend((3..n).map(|_| "0".to_string()));
+            r.join(",")
+        };
+        let without = |gone: &str| {
+            full.iter()
+                .filter(|c| c.as_str() != gone)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let e = parse_recording(
+            &format!("{}\n{}\n", without("r3_q5"), row(full.len() - 1)),
+            p,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("r3.csv") && e.contains("missing column \"r3_q5\""),
+            "{e}"
+        );
+        let e = parse_recording(
+            &format!("{}\n{}\n", without("r3_base_y"), row(full.len() - 1)),
+            p,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("missing column \"r3_base_y\""), "{e}");
+        // A fourth arm's base without its joints.
+        let mut stray = columns_for(3);
+        stray.push("r4_base_x".into());
+        let e = parse_recording(&format!("{}\n{}\n", stray.join(","), row(stray.len())), p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("\"r4_base_x\"") && e.contains("r4_q1"), "{e}");
+        // A bad value names its N-arm column.
+        let mut fields: Vec<String> = row(full.len()).split(',').map(String::from).collect();
+        let k = full.iter().position(|c| c == "r3_dq2").unwrap();
+        fields[k] = "x".into();
+        let e = parse_recording(&format!("{}\n{}\n", full.join(","), fields.join(",")), p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 2, column r3_dq2") && e.contains("\"x\""),
+            "{e}"
         );
     }
 }
