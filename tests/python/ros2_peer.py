@@ -2,7 +2,9 @@
 """An independent ROS 2 peer on Eclipse Cyclone DDS (the DDS of rmw_cyclonedds_cpp), for the
 ROS 2 tests: it publishes sensor_msgs/JointState and tf2_msgs/TFMessage the way a dual-arm
 ros2_kortex launch does (joint_state_broadcaster: reliable, volatile, depth 10; /tf_static
-latched by robot_state_publisher) and reads every topic clearance-ros2 publishes.
+latched by robot_state_publisher) and reads every topic clearance-ros2 publishes. Two to four
+arms: one prefix per arm (--prefixes), one topic for all or one per arm (--topics), every other
+arm's base on tf (--bases, or --base2 for two arms).
 
 The ROS 2 types are declared here from their .msg definitions, with the DDS names ROS 2 uses
 (`pkg::msg::dds_::Type_`, topics `rt/...`) and XCDR1, what every ROS 2 RMW sends: nothing of
@@ -283,6 +285,7 @@ def summarise(topic, msg):
                     "type": m.type,
                     "action": m.action,
                     "points": [[p.x, p.y, p.z] for p in m.points],
+                    "text": m.text,
                     "position": [m.pose.position.x, m.pose.position.y, m.pose.position.z],
                     "scale": [m.scale.x, m.scale.y, m.scale.z],
                 }
@@ -318,25 +321,29 @@ class Publisher:
         self.prefixes = prefixes
         self.second = None
         self.dp = dp
+        self.arm_topics = None
 
     def joint_writer(self, dp, topic):
         return DataWriter(dp, Topic(dp, dds(topic), JointState, qos=RELIABLE), qos=self.joint_qos)
 
-    def bases(self, base2, static=True, offset_ms=0.0, frames=("arm_1_base_link", "arm_2_base_link")):
-        """world -> arm_1 base at the origin, world -> arm_2 base at (x, y, z, yaw)."""
-        x, y, z, yaw = base2
+    def bases(self, poses, static=True, offset_ms=0.0, frames=None):
+        """world -> arm_1 base at the origin, world -> arm_K base at poses[K - 2] = (x, y, z,
+        yaw) (one pose alone: arm 2's)."""
+        if poses and not isinstance(poses[0], (list, tuple)):
+            poses = [poses]
+        if frames is None:
+            frames = [f"arm_{k}_base_link" for k in range(1, len(poses) + 2)]
         st = stamp_now(offset_ms)
-        msg = TFMessage(
-            transforms=[
-                TransformStamped(header=Header(stamp=st, frame_id="world"), child_frame_id=frames[0]),
+        transforms = [TransformStamped(header=Header(stamp=st, frame_id="world"), child_frame_id=frames[0])]
+        for frame, (x, y, z, yaw) in zip(frames[1:], poses):
+            transforms.append(
                 TransformStamped(
                     header=Header(stamp=st, frame_id="world"),
-                    child_frame_id=frames[1],
+                    child_frame_id=frame,
                     transform=Transform(translation=Vector3(x=x, y=y, z=z), rotation=quat_yaw(yaw)),
-                ),
-            ]
-        )
-        (self.tf_static if static else self.tf).write(msg)
+                )
+            )
+        (self.tf_static if static else self.tf).write(TFMessage(transforms=transforms))
 
     def second_writer(self):
         """A second JointState writer on the first topic (two drivers of one arm)."""
@@ -345,15 +352,19 @@ class Publisher:
             wait_for_readers(self.second)
         return self.second
 
-    def joints(self, q, dq=None, offset_ms=0.0, names=None, position=None, velocity=None, topic_index=None, both_writers=False):
-        """Both arms' 14 joints: on one topic, or arm 1's and arm 2's on their own."""
+    def joints(self, q, dq=None, offset_ms=0.0, names=None, position=None, velocity=None, topic_index=None, both_writers=False, without_arms=()):
+        """Every arm's 7 joints (7 x the prefixes): on one topic, or each arm's on its own;
+        `without_arms` (1-based) left out (that arm silent)."""
         st = stamp_now(offset_ms)
-        if len(self.topics) == 1:
-            parts = [(self.topics[0], list(range(14)))]
-        else:
-            parts = [(self.topics[0], list(range(7))), (self.topics[1], list(range(7, 14)))]
+        arms = len(self.prefixes)
+        keep = [i for i in range(7 * arms) if i // 7 + 1 not in without_arms]
+        # Which topic carries each arm: --arm-topics, else all on one topic or each on its own.
+        arm_topics = self.arm_topics or ([0] * arms if len(self.topics) == 1 else list(range(arms)))
+        parts = [(t, [i for i in keep if arm_topics[i // 7] == k]) for k, t in enumerate(self.topics)]
         for k, (topic, idx) in enumerate(parts):
             if topic_index is not None and k != topic_index:
+                continue
+            if not idx:
                 continue
             n = names if names is not None else [self.prefixes[i // 7] + JOINTS[i % 7] for i in idx]
             p = position if position is not None else [q[i] for i in idx]
@@ -416,7 +427,7 @@ def run_script(pub, steps, dynamic_tf=None):
         if "label" in step:
             emit({"event": "step", "label": step["label"]})
         if "bases" in step:
-            pub.bases(step["bases"], frames=tuple(step.get("bases_frames", ("arm_1_base_link", "arm_2_base_link"))))
+            pub.bases(step["bases"], frames=step.get("bases_frames"))
         rate = step.get("rate", 500.0)
         end = time.monotonic() + step.get("hold_s", 0.0)
         while time.monotonic() < end:
@@ -439,6 +450,7 @@ def run_script(pub, steps, dynamic_tf=None):
                     velocity=step.get("velocity"),
                     topic_index=step.get("topic_index"),
                     both_writers=step.get("two_writers", False),
+                    without_arms=step.get("without_arms", ()),
                 )
             time.sleep(1.0 / rate)
     emit({"event": "script done"})
@@ -453,6 +465,8 @@ def main():
     ap.add_argument("--topics", default="/joint_states")
     ap.add_argument("--prefixes", default="arm_1_,arm_2_")
     ap.add_argument("--base2", default="0.9,0,0,3.141592653589793")
+    ap.add_argument("--arm-topics", default=None, help="the topic index (in --topics) of each arm, e.g. 0,0,1")
+    ap.add_argument("--bases", default=None, help="arms 2..N's bases: x,y,z,yaw;x,y,z,yaw;... (overrides --base2)")
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--listen-seconds", type=float, default=0.0)
     ap.add_argument("--wait-readers", type=int, default=1)
@@ -472,12 +486,16 @@ def main():
         listener = threading.Thread(target=listen, args=(dp, a.listen_seconds, stop), daemon=True)
         listener.start()
     pub = Publisher(dp, a.topics.split(","), a.prefixes.split(","), BEST_EFFORT if a.best_effort else reliable(a.depth))
+    if a.arm_topics:
+        pub.arm_topics = [int(v) for v in a.arm_topics.split(",")]
     latched = [] if a.dynamic_tf else [pub.tf_static]
     for w in list(pub.writers.values()) + latched:
         if not wait_for_readers(w, a.wait_readers, timeout=60.0):
             emit({"event": "no reader", "timeout_s": 60})
     emit({"event": "matched"})
     base2 = [float(v) for v in a.base2.split(",")]
+    if a.bases:
+        base2 = [[float(v) for v in pose.split(",")] for pose in a.bases.split(";")]
     if a.mode == "play":
         play(pub, read_csv(a.csv), a.rate, base2)
     else:

@@ -793,3 +793,272 @@ args = ["--port", "{port}", "--control", "{}", "--tool", "1,0,0,0,0,0,-1500", "-
         "the stale base said in words:\n{logs}"
     );
 }
+
+/// Three arms on their own carts (issue 24): arms 1 and 2 from one dual-arm launch on
+/// `/joint_states` (prefixes arm_1_, arm_2_), arm 3 from its own namespace (`/arm_3/joint_states`,
+/// joints joint_1 ..), every base from `/tf_static` (arms3_in_turn's layout: arm 2 at 1.2 m on
+/// x facing arm 1, arm 3 at (1.2, 1.2) facing -y).
+const THREE_ARMS: &str = r#"
+[[arms]]
+name = "camera"
+ros2_prefix = "arm_1_"
+
+[[arms]]
+name = "left"
+base = "tf"
+ros2_prefix = "arm_2_"
+
+[[arms]]
+name = "right"
+base = "tf"
+ros2_topic = "/arm_3/joint_states"
+ros2_prefix = ""
+ros2_base_frame = "arm_3_base_link"
+"#;
+
+const THREE_BASES: &str = "1.2,0,0,3.141592653589793;1.2,1.2,0,-1.5707963267948966";
+
+/// Three arms: arm 2 turned on joint 1 towards arm 3, arms 2 and 3 leaning in by `j2` (0.2 rad
+/// far apart, 0.65 rad about 0.14 m: WARNING), arm 1 at 0.2 rad.
+fn q3(j2: f64) -> Value {
+    let mut q = vec![0.0; 21];
+    q[1] = 0.2;
+    q[7] = std::f64::consts::FRAC_PI_2;
+    q[8] = j2;
+    q[15] = j2;
+    serde_json::json!(q)
+}
+
+/// The decisions of the alert's event log as JSON (the annunciator's lines skipped).
+fn decisions(run: &Run) -> Vec<Value> {
+    std::fs::read_to_string(run.dir.join("alert-events.jsonl"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v.get("event").is_none())
+        .filter(|v| v["source"] == "analytical" || v["source"] == "neural")
+        .collect()
+}
+
+#[test]
+fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
+    python_ready();
+    if !inside_private_netns("three_arms_over_ros2_name_the_pair_and_the_silent_arm") {
+        return;
+    }
+    let mut run = Run::new("").unwrap();
+    let mut config = ros2_pipeline(&run, "", false);
+    config.push_str(THREE_ARMS);
+    std::fs::write(&run.config, config).unwrap();
+    run.start_supervisor().unwrap();
+    let steps = serde_json::json!([
+        {"label": "warmup", "hold_s": 3.0, "rate": 400, "q": q3(0.2)},
+        {"label": "far", "hold_s": 1.5, "rate": 400, "q": q3(0.2)},
+        {"label": "close", "hold_s": 2.0, "rate": 400, "q": q3(0.65)},
+        {"label": "clear", "hold_s": 2.0, "rate": 400, "q": q3(0.2)},
+        {"label": "arm 3 silent", "hold_s": 1.5, "rate": 400, "q": q3(0.2), "without_arms": [3]},
+        {"label": "back", "hold_s": 2.5, "rate": 400, "q": q3(0.2)},
+    ]);
+    let extra = [
+        "--topics",
+        "/joint_states,/arm_3/joint_states",
+        "--arm-topics",
+        "0,0,1",
+        "--prefixes",
+        "arm_1_,arm_2_,",
+        "--bases",
+        THREE_BASES,
+    ];
+    let steps = play_script(&run, steps, "14", 100, &extra);
+    stop(&mut run);
+    let logs = run.logs();
+    settles(&steps, &["far", "clear", "back"], &["arm 3 silent"], &logs);
+
+    // The approach of arms 2 and 3: WARNING naming that pair, on ROS 2 too.
+    let close = tail(step(&steps, "close"));
+    let l = levels(close, "/clearance/status");
+    assert!(
+        !l.is_empty() && l.iter().all(|&l| l == 1),
+        "close: {l:?}\n{logs}"
+    );
+    for v in on(close, "/clearance/status") {
+        let st = &v["status"][0];
+        let pair = st["values"]["pair"].as_str().unwrap();
+        assert!(pair.starts_with("arm 2 and arm 3"), "{st}");
+        assert!(
+            st["values"]["closest_links"]
+                .as_str()
+                .unwrap()
+                .starts_with("robot 2 link"),
+            "{st}"
+        );
+        for key in ["pair_1_2_axis_distance_m", "pair_1_3_axis_distance_m"] {
+            let d: f64 = st["values"][key].as_str().unwrap().parse().unwrap();
+            assert!(d > 0.3, "{key} {d}: {st}");
+        }
+        let d: f64 = st["values"]["pair_2_3_axis_distance_m"]
+            .as_str()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(d > 0.0 && d < 0.2, "pair 2-3 {d}: {st}");
+    }
+
+    // Arm 3 silent: FAULT naming arm 3 once its reading is no longer served (after max_age_ms,
+    // the staleness limit: the FAULT itself may begin as stale input a moment before), on ROS 2;
+    // arms 1 and 2 are never named.
+    let silent = tail(step(&steps, "arm 3 silent"));
+    let named: Vec<&Value> = on(silent, "/clearance/status")
+        .filter(|v| v["status"][0]["level"] == 2)
+        .filter(|v| v["status"][0]["values"]["arms_invalid"] == "arm 3 invalid")
+        .collect();
+    assert!(!named.is_empty(), "no FAULT naming arm 3\n{logs}");
+    assert!(
+        named[0]["status"][0]["message"]
+            .as_str()
+            .unwrap()
+            .ends_with("; arm 3 invalid"),
+        "{}",
+        named[0]
+    );
+    // (Before the first reading and after the last, every arm is named: no step's.)
+    for label in ["far", "close", "clear", "arm 3 silent", "back"] {
+        for v in on(step(&steps, label), "/clearance/status") {
+            let invalid = &v["status"][0]["values"]["arms_invalid"];
+            assert!(
+                invalid == "none" || invalid == "arm 3 invalid" || invalid.is_null(),
+                "{label}: {v}"
+            );
+        }
+    }
+    let silent_lines = count(&logs, "arm 3: newest JointState is");
+    assert!(
+        (1..=2).contains(&silent_lines),
+        "arm 3 silent: {silent_lines}\n{logs}"
+    );
+    assert_eq!(count(&logs, "arm 1: newest JointState is"), 0, "{logs}");
+    assert_eq!(count(&logs, "arm 2: newest JointState is"), 0, "{logs}");
+    let log = decisions(&run);
+    let warning = log
+        .iter()
+        .find(|v| v["to"] == "WARNING")
+        .unwrap_or_else(|| panic!("no WARNING: {log:#?}"));
+    assert_eq!(warning["arms"], serde_json::json!([2, 3]), "{warning:#}");
+    let after = log
+        .iter()
+        .skip_while(|v| v["to"] != "WARNING")
+        .map(|v| v["to"].as_str().unwrap_or(""))
+        .collect::<Vec<_>>();
+    assert!(
+        after.starts_with(&["WARNING", "SAFE", "FAULT", "SAFE"]),
+        "{log:#?}"
+    );
+
+    // rviz: every arm's capsules, every pair's witness line and label, the closest pair's line.
+    let markers = on(step(&steps, "far"), "/clearance/markers")
+        .last()
+        .unwrap_or_else(|| panic!("no MarkerArray while far\n{logs}"));
+    let m: Vec<&Value> = markers["markers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|m| m["action"] == 0)
+        .collect();
+    assert!(m.iter().all(|m| m["frame"] == "arm_1_base_link"));
+    for arm in 1..=3 {
+        let ns = format!("robot_{arm}");
+        let cylinders = m
+            .iter()
+            .filter(|m| m["ns"] == ns.as_str() && m["type"] == 3)
+            .count();
+        assert!(cylinders >= 6, "{ns}: {cylinders} cylinders: {m:?}");
+    }
+    let pairs = m
+        .iter()
+        .filter(|m| m["ns"] == "pairs" && m["type"] == 4)
+        .count();
+    assert_eq!(pairs, 3, "every pair's witness line: {m:?}");
+    let mut labels: Vec<&str> = m
+        .iter()
+        .filter(|m| m["ns"] == "pair_labels")
+        .map(|m| m["text"].as_str().unwrap())
+        .collect();
+    labels.sort();
+    assert_eq!(labels.len(), 3, "{labels:?}");
+    for (label, pair) in labels.iter().zip(["arms 1-2", "arms 1-3", "arms 2-3"]) {
+        assert!(label.starts_with(pair), "{labels:?}");
+    }
+    assert!(
+        m.iter().any(|m| m["ns"] == "closest_pair" && m["type"] == 4),
+        "the closest pair's line: {m:?}"
+    );
+}
+
+/// `clearance-supervisor --check` on `text`: its exit code and output.
+fn check_text(text: &str) -> (i32, String) {
+    let dir = std::env::temp_dir().join(format!("clearance-ros2-check-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("p.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = Command::new(clearance_e2e::binary("clearance-supervisor").unwrap())
+        .arg("--check")
+        .arg(&file)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout),
+    )
+}
+
+#[test]
+fn check_refuses_what_three_ros2_arms_cannot_be() {
+    // The shipped three-arm file passes; each mismatch is refused (exit 2), named.
+    let base = std::fs::read_to_string(config_dir().join("ros2-3arms.toml")).unwrap();
+    let (code, out) = check_text(&base);
+    assert_eq!(code, 0, "{out}");
+    for (from, to, want) in [
+        (
+            "[ros2_source]\n",
+            "[ros2_source]\njoint_prefix = [\"arm_1_\", \"arm_2_\"]\n",
+            "[ros2_source] joint_prefix: with [[arms]] each arm's joint-name prefix is its [[arms]] ros2_prefix (one home)",
+        ),
+        (
+            "[ros2_source]\n",
+            "[ros2_source]\nbase_frames = [\"a\", \"b\"]\n",
+            "[ros2_source] base_frames: with [[arms]] each arm's base frame is its [[arms]] ros2_base_frame",
+        ),
+        (
+            "[ros2_source]\n",
+            "[ros2_source]\njoint_states = [\"/joint_states\"]\n",
+            "is its [[arms]] ros2_topic (one home)",
+        ),
+        (
+            "ros2_prefix = \"arm_2_\"",
+            "ros2_prefix = \"arm_1_\"",
+            "arms 1 and 2 both read the joints arm_1_joint_1 .. on /joint_states",
+        ),
+        (
+            "ros2_base_frame = \"arm_3_base_link\"",
+            "ros2_base_frame = \"arm_2_base_link\"",
+            "arms 2 and 3 both have the base frame \"arm_2_base_link\"",
+        ),
+        (
+            "base = \"tf\"                  # or",
+            "base = \"ndi\"                 # or",
+            "base = \"ndi\" is not wired to the ros2 backend with [[arms]]",
+        ),
+        (
+            "ros2_topic = \"/arm_3/joint_states\"",
+            "ros2_topic = \"arm_3/joint_states\"",
+            "[arms] ros2_topic: arm 3 (\"right\"): \"arm_3/joint_states\"",
+        ),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let (code, out) = check_text(&base.replacen(from, to, 1));
+        assert_eq!(code, 2, "{from} -> {to}: {out}");
+        assert!(out.contains(want), "{from} -> {to}: {out}");
+        assert!(out.contains("p.toml:"), "the file and line: {out}");
+    }
+}

@@ -300,8 +300,9 @@ fn run_kortex(
     Ok((summary, backend.recorder))
 }
 
-/// The ros2 backend: a sample per JointState (both arms' readings new), or the held, ageing
-/// data after `idle_publish_ms` of silence ([ros2_source], docs/ros2.md).
+/// The ros2 backend: a sample as soon as every arm's topic brought a new JointState, or the
+/// held, ageing data after `idle_publish_ms` of silence ([ros2_source] and [[arms]],
+/// docs/ros2.md).
 struct Ros2Backend {
     source: Ros2Source,
     seq: u64,
@@ -344,7 +345,10 @@ fn run_ros2(
     let section = load_table::<Ros2SourceConfig>(config)?
         .with_staleness_limit(staleness_limit_ms)
         .map_err(|e| anyhow::anyhow!("[ros2_source] {e}"))?;
-    let source = Ros2Source::start(&section)?;
+    // The arms: [ros2_source]'s two in a file without [[arms]], else each [[arms]] entry's.
+    let doc = clearance_config::Document::load(config)?;
+    let plan = clearance_config::stages::ros2::ros2_arms(&doc, &clearance_config::load_arms(&doc)?)?;
+    let source = Ros2Source::start(&section, &plan)?;
     tracing::info!(domain_id = source.domain_id(), "ros2 backend");
     let mut backend = Ros2Backend {
         source,

@@ -6,6 +6,7 @@
 //! [`velocity_scale`], [`status`] (the one DiagnosticStatus named `clearance`) and [`markers`].
 
 use clearance_alert::priority::AlarmPriority;
+use clearance_alert::{bad_arms_words, pair_words};
 use clearance_geometry::LinkRadii;
 use clearance_messages::alert::{self, estimates, reason};
 use clearance_messages::{Alert, AlertState, ArmGeometry, Clearance};
@@ -99,7 +100,10 @@ fn metres(v: f64, valid: bool) -> String {
 
 /// The one DiagnosticStatus: OK for SAFE, WARN for WARNING, ERROR for FAULT, STALE when no
 /// Alert has come for the stale limit (`alert` None, or `stale`); its values the distances, the
-/// closest links (from the Clearance of the same seq, when the observer has it) and the seq.
+/// closest links (from the Clearance of the same seq, when the observer has it), the pair the
+/// decision is about, the invalid arms and the seq; with three or more arms every pair's
+/// distances too (`pair_2_3_axis_distance_m`, ...). The message names the invalid arms of a
+/// FAULT ("arm 3 invalid") and, with three or more arms, the pair.
 pub fn status(
     alert: Option<&Alert>,
     clearance: Option<&Clearance>,
@@ -129,7 +133,10 @@ pub fn status(
     // The alarm priority as the Alert carries it (an unknown code is high: fail-safe), as a value
     // and in words and marks, so that a lab's tools need not map the state themselves.
     let priority = AlarmPriority::from_code(a.priority()).unwrap_or(AlarmPriority::High);
-    st.message = format!(
+    let links = clearance.filter(|c| c.seq == a.seq);
+    let pair = pair_words(a.arms, a.links);
+    let many = links.is_some_and(|c| c.pair_count > 1);
+    let mut message = format!(
         "{}, {}{}: {}",
         state.name(),
         priority.words(),
@@ -140,10 +147,16 @@ pub fn status(
         },
         reason_words(a.reason)
     );
+    if many && !pair.is_empty() && state != AlertState::Fault {
+        message.push_str(&format!(" ({pair})"));
+    }
+    if a.bad_arms != 0 {
+        message.push_str(&format!("; {}", bad_arms_words(a.bad_arms)));
+    }
+    st.message = message;
     let e = a.estimates;
     let mesh = clearance
         .filter(|c| c.seq == a.seq && c.flags & clearance_messages::clearance::MESH_VALID != 0);
-    let links = clearance.filter(|c| c.seq == a.seq);
     // A distance of the decision: metres where its estimate is in the decision, else "none".
     let estimate = |key: &str, v: f64, bit: u32| kv(key, &metres(v, e & bit != 0));
     st.values = vec![
@@ -165,14 +178,45 @@ pub fn status(
         kv(
             "closest_links",
             &links.map_or("none".into(), |c| {
+                // The pair's arms (1 and 2 where the sample names none).
+                let [r1, r2] = match c.axis.arms {
+                    [0, _] => [1, 2],
+                    arms => arms,
+                };
                 format!(
-                    "robot 1 link {}, robot 2 link {}",
+                    "robot {r1} link {}, robot {r2} link {}",
                     c.axis.link[0], c.axis.link[1]
                 )
             }),
         ),
+        kv("pair", if pair.is_empty() { "none" } else { &pair }),
+        kv(
+            "arms_invalid",
+            &match a.bad_arms {
+                0 => "none".to_owned(),
+                bits => bad_arms_words(bits),
+            },
+        ),
         kv("reasons", &reason::names(a.reason).join("|")),
     ];
+    // Every pair's own distances with three or more arms (two arms: the top values are the pair's).
+    if let Some(c) = links.filter(|c| c.pair_count > 1) {
+        for p in c.pairs() {
+            let [i, j] = p.axis.arms;
+            if i == 0 {
+                continue;
+            }
+            let valid = c.is_valid();
+            st.values.push(kv(
+                &format!("pair_{i}_{j}_axis_distance_m"),
+                &metres(p.axis.distance_m, valid),
+            ));
+            st.values.push(kv(
+                &format!("pair_{i}_{j}_surface_distance_m"),
+                &metres(p.surface.distance_m, valid),
+            ));
+        }
+    }
     st
 }
 
@@ -198,22 +242,23 @@ const RED: ColorRgba = ColorRgba {
     a: 1.0,
 };
 
+/// Each arm's colour: arm 1 blue, arm 2 orange, arm 3 teal, arm 4 violet (the view's).
 fn arm_color(arm: usize) -> ColorRgba {
-    match arm {
-        0 => ColorRgba {
-            r: 0.2,
-            g: 0.5,
-            b: 1.0,
-            a: 0.5,
-        },
-        _ => ColorRgba {
-            r: 1.0,
-            g: 0.6,
-            b: 0.1,
-            a: 0.5,
-        },
-    }
+    let (r, g, b) = match arm {
+        0 => (0.2, 0.5, 1.0),
+        1 => (1.0, 0.6, 0.1),
+        2 => (0.1, 0.7, 0.6),
+        _ => (0.6, 0.3, 0.9),
+    };
+    ColorRgba { r, g, b, a: 0.5 }
 }
+
+const PAIR_YELLOW: ColorRgba = ColorRgba {
+    r: 1.0,
+    g: 0.85,
+    b: 0.1,
+    a: 1.0,
+};
 
 /// The rotation that turns +z onto the unit vector `u`.
 fn z_onto(u: [f64; 3]) -> Quaternion {
@@ -239,8 +284,10 @@ fn z_onto(u: [f64; 3]) -> Quaternion {
 }
 
 /// rviz markers in `frame` (robot 1's base): each link's capsule (a cylinder between its two
-/// model points and a sphere list at its ends) per arm, and the closest pair of the surface
-/// distance as a red line between its witness points. The first marker deletes the previous set
+/// model points and a sphere list at its ends) per arm (namespaces `robot_1` .. `robot_4`), and
+/// the closest pair of the surface distance as a red line between its witness points; with three
+/// or more arms every pair's witness line too (namespace `pairs`, yellow) and its label (arms and
+/// surface distance, namespace `pair_labels`). The first marker deletes the previous set
 /// (DELETEALL), so that a link without geometry never lingers.
 pub fn markers(
     geometry: &ArmGeometry,
@@ -269,7 +316,7 @@ pub fn markers(
         ..Default::default()
     }];
     if geometry.flags & clearance_messages::geometry::VALID != 0 {
-        for arm in 0..2 {
+        for arm in 0..geometry.arms() {
             let n = geometry.point_count[arm] as usize;
             let pts = &geometry.points[arm];
             for link in 0..n.saturating_sub(1) {
@@ -278,7 +325,8 @@ pub fn markers(
                 let v = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
                 let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
                 let id = (arm * 16 + link) as i32;
-                let ns = if arm == 0 { "robot_1" } else { "robot_2" };
+                let ns = format!("robot_{}", arm + 1);
+                let ns = ns.as_str();
                 if len > 1e-9 {
                     let mut c = base(ns, id, marker::CYLINDER);
                     c.pose = Pose {
@@ -308,6 +356,40 @@ pub fn markers(
                 out.push(s);
             }
         }
+    }
+    // Every pair's witness line and label, with three or more arms (two: the closest pair's).
+    for (k, p) in clearance
+        .filter(|c| c.pair_count > 1)
+        .map_or(&[][..], |c| c.pairs())
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.surface.distance_m.is_finite() && p.surface.arms[0] != 0)
+    {
+        let (a, b) = (p.surface.witness[0], p.surface.witness[1]);
+        let mut l = base("pairs", k as i32, marker::LINE_STRIP);
+        l.scale = Vector3 {
+            x: 0.003,
+            ..Default::default()
+        };
+        l.color = PAIR_YELLOW;
+        l.points = vec![point(&a), point(&b)];
+        out.push(l);
+        let mut t = base("pair_labels", k as i32, marker::TEXT_VIEW_FACING);
+        t.pose.position = point(&[
+            (a[0] + b[0]) / 2.0,
+            (a[1] + b[1]) / 2.0,
+            (a[2] + b[2]) / 2.0 + 0.03,
+        ]);
+        t.scale = Vector3 {
+            z: 0.04,
+            ..Default::default()
+        };
+        t.color = PAIR_YELLOW;
+        t.text = format!(
+            "arms {}-{}: {:.3} m",
+            p.surface.arms[0], p.surface.arms[1], p.surface.distance_m
+        );
+        out.push(t);
     }
     if let Some(c) = clearance.filter(|c| c.surface.distance_m.is_finite()) {
         let mut l = base("closest_pair", 0, marker::LINE_STRIP);
@@ -451,6 +533,116 @@ mod tests {
             value(&status(Some(&touch), None, false), "priority"),
             "high"
         );
+    }
+
+    /// Three arms, each a straight column of points 0.1 m apart at x = 0, 1, 2; every pair's
+    /// clearance with its witness points, pair 2-3 the closest.
+    fn three_arms() -> (ArmGeometry, Clearance) {
+        use clearance_messages::clearance::{ClosestPair, PairClearance};
+        let mut g = ArmGeometry::invalid(5, 1, Stamps::default(), 0);
+        g.arm_count = 3;
+        g.flags = clearance_messages::geometry::VALID;
+        for arm in 0..3 {
+            g.point_count[arm] = 8;
+            for p in 0..8 {
+                g.points[arm][p] = [arm as f64, 0.0, 0.1 * p as f64];
+            }
+        }
+        let mut c = Clearance::invalid(5, 1, Stamps::default(), 0);
+        c.flags = clearance_messages::geometry::VALID;
+        c.pair_count = 3;
+        for (k, (i, j)) in clearance_messages::PAIRS[..3].iter().enumerate() {
+            let d = if (*i, *j) == (1, 2) { 0.15 } else { 0.9 };
+            let pair = ClosestPair {
+                distance_m: d,
+                witness: [[*i as f64, 0.0, 0.5], [*j as f64, 0.0, 0.5]],
+                link: [7, 7],
+                arms: [*i as u8 + 1, *j as u8 + 1],
+                _pad: [0; 4],
+            };
+            c.pairs[k] = PairClearance {
+                axis: pair,
+                surface: ClosestPair {
+                    distance_m: d - 0.1,
+                    ..pair
+                },
+                ..PairClearance::NONE
+            };
+        }
+        c.axis = c.pairs[2].axis;
+        c.surface = c.pairs[2].surface;
+        (g, c)
+    }
+
+    #[test]
+    fn markers_carry_every_arm_and_every_pairs_witness_line() {
+        let (g, c) = three_arms();
+        let radii = LinkRadii([0.05; 8]);
+        let m = markers(&g, &radii, Some(&c), "arm_1_base_link", Default::default()).markers;
+        for arm in 1..=3 {
+            let ns = format!("robot_{arm}");
+            let cylinders = m
+                .iter()
+                .filter(|m| m.ns == ns && m.r#type == marker::CYLINDER)
+                .count();
+            assert_eq!(cylinders, 7, "{ns}");
+        }
+        let lines: Vec<&Marker> = m.iter().filter(|m| m.ns == "pairs").collect();
+        assert_eq!(lines.len(), 3, "{m:?}");
+        assert!(lines.iter().all(|l| l.points.len() == 2));
+        let labels: Vec<&str> = m
+            .iter()
+            .filter(|m| m.ns == "pair_labels")
+            .map(|m| m.text.as_str())
+            .collect();
+        assert_eq!(
+            labels,
+            ["arms 1-2: 0.800 m", "arms 1-3: 0.800 m", "arms 2-3: 0.050 m"]
+        );
+        let closest = m.iter().find(|m| m.ns == "closest_pair").unwrap();
+        assert_eq!(closest.points[0].x, 1.0);
+        assert_eq!(closest.points[1].x, 2.0);
+        // Two arms: the one pair is the closest pair's line, no pair lines beside it.
+        let mut two = g;
+        two.arm_count = 2;
+        let mut c2 = c;
+        c2.pair_count = 1;
+        let m = markers(&two, &radii, Some(&c2), "f", Default::default()).markers;
+        assert!(m.iter().all(|m| m.ns != "pairs" && m.ns != "robot_3"));
+        assert!(m.iter().any(|m| m.ns == "robot_2"));
+    }
+
+    #[test]
+    fn status_names_the_pair_every_pairs_distances_and_an_invalid_arm() {
+        let (_, c) = three_arms();
+        let mut w = alert(AlertState::Warning, 0.15, 0.05);
+        w.seq = c.seq;
+        w.arms = [2, 3];
+        w.priority = priority::MEDIUM;
+        w.reason = reason::AXIS_BELOW_THRESHOLD;
+        let s = status(Some(&w), Some(&c), false);
+        assert_eq!(value(&s, "pair"), "arm 2 and arm 3, links 7 and 7");
+        assert_eq!(value(&s, "closest_links"), "robot 2 link 7, robot 3 link 7");
+        assert_eq!(value(&s, "pair_2_3_axis_distance_m"), "0.1500");
+        assert_eq!(value(&s, "pair_1_3_surface_distance_m"), "0.8000");
+        assert_eq!(value(&s, "arms_invalid"), "none");
+        assert!(
+            s.message.ends_with("(arm 2 and arm 3, links 7 and 7)"),
+            "{}",
+            s.message
+        );
+        let mut f = alert(AlertState::Fault, f64::NAN, f64::NAN);
+        f.bad_arms = 0b100;
+        f.arms = [0, 0];
+        f.reason = reason::STALE_INPUT;
+        let s = status(Some(&f), None, false);
+        assert_eq!(value(&s, "arms_invalid"), "arm 3 invalid");
+        assert!(s.message.ends_with("; arm 3 invalid"), "{}", s.message);
+        assert_eq!(value(&s, "pair"), "none");
+        // Two arms: no per-pair values, no pair in the message.
+        let two = status(Some(&alert(AlertState::Safe, 0.5, 0.4)), None, false);
+        assert!(two.values.iter().all(|kv| !kv.key.starts_with("pair_")));
+        assert_eq!(two.message, "SAFE, no alarm: clear");
     }
 
     #[test]

@@ -6,7 +6,9 @@
 //! name = "camera"          # unique, not empty
 //! mock_arm = 1             # mock: the scenario's arm it plays (1-based; default its position)
 //! kortex = "192.168.1.10"  # kortex: the arm's address (each used once)
-//! ros2_prefix = "left_"    # ros2: its JointState joint-name prefix
+//! ros2_topic = "/joint_states"   # ros2: its JointState topic (default; arms may share one)
+//! ros2_prefix = "left_"    # ros2: its JointState joint-name prefix (default "arm_K_")
+//! ros2_base_frame = "left_base_link"   # ros2: its base frame in tf (default prefix + "base_link")
 //! base = "world"           # arm 1: "world" (its base is the world frame, the default)
 //!                          # arms 2..: "scenario" (mock), "fixed" (base_xyz / base_rpy), "ndi"
 //!                          # (its cart's tracker tool, kortex), "tf" (ros2)
@@ -16,8 +18,11 @@
 //! ```
 //!
 //! One home per parameter: with `[[arms]]` the instruments are its `tool_length_m` and `[fk]
-//! tool_length_m` is refused. The kortex and ros2 backends carry two arms: three or more are
-//! refused there (`--check`, exit 2); the mesh clearance of three or more arms is refused too.
+//! tool_length_m` is refused; on the ros2 backend each arm's topic, prefix, base frame and base
+//! are its `ros2_topic`, `ros2_prefix`, `ros2_base_frame` and `base`, and `[ros2_source]
+//! joint_states`, `joint_prefix`, `base_frames`, `base`, `base2`, `tracker` are refused
+//! (docs/ros2.md). The kortex backend carries two arms: three or more are refused there
+//! (`--check`, exit 2); the mesh clearance of three or more arms is refused too.
 
 use serde::{Deserialize, Serialize};
 
@@ -63,7 +68,9 @@ pub struct ArmEntry {
     pub name: String,
     pub mock_arm: Option<usize>,
     pub kortex: Option<String>,
+    pub ros2_topic: Option<String>,
     pub ros2_prefix: Option<String>,
+    pub ros2_base_frame: Option<String>,
     pub base: Option<BaseSource>,
     pub base_xyz: Option<[f64; 3]>,
     pub base_rpy: Option<[f64; 3]>,
@@ -274,8 +281,28 @@ pub fn load_arms(doc: &Document) -> Result<Arms, ConfigError> {
             Backend::Mock => &[BaseSource::Scenario, BaseSource::Fixed],
             Backend::Replay => &[BaseSource::Scenario, BaseSource::Fixed],
             Backend::Kortex => &[BaseSource::Ndi, BaseSource::Fixed],
-            Backend::Ros2 => &[BaseSource::Tf, BaseSource::Fixed],
+            // ndi: refused by the ros2 check below, in words.
+            Backend::Ros2 => &[BaseSource::Tf, BaseSource::Fixed, BaseSource::Ndi],
         };
+        if acquire.backend != Backend::Ros2 {
+            let ros2 = [
+                ("ros2_topic", &a.ros2_topic),
+                ("ros2_prefix", &a.ros2_prefix),
+                ("ros2_base_frame", &a.ros2_base_frame),
+            ];
+            if let Some((key, _)) = ros2.iter().find(|(_, v)| v.is_some()) {
+                return Err(at(
+                    i,
+                    Invalid::new(
+                        *key,
+                        format!(
+                            "{who}: {key} is for backend = \"ros2\" (the backend is {:?})",
+                            acquire.backend
+                        ),
+                    ),
+                ));
+            }
+        }
         if i > 0 && !allowed.contains(&base) {
             let names: Vec<&str> = allowed.iter().map(|b| b.name()).collect();
             return Err(at(
@@ -292,7 +319,7 @@ pub fn load_arms(doc: &Document) -> Result<Arms, ConfigError> {
             ));
         }
     }
-    if n > 2 && matches!(acquire.backend, Backend::Kortex | Backend::Ros2) {
+    if n > 2 && acquire.backend == Backend::Kortex {
         return Err(at(
             2,
             Invalid::new(
@@ -328,10 +355,14 @@ pub fn load_arms(doc: &Document) -> Result<Arms, ConfigError> {
             ),
         ));
     }
-    Ok(Arms {
+    let arms = Arms {
         arms,
         declared: true,
-    })
+    };
+    if acquire.backend == Backend::Ros2 {
+        crate::stages::ros2::ros2_arms(doc, &arms)?;
+    }
+    Ok(arms)
 }
 
 /// `[[arms]]` of the pipeline file `path` ([`load_arms`]).

@@ -9,7 +9,8 @@ use clearance_ros2::{Context, Qos, Ros2Source};
 fn main() {
     tracing_subscriber_init();
     let cfg = Ros2SourceConfig::default();
-    let mut src = Ros2Source::start(&cfg).expect("start");
+    let arms = cfg.two_arms().expect("two arms");
+    let mut src = Ros2Source::start(&cfg, &arms).expect("start");
     let ctx = Context::from_env().expect("ctx");
     let w = ctx
         .writer::<Float64>("/clearance/axis_distance", Qos::Reliable { depth: 10 })

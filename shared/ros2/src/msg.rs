@@ -217,6 +217,7 @@ pub mod marker {
     pub const CYLINDER: i32 = 3;
     pub const LINE_STRIP: i32 = 4;
     pub const SPHERE_LIST: i32 = 7;
+    pub const TEXT_VIEW_FACING: i32 = 9;
     pub const ADD: i32 = 0;
     pub const DELETEALL: i32 = 3;
 }

@@ -1,6 +1,8 @@
-//! The acquire stage's `ros2` backend: both arms' `sensor_msgs/msg/JointState` (one topic for
-//! both, or one per arm), joints matched by name, and robot 2's base pose from the tf tree or the
-//! config, combined into ArmState (docs/ros2.md).
+//! The acquire stage's `ros2` backend: every arm's `sensor_msgs/msg/JointState` (two to four
+//! arms; one topic for several, or one per arm), joints matched by name, and every other arm's
+//! base pose in arm 1's frame from the tf tree, the config or the NDI tracker, combined into
+//! ArmState (docs/ros2.md). One arm's silence, bad data or missing base makes that arm invalid
+//! (`lost_arms`, so that the FAULT names it), never the others'.
 //!
 //! Event-driven: [`Ros2Source::next_sample`] waits for JointState and returns a sample as soon as
 //! every arm's topic brought a new reading (one message per sample for the usual single
@@ -24,15 +26,17 @@ use crate::context::{Context, Qos, Reader, Ros2Error};
 use crate::msg::{JointState, TfMessage, TransformStamped};
 use crate::tf::{TfError, TfTree};
 use crate::time::{date, realtime_ns, Dated};
-use clearance_config::stages::ros2::{BaseSource, Reliability, Ros2SourceConfig, StampSource};
+use clearance_config::stages::ros2::{Reliability, Ros2Arm, Ros2Base, Ros2SourceConfig, StampSource};
 use clearance_hardware::base_pose::BaseInvalid;
-use clearance_hardware::kortex::source::{compose_arms, Sourced};
+use clearance_hardware::kortex::source::Sourced;
 use clearance_hardware::kortex::{ArmReading, ReadingSource};
 use clearance_hardware::ndi::tracked_base::{TrackedBase, TrackerConfig};
 use clearance_kinematics::BasePose;
 use clearance_messages::arm_state::source_error::Device;
 use clearance_messages::limits::check_limits;
-use clearance_messages::{monotonic_ns, reason, ArmState, RigidTransform, SourceKind, JOINTS};
+use clearance_messages::{
+    monotonic_ns, reason, ArmState, RigidTransform, SourceKind, JOINTS, MAX_ARMS,
+};
 use rustdds::mio1::{Events, Interest, Poll, Token};
 use rustdds::GUID;
 use std::collections::BTreeMap;
@@ -116,18 +120,22 @@ pub struct Ros2Stats {
 
 pub struct Ros2Source {
     cfg: Ros2SourceConfig,
-    names: [Vec<String>; 2],
+    /// The arms, arm 1 first: topic, prefix, base frame, base source.
+    plan: Vec<Ros2Arm>,
+    /// Each arm's joint names, in joint order.
+    names: Vec<Vec<String>>,
     topics: Vec<JointTopic>,
     tf: Option<[Reader<TfMessage>; 2]>,
     tree: TfTree,
-    fixed_base: Option<BasePose>,
+    /// Each arm's measured base (base = "fixed"), None for the others.
+    fixed_bases: Vec<Option<BasePose>>,
     /// base = "ndi": the tracker thread's pose, stopped and joined on drop.
     tracked: Option<(TrackedBase, Option<JoinHandle<()>>)>,
     stop: Arc<AtomicBool>,
     base_t_ns: u64,
     poll: Poll,
     events: Events,
-    arms: [ArmHold; 2],
+    arms: Vec<ArmHold>,
     problems: Problems,
     last_sample_ns: u64,
     pub stats: Ros2Stats,
@@ -170,83 +178,89 @@ fn dds_io(topic: &str, e: std::io::Error) -> Ros2Error {
 }
 
 impl Ros2Source {
-    /// Subscribe on the domain of `ROS_DOMAIN_ID`; `cfg` must have passed its check, its
+    /// Subscribe on the domain of `ROS_DOMAIN_ID` for the arms of `plan` (arm 1 first:
+    /// `clearance_config::stages::ros2::ros2_arms`); `cfg` must have passed its check, its
     /// `max_age_ms` derived from the staleness limit ([`Ros2SourceConfig::with_staleness_limit`]).
-    pub fn start(cfg: &Ros2SourceConfig) -> Result<Self, Ros2Error> {
+    pub fn start(cfg: &Ros2SourceConfig, plan: &[Ros2Arm]) -> Result<Self, Ros2Error> {
         let ctx = Context::from_env()?;
         let qos = match cfg.reliability {
             Reliability::Reliable => Qos::Reliable { depth: cfg.depth },
             Reliability::BestEffort => Qos::BestEffort { depth: cfg.depth },
         };
         let poll = Poll::new().map_err(|e| dds_io("", e))?;
-        let mut topics = Vec::new();
-        for (i, name) in cfg.joint_states.iter().enumerate() {
-            let mut reader = ctx.reader::<JointState>(name, qos)?;
+        // One reader per topic, carrying every arm that names it.
+        let mut topics: Vec<JointTopic> = Vec::new();
+        for (arm, a) in plan.iter().enumerate() {
+            if let Some(t) = topics.iter_mut().find(|t| t.name == a.topic) {
+                t.arms.push(arm);
+                continue;
+            }
+            let mut reader = ctx.reader::<JointState>(&a.topic, qos)?;
             poll.registry()
-                .register(&mut reader, Token(i), Interest::READABLE)
-                .map_err(|e| dds_io(name, e))?;
-            let arms = if cfg.joint_states.len() == 1 {
-                vec![0, 1]
-            } else {
-                vec![i]
-            };
+                .register(&mut reader, Token(topics.len()), Interest::READABLE)
+                .map_err(|e| dds_io(&a.topic, e))?;
             topics.push(JointTopic {
-                name: name.clone(),
+                name: a.topic.clone(),
                 reader,
-                arms,
+                arms: vec![arm],
                 fresh: false,
             });
         }
         let stop = Arc::new(AtomicBool::new(false));
         let mut tracked = None;
-        let (tf, fixed_base) = match cfg.base {
-            BaseSource::Tf => {
-                // /tf as ROS 2 publishes it (reliable, volatile, depth 100), /tf_static latched.
-                let mut dynamic = ctx.reader::<TfMessage>("/tf", Qos::Reliable { depth: 100 })?;
-                let mut latched = ctx.reader::<TfMessage>("/tf_static", Qos::Latched)?;
-                for (k, r) in [&mut dynamic, &mut latched].into_iter().enumerate() {
-                    poll.registry()
-                        .register(r, Token(TF_TOKEN + k), Interest::READABLE)
-                        .map_err(|e| dds_io("/tf", e))?;
+        let mut tf = None;
+        if plan.iter().any(|a| a.base == Ros2Base::Tf) {
+            // /tf as ROS 2 publishes it (reliable, volatile, depth 100), /tf_static latched.
+            let mut dynamic = ctx.reader::<TfMessage>("/tf", Qos::Reliable { depth: 100 })?;
+            let mut latched = ctx.reader::<TfMessage>("/tf_static", Qos::Latched)?;
+            for (k, r) in [&mut dynamic, &mut latched].into_iter().enumerate() {
+                poll.registry()
+                    .register(r, Token(TF_TOKEN + k), Interest::READABLE)
+                    .map_err(|e| dds_io("/tf", e))?;
+            }
+            tf = Some([dynamic, latched]);
+        }
+        if plan.iter().any(|a| a.base == Ros2Base::Ndi) {
+            let table = cfg.tracker.clone().unwrap_or_default();
+            let tracker: TrackerConfig = table
+                .try_into()
+                .map_err(|e: toml::de::Error| Ros2Error::Tracker(e.message().to_owned()))?;
+            let started = TrackedBase::start(&tracker, stop.clone())
+                .map_err(|e| Ros2Error::Tracker(e.to_string()))?;
+            tracked = Some(started);
+        }
+        let fixed_bases = plan
+            .iter()
+            .map(|a| match &a.base {
+                Ros2Base::Fixed(b) => {
+                    let [x, y, z] = b.xyz;
+                    let [r, p, yaw] = b.rpy;
+                    Some(BasePose::from_xyz_rpy(x, y, z, r, p, yaw))
                 }
-                (Some([dynamic, latched]), None)
-            }
-            BaseSource::Fixed => {
-                let b = cfg.base2.as_ref().expect("checked: base = fixed has base2");
-                let [x, y, z] = b.xyz;
-                let [r, p, yaw] = b.rpy;
-                (None, Some(BasePose::from_xyz_rpy(x, y, z, r, p, yaw)))
-            }
-            BaseSource::Ndi => {
-                let table = cfg.tracker.clone().unwrap_or_default();
-                let tracker: TrackerConfig = table
-                    .try_into()
-                    .map_err(|e: toml::de::Error| Ros2Error::Tracker(e.message().to_owned()))?;
-                let started = TrackedBase::start(&tracker, stop.clone())
-                    .map_err(|e| Ros2Error::Tracker(e.to_string()))?;
-                tracked = Some(started);
-                (None, None)
-            }
-        };
+                _ => None,
+            })
+            .collect();
         tracing::info!(
             domain_id = ctx.domain_id(),
-            topics = ?cfg.joint_states,
-            base = ?cfg.base,
+            arms = plan.len(),
+            topics = ?topics.iter().map(|t| (t.name.as_str(), &t.arms)).collect::<Vec<_>>(),
+            bases = ?plan.iter().map(|a| &a.base).collect::<Vec<_>>(),
             "ros2 source subscribed"
         );
         Ok(Ros2Source {
             cfg: cfg.clone(),
-            names: [cfg.joint_names(0), cfg.joint_names(1)],
+            plan: plan.to_vec(),
+            names: plan.iter().map(|a| a.joint_names(&cfg.joints)).collect(),
             topics,
             tf,
             tree: TfTree::default(),
-            fixed_base,
+            fixed_bases,
             tracked,
             stop,
             base_t_ns: 0,
             poll,
             events: Events::with_capacity(16),
-            arms: Default::default(),
+            arms: plan.iter().map(|_| ArmHold::default()).collect(),
             problems: Problems::default(),
             last_sample_ns: monotonic_ns(),
             stats: Ros2Stats::default(),
@@ -498,12 +512,13 @@ impl Ros2Source {
         self.problems.raise(key, message);
     }
 
-    /// The sample for `seq` at `now_ns` from the held readings and the base.
+    /// The sample for `seq` at `now_ns` from the held readings and the bases.
     fn compose(&mut self, seq: u64, now_ns: u64) -> (ArmState, Sourced) {
-        let mut s = ArmState::empty(seq, SourceKind::Ros2);
-        let readings = [0, 1].map(|i| self.arms[i].reading);
+        let n = self.plan.len();
+        let mut s = ArmState::empty_of(seq, SourceKind::Ros2, n);
+        let readings: Vec<Option<ArmReading>> = self.arms.iter().map(|h| h.reading).collect();
         let max_age_ns = (self.cfg.max_age_ms() * 1e6) as u64;
-        let arms = compose_arms(&mut s, &readings, now_ns, max_age_ns);
+        let arms = compose_readings(&mut s, &readings, now_ns, max_age_ns);
         for (i, r) in readings.iter().enumerate() {
             let label = format!("arm {}", i + 1);
             match r {
@@ -514,7 +529,7 @@ impl Ros2Source {
                     });
                 }
                 None if !self.problems.active.keys().any(|k| {
-                    k.starts_with(&label)
+                    k.starts_with(&format!("{label}: "))
                         || self
                             .topics
                             .iter()
@@ -533,40 +548,56 @@ impl Ros2Source {
                 _ => {}
             }
         }
-        let base = match (&self.fixed_base, &self.tracked) {
-            (Some(p), _) => Ok(*p),
-            (None, Some((tracked, _))) => {
-                let (pose, t) = tracked.at(now_ns);
-                self.base_t_ns = t;
-                s.source_errors = tracked.error_bits() << (8 * Device::Tracker as u32);
-                pose.map_err(BaseProblem::Tracker)
+        // Every other arm's base in arm 1's frame; one that fails makes that arm invalid.
+        let mut present = true;
+        for k in 1..n {
+            let base = match &self.plan[k].base {
+                Ros2Base::Fixed(_) | Ros2Base::World => {
+                    Ok(self.fixed_bases[k].unwrap_or(BasePose::IDENTITY))
+                }
+                Ros2Base::Ndi => match &self.tracked {
+                    Some((tracked, _)) => {
+                        let (pose, t) = tracked.at(now_ns);
+                        self.base_t_ns = t;
+                        s.source_errors = tracked.error_bits() << (8 * Device::Tracker as u32);
+                        pose.map_err(BaseProblem::Tracker)
+                    }
+                    None => Err(BaseProblem::Tracker(BaseInvalid::NoPoseYet)),
+                },
+                Ros2Base::Tf => {
+                    let (a, b) = (&self.plan[0].base_frame, &self.plan[k].base_frame);
+                    let max = (self.cfg.tf_max_age_ms * 1e6) as u64;
+                    self.tree
+                        .lookup(a, b, now_ns, max)
+                        .map(|iso| BasePose::from_isometry(&iso))
+                        .map_err(BaseProblem::Tf)
+                }
+            };
+            let prefix = format!("base {}: ", k + 1);
+            match base {
+                Ok(p) => {
+                    self.problems.clear(|key| key.starts_with(&prefix));
+                    s.bases[k] = RigidTransform::from(p);
+                }
+                Err(e) => {
+                    // Keyed by its reason (not its age): a base that fails otherwise is a new
+                    // problem.
+                    let key = format!("{prefix}{}", e.key());
+                    self.problems
+                        .clear(|p| p.starts_with(&prefix) && p != key.as_str());
+                    let frames = [
+                        self.plan[0].base_frame.clone(),
+                        self.plan[k].base_frame.clone(),
+                    ];
+                    self.problems.raise(key, || {
+                        format!("robot {}'s base: {}", k + 1, e.words(&frames))
+                    });
+                    // The FAULT names the arm whose base is missing.
+                    s.lost_arms |= 1 << k;
+                    present = false;
+                }
             }
-            (None, None) => {
-                let [a, b] = [&self.cfg.base_frames[0], &self.cfg.base_frames[1]];
-                let max = (self.cfg.tf_max_age_ms * 1e6) as u64;
-                self.tree
-                    .lookup(a, b, now_ns, max)
-                    .map(|iso| BasePose::from_isometry(&iso))
-                    .map_err(BaseProblem::Tf)
-            }
-        };
-        let present = match base {
-            Ok(p) => {
-                self.problems.clear(|k| k.starts_with("base: "));
-                s.bases[1] = RigidTransform::from(p);
-                true
-            }
-            Err(e) => {
-                // Keyed by its reason (not its age): a base that fails otherwise is a new problem.
-                let key = format!("base: {}", e.key());
-                self.problems
-                    .clear(|k| k.starts_with("base: ") && k != key.as_str());
-                self.problems.raise(key, || {
-                    format!("robot 2's base: {}", e.words(&self.cfg.base_frames))
-                });
-                false
-            }
-        };
+        }
         s.t_source_ns = arms.t_receive_ns[0];
         if arms.fault || !present || s.source_errors != 0 {
             s.reason |= reason::SOURCE_FAULT;
@@ -582,6 +613,52 @@ impl Ros2Source {
     }
 }
 
+/// The arms' part of a sample from their newest readings: the kortex backend's rule
+/// (`clearance_hardware::kortex::source::compose_arms`) for any number of arms. A reading older
+/// than `max_age_ns`, or none, leaves that arm's joints NaN and marks it lost (the FAULT names
+/// it); the data's time is the oldest reading's.
+struct ComposedReadings {
+    fault: bool,
+    t_receive_ns: [u64; MAX_ARMS],
+    t_data_ns: u64,
+}
+
+fn compose_readings(
+    s: &mut ArmState,
+    readings: &[Option<ArmReading>],
+    now_ns: u64,
+    max_age_ns: u64,
+) -> ComposedReadings {
+    let mut out = ComposedReadings {
+        fault: false,
+        t_receive_ns: [0; MAX_ARMS],
+        t_data_ns: now_ns,
+    };
+    let mut oldest = Some(now_ns);
+    for (i, reading) in readings.iter().enumerate().take(MAX_ARMS) {
+        match reading {
+            Some(r) => {
+                oldest = oldest.map(|t| t.min(r.t_request_ns));
+                if now_ns.saturating_sub(r.t_request_ns) <= max_age_ns {
+                    s.q[JOINTS * i..JOINTS * (i + 1)].copy_from_slice(&r.q);
+                    s.dq[JOINTS * i..JOINTS * (i + 1)].copy_from_slice(&r.dq);
+                    out.t_receive_ns[i] = r.t_receive_ns;
+                } else {
+                    out.fault = true;
+                    s.lost_arms |= 1 << i;
+                }
+            }
+            None => {
+                out.fault = true;
+                s.lost_arms |= 1 << i;
+                oldest = None;
+            }
+        }
+    }
+    out.t_data_ns = oldest.unwrap_or(now_ns).max(1);
+    out
+}
+
 impl Drop for Ros2Source {
     /// Stops the tracker thread (base = "ndi") and waits for it.
     fn drop(&mut self) {
@@ -589,5 +666,70 @@ impl Drop for Ros2Source {
         if let Some((_, Some(thread))) = self.tracked.take() {
             let _ = thread.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reading(q0: f64, t_ns: u64) -> ArmReading {
+        ArmReading {
+            q: [q0; JOINTS],
+            dq: [0.0; JOINTS],
+            frame_id: None,
+            jitter_comm_us: [0; JOINTS],
+            t_receive_ns: t_ns + 1,
+            t_request_ns: t_ns,
+            source: ReadingSource::Cyclic,
+        }
+    }
+
+    #[test]
+    fn one_arm_silent_or_missing_is_that_arm_lost_and_the_others_served() {
+        let now = 1_000_000_000;
+        let max_age = 10_000_000;
+        // Three arms, arm 3's newest reading 20 ms old: arm 3 lost, NaN; arms 1 and 2 served.
+        let mut s = ArmState::empty_of(1, SourceKind::Ros2, 3);
+        let r = [
+            Some(reading(0.1, now - 1_000_000)),
+            Some(reading(0.2, now - 2_000_000)),
+            Some(reading(0.3, now - 20_000_000)),
+        ];
+        let c = compose_readings(&mut s, &r, now, max_age);
+        assert!(c.fault);
+        assert_eq!(s.lost_arms, 0b100);
+        assert_eq!((s.joints_of(0)[0], s.joints_of(1)[0]), (0.1, 0.2));
+        assert!(s.joints_of(2).iter().all(|v| v.is_nan()));
+        // The data's time is the oldest reading's, served or not (the sample ages with it).
+        assert_eq!(c.t_data_ns, now - 20_000_000);
+        assert_eq!(c.t_receive_ns[..3], [now - 999_999, now - 1_999_999, 0]);
+        s.validate(true);
+        assert_eq!(s.bad_arms, 0b100);
+        assert!(!s.is_valid());
+        // Four arms, arm 2 without any reading: arm 2 lost; the time is now's.
+        let mut s = ArmState::empty_of(1, SourceKind::Ros2, 4);
+        let r = [
+            Some(reading(0.1, now)),
+            None,
+            Some(reading(0.3, now)),
+            Some(reading(0.4, now)),
+        ];
+        let c = compose_readings(&mut s, &r, now, max_age);
+        assert!(c.fault);
+        assert_eq!((s.lost_arms, c.t_data_ns), (0b10, now));
+        assert_eq!(s.joints_of(3)[6], 0.4);
+        // Every arm fresh: nothing lost, the oldest reading dates the sample.
+        let mut s = ArmState::empty_of(1, SourceKind::Ros2, 3);
+        let r = [
+            Some(reading(0.1, now - 3)),
+            Some(reading(0.2, now - 5)),
+            Some(reading(0.3, now - 4)),
+        ];
+        let c = compose_readings(&mut s, &r, now, max_age);
+        assert!(!c.fault);
+        assert_eq!((s.lost_arms, c.t_data_ns), (0, now - 5));
+        s.validate(true);
+        assert!(s.is_valid(), "{s:?}");
     }
 }

@@ -33,7 +33,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Document, Invalid, Table};
+use crate::{Arms, ConfigError, Document, Invalid, Table};
 
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -158,6 +158,31 @@ impl Ros2SourceConfig {
         self.joints.iter().map(|j| format!("{prefix}{j}")).collect()
     }
 
+    /// The two arms of a file without `[[arms]]`: topics, prefixes and base frames in arm
+    /// order (one topic: both arms'), arm 2's base from `base` (and `base2`).
+    pub fn two_arms(&self) -> Result<Vec<Ros2Arm>, Invalid> {
+        let base = match (self.base, &self.base2) {
+            (BaseSource::Tf, _) => Ros2Base::Tf,
+            (BaseSource::Ndi, _) => Ros2Base::Ndi,
+            (BaseSource::Fixed, Some(b)) => Ros2Base::Fixed(b.clone()),
+            (BaseSource::Fixed, None) => {
+                return Err(Invalid::new(
+                    "base2",
+                    "base = \"fixed\" needs base2 = { xyz = [..], rpy = [..] }",
+                ))
+            }
+        };
+        let at = |v: &[String], i: usize| v.get(i).or(v.first()).cloned().unwrap_or_default();
+        Ok((0..2)
+            .map(|i| Ros2Arm {
+                topic: at(&self.joint_states, i),
+                prefix: at(&self.joint_prefix, i),
+                base_frame: at(&self.base_frames, i),
+                base: if i == 0 { Ros2Base::World } else { base.clone() },
+            })
+            .collect())
+    }
+
     pub fn check(&self) -> Result<(), Invalid> {
         if !(1..=2).contains(&self.joint_states.len()) {
             return Err(Invalid::new(
@@ -264,8 +289,207 @@ impl Table for Ros2SourceConfig {
             .unwrap_or_default()
             .staleness_limit_ms;
         self.clone().with_staleness_limit(limit)?;
+        if doc.has("arms") {
+            per_arm_keys_refused(doc)?;
+        }
         self.check()
     }
+}
+
+/// The keys of `[ros2_source]` that `[[arms]]` carries per arm: with `[[arms]]` each has its
+/// one home there and is refused here (as `[fk] tool_length_m` beside `[[arms]] tool_length_m`).
+pub const PER_ARM_KEYS: [(&str, &str); 6] = [
+    ("joint_states", "ros2_topic"),
+    ("joint_prefix", "ros2_prefix"),
+    ("base_frames", "ros2_base_frame"),
+    ("base", "base"),
+    ("base2", "base_xyz / base_rpy"),
+    ("tracker", "base"),
+];
+
+fn per_arm_keys_refused(doc: &Document) -> Result<(), Invalid> {
+    let Some(raw) = doc.get(Ros2SourceConfig::NAME).and_then(toml::Value::as_table) else {
+        return Ok(());
+    };
+    match PER_ARM_KEYS.iter().find(|(k, _)| raw.contains_key(*k)) {
+        Some((key, home)) => Err(Invalid::new(
+            *key,
+            format!(
+                "with [[arms]] each arm's {} is its [[arms]] {home} (one home): remove it here",
+                match *key {
+                    "joint_states" => "JointState topic",
+                    "joint_prefix" => "joint-name prefix",
+                    "base_frames" => "base frame",
+                    "tracker" => "base (an NDI tracker is not wired to [[arms]] on ros2)",
+                    _ => "base source",
+                }
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Where one arm's base pose comes from on the ros2 backend.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Ros2Base {
+    /// Arm 1: its base is the world frame.
+    World,
+    /// The tf tree: the arm's base frame joined to arm 1's through their common ancestor.
+    Tf,
+    /// Measured once, in arm 1's base frame.
+    Fixed(FixedBase),
+    /// The NDI tracker of `[ros2_source.tracker]` (robot 2 of a two-arm file).
+    Ndi,
+}
+
+/// One arm of the ros2 backend: its JointState topic, its joint-name prefix, its base frame and
+/// where its base comes from. From `[ros2_source]` in a two-arm file, from `[[arms]]` otherwise
+/// ([`ros2_arms`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ros2Arm {
+    pub topic: String,
+    pub prefix: String,
+    /// Its base frame in the tf tree (arm 1's: the frame every tf base is looked up in).
+    pub base_frame: String,
+    pub base: Ros2Base,
+}
+
+impl Ros2Arm {
+    /// Its joint names, prefix + joint, in joint order.
+    pub fn joint_names(&self, joints: &[String]) -> Vec<String> {
+        joints.iter().map(|j| format!("{}{j}", self.prefix)).collect()
+    }
+}
+
+/// The arms of the ros2 backend: a file without `[[arms]]` is the two arms of `[ros2_source]`
+/// (`joint_states`, `joint_prefix`, `base_frames`, `base`, `base2`, unchanged); with `[[arms]]`
+/// each arm's `ros2_topic` (default "/joint_states"), `ros2_prefix` (default "arm_K_"),
+/// `ros2_base_frame` (default prefix + "base_link") and `base` ("tf" or "fixed"). Refused,
+/// naming the entry and the key: two arms on one topic with the same joint names, two arms
+/// with one tf base frame, a topic that is not a ROS name, `base = "ndi"`.
+pub fn ros2_arms(doc: &Document, arms: &Arms) -> Result<Vec<Ros2Arm>, ConfigError> {
+    if !arms.declared {
+        let cfg: Ros2SourceConfig = doc.table(Ros2SourceConfig::NAME)?;
+        return cfg
+            .two_arms()
+            .map_err(|e| doc.invalid(Ros2SourceConfig::NAME, e));
+    }
+    use crate::arms::BaseSource as ArmBase;
+    let at = |i: usize, e: Invalid| doc.invalid_in_array("arms", i, e);
+    let mut out: Vec<Ros2Arm> = Vec::new();
+    for (i, a) in arms.arms.iter().enumerate() {
+        let k = i + 1;
+        let who = format!("arm {k} ({:?})", a.name);
+        let topic = a.ros2_topic.clone().unwrap_or_else(|| "/joint_states".into());
+        if !topic_ok(&topic) {
+            return Err(at(
+                i,
+                Invalid::new(
+                    "ros2_topic",
+                    format!("{who}: {topic:?}: a ROS 2 topic name starts with '/' and has no spaces"),
+                ),
+            ));
+        }
+        let prefix = a.ros2_prefix.clone().unwrap_or_else(|| format!("arm_{k}_"));
+        if prefix.contains(char::is_whitespace) {
+            return Err(at(
+                i,
+                Invalid::new("ros2_prefix", format!("{who}: {prefix:?} has white space")),
+            ));
+        }
+        let base_frame = a
+            .ros2_base_frame
+            .clone()
+            .unwrap_or_else(|| format!("{prefix}base_link"));
+        if base_frame.trim().is_empty() {
+            return Err(at(
+                i,
+                Invalid::new("ros2_base_frame", format!("{who}: an empty base frame")),
+            ));
+        }
+        let base = match (i, a.base) {
+            (0, _) => Ros2Base::World,
+            (_, Some(ArmBase::Tf)) => Ros2Base::Tf,
+            (_, Some(ArmBase::Fixed)) => Ros2Base::Fixed(FixedBase {
+                xyz: a.base_xyz.unwrap_or_default(),
+                rpy: a.base_rpy.unwrap_or_default(),
+            }),
+            (_, Some(ArmBase::Ndi)) => {
+                return Err(at(
+                    i,
+                    Invalid::new(
+                        "base",
+                        format!(
+                            "{who}: base = \"ndi\" is not wired to the ros2 backend with [[arms]] \
+                             (its tracker carries robot 2 of a two-arm file only: [ros2_source] \
+                             base = \"ndi\" without [[arms]]): use \"tf\" or \"fixed\""
+                        ),
+                    ),
+                ))
+            }
+            (_, b) => {
+                return Err(at(
+                    i,
+                    Invalid::new(
+                        "base",
+                        format!(
+                            "{who}: base = {:?} is not a base source of the ros2 backend (tf, fixed)",
+                            b.map_or("none", |b| b.name())
+                        ),
+                    ),
+                ))
+            }
+        };
+        if let Some(j) = out
+            .iter()
+            .position(|o| o.topic == topic && o.prefix == prefix)
+        {
+            return Err(at(
+                i,
+                Invalid::new(
+                    "ros2_prefix",
+                    format!(
+                        "arms {} and {k} both read the joints {prefix}joint_1 .. on {topic}: \
+                         give them different ros2_prefix (or each its own ros2_topic)",
+                        j + 1
+                    ),
+                ),
+            ));
+        }
+        out.push(Ros2Arm {
+            topic,
+            prefix,
+            base_frame,
+            base,
+        });
+    }
+    // A tf base is arm 1's frame joined to the arm's: every frame looked up is used once.
+    if out.iter().any(|a| a.base == Ros2Base::Tf) {
+        for i in 1..out.len() {
+            if out[i].base != Ros2Base::Tf {
+                continue;
+            }
+            let clash = (0..i)
+                .filter(|&j| j == 0 || out[j].base == Ros2Base::Tf)
+                .find(|&j| out[j].base_frame == out[i].base_frame);
+            if let Some(j) = clash {
+                return Err(at(
+                    i,
+                    Invalid::new(
+                        "ros2_base_frame",
+                        format!(
+                            "arms {} and {} both have the base frame {:?} in the tf tree: give \
+                             each arm its own ros2_base_frame",
+                            j + 1,
+                            i + 1,
+                            out[i].base_frame
+                        ),
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(out)
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -409,6 +633,110 @@ mod tests {
             "{}",
             e.message
         );
+    }
+
+    const THREE: &str = r#"
+[acquire]
+backend = "ros2"
+
+[[arms]]
+name = "camera"
+
+[[arms]]
+name = "left"
+base = "tf"
+
+[[arms]]
+name = "right"
+base = "fixed"
+base_xyz = [1.2, 1.2, 0.0]
+base_rpy = [0.0, 0.0, -1.5]
+"#;
+
+    fn plan(text: &str) -> Result<Vec<Ros2Arm>, ConfigError> {
+        let doc = Document::parse(std::path::Path::new("p.toml"), text).unwrap();
+        let arms = crate::load_arms(&doc)?;
+        doc.load_table::<Ros2SourceConfig>()?;
+        ros2_arms(&doc, &arms)
+    }
+
+    #[test]
+    fn three_arms_from_arms_entries_and_two_from_ros2_source_unchanged() {
+        let p = plan(THREE).unwrap();
+        assert_eq!(p.len(), 3);
+        assert!(p.iter().all(|a| a.topic == "/joint_states"));
+        let prefixes: Vec<&str> = p.iter().map(|a| a.prefix.as_str()).collect();
+        assert_eq!(prefixes, ["arm_1_", "arm_2_", "arm_3_"]);
+        assert_eq!(p[1].base_frame, "arm_2_base_link");
+        assert_eq!(p[2].joint_names(&Ros2SourceConfig::default().joints)[6], "arm_3_joint_7");
+        assert_eq!((&p[0].base, &p[1].base), (&Ros2Base::World, &Ros2Base::Tf));
+        assert_eq!(
+            p[2].base,
+            Ros2Base::Fixed(FixedBase {
+                xyz: [1.2, 1.2, 0.0],
+                rpy: [0.0, 0.0, -1.5]
+            })
+        );
+        // One topic per arm, joints without prefixes, frames named.
+        let per_arm = THREE
+            .replace(
+                "name = \"camera\"",
+                "name = \"camera\"\nros2_topic = \"/a/joint_states\"\nros2_prefix = \"\"\nros2_base_frame = \"a_base\"",
+            )
+            .replace(
+                "name = \"left\"",
+                "name = \"left\"\nros2_topic = \"/b/joint_states\"\nros2_prefix = \"\"\nros2_base_frame = \"b_base\"",
+            );
+        let p = plan(&per_arm).unwrap();
+        assert_eq!(p[0].topic, "/a/joint_states");
+        assert_eq!((p[1].prefix.as_str(), p[1].base_frame.as_str()), ("", "b_base"));
+        // A two-arm file: [ros2_source] as ever.
+        let two = "[acquire]\nbackend = \"ros2\"\n[ros2_source]\njoint_states = [\"/a\", \"/b\"]\njoint_prefix = [\"\", \"\"]\n";
+        let p = plan(two).unwrap();
+        assert_eq!((p[0].topic.as_str(), p[1].topic.as_str()), ("/a", "/b"));
+        assert_eq!(p[1].base_frame, "arm_2_base_link");
+        assert_eq!(p, Ros2SourceConfig {
+            joint_states: vec!["/a".into(), "/b".into()],
+            joint_prefix: vec![String::new(), String::new()],
+            ..Default::default()
+        }.two_arms().unwrap());
+    }
+
+    #[test]
+    fn with_arms_the_per_arm_keys_of_ros2_source_and_every_clash_are_refused() {
+        for (key, home) in PER_ARM_KEYS {
+            let value = match key {
+                "base" => "\"tf\"",
+                "base2" => "{ xyz = [1.0, 0.0, 0.0] }",
+                "tracker" => "{ mode = \"capi\" }",
+                _ => "[\"x\", \"y\"]",
+            };
+            let e = plan(&format!("{THREE}\n[ros2_source]\n{key} = {value}\n")).unwrap_err();
+            assert_eq!(
+                (e.table.as_deref(), e.key.as_deref()),
+                (Some("ros2_source"), Some(key)),
+                "{e}"
+            );
+            assert!(e.message.contains(home) && e.message.contains("one home"), "{e}");
+        }
+        // Two arms on one topic with one prefix.
+        let e = plan(&THREE.replace("name = \"right\"", "name = \"right\"\nros2_prefix = \"arm_2_\"")).unwrap_err();
+        assert_eq!((e.key.as_deref(), e.line), (Some("ros2_prefix"), Some(14)), "{e}");
+        assert!(e.message.contains("arms 2 and 3 both read the joints arm_2_joint_1"), "{e}");
+        // Two tf bases with one frame (and arm 1's frame is the reference).
+        let e = plan(&THREE.replace("name = \"left\"", "name = \"left\"\nros2_base_frame = \"arm_1_base_link\"")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("ros2_base_frame"), "{e}");
+        assert!(e.message.contains("arms 1 and 2 both have the base frame"), "{e}");
+        let e = plan(&THREE.replace("name = \"left\"", "name = \"left\"\nros2_topic = \"joints\"")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("ros2_topic"), "{e}");
+        // The NDI tracker is not wired to [[arms]] on ros2: refused in words.
+        let e = plan(&THREE.replace("base = \"tf\"", "base = \"ndi\"")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("base"), "{e}");
+        assert!(e.message.contains("\"ndi\" is not wired to the ros2 backend"), "{e}");
+        // A ros2 key on another backend.
+        let e = plan(&THREE.replace("backend = \"ros2\"", "backend = \"mock\"\nscenario = \"x.toml\"").replace("base = \"tf\"", "base = \"scenario\"\nros2_prefix = \"l_\"").replace("base = \"fixed\"", "base = \"scenario\"").replace("base_xyz = [1.2, 1.2, 0.0]\nbase_rpy = [0.0, 0.0, -1.5]\n", "")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("ros2_prefix"), "{e}");
+        assert!(e.message.contains("is for backend = \"ros2\""), "{e}");
     }
 
     #[test]
