@@ -989,7 +989,8 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
         assert!(label.starts_with(pair), "{labels:?}");
     }
     assert!(
-        m.iter().any(|m| m["ns"] == "closest_pair" && m["type"] == 4),
+        m.iter()
+            .any(|m| m["ns"] == "closest_pair" && m["type"] == 4),
         "the closest pair's line: {m:?}"
     );
 }

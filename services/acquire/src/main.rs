@@ -347,7 +347,8 @@ fn run_ros2(
         .map_err(|e| anyhow::anyhow!("[ros2_source] {e}"))?;
     // The arms: [ros2_source]'s two in a file without [[arms]], else each [[arms]] entry's.
     let doc = clearance_config::Document::load(config)?;
-    let plan = clearance_config::stages::ros2::ros2_arms(&doc, &clearance_config::load_arms(&doc)?)?;
+    let plan =
+        clearance_config::stages::ros2::ros2_arms(&doc, &clearance_config::load_arms(&doc)?)?;
     let source = Ros2Source::start(&section, &plan)?;
     tracing::info!(domain_id = source.domain_id(), "ros2 backend");
     let mut backend = Ros2Backend {

@@ -597,7 +597,11 @@ mod tests {
             .collect();
         assert_eq!(
             labels,
-            ["arms 1-2: 0.800 m", "arms 1-3: 0.800 m", "arms 2-3: 0.050 m"]
+            [
+                "arms 1-2: 0.800 m",
+                "arms 1-3: 0.800 m",
+                "arms 2-3: 0.050 m"
+            ]
         );
         let closest = m.iter().find(|m| m.ns == "closest_pair").unwrap();
         assert_eq!(closest.points[0].x, 1.0);

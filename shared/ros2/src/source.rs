@@ -26,7 +26,9 @@ use crate::context::{Context, Qos, Reader, Ros2Error};
 use crate::msg::{JointState, TfMessage, TransformStamped};
 use crate::tf::{TfError, TfTree};
 use crate::time::{date, realtime_ns, Dated};
-use clearance_config::stages::ros2::{Reliability, Ros2Arm, Ros2Base, Ros2SourceConfig, StampSource};
+use clearance_config::stages::ros2::{
+    Reliability, Ros2Arm, Ros2Base, Ros2SourceConfig, StampSource,
+};
 use clearance_hardware::base_pose::BaseInvalid;
 use clearance_hardware::kortex::source::Sourced;
 use clearance_hardware::kortex::{ArmReading, ReadingSource};

@@ -178,7 +178,11 @@ impl Ros2SourceConfig {
                 topic: at(&self.joint_states, i),
                 prefix: at(&self.joint_prefix, i),
                 base_frame: at(&self.base_frames, i),
-                base: if i == 0 { Ros2Base::World } else { base.clone() },
+                base: if i == 0 {
+                    Ros2Base::World
+                } else {
+                    base.clone()
+                },
             })
             .collect())
     }
@@ -308,7 +312,10 @@ pub const PER_ARM_KEYS: [(&str, &str); 6] = [
 ];
 
 fn per_arm_keys_refused(doc: &Document) -> Result<(), Invalid> {
-    let Some(raw) = doc.get(Ros2SourceConfig::NAME).and_then(toml::Value::as_table) else {
+    let Some(raw) = doc
+        .get(Ros2SourceConfig::NAME)
+        .and_then(toml::Value::as_table)
+    else {
         return Ok(());
     };
     match PER_ARM_KEYS.iter().find(|(k, _)| raw.contains_key(*k)) {
@@ -357,7 +364,10 @@ pub struct Ros2Arm {
 impl Ros2Arm {
     /// Its joint names, prefix + joint, in joint order.
     pub fn joint_names(&self, joints: &[String]) -> Vec<String> {
-        joints.iter().map(|j| format!("{}{j}", self.prefix)).collect()
+        joints
+            .iter()
+            .map(|j| format!("{}{j}", self.prefix))
+            .collect()
     }
 }
 
@@ -380,13 +390,18 @@ pub fn ros2_arms(doc: &Document, arms: &Arms) -> Result<Vec<Ros2Arm>, ConfigErro
     for (i, a) in arms.arms.iter().enumerate() {
         let k = i + 1;
         let who = format!("arm {k} ({:?})", a.name);
-        let topic = a.ros2_topic.clone().unwrap_or_else(|| "/joint_states".into());
+        let topic = a
+            .ros2_topic
+            .clone()
+            .unwrap_or_else(|| "/joint_states".into());
         if !topic_ok(&topic) {
             return Err(at(
                 i,
                 Invalid::new(
                     "ros2_topic",
-                    format!("{who}: {topic:?}: a ROS 2 topic name starts with '/' and has no spaces"),
+                    format!(
+                        "{who}: {topic:?}: a ROS 2 topic name starts with '/' and has no spaces"
+                    ),
                 ),
             ));
         }
@@ -427,18 +442,16 @@ pub fn ros2_arms(doc: &Document, arms: &Arms) -> Result<Vec<Ros2Arm>, ConfigErro
                     ),
                 ))
             }
-            (_, b) => {
-                return Err(at(
-                    i,
-                    Invalid::new(
-                        "base",
-                        format!(
-                            "{who}: base = {:?} is not a base source of the ros2 backend (tf, fixed)",
-                            b.map_or("none", |b| b.name())
-                        ),
+            (_, b) => return Err(at(
+                i,
+                Invalid::new(
+                    "base",
+                    format!(
+                        "{who}: base = {:?} is not a base source of the ros2 backend (tf, fixed)",
+                        b.map_or("none", |b| b.name())
                     ),
-                ))
-            }
+                ),
+            )),
         };
         if let Some(j) = out
             .iter()
@@ -668,7 +681,10 @@ base_rpy = [0.0, 0.0, -1.5]
         let prefixes: Vec<&str> = p.iter().map(|a| a.prefix.as_str()).collect();
         assert_eq!(prefixes, ["arm_1_", "arm_2_", "arm_3_"]);
         assert_eq!(p[1].base_frame, "arm_2_base_link");
-        assert_eq!(p[2].joint_names(&Ros2SourceConfig::default().joints)[6], "arm_3_joint_7");
+        assert_eq!(
+            p[2].joint_names(&Ros2SourceConfig::default().joints)[6],
+            "arm_3_joint_7"
+        );
         assert_eq!((&p[0].base, &p[1].base), (&Ros2Base::World, &Ros2Base::Tf));
         assert_eq!(
             p[2].base,
@@ -689,17 +705,25 @@ base_rpy = [0.0, 0.0, -1.5]
             );
         let p = plan(&per_arm).unwrap();
         assert_eq!(p[0].topic, "/a/joint_states");
-        assert_eq!((p[1].prefix.as_str(), p[1].base_frame.as_str()), ("", "b_base"));
+        assert_eq!(
+            (p[1].prefix.as_str(), p[1].base_frame.as_str()),
+            ("", "b_base")
+        );
         // A two-arm file: [ros2_source] as ever.
         let two = "[acquire]\nbackend = \"ros2\"\n[ros2_source]\njoint_states = [\"/a\", \"/b\"]\njoint_prefix = [\"\", \"\"]\n";
         let p = plan(two).unwrap();
         assert_eq!((p[0].topic.as_str(), p[1].topic.as_str()), ("/a", "/b"));
         assert_eq!(p[1].base_frame, "arm_2_base_link");
-        assert_eq!(p, Ros2SourceConfig {
-            joint_states: vec!["/a".into(), "/b".into()],
-            joint_prefix: vec![String::new(), String::new()],
-            ..Default::default()
-        }.two_arms().unwrap());
+        assert_eq!(
+            p,
+            Ros2SourceConfig {
+                joint_states: vec!["/a".into(), "/b".into()],
+                joint_prefix: vec![String::new(), String::new()],
+                ..Default::default()
+            }
+            .two_arms()
+            .unwrap()
+        );
     }
 
     #[test]
@@ -717,24 +741,67 @@ base_rpy = [0.0, 0.0, -1.5]
                 (Some("ros2_source"), Some(key)),
                 "{e}"
             );
-            assert!(e.message.contains(home) && e.message.contains("one home"), "{e}");
+            assert!(
+                e.message.contains(home) && e.message.contains("one home"),
+                "{e}"
+            );
         }
         // Two arms on one topic with one prefix.
-        let e = plan(&THREE.replace("name = \"right\"", "name = \"right\"\nros2_prefix = \"arm_2_\"")).unwrap_err();
-        assert_eq!((e.key.as_deref(), e.line), (Some("ros2_prefix"), Some(14)), "{e}");
-        assert!(e.message.contains("arms 2 and 3 both read the joints arm_2_joint_1"), "{e}");
+        let e = plan(&THREE.replace(
+            "name = \"right\"",
+            "name = \"right\"\nros2_prefix = \"arm_2_\"",
+        ))
+        .unwrap_err();
+        assert_eq!(
+            (e.key.as_deref(), e.line),
+            (Some("ros2_prefix"), Some(14)),
+            "{e}"
+        );
+        assert!(
+            e.message
+                .contains("arms 2 and 3 both read the joints arm_2_joint_1"),
+            "{e}"
+        );
         // Two tf bases with one frame (and arm 1's frame is the reference).
-        let e = plan(&THREE.replace("name = \"left\"", "name = \"left\"\nros2_base_frame = \"arm_1_base_link\"")).unwrap_err();
+        let e = plan(&THREE.replace(
+            "name = \"left\"",
+            "name = \"left\"\nros2_base_frame = \"arm_1_base_link\"",
+        ))
+        .unwrap_err();
         assert_eq!(e.key.as_deref(), Some("ros2_base_frame"), "{e}");
-        assert!(e.message.contains("arms 1 and 2 both have the base frame"), "{e}");
-        let e = plan(&THREE.replace("name = \"left\"", "name = \"left\"\nros2_topic = \"joints\"")).unwrap_err();
+        assert!(
+            e.message.contains("arms 1 and 2 both have the base frame"),
+            "{e}"
+        );
+        let e = plan(&THREE.replace(
+            "name = \"left\"",
+            "name = \"left\"\nros2_topic = \"joints\"",
+        ))
+        .unwrap_err();
         assert_eq!(e.key.as_deref(), Some("ros2_topic"), "{e}");
         // The NDI tracker is not wired to [[arms]] on ros2: refused in words.
         let e = plan(&THREE.replace("base = \"tf\"", "base = \"ndi\"")).unwrap_err();
         assert_eq!(e.key.as_deref(), Some("base"), "{e}");
-        assert!(e.message.contains("\"ndi\" is not wired to the ros2 backend"), "{e}");
+        assert!(
+            e.message
+                .contains("\"ndi\" is not wired to the ros2 backend"),
+            "{e}"
+        );
         // A ros2 key on another backend.
-        let e = plan(&THREE.replace("backend = \"ros2\"", "backend = \"mock\"\nscenario = \"x.toml\"").replace("base = \"tf\"", "base = \"scenario\"\nros2_prefix = \"l_\"").replace("base = \"fixed\"", "base = \"scenario\"").replace("base_xyz = [1.2, 1.2, 0.0]\nbase_rpy = [0.0, 0.0, -1.5]\n", "")).unwrap_err();
+        let e = plan(
+            &THREE
+                .replace(
+                    "backend = \"ros2\"",
+                    "backend = \"mock\"\nscenario = \"x.toml\"",
+                )
+                .replace("base = \"tf\"", "base = \"scenario\"\nros2_prefix = \"l_\"")
+                .replace("base = \"fixed\"", "base = \"scenario\"")
+                .replace(
+                    "base_xyz = [1.2, 1.2, 0.0]\nbase_rpy = [0.0, 0.0, -1.5]\n",
+                    "",
+                ),
+        )
+        .unwrap_err();
         assert_eq!(e.key.as_deref(), Some("ros2_prefix"), "{e}");
         assert!(e.message.contains("is for backend = \"ros2\""), "{e}");
     }
