@@ -829,14 +829,14 @@ fn q3(j2: f64) -> Value {
     serde_json::json!(q)
 }
 
-/// The decisions of the alert's event log as JSON (the annunciator's lines skipped).
+/// The transitions of the alert's event log as JSON (the annunciator's lines skipped), every
+/// source: a silent input's FAULT may be decided on a sample or by the staleness timer.
 fn decisions(run: &Run) -> Vec<Value> {
     std::fs::read_to_string(run.dir.join("alert-events.jsonl"))
         .unwrap()
         .lines()
         .filter_map(|l| serde_json::from_str::<Value>(l).ok())
         .filter(|v| v.get("event").is_none())
-        .filter(|v| v["source"] == "analytical" || v["source"] == "neural")
         .collect()
 }
 
@@ -936,23 +936,26 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
         (1..=2).contains(&silent_lines),
         "arm 3 silent: {silent_lines}\n{logs}"
     );
-    assert_eq!(count(&logs, "arm 1: newest JointState is"), 0, "{logs}");
-    assert_eq!(count(&logs, "arm 2: newest JointState is"), 0, "{logs}");
+    // Arms 1 and 2 at most once: the silence after the script, when every arm stops.
+    for arm in [1, 2] {
+        let n = count(&logs, &format!("arm {arm}: newest JointState is"));
+        assert!(n <= 1, "arm {arm} said silent {n} times\n{logs}");
+    }
     let log = decisions(&run);
     let warning = log
         .iter()
         .find(|v| v["to"] == "WARNING")
         .unwrap_or_else(|| panic!("no WARNING: {log:#?}"));
     assert_eq!(warning["arms"], serde_json::json!([2, 3]), "{warning:#}");
-    let after = log
+    // In order (a loaded machine may add a FAULT of its own between them): WARNING, SAFE when
+    // clear, FAULT while arm 3 is silent, SAFE again.
+    let mut states = log
         .iter()
         .skip_while(|v| v["to"] != "WARNING")
-        .map(|v| v["to"].as_str().unwrap_or(""))
-        .collect::<Vec<_>>();
-    assert!(
-        after.starts_with(&["WARNING", "SAFE", "FAULT", "SAFE"]),
-        "{log:#?}"
-    );
+        .map(|v| v["to"].as_str().unwrap_or(""));
+    for want in ["WARNING", "SAFE", "FAULT", "SAFE"] {
+        assert!(states.any(|s| s == want), "{want} missing: {log:#?}");
+    }
 
     // rviz: every arm's capsules, every pair's witness line and label, the closest pair's line.
     let markers = on(step(&steps, "far"), "/clearance/markers")

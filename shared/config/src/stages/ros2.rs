@@ -442,16 +442,18 @@ pub fn ros2_arms(doc: &Document, arms: &Arms) -> Result<Vec<Ros2Arm>, ConfigErro
                     ),
                 ))
             }
-            (_, b) => return Err(at(
-                i,
-                Invalid::new(
-                    "base",
-                    format!(
+            (_, b) => {
+                return Err(at(
+                    i,
+                    Invalid::new(
+                        "base",
+                        format!(
                         "{who}: base = {:?} is not a base source of the ros2 backend (tf, fixed)",
                         b.map_or("none", |b| b.name())
                     ),
-                ),
-            )),
+                    ),
+                ))
+            }
         };
         if let Some(j) = out
             .iter()
