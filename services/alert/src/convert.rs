@@ -1,8 +1,8 @@
 //! Between the pipeline's payloads (clearance-messages) and the policy's inputs and decisions.
 
 use clearance_alert::{
-    AlertState, AnalyticalInput, Decision, HealthInput, NeuralInput, PairInput, RateInput, Reasons,
-    MAX_PAIRS,
+    AlertState, AnalyticalInput, Decision, HealthInput, NeuralInput, NeuralPairs, PairInput,
+    RateInput, Reasons, MAX_PAIRS,
 };
 use clearance_messages::alert::{estimates, reason};
 use clearance_messages::health::fault;
@@ -24,21 +24,23 @@ pub fn analytical(c: &Clearance) -> AnalyticalInput {
 }
 
 /// Every pair of arms a Clearance carries (none on an invalid one: the policy then judges its
-/// one top-level pair), for [`clearance_alert::Policy::set_pairs`]; the count of them.
+/// one top-level pair), for [`clearance_alert::Policy::set_pairs`]; the count of them. A
+/// pair's rates only with the sample's (RATES_VALID), its mesh clearance only with the
+/// sample's (MESH_VALID); NaN otherwise.
 pub fn pairs(c: &Clearance) -> ([PairInput; MAX_PAIRS], usize) {
-    let mut out = [PairInput {
-        arms: [0; 2],
-        axis_m: f64::NAN,
-        surface_m: f64::NAN,
-        links: [0; 2],
-    }; MAX_PAIRS];
+    let mut out = [PairInput::NONE; MAX_PAIRS];
     let n = c.pairs().len().min(MAX_PAIRS);
+    let rates = c.rates().is_some();
+    let mesh = c.mesh().is_some();
     for (o, p) in out.iter_mut().zip(c.pairs()) {
         *o = PairInput {
             arms: p.axis.arms,
             axis_m: p.axis.distance_m,
             surface_m: p.surface.distance_m,
             links: p.axis.link,
+            axis_rate_m_s: if rates { p.axis_rate_m_s } else { f64::NAN },
+            surface_rate_m_s: if rates { p.surface_rate_m_s } else { f64::NAN },
+            mesh_m: if mesh { p.mesh.distance_m } else { f64::NAN },
         };
     }
     (out, n)
@@ -57,13 +59,26 @@ pub fn rate(c: &Clearance) -> Option<RateInput> {
     })
 }
 
+/// A NeuralClearance with its per-pair estimates (three and four arms: `pair_count` > 1), each
+/// pair's extrapolation only with EXTRAPOLATED_VALID (NaN otherwise).
 pub fn neural(n: &NeuralClearance) -> NeuralInput {
+    let count = usize::from(n.pair_count).min(MAX_PAIRS);
+    let mut pairs = NeuralPairs::NONE;
+    if count > 1 {
+        let extrapolated = n.extrapolated().is_some();
+        pairs.count = count;
+        pairs.distance_m[..count].copy_from_slice(&n.pair_predicted_m[..count]);
+        if extrapolated {
+            pairs.extrapolated_m[..count].copy_from_slice(&n.pair_extrapolated_m[..count]);
+        }
+    }
     NeuralInput {
         seq: n.seq,
         t_acquired_ns: n.t_acquired_ns,
         distance_m: n.predicted_m,
         valid: n.is_valid(),
         extrapolated: n.extrapolated(),
+        pairs,
     }
 }
 
@@ -317,6 +332,59 @@ mod tests {
         let mut c = clearance(0.3);
         c.axis_rate_m_s = f64::NAN;
         assert_eq!(rate(&c), None);
+    }
+
+    /// Three arms: every pair with its rates (only with RATES_VALID) and mesh clearance (only
+    /// with MESH_VALID); the neural estimate with every pair's (two arms: none, the minimum).
+    #[test]
+    fn the_pairs_travel_with_their_rates_mesh_and_neural_estimates() {
+        use clearance_messages::clearance::{MESH_VALID, RATES_VALID};
+        let mut c = clearance(0.3);
+        c.pair_count = 3;
+        for p in 0..3 {
+            let d = 0.3 + 0.1 * p as f64;
+            let (i, j) = clearance_messages::PAIRS[p];
+            c.pairs[p].axis = ClosestPair {
+                distance_m: d,
+                arms: [i as u8 + 1, j as u8 + 1],
+                link: [5, 6],
+                ..c.axis
+            };
+            c.pairs[p].surface.distance_m = d - 0.15;
+            c.pairs[p].axis_rate_m_s = -(p as f64);
+            c.pairs[p].surface_rate_m_s = -2.0 * p as f64;
+            c.pairs[p].mesh.distance_m = d - 0.2;
+        }
+        c.mesh = c.pairs[0].mesh;
+        c.flags = VALID | RATES_VALID | MESH_VALID;
+        let (got, n) = pairs(&c);
+        assert_eq!(n, 3);
+        assert_eq!(got[2].arms, [2, 3]);
+        assert_eq!(
+            (got[2].axis_rate_m_s, got[2].surface_rate_m_s),
+            (-2.0, -4.0)
+        );
+        assert!((got[1].mesh_m - 0.2).abs() < 1e-12);
+        c.flags = VALID;
+        let (got, _) = pairs(&c);
+        assert!(got[2].axis_rate_m_s.is_nan() && got[1].mesh_m.is_nan());
+
+        let mut nn = NeuralClearance::invalid(9, 77, Stamps::default(), 0);
+        nn.flags = VALID;
+        nn.predicted_m = 0.3;
+        nn.pair_count = 1;
+        nn.pair_predicted_m[0] = 0.3;
+        assert_eq!(neural(&nn).pairs.count, 0, "two arms: the minimum alone");
+        nn.pair_count = 3;
+        nn.pair_predicted_m[..3].copy_from_slice(&[0.3, 0.4, 0.5]);
+        nn.pair_extrapolated_m[..3].copy_from_slice(&[0.2, 0.3, 0.4]);
+        let n = neural(&nn);
+        assert_eq!(n.pairs.count, 3);
+        assert_eq!(n.pairs.distance_m[..3], [0.3, 0.4, 0.5]);
+        assert!(n.pairs.extrapolated_m[0].is_nan(), "no EXTRAPOLATED_VALID");
+        nn.flags |= clearance_messages::neural::EXTRAPOLATED_VALID;
+        nn.extrapolated_m = 0.2;
+        assert_eq!(neural(&nn).pairs.extrapolated_m[..3], [0.2, 0.3, 0.4]);
     }
 
     #[test]

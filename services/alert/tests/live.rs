@@ -283,6 +283,7 @@ impl Peer {
                     distance_m: nn,
                     valid: true,
                     extrapolated: None,
+                    pairs: clearance_alert::NeuralPairs::NONE,
                 }),
                 t_ns: c.t_acquired_ns,
                 rate: None,

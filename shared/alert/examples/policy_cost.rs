@@ -36,6 +36,7 @@ fn main() {
                 distance_m: axis + 0.01,
                 valid: true,
                 extrapolated: None,
+                pairs: clearance_alert::NeuralPairs::NONE,
             };
             if neural_first {
                 policy.on_neural(nn, seq * ms + 100_000);

@@ -26,7 +26,7 @@ pub use event_log::{EventLog, EventLogError, LoggedTransition};
 pub use offline::{final_states, replay, OfflineSample};
 pub use policy::{
     bad_arms_words, pair_words, AnalyticalInput, Counters, Decision, DecisionSource, HealthInput,
-    NeuralInput, PairInput, Policy, Prediction, RateInput, Transition, MAX_PAIRS,
+    NeuralInput, NeuralPairs, PairInput, Policy, Prediction, RateInput, Transition, MAX_PAIRS,
 };
 pub use priority::AlarmPriority;
 pub use reasons::{AlertState, Reasons};

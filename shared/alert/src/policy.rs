@@ -29,6 +29,12 @@
 //!   (`mesh_below`, hysteresis to its clearing level, same hold): one more reason, it raises the
 //!   state and never lowers it. A sample without one leaves the mesh rule silent (the distance
 //!   stage computes it exactly when `[distance] mesh = true`, and then on every valid sample).
+//! - Three and four arms ([`Policy::set_pairs`], docs/alert.md): every distance rule is judged
+//!   per pair of arms with its own latch (axis, surface, mesh, the analytical prediction from the
+//!   pair's own distance and rate, and with per-pair neural estimates ([`NeuralPairs`]) the
+//!   neural distance, the network's prediction and the disagreement of each pair's two
+//!   estimates); the decision names the closest pair whose latches warn. One pair (two arms)
+//!   is exactly the rules above.
 
 use crate::config::AlertConfig;
 use crate::reasons::{AlertState, Reasons};
@@ -62,14 +68,24 @@ pub struct PairInput {
     pub surface_m: f64,
     /// The pair's closest links (1-based, 8 = tool), `arms[0]`'s first.
     pub links: [u8; 2],
+    /// The rates of the pair's axis and surface distances (m/s, negative = closing; NaN when
+    /// the sample has none): the pair's own prediction.
+    pub axis_rate_m_s: f64,
+    pub surface_rate_m_s: f64,
+    /// The pair's mesh surface clearance (m; NaN when it has none: a sample with a mesh
+    /// clearance then judges the pair at the sample's minimum, never above it).
+    pub mesh_m: f64,
 }
 
 impl PairInput {
-    const NONE: PairInput = PairInput {
+    pub const NONE: PairInput = PairInput {
         arms: [0; 2],
         axis_m: f64::NAN,
         surface_m: f64::NAN,
         links: [0; 2],
+        axis_rate_m_s: f64::NAN,
+        surface_rate_m_s: f64::NAN,
+        mesh_m: f64::NAN,
     };
 }
 
@@ -149,6 +165,39 @@ pub struct NeuralInput {
     /// The network's estimate at the extrapolated configuration `q + q_dot x horizon` (m): its
     /// own prediction, for the policy's `horizon_ms` (infer reads it from `[alert]` too).
     pub extrapolated: Option<f64>,
+    /// Every pair's estimate (three and four arms); [`NeuralPairs::NONE`] for two arms, whose
+    /// one pair is `distance_m` itself.
+    pub pairs: NeuralPairs,
+}
+
+/// The neural estimate of every pair of arms of one sample (the infer stage's per-pair batch),
+/// in the order of the analytical pairs ([`Policy::set_pairs`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NeuralPairs {
+    /// Pairs carried; 0 or 1: the estimate is judged by its minimum alone (two arms).
+    pub count: usize,
+    /// Each pair's estimated axis distance (m).
+    pub distance_m: [f64; MAX_PAIRS],
+    /// Each pair's estimate at the extrapolated configuration (m; NaN: none).
+    pub extrapolated_m: [f64; MAX_PAIRS],
+}
+
+impl NeuralPairs {
+    pub const NONE: NeuralPairs = NeuralPairs {
+        count: 0,
+        distance_m: [f64::NAN; MAX_PAIRS],
+        extrapolated_m: [f64::NAN; MAX_PAIRS],
+    };
+
+    /// Every pair carried is a distance (finite, not negative): a pair without one makes the
+    /// whole estimate unusable (missing), never a pair silently left out.
+    fn usable(&self) -> bool {
+        self.count <= 1
+            || (self.count <= MAX_PAIRS
+                && self.distance_m[..self.count]
+                    .iter()
+                    .all(|d| d.is_finite() && *d >= 0.0))
+    }
 }
 
 /// What Health says about the pipeline.
@@ -286,7 +335,9 @@ struct Core {
     cause: Reasons,
     /// Hysteresis latches: AXIS_BELOW, SURFACE_BELOW, NEURAL_BELOW, MESH_BELOW, PREDICTED_BELOW.
     below: Reasons,
-    /// Per pair of arms, its own AXIS_BELOW and SURFACE_BELOW latches (`below` holds their OR).
+    /// Per pair of arms, its own latches (AXIS_BELOW, SURFACE_BELOW, MESH_BELOW,
+    /// PREDICTED_BELOW, and with per-pair neural estimates NEURAL_BELOW and the neural
+    /// prediction's): `below` holds their OR.
     pair_below: [Reasons; MAX_PAIRS],
     /// Consecutive samples without a warning reason.
     clean_warning: u32,
@@ -301,9 +352,18 @@ enum NeuralStatus {
     /// Still awaited: no neural information for this decision.
     Pending,
     /// The neural distance and, when usable, the network's own prediction over the horizon.
-    Fused(f64, Option<f64>),
+    Fused(Fused),
     /// The pipeline runs without the neural path.
     Disabled,
+}
+
+/// A fused neural estimate: its minimum, the network's own prediction over the horizon (when
+/// usable), and every pair's (their extrapolations NaN where not usable).
+#[derive(Clone, Copy, Debug)]
+struct Fused {
+    distance: f64,
+    extrapolated: Option<f64>,
+    pairs: NeuralPairs,
 }
 
 /// A provisional decision waiting for its neural estimate.
@@ -321,6 +381,8 @@ struct Analytical {
     input: AnalyticalInput,
     external: Reasons,
     prediction: Option<Prediction>,
+    /// Every pair's own prediction (one pair: `prediction` itself).
+    pair_predictions: [Option<Prediction>; MAX_PAIRS],
     mesh: Option<f64>,
     pairs: [PairInput; MAX_PAIRS],
     pair_count: usize,
@@ -333,6 +395,16 @@ const EARLY_NEURAL_CAP: usize = 64;
 /// The hysteresis latch of the network's own prediction in `Core::below`: a bit of no reason,
 /// never shown (the reason it raises is PREDICTED_BELOW).
 const NEURAL_PREDICTED_LATCH: Reasons = Reasons(1 << 31);
+
+/// A pair's latches that make it a warning pair (the one a decision names).
+const PAIR_WARNING: Reasons = Reasons(
+    Reasons::AXIS_BELOW.0
+        | Reasons::SURFACE_BELOW.0
+        | Reasons::MESH_BELOW.0
+        | Reasons::PREDICTED_BELOW.0
+        | Reasons::NEURAL_BELOW.0
+        | NEURAL_PREDICTED_LATCH.0,
+);
 
 pub struct Policy {
     config: AlertConfig,
@@ -495,9 +567,42 @@ impl Policy {
         }
         self.counters.analytical += 1;
         let mut external = self.sample_faults(&input, t_ns);
+        let (pairs, pair_count, bad_arms) = match self.next_pairs.take() {
+            Some((p, n, bad)) if n > 0 => (p, n, bad),
+            other => {
+                let mut p = [PairInput::NONE; MAX_PAIRS];
+                p[0] = PairInput {
+                    arms: [1, 2],
+                    axis_m: input.axis_m,
+                    surface_m: input.surface_m,
+                    links: [input.link_r1, input.link_r2],
+                    axis_rate_m_s: rate.map_or(f64::NAN, |r| r.axis_m_s),
+                    surface_rate_m_s: rate.map_or(f64::NAN, |r| r.surface_m_s),
+                    mesh_m: mesh.unwrap_or(f64::NAN),
+                };
+                (p, 1, other.map_or(0, |o| o.2))
+            }
+        };
         let prediction = self.predict(&input, rate);
+        // Every pair predicted from its own distances and rates (one pair: the sample's own).
+        // A pair that cannot be predicted makes the sample's prediction missing (a notice, or a
+        // FAULT where required); the pairs that can still judge.
+        let mut pair_predictions = [None; MAX_PAIRS];
+        let mut prediction_missing = prediction.is_none();
+        if pair_count == 1 {
+            pair_predictions[0] = prediction;
+        } else {
+            for (out, pi) in pair_predictions.iter_mut().zip(&pairs[..pair_count]) {
+                *out = self.predict_distances(
+                    input.valid,
+                    (pi.axis_m, pi.surface_m),
+                    (pi.axis_rate_m_s, pi.surface_rate_m_s),
+                );
+                prediction_missing |= out.is_none();
+            }
+        }
         let predicting = self.config.horizon_ms > 0;
-        if predicting && prediction.is_none() && !external.intersects(Reasons::INVALID_DATA) {
+        if predicting && prediction_missing && !external.intersects(Reasons::INVALID_DATA) {
             external |= if self.config.prediction_required {
                 Reasons::PREDICTION_MISSING
             } else {
@@ -518,29 +623,17 @@ impl Policy {
             }
             self.early_neural.pop_front();
             if n.seq == input.seq {
-                neural = NeuralStatus::Fused(n.distance_m, self.neural_prediction(&n));
+                neural = NeuralStatus::Fused(self.fused(&n));
                 self.last_neural = Some((n.distance_m, n.t_acquired_ns));
             }
         }
 
         let before = self.core;
-        let (pairs, pair_count, bad_arms) = match self.next_pairs.take() {
-            Some((p, n, bad)) if n > 0 => (p, n, bad),
-            other => {
-                let mut p = [PairInput::NONE; MAX_PAIRS];
-                p[0] = PairInput {
-                    arms: [1, 2],
-                    axis_m: input.axis_m,
-                    surface_m: input.surface_m,
-                    links: [input.link_r1, input.link_r2],
-                };
-                (p, 1, other.map_or(0, |o| o.2))
-            }
-        };
         let sample = Analytical {
             input,
             external,
             prediction,
+            pair_predictions,
             mesh,
             pairs,
             pair_count,
@@ -554,9 +647,9 @@ impl Policy {
                 decision,
             });
         } else {
-            if let NeuralStatus::Fused(_, ext) = neural {
+            if let NeuralStatus::Fused(f) = neural {
                 self.counters.neural_fused += 1;
-                self.counters.neural_predictions += u64::from(ext.is_some());
+                self.counters.neural_predictions += u64::from(f.extrapolated.is_some());
             }
             self.record_final(&decision);
         }
@@ -575,6 +668,7 @@ impl Policy {
             && input.t_acquired_ns != 0
             && input.distance_m.is_finite()
             && input.distance_m >= 0.0
+            && input.pairs.usable()
             && age_ns <= self.config.neural_budget_us * 1_000;
         let late = age_ns > self.config.neural_budget_us * 1_000;
 
@@ -590,10 +684,10 @@ impl Policy {
                 }
                 // Decide the sample again from the state before it, now with both estimates.
                 self.core = p.before;
-                let ext = self.neural_prediction(&input);
+                let f = self.fused(&input);
                 let mut fused = self.decide(
                     &p.sample,
-                    NeuralStatus::Fused(input.distance_m, ext),
+                    NeuralStatus::Fused(f),
                     t_ns,
                     DecisionSource::Neural,
                 );
@@ -604,7 +698,7 @@ impl Policy {
                     self.core.state = p.decision.state;
                 }
                 self.counters.neural_fused += 1;
-                self.counters.neural_predictions += u64::from(ext.is_some());
+                self.counters.neural_predictions += u64::from(f.extrapolated.is_some());
                 self.last_neural = Some((input.distance_m, input.t_acquired_ns));
                 self.record_final(&fused);
                 let raised = fused.state != p.decision.state;
@@ -678,39 +772,66 @@ impl Policy {
         self.external_step(Reasons::NONE, t_ns, DecisionSource::Deadline)
     }
 
-    /// The network's own prediction carried by a neural estimate, when the prediction is on and
-    /// it is a distance (finite, not negative).
-    fn neural_prediction(&self, n: &NeuralInput) -> Option<f64> {
-        let e = n.extrapolated?;
+    /// A network's prediction, when the prediction is on and it is a distance (finite, not
+    /// negative).
+    fn neural_ahead(&self, e: f64) -> Option<f64> {
         (self.config.horizon_ms > 0 && e.is_finite() && e >= 0.0).then_some(e)
+    }
+
+    /// A usable neural estimate as fused: its own predictions kept only where usable.
+    fn fused(&self, n: &NeuralInput) -> Fused {
+        let mut pairs = n.pairs;
+        for e in &mut pairs.extrapolated_m {
+            *e = self.neural_ahead(*e).unwrap_or(f64::NAN);
+        }
+        Fused {
+            distance: n.distance_m,
+            extrapolated: n.extrapolated.and_then(|e| self.neural_ahead(e)),
+            pairs,
+        }
     }
 
     /// The prediction of a sample: none when the prediction is off, the sample's distances are
     /// not usable, or its rates are missing or not finite.
     fn predict(&self, a: &AnalyticalInput, rate: Option<RateInput>) -> Option<Prediction> {
-        let cfg = &self.config;
         let rate = rate?;
+        self.predict_distances(
+            a.valid,
+            (a.axis_m, a.surface_m),
+            (rate.axis_m_s, rate.surface_m_s),
+        )
+    }
+
+    /// The prediction of one pair's (or the minimum's) axis and surface distances from their
+    /// rates: none when the prediction is off or any of them is not usable.
+    fn predict_distances(
+        &self,
+        valid: bool,
+        (axis_m, surface_m): (f64, f64),
+        (axis_m_s, surface_m_s): (f64, f64),
+    ) -> Option<Prediction> {
+        let cfg = &self.config;
         let usable = cfg.horizon_ms > 0
-            && a.valid
-            && a.axis_m.is_finite()
-            && a.surface_m.is_finite()
-            && rate.axis_m_s.is_finite()
-            && rate.surface_m_s.is_finite();
+            && valid
+            && axis_m.is_finite()
+            && surface_m.is_finite()
+            && axis_m_s.is_finite()
+            && surface_m_s.is_finite();
         if !usable {
             return None;
         }
         let horizon_s = cfg.horizon_ms as f64 / 1000.0;
-        let time_to_threshold_s = if a.axis_m <= cfg.warn_axis_m {
+        let time_to_threshold_s = if axis_m <= cfg.warn_axis_m {
             0.0
-        } else if rate.axis_m_s < 0.0 {
-            (a.axis_m - cfg.warn_axis_m) / -rate.axis_m_s
+        } else if axis_m_s < 0.0 {
+            (axis_m - cfg.warn_axis_m) / -axis_m_s
         } else {
             f64::INFINITY
         };
         Some(Prediction {
-            axis_rate_m_s: rate.axis_m_s,
-            predicted_axis_m: (a.axis_m + rate.axis_m_s * horizon_s).max(0.0),
-            predicted_surface_m: a.surface_m + rate.surface_m_s * horizon_s,
+            axis_rate_m_s: axis_m_s,
+            predicted_axis_m: (axis_m + axis_m_s * horizon_s).max(0.0),
+            predicted_surface_m: surface_m + surface_m_s * horizon_s,
             time_to_threshold_s,
         })
     }
@@ -772,6 +893,7 @@ impl Policy {
             input: ref a,
             external,
             prediction,
+            ref pair_predictions,
             mesh,
             ref pairs,
             pair_count,
@@ -787,13 +909,11 @@ impl Policy {
         let closest = (0..pair_count)
             .min_by(|&x, &y| pairs[x].axis_m.total_cmp(&pairs[y].axis_m))
             .unwrap_or(0);
-        let mut about = closest;
         if analytical_ok {
             // Every pair with its own hysteresis: a pair leaving its warning never hides
             // another entering one, and each clears at its own clearing level.
             let (mut axis_any, mut axis_warn) = (false, false);
             let (mut surface_any, mut surface_warn) = (false, false);
-            let mut warned: Option<usize> = None;
             for (p, pi) in pairs[..pair_count].iter().enumerate() {
                 let latch = &mut core.pair_below[p];
                 let axis = pi.axis_m < cfg.warn_axis_m
@@ -801,19 +921,14 @@ impl Policy {
                 latch.set(Reasons::AXIS_BELOW, axis);
                 axis_any |= axis;
                 axis_warn |= pi.axis_m < cfg.warn_axis_m;
-                let mut surface = false;
                 if let (Some(warn), Some(clear)) = (cfg.warn_surface_m, self.surface_clear_m) {
-                    surface = pi.surface_m < warn
+                    let surface = pi.surface_m < warn
                         || (latch.contains(Reasons::SURFACE_BELOW) && pi.surface_m < clear);
                     latch.set(Reasons::SURFACE_BELOW, surface);
                     surface_any |= surface;
                     surface_warn |= pi.surface_m < warn;
                 }
-                if (axis || surface) && warned.is_none_or(|w| pi.axis_m < pairs[w].axis_m) {
-                    warned = Some(p);
-                }
             }
-            about = warned.unwrap_or(closest);
             core.below.set(Reasons::AXIS_BELOW, axis_any);
             clearing.set(Reasons::AXIS_BELOW, axis_any && !axis_warn);
             if cfg.warn_surface_m.is_some() && self.surface_clear_m.is_some() {
@@ -822,46 +937,65 @@ impl Policy {
             }
             active |= core.below & (Reasons::AXIS_BELOW | Reasons::SURFACE_BELOW);
         }
-        let pair = pairs[about];
-        // The mesh rule judges the samples that carry a finite mesh clearance; a non-finite
-        // one never reaches here (the distance stage flags the sample COMPUTE_FAILED).
+
+        // The mesh rule judges the samples that carry a finite mesh clearance (a non-finite
+        // one never reaches here: the distance stage flags the sample COMPUTE_FAILED), every
+        // pair at its own mesh clearance with its own latch; a pair without one at the
+        // sample's minimum.
         let mesh = mesh.filter(|m| m.is_finite());
-        let mesh_below = match (self.mesh_levels, mesh) {
-            (Some((warn, clear)), Some(m)) if analytical_ok => {
-                m < warn || (core.below.contains(Reasons::MESH_BELOW) && m < clear)
-            }
-            _ => false,
-        };
-        core.below.set(Reasons::MESH_BELOW, mesh_below);
-        active.set(Reasons::MESH_BELOW, mesh_below);
-        let mesh_warn = self.mesh_levels.map(|(warn, _)| warn);
-        clearing.set(
-            Reasons::MESH_BELOW,
-            mesh_below && mesh.zip(mesh_warn).is_some_and(|(m, warn)| m >= warn),
-        );
+        let (mut mesh_any, mut mesh_warn_any) = (false, false);
+        for (p, pi) in pairs[..pair_count].iter().enumerate() {
+            let latch = &mut core.pair_below[p];
+            let m = match mesh {
+                Some(_) if pair_count > 1 && pi.mesh_m.is_finite() => Some(pi.mesh_m),
+                other => other,
+            };
+            let (below, warn_now) = match (self.mesh_levels, m) {
+                (Some((warn, clear)), Some(m)) if analytical_ok => (
+                    m < warn || (latch.contains(Reasons::MESH_BELOW) && m < clear),
+                    m < warn,
+                ),
+                _ => (false, false),
+            };
+            latch.set(Reasons::MESH_BELOW, below);
+            mesh_any |= below;
+            mesh_warn_any |= warn_now;
+        }
+        core.below.set(Reasons::MESH_BELOW, mesh_any);
+        active.set(Reasons::MESH_BELOW, mesh_any);
+        clearing.set(Reasons::MESH_BELOW, mesh_any && !mesh_warn_any);
 
         // The predicted distances against the same thresholds and hysteresis: one more warning
-        // reason, so the prediction can raise the state and never lower it.
-        // (below, below the warning level itself rather than only within the hysteresis)
-        let (predicted, predicted_below_warn) = match prediction {
-            Some(p) if analytical_ok => {
-                let held = core.below.contains(Reasons::PREDICTED_BELOW);
-                let axis_warn = p.predicted_axis_m < cfg.warn_axis_m;
-                let axis = axis_warn || (held && p.predicted_axis_m < cfg.clear_axis_m);
-                let (surface_warn, surface) = match (cfg.warn_surface_m, self.surface_clear_m) {
-                    (Some(warn), Some(clear)) => {
-                        let w = p.predicted_surface_m < warn;
-                        (w, w || (held && p.predicted_surface_m < clear))
-                    }
-                    _ => (false, false),
-                };
-                (axis || surface, axis_warn || surface_warn)
-            }
-            _ => (false, false),
-        };
+        // reason, so the prediction can raise the state and never lower it. Every pair from
+        // its own distances and rates, with its own latch: a pair that is not the closest but
+        // closes fast warns too.
+        // (warn: below the warning level itself rather than only within the hysteresis)
+        let (mut predicted, mut predicted_warn) = (false, false);
+        for (p, pp) in pair_predictions[..pair_count].iter().enumerate() {
+            let latch = &mut core.pair_below[p];
+            let (below, warn_now) = match pp {
+                Some(pp) if analytical_ok => {
+                    let held = latch.contains(Reasons::PREDICTED_BELOW);
+                    let axis_warn = pp.predicted_axis_m < cfg.warn_axis_m;
+                    let axis = axis_warn || (held && pp.predicted_axis_m < cfg.clear_axis_m);
+                    let (surface_warn, surface) = match (cfg.warn_surface_m, self.surface_clear_m) {
+                        (Some(warn), Some(clear)) => {
+                            let w = pp.predicted_surface_m < warn;
+                            (w, w || (held && pp.predicted_surface_m < clear))
+                        }
+                        _ => (false, false),
+                    };
+                    (axis || surface, axis_warn || surface_warn)
+                }
+                _ => (false, false),
+            };
+            latch.set(Reasons::PREDICTED_BELOW, below);
+            predicted |= below;
+            predicted_warn |= warn_now;
+        }
         core.below.set(Reasons::PREDICTED_BELOW, predicted);
         active.set(Reasons::PREDICTED_BELOW, predicted);
-        clearing.set(Reasons::PREDICTED_BELOW, predicted && !predicted_below_warn);
+        clearing.set(Reasons::PREDICTED_BELOW, predicted && !predicted_warn);
 
         // The runs as they stood before this sample count too, so that a fused estimate never
         // clears a reason the provisional decision had.
@@ -869,30 +1003,66 @@ impl Policy {
         let mut neural_m = None;
         let mut neural_predicted_m = None;
         match neural {
-            NeuralStatus::Fused(n, ext) => {
-                neural_m = Some(n);
-                // The network's own prediction: its own latch, the same thresholds and
-                // hysteresis as the analytical prediction, and the same reason.
-                let ahead = ext.is_some_and(|e| {
-                    e < cfg.warn_axis_m
-                        || (core.below.contains(NEURAL_PREDICTED_LATCH) && e < cfg.clear_axis_m)
-                });
-                core.below.set(NEURAL_PREDICTED_LATCH, ahead);
-                if ahead {
+            NeuralStatus::Fused(f) => {
+                neural_m = Some(f.distance);
+                neural_predicted_m = f.extrapolated;
+                // Per pair when the estimate carries every analytical pair (each pair's neural
+                // estimate against that pair's analytical distance, each with its own latches);
+                // else (two arms) the minimum against the minimum.
+                let per_pair = f.pairs.count > 1 && f.pairs.count == pair_count;
+                let judged = if per_pair { pair_count } else { 1 };
+                let (mut ahead_any, mut ahead_warn) = (false, false);
+                let (mut below_any, mut below_warn) = (false, false);
+                let mut disagree = false;
+                for p in 0..judged {
+                    let (n, ext, axis, latch) = if per_pair {
+                        let e = f.pairs.extrapolated_m[p];
+                        (
+                            f.pairs.distance_m[p],
+                            e.is_finite().then_some(e),
+                            pairs[p].axis_m,
+                            &mut core.pair_below[p],
+                        )
+                    } else {
+                        (f.distance, f.extrapolated, a.axis_m, &mut core.below)
+                    };
+                    // The network's own prediction: its own latch, the same thresholds and
+                    // hysteresis as the analytical prediction, and the same reason.
+                    let ahead = ext.is_some_and(|e| {
+                        e < cfg.warn_axis_m
+                            || (latch.contains(NEURAL_PREDICTED_LATCH) && e < cfg.clear_axis_m)
+                    });
+                    latch.set(NEURAL_PREDICTED_LATCH, ahead);
+                    ahead_any |= ahead;
+                    ahead_warn |= ext.is_some_and(|e| e < cfg.warn_axis_m);
+                    let below = n < cfg.warn_axis_m
+                        || (latch.contains(Reasons::NEURAL_BELOW) && n < cfg.clear_axis_m);
+                    latch.set(Reasons::NEURAL_BELOW, below);
+                    below_any |= below;
+                    below_warn |= n < cfg.warn_axis_m;
+                    disagree |= (axis - n).abs() > cfg.disagreement_m;
+                }
+                if per_pair {
+                    core.below.set(NEURAL_PREDICTED_LATCH, ahead_any);
+                    core.below.set(Reasons::NEURAL_BELOW, below_any);
+                } else {
+                    // Judged on the minimum: no pair holds a neural latch of its own.
+                    for latch in &mut core.pair_below[..pair_count] {
+                        latch.set(NEURAL_PREDICTED_LATCH, false);
+                        latch.set(Reasons::NEURAL_BELOW, false);
+                    }
+                }
+                if ahead_any {
                     active |= Reasons::PREDICTED_BELOW;
-                    if ext.is_some_and(|e| e < cfg.warn_axis_m) {
+                    if ahead_warn {
                         clearing.set(Reasons::PREDICTED_BELOW, false);
                     } else if !predicted {
                         clearing |= Reasons::PREDICTED_BELOW;
                     }
                 }
-                neural_predicted_m = ext;
-                let below = n < cfg.warn_axis_m
-                    || (core.below.contains(Reasons::NEURAL_BELOW) && n < cfg.clear_axis_m);
-                core.below.set(Reasons::NEURAL_BELOW, below);
-                active.set(Reasons::NEURAL_BELOW, below);
-                clearing.set(Reasons::NEURAL_BELOW, below && n >= cfg.warn_axis_m);
-                if analytical_ok && (a.axis_m - n).abs() > cfg.disagreement_m {
+                active.set(Reasons::NEURAL_BELOW, below_any);
+                clearing.set(Reasons::NEURAL_BELOW, below_any && !below_warn);
+                if analytical_ok && disagree {
                     core.disagree_run = core.disagree_run.saturating_add(1);
                 } else if analytical_ok {
                     core.disagree_run = 0;
@@ -912,6 +1082,20 @@ impl Policy {
             );
         }
 
+        // Named: the closest of the pairs whose own latches warn (any rule), else the closest.
+        let mut about = closest;
+        if analytical_ok && pair_count > 1 {
+            let warned = (0..pair_count)
+                .filter(|&p| core.pair_below[p].intersects(PAIR_WARNING))
+                .min_by(|&x, &y| pairs[x].axis_m.total_cmp(&pairs[y].axis_m));
+            about = warned.unwrap_or(closest);
+        }
+        let pair = pairs[about];
+        let prediction = if pair_count > 1 {
+            pair_predictions[about]
+        } else {
+            prediction
+        };
         let state = step(core, cfg, active, true);
         let hold_left = hold_left(core, cfg, active);
         Decision {

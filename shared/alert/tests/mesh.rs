@@ -123,6 +123,7 @@ fn a_fused_neural_estimate_keeps_the_mesh_reason() {
         distance_m: 0.5,
         valid: true,
         extrapolated: None,
+        pairs: clearance_alert::NeuralPairs::NONE,
     };
     let mut p = Policy::new(cfg, 0);
     for seq in 1..=2 {

@@ -20,6 +20,7 @@ fn neural(seq: u64, d: f64, ext: Option<f64>) -> NeuralInput {
         distance_m: d,
         valid: true,
         extrapolated: ext,
+        pairs: clearance_alert::NeuralPairs::NONE,
     }
 }
 

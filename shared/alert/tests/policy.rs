@@ -16,6 +16,7 @@ fn neural(seq: u64, d: f64) -> NeuralInput {
         distance_m: d,
         valid: true,
         extrapolated: None,
+        pairs: clearance_alert::NeuralPairs::NONE,
     }
 }
 

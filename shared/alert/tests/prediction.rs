@@ -236,6 +236,7 @@ fn offline(samples: &[Sample]) -> Vec<OfflineSample> {
                     distance_m: d,
                     valid: true,
                     extrapolated: None,
+                    pairs: clearance_alert::NeuralPairs::NONE,
                 }),
                 t_ns: seq * MS + 100_000,
                 rate: if has_rate { rate(r) } else { None },

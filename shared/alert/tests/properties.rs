@@ -143,6 +143,7 @@ fn run(cfg: &AlertConfig, events: &[Event]) -> Vec<Step> {
                     distance_m: distance,
                     valid,
                     extrapolated: None,
+                    pairs: clearance_alert::NeuralPairs::NONE,
                 };
                 if before.provisional && before.seq == n.seq {
                     step.provisional_before = Some(before.state);
@@ -258,7 +259,7 @@ proptest! {
                         link_r1: 2,
                         link_r2: 2,
                     },
-                    neural: nn.map(|d| NeuralInput { seq, t_acquired_ns: seq * MS, distance_m: d, valid: true, extrapolated: None }),
+                    neural: nn.map(|d| NeuralInput { seq, t_acquired_ns: seq * MS, distance_m: d, valid: true, extrapolated: None, pairs: clearance_alert::NeuralPairs::NONE }),
                     t_ns: seq * MS + 100_000,
                     rate: None,
                     mesh: None,
