@@ -66,6 +66,15 @@ fn transitions(run: &Run) -> Vec<serde_json::Value> {
 
 /// Runs the mock `scenario` with `arms` to its end; its transitions.
 fn run_arms(scenario_file: &str, arms: &str) -> (Run, Vec<serde_json::Value>) {
+    run_arms_with(scenario_file, arms, |t| t)
+}
+
+/// [`run_arms`] with the pipeline file changed by `edit` first.
+fn run_arms_with(
+    scenario_file: &str,
+    arms: &str,
+    edit: impl FnOnce(String) -> String,
+) -> (Run, Vec<serde_json::Value>) {
     let mut run = Run::new("").unwrap();
     let text = Pipeline::new(
         &run,
@@ -74,7 +83,7 @@ fn run_arms(scenario_file: &str, arms: &str) -> (Run, Vec<serde_json::Value>) {
     .restart(NO_RESTART)
     .tables(arms)
     .render();
-    std::fs::write(&run.config, text).unwrap();
+    std::fs::write(&run.config, edit(text)).unwrap();
     run.start_supervisor().unwrap();
     let code = run.wait_supervisor(Duration::from_secs(60)).unwrap();
     assert_eq!(code, 0, "{}", run.logs());
@@ -151,6 +160,40 @@ fn four_arms_the_last_pair_approaching_is_named() {
 }
 
 #[test]
+fn three_arms_with_the_mesh_clearance_the_mesh_rule_names_its_pair() {
+    // The mesh clearance of every pair on; the axis threshold out of reach and no prediction,
+    // so that only the mesh rule can warn: arms 2 and 3 lean in until their links 7 touch.
+    let (run, t) = run_arms_with(&scenario("arms3_approach.toml"), THREE, |text| {
+        let on = text.replacen("radii = \"gen3\"\n", "radii = \"gen3\"\nmesh = true\n", 1);
+        let mesh_only = on.replacen(
+            "[alert]\n",
+            "[alert]\nwarn_axis_m = 0.01\nclear_axis_m = 0.02\nhorizon_ms = 0\n",
+            1,
+        );
+        assert!(mesh_only.contains("mesh = true") && mesh_only.contains("horizon_ms = 0"));
+        mesh_only
+    });
+    let s = on_samples(&t);
+    let states: Vec<&str> = s.iter().map(|v| to(v)).collect();
+    assert_eq!(
+        states,
+        ["SAFE", "WARNING", "SAFE"],
+        "{t:#?}\n{}",
+        run.logs()
+    );
+    let w = s[1];
+    assert_eq!(w["reasons"], serde_json::json!(["mesh_below"]), "{w:#}");
+    assert_eq!(w["arms"], serde_json::json!([2, 3]), "{w:#}");
+    assert!(w["mesh_m"].as_f64().unwrap() < 0.05, "{w:#}");
+    assert!(
+        w["pair"].as_str().unwrap().starts_with("arm 2 and arm 3"),
+        "{w:#}"
+    );
+    // The SAFE before it carried the mesh clearance of the closest pair too.
+    assert!(s[0]["mesh_m"].as_f64().is_some(), "{:#}", s[0]);
+}
+
+#[test]
 fn an_arm_going_invalid_is_a_fault_that_names_it() {
     // arms3_approach with arm 3's joint 3 (joint 17 of 21) NaN for 100 samples while clear.
     let file = scratch("fault").join("arms3_fault.toml");
@@ -203,6 +246,11 @@ fn check_refuses_what_three_or_four_arms_cannot_be() {
     let base = std::fs::read_to_string(config_dir().join("demo-3arms.toml")).unwrap();
     let (code, out) = check(&base);
     assert_eq!(code, 0, "{out}");
+    // The mesh clearance covers every pair of three or four arms.
+    let mesh = base.replacen("[distance]\n", "[distance]\nmesh = true\n", 1);
+    assert_ne!(mesh, base);
+    let (code, out) = check(&mesh);
+    assert_eq!(code, 0, "{out}");
     for (from, to, want) in [
         (
             "name = \"right\"",
@@ -212,7 +260,6 @@ fn check_refuses_what_three_or_four_arms_cannot_be() {
         ("base = \"scenario\"\n\n[[arms]]\nname = \"right\"", "\n[[arms]]\nname = \"right\"", "has no base source"),
         ("[[arms]]\nname = \"camera\"", "[[arms]]\nname = \"camera\"\nkortex = \"10.0.0.9\"\n\n[[arms]]\nname = \"x\"\nbase = \"scenario\"\nkortex = \"10.0.0.9\"", "is used by arms 1 and 2"),
         ("[[arms]]\nname = \"left\"", "[[arms]]\nname = \"e\"\nbase = \"scenario\"\n\n[[arms]]\nname = \"f\"\nbase = \"scenario\"\n\n[[arms]]\nname = \"left\"", "5 [[arms]] entries"),
-        ("[distance]\n", "[distance]\nmesh = true\n", "mesh clearance is two-arm"),
     ] {
         assert!(base.contains(from), "{from}");
         let (code, out) = check(&base.replacen(from, to, 1));

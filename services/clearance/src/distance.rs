@@ -4,7 +4,8 @@
 //! change of both distances; with `--geometry mesh` also the surface clearance of the convex
 //! hulls of the Gen3 link meshes. Three or four arms (r3_*, r4_* columns) give the minimum over
 //! every pair and every pair's axis distance instead, with every arm's `r{k}_dq*` also their
-//! rates (docs/cli.md).
+//! rates, with `--geometry mesh` the mesh minimum, its arms and bodies and every pair's mesh
+//! clearance (docs/cli.md).
 
 use crate::config::{Arms, ArmsColumns, ConfigColumns};
 use crate::engine_args::{log_report, IoArgs};
@@ -15,7 +16,7 @@ use clearance_kinematics::{
     distance_batch, distance_rate_batch, pair_index, ArmsScene, ConfigRow, DistanceRateRow,
     DistanceRow, MotionRow, Scene, JOINTS, PAIRS,
 };
-use clearance_mesh::{Bracelet, MeshClearance, MeshScene};
+use clearance_mesh::{ArmsMeshScene, Bracelet, MeshClearance, MeshScene};
 use std::time::Instant;
 
 pub const COLUMNS: [&str; 4] = [
@@ -136,6 +137,23 @@ pub fn arms_rate_columns(count: usize) -> Vec<String> {
     names
 }
 
+/// Appended last by `--geometry mesh` for three or four arms: the mesh minimum over every pair,
+/// its arms (1..N) and closest bodies (0 = base .. 7 = bracelet, 8 = tool), then every pair's
+/// mesh clearance.
+pub fn arms_mesh_columns(count: usize) -> Vec<String> {
+    let mut names: Vec<String> = [
+        "mesh_distance_m",
+        "mesh_closest_arm_a",
+        "mesh_closest_arm_b",
+        "mesh_link_a",
+        "mesh_link_b",
+    ]
+    .map(String::from)
+    .into();
+    names.extend(lex_pairs(count).map(|(i, j)| format!("mesh_distance_{}_{}_m", i + 1, j + 1)));
+    names
+}
+
 /// The pairs `i < j` of `count` arms (0-based) in reading order: 1-2, 1-3, .., 2-3, ..
 pub use clearance_dataset::lex_pairs;
 
@@ -148,19 +166,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let config_columns = match Arms::resolve(reader.header())? {
         Arms::Two(columns) => columns,
         Arms::Many(columns) => {
-            anyhow::ensure!(
-                args.geometry != Geometry::Mesh,
-                "{file}: --geometry mesh takes two-arm files; this one has {} arms",
-                columns.count()
-            );
             let mut names = arms_columns(columns.count());
             if columns.has_velocities() {
                 names.extend(arms_rate_columns(columns.count()));
+            }
+            // Every pair computed (no culling): the per-pair columns need each.
+            let mesh = (args.geometry == Geometry::Mesh).then(|| {
+                ArmsMeshScene::from_scene(
+                    &arms_scene,
+                    [args.bracelet.bracelet(); clearance_kinematics::MAX_ARMS],
+                )
+            });
+            if mesh.is_some() {
+                names.extend(arms_mesh_columns(columns.count()));
             }
             let distance = ArmsDistance {
                 columns,
                 scene: arms_scene,
                 limits: args.limits,
+                mesh,
             };
             let report = reader.transform(output, &names, &distance, &options)?;
             warn_about(&report.summary, &file);
@@ -315,6 +339,8 @@ struct ArmsDistance {
     columns: ArmsColumns,
     scene: ArmsScene,
     limits: LimitsMode,
+    /// `--geometry mesh`: every pair's mesh clearance.
+    mesh: Option<ArmsMeshScene>,
 }
 
 impl Processor for ArmsDistance {
@@ -332,6 +358,25 @@ impl Processor for ArmsDistance {
         for line in chunk.lines() {
             let config = self.columns.parse(&line)?;
             self.limits.check_config(&line, &config, limits)?;
+            let mesh = match &self.mesh {
+                Some(scene) => Some(
+                    scene
+                        .clearance(&config)
+                        .map_err(|e| line.row_error(format!("mesh clearance: {e}")))?,
+                ),
+                None => None,
+            };
+            // The mesh columns, last (after the rates, as for two arms).
+            let mesh_columns = |a: &mut clearance_csvio::Appender<'_>| {
+                if let Some(m) = &mesh {
+                    let (i, j, min) = m.min();
+                    a.f64(min.distance).int(i + 1).int(j + 1);
+                    a.int(min.body_a).int(min.body_b);
+                    for (i, j) in lex_pairs(n) {
+                        a.f64(m.pair(i, j).lower_bound());
+                    }
+                }
+            };
             if let Some(dq) = self.columns.parse_velocities(&line)? {
                 // With velocities every distance comes from the rate computation, as for two
                 // arms (the same distances to 1e-12).
@@ -349,6 +394,7 @@ impl Processor for ArmsDistance {
                     for (i, j) in lex_pairs(n) {
                         a.f64(r.pairs[pair_index(i, j)].axis_rate);
                     }
+                    mesh_columns(a);
                 });
                 continue;
             }
@@ -360,6 +406,7 @@ impl Processor for ArmsDistance {
                 for (i, j) in lex_pairs(n) {
                     a.f64(r.pairs[pair_index(i, j)].axis.distance);
                 }
+                mesh_columns(a);
             });
         }
         Ok(())

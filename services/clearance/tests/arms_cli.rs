@@ -607,3 +607,76 @@ fn joint_velocities_of_every_arm_give_every_pairs_rate_as_the_library() {
         }
     }
 }
+
+#[test]
+fn mesh_columns_of_three_and_four_arms_equal_the_library() {
+    use clearance_mesh::{ArmsMeshScene, Bracelet};
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = ArmsScene::default();
+    scene.tools[1] = Some(Tool { length: 0.25 });
+    let mesh = ArmsMeshScene::from_scene(&scene, [Bracelet::NoVision; 4]);
+    for count in [3, 4] {
+        // Fewer rows than the axis test: a mesh row costs every pair's GJK/EPA.
+        let rows = random_rows(count, 60, 40 + count as u64);
+        let text = csv(&header(count, false), &rows);
+        let input = dir.path().join("in.csv");
+        std::fs::write(&input, &text).unwrap();
+        let extra = [
+            "--geometry",
+            "mesh",
+            "--bracelet",
+            "no-vision",
+            "--tool2-length",
+            "0.25",
+        ];
+        let out = run_file(dir.path(), "distance", &input, &extra).unwrap();
+        let (h, got) = table(&text, &out);
+        let n_pairs = pairs(count).len();
+        // The axis columns first, unchanged; then the mesh minimum, its arms and bodies, and
+        // every pair's mesh clearance.
+        assert_eq!(
+            h.len(),
+            header(count, false).len() + 6 + n_pairs + 5 + n_pairs
+        );
+        let axis_only = run_file(dir.path(), "distance", &input, &extra[2..]).unwrap();
+        let mut closest = std::collections::BTreeSet::new();
+        for ((row, (_, config)), plain) in got.iter().zip(&rows).zip(axis_only.lines().skip(1)) {
+            assert!(
+                row.join(",").starts_with(plain),
+                "the axis columns as without mesh"
+            );
+            let m = mesh.clearance(config).unwrap();
+            let (i, j, min) = m.min();
+            assert_eq!(num(&h, row, "mesh_distance_m"), min.distance);
+            assert_eq!(field(&h, row, "mesh_closest_arm_a"), (i + 1).to_string());
+            assert_eq!(field(&h, row, "mesh_closest_arm_b"), (j + 1).to_string());
+            assert_eq!(field(&h, row, "mesh_link_a"), min.body_a.to_string());
+            assert_eq!(field(&h, row, "mesh_link_b"), min.body_b.to_string());
+            for (a, b) in pairs(count) {
+                let name = format!("mesh_distance_{}_{}_m", a + 1, b + 1);
+                let want = m
+                    .pair(a, b)
+                    .computed()
+                    .expect("every pair computed")
+                    .distance;
+                assert_eq!(num(&h, row, &name), want, "{name}");
+                // Each pair is the two-arm computation of that pair.
+                let base = config.relative_base(a, b);
+                let two = mesh.pair_scene(a, b);
+                let alone = two.clearance(config.joints(a), config.joints(b), &base);
+                // (to the queries' accuracy: GJK's tolerance, EPA's relative one on a depth)
+                let tolerance = 2.0 * clearance_mesh::gjk::TOLERANCE
+                    + (-want).max(0.0) * clearance_mesh::epa::RELATIVE_TOLERANCE * 1.1;
+                assert!(
+                    (alone.distance - want).abs() <= tolerance,
+                    "{name}: {alone:?} vs {want}"
+                );
+            }
+            closest.insert((i, j));
+        }
+        assert!(
+            closest.len() > 1,
+            "more than one pair the closest: {closest:?}"
+        );
+    }
+}

@@ -7,7 +7,9 @@
 //! With `mesh = true` it also computes the mesh clearance (the convex hulls of the Gen3 link
 //! meshes placed by the sample's joint angles, shared/mesh: negative = penetration depth) into
 //! `Clearance.mesh` with MESH_VALID; a mesh clearance that cannot be computed makes the whole
-//! sample COMPUTE_FAILED, so that a configured mesh rule never silently goes missing.
+//! sample COMPUTE_FAILED, so that a configured mesh rule never silently goes missing. Three and
+//! four arms: every pair's mesh clearance in `pairs[p].mesh` (shared/mesh's N-arm scene, every
+//! pair computed: the alert judges each), the minimum on top.
 //!
 //! Its section of the pipeline TOML:
 //! ```toml
@@ -21,11 +23,12 @@
 //! ```
 
 use clearance_geometry::{arm_distance_points, arm_distance_rate_points, Closest, LinkRadii};
-use clearance_mesh::{ArmShapes, Bracelet, MeshClearance, MeshScene, ToolShape};
+use clearance_mesh::{ArmShapes, ArmsMeshScene, Bracelet, MeshClearance, MeshScene, ToolShape};
 use clearance_messages::clearance::{MESH_VALID, RATES_VALID};
 use clearance_messages::geometry::VALID;
 use clearance_messages::{
-    pair_count, reason, ArmGeometry, Clearance, ClosestPair, Stage as StageId, PAIRS,
+    pair_count, reason, ArmGeometry, Clearance, ClosestPair, Stage as StageId, MAX_ARMS, MAX_PAIRS,
+    PAIRS,
 };
 use clearance_runtime::Stage;
 use nalgebra::Point3;
@@ -34,26 +37,37 @@ use nalgebra::Point3;
 pub use clearance_config::stages::distance::{BraceletKind, DistanceConfig, RadiiPreset};
 /// What `[distance]` selects and what places the meshes of a geometry: shared/mesh's, because
 /// the recorder and the viewer draw the same bodies.
-pub use clearance_mesh::pipeline::{bracelet, link_radii, mesh_configuration};
+pub use clearance_mesh::pipeline::{
+    bracelet, link_radii, mesh_arms_configuration, mesh_configuration,
+};
 
 pub struct DistanceStage {
     radii: LinkRadii,
     mesh: Option<MeshModel>,
 }
 
-/// The mesh model of both arms, rebuilt when the instruments the geometry carries change.
+/// The mesh model of every arm, rebuilt when the instruments the geometry carries change.
 struct MeshModel {
     bracelet: Bracelet,
-    /// Instrument length per arm (m, 0 = none) the scene was built with.
-    tools: [f64; 2],
+    /// Instrument length per arm (m, 0 = none) the scenes were built with.
+    tools: [f64; MAX_ARMS],
+    /// Arms 1 and 2: the two-arm computation.
     scene: MeshScene,
+    /// Every arm: three and four arms, every pair.
+    arms: ArmsMeshScene,
+}
+
+/// Every pair's mesh clearance of one sample ([`PAIRS`] order) and the index of the minimum.
+struct MeshPairs {
+    pairs: [ClosestPair; MAX_PAIRS],
+    min: usize,
 }
 
 /// Two instrument lengths within this are the same instrument (m).
 const TOOL_MATCH_M: f64 = 1e-9;
 
 impl MeshModel {
-    fn new(bracelet: Bracelet, tools: [f64; 2], tool_radius: f64) -> Self {
+    fn new(bracelet: Bracelet, tools: [f64; MAX_ARMS], tool_radius: f64) -> Self {
         let arm = |l: f64| {
             let tool = (l > 0.0).then_some(ToolShape {
                 length: l,
@@ -61,12 +75,14 @@ impl MeshModel {
             });
             ArmShapes::new(bracelet, tool)
         };
+        let shapes: [ArmShapes; MAX_ARMS] = std::array::from_fn(|k| arm(tools[k]));
         MeshModel {
             bracelet,
             tools,
             scene: MeshScene {
-                arms: [arm(tools[0]), arm(tools[1])],
+                arms: [shapes[0].clone(), shapes[1].clone()],
             },
+            arms: ArmsMeshScene { arms: shapes },
         }
     }
 }
@@ -82,15 +98,21 @@ fn tool_length(g: &ArmGeometry, arm: usize) -> f64 {
     }
 }
 
-fn mesh_pair(m: &MeshClearance) -> ClosestPair {
+/// The mesh clearance of arms `i < j` (0-based); None when any of it is not finite.
+fn mesh_pair(m: &MeshClearance, (i, j): (usize, usize)) -> Option<ClosestPair> {
+    let finite = m.distance.is_finite()
+        && m.witness_a
+            .iter()
+            .chain(m.witness_b.iter())
+            .all(|v| v.is_finite());
     let w = |p: &Point3<f64>| [p.x, p.y, p.z];
-    ClosestPair {
+    finite.then(|| ClosestPair {
         distance_m: m.distance,
         witness: [w(&m.witness_a), w(&m.witness_b)],
         link: [m.body_a, m.body_b],
-        arms: [1, 2],
+        arms: [i as u8 + 1, j as u8 + 1],
         _pad: [0; 4],
-    }
+    })
 }
 
 /// The closest pair of arms `i < j` (0-based).
@@ -122,9 +144,9 @@ impl DistanceStage {
     }
 
     /// The stage of `cfg` (its radii, and the mesh clearance when it asks for it) for arms
-    /// holding instruments of `tool_length_m` (fk's, 0 = none; another length in the geometry
-    /// rebuilds the mesh model once).
-    pub fn from_config(cfg: &DistanceConfig, tool_length_m: [f64; 2]) -> Result<Self, String> {
+    /// holding instruments of `tool_length_m` (per arm, fk's or `[[arms]]`', 0 = none; arms
+    /// beyond the slice none; another length in the geometry rebuilds the mesh model once).
+    pub fn from_config(cfg: &DistanceConfig, tool_length_m: &[f64]) -> Result<Self, String> {
         let stage = DistanceStage::new(link_radii(cfg)?);
         Ok(if cfg.mesh {
             stage.with_mesh(bracelet(cfg.bracelet), tool_length_m)
@@ -134,11 +156,13 @@ impl DistanceStage {
     }
 
     /// The same stage computing the mesh clearance too, the model built now for instruments
-    /// of `tool_length_m` (the instrument's radius is the capsule radius of the tool link).
-    pub fn with_mesh(mut self, bracelet: Bracelet, tool_length_m: [f64; 2]) -> Self {
+    /// of `tool_length_m` per arm (arms beyond the slice none; the instrument's radius is the
+    /// capsule radius of the tool link).
+    pub fn with_mesh(mut self, bracelet: Bracelet, tool_length_m: &[f64]) -> Self {
+        let tools = std::array::from_fn(|k| tool_length_m.get(k).copied().unwrap_or(0.0));
         self.mesh = Some(MeshModel::new(
             bracelet,
-            tool_length_m,
+            tools,
             self.radii.0[clearance_geometry::MAX_LINKS - 1],
         ));
         self
@@ -149,12 +173,20 @@ impl DistanceStage {
         self.mesh.is_some()
     }
 
-    /// The mesh clearance of valid geometry: None when it cannot be computed (non-finite).
-    fn mesh_clearance(&mut self, g: &ArmGeometry) -> Option<Option<ClosestPair>> {
+    /// Every pair's mesh clearance of valid geometry (None when the stage computes none):
+    /// `Some(None)` when it cannot be computed (anything not finite).
+    fn mesh_clearance(&mut self, g: &ArmGeometry) -> Option<Option<MeshPairs>> {
         let tool_radius = self.radii.0[clearance_geometry::MAX_LINKS - 1];
         let model = self.mesh.as_mut()?;
-        let tools = [tool_length(g, 0), tool_length(g, 1)];
-        if (0..2).any(|a| (tools[a] - model.tools[a]).abs() > TOOL_MATCH_M) {
+        let arms = g.arms();
+        let tools: [f64; MAX_ARMS] = std::array::from_fn(|k| {
+            if k < arms {
+                tool_length(g, k)
+            } else {
+                model.tools[k]
+            }
+        });
+        if (0..arms).any(|a| (tools[a] - model.tools[a]).abs() > TOOL_MATCH_M) {
             tracing::info!(
                 ?tools,
                 built = ?model.tools,
@@ -162,16 +194,37 @@ impl DistanceStage {
             );
             *model = MeshModel::new(model.bracelet, tools, tool_radius);
         }
-        let Some(([q1, q2], base2)) = mesh_configuration(g) else {
+        let mut out = MeshPairs {
+            pairs: [ClosestPair::NONE; MAX_PAIRS],
+            min: 0,
+        };
+        if arms == 2 {
+            // The two-arm computation, as before three and four arms.
+            let Some(([q1, q2], base2)) = mesh_configuration(g) else {
+                return Some(None);
+            };
+            let m = model.scene.clearance(&q1, &q2, &base2);
+            let Some(pair) = mesh_pair(&m, (0, 1)) else {
+                return Some(None);
+            };
+            out.pairs[0] = pair;
+            return Some(Some(out));
+        }
+        // Every pair computed (no culling): the alert judges each pair's own clearance.
+        let Some(config) = mesh_arms_configuration(g) else {
             return Some(None);
         };
-        let m = model.scene.clearance(&q1, &q2, &base2);
-        let finite = m.distance.is_finite()
-            && m.witness_a
-                .iter()
-                .chain(m.witness_b.iter())
-                .all(|v| v.is_finite());
-        Some(finite.then(|| mesh_pair(&m)))
+        let Ok(m) = model.arms.clearance(&config) else {
+            return Some(None);
+        };
+        for (p, &ij) in PAIRS[..pair_count(arms)].iter().enumerate() {
+            match m.pairs[p].computed().and_then(|c| mesh_pair(c, ij)) {
+                Some(pair) => out.pairs[p] = pair,
+                None => return Some(None),
+            }
+        }
+        out.min = m.closest;
+        Some(Some(out))
     }
 
     /// The clearance of valid geometry (also used offline by tests): every pair of its arms
@@ -220,15 +273,13 @@ impl DistanceStage {
         let rates_finite = used
             .iter()
             .all(|p| p.axis_rate_m_s.is_finite() && p.surface_rate_m_s.is_finite());
-        // The mesh clearance is two-arm (three or more arms are refused with mesh at --check).
-        let mesh = if arms == 2 {
-            self.mesh_clearance(g)
-        } else {
-            None
-        };
-        if let Some(Some(m)) = mesh {
-            c.mesh = m;
-            c.pairs[0].mesh = m;
+        // Every pair's mesh clearance, the minimum on top.
+        let mesh = self.mesh_clearance(g);
+        if let Some(Some(m)) = &mesh {
+            for (out, pair) in c.pairs[..pairs].iter_mut().zip(&m.pairs) {
+                out.mesh = *pair;
+            }
+            c.mesh = m.pairs[m.min];
         }
         let mesh_ok = !matches!(mesh, Some(None));
         if c.axis.distance_m.is_finite()
@@ -342,14 +393,14 @@ mod tests {
     #[test]
     fn mesh_is_off_by_default_and_the_library_value_when_on() {
         let fk = GeometryFk::new([0.0; 2]);
-        let mut off = DistanceStage::from_config(&DistanceConfig::default(), [0.0; 2]).unwrap();
+        let mut off = DistanceStage::from_config(&DistanceConfig::default(), &[0.0; 2]).unwrap();
         assert!(!off.computes_mesh());
         let cfg = DistanceConfig {
             mesh: true,
             bracelet: BraceletKind::NoVision,
             ..DistanceConfig::default()
         };
-        let mut on = DistanceStage::from_config(&cfg, [0.0; 2]).unwrap();
+        let mut on = DistanceStage::from_config(&cfg, &[0.0; 2]).unwrap();
         let library = MeshScene::from_scene(&Scene::default(), [Bracelet::NoVision; 2]);
         for seed in 0..200 {
             let s = state(q_of(seed), [0.0; 14]);
@@ -403,8 +454,8 @@ mod tests {
         };
         // Built for the instruments fk uses, and built without them (rebuilt on the first sample).
         let mut stages = [
-            DistanceStage::from_config(&cfg, [0.3, 0.0]).unwrap(),
-            DistanceStage::from_config(&cfg, [0.0, 0.0]).unwrap(),
+            DistanceStage::from_config(&cfg, &[0.3, 0.0]).unwrap(),
+            DistanceStage::from_config(&cfg, &[0.0, 0.0]).unwrap(),
         ];
         let scene = Scene {
             tools: [Some(Tool { length: 0.3 }), None],
@@ -432,5 +483,60 @@ mod tests {
             tool_closest > 0,
             "the instrument is the closest body sometimes"
         );
+    }
+
+    /// Three and four arms: every pair's mesh clearance is the library's N-arm computation of
+    /// that pair, the minimum on top naming its pair; the axis and surface as without the mesh.
+    #[test]
+    fn three_and_four_arms_carry_every_pairs_mesh_clearance() {
+        use clearance_kinematics::ArmsScene;
+        let cfg = DistanceConfig {
+            mesh: true,
+            ..DistanceConfig::default()
+        };
+        let library =
+            ArmsMeshScene::from_scene(&ArmsScene::default(), [Bracelet::Vision; MAX_ARMS]);
+        for (file, n) in [("arms3_approach.toml", 3), ("arms4_approach.toml", 4)] {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../config/scenarios")
+                .join(file);
+            let states: Vec<ArmState> = clearance_scenario::Scenario::load(&path)
+                .unwrap()
+                .run(1)
+                .step_by(97)
+                .collect();
+            let fk = GeometryFk::with_tools([0.0; MAX_ARMS]);
+            let mut on = DistanceStage::from_config(&cfg, &[0.0; MAX_ARMS]).unwrap();
+            let mut off = DistanceStage::from_config(&DistanceConfig::default(), &[]).unwrap();
+            let mut closest = std::collections::BTreeSet::new();
+            for s in &states {
+                let g = fk.geometry(s);
+                assert_eq!(g.arms(), n);
+                let c = on.process(&g);
+                assert!(c.is_valid() && c.flags & MESH_VALID != 0, "{c:?}");
+                let config = mesh_arms_configuration(&g).unwrap();
+                for k in 0..n {
+                    assert_eq!(config.joints(k)[..], s.q[k * 7..(k + 1) * 7]);
+                }
+                let want = library.clearance(&config).unwrap();
+                assert_eq!(c.pairs().len(), pair_count(n));
+                for (p, &(i, j)) in PAIRS[..pair_count(n)].iter().enumerate() {
+                    let m = &c.pairs[p].mesh;
+                    let w = want.pairs[p].computed().expect("every pair computed");
+                    assert_eq!(m.distance_m, w.distance, "pair {p}");
+                    assert_eq!(m.link, [w.body_a, w.body_b]);
+                    assert_eq!(m.arms, [i as u8 + 1, j as u8 + 1]);
+                }
+                let (i, j, min) = want.min();
+                let top = c.mesh().expect("the minimum on top");
+                assert_eq!(top.distance_m, min.distance);
+                assert_eq!(top.arms, [i as u8 + 1, j as u8 + 1]);
+                closest.insert(top.arms);
+                let without = off.process(&g);
+                assert_eq!((c.axis, c.surface), (without.axis, without.surface));
+                assert_eq!(c.pairs[0].axis, without.pairs[0].axis);
+            }
+            assert!(!closest.is_empty());
+        }
     }
 }

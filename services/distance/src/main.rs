@@ -21,13 +21,17 @@ struct Args {
 
 fn run(args: &Args) -> Result<()> {
     let cfg: DistanceConfig = load_table(&args.config)?;
-    // The mesh model is built before the first sample, with fk's instruments.
-    let tools = if cfg.mesh {
-        load_table::<FkConfig>(&args.config)?.tool_length_m
+    // The mesh model is built before the first sample, with fk's instruments (with [[arms]],
+    // every arm's tool_length_m there: its one home).
+    let tools: Vec<f64> = if cfg.mesh {
+        match clearance_config::load_arms_file(&args.config)?.tool_lengths() {
+            Some(tools) => tools.to_vec(),
+            None => load_table::<FkConfig>(&args.config)?.tool_length_m.to_vec(),
+        }
     } else {
-        [0.0; 2]
+        vec![0.0; 2]
     };
-    let mut stage = DistanceStage::from_config(&cfg, tools).map_err(anyhow::Error::msg)?;
+    let mut stage = DistanceStage::from_config(&cfg, &tools).map_err(anyhow::Error::msg)?;
     if stage.computes_mesh() {
         tracing::info!(bracelet = ?cfg.bracelet, ?tools, "mesh clearance on");
     }

@@ -58,7 +58,7 @@ fn the_mesh_clearance_does_not_allocate_per_sample_once_warm() {
         mesh: true,
         ..DistanceConfig::default()
     };
-    let mut distance = DistanceStage::from_config(&cfg, [0.0; 2]).unwrap();
+    let mut distance = DistanceStage::from_config(&cfg, &[0.0; 2]).unwrap();
     let geometry: Vec<_> = states.iter().map(|s| fk.geometry(s)).collect();
     let run = |distance: &mut DistanceStage| {
         let (mut sum, mut overlapping) = (0.0, 0);

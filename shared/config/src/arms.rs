@@ -22,12 +22,12 @@
 //! are its `ros2_topic`, `ros2_prefix`, `ros2_base_frame` and `base`, and `[ros2_source]
 //! joint_states`, `joint_prefix`, `base_frames`, `base`, `base2`, `tracker` are refused
 //! (docs/ros2.md). The kortex backend carries two arms: three or more are refused there
-//! (`--check`, exit 2); the mesh clearance of three or more arms is refused too.
+//! (`--check`, exit 2). The mesh clearance (`[distance] mesh = true`) covers every pair of any
+//! count.
 
 use serde::{Deserialize, Serialize};
 
 use crate::stages::acquire::{AcquireConfig, Backend};
-use crate::stages::DistanceConfig;
 use crate::{ConfigError, Document, Invalid};
 
 /// Most arms a pipeline carries (the messages' size).
@@ -345,16 +345,6 @@ pub fn load_arms(doc: &Document) -> Result<Arms, ConfigError> {
             ),
         ));
     }
-    let mesh = doc.read_table::<DistanceConfig>().is_ok_and(|d| d.mesh);
-    if n > 2 && mesh {
-        return Err(doc.invalid(
-            "distance",
-            Invalid::new(
-                "mesh",
-                format!("the mesh clearance is two-arm for now: {n} arms need mesh = false"),
-            ),
-        ));
-    }
     let arms = Arms {
         arms,
         declared: true,
@@ -468,8 +458,9 @@ base_xyz = [0.0, 1.0, 0.0]
             (e.table.as_deref(), e.key.as_deref()),
             (Some("fk"), Some("tool_length_m"))
         );
-        let e = arms(&format!("{THREE}\n[distance]\nmesh = true\n")).unwrap_err();
-        assert!(e.message.contains("mesh clearance is two-arm"), "{e}");
+        // The mesh clearance of every pair (the distance stage's N-arm scene).
+        let a = arms(&format!("{THREE}\n[distance]\nmesh = true\n")).unwrap();
+        assert_eq!(a.count(), 3);
         let e = arms(
             &THREE
                 .replace("scenario = \"x.toml\"", "backend = \"kortex\"")

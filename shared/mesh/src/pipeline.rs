@@ -42,3 +42,29 @@ pub fn mesh_configuration(g: &ArmGeometry) -> Option<([[f64; JOINTS]; 2], BasePo
             .all(|v| v.is_finite());
     finite.then(|| (q, BasePose::from(g.bases[1])))
 }
+
+/// What places the meshes of a geometry of any arm count: every arm's joint angles and base
+/// pose (ArmGeometry.joints and .bases), for [`crate::ArmsMeshScene::clearance`]; None when any
+/// of them is not finite or the count is outside 2..=4.
+pub fn mesh_arms_configuration(g: &ArmGeometry) -> Option<clearance_kinematics::ArmsConfig> {
+    let n = g.arms();
+    let mut c = clearance_kinematics::ArmsConfig::new(n).ok()?;
+    for k in 0..n {
+        let q: [f64; JOINTS] = std::array::from_fn(|j| g.joints[JOINTS * k + j]);
+        let base = &g.bases[k];
+        let finite = q.iter().all(|v| v.is_finite())
+            && base
+                .position
+                .iter()
+                .chain(base.axes.iter().flatten())
+                .all(|v| v.is_finite());
+        if !finite {
+            return None;
+        }
+        c.set_joints(k, &q);
+        if k > 0 {
+            c.set_base(k, &BasePose::from(*base));
+        }
+    }
+    Some(c)
+}
