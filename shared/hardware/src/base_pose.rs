@@ -111,6 +111,12 @@ impl BasePoseHold {
     /// out-of-volume marker replaces the held pose: the last good pose is never served past a
     /// frame that says it is no longer valid.
     pub fn update(&mut self, t_receive_ns: u64, m1: &ToolPose, m2: &ToolPose) {
+        self.update_robot(t_receive_ns, m1, m2, 2);
+    }
+
+    /// [`BasePoseHold::update`] for the base of robot `robot` (its marker `mk`; the reasons name
+    /// that robot): the hold of arm 3 or 4 of an N-arm cart layout.
+    pub fn update_robot(&mut self, t_receive_ns: u64, m1: &ToolPose, mk: &ToolPose, robot: u8) {
         let marker = |robot: u8, m: &ToolPose| -> Result<Isometry3<f64>, BaseInvalid> {
             match m {
                 Ok(p) => marker_isometry(p).map_err(|error| BaseInvalid::BadPose { robot, error }),
@@ -120,7 +126,7 @@ impl BasePoseHold {
             }
         };
         let result = marker(1, m1).and_then(|a| {
-            let b = marker(2, m2)?;
+            let b = marker(robot, mk)?;
             Ok(BasePose::from_isometry(&base2_in_base1(
                 &a, &b, &self.cal1, &self.cal2,
             )))

@@ -140,8 +140,8 @@ pub struct ArmState {
     /// not rigid) or the source lost it ([`ArmState::lost_arms`]); set by
     /// [`ArmState::validate`], so that a FAULT can name the arm.
     pub bad_arms: u8,
-    /// Bit k: the source has no fresh reading of arm k + 1 (kept by [`ArmState::validate`],
-    /// which folds it into `bad_arms`).
+    /// Bit k: the source has no fresh reading of arm k + 1, its joints or (arms 2..) its base
+    /// (kept by [`ArmState::validate`], which folds it into `bad_arms`).
     pub lost_arms: u8,
     /// [`flags`] bits.
     pub flags: u32,

@@ -487,7 +487,9 @@ impl UdpSession {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ArmConfig {
-    /// Host name or IP (Kinova's default 192.168.1.10).
+    /// Host name or IP (Kinova's default 192.168.1.10). Required in a two-arm file; with
+    /// `[[arms]]` it is the arm's `kortex` there and not written here (one home).
+    #[serde(default)]
     pub host: String,
     #[serde(default = "default_tcp_port")]
     pub tcp_port: u16,

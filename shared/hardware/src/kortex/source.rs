@@ -1,6 +1,7 @@
-//! The acquire stage's `kortex` backend: both arms' Kortex feedback ([`super::client`], one polling
-//! thread per arm) and robot 2's base pose from the NDI tracker (Combined API thread, or a fixed
-//! measured pose), combined into ArmState at the configured rate.
+//! The acquire stage's `kortex` backend: every arm's Kortex feedback ([`super::client`], one
+//! session and polling thread per arm) and the other arms' base poses from the NDI tracker (one
+//! tool per cart, one Combined API thread) or from poses measured once, combined into ArmState
+//! at the configured rate.
 //!
 //! Its section of the pipeline TOML (see config/cart.toml for a full example):
 //! ```toml
@@ -25,6 +26,30 @@
 //! ```
 //! Credentials: `credentials = { username, password }` per arm, else KORTEX_USERNAME /
 //! KORTEX_PASSWORD; never logged.
+//!
+//! Three or four arms (and two, written the N-arm way) come from `[[arms]]` (docs/pipeline.md,
+//! docs/hardware.md), one home per parameter ([`KortexSection::with_arms`]):
+//! ```toml
+//! [[arms]]
+//! name = "camera"
+//! kortex = "192.168.1.10"   # the arm's address: its one home (each used once)
+//! [[arms]]
+//! name = "left"
+//! kortex = "192.168.1.11"
+//! base = "ndi"              # its cart's tracker tool (tool 2), or "fixed" with base_xyz/base_rpy
+//! [[arms]]
+//! name = "right"
+//! kortex = "192.168.1.12"
+//! base = "ndi"              # tool 3
+//! [[kortex.arm]]            # none, or one per [[arms]] entry in the same order: ports,
+//! tcp_port = 10000          # credentials, timeouts; never `host` (it is [[arms]] kortex)
+//! # ...
+//! [kortex.tracker]          # with an arm on base = "ndi": one calibration (and rom) per arm,
+//! calibration = [..3]       # tool k on arm k's cart, every base relative to tool 1
+//! ```
+//! A tool missing or out of the volume invalidates its arm's base alone (the FAULT names that
+//! arm: `bad_arms`); tool 1's invalidates every measured base. An arm going silent, refusing the
+//! login or reporting NaN invalidates that arm's joints alone, and the FAULT names it.
 //!
 //! Permanent errors (an arm refusing the login, a host name that does not resolve, an arm or
 //! tracker that does not speak the protocol) are set in every sample's `source_errors` while
@@ -51,7 +76,10 @@ use crate::kortex::{ArmClient, ArmConfig, ArmReading, ArmStats, KortexError, Per
 use crate::ndi::tracked_base::TrackedBase;
 /// The `[kortex.tracker]` table's schema (shared with `[ros2_source.tracker]`).
 pub use crate::ndi::tracked_base::{TrackerConfig, TrackerMode, TrackerSetupError};
+use clearance_config::{Arms, BaseSource, Document};
+use clearance_kinematics::BasePose;
 use clearance_messages::arm_state::source_error::{self, Device, Kind};
+use clearance_messages::MAX_ARMS;
 use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
 use serde::Deserialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -70,6 +98,19 @@ pub struct KortexSection {
     #[serde(rename = "arm")]
     pub arms: Vec<ArmConfig>,
     pub tracker: TrackerConfig,
+    /// The bases of arms 2.. as `[[arms]]` declares them ([`KortexSection::with_arms`]); empty
+    /// in a two-arm file without `[[arms]]` (robot 2's base from `[kortex.tracker]`).
+    #[serde(skip)]
+    pub bases: Vec<ArmBase>,
+}
+
+/// Where the base of arm 2, 3 or 4 comes from (`[[arms]] base`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ArmBase {
+    /// Its cart's tracker tool (tool k for arm k).
+    Ndi,
+    /// Measured once: `base_xyz` / `base_rpy` in arm 1's base frame.
+    Fixed(BasePose),
 }
 
 impl Default for KortexSection {
@@ -79,6 +120,7 @@ impl Default for KortexSection {
             arm_max_age_ms: None,
             arms: Vec::new(),
             tracker: TrackerConfig::default(),
+            bases: Vec::new(),
         }
     }
 }
@@ -96,6 +138,27 @@ pub enum KortexSetupError {
          [alert] staleness_limit_ms = {limit}: remove the key (it is derived) or set the limit there"
     )]
     ArmMaxAge { set: f64, limit: u64 },
+    #[error(
+        "{tables} [[kortex.arm]] tables for {arms} [[arms]] entries: none (every arm on the \
+         defaults) or one per arm, in the [[arms]] order"
+    )]
+    ArmTables { tables: usize, arms: usize },
+    #[error(
+        "[[kortex.arm]] {arm} writes host: with [[arms]] the address of arm {arm} is its \
+         [[arms]] kortex (one home): remove host here"
+    )]
+    HostTwice { arm: usize },
+    #[error("arm {arm} has no address: [[kortex.arm]] host (or [[arms]] kortex)")]
+    NoHost { arm: usize },
+    #[error(
+        "[kortex.tracker] mode = \"fixed\": with [[arms]] a measured base is the arm's own \
+         base = \"fixed\" with base_xyz / base_rpy (one home)"
+    )]
+    FixedTracker,
+    #[error(
+        "arm {arm}: base = \"{base}\" is not a base of the kortex backend (\"ndi\" or \"fixed\")"
+    )]
+    Base { arm: usize, base: &'static str },
 }
 
 /// The newest reading of one arm, shared by its polling thread.
@@ -109,8 +172,12 @@ struct ArmSlot {
 /// The running backend: threads poll the arms and the tracker; [`KortexSource::sample`] combines
 /// their newest data into one ArmState.
 pub struct KortexSource {
-    arms: [Arc<Mutex<ArmSlot>>; 2],
-    base: TrackedBase,
+    /// One per arm, 2 to 4.
+    arms: Vec<Arc<Mutex<ArmSlot>>>,
+    /// None when no arm's base is measured by the tracker (every one fixed in `[[arms]]`).
+    base: Option<TrackedBase>,
+    /// `[[arms]]` bases of arms 2.. (empty: two arms, robot 2's base from `base`).
+    bases: Vec<ArmBase>,
     arm_max_age_ns: u64,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
@@ -136,16 +203,104 @@ impl KortexSection {
         }
     }
 
+    /// Arms carried: two without `[[arms]]`, else its count.
+    pub fn arm_count(&self) -> usize {
+        if self.bases.is_empty() {
+            2
+        } else {
+            self.bases.len() + 1
+        }
+    }
+
+    /// The section for the arms `[[arms]]` declares (`doc` is the pipeline file, for the
+    /// `[[kortex.arm]]` keys as written): each arm's address is its `[[arms]] kortex`, the
+    /// k-th `[[kortex.arm]]` (none, or one per arm) carries the rest of arm k's connection,
+    /// and each base is `[[arms]] base` ("ndi": its cart's tracker tool; "fixed": base_xyz /
+    /// base_rpy). A file without `[[arms]]` is returned as it is (two `[[kortex.arm]]` with
+    /// their hosts, robot 2's base from `[kortex.tracker]`).
+    pub fn with_arms(mut self, arms: &Arms, doc: &Document) -> Result<Self, KortexSetupError> {
+        if !arms.declared {
+            return Ok(self);
+        }
+        let n = arms.count();
+        let written: Vec<bool> = doc
+            .get("kortex")
+            .and_then(|k| k.get("arm"))
+            .and_then(|a| a.as_array())
+            .map(|a| {
+                a.iter()
+                    .map(|t| t.as_table().is_some_and(|t| t.contains_key("host")))
+                    .collect()
+            })
+            .unwrap_or_default();
+        if let Some(k) = written.iter().position(|w| *w) {
+            return Err(KortexSetupError::HostTwice { arm: k + 1 });
+        }
+        if self.arms.is_empty() {
+            self.arms = vec![ArmConfig::new("", 10000, 10001); n];
+        } else if self.arms.len() != n {
+            return Err(KortexSetupError::ArmTables {
+                tables: self.arms.len(),
+                arms: n,
+            });
+        }
+        if self.tracker.mode == TrackerMode::Fixed {
+            return Err(KortexSetupError::FixedTracker);
+        }
+        for (k, (a, e)) in self.arms.iter_mut().zip(&arms.arms).enumerate() {
+            a.host = e.kortex.clone().unwrap_or_default();
+            if a.host.is_empty() {
+                return Err(KortexSetupError::NoHost { arm: k + 1 });
+            }
+        }
+        self.bases = arms.arms[1..]
+            .iter()
+            .enumerate()
+            .map(|(k, e)| match e.base {
+                Some(BaseSource::Fixed) => Ok(ArmBase::Fixed(
+                    clearance_scenario::BaseSpec {
+                        xyz: e.base_xyz.unwrap_or_default(),
+                        rpy: e.base_rpy.unwrap_or_default(),
+                    }
+                    .pose(),
+                )),
+                Some(BaseSource::Ndi) => Ok(ArmBase::Ndi),
+                other => Err(KortexSetupError::Base {
+                    arm: k + 2,
+                    base: other.map_or("none", BaseSource::name),
+                }),
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(self)
+    }
+
     /// What [`KortexSource::start`] refuses, checked without connecting to anything (the
     /// supervisor checks it at load, so that a wrong table is a config error, not a restart loop).
     pub fn check(&self) -> Result<(), KortexSetupError> {
-        if self.arms.len() != 2 {
+        let n = self.arm_count();
+        if self.bases.is_empty() && self.arms.len() != 2 {
             return Err(KortexSetupError::ArmCount(self.arms.len()));
+        }
+        if self.arms.len() != n {
+            return Err(KortexSetupError::ArmTables {
+                tables: self.arms.len(),
+                arms: n,
+            });
+        }
+        if let Some(k) = self.arms.iter().position(|a| a.host.trim().is_empty()) {
+            return Err(KortexSetupError::NoHost { arm: k + 1 });
         }
         if !(self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
             return Err(KortexSetupError::Rate(self.rate_hz));
         }
-        self.tracker.check()?;
+        if self.bases.is_empty() {
+            self.tracker.check()?;
+        } else if self.bases.contains(&ArmBase::Ndi) {
+            if self.tracker.mode == TrackerMode::Fixed {
+                return Err(KortexSetupError::FixedTracker);
+            }
+            self.tracker.check_tools(n)?;
+        }
         Ok(())
     }
 }
@@ -153,18 +308,25 @@ impl KortexSection {
 impl KortexSource {
     pub fn start(cfg: &KortexSection) -> Result<Self, KortexSetupError> {
         cfg.check()?;
-        if cfg.arms.len() != 2 {
-            return Err(KortexSetupError::ArmCount(cfg.arms.len()));
-        }
-        if !(cfg.rate_hz > 0.0 && cfg.rate_hz <= 1000.0) {
-            return Err(KortexSetupError::Rate(cfg.rate_hz));
-        }
+        let n = cfg.arm_count();
         let period = Duration::from_secs_f64(1.0 / cfg.rate_hz);
         let stop = Arc::new(AtomicBool::new(false));
         let mut threads = Vec::new();
-        let (base, tracker) = TrackedBase::start(&cfg.tracker, stop.clone())?;
-        threads.extend(tracker);
-        let arms = [(); 2].map(|_| Arc::new(Mutex::new(ArmSlot::default())));
+        let base = if cfg.bases.is_empty() {
+            Some(TrackedBase::start(&cfg.tracker, stop.clone())?)
+        } else if cfg.bases.contains(&ArmBase::Ndi) {
+            Some(TrackedBase::start_tools(&cfg.tracker, n, stop.clone())?)
+        } else {
+            None
+        };
+        let base = base.map(|(base, tracker)| {
+            threads.extend(tracker);
+            base
+        });
+        // One session and polling thread per arm: a silent arm delays no other.
+        let arms: Vec<_> = (0..n)
+            .map(|_| Arc::new(Mutex::new(ArmSlot::default())))
+            .collect();
         for (i, a) in cfg.arms.iter().enumerate() {
             let (slot, s, a) = (arms[i].clone(), stop.clone(), a.clone());
             threads.push(std::thread::spawn(move || arm_loop(a, period, slot, s)));
@@ -172,6 +334,7 @@ impl KortexSource {
         Ok(KortexSource {
             arms,
             base,
+            bases: cfg.bases.clone(),
             arm_max_age_ns: (cfg.arm_max_age_ms.unwrap_or(DEFAULT_ARM_MAX_AGE_MS) * 1e6) as u64,
             stop,
             threads,
@@ -179,31 +342,76 @@ impl KortexSource {
         })
     }
 
-    pub fn stats(&self) -> [ArmStats; 2] {
-        [0, 1].map(|i| self.arms[i].lock().expect("arm lock").stats)
+    /// Each arm's counters (arm order; 2 to 4).
+    pub fn stats(&self) -> Vec<ArmStats> {
+        self.arms
+            .iter()
+            .map(|a| a.lock().expect("arm lock").stats)
+            .collect()
     }
 
     /// The sample for `seq` at `now_ns` (CLOCK_MONOTONIC), the receive times of its sources
     /// (arm 1, arm 2, base; 0 = none) and its data's time, the `t_acquired_ns` to publish it
     /// with ([`compose_arms`]). Missing or too old data is never filled in: those fields stay
-    /// NaN / invalid and the reason says SOURCE_FAULT.
+    /// NaN / invalid and the reason says SOURCE_FAULT; with `[[arms]]` an invalid base is that
+    /// arm's (NaN, so that `bad_arms` names it).
     pub fn sample(&self, seq: u64, now_ns: u64) -> (ArmState, Sourced) {
-        let mut s = ArmState::empty(seq, SourceKind::Kortex);
-        let readings = [0, 1].map(|i| self.arms[i].lock().expect("arm lock").reading);
-        let arms = compose_arms(&mut s, &readings, now_ns, self.arm_max_age_ns);
+        let n = self.arms.len();
+        let mut s = ArmState::empty_of(seq, SourceKind::Kortex, n);
+        let mut readings = [None; MAX_ARMS];
+        for (r, slot) in readings.iter_mut().zip(&self.arms) {
+            *r = slot.lock().expect("arm lock").reading;
+        }
+        let arms = compose_arms(&mut s, &readings[..n], now_ns, self.arm_max_age_ns);
         let mut t = [arms.t_receive_ns[0], arms.t_receive_ns[1], 0];
         let mut fault = arms.fault;
-        let (base, t_base) = self.base.at(now_ns);
-        t[2] = t_base;
-        let present = match base {
-            Ok(p) => {
-                s.bases[1] = RigidTransform::from(p);
-                true
+        let present = if self.bases.is_empty() {
+            let (base, t_base) = self
+                .base
+                .as_ref()
+                .expect("two arms: a base source")
+                .at(now_ns);
+            t[2] = t_base;
+            match base {
+                Ok(p) => {
+                    s.bases[1] = RigidTransform::from(p);
+                    true
+                }
+                Err(_) => {
+                    fault = true;
+                    false
+                }
             }
-            Err(_) => {
-                fault = true;
-                false
+        } else {
+            for (k, b) in self.bases.iter().enumerate() {
+                let arm = k + 1;
+                let pose = match b {
+                    ArmBase::Fixed(p) => Ok(*p),
+                    ArmBase::Ndi => {
+                        let (pose, t_base) = self
+                            .base
+                            .as_ref()
+                            .expect("an ndi base: the tracker")
+                            .base_of(arm, now_ns);
+                        t[2] = t_base;
+                        pose
+                    }
+                };
+                s.bases[arm] = match pose {
+                    Ok(p) => RigidTransform::from(p),
+                    Err(_) => {
+                        // Never the last good pose: NaN; and the arm's data is lost, which
+                        // names it (`lost_arms`, kept by every consumer's revalidation).
+                        fault = true;
+                        s.lost_arms |= 1 << arm;
+                        RigidTransform {
+                            position: [f64::NAN; 3],
+                            axes: [[f64::NAN; 3]; 3],
+                        }
+                    }
+                };
             }
+            true
         };
         s.t_source_ns = t[0];
         s.source_errors = self.source_errors();
@@ -228,7 +436,8 @@ impl KortexSource {
                 bits |= source_error::bit(Device::arm(i), kind_of(p));
             }
         }
-        bits | (self.base.error_bits() << (8 * Device::Tracker as u32))
+        let tracker = self.base.as_ref().map_or(0, TrackedBase::error_bits);
+        bits | (tracker << Device::Tracker.shift())
     }
 }
 
@@ -247,8 +456,8 @@ pub struct Sourced {
 pub struct ComposedArms {
     /// An arm without a reading, or with one older than the served age: its joints are NaN.
     pub fault: bool,
-    /// Receive times of the readings served (0 = none served).
-    pub t_receive_ns: [u64; 2],
+    /// Receive times of the readings served, arm order (0 = none served or no such arm).
+    pub t_receive_ns: [u64; MAX_ARMS],
     /// The sample's data time: the request time of the older of the two newest readings (served
     /// or not: a reading too old to be served still dates the sample, so the alert sees it
     /// stale), at most `now_ns`; `now_ns` when an arm has never answered (the sample is invalid
@@ -256,23 +465,24 @@ pub struct ComposedArms {
     pub t_data_ns: u64,
 }
 
-/// Fills the joints of `s` from the arms' newest readings at `now_ns`: a reading whose request
-/// is at most `max_age_ns` old is served, an older one or none leaves that arm's joints NaN.
-/// The sample is dated by its oldest reading, so that the decision's age is its oldest input's
-/// age (the alert's staleness limit judges it; docs/hardware.md).
+/// Fills the joints of `s` from the arms' newest readings at `now_ns` (arm order, 2 to 4): a
+/// reading whose request is at most `max_age_ns` old is served, an older one or none leaves that
+/// arm's joints NaN and names it in `lost_arms`. The sample is dated by its oldest reading, so
+/// that the decision's age is its oldest input's age (the alert's staleness limit judges it;
+/// docs/hardware.md).
 pub fn compose_arms(
     s: &mut ArmState,
-    readings: &[Option<ArmReading>; 2],
+    readings: &[Option<ArmReading>],
     now_ns: u64,
     max_age_ns: u64,
 ) -> ComposedArms {
     let mut out = ComposedArms {
         fault: false,
-        t_receive_ns: [0; 2],
+        t_receive_ns: [0; MAX_ARMS],
         t_data_ns: now_ns,
     };
     let mut oldest = Some(now_ns);
-    for (i, reading) in readings.iter().enumerate() {
+    for (i, reading) in readings.iter().take(MAX_ARMS).enumerate() {
         match reading {
             Some(r) => {
                 oldest = oldest.map(|t| t.min(r.t_request_ns));
@@ -605,6 +815,273 @@ mod tests {
         assert!(src.stats()[0].connect_failures >= 1);
     }
 
+    const Q3: [f64; 7] = [-0.4, 0.2, -0.1, -1.6, 0.0, 0.8, 0.3];
+
+    /// A simulated arm on its own loopback address (each arm's address is used once).
+    fn sim_at(host: u8, q: [f64; 7], password: &str) -> SimGen3 {
+        let cfg = SimConfig {
+            bind: [127, 0, 0, host].into(),
+            credentials: crate::kortex::Credentials {
+                username: "admin".into(),
+                password: password.into(),
+            },
+            ..SimConfig::loopback()
+        };
+        SimGen3::start(cfg, Arc::new(Still(q))).unwrap()
+    }
+
+    /// The `[kortex]` section of a pipeline file with `[[arms]]` (`arms` the entries'
+    /// extra keys, `tables` the `[[kortex.arm]]` tables, `tracker` the tracker's keys).
+    fn n_arm_section(
+        arms: &[&str],
+        tables: &[String],
+        tracker: &str,
+    ) -> Result<KortexSection, KortexSetupError> {
+        let mut text = String::from("[acquire]\nbackend = \"kortex\"\n");
+        for (k, a) in arms.iter().enumerate() {
+            text.push_str(&format!("\n[[arms]]\nname = \"arm{}\"\n{a}\n", k + 1));
+        }
+        text.push_str("\n[kortex]\nrate_hz = 500\narm_max_age_ms = 50\n");
+        for t in tables {
+            text.push_str(&format!("\n[[kortex.arm]]\n{t}\n"));
+        }
+        text.push_str(&format!("\n[kortex.tracker]\n{tracker}\n"));
+        let doc = Document::parse(std::path::Path::new("p.toml"), text).unwrap();
+        let arms = clearance_config::load_arms(&doc).unwrap();
+        let section: KortexSection = doc.table("kortex").unwrap();
+        let section = section.with_arms(&arms, &doc)?;
+        section.check()?;
+        Ok(section)
+    }
+
+    fn ports(s: &SimGen3) -> String {
+        format!(
+            "tcp_port = {}\nudp_port = {}\nrequest_timeout_us = 50000\nreconnect_backoff_ms = 20\npermanent_backoff_max_ms = 400",
+            s.tcp_addr().port(),
+            s.udp_addr().port()
+        )
+    }
+
+    const IDENT: &str = "{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }";
+
+    #[test]
+    fn three_simulated_arms_and_three_tools_one_arm_invalid_at_a_time() {
+        let sims = [
+            sim_at(1, Q1, "admin"),
+            sim_at(2, Q2, "admin"),
+            sim_at(3, Q3, "admin"),
+        ];
+        // Tool 3 on arm 3's cart 0.9 m along y, turned 90 degrees about z.
+        let mut turned = tool([0.0, 900.0, -1500.0]);
+        turned.pose.q = [0.5f64.sqrt(), 0.0, 0.0, 0.5f64.sqrt()];
+        let ndi = SimNdi::start(
+            [127, 0, 0, 1].into(),
+            0,
+            SimBehaviour {
+                tools: vec![
+                    tool([0.0, 0.0, -1500.0]),
+                    tool([900.0, 0.0, -1500.0]),
+                    turned,
+                ],
+                rate_hz: 60.0,
+                corrupt_every: 0,
+                silent: false,
+            },
+        )
+        .unwrap();
+        let cfg = n_arm_section(
+            &[
+                "kortex = \"127.0.0.1\"",
+                "kortex = \"127.0.0.2\"\nbase = \"ndi\"",
+                "kortex = \"127.0.0.3\"\nbase = \"ndi\"",
+            ],
+            &sims.iter().map(ports).collect::<Vec<_>>(),
+            &format!(
+                "host = \"127.0.0.1\"\nport = {}\npoll_hz = 60\nmax_age_ms = 100\ncalibration = [{IDENT}, {IDENT}, {IDENT}]",
+                ndi.addr().port()
+            ),
+        )
+        .unwrap();
+        assert_eq!(cfg.arm_count(), 3);
+        let src = KortexSource::start(&cfg).unwrap();
+        let s = wait_valid(&src);
+        assert_eq!(s.arms(), 3);
+        for (k, q) in [Q1, Q2, Q3].iter().enumerate() {
+            for j in 0..7 {
+                assert!(
+                    (s.q[7 * k + j] - q[j]).abs() < 1e-5,
+                    "arm {} joint {j}",
+                    k + 1
+                );
+            }
+        }
+        let b2 = s.bases[1];
+        assert!((b2.position[0] - 0.9).abs() < 1e-6 && b2.position[1].abs() < 1e-6);
+        let b3 = s.bases[2];
+        assert!(b3.position[0].abs() < 1e-6 && (b3.position[1] - 0.9).abs() < 1e-6);
+        // Arm 3's x axis is arm 1's y axis (turned 90 degrees about z).
+        assert!((b3.axes[0][1] - 1.0).abs() < 1e-6, "{b3:?}");
+        assert_eq!((s.bad_arms, s.source_errors), (0, 0));
+
+        // Arm 3's tool disappears: arm 3's base alone is invalid, and named.
+        ndi.update(|b| b.tools[2].missing = true);
+        wait_for(&src, 10, "arm 3's base invalid", |s| {
+            !s.is_valid() && s.bad_arms == 0b100 && s.reason & reason::BASE_INVALID != 0
+        });
+        let (s, _) = src.sample(2, crate::monotonic_ns());
+        assert!(s.bases[1].is_rigid(), "arm 2's base stays measured");
+        assert!(!s.bases[2].is_rigid(), "never the last good pose");
+        assert_eq!(
+            s.revalidated().bad_arms,
+            0b100,
+            "named after fk's revalidation too"
+        );
+        ndi.update(|b| b.tools[2].missing = false);
+        wait_valid(&src);
+        // Arm 2's tool out of the volume: arm 2 named.
+        ndi.update(|b| b.tools[1].out_of_volume = true);
+        wait_for(&src, 10, "arm 2's base invalid", |s| s.bad_arms == 0b010);
+        ndi.update(|b| b.tools[1].out_of_volume = false);
+        wait_valid(&src);
+
+        // Arm 3 goes silent: its joints alone are missing, and it is named.
+        sims[2].faults().command("drop-link 1500").unwrap();
+        wait_for(&src, 10, "arm 3 silent", |s| {
+            !s.is_valid() && s.bad_arms == 0b100 && s.lost_arms == 0b100
+        });
+        let (s, t) = src.sample(3, crate::monotonic_ns());
+        assert!(
+            s.q[14..21].iter().all(|v| v.is_nan()),
+            "no stale joints served"
+        );
+        assert!(s.q[..14].iter().all(|v| v.is_finite()));
+        assert!(t.t_sources_ns[0] > 0 && t.t_sources_ns[1] > 0);
+        wait_for(&src, 20, "arm 3 back", |s| s.is_valid());
+        // Arm 2 reports NaN: arm 2 named.
+        sims[1].faults().command("nan 1500").unwrap();
+        wait_for(&src, 10, "arm 2 NaN", |s| {
+            !s.is_valid() && s.bad_arms == 0b010
+        });
+        drop(src);
+    }
+
+    #[test]
+    fn a_fixed_base_beside_a_tracked_one_and_a_refused_login_names_its_arm() {
+        let sims = [
+            sim_at(1, Q1, "admin"),
+            sim_at(2, Q2, "admin"),
+            sim_at(3, Q3, "the-right-one"),
+        ];
+        let ndi = SimNdi::start(
+            [127, 0, 0, 1].into(),
+            0,
+            SimBehaviour {
+                // Three tools, the third unused: arm 3's base is measured once.
+                tools: vec![
+                    tool([0.0, 0.0, -1500.0]),
+                    tool([900.0, 0.0, -1500.0]),
+                    tool([0.0, 0.0, 0.0]),
+                ],
+                rate_hz: 60.0,
+                corrupt_every: 0,
+                silent: false,
+            },
+        )
+        .unwrap();
+        let cfg = n_arm_section(
+            &[
+                "kortex = \"127.0.0.1\"",
+                "kortex = \"127.0.0.2\"\nbase = \"ndi\"",
+                "kortex = \"127.0.0.3\"\nbase = \"fixed\"\nbase_xyz = [0.0, -1.1, 0.0]",
+            ],
+            &sims.iter().map(ports).collect::<Vec<_>>(),
+            &format!(
+                "host = \"127.0.0.1\"\nport = {}\nmax_age_ms = 100\nreconnect_backoff_ms = 20\ncalibration = [{IDENT}, {IDENT}, {IDENT}]",
+                ndi.addr().port()
+            ),
+        )
+        .unwrap();
+        let src = KortexSource::start(&cfg).unwrap();
+        // Arm 3 refuses admin/admin: a permanent error of arm 3, arm 3 named, arms 1 and 2 served.
+        wait_for(&src, 30, "arm 3's login refused", |s| {
+            s.source_errors == source_error::bit(Device::Arm3, Kind::AuthRefused)
+                && s.bad_arms == 0b100
+                && s.q[..14].iter().all(|v| v.is_finite())
+                && s.bases[1].is_rigid()
+        });
+        let (s, _) = src.sample(1, crate::monotonic_ns());
+        assert!(
+            (s.bases[2].position[1] + 1.1).abs() < 1e-9,
+            "{:?}",
+            s.bases[2]
+        );
+        assert_eq!(
+            source_error::describe(s.source_errors).unwrap(),
+            "arm 3: login refused (check the credentials)"
+        );
+    }
+
+    #[test]
+    fn n_arm_config_errors_name_what_is_wrong() {
+        let arms = [
+            "kortex = \"10.0.0.1\"",
+            "kortex = \"10.0.0.2\"\nbase = \"ndi\"",
+            "kortex = \"10.0.0.3\"\nbase = \"ndi\"",
+        ];
+        let three = format!("calibration = [{IDENT}, {IDENT}, {IDENT}]");
+        // No [[kortex.arm]]: every arm on the defaults, at its [[arms]] address.
+        let ok = n_arm_section(&arms, &[], &three).unwrap();
+        assert_eq!(ok.arms.len(), 3);
+        assert_eq!(
+            (ok.arms[2].host.as_str(), ok.arms[2].tcp_port),
+            ("10.0.0.3", 10000)
+        );
+        let e = n_arm_section(
+            &arms,
+            &["tcp_port = 1".into(), "tcp_port = 2".into()],
+            &three,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("2 [[kortex.arm]] tables for 3 [[arms]] entries"),
+            "{e}"
+        );
+        let e = n_arm_section(
+            &arms,
+            &[String::new(), "host = \"10.0.0.2\"".into(), String::new()],
+            &three,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("[[kortex.arm]] 2 writes host") && e.contains("one home"),
+            "{e}"
+        );
+        let e = n_arm_section(&arms, &[], &format!("calibration = [{IDENT}, {IDENT}]"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("one calibration per arm") && e.contains("3 arms, found 2"),
+            "{e}"
+        );
+        let e = n_arm_section(&arms, &[], "mode = \"fixed\"\nbase2 = { xyz = [1, 0, 0] }")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("mode = \"fixed\"") && e.contains("base = \"fixed\""),
+            "{e}"
+        );
+        // Every base fixed: no tracker needed.
+        let fixed = [
+            arms[0],
+            "kortex = \"10.0.0.2\"\nbase = \"fixed\"\nbase_xyz = [1, 0, 0]",
+            "kortex = \"10.0.0.3\"\nbase = \"fixed\"\nbase_xyz = [0, 1, 0]",
+        ];
+        let ok = n_arm_section(&fixed, &[], "").unwrap();
+        assert!(!ok.bases.contains(&ArmBase::Ndi));
+    }
+
     fn reading(q: [f64; 7], t_request_ms: u64, t_receive_ms: u64) -> ArmReading {
         ArmReading {
             q,
@@ -632,7 +1109,7 @@ mod tests {
             93 * MS,
             "the older reading's request, not its arrival"
         );
-        assert_eq!(c.t_receive_ns, [99 * MS, 99 * MS]);
+        assert_eq!(c.t_receive_ns[..2], [99 * MS, 99 * MS]);
         assert_eq!(&s.q[7..14], &Q2);
         s.validate(true);
         assert!(
@@ -650,7 +1127,7 @@ mod tests {
         let c = compose_arms(&mut s, &r, 100 * MS, 10 * MS);
         assert!(c.fault);
         assert_eq!(c.t_data_ns, 88 * MS);
-        assert_eq!(c.t_receive_ns, [99 * MS, 0]);
+        assert_eq!(c.t_receive_ns[..2], [99 * MS, 0]);
         assert!(s.q[7..14].iter().all(|v| v.is_nan()), "never stale joints");
         assert_eq!(&s.q[..7], &Q1);
     }

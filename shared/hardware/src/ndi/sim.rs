@@ -79,6 +79,8 @@ struct Windows {
     /// Until then every frame reply carries this frame number and these tools.
     frozen: Option<(Instant, u32, Vec<SimTool>)>,
     out_of_volume_until: Option<Instant>,
+    /// Tool (0-based) reported missing until then: one cart's marker hidden.
+    missing_until: Vec<(usize, Instant)>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -120,7 +122,15 @@ impl NdiFaults {
         lock(&self.0.faults).out_of_volume_until = Some(Instant::now() + d);
     }
 
-    /// One control command: `silence MS`, `freeze MS`, `out-of-volume MS`.
+    /// Report tool `tool` (1-based, the `--tool` order) missing for `d`, the others as they are.
+    pub fn missing(&self, tool: usize, d: Duration) {
+        let mut w = lock(&self.0.faults);
+        w.missing_until.retain(|(t, _)| *t + 1 != tool);
+        w.missing_until
+            .push((tool.saturating_sub(1), Instant::now() + d));
+    }
+
+    /// One control command: `silence MS`, `freeze MS`, `out-of-volume MS`, `missing TOOL MS`.
     pub fn command(&self, line: &str) -> Result<(), String> {
         use crate::sim_control::{millis_args, words};
         let (name, args) = words(line);
@@ -128,10 +138,18 @@ impl NdiFaults {
             "silence" => self.silence(millis_args(name, &args, 1)?[0]),
             "freeze" => self.freeze(millis_args(name, &args, 1)?[0]),
             "out-of-volume" => self.out_of_volume(millis_args(name, &args, 1)?[0]),
+            "missing" => {
+                let tool = args
+                    .first()
+                    .and_then(|t| t.parse::<usize>().ok())
+                    .filter(|t| *t >= 1)
+                    .ok_or_else(|| "missing TOOL MS: TOOL is a tool number from 1".to_owned())?;
+                self.missing(tool, millis_args(name, &args[1..], 1)?[0]);
+            }
             "" => return Err("empty command".into()),
             _ => {
                 return Err(format!(
-                    "unknown command {name:?} (silence MS, freeze MS, out-of-volume MS)"
+                    "unknown command {name:?} (silence MS, freeze MS, out-of-volume MS, missing TOOL MS)"
                 ))
             }
         }
@@ -385,6 +403,7 @@ impl Device {
         };
         let mut frame = s.frame_now(rate);
         let out_of_volume;
+        let hidden: Vec<usize>;
         {
             let w = lock(&s.faults);
             if let Some((until, f, frozen)) = &w.frozen {
@@ -394,6 +413,12 @@ impl Device {
                 }
             }
             out_of_volume = w.out_of_volume_until.is_some_and(|u| now < u);
+            hidden = w
+                .missing_until
+                .iter()
+                .filter(|(_, u)| now < *u)
+                .map(|(t, _)| *t)
+                .collect();
         }
         let reported = self
             .handles
@@ -407,6 +432,7 @@ impl Device {
                         port_status |= PORT_OUT_OF_VOLUME;
                         Err(PoseProblem::OutOfVolume)
                     }
+                    _ if hidden.contains(&h.tool) => Err(PoseProblem::Missing),
                     Some(t) if !t.missing => {
                         if t.out_of_volume {
                             port_status |= PORT_PARTIALLY_OUT_OF_VOLUME;

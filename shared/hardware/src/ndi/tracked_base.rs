@@ -1,6 +1,13 @@
-//! Robot 2's base pose from the NDI tracker (a Combined API thread polling both arms' markers)
-//! or from a pose measured once: the base source of the `kortex` backend (`[kortex.tracker]`)
-//! and of the `ros2` backend with `base = "ndi"` (`[ros2_source.tracker]`), one schema for both.
+//! The arms' base poses from the NDI tracker (a Combined API thread polling one marker per
+//! cart) or robot 2's from a pose measured once: the base source of the `kortex` backend
+//! (`[kortex.tracker]`) and of the `ros2` backend with `base = "ndi"` (`[ros2_source.tracker]`),
+//! one schema for both.
+//!
+//! Tool k is arm k's (the k-th calibration, the k-th rom, the k-th port handle): arm k's base
+//! is measured relative to tool 1, arm 1's cart (the world). Two arms are two tools
+//! ([`TrackedBase::start`]); three or four arms on the kortex backend one per arm
+//! ([`TrackedBase::start_tools`]). A tool missing or out of the volume invalidates the base of
+//! its arm alone (tool 1's: every measured base, as each is relative to it).
 //!
 //! ```toml
 //! mode = "capi"             # "capi" (NDI Combined API over TCP) or "fixed"
@@ -54,9 +61,10 @@ pub struct TrackerConfig {
     /// After a permanent error (unknown host, unsupported firmware) the reconnection backs off
     /// from `reconnect_backoff_ms`, doubling, up to this.
     pub permanent_backoff_max_ms: u64,
-    /// Marker-to-base calibration of robot 1 and robot 2 (H_mk^bk).
+    /// Marker-to-base calibration of each arm's tool (H_mk^bk): robot 1, robot 2, ...
     pub calibration: Vec<Calibration>,
-    /// Passive tool definitions (.rom) uploaded with PVWR, robot 1 then robot 2; empty = none.
+    /// Passive tool definitions (.rom) uploaded with PVWR, one per tool in arm order; empty =
+    /// none.
     pub roms: Vec<PathBuf>,
     /// mode = "fixed": robot 2's base in robot 1's frame, measured once.
     pub base2: Option<BaseSpec>,
@@ -85,6 +93,13 @@ impl Default for TrackerConfig {
 pub enum TrackerSetupError {
     #[error("mode = \"capi\" needs calibration = [robot 1, robot 2], found {0}")]
     Calibrations(usize),
+    #[error(
+        "mode = \"capi\" needs one calibration per arm (tool k on arm k's cart): {arms} arms, \
+         found {found}"
+    )]
+    CalibrationsFor { arms: usize, found: usize },
+    #[error("roms: one per tool in arm order: {arms} arms, found {found}")]
+    RomCount { arms: usize, found: usize },
     #[error("calibration: {0}")]
     BadCalibration(String),
     #[error("mode = \"fixed\" needs base2 = {{ xyz = [..], rpy = [..] }}")]
@@ -100,11 +115,11 @@ impl TrackerSetupError {
     /// The key of the tracker table the error is about.
     pub fn key(&self) -> &'static str {
         match self {
-            TrackerSetupError::Calibrations(_) | TrackerSetupError::BadCalibration(_) => {
-                "calibration"
-            }
+            TrackerSetupError::Calibrations(_)
+            | TrackerSetupError::CalibrationsFor { .. }
+            | TrackerSetupError::BadCalibration(_) => "calibration",
             TrackerSetupError::NoFixedBase => "base2",
-            TrackerSetupError::Rom { .. } => "roms",
+            TrackerSetupError::Rom { .. } | TrackerSetupError::RomCount { .. } => "roms",
         }
     }
 }
@@ -112,11 +127,22 @@ impl TrackerSetupError {
 impl TrackerConfig {
     /// What [`TrackedBase::start`] refuses, checked without connecting to anything.
     pub fn check(&self) -> Result<(), TrackerSetupError> {
+        self.check_tools(2)
+    }
+
+    /// What [`TrackedBase::start_tools`] with `tools` tools refuses.
+    pub fn check_tools(&self, tools: usize) -> Result<(), TrackerSetupError> {
         match self.mode {
             TrackerMode::Fixed if self.base2.is_none() => Err(TrackerSetupError::NoFixedBase),
             TrackerMode::Fixed => Ok(()),
             TrackerMode::Capi => {
-                self.hold()?;
+                self.holds(tools)?;
+                if tools != 2 && !self.roms.is_empty() && self.roms.len() != tools {
+                    return Err(TrackerSetupError::RomCount {
+                        arms: tools,
+                        found: self.roms.len(),
+                    });
+                }
                 match self.roms.iter().find(|p| !p.is_file()) {
                     Some(p) => Err(TrackerSetupError::Rom {
                         path: p.clone(),
@@ -128,18 +154,31 @@ impl TrackerConfig {
         }
     }
 
-    fn hold(&self) -> Result<BasePoseHold, TrackerSetupError> {
-        if self.calibration.len() != 2 {
-            return Err(TrackerSetupError::Calibrations(self.calibration.len()));
+    /// One hold per arm after the first (arm k + 1's base from tools 1 and k + 1).
+    fn holds(&self, tools: usize) -> Result<Vec<BasePoseHold>, TrackerSetupError> {
+        if self.calibration.len() != tools {
+            return Err(match tools {
+                2 => TrackerSetupError::Calibrations(self.calibration.len()),
+                _ => TrackerSetupError::CalibrationsFor {
+                    arms: tools,
+                    found: self.calibration.len(),
+                },
+            });
         }
-        BasePoseHold::new(&self.calibration[0], &self.calibration[1], self.max_age_ms)
-            .map_err(|e| TrackerSetupError::BadCalibration(e.to_string()))
+        self.calibration[1..]
+            .iter()
+            .map(|c| {
+                BasePoseHold::new(&self.calibration[0], c, self.max_age_ms)
+                    .map_err(|e| TrackerSetupError::BadCalibration(e.to_string()))
+            })
+            .collect()
     }
 }
 
 enum Base {
     Fixed(BasePose),
-    Tracked(Arc<Mutex<BasePoseHold>>),
+    /// Arm k + 1's base is `holds[k - 1]`.
+    Tracked(Arc<Mutex<Vec<BasePoseHold>>>),
 }
 
 /// The running base source: the fixed pose, or the tracker thread's held pose.
@@ -158,6 +197,16 @@ impl TrackedBase {
         cfg: &TrackerConfig,
         stop: Arc<AtomicBool>,
     ) -> Result<(Self, Option<JoinHandle<()>>), TrackerSetupError> {
+        Self::start_tools(cfg, 2, stop)
+    }
+
+    /// [`TrackedBase::start`] with `tools` tools, one per arm (2 to 4; `capi` mode: the bases
+    /// of arms 2..=tools, [`TrackedBase::base_of`]).
+    pub fn start_tools(
+        cfg: &TrackerConfig,
+        tools: usize,
+        stop: Arc<AtomicBool>,
+    ) -> Result<(Self, Option<JoinHandle<()>>), TrackerSetupError> {
         let base_t_ns = Arc::new(Mutex::new(0u64));
         let error = Arc::new(Mutex::new(0u32));
         let (base, thread) = match cfg.mode {
@@ -171,9 +220,10 @@ impl TrackedBase {
                 None,
             ),
             TrackerMode::Capi => {
-                let hold = Arc::new(Mutex::new(cfg.hold()?));
+                cfg.check_tools(tools)?;
+                let hold = Arc::new(Mutex::new(cfg.holds(tools)?));
                 let roms = if cfg.roms.is_empty() {
-                    vec![None, None]
+                    vec![None; tools]
                 } else {
                     cfg.roms
                         .iter()
@@ -210,11 +260,23 @@ impl TrackedBase {
     /// Robot 2's base at `now_ns` (or why there is none) and the receive time of the tracker
     /// frame it comes from (0 for a fixed pose or before the first frame).
     pub fn at(&self, now_ns: u64) -> (Result<BasePose, BaseInvalid>, u64) {
+        self.base_of(1, now_ns)
+    }
+
+    /// Arm `arm`'s base (0-based, 1..tools; a fixed pose is robot 2's) at `now_ns`, as
+    /// [`TrackedBase::at`]. Each arm's hold ages on its own: a frame without arm k's tool
+    /// invalidates arm k's base alone.
+    pub fn base_of(&self, arm: usize, now_ns: u64) -> (Result<BasePose, BaseInvalid>, u64) {
         match &self.base {
             Base::Fixed(p) => (Ok(*p), 0),
-            Base::Tracked(hold) => {
+            Base::Tracked(holds) => {
                 let t = *self.base_t_ns.lock().expect("base lock");
-                (hold.lock().expect("base lock").at(now_ns), t)
+                let holds = holds.lock().expect("base lock");
+                let pose = match arm.checked_sub(1).and_then(|k| holds.get(k)) {
+                    Some(h) => h.at(now_ns),
+                    None => Err(BaseInvalid::NoPoseYet),
+                };
+                (pose, t)
             }
         }
     }
@@ -227,7 +289,7 @@ impl TrackedBase {
 
 /// What the tracker thread shares with the sampling side.
 struct TrackerShared {
-    hold: Arc<Mutex<BasePoseHold>>,
+    hold: Arc<Mutex<Vec<BasePoseHold>>>,
     /// Receive time of the newest tracker frame (the first reply carrying its frame number).
     base_t_ns: Arc<Mutex<u64>>,
     /// Permanent error ([`Kind`] bits, 0 = none).
@@ -256,7 +318,8 @@ fn tracker_loop(
     let mut failed_attempts = 0u32;
     // The frame numbers of the newest new frame, kept across reconnections: a tracker that
     // answers with the same frame number has measured nothing new.
-    let mut last_frames: Option<(u32, u32)> = None;
+    let tools = roms.len();
+    let mut last_frames: Option<Vec<u32>> = None;
     let mut frozen_logged = false;
     let set_error = |bits: u32| *shared.error.lock().expect("tracker lock") = bits;
     while !stop.load(Ordering::Relaxed) {
@@ -303,30 +366,37 @@ fn tracker_loop(
         let mut last_new_ns = crate::monotonic_ns();
         while !stop.load(Ordering::Relaxed) {
             match client.bx() {
-                Ok(bx) if bx.tools.len() >= 2 => {
+                Ok(bx) if bx.tools.len() >= tools => {
                     let t = crate::monotonic_ns();
-                    let frames = (bx.tools[0].frame, bx.tools[1].frame);
-                    if last_frames != Some(frames) {
-                        last_frames = Some(frames);
+                    let frames: Vec<u32> = bx.tools[..tools].iter().map(|x| x.frame).collect();
+                    if last_frames.as_ref() != Some(&frames) {
                         last_new_ns = t;
                         frozen_logged = false;
-                        shared.hold.lock().expect("base lock").update(
-                            t,
-                            &bx.tools[0].pose,
-                            &bx.tools[1].pose,
-                        );
+                        // Every arm's base from the same frame: tool 1 and tool k.
+                        let mut holds = shared.hold.lock().expect("base lock");
+                        for (k, hold) in holds.iter_mut().enumerate() {
+                            hold.update_robot(
+                                t,
+                                &bx.tools[0].pose,
+                                &bx.tools[k + 1].pose,
+                                (k + 2) as u8,
+                            );
+                        }
+                        drop(holds);
                         *shared.base_t_ns.lock().expect("base lock") = t;
+                        last_frames = Some(frames);
                     } else if !frozen_logged && t.saturating_sub(last_new_ns) > max_age_ns {
                         frozen_logged = true;
                         tracing::warn!(
-                            frame = frames.0,
+                            frame = frames[0],
                             "tracker frame number not advancing: the base pose is stale"
                         );
                     }
                 }
                 Ok(bx) => tracing::warn!(
                     tools = bx.tools.len(),
-                    "tracker reports fewer than two tools"
+                    wanted = tools,
+                    "tracker reports fewer tools than arms"
                 ),
                 // A corrupt reply is dropped; the held pose goes stale if they continue.
                 Err(CapiError::Crc { .. }) => {
