@@ -282,10 +282,14 @@ fn run_kortex(
 ) -> Result<(SourceSummary, Recorder)> {
     // The age limit of an arm reading is the staleness limit, read from its one home.
     let staleness_limit_ms = clearance_config::load_alert(config)?.staleness_limit_ms;
+    // With [[arms]], each arm's address and base from there (one home).
+    let doc = clearance_config::Document::load(config)?;
+    let arms = clearance_config::load_arms(&doc)?;
     let section = load_section::<KortexSection>(config, "kortex")?
-        .with_staleness_limit(staleness_limit_ms)?;
+        .with_staleness_limit(staleness_limit_ms)?
+        .with_arms(&arms, &doc)?;
     let source = KortexSource::start(&section)?;
-    tracing::info!(rate_hz = section.rate_hz, tracker = ?section.tracker.mode, "kortex backend");
+    tracing::info!(rate_hz = section.rate_hz, arms = section.arm_count(), tracker = ?section.tracker.mode, "kortex backend");
     let mut backend = KortexBackend {
         pacer: Pacer::new(source.period.as_nanos() as u64),
         source,

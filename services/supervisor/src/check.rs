@@ -227,6 +227,14 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
             .with_staleness_limit(limit)
             .map_err(|e| doc.invalid("kortex", kortex_error(e)))?;
         if cfg.backend == Backend::Kortex {
+            // With [[arms]]: each arm's address and base from there (an unreadable [[arms]]
+            // is reported by its own check).
+            let kortex = match clearance_config::load_arms(doc) {
+                Ok(arms) => kortex
+                    .with_arms(&arms, doc)
+                    .map_err(|e| doc.invalid("kortex", kortex_error(e)))?,
+                Err(_) => return Ok(()),
+            };
             kortex
                 .check()
                 .map_err(|e| doc.invalid("kortex", kortex_error(e)))?;
@@ -274,7 +282,10 @@ fn ros2_tracker(doc: &Document) -> Result<(), ConfigError> {
 fn kortex_error(e: clearance_hardware::kortex::source::KortexSetupError) -> Invalid {
     use clearance_hardware::kortex::source::KortexSetupError as K;
     let key = match &e {
-        K::ArmCount(_) => "arm".to_owned(),
+        K::ArmCount(_) | K::ArmTables { .. } => "arm".to_owned(),
+        K::HostTwice { .. } | K::NoHost { .. } => "arm.host".to_owned(),
+        K::FixedTracker => "tracker.mode".to_owned(),
+        K::Base { .. } => "arms.base".to_owned(),
         K::Rate(_) => "rate_hz".to_owned(),
         K::Tracker(t) => format!("tracker.{}", t.key()),
         K::ArmMaxAge { .. } => "arm_max_age_ms".to_owned(),

@@ -5,7 +5,8 @@
 //! [[arms]]
 //! name = "camera"          # unique, not empty
 //! mock_arm = 1             # mock: the scenario's arm it plays (1-based; default its position)
-//! kortex = "192.168.1.10"  # kortex: the arm's address (each used once)
+//! kortex = "192.168.1.10"  # kortex: the arm's address, its one home (each used once; required
+//!                          # on backend kortex; [[kortex.arm]] k carries arm k's ports, ...)
 //! ros2_topic = "/joint_states"   # ros2: its JointState topic (default; arms may share one)
 //! ros2_prefix = "left_"    # ros2: its JointState joint-name prefix (default "arm_K_")
 //! ros2_base_frame = "left_base_link"   # ros2: its base frame in tf (default prefix + "base_link")
@@ -21,9 +22,9 @@
 //! tool_length_m` is refused; on the ros2 backend each arm's topic, prefix, base frame and base
 //! are its `ros2_topic`, `ros2_prefix`, `ros2_base_frame` and `base`, and `[ros2_source]
 //! joint_states`, `joint_prefix`, `base_frames`, `base`, `base2`, `tracker` are refused
-//! (docs/ros2.md). The kortex backend carries two arms: three or more are refused there
-//! (`--check`, exit 2). The mesh clearance (`[distance] mesh = true`) covers every pair of any
-//! count.
+//! (docs/ros2.md); on the kortex backend an arm's address is its `kortex` here and `[[kortex.arm]]
+//! host` is refused (shared/hardware/src/kortex/source.rs). The mesh clearance (`[distance] mesh
+//! = true`) covers every pair of any count.
 
 use serde::{Deserialize, Serialize};
 
@@ -174,6 +175,15 @@ pub fn load_arms(doc: &Document) -> Result<Arms, ConfigError> {
                 ));
             }
         }
+        if acquire.backend == Backend::Kortex && a.kortex.is_none() {
+            return Err(at(
+                i,
+                Invalid::new(
+                    "kortex",
+                    format!("{who} has no Kortex address: kortex = \"<host>\" (backend kortex)"),
+                ),
+            ));
+        }
         if let Some(m) = a.mock_arm {
             if !(1..=MAX_ARMS).contains(&m) {
                 return Err(at(
@@ -319,19 +329,6 @@ pub fn load_arms(doc: &Document) -> Result<Arms, ConfigError> {
             ));
         }
     }
-    if n > 2 && acquire.backend == Backend::Kortex {
-        return Err(at(
-            2,
-            Invalid::new(
-                "",
-                format!(
-                    "{n} arms: the {:?} backend carries two arms for now (three or four arms run \
-                     on backend = \"mock\")",
-                    acquire.backend
-                ),
-            ),
-        ));
-    }
     let fk_tools = doc
         .get("fk")
         .and_then(toml::Value::as_table)
@@ -461,14 +458,28 @@ base_xyz = [0.0, 1.0, 0.0]
         // The mesh clearance of every pair (the distance stage's N-arm scene).
         let a = arms(&format!("{THREE}\n[distance]\nmesh = true\n")).unwrap();
         assert_eq!(a.count(), 3);
-        let e = arms(
-            &THREE
-                .replace("scenario = \"x.toml\"", "backend = \"kortex\"")
-                .replace("base = \"scenario\"", "base = \"ndi\"")
-                .replace("base = \"fixed\"", "base = \"ndi\"")
-                .replace("base_xyz = [0.0, 1.0, 0.0]", ""),
-        )
-        .unwrap_err();
-        assert!(e.message.contains("Kortex backend carries two arms"), "{e}");
+        let kortex = THREE
+            .replace("scenario = \"x.toml\"", "backend = \"kortex\"")
+            .replace("base = \"scenario\"", "base = \"ndi\"")
+            .replace("base = \"fixed\"", "base = \"ndi\"")
+            .replace("base_xyz = [0.0, 1.0, 0.0]", "");
+        let e = arms(&kortex).unwrap_err();
+        assert!(
+            e.message
+                .contains("arm 1 (\"camera\") has no Kortex address: kortex = \"<host>\""),
+            "{e}"
+        );
+        assert_eq!((e.line, e.key.as_deref()), (Some(5), Some("kortex")), "{e}");
+        let addressed = kortex
+            .replace(
+                "name = \"camera\"",
+                "name = \"camera\"\nkortex = \"10.0.0.1\"",
+            )
+            .replace("name = \"left\"", "name = \"left\"\nkortex = \"10.0.0.2\"")
+            .replace(
+                "name = \"right\"",
+                "name = \"right\"\nkortex = \"10.0.0.3\"",
+            );
+        assert_eq!(arms(&addressed).unwrap().count(), 3);
     }
 }
