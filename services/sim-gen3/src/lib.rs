@@ -12,15 +12,22 @@ use clearance_hardware::kortex::sim::Sampled;
 use clearance_scenario::{Scenario, ScenarioError};
 use std::path::Path;
 
-/// Arm `arm` (1 or 2) of the scenario in `path`, as the simulator plays it.
+/// Arm `arm` (1 to the scenario's arm count) of the scenario in `path`, as the simulator plays
+/// it; an arm the scenario does not have is an error naming both.
 pub fn scenario_arm(path: &Path, arm: u8) -> Result<Sampled, ScenarioError> {
     let scenario = Scenario::load(path)?;
+    if usize::from(arm) > scenario.arms {
+        return Err(ScenarioError::Invalid {
+            path: path.to_owned(),
+            message: format!("--arm {arm}: the scenario has {} arms", scenario.arms),
+        });
+    }
     Ok(arm_of(&scenario, arm))
 }
 
-/// Arm `arm` (1 or 2) of `scenario`.
+/// Arm `arm` (1 to 4) of `scenario`.
 pub fn arm_of(scenario: &Scenario, arm: u8) -> Sampled {
-    let off = (usize::from(arm.clamp(1, 2)) - 1) * 7;
+    let off = (usize::from(arm.clamp(1, 4)) - 1) * 7;
     let samples = scenario
         .run(1)
         .map(|s| {

@@ -2,7 +2,7 @@
 //! sessions, UDP BaseCyclic feedback), the stand-in for an arm in tests and in a hardware-free
 //! demo of the `kortex` acquire backend.
 //!
-//! `clearance-sim-gen3 [--tcp-port 0] [--udp-port 0] [--scenario FILE --arm 1|2]
+//! `clearance-sim-gen3 [--bind 127.0.0.1] [--tcp-port 0] [--udp-port 0] [--scenario FILE --arm 1..4]
 //!  [--drop-every N] [--drop-probability P] [--delay-us D] [--jitter-us J] [--seed S]
 //!  [--control PATH]`
 //!
@@ -50,8 +50,9 @@ struct Args {
     /// A mock scenario (acquire's format) whose joint trajectory this arm plays.
     #[arg(long)]
     scenario: Option<PathBuf>,
-    /// Which arm of the scenario this simulator is (1 or 2).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+    /// Which arm of the scenario this simulator is (1 to the scenario's arm count, at most 4:
+    /// one process per arm, as one Gen3 per cart).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=4))]
     arm: u8,
     /// Without a scenario: a fixed pose, 7 joint angles in rad, comma separated.
     #[arg(long, value_delimiter = ',', num_args = 7)]

@@ -12,7 +12,11 @@
 //!
 //! `--control PATH`: a UNIX stream socket for faults at run time, one command per line, each
 //! answered `ok` or `error <why>`: `silence MS` (answer nothing), `freeze MS` (the same frame
-//! number and poses), `out-of-volume MS` (every tool out of the measurement volume).
+//! number and poses), `out-of-volume MS` (every tool out of the measurement volume), `missing
+//! TOOL MS` (tool TOOL, 1-based, not seen: one cart's marker hidden).
+//!
+//! One `--tool` per cart, in arm order (two to four: tool k is arm k's, `[kortex.tracker]
+//! calibration` has one entry each); without any, two tools.
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
