@@ -640,6 +640,7 @@ mod tests {
                 calibration: vec![ident, ident],
                 ..Default::default()
             },
+            bases: Vec::new(),
         };
         let src = KortexSource::start(&cfg).unwrap();
         let s = wait_valid(&src);
@@ -721,6 +722,7 @@ mod tests {
                 calibration: vec![ident(), ident()],
                 ..Default::default()
             },
+            bases: Vec::new(),
         };
         let src = KortexSource::start(&cfg).unwrap();
         wait_valid(&src);
@@ -760,6 +762,7 @@ mod tests {
                 calibration: vec![ident(), ident()],
                 ..Default::default()
             },
+            bases: Vec::new(),
         };
         let src = KortexSource::start(&cfg).unwrap();
         let want = source_error::bit(Device::Arm1, Kind::AuthRefused)
