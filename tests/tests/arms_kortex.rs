@@ -12,6 +12,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use clearance_e2e::{config_dir, wait_until, Pipeline, Run};
+use clearance_messages::{services, Alert, AlertState};
+use clearance_supervisor::iox;
 
 /// The decisions of the run's event log (the annunciator's lines skipped), as JSON.
 fn transitions(run: &Run) -> Vec<serde_json::Value> {
@@ -130,6 +132,22 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
         .render();
     std::fs::write(&run.config, &text).unwrap();
     run.start_supervisor().unwrap();
+    let node = iox::create_node("e2e-arms-kortex", &run.iox_config()).unwrap();
+    let alerts = iox::watch::<Alert>(&node, services::ALERT).unwrap();
+    // The first Alert after `since` (older ones drained) that `pred` accepts, within `timeout`.
+    let alert_where = |timeout: Duration, pred: &dyn Fn(&Alert) -> bool| -> Option<Alert> {
+        while let Ok(Some(_)) = alerts.subscriber.receive() {}
+        let end = std::time::Instant::now() + timeout;
+        while std::time::Instant::now() < end {
+            while let Ok(Some(a)) = alerts.subscriber.receive() {
+                if pred(&a) {
+                    return Some(*a);
+                }
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        None
+    };
 
     // The approach of arms 2 and 3 (7 s scenario): SAFE, WARNING naming that pair, SAFE.
     let approached = wait_until(Duration::from_secs(60), || {
@@ -161,13 +179,29 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
     // Arm 3's link cut for 3 s (longer than the 500 ms staleness limit): a FAULT naming arm 3.
     let answer = control(&run.dir.join("sim-arm3.sock"), "drop-link 3000");
     assert_eq!(answer, "ok");
+    // Every decision while the arm is lost names it (the Alert's bad_arms).
+    let named = alert_where(Duration::from_secs(20), &|a| {
+        a.state() == AlertState::Fault && a.bad_arms == 0b100
+    });
+    assert!(named.is_some(), "no FAULT naming arm 3\n{}", run.logs());
     let faulted = wait_until(Duration::from_secs(20), || {
-        transitions(&run).iter().skip(seen).any(|v| to(v) == "FAULT")
+        transitions(&run)
+            .iter()
+            .skip(seen)
+            .any(|v| to(v) == "FAULT")
     });
     let t = transitions(&run);
     assert!(faulted, "{t:#?}\n{}", run.logs());
+    // The transition itself: arm 3 named, or (when the alert judged the held reading too old a
+    // moment before acquire stopped serving it) blindness, stale_input, which names no arm.
     let fault = t[seen..].iter().find(|v| to(v) == "FAULT").unwrap();
-    assert_eq!(fault["arms_invalid"], "arm 3 invalid", "{fault:#}");
+    let stale = fault["reasons"]
+        .as_array()
+        .is_some_and(|r| r.iter().any(|x| x == "stale_input"));
+    assert!(
+        fault["arms_invalid"] == "arm 3 invalid" || stale,
+        "{fault:#}"
+    );
     // Back once the arm answers again; never SAFE in between.
     let recovered = wait_until(Duration::from_secs(30), || {
         transitions(&run).last().is_some_and(|v| to(v) == "SAFE")
@@ -179,9 +213,9 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
     assert!(!after[..after.len() - 1].contains(&"SAFE"), "{t:#?}");
 
     // Arm 2's tool hidden: its base invalid, a FAULT naming arm 2.
+    let n = t.len();
     let answer = control(&run.dir.join("sim-ndi.sock"), "missing 2 3000");
     assert_eq!(answer, "ok");
-    let n = t.len();
     let faulted = wait_until(Duration::from_secs(20), || {
         transitions(&run).iter().skip(n).any(|v| to(v) == "FAULT")
     });
@@ -189,6 +223,24 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
     assert!(faulted, "{t:#?}\n{}", run.logs());
     let fault = t[n..].iter().find(|v| to(v) == "FAULT").unwrap();
     assert_eq!(fault["arms_invalid"], "arm 2 invalid", "{fault:#}");
+
+    // Arm 1's joints NaN (fresh data, so no race with staleness): a FAULT naming arm 1.
+    let recovered = wait_until(Duration::from_secs(30), || {
+        transitions(&run).last().is_some_and(|v| to(v) == "SAFE")
+    });
+    assert!(recovered, "{:#?}\n{}", transitions(&run), run.logs());
+    let n = transitions(&run).len();
+    let answer = control(&run.dir.join("sim-arm1.sock"), "nan 1000");
+    assert_eq!(answer, "ok");
+    let faulted = wait_until(Duration::from_secs(20), || {
+        transitions(&run).iter().skip(n).any(|v| to(v) == "FAULT")
+    });
+    let t = transitions(&run);
+    assert!(faulted, "{t:#?}\n{}", run.logs());
+    let fault = t[n..].iter().find(|v| to(v) == "FAULT").unwrap();
+    assert_eq!(fault["arms_invalid"], "arm 1 invalid", "{fault:#}");
+    drop(alerts);
+    drop(node);
 
     run.signal_supervisor(libc::SIGINT);
     assert_eq!(
