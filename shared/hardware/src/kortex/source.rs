@@ -910,9 +910,9 @@ mod tests {
         let s = wait_valid(&src);
         assert_eq!(s.arms(), 3);
         for (k, q) in [Q1, Q2, Q3].iter().enumerate() {
-            for j in 0..7 {
+            for (j, want) in q.iter().enumerate() {
                 assert!(
-                    (s.q[7 * k + j] - q[j]).abs() < 1e-5,
+                    (s.q[7 * k + j] - want).abs() < 1e-5,
                     "arm {} joint {j}",
                     k + 1
                 );
