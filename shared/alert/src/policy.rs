@@ -1014,6 +1014,8 @@ impl Policy {
                 let (mut ahead_any, mut ahead_warn) = (false, false);
                 let (mut below_any, mut below_warn) = (false, false);
                 let mut disagree = false;
+                // p indexes four parallel arrays (the estimates, the pairs, their latches).
+                #[allow(clippy::needless_range_loop)]
                 for p in 0..judged {
                     let (n, ext, axis, latch) = if per_pair {
                         let e = f.pairs.extrapolated_m[p];

@@ -145,8 +145,8 @@ fn step3(
             count: 3,
             ..NeuralPairs::NONE
         };
-        for k in 0..3 {
-            (np.distance_m[k], np.extrapolated_m[k]) = n[k];
+        for (k, &(d, e)) in n.iter().enumerate().take(3) {
+            (np.distance_m[k], np.extrapolated_m[k]) = (d, e);
         }
         let min = |f: fn(&(f64, f64)) -> f64| n.iter().map(f).fold(f64::INFINITY, f64::min);
         let ext = min(|x| x.1);
