@@ -30,15 +30,13 @@ use clearance_config::stages::ros2::{
     Reliability, Ros2Arm, Ros2Base, Ros2SourceConfig, StampSource,
 };
 use clearance_hardware::base_pose::BaseInvalid;
-use clearance_hardware::kortex::source::Sourced;
+use clearance_hardware::kortex::source::{compose_arms, Sourced};
 use clearance_hardware::kortex::{ArmReading, ReadingSource};
 use clearance_hardware::ndi::tracked_base::{TrackedBase, TrackerConfig};
 use clearance_kinematics::BasePose;
 use clearance_messages::arm_state::source_error::Device;
 use clearance_messages::limits::check_limits;
-use clearance_messages::{
-    monotonic_ns, reason, ArmState, RigidTransform, SourceKind, JOINTS, MAX_ARMS,
-};
+use clearance_messages::{monotonic_ns, reason, ArmState, RigidTransform, SourceKind, JOINTS};
 use rustdds::mio1::{Events, Interest, Poll, Token};
 use rustdds::GUID;
 use std::collections::BTreeMap;
@@ -520,7 +518,7 @@ impl Ros2Source {
         let mut s = ArmState::empty_of(seq, SourceKind::Ros2, n);
         let readings: Vec<Option<ArmReading>> = self.arms.iter().map(|h| h.reading).collect();
         let max_age_ns = (self.cfg.max_age_ms() * 1e6) as u64;
-        let arms = compose_readings(&mut s, &readings, now_ns, max_age_ns);
+        let arms = compose_arms(&mut s, &readings, now_ns, max_age_ns);
         for (i, r) in readings.iter().enumerate() {
             let label = format!("arm {}", i + 1);
             match r {
@@ -615,52 +613,6 @@ impl Ros2Source {
     }
 }
 
-/// The arms' part of a sample from their newest readings: the kortex backend's rule
-/// (`clearance_hardware::kortex::source::compose_arms`) for any number of arms. A reading older
-/// than `max_age_ns`, or none, leaves that arm's joints NaN and marks it lost (the FAULT names
-/// it); the data's time is the oldest reading's.
-struct ComposedReadings {
-    fault: bool,
-    t_receive_ns: [u64; MAX_ARMS],
-    t_data_ns: u64,
-}
-
-fn compose_readings(
-    s: &mut ArmState,
-    readings: &[Option<ArmReading>],
-    now_ns: u64,
-    max_age_ns: u64,
-) -> ComposedReadings {
-    let mut out = ComposedReadings {
-        fault: false,
-        t_receive_ns: [0; MAX_ARMS],
-        t_data_ns: now_ns,
-    };
-    let mut oldest = Some(now_ns);
-    for (i, reading) in readings.iter().enumerate().take(MAX_ARMS) {
-        match reading {
-            Some(r) => {
-                oldest = oldest.map(|t| t.min(r.t_request_ns));
-                if now_ns.saturating_sub(r.t_request_ns) <= max_age_ns {
-                    s.q[JOINTS * i..JOINTS * (i + 1)].copy_from_slice(&r.q);
-                    s.dq[JOINTS * i..JOINTS * (i + 1)].copy_from_slice(&r.dq);
-                    out.t_receive_ns[i] = r.t_receive_ns;
-                } else {
-                    out.fault = true;
-                    s.lost_arms |= 1 << i;
-                }
-            }
-            None => {
-                out.fault = true;
-                s.lost_arms |= 1 << i;
-                oldest = None;
-            }
-        }
-    }
-    out.t_data_ns = oldest.unwrap_or(now_ns).max(1);
-    out
-}
-
 impl Drop for Ros2Source {
     /// Stops the tracker thread (base = "ndi") and waits for it.
     fn drop(&mut self) {
@@ -698,7 +650,7 @@ mod tests {
             Some(reading(0.2, now - 2_000_000)),
             Some(reading(0.3, now - 20_000_000)),
         ];
-        let c = compose_readings(&mut s, &r, now, max_age);
+        let c = compose_arms(&mut s, &r, now, max_age);
         assert!(c.fault);
         assert_eq!(s.lost_arms, 0b100);
         assert_eq!((s.joints_of(0)[0], s.joints_of(1)[0]), (0.1, 0.2));
@@ -717,7 +669,7 @@ mod tests {
             Some(reading(0.3, now)),
             Some(reading(0.4, now)),
         ];
-        let c = compose_readings(&mut s, &r, now, max_age);
+        let c = compose_arms(&mut s, &r, now, max_age);
         assert!(c.fault);
         assert_eq!((s.lost_arms, c.t_data_ns), (0b10, now));
         assert_eq!(s.joints_of(3)[6], 0.4);
@@ -728,7 +680,7 @@ mod tests {
             Some(reading(0.2, now - 5)),
             Some(reading(0.3, now - 4)),
         ];
-        let c = compose_readings(&mut s, &r, now, max_age);
+        let c = compose_arms(&mut s, &r, now, max_age);
         assert!(!c.fault);
         assert_eq!((s.lost_arms, c.t_data_ns), (0, now - 5));
         s.validate(true);
