@@ -273,6 +273,31 @@ pub fn config_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../config")
 }
 
+/// `clearance-supervisor --check` on a pipeline file's `text` (written to a scratch file of
+/// its own, run from the repository root): its exit code and its stderr then stdout.
+pub fn check_pipeline_text(text: &str) -> (i32, String) {
+    static N: AtomicU32 = AtomicU32::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "clearance-check-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("p.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = Command::new(binary("clearance-supervisor").unwrap())
+        .arg("--check")
+        .arg(&file)
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout),
+    )
+}
+
 /// One line of the alert stage's JSONL event log.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LoggedTransition {

@@ -3,7 +3,6 @@
 //! shared memory. Every WARNING names the pair that raised it, SAFE when clear, an arm going
 //! invalid is a FAULT naming it; `--check` refuses what cannot work (exit 2, naming it).
 
-use std::path::Path;
 use std::time::Duration;
 
 use clearance_e2e::{config_dir, Pipeline, Run};
@@ -225,31 +224,15 @@ fn an_arm_going_invalid_is_a_fault_that_names_it() {
     assert_eq!(warning["arms"], serde_json::json!([2, 3]), "{warning:#}");
 }
 
-/// `clearance-supervisor --check` on `text` (a pipeline file): exit code and stderr.
-fn check(text: &str) -> (i32, String) {
-    let file = scratch("check").join("p.toml");
-    std::fs::write(&file, text).unwrap();
-    let out = std::process::Command::new(clearance_e2e::binary("clearance-supervisor").unwrap())
-        .arg("--check")
-        .arg(&file)
-        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout),
-    )
-}
-
 #[test]
 fn check_refuses_what_three_or_four_arms_cannot_be() {
     let base = std::fs::read_to_string(config_dir().join("demo-3arms.toml")).unwrap();
-    let (code, out) = check(&base);
+    let (code, out) = clearance_e2e::check_pipeline_text(&base);
     assert_eq!(code, 0, "{out}");
     // The mesh clearance covers every pair of three or four arms.
     let mesh = base.replacen("[distance]\n", "[distance]\nmesh = true\n", 1);
     assert_ne!(mesh, base);
-    let (code, out) = check(&mesh);
+    let (code, out) = clearance_e2e::check_pipeline_text(&mesh);
     assert_eq!(code, 0, "{out}");
     for (from, to, want) in [
         (
@@ -262,7 +245,7 @@ fn check_refuses_what_three_or_four_arms_cannot_be() {
         ("[[arms]]\nname = \"left\"", "[[arms]]\nname = \"e\"\nbase = \"scenario\"\n\n[[arms]]\nname = \"f\"\nbase = \"scenario\"\n\n[[arms]]\nname = \"left\"", "5 [[arms]] entries"),
     ] {
         assert!(base.contains(from), "{from}");
-        let (code, out) = check(&base.replacen(from, to, 1));
+        let (code, out) = clearance_e2e::check_pipeline_text(&base.replacen(from, to, 1));
         assert_eq!(code, 2, "{from} -> {to}: {out}");
         assert!(out.contains(want), "{from} -> {to}: {out}");
         assert!(out.contains("p.toml:"), "the file and line: {out}");

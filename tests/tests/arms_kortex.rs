@@ -256,28 +256,10 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
     );
 }
 
-/// `clearance-supervisor --check` on `text` (a pipeline file): exit code and output.
-fn check(text: &str) -> (i32, String) {
-    let dir = std::env::temp_dir().join(format!("clearance-arms-kortex-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("p.toml");
-    std::fs::write(&file, text).unwrap();
-    let out = std::process::Command::new(clearance_e2e::binary("clearance-supervisor").unwrap())
-        .arg("--check")
-        .arg(&file)
-        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout),
-    )
-}
-
 #[test]
 fn check_refuses_a_wrong_n_arm_kortex_file() {
     let base = std::fs::read_to_string(config_dir().join("kortex-sim-3arms.toml")).unwrap();
-    let (code, out) = check(&base);
+    let (code, out) = clearance_e2e::check_pipeline_text(&base);
     assert_eq!(code, 0, "{out}");
     let table = "[[kortex.arm]]\ntcp_port = 21100\nudp_port = 21101\ncredentials = { username = \"admin\", password = \"admin\" }\nrequest_timeout_us = 20000\nreconnect_backoff_ms = 100\n\n";
     for (from, to, want) in [
@@ -318,7 +300,7 @@ fn check_refuses_a_wrong_n_arm_kortex_file() {
         ),
     ] {
         assert!(base.contains(from), "{from}");
-        let (code, out) = check(&base.replacen(from, to, 1));
+        let (code, out) = clearance_e2e::check_pipeline_text(&base.replacen(from, to, 1));
         assert_eq!(code, 2, "{from} -> {to}: {out}");
         assert!(out.contains(want), "{from} -> {to}: {out}");
         assert!(out.contains("p.toml"), "the file: {out}");

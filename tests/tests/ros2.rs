@@ -998,29 +998,11 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
     );
 }
 
-/// `clearance-supervisor --check` on `text`: its exit code and output.
-fn check_text(text: &str) -> (i32, String) {
-    let dir = std::env::temp_dir().join(format!("clearance-ros2-check-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("p.toml");
-    std::fs::write(&file, text).unwrap();
-    let out = Command::new(clearance_e2e::binary("clearance-supervisor").unwrap())
-        .arg("--check")
-        .arg(&file)
-        .current_dir(root())
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout),
-    )
-}
-
 #[test]
 fn check_refuses_what_three_ros2_arms_cannot_be() {
     // The shipped three-arm file passes; each mismatch is refused (exit 2), named.
     let base = std::fs::read_to_string(config_dir().join("ros2-3arms.toml")).unwrap();
-    let (code, out) = check_text(&base);
+    let (code, out) = clearance_e2e::check_pipeline_text(&base);
     assert_eq!(code, 0, "{out}");
     for (from, to, want) in [
         (
@@ -1060,7 +1042,7 @@ fn check_refuses_what_three_ros2_arms_cannot_be() {
         ),
     ] {
         assert!(base.contains(from), "{from}");
-        let (code, out) = check_text(&base.replacen(from, to, 1));
+        let (code, out) = clearance_e2e::check_pipeline_text(&base.replacen(from, to, 1));
         assert_eq!(code, 2, "{from} -> {to}: {out}");
         assert!(out.contains(want), "{from} -> {to}: {out}");
         assert!(out.contains("p.toml:"), "the file and line: {out}");
