@@ -314,6 +314,29 @@ fn pairs_decided(run: &Run) -> Vec<(u64, String, String)> {
         .collect()
 }
 
+/// The replay of a three-arm recording (fast timing, the same `[[arms]]`) decides the same
+/// transitions as the live run, naming the same pairs.
+fn assert_replay_decides(recording: &std::path::Path, live_t: &[(u64, String, String)]) {
+    let mut replay = Run::new("").unwrap();
+    let text = Pipeline::new(
+        &replay,
+        &format!(
+            "backend = \"replay\"\nreplay = \"{}\"\nreplay_timing = \"fast\"\nfast_period_us = 500",
+            recording.display()
+        ),
+    )
+    .tables(THREE_ARMS)
+    .render();
+    std::fs::write(&replay.config, text).unwrap();
+    run_to_end(&mut replay);
+    assert_eq!(
+        pairs_decided(&replay),
+        live_t,
+        "the replay's transitions differ"
+    );
+    assert!(replay.leftovers().is_empty(), "{:?}", replay.leftovers());
+}
+
 /// Three arms (issue 24) recorded whole: the independent reader sees three arms in ArmState
 /// and ArmGeometry, three pairs in Clearance, every arm and every pair's label in the scene;
 /// the replay of the file (three [[arms]] on the replay backend) decides the same transitions,
@@ -444,24 +467,7 @@ fn three_arms_are_recorded_and_their_replay_names_the_same_pair() {
     );
 
     // The replay of the three-arm file decides the same, naming the same pairs.
-    let mut replay = Run::new("").unwrap();
-    let text = Pipeline::new(
-        &replay,
-        &format!(
-            "backend = \"replay\"\nreplay = \"{}\"\nreplay_timing = \"fast\"\nfast_period_us = 500",
-            file.display()
-        ),
-    )
-    .tables(THREE_ARMS)
-    .render();
-    std::fs::write(&replay.config, text).unwrap();
-    run_to_end(&mut replay);
-    assert_eq!(
-        pairs_decided(&replay),
-        live_t,
-        "the replay's transitions differ"
-    );
-    assert!(replay.leftovers().is_empty(), "{:?}", replay.leftovers());
+    assert_replay_decides(file, &live_t);
 }
 
 /// Three arms recorded by acquire into the CSV replay format (`r3_*` columns, docs/recording.md)
@@ -499,22 +505,5 @@ fn three_arms_recorded_to_csv_replay_naming_the_same_pairs() {
     let rows = clearance_recording::read_recording(&csv).unwrap();
     assert!(!rows.is_empty() && rows.iter().all(|r| r.state.arms() == 3));
 
-    let mut replay = Run::new("").unwrap();
-    let text = Pipeline::new(
-        &replay,
-        &format!(
-            "backend = \"replay\"\nreplay = \"{}\"\nreplay_timing = \"fast\"\nfast_period_us = 500",
-            csv.display()
-        ),
-    )
-    .tables(THREE_ARMS)
-    .render();
-    std::fs::write(&replay.config, text).unwrap();
-    run_to_end(&mut replay);
-    assert_eq!(
-        pairs_decided(&replay),
-        live_t,
-        "the replay's transitions differ"
-    );
-    assert!(replay.leftovers().is_empty(), "{:?}", replay.leftovers());
+    assert_replay_decides(&csv, &live_t);
 }
