@@ -558,15 +558,14 @@ pub struct LeadIn {
 
 /// The decisions before a FAULT at `t_ns` whose blind window starts at `t_acquired_ns`.
 pub fn lead_in(tl: &Timeline, machine: &Machine, t_ns: u64, t_acquired_ns: u64) -> Option<LeadIn> {
-    let before: Vec<&AlertRecord> = tl
-        .alerts
-        .iter()
-        .filter(|a| a.t_ns < t_ns && a.t_acquired_ns != 0)
-        .collect();
-    let last = *before.last()?;
-    let age_before_ms = before
+    // The timeline is in publish order: the sample decisions before the FAULT, newest first.
+    let mut before = tl.alerts[..tl.alerts.partition_point(|a| a.t_ns < t_ns)]
         .iter()
         .rev()
+        .filter(|a| a.t_acquired_ns != 0);
+    let last = before.next()?;
+    let age_before_ms = std::iter::once(last)
+        .chain(before)
         .take_while(|a| a.t_ns + 20_000_000 >= last.t_ns)
         .map(|a| ms(a.t_ns.saturating_sub(a.t_acquired_ns)))
         .fold(0.0, f64::max);
@@ -802,5 +801,44 @@ mod tests {
         let (unexplained, explained, oldest) = safe_on_stale_data(&tl, &m, 1_000_000);
         assert_eq!((unexplained, explained), (1, 1));
         assert!((oldest - 20.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_false_faults_lead_in_says_how_old_the_data_was_and_how_long_nothing_came() {
+        use AlertState::*;
+        let tl = Timeline {
+            alerts: vec![
+                a(10, 1, 9, Safe),
+                a(20, 2, 17, Safe), // 3 ms old
+                a(25, 3, 24, Safe), // the last sample decision: 1 ms old
+                a(28, 0, 0, Safe),  // a decision on a deadline: not a sample's
+                a(34, 4, 24, Fault),
+            ],
+            health: Vec::new(),
+            full_drains_at: Vec::new(),
+        };
+        let stalls = [
+            Stall {
+                cpu: 0,
+                due_ns: 26_000_000,
+                woke_ns: 29_000_000,
+            },
+            Stall {
+                cpu: 1,
+                due_ns: 30_000_000,
+                woke_ns: 32_000_000,
+            },
+        ];
+        let m = Machine {
+            stalls: &stalls,
+            faults: &[],
+            staleness_limit_ns: 10_000_000,
+        };
+        let l = lead_in(&tl, &m, 34_000_000, 24_000_000).unwrap();
+        assert!((l.silent_ms - 9.0).abs() < 1e-9, "{l:?}");
+        assert!((l.last_age_ms - 1.0).abs() < 1e-9, "{l:?}");
+        assert!((l.age_before_ms - 3.0).abs() < 1e-9, "{l:?}");
+        assert!((l.stalls_sum_ms - 5.0).abs() < 1e-9, "{l:?}");
+        assert_eq!(lead_in(&tl, &m, 5_000_000, 0), None);
     }
 }
