@@ -28,7 +28,7 @@ use clap::Parser;
 use clearance_config::stages::acquire::{AcquireConfig, AtEnd, Backend, Timing};
 use clearance_config::stages::ros2::Ros2SourceConfig;
 use clearance_hardware::kortex::source::{KortexSection, KortexSource};
-use clearance_messages::{monotonic_ns, services, ArmState};
+use clearance_messages::{monotonic_ns, services, ArmState, SourceTimes};
 use clearance_recording::{read_recording, RecordedSample, RecordingWriter};
 use clearance_ros2::Ros2Source;
 use clearance_runtime::pacing::Pacer;
@@ -67,11 +67,11 @@ struct Recorder {
 }
 
 impl Recorder {
-    /// `t_sources`: the receive times of arm 1, arm 2 and the base (the kortex backend);
-    /// without, the sample's acquisition time for all of them.
-    fn write(&mut self, s: &ArmState, t_sources: Option<[u64; 3]>) -> Result<()> {
+    /// `t_sources`: the receive times of every arm and the base (the kortex and ros2
+    /// backends); without, the sample's acquisition time for all of them.
+    fn write(&mut self, s: &ArmState, t_sources: Option<SourceTimes>) -> Result<()> {
         if let Some(r) = &mut self.record {
-            r.write(s, t_sources.unwrap_or([s.t_acquired_ns; 3]))?;
+            r.write(s, t_sources.unwrap_or(SourceTimes::all(s.t_acquired_ns)))?;
         }
         Ok(())
     }
@@ -245,7 +245,7 @@ struct KortexBackend {
     pacer: Pacer,
     seq: u64,
     /// The receive times of the sample being published, for the recording.
-    t_sources: [u64; 3],
+    t_sources: SourceTimes,
     recorder: Recorder,
 }
 
@@ -265,7 +265,7 @@ impl Source for KortexBackend {
         s.late_ticks = saturating_u32(self.pacer.late);
         let now = monotonic_ns();
         s.t_acquired_ns = sourced.t_data_ns.clamp(1, now);
-        self.t_sources = sourced.t_sources_ns;
+        self.t_sources = sourced.t_sources;
         Ok(s)
     }
 
@@ -294,7 +294,7 @@ fn run_kortex(
         pacer: Pacer::new(source.period.as_nanos() as u64),
         source,
         seq: 1,
-        t_sources: [0; 3],
+        t_sources: SourceTimes::default(),
         recorder,
     };
     let summary = run_source(out, &mut backend, shutdown)?;
@@ -310,7 +310,7 @@ fn run_kortex(
 struct Ros2Backend {
     source: Ros2Source,
     seq: u64,
-    t_sources: [u64; 3],
+    t_sources: SourceTimes,
     recorder: Recorder,
 }
 
@@ -328,7 +328,7 @@ impl Source for Ros2Backend {
         let (mut s, sourced) = self.source.next_sample(self.seq)?;
         self.seq += 1;
         s.t_acquired_ns = sourced.t_data_ns.clamp(1, monotonic_ns());
-        self.t_sources = sourced.t_sources_ns;
+        self.t_sources = sourced.t_sources;
         Ok(s)
     }
 
@@ -358,7 +358,7 @@ fn run_ros2(
     let mut backend = Ros2Backend {
         source,
         seq: 1,
-        t_sources: [0; 3],
+        t_sources: SourceTimes::default(),
         recorder,
     };
     let summary = run_source(out, &mut backend, shutdown)?;

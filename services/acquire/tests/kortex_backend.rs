@@ -117,10 +117,10 @@ fn kortex_backend_records_real_protocol_samples_and_faults() {
         assert!((r.state.bases[1].position[0] - 1.2).abs() < 1e-6);
         // Robot 2's x axis points back at robot 1.
         assert!((r.state.bases[1].axes[0][0] + 1.0).abs() < 1e-6);
+        let t = r.t_sources;
         assert!(
-            r.t_sources_ns.iter().all(|&t| t > 0),
-            "{:?}",
-            r.t_sources_ns
+            t.arms[..2].iter().all(|&t| t > 0) && t.base > 0,
+            "{t:?}"
         );
     }
     // After the marker came back, samples are valid again.

@@ -148,7 +148,8 @@ fn clearance(seq: u64, axis: f64) -> Clearance {
         mesh: ClosestPair::NONE,
         pair_count: 0,
         bad_arms: 0,
-        _pad_pairs: [0; 6],
+        lagging_arms: 0,
+        _pad_pairs: [0; 5],
         pairs: [clearance_messages::PairClearance::NONE; 6],
     }
 }

@@ -13,7 +13,7 @@
 use clearance_hardware::base_pose::{BasePoseHold, Calibration, PoseError};
 use clearance_hardware::ndi::csv::{read_track_csv, NdiCsvError, TrackRow};
 use clearance_hardware::ndi::ToolPose;
-use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
+use clearance_messages::{reason, ArmState, RigidTransform, SourceKind, SourceTimes};
 use clearance_recording::replay::{RecordingError, RecordingWriter};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -146,7 +146,11 @@ pub fn import(
             invalid += 1;
         }
         s.validate(base.is_ok());
-        writer.write(&s, [t, t, if base.is_ok() { t_base } else { 0 }])?;
+        let times = SourceTimes {
+            base: if base.is_ok() { t_base } else { 0 },
+            ..SourceTimes::all(t)
+        };
+        writer.write(&s, times)?;
     }
     writer.finish()?;
     Ok((joints.len() as u64, invalid))

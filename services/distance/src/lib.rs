@@ -232,6 +232,7 @@ impl DistanceStage {
     pub fn clearance(&mut self, g: &ArmGeometry) -> Clearance {
         let mut c = Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason);
         c.bad_arms = g.bad_arms;
+        c.lagging_arms = g.lagging_arms;
         let arms = g.arms();
         if (0..arms).any(|arm| g.chain(arm).len() < 2) {
             c.reason |= reason::COMPUTE_FAILED;
@@ -319,6 +320,7 @@ impl Stage for DistanceStage {
         } else {
             let mut c = Clearance::invalid(g.seq, g.t_acquired_ns, g.stamps, g.reason);
             c.bad_arms = g.bad_arms;
+            c.lagging_arms = g.lagging_arms;
             c
         }
     }

@@ -389,6 +389,15 @@ struct Analytical {
     bad_arms: u8,
 }
 
+/// What [`Policy::set_pairs`] gave for the next analytical sample.
+#[derive(Clone, Copy)]
+struct NextPairs {
+    pairs: [PairInput; MAX_PAIRS],
+    count: usize,
+    bad_arms: u8,
+    lagging_arms: u8,
+}
+
 /// Neural estimates that arrived before their analytical sample.
 const EARLY_NEURAL_CAP: usize = 64;
 
@@ -427,7 +436,7 @@ pub struct Policy {
     last_neural: Option<(f64, u64)>,
     pending: Option<Pending>,
     /// The pairs of the next analytical sample ([`Policy::set_pairs`]); none: its one pair.
-    next_pairs: Option<([PairInput; MAX_PAIRS], usize, u8)>,
+    next_pairs: Option<NextPairs>,
     last: Decision,
     final_state: AlertState,
     transitions: Vec<Transition>,
@@ -527,14 +536,21 @@ impl Policy {
     }
 
     /// The pairs of arms of the next analytical sample (three or four arms: 3 or 6 pairs, each
-    /// judged with its own hysteresis; the input's values are their minimum) and its invalid
-    /// or lost arms (`bad_arms`, bit k = arm k + 1). Without a call, the sample is one pair,
-    /// arms 1 and 2 (the two-arm pipeline: its behaviour unchanged).
-    pub fn set_pairs(&mut self, pairs: &[PairInput], bad_arms: u8) {
+    /// judged with its own hysteresis; the input's values are their minimum), its invalid or
+    /// lost arms (`bad_arms`, bit k = arm k + 1) and its lagging ones (`lagging_arms`: served,
+    /// but far behind the others; a decision stale by its age names them among the bad arms,
+    /// the arm that made it stale). Without a call, the sample is one pair, arms 1 and 2 (the
+    /// two-arm pipeline: its behaviour unchanged).
+    pub fn set_pairs(&mut self, pairs: &[PairInput], bad_arms: u8, lagging_arms: u8) {
         let mut all = [PairInput::NONE; MAX_PAIRS];
         let n = pairs.len().min(MAX_PAIRS);
         all[..n].copy_from_slice(&pairs[..n]);
-        self.next_pairs = Some((all, n, bad_arms));
+        self.next_pairs = Some(NextPairs {
+            pairs: all,
+            count: n,
+            bad_arms,
+            lagging_arms,
+        });
     }
 
     /// An analytical sample arrived at `t_ns`: decide it (the fast path). Without rates: with
@@ -567,8 +583,14 @@ impl Policy {
         }
         self.counters.analytical += 1;
         let mut external = self.sample_faults(&input, t_ns);
-        let (pairs, pair_count, bad_arms) = match self.next_pairs.take() {
-            Some((p, n, bad)) if n > 0 => (p, n, bad),
+        let next = self.next_pairs.take();
+        let (pairs, pair_count, mut bad_arms) = match next {
+            Some(NextPairs {
+                pairs,
+                count,
+                bad_arms,
+                ..
+            }) if count > 0 => (pairs, count, bad_arms),
             other => {
                 let mut p = [PairInput::NONE; MAX_PAIRS];
                 p[0] = PairInput {
@@ -580,9 +602,14 @@ impl Policy {
                     surface_rate_m_s: rate.map_or(f64::NAN, |r| r.surface_m_s),
                     mesh_m: mesh.unwrap_or(f64::NAN),
                 };
-                (p, 1, other.map_or(0, |o| o.2))
+                (p, 1, other.map_or(0, |o| o.bad_arms))
             }
         };
+        if external.intersects(Reasons::STALE_INPUT) {
+            // Stale because an arm's reading lags: the FAULT names that arm from its first
+            // decision, before the source stops serving the reading (and names it lost).
+            bad_arms |= next.map_or(0, |o| o.lagging_arms);
+        }
         let prediction = self.predict(&input, rate);
         // Every pair predicted from its own distances and rates (one pair: the sample's own).
         // A pair that cannot be predicted makes the sample's prediction missing (a notice, or a

@@ -29,7 +29,7 @@ fn step(p: &mut Policy, seq: u64, d: [f64; 3]) -> clearance_alert::Decision {
         pair([1, 3], d[1], [6, 7]),
         pair([2, 3], d[2], [5, 8]),
     ];
-    p.set_pairs(&pairs, 0);
+    p.set_pairs(&pairs, 0, 0);
     let min = d.iter().copied().fold(f64::INFINITY, f64::min);
     p.on_analytical(sample(seq, min), seq * MS + MS / 2)
 }
@@ -79,12 +79,46 @@ fn each_pair_has_its_own_hysteresis_and_the_decision_names_it() {
 }
 
 #[test]
+fn a_stale_fault_names_the_lagging_arm_from_its_first_decision() {
+    let cfg = config();
+    let limit = cfg.staleness_limit_ms * MS;
+    let mut p = Policy::new(cfg, 0);
+    let pairs = [
+        pair([1, 2], 1.0, [7, 7]),
+        pair([1, 3], 1.0, [6, 7]),
+        pair([2, 3], 1.0, [5, 8]),
+    ];
+    for seq in 1..=5 {
+        step(&mut p, seq, [1.0; 3]);
+    }
+    // Arm 3 lags, but the sample is fresh: nothing to name, no FAULT.
+    p.set_pairs(&pairs, 0, 0b100);
+    let d = p.on_analytical(sample(6, 1.0), 6 * MS + MS / 2);
+    assert_eq!((d.state, d.bad_arms), (AlertState::Safe, 0));
+    // Dated by arm 3's old reading, the sample is stale: the FAULT names arm 3 at once.
+    p.set_pairs(&pairs, 0, 0b100);
+    let d = p.on_analytical(sample(7, 1.0), 7 * MS + limit + MS);
+    assert_eq!((d.state, d.bad_arms), (AlertState::Fault, 0b100));
+    assert!(d.reasons.contains(Reasons::STALE_INPUT), "{d:?}");
+    let t = p.take_transitions();
+    assert_eq!(t.last().unwrap().arms_invalid, "arm 3 invalid");
+    // Stale with no arm lagging (a stall of the whole machine): no arm is named.
+    let mut p = Policy::new(config(), 0);
+    for seq in 1..=5 {
+        step(&mut p, seq, [1.0; 3]);
+    }
+    p.set_pairs(&pairs, 0, 0);
+    let d = p.on_analytical(sample(6, 1.0), 6 * MS + limit + MS);
+    assert_eq!((d.state, d.bad_arms), (AlertState::Fault, 0));
+}
+
+#[test]
 fn a_bad_arm_is_a_fault_that_names_it() {
     let mut p = Policy::new(config(), 0);
     for seq in 1..=3 {
         step(&mut p, seq, [1.0; 3]);
     }
-    p.set_pairs(&[], 0b100);
+    p.set_pairs(&[], 0b100, 0);
     let mut bad = sample(4, f64::NAN);
     bad.valid = false;
     let d = p.on_analytical(bad, 4 * MS);
@@ -171,7 +205,7 @@ fn step3(
         .map(|x| x.mesh_m)
         .filter(|m| m.is_finite())
         .reduce(f64::min);
-    p.set_pairs(&pairs, 0);
+    p.set_pairs(&pairs, 0, 0);
     let mut a = sample(seq, top.axis_m);
     a.surface_m = pairs
         .iter()
@@ -427,7 +461,7 @@ fn the_mesh_rule_is_per_pair_and_names_the_pair() {
     assert_eq!(d.state, AlertState::Safe, "{d:?}");
     // A pair without its own mesh clearance is judged at the sample's minimum.
     let pairs = mesh([0.3, f64::NAN, 0.3]);
-    p.set_pairs(&pairs, 0);
+    p.set_pairs(&pairs, 0, 0);
     seq += 1;
     let d = p.on_analytical_with_mesh(sample(seq, 0.5), None, Some(warn - 0.01), seq * MS);
     assert!(d.active.contains(Reasons::MESH_BELOW), "{d:?}");

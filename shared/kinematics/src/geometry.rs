@@ -35,6 +35,7 @@ impl GeometryFk {
             let mut g = ArmGeometry::invalid(s.seq, s.t_acquired_ns, s.stamps, s.reason);
             g.arm_count = s.arms() as u8;
             g.bad_arms = s.bad_arms;
+            g.lagging_arms = s.lagging_arms;
             g
         }
     }
@@ -45,6 +46,7 @@ impl GeometryFk {
         let n = s.arms();
         g.arm_count = n as u8;
         g.bad_arms = s.bad_arms;
+        g.lagging_arms = s.lagging_arms;
         // What the points are computed from, for the distance stage's mesh clearance.
         g.joints = s.q;
         g.bases = s.bases;

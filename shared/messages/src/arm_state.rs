@@ -153,7 +153,33 @@ pub struct ArmState {
     /// [`source_error`] bits: permanent errors of the hardware source while they last
     /// (login refused, unknown host, wrong firmware); 0 = none.
     pub source_errors: u32,
-    pub _pad_end: [u8; 4],
+    /// Bit k: arm k + 1's reading, still served, lags the newest arm's by more than half the
+    /// staleness limit (the kortex and ros2 sources): the arm a `stale_input` FAULT of this
+    /// sample names (the sample is dated by its oldest reading), before the source stops
+    /// serving it and names it in `lost_arms`.
+    pub lagging_arms: u8,
+    pub _pad_end: [u8; 3],
+}
+
+/// When each source's newest data in a sample was received (CLOCK_MONOTONIC ns; 0 = unknown
+/// or none): every arm's reading and the base pose. Kept beside a sample for its recording
+/// (`t_arm{k}_ns`, `t_base_ns`), not sent with it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SourceTimes {
+    /// Arm k + 1's reading.
+    pub arms: [u64; MAX_ARMS],
+    /// The base pose (the tracker's frame, or the tf transform).
+    pub base: u64,
+}
+
+impl SourceTimes {
+    /// Every source at `t_ns` (a source without times of its own: the sample's).
+    pub fn all(t_ns: u64) -> Self {
+        SourceTimes {
+            arms: [t_ns; MAX_ARMS],
+            base: t_ns,
+        }
+    }
 }
 
 impl ArmState {
@@ -180,7 +206,8 @@ impl ArmState {
             reason: reason::JOINTS_NOT_FINITE | reason::BASE_INVALID | reason::VELOCITIES_INVALID,
             late_ticks: 0,
             source_errors: 0,
-            _pad_end: [0; 4],
+            lagging_arms: 0,
+            _pad_end: [0; 3],
         }
     }
 

@@ -90,7 +90,9 @@ pub struct Clearance {
     pub pair_count: u8,
     /// The ArmGeometry's `bad_arms` (bit k: arm k + 1 invalid or lost).
     pub bad_arms: u8,
-    pub _pad_pairs: [u8; 6],
+    /// The ArmGeometry's `lagging_arms` (the arms a `stale_input` FAULT names).
+    pub lagging_arms: u8,
+    pub _pad_pairs: [u8; 5],
     /// Every pair's clearance in [`crate::PAIRS`] order, the first `pair_count` set; the top
     /// fields are the minimum over them (axis, surface and mesh each their own minimum, the
     /// rates those of the pair that gives it).
@@ -117,7 +119,8 @@ impl Clearance {
             mesh: ClosestPair::NONE,
             pair_count: 0,
             bad_arms: 0,
-            _pad_pairs: [0; 6],
+            lagging_arms: 0,
+            _pad_pairs: [0; 5],
             pairs: [PairClearance::NONE; MAX_PAIRS],
         }
     }

@@ -32,7 +32,9 @@ pub struct ArmGeometry {
     pub arm_count: u8,
     /// The ArmState's `bad_arms` (bit k: arm k + 1 invalid or lost).
     pub bad_arms: u8,
-    pub _pad: [u8; 2],
+    /// The ArmState's `lagging_arms`.
+    pub lagging_arms: u8,
+    pub _pad: [u8; 1],
     /// [`VALID`] when the points are the FK of a valid ArmState.
     pub flags: u32,
     /// [`crate::reason`] bits, carried from the ArmState plus fk's own.
@@ -60,7 +62,8 @@ impl ArmGeometry {
             point_count: [0; MAX_ARMS],
             arm_count: 2,
             bad_arms: 0,
-            _pad: [0; 2],
+            lagging_arms: 0,
+            _pad: [0; 1],
             flags: 0,
             reason,
             point_velocities: [[[f64::NAN; 3]; MODEL_POINTS]; MAX_ARMS],

@@ -23,7 +23,7 @@ pub mod topics;
 
 pub use alarm::{AlarmAudio, AlarmPause, PauseSource};
 pub use alert::{Alert, AlertState};
-pub use arm_state::{ArmState, RigidTransform, SourceKind};
+pub use arm_state::{ArmState, RigidTransform, SourceKind, SourceTimes};
 pub use clearance::{Clearance, ClosestPair, PairClearance};
 pub use clock::monotonic_ns;
 pub use geometry::{ArmGeometry, MODEL_POINTS};

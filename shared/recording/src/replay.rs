@@ -6,7 +6,9 @@
 //! bytes, e.g. a whole session written by clearance-record) is read from its ArmState channel.
 
 use clearance_messages::arm_state::flags;
-use clearance_messages::{reason, ArmState, RigidTransform, SourceKind, JOINTS, MAX_ARMS};
+use clearance_messages::{
+    reason, ArmState, RigidTransform, SourceKind, SourceTimes, JOINTS, MAX_ARMS,
+};
 use std::fmt::Write as _;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -31,12 +33,16 @@ pub fn columns_for(arms: usize) -> Vec<String> {
     for arm in 2..=arms {
         c.extend(base_columns(arm));
     }
-    c.extend(["t_arm1_ns", "t_arm2_ns", "t_base_ns", "source_fault"].map(String::from));
+    c.extend((1..=arms).map(|k| format!("t_arm{k}_ns")));
+    c.extend(["t_base_ns", "source_fault"].map(String::from));
     c
 }
 
-/// Columns a reader may go without.
-const OPTIONAL: [&str; 4] = ["t_arm1_ns", "t_arm2_ns", "t_base_ns", "source_fault"];
+/// Whether a reader may go without column `name` (the receive times and the fault flag).
+fn optional(name: &str) -> bool {
+    matches!(name, "source_fault" | "t_base_ns")
+        || (name.starts_with("t_arm") && name.ends_with("_ns"))
+}
 
 /// Arm `arm`'s base columns (2..): position, then the rotation's rows.
 fn base_columns(arm: usize) -> Vec<String> {
@@ -101,8 +107,8 @@ pub struct RecordedSample {
     pub state: ArmState,
     /// The recorder's CLOCK_MONOTONIC receive time, ns.
     pub t_receive_ns: u64,
-    /// Receive time of each source's newest data in the row (arm 1, arm 2, base); 0 = unknown.
-    pub t_sources_ns: [u64; 3],
+    /// Receive time of each source's newest data in the row (every arm, the base); 0 = unknown.
+    pub t_sources: SourceTimes,
 }
 
 /// Streams samples into a recording file: CSV, or MCAP when the name ends in `.mcap`.
@@ -148,9 +154,9 @@ impl RecordingWriter {
         })
     }
 
-    /// Append one sample. `t_sources_ns` = receive time of each source (0 = unknown; CSV only).
+    /// Append one sample. `t_sources` = receive time of each source (0 = unknown; CSV only).
     /// Reuses its buffers: no allocation per sample.
-    pub fn write(&mut self, s: &ArmState, t_sources_ns: [u64; 3]) -> Result<(), RecordingError> {
+    pub fn write(&mut self, s: &ArmState, t_sources: SourceTimes) -> Result<(), RecordingError> {
         let out = match &mut self.format {
             Format::Mcap(w) => {
                 // Missing in MCAP is null (NaN): never the placeholder base of an invalid one.
@@ -211,9 +217,11 @@ impl RecordingWriter {
                 l.push_str(",,,,,,,,,,,,");
             }
         }
+        for t in &t_sources.arms[..n] {
+            let _ = write!(l, ",{t}");
+        }
         let fault = u8::from(s.reason & reason::SOURCE_FAULT != 0);
-        let [a, b, c] = t_sources_ns;
-        let _ = writeln!(l, ",{a},{b},{c},{fault}");
+        let _ = writeln!(l, ",{},{fault}", t_sources.base);
         out.write_all(l.as_bytes())
             .map_err(|source| RecordingError::Io {
                 path: self.path.clone(),
@@ -254,7 +262,7 @@ pub fn read_recording(path: &Path) -> Result<Vec<RecordedSample>, RecordingError
             .map(|r| RecordedSample {
                 state: r.state,
                 t_receive_ns: r.t_receive_ns,
-                t_sources_ns: [0; 3],
+                t_sources: SourceTimes::default(),
             })
             .collect());
     }
@@ -282,7 +290,7 @@ pub fn parse_recording(text: &str, path: &Path) -> Result<Vec<RecordedSample>, R
     for w in &wanted {
         match names.iter().position(|n| n == w) {
             Some(i) => index.push(Some(i)),
-            None if OPTIONAL.contains(&w.as_str()) => index.push(None),
+            None if optional(w) => index.push(None),
             None => {
                 return Err(RecordingError::Header {
                     path: path.to_owned(),
@@ -379,17 +387,24 @@ pub fn parse_recording(text: &str, path: &Path) -> Result<Vec<RecordedSample>, R
             }
         }
         let t = 3 + 2 * joints + 12 * (arms - 1);
-        let t_sources_ns = [int(t)?, int(t + 1)?, int(t + 2)?];
-        s.reason = match int(t + 3)? {
+        let mut t_sources = SourceTimes {
+            base: int(t + arms)?,
+            ..SourceTimes::default()
+        };
+        for k in 0..arms {
+            t_sources.arms[k] = int(t + k)?;
+        }
+        let fault = t + arms + 1;
+        s.reason = match int(fault)? {
             0 => 0,
             1 => reason::SOURCE_FAULT,
-            v => return Err(err(t + 3, format!("{v} is not 0 or 1"))),
+            v => return Err(err(fault, format!("{v} is not 0 or 1"))),
         };
         s.validate(base_present);
         out.push(RecordedSample {
             state: s,
             t_receive_ns,
-            t_sources_ns,
+            t_sources,
         });
     }
     Ok(out)
@@ -424,8 +439,9 @@ mod tests {
         samples[2].validate(true);
         samples[3].reason |= reason::SOURCE_FAULT;
         for s in &samples {
-            w.write(s, [s.t_acquired_ns, s.t_acquired_ns + 1, 0])
-                .unwrap();
+            let mut t = SourceTimes::default();
+            t.arms[..2].copy_from_slice(&[s.t_acquired_ns, s.t_acquired_ns + 1]);
+            w.write(s, t).unwrap();
         }
         w.finish().unwrap();
         let back = read_recording(&path).unwrap();
@@ -440,7 +456,7 @@ mod tests {
             assert_eq!(r.state.flags, orig.flags);
             assert_eq!(r.state.reason, orig.reason);
             assert_eq!(r.state.source_kind(), Some(SourceKind::Replay));
-            assert_eq!(r.t_sources_ns[1], orig.t_acquired_ns + 1);
+            assert_eq!(r.t_sources.arms[1], orig.t_acquired_ns + 1);
         }
         assert!(!back[2].state.is_valid() && !back[3].state.is_valid());
     }
@@ -457,8 +473,8 @@ mod tests {
         missing.bases[1] = RigidTransform::IDENTITY;
         missing.reason |= reason::SOURCE_FAULT;
         missing.validate(false);
-        w.write(&good, [0; 3]).unwrap();
-        w.write(&missing, [0; 3]).unwrap();
+        w.write(&good, SourceTimes::default()).unwrap();
+        w.write(&missing, SourceTimes::default()).unwrap();
         w.finish().unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         let back = read_recording(&path).unwrap();
@@ -491,7 +507,7 @@ mod tests {
         samples[2].validate(true);
         samples[3].reason |= reason::SOURCE_FAULT;
         for s in &samples {
-            w.write(s, [0; 3]).unwrap();
+            w.write(s, SourceTimes::default()).unwrap();
         }
         w.finish().unwrap();
         let back = read_recording(&path).unwrap();
@@ -576,17 +592,25 @@ mod tests {
         let path = dir.path().join("r3.csv");
         let mut w = RecordingWriter::create(&path).unwrap();
         let samples: Vec<ArmState> = (1..=3).map(three_arm_sample).collect();
+        let times = SourceTimes {
+            arms: [1, 2, 3, 0],
+            base: 4,
+        };
         for s in &samples {
-            w.write(s, [1, 2, 3]).unwrap();
+            w.write(s, times).unwrap();
         }
         // One recording, one arm count: a two-arm sample after three-arm ones is refused.
-        let e = w.write(&sample(9), [0; 3]).unwrap_err().to_string();
+        let e = w
+            .write(&sample(9), SourceTimes::default())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("sample 9 has 2 arms, the recording 3"), "{e}");
         w.finish().unwrap();
         let header = std::fs::read_to_string(&path).unwrap();
         let header = header.lines().next().unwrap();
         assert_eq!(header, columns_for(3).join(","));
         assert!(header.contains(",r3_q7,") && header.contains(",r3_base_r22,"));
+        assert!(header.ends_with(",t_arm1_ns,t_arm2_ns,t_arm3_ns,t_base_ns,source_fault"));
         let back = read_recording(&path).unwrap();
         assert_eq!(back.len(), 3);
         for (orig, r) in samples.iter().zip(&back) {
@@ -596,7 +620,7 @@ mod tests {
             assert_eq!(r.state.bases[1], orig.bases[1]);
             assert_eq!(r.state.bases[2], orig.bases[2]);
             assert_eq!(r.state.flags, orig.flags);
-            assert_eq!(r.t_sources_ns, [1, 2, 3]);
+            assert_eq!(r.t_sources, times, "every arm's receive time, arm 3's too");
             assert!(r.state.is_valid());
         }
         // The two-arm header is today's, column for column.

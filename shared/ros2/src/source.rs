@@ -606,7 +606,10 @@ impl Ros2Source {
         (
             s,
             Sourced {
-                t_sources_ns: [arms.t_receive_ns[0], arms.t_receive_ns[1], self.base_t_ns],
+                t_sources: clearance_messages::SourceTimes {
+                    arms: arms.t_receive_ns,
+                    base: self.base_t_ns,
+                },
                 t_data_ns: arms.t_data_ns,
             },
         )

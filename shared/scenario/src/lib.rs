@@ -462,8 +462,8 @@ impl ArmMap {
         }
         let mut out = *s;
         out.arm_count = self.count as u8;
-        out.q = [0.0; MAX_JOINTS];
-        out.dq = [0.0; MAX_JOINTS];
+        out.q = [f64::NAN; MAX_JOINTS];
+        out.dq = [f64::NAN; MAX_JOINTS];
         for k in 0..self.count {
             let (dst, src) = (7 * k..7 * k + 7, 7 * self.from[k]..7 * self.from[k] + 7);
             out.q[dst.clone()].copy_from_slice(&s.q[src.clone()]);
@@ -622,8 +622,10 @@ impl Iterator for ScenarioRun {
             }
         }
         self.apply_faults(self.seq, &mut q, &mut dq);
-        state.q = q;
-        state.dq = dq;
+        // The scenario's arms only: the slots past them stay NaN, as every source leaves them.
+        let used = 7 * self.arms;
+        state.q[..used].copy_from_slice(&q[..used]);
+        state.dq[..used].copy_from_slice(&dq[..used]);
         state.validate(true);
 
         self.seq += 1;
@@ -774,7 +776,7 @@ joint = 9
                 assert_eq!(a[k].dq[j], (a[k].q[j] - a[k - 1].q[j]) * rate);
             }
         }
-        assert!(a[25_050].dq.iter().all(|v| *v == 0.0), "a hold is at rest");
+        assert!(a[25_050].dq[..14].iter().all(|v| *v == 0.0), "a hold is at rest");
         // The velocity fault: NaN velocity, valid angles, VELOCITIES_INVALID only.
         assert!(a[99].dq[8].is_nan() && a[101].dq[8].is_nan() && !a[102].dq[8].is_nan());
         assert!(a[99].is_valid());
@@ -849,11 +851,14 @@ joint = 17
         assert_eq!(a[0].bases[2].position, [1.2, 1.2, 0.0]);
         assert!(a[0].is_valid() && !a[9].is_valid());
         assert_eq!(a[9].bad_arms, 0b100, "arm 3's NaN names arm 3");
+        // Arm 4's slots, unused, are NaN as every other source leaves them (never zeros).
+        assert!(a[0].q[21..].iter().chain(&a[0].dq[21..]).all(|v| v.is_nan()));
         // Arms 1 and 3 as a two-arm pipeline: arm 3's base seen from arm 1, its joints.
         let map = ArmMap::new(&s, &[1, 3], &[None, None]).unwrap();
         let two = map.apply(&a[99]);
         assert_eq!(two.arms(), 2);
         assert_eq!(two.q2(), a[99].joints_of(2));
+        assert!(two.q[14..].iter().all(|v| v.is_nan()), "unused slots NaN");
         assert_eq!(two.bases[1].position, [1.2, 1.2, 0.0]);
         // Arms 2 and 3: arm 3's base in arm 2's frame (arm 2 faces -x: (1.2, 1.2) is 1.2 m to
         // its right).

@@ -80,7 +80,7 @@ use clearance_config::{Arms, BaseSource, Document};
 use clearance_kinematics::BasePose;
 use clearance_messages::arm_state::source_error::{self, Device, Kind};
 use clearance_messages::MAX_ARMS;
-use clearance_messages::{reason, ArmState, RigidTransform, SourceKind};
+use clearance_messages::{reason, ArmState, RigidTransform, SourceKind, SourceTimes};
 use serde::Deserialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -351,7 +351,7 @@ impl KortexSource {
     }
 
     /// The sample for `seq` at `now_ns` (CLOCK_MONOTONIC), the receive times of its sources
-    /// (arm 1, arm 2, base; 0 = none) and its data's time, the `t_acquired_ns` to publish it
+    /// (every arm, the base; 0 = none) and its data's time, the `t_acquired_ns` to publish it
     /// with ([`compose_arms`]). Missing or too old data is never filled in: those fields stay
     /// NaN / invalid and the reason says SOURCE_FAULT; with `[[arms]]` an invalid base is that
     /// arm's (NaN, so that `bad_arms` names it).
@@ -363,7 +363,10 @@ impl KortexSource {
             *r = slot.lock().expect("arm lock").reading;
         }
         let arms = compose_arms(&mut s, &readings[..n], now_ns, self.arm_max_age_ns);
-        let mut t = [arms.t_receive_ns[0], arms.t_receive_ns[1], 0];
+        let mut t = SourceTimes {
+            arms: arms.t_receive_ns,
+            base: 0,
+        };
         let mut fault = arms.fault;
         let present = if self.bases.is_empty() {
             let (base, t_base) = self
@@ -371,7 +374,7 @@ impl KortexSource {
                 .as_ref()
                 .expect("two arms: a base source")
                 .at(now_ns);
-            t[2] = t_base;
+            t.base = t_base;
             match base {
                 Ok(p) => {
                     s.bases[1] = RigidTransform::from(p);
@@ -393,7 +396,7 @@ impl KortexSource {
                             .as_ref()
                             .expect("an ndi base: the tracker")
                             .base_of(arm, now_ns);
-                        t[2] = t_base;
+                        t.base = t_base;
                         pose
                     }
                 };
@@ -413,7 +416,7 @@ impl KortexSource {
             }
             true
         };
-        s.t_source_ns = t[0];
+        s.t_source_ns = t.arms[0];
         s.source_errors = self.source_errors();
         if fault || s.source_errors != 0 {
             s.reason |= reason::SOURCE_FAULT;
@@ -422,7 +425,7 @@ impl KortexSource {
         (
             s,
             Sourced {
-                t_sources_ns: t,
+                t_sources: t,
                 t_data_ns: arms.t_data_ns,
             },
         )
@@ -444,9 +447,9 @@ impl KortexSource {
 /// Where a sample's data came from and when.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Sourced {
-    /// Receive times of arm 1's and arm 2's reading and of the base pose (0 = none), for the
-    /// recording's `t_arm1_ns`, `t_arm2_ns`, `t_base_ns`.
-    pub t_sources_ns: [u64; 3],
+    /// Receive times of every arm's reading and of the base pose (0 = none), for the
+    /// recording's `t_arm{k}_ns` and `t_base_ns`.
+    pub t_sources: SourceTimes,
     /// The time of the sample's data: its `t_acquired_ns` ([`compose_arms`]).
     pub t_data_ns: u64,
 }
@@ -504,7 +507,25 @@ pub fn compose_arms(
         }
     }
     out.t_data_ns = oldest.unwrap_or(now_ns).max(1);
+    s.lagging_arms = lagging_arms(readings, max_age_ns) & !s.lost_arms;
     out
+}
+
+/// The arms whose reading lags the newest one's by more than half `max_age_ns` (bit k = arm
+/// k + 1): the arm to name when the sample, dated by its oldest reading, is stale at the alert
+/// before it is too old to serve here. A machine stall delays every arm alike and names none.
+fn lagging_arms(readings: &[Option<ArmReading>], max_age_ns: u64) -> u8 {
+    let requests = readings.iter().take(MAX_ARMS).flatten().map(|r| r.t_request_ns);
+    let Some(newest) = requests.max() else {
+        return 0;
+    };
+    let mut bits = 0;
+    for (i, r) in readings.iter().take(MAX_ARMS).enumerate() {
+        if r.is_some_and(|r| newest - r.t_request_ns > max_age_ns / 2) {
+            bits |= 1 << i;
+        }
+    }
+    bits
 }
 
 fn kind_of(p: PermanentError) -> Kind {
@@ -666,7 +687,7 @@ mod tests {
             s.q[7..14].iter().all(|v| v.is_nan()),
             "no stale joints served"
         );
-        assert_eq!(t.t_sources_ns[1], 0);
+        assert_eq!(t.t_sources.arms[1], 0);
         drop(src);
     }
 
@@ -814,7 +835,7 @@ mod tests {
         assert!(!s.is_valid());
         assert!(s.flags & flags::BASE_VALID != 0 && s.flags & flags::JOINTS_VALID == 0);
         assert!(s.reason & reason::SOURCE_FAULT != 0);
-        assert_eq!(t.t_sources_ns, [0, 0, 0]);
+        assert_eq!(t.t_sources, SourceTimes::default());
         assert!(src.stats()[0].connect_failures >= 1);
     }
 
@@ -958,7 +979,7 @@ mod tests {
             "no stale joints served"
         );
         assert!(s.q[..14].iter().all(|v| v.is_finite()));
-        assert!(t.t_sources_ns[0] > 0 && t.t_sources_ns[1] > 0);
+        assert!(t.t_sources.arms[0] > 0 && t.t_sources.arms[1] > 0);
         wait_for(&src, 20, "arm 3 back", |s| s.is_valid());
         // Arm 2 reports NaN: arm 2 named.
         sims[1].faults().command("nan 1500").unwrap();
@@ -1133,6 +1154,40 @@ mod tests {
         assert_eq!(c.t_receive_ns[..2], [99 * MS, 0]);
         assert!(s.q[7..14].iter().all(|v| v.is_nan()), "never stale joints");
         assert_eq!(&s.q[..7], &Q1);
+    }
+
+    #[test]
+    fn an_arm_far_behind_the_others_is_named_lagging_a_stall_of_all_names_none() {
+        // Arm 3's newest reading is 6 ms behind the others': still served (within 10 ms), and
+        // named, so that the FAULT of a sample stale at the alert names it.
+        let mut s = ArmState::empty_of(1, SourceKind::Kortex, 3);
+        let q3 = [0.0; 7];
+        let r = [
+            Some(reading(Q1, 99, 99)),
+            Some(reading(Q2, 98, 99)),
+            Some(reading(q3, 93, 93)),
+        ];
+        let c = compose_arms(&mut s, &r, 100 * MS, 10 * MS);
+        assert!(!c.fault);
+        assert_eq!((s.lagging_arms, s.lost_arms), (0b100, 0));
+        // The machine stalled: every reading 8 ms old alike, no arm to blame.
+        let mut s = ArmState::empty_of(1, SourceKind::Kortex, 3);
+        let r = [
+            Some(reading(Q1, 92, 92)),
+            Some(reading(Q2, 92, 92)),
+            Some(reading(q3, 91, 92)),
+        ];
+        compose_arms(&mut s, &r, 100 * MS, 10 * MS);
+        assert_eq!(s.lagging_arms, 0);
+        // Too old to serve: lost, not lagging.
+        let mut s = ArmState::empty_of(1, SourceKind::Kortex, 3);
+        let r = [
+            Some(reading(Q1, 99, 99)),
+            Some(reading(Q2, 99, 99)),
+            Some(reading(q3, 85, 85)),
+        ];
+        compose_arms(&mut s, &r, 100 * MS, 10 * MS);
+        assert_eq!((s.lagging_arms, s.lost_arms), (0, 0b100));
     }
 
     #[test]
