@@ -92,8 +92,9 @@ fn joint_state(s: &ArmState, names: &[String]) -> JointState {
             frame_id: String::new(),
         },
         name: names.to_vec(),
-        position: s.q.to_vec(),
-        velocity: s.dq.to_vec(),
+        // One value per name: the two arms' (the arrays' slots past them are not joints).
+        position: s.q[..names.len()].to_vec(),
+        velocity: s.dq[..names.len()].to_vec(),
         effort: Vec::new(),
     }
 }
