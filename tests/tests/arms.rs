@@ -3,9 +3,12 @@
 //! shared memory. Every WARNING names the pair that raised it, SAFE when clear, an arm going
 //! invalid is a FAULT naming it; `--check` refuses what cannot work (exit 2, naming it).
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use clearance_e2e::{config_dir, Pipeline, Run};
+use clearance_messages::alert::priority;
+use clearance_messages::{services, Alert, AlertState};
+use clearance_supervisor::iox;
 
 const NO_RESTART: &str = r#"mode = "never""#;
 
@@ -156,6 +159,50 @@ fn four_arms_the_last_pair_approaching_is_named() {
         "{:#}",
         s[1]
     );
+}
+
+#[test]
+fn three_arms_in_contact_sound_high_naming_the_pair_that_touches() {
+    // arms3_contact: arms 2 and 3 lean in until their capsules overlap, and stay there; the
+    // camera arm stays clear. Contact is the high priority of a WARNING (docs/alert.md).
+    let mut run = Run::new("").unwrap();
+    let text = Pipeline::new(
+        &run,
+        &format!(
+            "backend = \"mock\"\nscenario = \"{}\"",
+            scenario("arms3_contact.toml")
+        ),
+    )
+    .restart(NO_RESTART)
+    .tables(THREE)
+    .render();
+    std::fs::write(&run.config, text).unwrap();
+    run.start_supervisor().unwrap();
+    let node = iox::create_node("e2e-arms-contact", &run.iox_config()).unwrap();
+    let alerts = iox::watch::<Alert>(&node, services::ALERT).unwrap();
+    // The contact lasts the scenario's last 2.5 s: read the Alerts until the first of it.
+    let end = Instant::now() + Duration::from_secs(60);
+    let mut contact = None;
+    while contact.is_none() && Instant::now() < end {
+        while let Ok(Some(a)) = alerts.subscriber.receive() {
+            if a.state() == AlertState::Warning && a.priority == priority::HIGH {
+                contact = Some(*a);
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    let code = run.wait_supervisor(Duration::from_secs(60)).unwrap();
+    assert_eq!(code, 0, "{}", run.logs());
+    let a = contact.unwrap_or_else(|| panic!("no contact on the Alert topic\n{}", run.logs()));
+    assert_eq!(a.arms, [2, 3], "{a:?}");
+    assert!(a.surface_m <= 0.0, "contact is an overlap: {a:?}");
+    // The event log: one WARNING, about arms 2 and 3, never FAULT on the valid samples.
+    let t = transitions(&run);
+    let s = on_samples(&t);
+    let states: Vec<&str> = s.iter().map(|v| to(v)).collect();
+    assert_eq!(states, ["SAFE", "WARNING"], "{t:#?}\n{}", run.logs());
+    assert_eq!(s[1]["arms"], serde_json::json!([2, 3]), "{:#}", s[1]);
 }
 
 #[test]

@@ -118,10 +118,7 @@ fn kortex_backend_records_real_protocol_samples_and_faults() {
         // Robot 2's x axis points back at robot 1.
         assert!((r.state.bases[1].axes[0][0] + 1.0).abs() < 1e-6);
         let t = r.t_sources;
-        assert!(
-            t.arms[..2].iter().all(|&t| t > 0) && t.base > 0,
-            "{t:?}"
-        );
+        assert!(t.arms[..2].iter().all(|&t| t > 0) && t.base > 0, "{t:?}");
     }
     // After the marker came back, samples are valid again.
     assert!(rows.last().unwrap().state.is_valid());

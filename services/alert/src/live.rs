@@ -220,7 +220,8 @@ impl Fusion {
 
     fn analytical(&mut self, c: &Clearance) -> Result<()> {
         let (pairs, n) = convert::pairs(c);
-        self.policy.set_pairs(&pairs[..n], c.bad_arms, c.lagging_arms);
+        self.policy
+            .set_pairs(&pairs[..n], c.bad_arms, c.lagging_arms);
         let d = self.policy.on_analytical_with_mesh(
             convert::analytical(c),
             convert::rate(c),

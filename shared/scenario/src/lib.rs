@@ -776,7 +776,10 @@ joint = 9
                 assert_eq!(a[k].dq[j], (a[k].q[j] - a[k - 1].q[j]) * rate);
             }
         }
-        assert!(a[25_050].dq[..14].iter().all(|v| *v == 0.0), "a hold is at rest");
+        assert!(
+            a[25_050].dq[..14].iter().all(|v| *v == 0.0),
+            "a hold is at rest"
+        );
         // The velocity fault: NaN velocity, valid angles, VELOCITIES_INVALID only.
         assert!(a[99].dq[8].is_nan() && a[101].dq[8].is_nan() && !a[102].dq[8].is_nan());
         assert!(a[99].is_valid());
@@ -852,7 +855,10 @@ joint = 17
         assert!(a[0].is_valid() && !a[9].is_valid());
         assert_eq!(a[9].bad_arms, 0b100, "arm 3's NaN names arm 3");
         // Arm 4's slots, unused, are NaN as every other source leaves them (never zeros).
-        assert!(a[0].q[21..].iter().chain(&a[0].dq[21..]).all(|v| v.is_nan()));
+        assert!(a[0].q[21..]
+            .iter()
+            .chain(&a[0].dq[21..])
+            .all(|v| v.is_nan()));
         // Arms 1 and 3 as a two-arm pipeline: arm 3's base seen from arm 1, its joints.
         let map = ArmMap::new(&s, &[1, 3], &[None, None]).unwrap();
         let two = map.apply(&a[99]);

@@ -515,7 +515,11 @@ pub fn compose_arms(
 /// k + 1): the arm to name when the sample, dated by its oldest reading, is stale at the alert
 /// before it is too old to serve here. A machine stall delays every arm alike and names none.
 fn lagging_arms(readings: &[Option<ArmReading>], max_age_ns: u64) -> u8 {
-    let requests = readings.iter().take(MAX_ARMS).flatten().map(|r| r.t_request_ns);
+    let requests = readings
+        .iter()
+        .take(MAX_ARMS)
+        .flatten()
+        .map(|r| r.t_request_ns);
     let Some(newest) = requests.max() else {
         return 0;
     };
