@@ -904,9 +904,8 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
         assert!(d > 0.0 && d < 0.2, "pair 2-3 {d}: {st}");
     }
 
-    // Arm 3 silent: FAULT naming arm 3 once its reading is no longer served (after max_age_ms,
-    // the staleness limit: the FAULT itself may begin as stale input a moment before), on ROS 2;
-    // arms 1 and 2 are never named.
+    // Arm 3 silent: FAULT naming arm 3 (from its first decision: its reading lags the others'),
+    // on ROS 2; arms 1 and 2 are never named.
     let silent = tail(step(&steps, "arm 3 silent"));
     let named: Vec<&Value> = on(silent, "/clearance/status")
         .filter(|v| v["status"][0]["level"] == 2)
@@ -956,6 +955,13 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
     for want in ["WARNING", "SAFE", "FAULT", "SAFE"] {
         assert!(states.any(|s| s == want), "{want} missing: {log:#?}");
     }
+    // The transition to that FAULT names arm 3 itself, not only the Alerts after it.
+    let named = log
+        .iter()
+        .skip_while(|v| v["to"] != "WARNING")
+        .filter(|v| v["to"] == "FAULT")
+        .any(|v| v["arms_invalid"] == "arm 3 invalid");
+    assert!(named, "no FAULT transition naming arm 3: {log:#?}");
 
     // rviz: every arm's capsules, every pair's witness line and label, the closest pair's line.
     let markers = on(step(&steps, "far"), "/clearance/markers")
