@@ -950,6 +950,11 @@ mod tests {
         // Arm 3's x axis is arm 1's y axis (turned 90 degrees about z).
         assert!((b3.axes[0][1] - 1.0).abs() < 1e-6, "{b3:?}");
         assert_eq!((s.bad_arms, s.source_errors), (0, 0));
+        let (_, t) = src.sample(2, crate::monotonic_ns());
+        assert!(
+            t.t_sources.arms[..3].iter().all(|&t| t > 0) && t.t_sources.base > 0,
+            "every arm's receive time, arm 3's too: {t:?}"
+        );
 
         // Arm 3's tool disappears: arm 3's base alone is invalid, and named.
         ndi.update(|b| b.tools[2].missing = true);
@@ -984,6 +989,7 @@ mod tests {
         );
         assert!(s.q[..14].iter().all(|v| v.is_finite()));
         assert!(t.t_sources.arms[0] > 0 && t.t_sources.arms[1] > 0);
+        assert_eq!(t.t_sources.arms[2], 0, "arm 3's reading is not served");
         wait_for(&src, 20, "arm 3 back", |s| s.is_valid());
         // Arm 2 reports NaN: arm 2 named.
         sims[1].faults().command("nan 1500").unwrap();
