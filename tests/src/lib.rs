@@ -298,6 +298,20 @@ pub fn check_pipeline_text(text: &str) -> (i32, String) {
     )
 }
 
+/// `--check` passes the pipeline file `base` (exit 0) and refuses each edit of it (`from`'s
+/// first occurrence replaced by `to`): exit 2, naming the file and saying `want`.
+pub fn assert_check_refuses(base: &str, edits: &[(&str, &str, &str)]) {
+    let (code, out) = check_pipeline_text(base);
+    assert_eq!(code, 0, "{out}");
+    for (from, to, want) in edits {
+        assert!(base.contains(from), "{from}");
+        let (code, out) = check_pipeline_text(&base.replacen(from, to, 1));
+        assert_eq!(code, 2, "{from} -> {to}: {out}");
+        assert!(out.contains(want), "{from} -> {to}: {out}");
+        assert!(out.contains("p.toml:"), "the file and line: {out}");
+    }
+}
+
 /// One line of the alert stage's JSONL event log.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LoggedTransition {

@@ -703,6 +703,70 @@ fn a_stale_dynamic_transform_invalidates_the_base_and_recovers() {
     assert!((1..=2).contains(&stale), "stale tf: {stale}\n{logs}");
 }
 
+/// The ros2 pipeline of a test (`source`: more [ros2_source] keys) with a simulated NDI Vega on
+/// loopback for `base = "ndi"`: the `[ros2_source.tracker]` table (one identity calibration per
+/// tool, tool k on arm k's cart) and the clearance-sim-ndi stage placing `tools`
+/// ("qw,qx,qy,qz,tx,ty,tz", mm); the config and the simulator's control socket.
+fn tracker_pipeline(run: &Run, source: &str, tools: &[&str]) -> (String, PathBuf) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let control = run.dir.join("sim-ndi.sock");
+    let calibration =
+        "    { translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] },\n"
+            .repeat(tools.len());
+    let table = format!(
+        "{source}\n\n[ros2_source.tracker]\nmode = \"capi\"\nhost = \"127.0.0.1\"\nport = {port}\n\
+         poll_hz = 60\ntimeout_ms = 100\nmax_age_ms = 300\nreconnect_backoff_ms = 100\n\
+         calibration = [\n{calibration}]"
+    );
+    let tools: String = tools
+        .iter()
+        .map(|t| format!(", \"--tool\", \"{t}\""))
+        .collect();
+    let mut config = ros2_pipeline(run, &table, false);
+    config.push_str(&format!(
+        "\n[[supervisor.stages]]\nname = \"sim-ndi\"\nbinary = \"clearance-sim-ndi\"\n\
+         args = [\"--port\", \"{port}\", \"--control\", \"{}\"{tools}]\n",
+        control.display()
+    ));
+    (config, control)
+}
+
+/// Sends `command` to a simulator's control socket `control` as soon as the peer (writing its
+/// lines to `out`) begins the step `label`; the answer, or why there is none.
+fn at_step(
+    out: PathBuf,
+    label: &'static str,
+    control: PathBuf,
+    command: &'static str,
+) -> std::thread::JoinHandle<Result<String, String>> {
+    std::thread::spawn(move || {
+        let end = std::time::Instant::now() + Duration::from_secs(90);
+        let spaced = format!("\"label\": \"{label}\"");
+        let tight = format!("\"label\":\"{label}\"");
+        while std::time::Instant::now() < end {
+            let text = std::fs::read_to_string(&out).unwrap_or_default();
+            if text.contains(&spaced) || text.contains(&tight) {
+                return clearance_hardware::sim_control::send_command(&control, command)
+                    .map_err(|e| e.to_string());
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Err(format!("the peer never began the step {label:?}"))
+    })
+}
+
+/// Tool 1 at the tracker's origin 1.5 m away, tool 2 1.2 m along x turned 180 deg about z, tool
+/// 3 at (1.2, 1.2) turned -90 deg (the scripts' bases, BASE2 and THREE_BASES).
+const TOOLS: [&str; 3] = [
+    "1,0,0,0,0,0,-1500",
+    "0,0,0,1,1200,0,-1500",
+    "0.7071067811865476,0,0,-0.7071067811865476,1200,1200,-1500",
+];
+
 #[test]
 fn robot_2s_base_from_the_ndi_tracker_with_ros2_joints() {
     python_ready();
@@ -714,38 +778,7 @@ fn robot_2s_base_from_the_ndi_tracker_with_ros2_joints() {
     // script's geometry); the peer's tf is not read (base = "ndi" subscribes no tf). The
     // tracker falls silent for 2 s in the middle: the base goes stale, FAULT, then recovers.
     let mut run = Run::new("").unwrap();
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let control = run.dir.join("sim-ndi.sock");
-    let source = format!(
-        r#"base = "ndi"
-
-[ros2_source.tracker]
-mode = "capi"
-host = "127.0.0.1"
-port = {port}
-poll_hz = 60
-timeout_ms = 100
-max_age_ms = 300
-reconnect_backoff_ms = 100
-calibration = [
-    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
-    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
-]"#
-    );
-    let mut config = ros2_pipeline(&run, &source, false);
-    config.push_str(&format!(
-        r#"
-[[supervisor.stages]]
-name = "sim-ndi"
-binary = "clearance-sim-ndi"
-args = ["--port", "{port}", "--control", "{}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,1200,0,-1500"]
-"#,
-        control.display()
-    ));
+    let (config, control) = tracker_pipeline(&run, "base = \"ndi\"", &TOOLS[..2]);
     std::fs::write(&run.config, config).unwrap();
     run.start_supervisor().unwrap();
     let steps = serde_json::json!([
@@ -756,21 +789,12 @@ args = ["--port", "{port}", "--control", "{}", "--tool", "1,0,0,0,0,0,-1500", "-
         {"label": "back", "hold_s": 3.0, "rate": 400, "q": q(0.2)},
     ]);
     // The tracker's silence starts with its step (the peer says when a step begins).
-    let out = run.dir.join("peer.jsonl");
-    let silencer = std::thread::spawn(move || {
-        let end = std::time::Instant::now() + Duration::from_secs(60);
-        while std::time::Instant::now() < end {
-            let text = std::fs::read_to_string(&out).unwrap_or_default();
-            if text.contains("\"label\": \"tracker silent\"")
-                || text.contains("\"label\":\"tracker silent\"")
-            {
-                return clearance_hardware::sim_control::send_command(&control, "silence 2000")
-                    .map_err(|e| e.to_string());
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        Err("the peer never began the step \"tracker silent\"".to_owned())
-    });
+    let silencer = at_step(
+        run.dir.join("peer.jsonl"),
+        "tracker silent",
+        control,
+        "silence 2000",
+    );
     // --dynamic-tf: the peer's bases on /tf, which nobody reads here (it would wait for a reader
     // of /tf_static).
     let steps = play_script(&run, steps, "11", 90, &["--dynamic-tf"]);
@@ -840,39 +864,60 @@ fn decisions(run: &Run) -> Vec<Value> {
         .collect()
 }
 
-#[test]
-fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
-    python_ready();
-    if !inside_private_netns("three_arms_over_ros2_name_the_pair_and_the_silent_arm") {
-        return;
+/// The peer's arms of THREE_ARMS: arms 1 and 2 on /joint_states, arm 3 on its own topic.
+const THREE_PEER: [&str; 8] = [
+    "--topics",
+    "/joint_states,/arm_3/joint_states",
+    "--arm-topics",
+    "0,0,1",
+    "--prefixes",
+    "arm_1_,arm_2_,",
+    "--bases",
+    THREE_BASES,
+];
+
+/// Three arms (the pipeline of `run` started) through warmup, far, close (arms 2 and 3
+/// approach), clear, `fault` (arm 3 at fault: `fault_keys` added to that step, `command` sent
+/// to a simulator's control socket as it begins) and back, the peer with `extra` arguments; then
+/// what every three-arm test checks: SAFE far, clear and back, FAULT and never OK in `fault`,
+/// WARNING naming arms 2 and 3 while close, arm 3 named during the fault (never arms 1 or 2),
+/// and the alert's log in order WARNING [2, 3], SAFE, FAULT, SAFE. The steps and the logs.
+fn three_arms_decide(
+    run: &mut Run,
+    fault: &'static str,
+    fault_keys: Value,
+    command: Option<(PathBuf, &'static str)>,
+    extra: &[&str],
+) -> (Vec<(String, Vec<Value>)>, String) {
+    let mut fault_step =
+        serde_json::json!({"label": fault, "hold_s": 1.5, "rate": 400, "q": q3(0.2)});
+    for (k, v) in fault_keys.as_object().into_iter().flatten() {
+        fault_step[k] = v.clone();
     }
-    let mut run = Run::new("").unwrap();
-    let mut config = ros2_pipeline(&run, "", false);
-    config.push_str(THREE_ARMS);
-    std::fs::write(&run.config, config).unwrap();
-    run.start_supervisor().unwrap();
     let steps = serde_json::json!([
         {"label": "warmup", "hold_s": 3.0, "rate": 400, "q": q3(0.2)},
         {"label": "far", "hold_s": 1.5, "rate": 400, "q": q3(0.2)},
         {"label": "close", "hold_s": 2.0, "rate": 400, "q": q3(0.65)},
         {"label": "clear", "hold_s": 2.0, "rate": 400, "q": q3(0.2)},
-        {"label": "arm 3 silent", "hold_s": 1.5, "rate": 400, "q": q3(0.2), "without_arms": [3]},
+        fault_step,
         {"label": "back", "hold_s": 2.5, "rate": 400, "q": q3(0.2)},
     ]);
-    let extra = [
-        "--topics",
-        "/joint_states,/arm_3/joint_states",
-        "--arm-topics",
-        "0,0,1",
-        "--prefixes",
-        "arm_1_,arm_2_,",
-        "--bases",
-        THREE_BASES,
-    ];
-    let steps = play_script(&run, steps, "14", 100, &extra);
-    stop(&mut run);
+    let sender = command
+        .map(|(control, command)| at_step(run.dir.join("peer.jsonl"), fault, control, command));
+    let mut args = THREE_PEER.to_vec();
+    args.extend_from_slice(extra);
+    let steps = play_script(run, steps, "14", 100, &args);
+    let answer = sender.map(|s| s.join().unwrap());
+    stop(run);
     let logs = run.logs();
-    settles(&steps, &["far", "clear", "back"], &["arm 3 silent"], &logs);
+    if let Some(answer) = answer {
+        assert_eq!(
+            answer.as_deref(),
+            Ok("ok"),
+            "the simulator's control socket\n{logs}"
+        );
+    }
+    settles(&steps, &["far", "clear", "back"], &[fault], &logs);
 
     // The approach of arms 2 and 3: WARNING naming that pair, on ROS 2 too.
     let close = tail(step(&steps, "close"));
@@ -904,14 +949,13 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
         assert!(d > 0.0 && d < 0.2, "pair 2-3 {d}: {st}");
     }
 
-    // Arm 3 silent: FAULT naming arm 3 (from its first decision: its reading lags the others'),
-    // on ROS 2; arms 1 and 2 are never named.
-    let silent = tail(step(&steps, "arm 3 silent"));
-    let named: Vec<&Value> = on(silent, "/clearance/status")
+    // Arm 3 at fault: a FAULT naming arm 3 (a silent arm's from its first decision: its reading
+    // lags the others'), on ROS 2; arms 1 and 2 are never named.
+    let named: Vec<&Value> = on(tail(step(&steps, fault)), "/clearance/status")
         .filter(|v| v["status"][0]["level"] == 2)
         .filter(|v| v["status"][0]["values"]["arms_invalid"] == "arm 3 invalid")
         .collect();
-    assert!(!named.is_empty(), "no FAULT naming arm 3\n{logs}");
+    assert!(!named.is_empty(), "{fault}: no FAULT naming arm 3\n{logs}");
     assert!(
         named[0]["status"][0]["message"]
             .as_str()
@@ -921,7 +965,7 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
         named[0]
     );
     // (Before the first reading and after the last, every arm is named: no step's.)
-    for label in ["far", "close", "clear", "arm 3 silent", "back"] {
+    for label in ["far", "close", "clear", fault, "back"] {
         for v in on(step(&steps, label), "/clearance/status") {
             let invalid = &v["status"][0]["values"]["arms_invalid"];
             assert!(
@@ -930,24 +974,14 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
             );
         }
     }
-    let silent_lines = count(&logs, "arm 3: newest JointState is");
-    assert!(
-        (1..=2).contains(&silent_lines),
-        "arm 3 silent: {silent_lines}\n{logs}"
-    );
-    // Arms 1 and 2 at most once: the silence after the script, when every arm stops.
-    for arm in [1, 2] {
-        let n = count(&logs, &format!("arm {arm}: newest JointState is"));
-        assert!(n <= 1, "arm {arm} said silent {n} times\n{logs}");
-    }
-    let log = decisions(&run);
+    let log = decisions(run);
     let warning = log
         .iter()
         .find(|v| v["to"] == "WARNING")
         .unwrap_or_else(|| panic!("no WARNING: {log:#?}"));
     assert_eq!(warning["arms"], serde_json::json!([2, 3]), "{warning:#}");
     // In order (a loaded machine may add a FAULT of its own between them): WARNING, SAFE when
-    // clear, FAULT while arm 3 is silent, SAFE again.
+    // clear, FAULT while arm 3 is at fault, SAFE again.
     let mut states = log
         .iter()
         .skip_while(|v| v["to"] != "WARNING")
@@ -962,6 +996,32 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
         .filter(|v| v["to"] == "FAULT")
         .any(|v| v["arms_invalid"] == "arm 3 invalid");
     assert!(named, "no FAULT transition naming arm 3: {log:#?}");
+    (steps, logs)
+}
+
+#[test]
+fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
+    python_ready();
+    if !inside_private_netns("three_arms_over_ros2_name_the_pair_and_the_silent_arm") {
+        return;
+    }
+    let mut run = Run::new("").unwrap();
+    let mut config = ros2_pipeline(&run, "", false);
+    config.push_str(THREE_ARMS);
+    std::fs::write(&run.config, config).unwrap();
+    run.start_supervisor().unwrap();
+    let silent = serde_json::json!({"without_arms": [3]});
+    let (steps, logs) = three_arms_decide(&mut run, "arm 3 silent", silent, None, &[]);
+    let silent_lines = count(&logs, "arm 3: newest JointState is");
+    assert!(
+        (1..=2).contains(&silent_lines),
+        "arm 3 silent: {silent_lines}\n{logs}"
+    );
+    // Arms 1 and 2 at most once: the silence after the script, when every arm stops.
+    for arm in [1, 2] {
+        let n = count(&logs, &format!("arm {arm}: newest JointState is"));
+        assert!(n <= 1, "arm {arm} said silent {n} times\n{logs}");
+    }
 
     // rviz: every arm's capsules, every pair's witness line and label, the closest pair's line.
     let markers = on(step(&steps, "far"), "/clearance/markers")
@@ -1005,12 +1065,44 @@ fn three_arms_over_ros2_name_the_pair_and_the_silent_arm() {
 }
 
 #[test]
+fn three_arms_over_ros2_with_bases_from_the_ndi_tracker_name_the_pair_and_the_hidden_tool() {
+    python_ready();
+    if !inside_private_netns(
+        "three_arms_over_ros2_with_bases_from_the_ndi_tracker_name_the_pair_and_the_hidden_tool",
+    ) {
+        return;
+    }
+    // THREE_ARMS with arm 2's and arm 3's bases from one (simulated) NDI Vega, tool k on arm
+    // k's cart, instead of tf (which nobody reads then); tool 3 hidden for 1.5 s in the middle.
+    let mut run = Run::new("").unwrap();
+    let (mut config, control) = tracker_pipeline(&run, "", &TOOLS);
+    config.push_str(&THREE_ARMS.replace("base = \"tf\"", "base = \"ndi\""));
+    std::fs::write(&run.config, config).unwrap();
+    run.start_supervisor().unwrap();
+    // --dynamic-tf: the peer's bases on /tf, which nobody reads here (it would wait for a reader
+    // of /tf_static).
+    let hide = Some((control, "missing 3 1500"));
+    let (_, logs) = three_arms_decide(
+        &mut run,
+        "tool 3 hidden",
+        Value::Null,
+        hide,
+        &["--dynamic-tf"],
+    );
+    // Said once in words.
+    let said = count(
+        &logs,
+        "robot 3's base: marker of robot 3 missing (NDI tracker)",
+    );
+    assert!((1..=2).contains(&said), "tool 3 hidden: {said}\n{logs}");
+    assert_eq!(count(&logs, "robot 2's base: marker"), 0, "{logs}");
+}
+
+#[test]
 fn check_refuses_what_three_ros2_arms_cannot_be() {
     // The shipped three-arm file passes; each mismatch is refused (exit 2), named.
     let base = std::fs::read_to_string(config_dir().join("ros2-3arms.toml")).unwrap();
-    let (code, out) = clearance_e2e::check_pipeline_text(&base);
-    assert_eq!(code, 0, "{out}");
-    for (from, to, want) in [
+    clearance_e2e::assert_check_refuses(&base, &[
         (
             "[ros2_source]\n",
             "[ros2_source]\njoint_prefix = [\"arm_1_\", \"arm_2_\"]\n",
@@ -1039,18 +1131,38 @@ fn check_refuses_what_three_ros2_arms_cannot_be() {
         (
             "base = \"tf\"                  # or",
             "base = \"ndi\"                 # or",
-            "base = \"ndi\" is not wired to the ros2 backend with [[arms]]",
+            "[ros2_source] tracker: arm 3 (\"right\") has base = \"ndi\": it needs a [ros2_source.tracker] table",
         ),
         (
             "ros2_topic = \"/arm_3/joint_states\"",
             "ros2_topic = \"arm_3/joint_states\"",
             "[arms] ros2_topic: arm 3 (\"right\"): \"arm_3/joint_states\"",
         ),
-    ] {
-        assert!(base.contains(from), "{from}");
-        let (code, out) = clearance_e2e::check_pipeline_text(&base.replacen(from, to, 1));
-        assert_eq!(code, 2, "{from} -> {to}: {out}");
-        assert!(out.contains(want), "{from} -> {to}: {out}");
-        assert!(out.contains("p.toml:"), "the file and line: {out}");
-    }
+    ]);
+}
+
+#[test]
+fn check_refuses_a_wrong_tracker_of_three_ros2_arms() {
+    // The shipped NDI file passes; its tracker is refused as the kortex backend's would be.
+    let base = std::fs::read_to_string(config_dir().join("ros2-ndi-3arms.toml")).unwrap();
+    let third =
+        "    { translation_m = [0.0, 0.0, 0.05], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] },\n]";
+    clearance_e2e::assert_check_refuses(&base, &[
+        (
+            third,
+            "]",
+            "[ros2_source] tracker.calibration: mode = \"capi\" needs one calibration per arm (tool k on arm k's cart): 3 arms, found 2",
+        ),
+        (
+            "mode = \"capi\"",
+            "mode = \"fixed\"\nbase2 = { xyz = [1.0, 0.0, 0.0] }",
+            "[ros2_source] tracker.mode: mode = \"fixed\": with [[arms]] a measured base is the arm's own base = \"fixed\"",
+        ),
+        ("host = \"192.168.1.20\"", "hots = \"192.168.1.20\"", "hots"),
+        (
+            "\n[ros2_source.tracker]\n",
+            "\n[not_the_tracker]\n",
+            "arm 2 (\"left\") has base = \"ndi\": it needs a [ros2_source.tracker] table",
+        ),
+    ]);
 }

@@ -253,15 +253,33 @@ fn acquire_sources(doc: &Document, overridden: bool) -> Result<(), ConfigError> 
     Ok(())
 }
 
-/// `[ros2_source] base = "ndi"`: its `tracker` table read and checked as the source will (the
-/// `[kortex.tracker]` schema, shared/hardware's).
+/// The ros2 backend's NDI tracker: `[ros2_source] base = "ndi"` of a two-arm file (robot 2's),
+/// or `[[arms]]` with any `base = "ndi"` (one tool per arm, as `[kortex.tracker]`): its
+/// `tracker` table read and checked as the source will (the `[kortex.tracker]` schema and
+/// checks, shared/hardware's).
 fn ros2_tracker(doc: &Document) -> Result<(), ConfigError> {
     use clearance_config::stages::ros2::{BaseSource, Ros2SourceConfig};
     use clearance_hardware::ndi::tracked_base::TrackerConfig;
     let Ok(cfg) = doc.table::<Ros2SourceConfig>("ros2_source") else {
         return Ok(()); // reported by the table's own check
     };
-    let (BaseSource::Ndi, Some(table)) = (cfg.base, cfg.tracker) else {
+    // With [[arms]]: the arm count when an arm is on the tracker (an unreadable [[arms]], or
+    // an "ndi" base without the table, is reported by its own check).
+    let arms = if doc.has("arms") {
+        let Ok(arms) = clearance_config::load_arms(doc) else {
+            return Ok(());
+        };
+        let ndi = Some(clearance_config::BaseSource::Ndi);
+        if !arms.arms.iter().any(|a| a.base == ndi) {
+            return Ok(());
+        }
+        Some(arms.count())
+    } else if cfg.base == BaseSource::Ndi {
+        None
+    } else {
+        return Ok(());
+    };
+    let Some(table) = cfg.tracker else {
         return Ok(());
     };
     let tracker: TrackerConfig = table.try_into().map_err(|e: toml::de::Error| {
@@ -270,7 +288,11 @@ fn ros2_tracker(doc: &Document) -> Result<(), ConfigError> {
             Invalid::new("tracker", e.message().to_owned()),
         )
     })?;
-    tracker.check().map_err(|e| {
+    match arms {
+        Some(n) => tracker.check_arms(n),
+        None => tracker.check(),
+    }
+    .map_err(|e| {
         doc.invalid(
             "ros2_source",
             Invalid::new(format!("tracker.{}", e.key()), e.to_string()),
@@ -284,7 +306,6 @@ fn kortex_error(e: clearance_hardware::kortex::source::KortexSetupError) -> Inva
     let key = match &e {
         K::ArmCount(_) | K::ArmTables { .. } => "arm".to_owned(),
         K::HostTwice { .. } | K::NoHost { .. } => "arm.host".to_owned(),
-        K::FixedTracker => "tracker.mode".to_owned(),
         K::Base { .. } => "arms.base".to_owned(),
         K::Rate(_) => "rate_hz".to_owned(),
         K::Tracker(t) => format!("tracker.{}", t.key()),
@@ -320,22 +341,35 @@ mod tests {
     #[test]
     fn an_ndi_base_of_the_ros2_backend_is_checked_as_the_kortex_tracker() {
         let doc = |t: &str| Document::parse(Path::new("p.toml"), t).unwrap();
+        // Refused, the error saying each of `want`.
+        let refused = |text: &str, want: &[&str]| {
+            let e = ros2_tracker(&doc(text)).expect_err(want[0]).to_string();
+            assert!(want.iter().all(|w| e.contains(w)), "{want:?}: {e}");
+        };
+        let c = "{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }";
         let head = "[acquire]\nbackend = \"ros2\"\n[ros2_source]\nbase = \"ndi\"\n";
-        let one = format!(
-            "{head}[ros2_source.tracker]\ncalibration = [{{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }}]\n"
+        let one = format!("{head}[ros2_source.tracker]\ncalibration = [{c}]\n");
+        refused(&one, &["tracker.calibration", "found 1"]);
+        refused(
+            &format!("{head}[ros2_source.tracker]\nhots = \"127.0.0.1\"\n"),
+            &["hots"],
         );
-        let e = ros2_tracker(&doc(&one)).expect_err("one calibration of two");
-        assert!(
-            e.to_string().contains("tracker.calibration") && e.to_string().contains("found 1"),
-            "{e}"
-        );
-        let typo = format!("{head}[ros2_source.tracker]\nhots = \"127.0.0.1\"\n");
-        let e = ros2_tracker(&doc(&typo)).expect_err("an unknown key");
-        assert!(e.to_string().contains("hots"), "{e}");
-        let two = format!(
-            "{head}[ros2_source.tracker]\ncalibration = [{{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }}, {{ translation_m = [0, 0, 0], quaternion_wxyz = [1, 0, 0, 0] }}]\n"
-        );
+        let two = format!("{head}[ros2_source.tracker]\ncalibration = [{c}, {c}]\n");
         ros2_tracker(&doc(&two)).unwrap();
+        // [[arms]]: one calibration per arm (three here), never mode = "fixed".
+        let arms = "[acquire]\nbackend = \"ros2\"\n[[arms]]\nname = \"a\"\n[[arms]]\nname = \"b\"\nbase = \"ndi\"\n[[arms]]\nname = \"c\"\nbase = \"tf\"\n";
+        refused(
+            &two.replace(head, arms),
+            &["tracker.calibration", "3 arms, found 2"],
+        );
+        refused(
+            &format!(
+                "{arms}[ros2_source.tracker]\nmode = \"fixed\"\nbase2 = {{ xyz = [1, 0, 0] }}\n"
+            ),
+            &["tracker.mode", "one home"],
+        );
+        let three = format!("{arms}[ros2_source.tracker]\ncalibration = [{c}, {c}, {c}]\n");
+        ros2_tracker(&doc(&three)).unwrap();
     }
 
     #[test]

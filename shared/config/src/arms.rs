@@ -12,7 +12,7 @@
 //! ros2_base_frame = "left_base_link"   # ros2: its base frame in tf (default prefix + "base_link")
 //! base = "world"           # arm 1: "world" (its base is the world frame, the default)
 //!                          # arms 2..: "scenario" (mock), "fixed" (base_xyz / base_rpy), "ndi"
-//!                          # (its cart's tracker tool, kortex), "tf" (ros2)
+//!                          # (its cart's tracker tool: kortex, ros2), "tf" (ros2)
 //! base_xyz = [1.2, 0, 0]   # base = "fixed": position in arm 1's base frame, m
 //! base_rpy = [0, 0, 3.14]  # base = "fixed": roll, pitch, yaw, rad
 //! tool_length_m = 0.0      # the instrument along the flange z axis, m (0 = none)
@@ -21,8 +21,8 @@
 //! One home per parameter: with `[[arms]]` the instruments are its `tool_length_m` and `[fk]
 //! tool_length_m` is refused; on the ros2 backend each arm's topic, prefix, base frame and base
 //! are its `ros2_topic`, `ros2_prefix`, `ros2_base_frame` and `base`, and `[ros2_source]
-//! joint_states`, `joint_prefix`, `base_frames`, `base`, `base2`, `tracker` are refused
-//! (docs/ros2.md); on the kortex backend an arm's address is its `kortex` here and `[[kortex.arm]]
+//! joint_states`, `joint_prefix`, `base_frames`, `base`, `base2` are refused (its `tracker` is
+//! the one tracker of every "ndi" base, docs/ros2.md); on the kortex backend an arm's address is its `kortex` here and `[[kortex.arm]]
 //! host` is refused (shared/hardware/src/kortex/source.rs). The mesh clearance (`[distance] mesh
 //! = true`) covers every pair of any count.
 
@@ -44,7 +44,7 @@ pub enum BaseSource {
     Scenario,
     /// `base_xyz` / `base_rpy` in arm 1's base frame.
     Fixed,
-    /// Kortex: the tracker tool on its cart.
+    /// Kortex, ROS 2: the tracker tool on its cart (tool k for arm k).
     Ndi,
     /// ROS 2: the tf tree.
     Tf,
@@ -291,7 +291,6 @@ pub fn load_arms(doc: &Document) -> Result<Arms, ConfigError> {
             Backend::Mock => &[BaseSource::Scenario, BaseSource::Fixed],
             Backend::Replay => &[BaseSource::Scenario, BaseSource::Fixed],
             Backend::Kortex => &[BaseSource::Ndi, BaseSource::Fixed],
-            // ndi: refused by the ros2 check below, in words.
             Backend::Ros2 => &[BaseSource::Tf, BaseSource::Fixed, BaseSource::Ndi],
         };
         if acquire.backend != Backend::Ros2 {

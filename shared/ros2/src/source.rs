@@ -1,6 +1,7 @@
 //! The acquire stage's `ros2` backend: every arm's `sensor_msgs/msg/JointState` (two to four
 //! arms; one topic for several, or one per arm), joints matched by name, and every other arm's
-//! base pose in arm 1's frame from the tf tree, the config or the NDI tracker, combined into
+//! base pose in arm 1's frame from the tf tree, the config or the NDI tracker (arm k's from
+//! tool k relative to tool 1, the kortex backend's [`TrackedBase`]; any mix), combined into
 //! ArmState (docs/ros2.md). One arm's silence, bad data or missing base makes that arm invalid
 //! (`lost_arms`, so that the FAULT names it), never the others'.
 //!
@@ -27,12 +28,12 @@ use crate::msg::{JointState, TfMessage, TransformStamped};
 use crate::tf::{TfError, TfTree};
 use crate::time::{date, realtime_ns, Dated};
 use clearance_config::stages::ros2::{
-    Reliability, Ros2Arm, Ros2Base, Ros2SourceConfig, StampSource,
+    BaseSource, Reliability, Ros2Arm, Ros2Base, Ros2SourceConfig, StampSource,
 };
 use clearance_hardware::base_pose::BaseInvalid;
 use clearance_hardware::kortex::source::{compose_arms, Sourced};
 use clearance_hardware::kortex::{ArmReading, ReadingSource};
-use clearance_hardware::ndi::tracked_base::{TrackedBase, TrackerConfig};
+use clearance_hardware::ndi::tracked_base::{TrackedBase, TrackerConfig, TrackerSetupError};
 use clearance_kinematics::BasePose;
 use clearance_messages::arm_state::source_error::Device;
 use clearance_messages::limits::check_limits;
@@ -225,8 +226,15 @@ impl Ros2Source {
             let tracker: TrackerConfig = table
                 .try_into()
                 .map_err(|e: toml::de::Error| Ros2Error::Tracker(e.message().to_owned()))?;
-            let started = TrackedBase::start(&tracker, stop.clone())
-                .map_err(|e| Ros2Error::Tracker(e.to_string()))?;
+            let tracker_error = |e: TrackerSetupError| Ros2Error::Tracker(e.to_string());
+            // [ros2_source] base = "ndi" is robot 2's of a two-arm file (its tracker may be
+            // "fixed"); with [[arms]] (where that key is refused) tool k is arm k's, as on the
+            // kortex backend.
+            if cfg.base != BaseSource::Ndi {
+                tracker.check_arms(plan.len()).map_err(tracker_error)?;
+            }
+            let started = TrackedBase::start_tools(&tracker, plan.len(), stop.clone())
+                .map_err(tracker_error)?;
             tracked = Some(started);
         }
         let fixed_bases = plan
@@ -557,7 +565,9 @@ impl Ros2Source {
                 }
                 Ros2Base::Ndi => match &self.tracked {
                     Some((tracked, _)) => {
-                        let (pose, t) = tracked.at(now_ns);
+                        // Tool k + 1 relative to tool 1: arm k + 1's own (a hidden tool is
+                        // its arm's alone).
+                        let (pose, t) = tracked.base_of(k, now_ns);
                         self.base_t_ns = t;
                         s.source_errors = tracked.error_bits() << (8 * Device::Tracker as u32);
                         pose.map_err(BaseProblem::Tracker)
@@ -592,8 +602,13 @@ impl Ros2Source {
                     self.problems.raise(key, || {
                         format!("robot {}'s base: {}", k + 1, e.words(&frames))
                     });
-                    // The FAULT names the arm whose base is missing.
+                    // The FAULT names the arm whose base is missing; never the last good
+                    // pose (NaN, as the kortex backend's).
                     s.lost_arms |= 1 << k;
+                    s.bases[k] = RigidTransform {
+                        position: [f64::NAN; 3],
+                        axes: [[f64::NAN; 3]; 3],
+                    };
                     present = false;
                 }
             }

@@ -20,6 +20,7 @@
 //! tf_max_age_ms = 500              # a dynamic (/tf) transform on the path older than this is invalid
 //! base2 = { xyz = [0.9, 0, 0], rpy = [0, 0, 3.14159] }   # base = "fixed"
 //! # [ros2_source.tracker]          # base = "ndi": mode = "capi", host, port, calibration, ...
+//!                                  # (with [[arms]]: every "ndi" arm's, one calibration per arm)
 //!
 //! [ros2]                           # the observer clearance-ros2
 //! decimation = 1                   # distances and velocity scale: every Nth decision
@@ -302,13 +303,14 @@ impl Table for Ros2SourceConfig {
 
 /// The keys of `[ros2_source]` that `[[arms]]` carries per arm: with `[[arms]]` each has its
 /// one home there and is refused here (as `[fk] tool_length_m` beside `[[arms]] tool_length_m`).
-pub const PER_ARM_KEYS: [(&str, &str); 6] = [
+/// `tracker` is not one: it is the one tracker of every arm on `base = "ndi"` (tool k on arm
+/// k's cart), as `[kortex.tracker]`.
+pub const PER_ARM_KEYS: [(&str, &str); 5] = [
     ("joint_states", "ros2_topic"),
     ("joint_prefix", "ros2_prefix"),
     ("base_frames", "ros2_base_frame"),
     ("base", "base"),
     ("base2", "base_xyz / base_rpy"),
-    ("tracker", "base"),
 ];
 
 fn per_arm_keys_refused(doc: &Document) -> Result<(), Invalid> {
@@ -327,7 +329,6 @@ fn per_arm_keys_refused(doc: &Document) -> Result<(), Invalid> {
                     "joint_states" => "JointState topic",
                     "joint_prefix" => "joint-name prefix",
                     "base_frames" => "base frame",
-                    "tracker" => "base (an NDI tracker is not wired to [[arms]] on ros2)",
                     _ => "base source",
                 }
             ),
@@ -345,7 +346,8 @@ pub enum Ros2Base {
     Tf,
     /// Measured once, in arm 1's base frame.
     Fixed(FixedBase),
-    /// The NDI tracker of `[ros2_source.tracker]` (robot 2 of a two-arm file).
+    /// The NDI tracker of `[ros2_source.tracker]`: arm k's base is tool k relative to tool 1
+    /// (robot 2's of a two-arm file: tool 2).
     Ndi,
 }
 
@@ -374,9 +376,12 @@ impl Ros2Arm {
 /// The arms of the ros2 backend: a file without `[[arms]]` is the two arms of `[ros2_source]`
 /// (`joint_states`, `joint_prefix`, `base_frames`, `base`, `base2`, unchanged); with `[[arms]]`
 /// each arm's `ros2_topic` (default "/joint_states"), `ros2_prefix` (default "arm_K_"),
-/// `ros2_base_frame` (default prefix + "base_link") and `base` ("tf" or "fixed"). Refused,
+/// `ros2_base_frame` (default prefix + "base_link") and `base` ("tf", "fixed", or "ndi": tool k
+/// of the one `[ros2_source.tracker]` on arm k's cart, as the kortex backend's). Refused,
 /// naming the entry and the key: two arms on one topic with the same joint names, two arms
-/// with one tf base frame, a topic that is not a ROS name, `base = "ndi"`.
+/// with one tf base frame, a topic that is not a ROS name, an "ndi" base without
+/// `[ros2_source.tracker]` (its content is the tracker's schema, checked by the supervisor and
+/// the source: shared/hardware).
 pub fn ros2_arms(doc: &Document, arms: &Arms) -> Result<Vec<Ros2Arm>, ConfigError> {
     if !arms.declared {
         let cfg: Ros2SourceConfig = doc.table(Ros2SourceConfig::NAME)?;
@@ -429,26 +434,14 @@ pub fn ros2_arms(doc: &Document, arms: &Arms) -> Result<Vec<Ros2Arm>, ConfigErro
                 xyz: a.base_xyz.unwrap_or_default(),
                 rpy: a.base_rpy.unwrap_or_default(),
             }),
-            (_, Some(ArmBase::Ndi)) => {
-                return Err(at(
-                    i,
-                    Invalid::new(
-                        "base",
-                        format!(
-                            "{who}: base = \"ndi\" is not wired to the ros2 backend with [[arms]] \
-                             (its tracker carries robot 2 of a two-arm file only: [ros2_source] \
-                             base = \"ndi\" without [[arms]]): use \"tf\" or \"fixed\""
-                        ),
-                    ),
-                ))
-            }
+            (_, Some(ArmBase::Ndi)) => Ros2Base::Ndi,
             (_, b) => {
                 return Err(at(
                     i,
                     Invalid::new(
                         "base",
                         format!(
-                        "{who}: base = {:?} is not a base source of the ros2 backend (tf, fixed)",
+                        "{who}: base = {:?} is not a base source of the ros2 backend (tf, fixed, ndi)",
                         b.map_or("none", |b| b.name())
                     ),
                     ),
@@ -477,6 +470,24 @@ pub fn ros2_arms(doc: &Document, arms: &Arms) -> Result<Vec<Ros2Arm>, ConfigErro
             base_frame,
             base,
         });
+    }
+    let tracker = doc
+        .get(Ros2SourceConfig::NAME)
+        .and_then(|t| t.get("tracker"))
+        .is_some();
+    if let (Some(i), false) = (out.iter().position(|a| a.base == Ros2Base::Ndi), tracker) {
+        return Err(doc.invalid(
+            Ros2SourceConfig::NAME,
+            Invalid::new(
+                "tracker",
+                format!(
+                    "arm {} ({:?}) has base = \"ndi\": it needs a [ros2_source.tracker] table \
+                     (mode, host, port, one calibration per arm: as [kortex.tracker])",
+                    i + 1,
+                    arms.arms[i].name
+                ),
+            ),
+        ));
     }
     // A tf base is arm 1's frame joined to the arm's: every frame looked up is used once.
     if out.iter().any(|a| a.base == Ros2Base::Tf) {
@@ -734,7 +745,6 @@ base_rpy = [0.0, 0.0, -1.5]
             let value = match key {
                 "base" => "\"tf\"",
                 "base2" => "{ xyz = [1.0, 0.0, 0.0] }",
-                "tracker" => "{ mode = \"capi\" }",
                 _ => "[\"x\", \"y\"]",
             };
             let e = plan(&format!("{THREE}\n[ros2_source]\n{key} = {value}\n")).unwrap_err();
@@ -781,12 +791,17 @@ base_rpy = [0.0, 0.0, -1.5]
         ))
         .unwrap_err();
         assert_eq!(e.key.as_deref(), Some("ros2_topic"), "{e}");
-        // The NDI tracker is not wired to [[arms]] on ros2: refused in words.
-        let e = plan(&THREE.replace("base = \"tf\"", "base = \"ndi\"")).unwrap_err();
-        assert_eq!(e.key.as_deref(), Some("base"), "{e}");
+        // An NDI base without the tracker's table: refused, naming the table and the arm.
+        let ndi = THREE.replace("base = \"tf\"", "base = \"ndi\"");
+        let e = plan(&ndi).unwrap_err();
+        assert_eq!(
+            (e.table.as_deref(), e.key.as_deref()),
+            (Some("ros2_source"), Some("tracker")),
+            "{e}"
+        );
         assert!(
-            e.message
-                .contains("\"ndi\" is not wired to the ros2 backend"),
+            e.message.starts_with("arm 2 (\"left\") has base = \"ndi\"")
+                && e.message.contains("[ros2_source.tracker]"),
             "{e}"
         );
         // A ros2 key on another backend.
@@ -806,6 +821,21 @@ base_rpy = [0.0, 0.0, -1.5]
         .unwrap_err();
         assert_eq!(e.key.as_deref(), Some("ros2_prefix"), "{e}");
         assert!(e.message.contains("is for backend = \"ros2\""), "{e}");
+    }
+
+    #[test]
+    fn ndi_bases_with_arms_any_mix_with_the_one_tracker_table() {
+        // Arm 2 from tool 2, arm 3 fixed, arm 4 from tool 4: one tracker table for all.
+        let four = THREE.replace("base = \"tf\"", "base = \"ndi\"")
+            + "\n[[arms]]\nname = \"assist\"\nbase = \"ndi\"\n\n[ros2_source.tracker]\nmode = \"capi\"\n";
+        let p = plan(&four).unwrap();
+        let bases: Vec<&Ros2Base> = p.iter().map(|a| &a.base).collect();
+        assert_eq!(bases[0], &Ros2Base::World);
+        assert_eq!((bases[1], bases[3]), (&Ros2Base::Ndi, &Ros2Base::Ndi));
+        assert!(matches!(bases[2], Ros2Base::Fixed(_)), "{bases:?}");
+        // Without [[arms]]: robot 2 on the tracker as ever.
+        let two = "[acquire]\nbackend = \"ros2\"\n[ros2_source]\nbase = \"ndi\"\n[ros2_source.tracker]\nmode = \"capi\"\n";
+        assert_eq!(plan(two).unwrap()[1].base, Ros2Base::Ndi);
     }
 
     #[test]

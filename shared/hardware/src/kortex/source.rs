@@ -151,11 +151,6 @@ pub enum KortexSetupError {
     #[error("arm {arm} has no address: [[kortex.arm]] host (or [[arms]] kortex)")]
     NoHost { arm: usize },
     #[error(
-        "[kortex.tracker] mode = \"fixed\": with [[arms]] a measured base is the arm's own \
-         base = \"fixed\" with base_xyz / base_rpy (one home)"
-    )]
-    FixedTracker,
-    #[error(
         "arm {arm}: base = \"{base}\" is not a base of the kortex backend (\"ndi\" or \"fixed\")"
     )]
     Base { arm: usize, base: &'static str },
@@ -245,7 +240,7 @@ impl KortexSection {
             });
         }
         if self.tracker.mode == TrackerMode::Fixed {
-            return Err(KortexSetupError::FixedTracker);
+            return Err(TrackerSetupError::FixedWithArms.into());
         }
         for (k, (a, e)) in self.arms.iter_mut().zip(&arms.arms).enumerate() {
             a.host = e.kortex.clone().unwrap_or_default();
@@ -296,10 +291,7 @@ impl KortexSection {
         if self.bases.is_empty() {
             self.tracker.check()?;
         } else if self.bases.contains(&ArmBase::Ndi) {
-            if self.tracker.mode == TrackerMode::Fixed {
-                return Err(KortexSetupError::FixedTracker);
-            }
-            self.tracker.check_tools(n)?;
+            self.tracker.check_arms(n)?;
         }
         Ok(())
     }

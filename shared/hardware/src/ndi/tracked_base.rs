@@ -5,8 +5,8 @@
 //!
 //! Tool k is arm k's (the k-th calibration, the k-th rom, the k-th port handle): arm k's base
 //! is measured relative to tool 1, arm 1's cart (the world). Two arms are two tools
-//! ([`TrackedBase::start`]); three or four arms on the kortex backend one per arm
-//! ([`TrackedBase::start_tools`]). A tool missing or out of the volume invalidates the base of
+//! ([`TrackedBase::start`]); three or four arms (`[[arms]]`, either backend) one per arm
+//! ([`TrackedBase::start_tools`], checked by [`TrackerConfig::check_arms`]). A tool missing or out of the volume invalidates the base of
 //! its arm alone (tool 1's: every measured base, as each is relative to it).
 //!
 //! ```toml
@@ -104,6 +104,11 @@ pub enum TrackerSetupError {
     BadCalibration(String),
     #[error("mode = \"fixed\" needs base2 = {{ xyz = [..], rpy = [..] }}")]
     NoFixedBase,
+    #[error(
+        "mode = \"fixed\": with [[arms]] a measured base is the arm's own base = \"fixed\" \
+         with base_xyz / base_rpy (one home)"
+    )]
+    FixedWithArms,
     #[error("rom {path}: {source}")]
     Rom {
         path: PathBuf,
@@ -119,6 +124,7 @@ impl TrackerSetupError {
             | TrackerSetupError::CalibrationsFor { .. }
             | TrackerSetupError::BadCalibration(_) => "calibration",
             TrackerSetupError::NoFixedBase => "base2",
+            TrackerSetupError::FixedWithArms => "mode",
             TrackerSetupError::Rom { .. } | TrackerSetupError::RomCount { .. } => "roms",
         }
     }
@@ -151,6 +157,16 @@ impl TrackerConfig {
                     None => Ok(()),
                 }
             }
+        }
+    }
+
+    /// What the tracker of `[[arms]]` with `arms` arms refuses (both backends): mode = "capi"
+    /// with one tool per arm ([`TrackerConfig::check_tools`]); never "fixed", whose `base2` is
+    /// robot 2's of a two-arm file.
+    pub fn check_arms(&self, arms: usize) -> Result<(), TrackerSetupError> {
+        match self.mode {
+            TrackerMode::Fixed => Err(TrackerSetupError::FixedWithArms),
+            TrackerMode::Capi => self.check_tools(arms),
         }
     }
 
