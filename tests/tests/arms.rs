@@ -274,14 +274,12 @@ fn an_arm_going_invalid_is_a_fault_that_names_it() {
 #[test]
 fn check_refuses_what_three_or_four_arms_cannot_be() {
     let base = std::fs::read_to_string(config_dir().join("demo-3arms.toml")).unwrap();
-    let (code, out) = clearance_e2e::check_pipeline_text(&base);
-    assert_eq!(code, 0, "{out}");
     // The mesh clearance covers every pair of three or four arms.
     let mesh = base.replacen("[distance]\n", "[distance]\nmesh = true\n", 1);
     assert_ne!(mesh, base);
     let (code, out) = clearance_e2e::check_pipeline_text(&mesh);
     assert_eq!(code, 0, "{out}");
-    for (from, to, want) in [
+    clearance_e2e::assert_check_refuses(&base, &[
         (
             "name = \"right\"",
             "name = \"left\"",
@@ -290,11 +288,5 @@ fn check_refuses_what_three_or_four_arms_cannot_be() {
         ("base = \"scenario\"\n\n[[arms]]\nname = \"right\"", "\n[[arms]]\nname = \"right\"", "has no base source"),
         ("[[arms]]\nname = \"camera\"", "[[arms]]\nname = \"camera\"\nkortex = \"10.0.0.9\"\n\n[[arms]]\nname = \"x\"\nbase = \"scenario\"\nkortex = \"10.0.0.9\"", "is used by arms 1 and 2"),
         ("[[arms]]\nname = \"left\"", "[[arms]]\nname = \"e\"\nbase = \"scenario\"\n\n[[arms]]\nname = \"f\"\nbase = \"scenario\"\n\n[[arms]]\nname = \"left\"", "5 [[arms]] entries"),
-    ] {
-        assert!(base.contains(from), "{from}");
-        let (code, out) = clearance_e2e::check_pipeline_text(&base.replacen(from, to, 1));
-        assert_eq!(code, 2, "{from} -> {to}: {out}");
-        assert!(out.contains(want), "{from} -> {to}: {out}");
-        assert!(out.contains("p.toml:"), "the file and line: {out}");
-    }
+    ]);
 }

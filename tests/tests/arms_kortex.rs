@@ -259,10 +259,8 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
 #[test]
 fn check_refuses_a_wrong_n_arm_kortex_file() {
     let base = std::fs::read_to_string(config_dir().join("kortex-sim-3arms.toml")).unwrap();
-    let (code, out) = clearance_e2e::check_pipeline_text(&base);
-    assert_eq!(code, 0, "{out}");
     let table = "[[kortex.arm]]\ntcp_port = 21100\nudp_port = 21101\ncredentials = { username = \"admin\", password = \"admin\" }\nrequest_timeout_us = 20000\nreconnect_backoff_ms = 100\n\n";
-    for (from, to, want) in [
+    clearance_e2e::assert_check_refuses(&base, &[
         (
             "kortex = \"127.0.0.3\"\n",
             "",
@@ -298,11 +296,5 @@ fn check_refuses_a_wrong_n_arm_kortex_file() {
             "[[arms]]\nname = \"a\"\nkortex = \"10.0.0.1\"\n\n[[arms]]\nname = \"b\"\nkortex = \"10.0.0.2\"\nbase = \"ndi\"\n\n[[arms]]\nname = \"camera\"",
             "5 [[arms]] entries",
         ),
-    ] {
-        assert!(base.contains(from), "{from}");
-        let (code, out) = clearance_e2e::check_pipeline_text(&base.replacen(from, to, 1));
-        assert_eq!(code, 2, "{from} -> {to}: {out}");
-        assert!(out.contains(want), "{from} -> {to}: {out}");
-        assert!(out.contains("p.toml"), "the file: {out}");
-    }
+    ]);
 }
