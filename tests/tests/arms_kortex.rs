@@ -1,10 +1,12 @@
-//! Three arms on the kortex backend end to end (issue 24): three simulated Gen3 arms (one
-//! clearance-sim-gen3 process each, on its own loopback address, playing arms 1-3 of
-//! config/scenarios/arms3_approach.toml over the Kortex protocol) and one simulated NDI tracker
-//! with a tool per cart, started by the supervisor with acquire's kortex backend (one session
-//! per arm), fk, distance and alert, real processes over real sockets and shared memory. The
-//! approach of arms 2 and 3 is a WARNING naming that pair, SAFE when clear; arm 3's link cut is
-//! a FAULT naming arm 3; `--check` refuses a wrong N-arm kortex file (exit 2, naming it).
+//! Three and four arms on the kortex backend end to end (issue 24): one simulated Gen3 per arm
+//! (a clearance-sim-gen3 process each, on its own loopback address, playing arm k of
+//! config/scenarios/arms3_approach.toml or arms4_approach.toml over the Kortex protocol) and one
+//! simulated NDI tracker with a tool per cart, started by the supervisor with acquire's kortex
+//! backend (one session per arm), fk, distance and alert, real processes over real sockets and
+//! shared memory. The approach of arms 2 and 3 (three arms) or 3 and 4 (four) is a WARNING naming
+//! that pair, SAFE when clear; the last arm's link cut is a FAULT naming it, arm 2's hidden tool
+//! one naming arm 2, arm 1's NaN joints one naming arm 1; `--check` refuses a wrong N-arm kortex
+//! file (exit 2, naming it).
 
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::UnixStream;
@@ -40,90 +42,81 @@ fn control(path: &Path, command: &str) -> String {
     line.trim().to_owned()
 }
 
+/// The scenarios' carts as NDI tools (qw,qx,qy,qz,tx,ty,tz; mm), tool k on arm k's: tool 1 at
+/// the tracker's origin 1.5 m away, tool 2 1.2 m along x turned 180 deg about z (base2), tool 3
+/// at (1.2, 1.2) and tool 4 at (0, 1.2), both turned -90 deg (base3, base4 of
+/// arms3_approach.toml and arms4_approach.toml); every base is measured relative to tool 1.
+const TOOLS: [&str; 4] = [
+    "1,0,0,0,0,0,-1500",
+    "0,0,0,1,1200,0,-1500",
+    "0.7071067811865476,0,0,-0.7071067811865476,1200,1200,-1500",
+    "0.7071067811865476,0,0,-0.7071067811865476,0,1200,-1500",
+];
+
+const NAMES: [&str; 4] = ["camera", "left", "right", "assist"];
+
 #[test]
 fn three_kortex_arms_warn_on_their_pair_and_a_silent_arm_is_a_fault_naming_it() {
+    kortex_arms_end_to_end(3, "arms3_approach.toml", [2, 3]);
+}
+
+#[test]
+fn four_kortex_arms_warn_on_their_pair_and_a_silent_arm_4_is_a_fault_naming_it() {
+    kortex_arms_end_to_end(4, "arms4_approach.toml", [3, 4]);
+}
+
+/// `n` simulated Kortex arms (one clearance-sim-gen3 each on 127.0.0.k playing arm k of
+/// config/scenarios/`scenario`) and one sim-ndi with a tool per cart, through the whole
+/// pipeline: the scenario's approach a WARNING naming `pair`, SAFE when clear; arm n's link cut
+/// a FAULT naming arm n; arm 2's tool hidden a FAULT naming arm 2; arm 1's joints NaN a FAULT
+/// naming arm 1; a clean stop.
+fn kortex_arms_end_to_end(n: usize, scenario: &str, pair: [u64; 2]) {
     let mut run = Run::new("").unwrap();
-    // Ports of this run's own (the same on the three loopback addresses: each arm has its own).
-    let port = 13000 + (std::process::id() % 400) as u16 * 20;
-    let scenario = config_dir().join("scenarios/arms3_approach.toml");
+    // Ports of this run's own (the same on the loopback addresses: each arm has its own), and
+    // apart for each arm count (the tests run at once).
+    let port = 13000 + (std::process::id() % 400) as u16 * 20 + (n as u16 - 3) * 10;
+    let (udp, ndi) = (port + 1, port + 9);
+    let scenario = config_dir().join("scenarios").join(scenario);
     let scenario = scenario.display();
     let dir = run.dir.display().to_string();
-    let tables = format!(
-        r#"
-[[arms]]
-name = "camera"
-kortex = "127.0.0.1"
-
-[[arms]]
-name = "left"
-kortex = "127.0.0.2"
-base = "ndi"
-
-[[arms]]
-name = "right"
-kortex = "127.0.0.3"
-base = "ndi"
-
-[kortex]
-rate_hz = 1000
-
-[[kortex.arm]]
-tcp_port = {port}
-udp_port = {udp}
-request_timeout_us = 50000
-reconnect_backoff_ms = 100
-
-[[kortex.arm]]
-tcp_port = {port}
-udp_port = {udp}
-request_timeout_us = 50000
-reconnect_backoff_ms = 100
-
-[[kortex.arm]]
-tcp_port = {port}
-udp_port = {udp}
-request_timeout_us = 50000
-reconnect_backoff_ms = 100
-
-[kortex.tracker]
-mode = "capi"
-host = "127.0.0.1"
-port = {ndi}
-poll_hz = 60
-timeout_ms = 200
-max_age_ms = 500
-reconnect_backoff_ms = 100
-calibration = [
-    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
-    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
-    {{ translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] }},
-]
-"#,
-        udp = port + 1,
-        ndi = port + 9,
-    );
+    let mut tables = String::new();
     let mut sims = String::new();
-    for k in 1..=3 {
+    for k in 1..=n {
+        let base = if k > 1 { "base = \"ndi\"\n" } else { "" };
+        tables.push_str(&format!(
+            "\n[[arms]]\nname = \"{}\"\nkortex = \"127.0.0.{k}\"\n{base}",
+            NAMES[k - 1]
+        ));
         sims.push_str(&format!(
             r#"
 [[supervisor.stages]]
 name = "sim-arm{k}"
 binary = "clearance-sim-gen3"
 args = ["--bind", "127.0.0.{k}", "--tcp-port", "{port}", "--udp-port", "{udp}", "--scenario", "{scenario}", "--arm", "{k}", "--control", "{dir}/sim-arm{k}.sock"]
-"#,
-            udp = port + 1,
+"#
         ));
     }
-    // Tools placing arms 2 and 3 as the scenario's bases (1.2 m along x turned 180 degrees; at
-    // (1.2, 1.2) turned -90 degrees), every base relative to tool 1.
+    tables.push_str("\n[kortex]\nrate_hz = 1000\n");
+    tables.push_str(
+        &format!(
+            "\n[[kortex.arm]]\ntcp_port = {port}\nudp_port = {udp}\nrequest_timeout_us = 50000\nreconnect_backoff_ms = 100\n"
+        )
+        .repeat(n),
+    );
+    let calibration =
+        "    { translation_m = [0.0, 0.0, 0.0], quaternion_wxyz = [1.0, 0.0, 0.0, 0.0] },\n"
+            .repeat(n);
+    tables.push_str(&format!(
+        "\n[kortex.tracker]\nmode = \"capi\"\nhost = \"127.0.0.1\"\nport = {ndi}\npoll_hz = 60\n\
+         timeout_ms = 200\nmax_age_ms = 500\nreconnect_backoff_ms = 100\ncalibration = [\n{calibration}]\n"
+    ));
+    let tools: String = TOOLS[..n]
+        .iter()
+        .map(|t| format!(", \"--tool\", \"{t}\""))
+        .collect();
     sims.push_str(&format!(
-        r#"
-[[supervisor.stages]]
-name = "sim-ndi"
-binary = "clearance-sim-ndi"
-args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,1200,0,-1500", "--tool", "0.7071067811865476,0,0,-0.7071067811865476,1200,1200,-1500", "--control", "{dir}/sim-ndi.sock"]
-"#,
-        ndi = port + 9,
+        "\n[[supervisor.stages]]\nname = \"sim-ndi\"\nbinary = \"clearance-sim-ndi\"\n\
+         args = [\"--port\", \"{ndi}\"{tools}, \"--control\", \"{dir}/sim-ndi.sock\"]\n"
     ));
     let text = Pipeline::new(&run, "backend = \"kortex\"")
         .finishes_run(false)
@@ -149,14 +142,14 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
         None
     };
 
-    // The approach of arms 2 and 3 (7 s scenario): SAFE, WARNING naming that pair, SAFE.
+    // The approach of `pair` (7 s scenario): SAFE, WARNING naming that pair, SAFE.
     let approached = wait_until(Duration::from_secs(60), || {
         let states: Vec<String> = transitions(&run).iter().map(|v| to(v).to_owned()).collect();
         states.ends_with(&["WARNING".into(), "SAFE".into()])
     });
     let t = transitions(&run);
     assert!(approached, "{t:#?}\n{}", run.logs());
-    // Before the three sessions are up the samples are invalid (FAULT): from the first SAFE on.
+    // Before every session is up the samples are invalid (FAULT): from the first SAFE on.
     let first = t.iter().position(|v| to(v) == "SAFE").unwrap();
     let states: Vec<&str> = t[first..].iter().map(to).collect();
     assert_eq!(
@@ -166,24 +159,22 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
         run.logs()
     );
     let warning = &t[first + 1];
-    assert_eq!(warning["arms"], serde_json::json!([2, 3]), "{warning:#}");
+    assert_eq!(warning["arms"], serde_json::json!(pair), "{warning:#}");
+    let words = format!("arm {} and arm {}", pair[0], pair[1]);
     assert!(
-        warning["pair"]
-            .as_str()
-            .unwrap()
-            .starts_with("arm 2 and arm 3"),
+        warning["pair"].as_str().unwrap().starts_with(&words),
         "{warning:#}"
     );
     let seen = t.len();
 
-    // Arm 3's link cut for 3 s (longer than the 500 ms staleness limit): a FAULT naming arm 3.
-    let answer = control(&run.dir.join("sim-arm3.sock"), "drop-link 3000");
+    // Arm n's link cut for 3 s (longer than the 500 ms staleness limit): a FAULT naming arm n.
+    let answer = control(&run.dir.join(format!("sim-arm{n}.sock")), "drop-link 3000");
     assert_eq!(answer, "ok");
     // Every decision while the arm is lost names it (the Alert's bad_arms).
     let named = alert_where(Duration::from_secs(20), &|a| {
-        a.state() == AlertState::Fault && a.bad_arms == 0b100
+        a.state() == AlertState::Fault && a.bad_arms == 1 << (n - 1)
     });
-    assert!(named.is_some(), "no FAULT naming arm 3\n{}", run.logs());
+    assert!(named.is_some(), "no FAULT naming arm {n}\n{}", run.logs());
     let faulted = wait_until(Duration::from_secs(20), || {
         transitions(&run)
             .iter()
@@ -192,14 +183,14 @@ args = ["--port", "{ndi}", "--tool", "1,0,0,0,0,0,-1500", "--tool", "0,0,0,1,120
     });
     let t = transitions(&run);
     assert!(faulted, "{t:#?}\n{}", run.logs());
-    // The transition itself: arm 3 named, or (when the alert judged the held reading too old a
+    // The transition itself: arm n named, or (when the alert judged the held reading too old a
     // moment before acquire stopped serving it) blindness, stale_input, which names no arm.
     let fault = t[seen..].iter().find(|v| to(v) == "FAULT").unwrap();
     let stale = fault["reasons"]
         .as_array()
         .is_some_and(|r| r.iter().any(|x| x == "stale_input"));
     assert!(
-        fault["arms_invalid"] == "arm 3 invalid" || stale,
+        fault["arms_invalid"] == format!("arm {n} invalid").as_str() || stale,
         "{fault:#}"
     );
     // Back once the arm answers again; never SAFE in between.
