@@ -183,15 +183,16 @@ args = ["--bind", "127.0.0.{k}", "--tcp-port", "{port}", "--udp-port", "{udp}", 
     });
     let t = transitions(&run);
     assert!(faulted, "{t:#?}\n{}", run.logs());
-    // The transition itself: arm n named, or (when the alert judged the held reading too old a
-    // moment before acquire stopped serving it) blindness, stale_input, which names no arm.
-    let fault = t[seen..].iter().find(|v| to(v) == "FAULT").unwrap();
-    let stale = fault["reasons"]
-        .as_array()
-        .is_some_and(|r| r.iter().any(|x| x == "stale_input"));
+    // The transition itself names arm n: stale because arm n's reading lags the others', from
+    // the first decision (a loaded machine may add a FAULT of its own, naming none, before it).
+    let named = format!("arm {n} invalid");
+    let fault = t[seen..]
+        .iter()
+        .filter(|v| to(v) == "FAULT")
+        .find(|v| v["arms_invalid"] == named.as_str());
     assert!(
-        fault["arms_invalid"] == format!("arm {n} invalid").as_str() || stale,
-        "{fault:#}"
+        fault.is_some(),
+        "no FAULT transition naming arm {n}: {t:#?}"
     );
     // Back once the arm answers again; never SAFE in between.
     let recovered = wait_until(Duration::from_secs(30), || {

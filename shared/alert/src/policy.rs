@@ -437,6 +437,9 @@ pub struct Policy {
     pending: Option<Pending>,
     /// The pairs of the next analytical sample ([`Policy::set_pairs`]); none: its one pair.
     next_pairs: Option<NextPairs>,
+    /// The last analytical sample's lagging arms: a blindness the deadline declares (no sample
+    /// to judge) names them, the arm whose data stopped.
+    last_lagging: u8,
     last: Decision,
     final_state: AlertState,
     transitions: Vec<Transition>,
@@ -495,6 +498,7 @@ impl Policy {
             last_neural: None,
             pending: None,
             next_pairs: None,
+            last_lagging: 0,
             last,
             final_state: AlertState::Fault,
             transitions: Vec::new(),
@@ -605,10 +609,11 @@ impl Policy {
                 (p, 1, other.map_or(0, |o| o.bad_arms))
             }
         };
+        self.last_lagging = next.map_or(0, |o| o.lagging_arms);
         if external.intersects(Reasons::STALE_INPUT) {
             // Stale because an arm's reading lags: the FAULT names that arm from its first
             // decision, before the source stops serving the reading (and names it lost).
-            bad_arms |= next.map_or(0, |o| o.lagging_arms);
+            bad_arms |= self.last_lagging;
         }
         let prediction = self.predict(&input, rate);
         // Every pair predicted from its own distances and rates (one pair: the sample's own).
@@ -1164,6 +1169,11 @@ impl Policy {
         let active = self.condition_faults() | extra;
         let before = self.core.state;
         let state = step(&mut self.core, &self.config, active, false);
+        let mut bad_arms = self.last.bad_arms;
+        if self.stale {
+            // Blind while the last sample's data aged on one arm's reading: that arm.
+            bad_arms |= self.last_lagging;
+        }
         let decision = Decision {
             t_ns,
             state,
@@ -1173,6 +1183,7 @@ impl Policy {
             active,
             source,
             provisional: false,
+            bad_arms,
             ..self.last
         };
         self.record_final(&decision);

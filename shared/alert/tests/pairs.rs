@@ -102,6 +102,19 @@ fn a_stale_fault_names_the_lagging_arm_from_its_first_decision() {
     assert!(d.reasons.contains(Reasons::STALE_INPUT), "{d:?}");
     let t = p.take_transitions();
     assert_eq!(t.last().unwrap().arms_invalid, "arm 3 invalid");
+    // Blind by the deadline (no sample decided it): the last sample's lagging arm is named.
+    let mut p = Policy::new(config(), 0);
+    for seq in 1..=5 {
+        step(&mut p, seq, [1.0; 3]);
+    }
+    p.set_pairs(&pairs, 0, 0b100);
+    p.on_analytical(sample(6, 1.0), 6 * MS + MS / 2);
+    let d = p.on_tick(6 * MS + limit + MS).expect("blind: FAULT");
+    assert_eq!((d.state, d.bad_arms), (AlertState::Fault, 0b100));
+    assert_eq!(
+        p.take_transitions().last().unwrap().arms_invalid,
+        "arm 3 invalid"
+    );
     // Stale with no arm lagging (a stall of the whole machine): no arm is named.
     let mut p = Policy::new(config(), 0);
     for seq in 1..=5 {
@@ -110,6 +123,8 @@ fn a_stale_fault_names_the_lagging_arm_from_its_first_decision() {
     p.set_pairs(&pairs, 0, 0);
     let d = p.on_analytical(sample(6, 1.0), 6 * MS + limit + MS);
     assert_eq!((d.state, d.bad_arms), (AlertState::Fault, 0));
+    let d = p.on_tick(6 * MS + 2 * limit).unwrap_or(d);
+    assert_eq!(d.bad_arms, 0, "blind with no arm lagging names none");
 }
 
 #[test]
