@@ -80,20 +80,24 @@ fn each_pair_has_its_own_hysteresis_and_the_decision_names_it() {
 
 #[test]
 fn a_stale_fault_names_the_lagging_arm_from_its_first_decision() {
-    let cfg = config();
-    let limit = cfg.staleness_limit_ms * MS;
-    let mut p = Policy::new(cfg, 0);
+    let limit = config().staleness_limit_ms * MS;
     let pairs = [
         pair([1, 2], 1.0, [7, 7]),
         pair([1, 3], 1.0, [6, 7]),
         pair([2, 3], 1.0, [5, 8]),
     ];
-    for seq in 1..=5 {
-        step(&mut p, seq, [1.0; 3]);
-    }
+    // A policy past its start-up FAULT, and its next sample, fresh, with these lagging arms.
+    let fresh_with = |lagging: u8| {
+        let mut p = Policy::new(config(), 0);
+        for seq in 1..=5 {
+            step(&mut p, seq, [1.0; 3]);
+        }
+        p.set_pairs(&pairs, 0, lagging);
+        let d = p.on_analytical(sample(6, 1.0), 6 * MS + MS / 2);
+        (p, d)
+    };
     // Arm 3 lags, but the sample is fresh: nothing to name, no FAULT.
-    p.set_pairs(&pairs, 0, 0b100);
-    let d = p.on_analytical(sample(6, 1.0), 6 * MS + MS / 2);
+    let (mut p, d) = fresh_with(0b100);
     assert_eq!((d.state, d.bad_arms), (AlertState::Safe, 0));
     // Dated by arm 3's old reading, the sample is stale: the FAULT names arm 3 at once.
     p.set_pairs(&pairs, 0, 0b100);
@@ -103,28 +107,26 @@ fn a_stale_fault_names_the_lagging_arm_from_its_first_decision() {
     let t = p.take_transitions();
     assert_eq!(t.last().unwrap().arms_invalid, "arm 3 invalid");
     // Blind by the deadline (no sample decided it): the last sample's lagging arm is named.
-    let mut p = Policy::new(config(), 0);
-    for seq in 1..=5 {
-        step(&mut p, seq, [1.0; 3]);
-    }
-    p.set_pairs(&pairs, 0, 0b100);
-    p.on_analytical(sample(6, 1.0), 6 * MS + MS / 2);
+    let (mut p, _) = fresh_with(0b100);
     let d = p.on_tick(6 * MS + limit + MS).expect("blind: FAULT");
     assert_eq!((d.state, d.bad_arms), (AlertState::Fault, 0b100));
     assert_eq!(
         p.take_transitions().last().unwrap().arms_invalid,
         "arm 3 invalid"
     );
-    // Stale with no arm lagging (a stall of the whole machine): no arm is named.
-    let mut p = Policy::new(config(), 0);
-    for seq in 1..=5 {
-        step(&mut p, seq, [1.0; 3]);
-    }
+    // Stale with no arm lagging (a stall of the whole machine): no arm is named, neither on
+    // a stale sample nor by the deadline.
+    let (mut p, _) = fresh_with(0);
     p.set_pairs(&pairs, 0, 0);
-    let d = p.on_analytical(sample(6, 1.0), 6 * MS + limit + MS);
+    let d = p.on_analytical(sample(7, 1.0), 7 * MS + limit + MS);
     assert_eq!((d.state, d.bad_arms), (AlertState::Fault, 0));
-    let d = p.on_tick(6 * MS + 2 * limit).unwrap_or(d);
-    assert_eq!(d.bad_arms, 0, "blind with no arm lagging names none");
+    let (mut p, _) = fresh_with(0);
+    let d = p.on_tick(6 * MS + limit + MS).expect("blind: FAULT");
+    assert_eq!(
+        (d.state, d.bad_arms),
+        (AlertState::Fault, 0),
+        "blind with no arm lagging names none"
+    );
 }
 
 #[test]
