@@ -71,12 +71,8 @@ fn run_arms(scenario_file: &str, arms: &str) -> (Run, Vec<serde_json::Value>) {
     run_arms_with(scenario_file, arms, |t| t)
 }
 
-/// [`run_arms`] with the pipeline file changed by `edit` first.
-fn run_arms_with(
-    scenario_file: &str,
-    arms: &str,
-    edit: impl FnOnce(String) -> String,
-) -> (Run, Vec<serde_json::Value>) {
+/// Starts the mock `scenario` with `arms`, the pipeline file changed by `edit` first.
+fn start_arms(scenario_file: &str, arms: &str, edit: impl FnOnce(String) -> String) -> Run {
     let mut run = Run::new("").unwrap();
     let text = Pipeline::new(
         &run,
@@ -87,6 +83,16 @@ fn run_arms_with(
     .render();
     std::fs::write(&run.config, edit(text)).unwrap();
     run.start_supervisor().unwrap();
+    run
+}
+
+/// [`run_arms`] with the pipeline file changed by `edit` first.
+fn run_arms_with(
+    scenario_file: &str,
+    arms: &str,
+    edit: impl FnOnce(String) -> String,
+) -> (Run, Vec<serde_json::Value>) {
+    let mut run = start_arms(scenario_file, arms, edit);
     let code = run.wait_supervisor(Duration::from_secs(60)).unwrap();
     assert_eq!(code, 0, "{}", run.logs());
     let summary = run.summary().unwrap();
@@ -165,19 +171,7 @@ fn four_arms_the_last_pair_approaching_is_named() {
 fn three_arms_in_contact_sound_high_naming_the_pair_that_touches() {
     // arms3_contact: arms 2 and 3 lean in until their capsules overlap, and stay there; the
     // camera arm stays clear. Contact is the high priority of a WARNING (docs/alert.md).
-    let mut run = Run::new("").unwrap();
-    let text = Pipeline::new(
-        &run,
-        &format!(
-            "backend = \"mock\"\nscenario = \"{}\"",
-            scenario("arms3_contact.toml")
-        ),
-    )
-    .restart(NO_RESTART)
-    .tables(THREE)
-    .render();
-    std::fs::write(&run.config, text).unwrap();
-    run.start_supervisor().unwrap();
+    let mut run = start_arms(&scenario("arms3_contact.toml"), THREE, |t| t);
     let node = iox::create_node("e2e-arms-contact", &run.iox_config()).unwrap();
     let alerts = iox::watch::<Alert>(&node, services::ALERT).unwrap();
     // The contact lasts the scenario's last 2.5 s: read the Alerts until the first of it.

@@ -204,33 +204,28 @@ args = ["--bind", "127.0.0.{k}", "--tcp-port", "{port}", "--udp-port", "{udp}", 
     assert_eq!(after.first(), Some(&"FAULT"), "{t:#?}");
     assert!(!after[..after.len() - 1].contains(&"SAFE"), "{t:#?}");
 
+    // `command` to the simulator behind `socket`: the first FAULT after it names `arm`.
+    let fault_names = |socket: &str, command: &str, arm: &str| {
+        let n = transitions(&run).len();
+        assert_eq!(control(&run.dir.join(socket), command), "ok");
+        let faulted = wait_until(Duration::from_secs(20), || {
+            transitions(&run).iter().skip(n).any(|v| to(v) == "FAULT")
+        });
+        let t = transitions(&run);
+        assert!(faulted, "{t:#?}\n{}", run.logs());
+        let fault = t[n..].iter().find(|v| to(v) == "FAULT").unwrap();
+        assert_eq!(fault["arms_invalid"], arm, "{fault:#}");
+    };
+
     // Arm 2's tool hidden: its base invalid, a FAULT naming arm 2.
-    let n = t.len();
-    let answer = control(&run.dir.join("sim-ndi.sock"), "missing 2 3000");
-    assert_eq!(answer, "ok");
-    let faulted = wait_until(Duration::from_secs(20), || {
-        transitions(&run).iter().skip(n).any(|v| to(v) == "FAULT")
-    });
-    let t = transitions(&run);
-    assert!(faulted, "{t:#?}\n{}", run.logs());
-    let fault = t[n..].iter().find(|v| to(v) == "FAULT").unwrap();
-    assert_eq!(fault["arms_invalid"], "arm 2 invalid", "{fault:#}");
+    fault_names("sim-ndi.sock", "missing 2 3000", "arm 2 invalid");
 
     // Arm 1's joints NaN (fresh data, so no race with staleness): a FAULT naming arm 1.
     let recovered = wait_until(Duration::from_secs(30), || {
         transitions(&run).last().is_some_and(|v| to(v) == "SAFE")
     });
     assert!(recovered, "{:#?}\n{}", transitions(&run), run.logs());
-    let n = transitions(&run).len();
-    let answer = control(&run.dir.join("sim-arm1.sock"), "nan 1000");
-    assert_eq!(answer, "ok");
-    let faulted = wait_until(Duration::from_secs(20), || {
-        transitions(&run).iter().skip(n).any(|v| to(v) == "FAULT")
-    });
-    let t = transitions(&run);
-    assert!(faulted, "{t:#?}\n{}", run.logs());
-    let fault = t[n..].iter().find(|v| to(v) == "FAULT").unwrap();
-    assert_eq!(fault["arms_invalid"], "arm 1 invalid", "{fault:#}");
+    fault_names("sim-arm1.sock", "nan 1000", "arm 1 invalid");
     drop(alerts);
     drop(node);
 
