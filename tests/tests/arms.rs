@@ -108,6 +108,18 @@ fn on_samples(t: &[serde_json::Value]) -> Vec<&serde_json::Value> {
         .collect()
 }
 
+/// The transitions decided on samples, asserted to go through exactly `states`.
+fn decided_as<'a>(
+    run: &Run,
+    t: &'a [serde_json::Value],
+    states: &[&str],
+) -> Vec<&'a serde_json::Value> {
+    let s = on_samples(t);
+    let seen: Vec<&str> = s.iter().map(|v| to(v)).collect();
+    assert_eq!(seen, states, "{t:#?}\n{}", run.logs());
+    s
+}
+
 fn to(v: &serde_json::Value) -> &str {
     v["to"].as_str().unwrap_or("")
 }
@@ -115,14 +127,7 @@ fn to(v: &serde_json::Value) -> &str {
 #[test]
 fn three_arms_two_approaches_in_turn_each_warning_names_its_pair() {
     let (run, t) = run_arms(&scenario("arms3_in_turn.toml"), THREE);
-    let s = on_samples(&t);
-    let states: Vec<&str> = s.iter().map(|v| to(v)).collect();
-    assert_eq!(
-        states,
-        ["SAFE", "WARNING", "SAFE", "WARNING", "SAFE"],
-        "{t:#?}\n{}",
-        run.logs()
-    );
+    let s = decided_as(&run, &t, &["SAFE", "WARNING", "SAFE", "WARNING", "SAFE"]);
     assert_eq!(s[1]["arms"], serde_json::json!([1, 2]), "{:#}", s[1]);
     assert!(
         s[1]["pair"]
@@ -148,14 +153,7 @@ fn three_arms_two_approaches_in_turn_each_warning_names_its_pair() {
 #[test]
 fn four_arms_the_last_pair_approaching_is_named() {
     let (run, t) = run_arms(&scenario("arms4_approach.toml"), FOUR);
-    let s = on_samples(&t);
-    let states: Vec<&str> = s.iter().map(|v| to(v)).collect();
-    assert_eq!(
-        states,
-        ["SAFE", "WARNING", "SAFE"],
-        "{t:#?}\n{}",
-        run.logs()
-    );
+    let s = decided_as(&run, &t, &["SAFE", "WARNING", "SAFE"]);
     assert_eq!(s[1]["arms"], serde_json::json!([3, 4]), "{:#}", s[1]);
     assert!(
         s[1]["pair"]
@@ -193,9 +191,7 @@ fn three_arms_in_contact_sound_high_naming_the_pair_that_touches() {
     assert!(a.surface_m <= 0.0, "contact is an overlap: {a:?}");
     // The event log: one WARNING, about arms 2 and 3, never FAULT on the valid samples.
     let t = transitions(&run);
-    let s = on_samples(&t);
-    let states: Vec<&str> = s.iter().map(|v| to(v)).collect();
-    assert_eq!(states, ["SAFE", "WARNING"], "{t:#?}\n{}", run.logs());
+    let s = decided_as(&run, &t, &["SAFE", "WARNING"]);
     assert_eq!(s[1]["arms"], serde_json::json!([2, 3]), "{:#}", s[1]);
 }
 
@@ -213,14 +209,7 @@ fn three_arms_with_the_mesh_clearance_the_mesh_rule_names_its_pair() {
         assert!(mesh_only.contains("mesh = true") && mesh_only.contains("horizon_ms = 0"));
         mesh_only
     });
-    let s = on_samples(&t);
-    let states: Vec<&str> = s.iter().map(|v| to(v)).collect();
-    assert_eq!(
-        states,
-        ["SAFE", "WARNING", "SAFE"],
-        "{t:#?}\n{}",
-        run.logs()
-    );
+    let s = decided_as(&run, &t, &["SAFE", "WARNING", "SAFE"]);
     let w = s[1];
     assert_eq!(w["reasons"], serde_json::json!(["mesh_below"]), "{w:#}");
     assert_eq!(w["arms"], serde_json::json!([2, 3]), "{w:#}");
